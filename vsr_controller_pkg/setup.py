@@ -1,0 +1,25 @@
+"""Build script: an ament_python package that colcon and pip both install.
+
+The data files register the package in the ament index and install its manifest, which is
+what ``ros2 run`` / ``vsr ros run`` resolve against.
+"""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "vsr_controller_pkg"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=['numpy'],
+    zip_safe=False,
+    description="Neural controllers with synaptic pruning, and controller nodes.",
+    license="MIT",
+    python_requires=">=3.11",
+    entry_points={"console_scripts": []},
+)

@@ -1,0 +1,1 @@
+"""Neural controllers (MLP, centralized and distributed) with synaptic pruning; controller nodes."""

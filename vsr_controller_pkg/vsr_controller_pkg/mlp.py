@@ -1,0 +1,220 @@
+"""Batched multilayer perceptrons: the networks inside the paper's controllers (§3.2).
+
+Layout of θ (paper §3.2.1, 2D-VSR-Sim's ``MultiLayerPerceptron``): layer by layer, neuron by
+neuron, each neuron ``[bias, w from source 0, w from source 1, …]``, so a network of layer sizes
+``[n_0, …, n_L]`` has ``Σ_l n_l·(n_{l−1}+1)`` parameters. Every neuron, the output ones included,
+applies tanh.
+
+Everything takes a leading batch axis ``B``: controllers evaluate a whole ES population (B = 48) in
+lockstep at 60 Hz, so the per-step path is a fixed handful of whole-array numpy calls per layer,
+with no Python loop over robots or connections.
+
+Why ``einsum(optimize=False)`` and not ``matmul``: a robot's actions must not depend on the batch it
+is simulated in, or re-evaluating the best individual alone would not reproduce its fitness. BLAS
+chooses its blocking, hence the order of the floating-point additions, from the matrix shapes, so
+``np.matmul`` over 48 robots and over one can differ in the last bit. ``np.einsum`` without
+optimisation never calls BLAS: it iterates over (robot, neuron) and, for each, runs one fixed dot
+kernel over that neuron's contiguous row of weights and the robot's contiguous row of source
+activations. The order of its additions depends only on the row length, never on B or on where the
+robot sits in the batch. To keep that argument valid, the weights (bias split off) and the source
+activations are always stored with a contiguous last axis, in the class and in :func:`forward`
+alike; the tests check batch-versus-single bit-identity directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from itertools import pairwise
+
+import numpy as np
+
+from vsr_sim_pkg.errors import VsrInputError
+
+__all__ = [
+    "MLP",
+    "check_sizes",
+    "forward",
+    "layer_slices",
+    "n_params",
+    "pack",
+    "theta_batch",
+    "topology",
+    "unpack",
+]
+
+
+def topology(n_in: int, n_out: int, n_layers: int) -> tuple[int, ...]:
+    """Layer sizes of the paper's networks: ``n_layers`` hidden layers as wide as the input (§5.2).
+
+    >>> topology(35, 10, 1)
+    (35, 35, 10)
+    """
+    for name, value, low in (("n_in", n_in, 1), ("n_out", n_out, 1), ("n_layers", n_layers, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise VsrInputError(f"{name} must be an integer >= {low}: got {value!r}")
+    return (int(n_in),) + (int(n_in),) * int(n_layers) + (int(n_out),)
+
+
+def check_sizes(sizes: Sequence[int]) -> tuple[int, ...]:
+    """Validate layer sizes ``[n_in, hidden…, n_out]`` and return them as a tuple of ints."""
+    try:
+        values = tuple(sizes)
+    except TypeError:
+        raise VsrInputError(f"layer sizes must be a sequence of integers: got {sizes!r}") from None
+    if len(values) < 2:
+        raise VsrInputError(
+            f"layer sizes need at least an input and an output layer: got {list(values)!r}"
+        )
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise VsrInputError(f"layer sizes must be integers >= 1: got {list(values)!r}")
+    return tuple(int(v) for v in values)
+
+
+def n_params(sizes: Sequence[int]) -> int:
+    """Length of θ, ``Σ_l n_l·(n_{l−1}+1)`` (the +1 is each neuron's bias).
+
+    >>> n_params((6, 5, 3))   # the worked example of §3.2.1
+    53
+    """
+    s = check_sizes(sizes)
+    return sum(n * (m + 1) for m, n in pairwise(s))
+
+
+def layer_slices(sizes: Sequence[int]) -> tuple[slice, ...]:
+    """The slice of θ holding each layer's ``n_l·(n_{l−1}+1)`` parameters, in θ order."""
+    s = check_sizes(sizes)
+    out: list[slice] = []
+    start = 0
+    for m, n in pairwise(s):
+        out.append(slice(start, start + n * (m + 1)))
+        start += n * (m + 1)
+    return tuple(out)
+
+
+def theta_batch(theta: np.ndarray | Sequence[float], sizes: Sequence[int]) -> np.ndarray:
+    """θ as a float64 array ``[B, p]``; a 1-D θ is one robot (B = 1). Never aliases the input."""
+    p = n_params(sizes)
+    arr = np.array(theta, dtype=np.float64, copy=True)
+    if arr.ndim == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[1] != p or arr.shape[0] < 1:
+        raise VsrInputError(
+            f"theta must have shape [B, {p}] (or [{p}]) for layer sizes {list(sizes)}: "
+            f"got shape {list(np.shape(theta))}"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise VsrInputError("theta must be finite: got NaN or infinite entries")
+    return np.ascontiguousarray(arr)
+
+
+def unpack(theta: np.ndarray | Sequence[float], sizes: Sequence[int]) -> list[np.ndarray]:
+    """Per-layer weights ``W_l`` ``[B, n_l, n_{l−1}+1]`` (column 0 = bias), copied from θ."""
+    s = check_sizes(sizes)
+    th = theta_batch(theta, s)
+    return [
+        th[:, sl].reshape(th.shape[0], n, m + 1).copy()
+        for sl, m, n in zip(layer_slices(s), s[:-1], s[1:])
+    ]
+
+
+def pack(weights: Sequence[np.ndarray]) -> np.ndarray:
+    """Inverse of :func:`unpack`: θ ``[B, p]`` from per-layer ``[B, n_l, n_{l−1}+1]`` arrays."""
+    if len(weights) < 1:
+        raise VsrInputError("pack needs at least one layer of weights: got none")
+    ws = [np.asarray(w, dtype=np.float64) for w in weights]
+    b = ws[0].shape[0] if ws[0].ndim == 3 else -1
+    for i, w in enumerate(ws):
+        if w.ndim != 3 or w.shape[0] != b:
+            raise VsrInputError(
+                f"layer {i} weights must have shape [B={b}, n_l, n_(l-1)+1]: got {list(w.shape)}"
+            )
+        if i > 0 and w.shape[2] != ws[i - 1].shape[1] + 1:
+            raise VsrInputError(
+                f"layer {i} weights have {w.shape[2]} columns; the previous layer has "
+                f"{ws[i - 1].shape[1]} neurons, so {ws[i - 1].shape[1] + 1} are needed"
+            )
+    return np.concatenate([w.reshape(b, -1) for w in ws], axis=1)
+
+
+class MLP:
+    """A batch of ``B`` same-topology MLPs with preallocated buffers for a fast per-step forward.
+
+    The source activations of every layer (the possibly tanh-squashed inputs, then each hidden
+    layer) live side by side in one ``[B, Σ_l n_{l−1}]`` array, :attr:`sources`, so pruning can
+    update its running statistics of all layers with one set of whole-array operations.
+    """
+
+    def __init__(
+        self,
+        sizes: Sequence[int],
+        theta: np.ndarray | Sequence[float],
+        *,
+        tanh_inputs: bool = False,
+    ) -> None:
+        self.sizes: tuple[int, ...] = check_sizes(sizes)
+        self.n_params: int = n_params(self.sizes)
+        self.tanh_inputs: bool = bool(tanh_inputs)
+        th = theta_batch(theta, self.sizes)
+        self.batch_size: int = th.shape[0]
+        starts = np.cumsum((0, *self.sizes[:-1]))
+        #: Column range of each layer's source activations inside :attr:`sources`.
+        self.source_slices: tuple[slice, ...] = tuple(
+            slice(int(a), int(b)) for a, b in pairwise(starts)
+        )
+        self.sources: np.ndarray = np.zeros((self.batch_size, int(starts[-1])))
+        self._out = np.zeros((self.batch_size, self.sizes[-1]))
+        self._bias: list[np.ndarray] = []
+        self._w: list[np.ndarray] = []
+        self.set_theta(th)
+
+    def set_theta(self, theta: np.ndarray | Sequence[float]) -> None:
+        """Install new parameters ``[B, p]`` (same B); pruning uses it for the effective θ."""
+        th = theta_batch(theta, self.sizes)
+        if th.shape[0] != self.batch_size:
+            raise VsrInputError(
+                f"theta must keep the batch size {self.batch_size}: got {th.shape[0]} rows"
+            )
+        self._bias, self._w = [], []
+        for sl, (m, n) in zip(layer_slices(self.sizes), pairwise(self.sizes)):
+            layer = th[:, sl].reshape(self.batch_size, n, m + 1)
+            self._bias.append(np.ascontiguousarray(layer[:, :, 0]))
+            # Contiguous last axis: the einsum kernel (and so the summation order) is fixed.
+            self._w.append(np.ascontiguousarray(layer[:, :, 1:]))
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Outputs ``[B, n_out]`` in (−1, 1) for inputs ``[B, n_in]``; fills :attr:`sources`."""
+        xa = np.asarray(x, dtype=np.float64)
+        if xa.shape != (self.batch_size, self.sizes[0]):
+            raise VsrInputError(
+                f"inputs must have shape [{self.batch_size}, {self.sizes[0]}]: "
+                f"got {list(np.shape(x))}"
+            )
+        src = self.sources
+        first = src[:, self.source_slices[0]]
+        if self.tanh_inputs:
+            np.tanh(xa, out=first)
+        else:
+            np.copyto(first, xa)
+        n_layers = len(self._w)
+        for li in range(n_layers):
+            a = src[:, self.source_slices[li]]
+            out = self._out if li == n_layers - 1 else src[:, self.source_slices[li + 1]]
+            np.einsum("bij,bj->bi", self._w[li], a, out=out, optimize=False)
+            np.add(out, self._bias[li], out=out)
+            np.tanh(out, out=out)
+        return self._out.copy()
+
+    __call__ = forward
+
+
+def forward(
+    weights: Sequence[np.ndarray], x: np.ndarray, *, tanh_inputs: bool = False
+) -> np.ndarray:
+    """Stateless forward pass: per-layer ``W_l [B, n_l, n_{l−1}+1]`` and inputs ``[B, n_in]``.
+
+    Runs the same kernel as :class:`MLP` (it builds one), so both give identical bits.
+    """
+    theta = pack(weights)
+    sizes = [int(weights[0].shape[2]) - 1] + [int(w.shape[1]) for w in weights]
+    return MLP(sizes, theta, tanh_inputs=tanh_inputs).forward(x)

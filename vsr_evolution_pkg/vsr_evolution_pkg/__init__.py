@@ -1,0 +1,2 @@
+"""Evolution strategy, the paper's experiments, statistics, behaviour analysis, bags, the
+``vsr`` CLI and the evolution node."""

@@ -1,0 +1,112 @@
+"""The ``vsr`` command line.
+
+Every subcommand lives in its own module ``vsr_evolution_pkg.cli.<name>`` that exposes
+
+* ``register(subparsers) -> None``: adds its parser (``subparsers.add_parser(...)``) and sets
+  ``func=run`` on it (``parser.set_defaults(func=run)``; nested subcommands set their own ``func``);
+* ``run(args) -> int``: does the work and returns the exit code.
+
+Adding a subcommand is a one-line change: append its module name to :data:`SUBCOMMANDS`.
+Subcommand modules are imported each time ``vsr`` starts, so keep their top level light (argparse
+only) and import heavy modules (numba kernels, rclpy, matplotlib, dask) inside ``run``.
+
+Errors: bad user input raises :class:`vsr_sim_pkg.errors.VsrInputError`; it, missing/unreadable
+files and broken JSON become one line ``vsr: error: <message>`` on stderr and exit code 2, like
+argparse's own usage errors. Ctrl-C exits with 130.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import sys
+from collections.abc import Sequence
+
+PROG = "vsr"
+
+#: Module names (under ``vsr_evolution_pkg.cli``) of the subcommands, in ``--help`` order.
+SUBCOMMANDS: list[str] = [
+    "info",
+]
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("vsr_evolution_pkg")
+    except Exception:  # not installed as a distribution (plain source checkout)
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``vsr`` parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description=(
+            "Voxel-based soft robots: simulation, neural controllers with synaptic pruning, "
+            "neuroevolution and the ROS 2 graph."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    subparsers = parser.add_subparsers(
+        dest="command", metavar="COMMAND", title="commands", required=True
+    )
+    for name in SUBCOMMANDS:
+        module = importlib.import_module(f"{__name__}.{name}")
+        module.register(subparsers)
+    return parser
+
+
+def _one_line(message: object) -> str:
+    return " ".join(str(message).split()) or "unknown error"
+
+
+def _os_error_message(exc: OSError) -> str:
+    if exc.filename is not None and exc.strerror:
+        return f"{exc.strerror}: {exc.filename}"
+    return str(exc)
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``vsr`` console script; returns the exit code."""
+    from vsr_sim_pkg.errors import VsrInputError
+
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)  # argparse errors: SystemExit(2) with its usage message
+        func = getattr(args, "func", None)
+        if func is None:  # a command group without a required subcommand
+            parser.error(f"'{args.command}' needs a subcommand (see: vsr {args.command} --help)")
+        code = func(args)
+        sys.stdout.flush()
+        return int(code or 0)
+    except VsrInputError as exc:
+        return _fail(str(exc))
+    except json.JSONDecodeError as exc:
+        return _fail(f"invalid JSON: {exc}")
+    except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
+        return _fail(_os_error_message(exc))
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader went away (``vsr ... | head``): stop quietly, without a second error when
+        # the interpreter flushes stdout at exit.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
+
+
+__all__ = ["PROG", "SUBCOMMANDS", "build_parser", "main"]

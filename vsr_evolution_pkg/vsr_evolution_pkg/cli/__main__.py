@@ -1,0 +1,8 @@
+"""``python -m vsr_evolution_pkg.cli`` runs the ``vsr`` command."""
+
+import sys
+
+from vsr_evolution_pkg.cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

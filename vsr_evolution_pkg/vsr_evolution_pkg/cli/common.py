@@ -1,0 +1,242 @@
+"""Helpers shared by the ``vsr`` subcommands: JSON output and the common episode flags."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Mapping
+from pathlib import PurePath
+from typing import Any, TextIO
+
+# ---------------------------------------------------------------------------------------------
+# JSON output
+
+
+def to_jsonable(obj: Any) -> Any:
+    """``obj`` with numpy scalars/arrays, tuples, sets and paths turned into JSON types.
+
+    Non-finite floats (NaN, ±inf) become ``null`` so the output is strict JSON (``jq``,
+    ``json.loads(..., parse_constant=...)`` and other tools reject ``NaN``).
+    """
+    if obj is None or isinstance(obj, bool | str):
+        return obj
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | set | frozenset):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, PurePath):
+        return str(obj)
+    tolist = getattr(obj, "tolist", None)  # numpy arrays and scalars, without importing numpy
+    if callable(tolist):
+        return to_jsonable(tolist())
+    if hasattr(obj, "__dataclass_fields__"):
+        import dataclasses
+
+        return to_jsonable(dataclasses.asdict(obj))
+    raise TypeError(f"cannot write {type(obj).__name__} as JSON")
+
+
+def print_json(obj: Any, *, file: TextIO | None = None) -> None:
+    """Print ``obj`` as one JSON object on one line of stdout (or ``file``)."""
+    out = sys.stdout if file is None else file
+    out.write(json.dumps(to_jsonable(obj), allow_nan=False) + "\n")
+    out.flush()
+
+
+def add_json_argument(parser: argparse.ArgumentParser) -> None:
+    """``--json``: print one JSON object on stdout instead of text."""
+    parser.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object on stdout instead of a readable summary",
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Argument types (argparse turns ArgumentTypeError into a usage error, exit code 2)
+
+
+def _number(text: str, kind: type) -> float | int:
+    try:
+        value = kind(text)
+    except ValueError:
+        noun = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"expected {noun}, got {text!r}") from None
+    if isinstance(value, float) and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = _number(text, float)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return float(value)
+
+
+def non_negative_float(text: str) -> float:
+    value = _number(text, float)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return float(value)
+
+
+def positive_int(text: str) -> int:
+    value = _number(text, int)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected an integer > 0, got {text!r}")
+    return int(value)
+
+
+def non_negative_int(text: str) -> int:
+    value = _number(text, int)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return int(value)
+
+
+# ---------------------------------------------------------------------------------------------
+# Episode flags (INTERFACES.md, "vsr simulate flags"; shared by simulate / evolve / episode)
+
+EPISODE_DEFAULTS: dict[str, Any] = {
+    "morphology": "biped-4x3",
+    "sensors": "spined-touch-sighted",
+    "terrain": "flat",
+    "duration": 60.0,
+    "controller": "centralized",
+    "layers": 1,
+    "nc": 2,
+    "genome": None,
+    "prune": None,
+    "t_prune": 20.0,
+    "t_start": 20.0,
+    "record": None,
+    "seed": 0,
+}
+
+
+def add_episode_arguments(
+    parser: argparse.ArgumentParser, *, title: str | None = "episode"
+) -> argparse._ArgumentGroup:
+    """Add the episode flags of INTERFACES.md to ``parser`` (definitions only).
+
+    Destinations: ``morphology sensors terrain duration controller layers nc genome prune
+    t_prune t_start record seed``. Override a default with ``parser.set_defaults(...)``.
+    Returns the argument group so callers can add related flags next to them.
+    """
+    d = EPISODE_DEFAULTS
+    group = parser.add_argument_group(title) if title else parser
+    group.add_argument(
+        "--morphology",
+        metavar="SHAPE",
+        default=d["morphology"],
+        help="robot shape, e.g. biped-4x3, worm-5x1 (see: vsr info morphology); "
+        "default: %(default)s",
+    )
+    group.add_argument(
+        "--sensors",
+        metavar="CONF",
+        default=d["sensors"],
+        help="sensor configuration of the voxels, e.g. spined-touch-sighted; default: %(default)s",
+    )
+    group.add_argument(
+        "--terrain",
+        metavar="NAME",
+        default=d["terrain"],
+        help="terrain: flat, hilly-H-W-SEED or hilly-H-W-rnd, ... (see: vsr info terrain); "
+        "default: %(default)s",
+    )
+    group.add_argument(
+        "--duration",
+        metavar="SECONDS",
+        type=positive_float,
+        default=d["duration"],
+        help="simulated time of the episode, t_f; default: %(default)s s",
+    )
+    group.add_argument(
+        "--controller",
+        metavar="KIND",
+        default=d["controller"],
+        help="constant:F | sinusoid:FREQ:PHASE_PER_COLUMN (voxel in grid column x gets "
+        "sin(2*pi*FREQ*t - PHASE*x)) | centralized | homo-distributed | hetero-distributed; "
+        "default: %(default)s",
+    )
+    group.add_argument(
+        "--layers",
+        metavar="N",
+        type=non_negative_int,
+        default=d["layers"],
+        help="hidden layers of the MLP(s) of a neural controller; default: %(default)s",
+    )
+    group.add_argument(
+        "--nc",
+        metavar="N",
+        type=non_negative_int,
+        default=d["nc"],
+        help="communication channels per side between neighbouring voxels of a distributed "
+        "controller (n_c); default: %(default)s",
+    )
+    group.add_argument(
+        "--genome",
+        metavar="FILE.json|random:SEED",
+        default=d["genome"],
+        help="controller parameters: a genome JSON file (e.g. best.json of vsr evolve) or "
+        "random:SEED for random weights",
+    )
+    group.add_argument(
+        "--prune",
+        metavar="CRITERION:RATE[:SCOPE]",
+        default=d["prune"],
+        help="prune the network at --t-prune: criterion weight, signal-mean, abs-signal-mean, "
+        "signal-variance or random; RATE in [0, 1] (fraction of synapses removed); scope network "
+        "(default), layer or neuron. Default: no pruning",
+    )
+    group.add_argument(
+        "--t-prune",
+        metavar="SECONDS",
+        type=non_negative_float,
+        default=d["t_prune"],
+        help="simulated time t_p at which pruning happens; default: %(default)s s",
+    )
+    group.add_argument(
+        "--t-start",
+        metavar="SECONDS",
+        type=non_negative_float,
+        default=d["t_start"],
+        help="start t_i of the window [t_i, t_f] over which the velocity v_x is measured; "
+        "default: %(default)s s",
+    )
+    group.add_argument(
+        "--record",
+        metavar="BAGDIR",
+        default=d["record"],
+        help="record the episode as a rosbag2 directory (MCAP, zstd) at BAGDIR",
+    )
+    group.add_argument(
+        "--seed",
+        metavar="N",
+        type=int,
+        default=d["seed"],
+        help="seed of the random terrain (hilly-...-rnd) and of any other randomness; "
+        "default: %(default)s",
+    )
+    return group
+
+
+__all__ = [
+    "EPISODE_DEFAULTS",
+    "add_episode_arguments",
+    "add_json_argument",
+    "non_negative_float",
+    "non_negative_int",
+    "positive_float",
+    "positive_int",
+    "print_json",
+    "to_jsonable",
+]

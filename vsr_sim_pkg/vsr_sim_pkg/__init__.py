@@ -1,0 +1,1 @@
+"""2D voxel-based soft robot simulator (batched, numba) and its ROS 2 simulator node."""

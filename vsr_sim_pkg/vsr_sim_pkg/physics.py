@@ -1,0 +1,580 @@
+"""The compiled hot path: advance a batch of robots by one 1/60 s step, then sense.
+
+Formulation (see ``voxel_model`` for the bodies): semi-implicit Euler over ``n_sub`` substeps.
+Each substep (1) computes member positions and velocities from their rigid bodies, (2) applies
+spring-damper forces, gravity and dyn4j's velocity damping explicitly, (3) resolves terrain
+contacts and ropes with velocity-level impulses (speculative normal impulse, Coulomb friction
+clamped by μ·j_n, Baumgarte push-out of penetrations; two Gauss-Seidel passes), (4) moves the
+bodies. Springs are soft (ω ≈ 50-100 rad/s), so explicit forces are stable at h = 1/240 s; the
+rigid parts (welds) are exact by construction and the stiff parts (contacts, ropes) are impulses,
+which are unconditionally stable.
+
+Layout: structure of arrays with the batch innermost (``px[body, robot]``), so the loops over
+springs and bodies run over contiguous robots and LLVM vectorizes them (AVX). No fast-math: a
+SIMD lane computes exactly what the scalar code does, and robots never interact, so a batch and
+a lone robot give bit-identical trajectories. Body rotations are kept as (cos, sin) pairs and
+advanced with a polynomial rotation, so the hot loop calls no trigonometric function.
+
+Sensor table layout per voxel (``SLOT_*``): area, touch, velocity x, velocity y, vision 0-4,
+already soft-normalized to [0, 1].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+SLOT_AREA, SLOT_TOUCH, SLOT_VEL_X, SLOT_VEL_Y, SLOT_VISION = 0, 1, 2, 3, 4
+N_SLOTS = 9
+N_RAYS = 5
+
+# Indices into the packed float64 parameter vector ``phys`` (one array keeps signatures short).
+P_H, P_GRAVITY, P_LIN_DAMP, P_ANG_DAMP, P_MU, P_RESTITUTION, P_REST_THRESHOLD = 0, 1, 2, 3, 4, 5, 6
+P_RADIUS, P_MARGIN, P_BAUMGARTE, P_MAX_PUSH, P_ROPE_MIN, P_K, P_C, P_VISION_RANGE = (
+    7, 8, 9, 10, 11, 12, 13, 14,
+)
+P_SIDE, P_MASS_HALF = 15, 16
+N_PHYS = 17
+# Body state fields: state[S_*, body, robot] (one array keeps the kernels' signatures short).
+S_PX, S_PY, S_VX, S_VY, S_OMEGA, S_COS, S_SIN = 0, 1, 2, 3, 4, 5, 6
+N_STATE = 7
+# A member closer than this (beyond its radius) gets a (speculative) contact in a substep.
+CONTACT_MARGIN_M = 0.25
+# Members farther than this above the terrain at the start of a 1/60 s step cannot reach it
+# during the step (that would take > 18 m/s), so only the others are checked in the substeps.
+STEP_MARGIN_M = 0.3
+# Likewise two adjacent corner masses farther apart than rope_min + this cannot get closer than
+# rope_min within one step (9 m/s relative speed); only the other ropes are checked. It is below
+# the fully contracted rest length (1.44 m), so an actuated voxel does not make all its ropes
+# candidates.
+ROPE_SLACK_M = 0.15
+# Gauss-Seidel passes over ropes and contacts per substep.
+N_ITERATIONS = 2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _unpack(state):
+    """Views of the body state fields: position, velocity, angular velocity, rotation."""
+    return (
+        state[S_PX], state[S_PY], state[S_VX], state[S_VY], state[S_OMEGA],
+        state[S_COS], state[S_SIN],
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _locate(tx: np.ndarray, lo: int, hi: int, s: int, x: float) -> int:
+    """Segment index j in [lo, hi - 1] with tx[j] <= x < tx[j + 1], walking from hint ``s``."""
+    while s > lo and x < tx[s]:
+        s -= 1
+    while s < hi - 1 and x >= tx[s + 1]:
+        s += 1
+    return s
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _window(tx, ty, lo, hi, s, x, reach):
+    """Segments j0..j1 that overlap [x - reach, x + reach] and the highest point among them."""
+    j0 = s
+    while j0 > lo and tx[j0] > x - reach:
+        j0 -= 1
+    j1 = s
+    while j1 < hi - 1 and tx[j1 + 1] < x + reach:
+        j1 += 1
+    top = ty[j0]
+    for j in range(j0 + 1, j1 + 2):
+        top = max(top, ty[j])
+    return j0, j1, top
+
+
+@njit(cache=True, error_model="numpy")
+def _terrain_contact(tx, ty, lo, hi, s, px, py, radius, margin):
+    """(gap φ, normal x, normal y) of a disc of ``radius`` at (px, py) against the terrain.
+
+    ``s`` is the segment under px. φ < 0 is penetration; φ = inf means "certainly no contact".
+    """
+    reach = radius + margin
+    j0, j1, top = _window(tx, ty, lo, hi, s, px, reach)
+    if py - reach > top:
+        return math.inf, 0.0, 1.0
+    best = math.inf
+    qx = px
+    qy = py
+    for j in range(j0, j1 + 1):
+        ax = tx[j]
+        ay = ty[j]
+        ex = tx[j + 1] - ax
+        ey = ty[j + 1] - ay
+        u = ((px - ax) * ex + (py - ay) * ey) / (ex * ex + ey * ey)
+        u = min(1.0, max(0.0, u))
+        cx = ax + u * ex
+        cy = ay + u * ey
+        d2 = (px - cx) * (px - cx) + (py - cy) * (py - cy)
+        if d2 < best:
+            best = d2
+            qx = cx
+            qy = cy
+    d = math.sqrt(best)
+    ex = tx[s + 1] - tx[s]
+    ey = ty[s + 1] - ty[s]
+    above = ex * (py - ty[s]) - ey * (px - tx[s]) >= 0.0
+    if d < 1e-12:
+        norm = math.sqrt(ex * ex + ey * ey)
+        return -radius, -ey / norm, ex / norm
+    if above:
+        return d - radius, (px - qx) / d, (py - qy) / d
+    return -d - radius, (qx - px) / d, (qy - py) / d
+
+
+@njit(cache=True, error_model="numpy")
+def _raycast(tx, ty, lo, hi, s, ox, oy, dx, dy, dmax):
+    """Distance along the unit ray (o, d) to the terrain, or ``dmax`` when nothing is hit."""
+    ex_ = ox + dx * dmax
+    xmin = min(ox, ex_)
+    xmax = max(ox, ex_)
+    j = s
+    while j > lo and tx[j] > xmin:
+        j -= 1
+    best = dmax
+    while j <= hi - 1 and tx[j] <= xmax:
+        ax = tx[j]
+        ay = ty[j]
+        sx = tx[j + 1] - ax
+        sy = ty[j + 1] - ay
+        den = dx * sy - dy * sx
+        if den != 0.0:
+            wx = ax - ox
+            wy = ay - oy
+            t = (wx * sy - wy * sx) / den
+            u = (wx * dy - wy * dx) / den
+            if 0.0 <= u <= 1.0 and 0.0 <= t < best:
+                best = t
+        j += 1
+    return best
+
+
+@njit(cache=True, error_model="numpy")
+def _rope_impulse(
+    vx, vy, om, px, py, rx, ry, member_body, inv_mass, inv_inertia,
+    ma, mb, b, rope_min, beta, max_push, h,
+):  # fmt: skip
+    """Velocity impulse that stops two members closer than ``rope_min`` from approaching."""
+    ia = member_body[ma]
+    ib = member_body[mb]
+    dx = px[ib, b] + rx[mb, b] - px[ia, b] - rx[ma, b]
+    dy = py[ib, b] + ry[mb, b] - py[ia, b] - ry[ma, b]
+    length = math.sqrt(dx * dx + dy * dy)
+    if length >= rope_min:
+        return
+    nx = dx / length
+    ny = dy / length
+    vax = vx[ia, b] - om[ia, b] * ry[ma, b]
+    vay = vy[ia, b] + om[ia, b] * rx[ma, b]
+    vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
+    vby = vy[ib, b] + om[ib, b] * rx[mb, b]
+    vrel = (vbx - vax) * nx + (vby - vay) * ny
+    target = min(beta * (rope_min - length) / h, max_push)
+    if vrel < target:
+        ra = rx[ma, b] * ny - ry[ma, b] * nx
+        rb = rx[mb, b] * ny - ry[mb, b] * nx
+        kk = inv_mass[ia] + ra * ra * inv_inertia[ia] + inv_mass[ib] + rb * rb * inv_inertia[ib]
+        j = (target - vrel) / kk
+        vx[ia, b] -= j * nx * inv_mass[ia]
+        vy[ia, b] -= j * ny * inv_mass[ia]
+        om[ia, b] -= j * ra * inv_inertia[ia]
+        vx[ib, b] += j * nx * inv_mass[ib]
+        vy[ib, b] += j * ny * inv_mass[ib]
+        om[ib, b] += j * rb * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy")
+def advance(
+    state, seg, touched, actuation,
+    member_body, member_offset, inv_mass, inv_inertia,
+    spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
+    spring_k, spring_c, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub,
+):  # fmt: skip
+    """Advance every robot of the batch by one control step (``n_sub`` substeps).
+
+    ``state[S_*, body, robot]`` is updated in place; ``actuation[voxel, robot]`` in
+    [-1, 1] (+1 contracts); ``touched[member, robot]`` becomes 1 for members that received a
+    contact impulse during the step.
+    """
+    px, py, vx, vy, om, rc, rs = _unpack(state)
+    n_bodies, n_batch = px.shape
+    n_mem = member_body.shape[0]
+    n_spr = spring_body_a.shape[0]
+    n_rope = rope_a.shape[0]
+    h = phys[P_H]
+    g = phys[P_GRAVITY]
+    lin = min(max(1.0 - h * phys[P_LIN_DAMP], 0.0), 1.0)
+    ang = min(max(1.0 - h * phys[P_ANG_DAMP], 0.0), 1.0)
+    mu = phys[P_MU]
+    e_rest = phys[P_RESTITUTION]
+    e_thr = phys[P_REST_THRESHOLD]
+    radius = phys[P_RADIUS]
+    margin = phys[P_MARGIN]
+    beta = phys[P_BAUMGARTE]
+    max_push = phys[P_MAX_PUSH]
+    rope_min = phys[P_ROPE_MIN]
+
+    rest = np.empty((n_spr, n_batch))
+    buf_fx = np.empty(n_batch)
+    buf_fy = np.empty(n_batch)
+    buf_ta = np.empty(n_batch)
+    buf_tb = np.empty(n_batch)
+    rope_r = np.empty(n_rope * n_batch, dtype=np.int64)
+    rope_bi = np.empty(n_rope * n_batch, dtype=np.int64)
+    wx = np.empty((n_mem, n_batch))  # member positions at the start of the step
+    wy = np.empty((n_mem, n_batch))
+    rx = np.empty((n_mem, n_batch))
+    ry = np.empty((n_mem, n_batch))
+    fx = np.empty((n_bodies, n_batch))
+    fy = np.empty((n_bodies, n_batch))
+    tq = np.empty((n_bodies, n_batch))
+    n_pairs = n_mem * n_batch
+    cand_m = np.empty(n_pairs, dtype=np.int64)
+    cand_b = np.empty(n_pairs, dtype=np.int64)
+    c_idx = np.empty(n_pairs, dtype=np.int64)
+    c_nx = np.empty(n_pairs)
+    c_ny = np.empty(n_pairs)
+    c_target = np.empty(n_pairs)
+    c_jn = np.empty(n_pairs)
+    c_jt = np.empty(n_pairs)
+
+    for s in range(n_spr):
+        r_min = spring_len[s, 0]
+        r0 = spring_len[s, 1]
+        r_max = spring_len[s, 2]
+        v = spring_voxel[s]
+        for b in range(n_batch):
+            f = min(1.0, max(-1.0, actuation[v, b]))
+            if f >= 0.0:
+                rest[s, b] = r0 - (r0 - r_min) * f
+            else:
+                rest[s, b] = r0 + (r_max - r0) * (-f)
+    touched[:, :] = 0.0
+    for m in range(n_mem):
+        i = member_body[m]
+        ox = member_offset[m, 0]
+        oy = member_offset[m, 1]
+        for b in range(n_batch):
+            wx[m, b] = px[i, b] + rc[i, b] * ox - rs[i, b] * oy
+            wy[m, b] = py[i, b] + rs[i, b] * ox + rc[i, b] * oy
+    # members that may touch the terrain during this step (robot-major: per-robot order fixed);
+    # first one bound for the whole robot, then a precise one for the members below it
+    reach = radius + STEP_MARGIN_M
+    n_cand = 0
+    for b in range(n_batch):
+        lo = t_lo[b]
+        hi = t_hi[b]
+        xmin = wx[0, b]
+        xmax = wx[0, b]
+        for m in range(1, n_mem):
+            xmin = min(xmin, wx[m, b])
+            xmax = max(xmax, wx[m, b])
+        s0 = _locate(tx, lo, hi, seg[0, b], xmin)
+        top = _window(tx, ty, lo, hi, s0, xmin, reach)[2]
+        s1 = s0
+        while s1 < hi - 1 and tx[s1 + 1] < xmax + reach:
+            s1 += 1
+            top = max(top, ty[s1 + 1])
+        for m in range(n_mem):
+            if wy[m, b] - reach <= top:
+                sm = _locate(tx, lo, hi, seg[m, b], wx[m, b])
+                seg[m, b] = sm
+                if wy[m, b] - reach <= _window(tx, ty, lo, hi, sm, wx[m, b], reach)[2]:
+                    cand_m[n_cand] = m
+                    cand_b[n_cand] = b
+                    n_cand += 1
+
+    # ropes that may become taut during this step (distances change by far less than this)
+    n_rc = 0
+    slack2 = (rope_min + ROPE_SLACK_M) * (rope_min + ROPE_SLACK_M)
+    for b in range(n_batch):
+        for r in range(n_rope):
+            dx = wx[rope_b[r], b] - wx[rope_a[r], b]
+            dy = wy[rope_b[r], b] - wy[rope_a[r], b]
+            if dx * dx + dy * dy < slack2:
+                rope_r[n_rc] = r
+                rope_bi[n_rc] = b
+                n_rc += 1
+
+    for _sub in range(n_sub):
+        # (1) member offsets in the world frame
+        for m in range(n_mem):
+            i = member_body[m]
+            ox = member_offset[m, 0]
+            oy = member_offset[m, 1]
+            for b in range(n_batch):
+                rx[m, b] = rc[i, b] * ox - rs[i, b] * oy
+                ry[m, b] = rs[i, b] * ox + rc[i, b] * oy
+        # (2) explicit spring-damper forces between anchor points on the bodies
+        fx[:, :] = 0.0
+        fy[:, :] = 0.0
+        tq[:, :] = 0.0
+        for s in range(n_spr):
+            ia = spring_body_a[s]
+            ib = spring_body_b[s]
+            oax = spring_off_a[s, 0]
+            oay = spring_off_a[s, 1]
+            obx = spring_off_b[s, 0]
+            oby = spring_off_b[s, 1]
+            k = spring_k[s]
+            c = spring_c[s]
+            # forces into row buffers first, then accumulated: keeps the loop vectorizable
+            for b in range(n_batch):
+                rax = rc[ia, b] * oax - rs[ia, b] * oay
+                ray = rs[ia, b] * oax + rc[ia, b] * oay
+                rbx = rc[ib, b] * obx - rs[ib, b] * oby
+                rby = rs[ib, b] * obx + rc[ib, b] * oby
+                dx = px[ib, b] + rbx - px[ia, b] - rax
+                dy = py[ib, b] + rby - py[ia, b] - ray
+                length = math.sqrt(dx * dx + dy * dy)
+                inv = 1.0 / length
+                nx = dx * inv
+                ny = dy * inv
+                dvx = vx[ib, b] - om[ib, b] * rby - vx[ia, b] + om[ia, b] * ray
+                dvy = vy[ib, b] + om[ib, b] * rbx - vy[ia, b] - om[ia, b] * rax
+                f = k * (length - rest[s, b]) + c * (dvx * nx + dvy * ny)
+                buf_fx[b] = f * nx
+                buf_fy[b] = f * ny
+                buf_ta[b] = rax * (f * ny) - ray * (f * nx)
+                buf_tb[b] = rbx * (f * ny) - rby * (f * nx)
+            for b in range(n_batch):
+                fx[ia, b] += buf_fx[b]
+                fy[ia, b] += buf_fy[b]
+                tq[ia, b] += buf_ta[b]
+            for b in range(n_batch):
+                fx[ib, b] -= buf_fx[b]
+                fy[ib, b] -= buf_fy[b]
+                tq[ib, b] -= buf_tb[b]
+        for i in range(n_bodies):
+            im = inv_mass[i]
+            ii = inv_inertia[i]
+            for b in range(n_batch):
+                vx[i, b] = (vx[i, b] + h * fx[i, b] * im) * lin
+                vy[i, b] = (vy[i, b] + h * (fy[i, b] * im - g)) * lin
+                om[i, b] = (om[i, b] + h * tq[i, b] * ii) * ang
+        # (3a) contacts of the candidates (positions at the start of the substep)
+        n_c = 0
+        for q in range(n_cand):
+            m = cand_m[q]
+            b = cand_b[q]
+            i = member_body[m]
+            lo = t_lo[b]
+            hi = t_hi[b]
+            mx = px[i, b] + rx[m, b]
+            my = py[i, b] + ry[m, b]
+            sm = _locate(tx, lo, hi, seg[m, b], mx)
+            seg[m, b] = sm
+            phi, nx, ny = _terrain_contact(tx, ty, lo, hi, sm, mx, my, radius, margin)
+            if phi < margin:
+                qx = rx[m, b] - radius * nx
+                qy = ry[m, b] - radius * ny
+                vn = (vx[i, b] - om[i, b] * qy) * nx + (vy[i, b] + om[i, b] * qx) * ny
+                if phi > 0.0:
+                    target = -phi / h
+                else:
+                    target = min(beta * (-phi) / h, max_push)
+                    if vn < -e_thr:
+                        target = max(target, -e_rest * vn)
+                c_idx[n_c] = q
+                c_nx[n_c] = nx
+                c_ny[n_c] = ny
+                c_target[n_c] = target
+                c_jn[n_c] = 0.0
+                c_jt[n_c] = 0.0
+                n_c += 1
+        # (3b) two Gauss-Seidel passes over the ropes (adjacent corner masses of a voxel never
+        # closer than rope_min) and the contacts: normal impulse >= 0, then Coulomb friction
+        for _it in range(N_ITERATIONS):
+            # ropes first, so that the terrain (next) has the last word in each pass
+            for q in range(n_rc):
+                _rope_impulse(
+                    vx, vy, om, px, py, rx, ry, member_body, inv_mass, inv_inertia,
+                    rope_a[rope_r[q]], rope_b[rope_r[q]], rope_bi[q], rope_min, beta, max_push, h,
+                )  # fmt: skip
+            for q in range(n_c):
+                m = cand_m[c_idx[q]]
+                b = cand_b[c_idx[q]]
+                i = member_body[m]
+                im = inv_mass[i]
+                ii = inv_inertia[i]
+                nx = c_nx[q]
+                ny = c_ny[q]
+                qx = rx[m, b] - radius * nx
+                qy = ry[m, b] - radius * ny
+                wvx = vx[i, b] - om[i, b] * qy
+                wvy = vy[i, b] + om[i, b] * qx
+                rn = qx * ny - qy * nx
+                jn = c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) / (im + rn * rn * ii)
+                jn_new = max(jn, 0.0)
+                dj = jn_new - c_jn[q]
+                c_jn[q] = jn_new
+                vx[i, b] += dj * nx * im
+                vy[i, b] += dj * ny * im
+                om[i, b] += dj * rn * ii
+                tnx = -ny
+                tny = nx
+                wvx = vx[i, b] - om[i, b] * qy
+                wvy = vy[i, b] + om[i, b] * qx
+                rt = qx * tny - qy * tnx
+                bound = mu * c_jn[q]
+                jt = c_jt[q] - (wvx * tnx + wvy * tny) / (im + rt * rt * ii)
+                jt_new = min(max(jt, -bound), bound)
+                dj = jt_new - c_jt[q]
+                c_jt[q] = jt_new
+                vx[i, b] += dj * tnx * im
+                vy[i, b] += dj * tny * im
+                om[i, b] += dj * rt * ii
+        for q in range(n_c):
+            if c_jn[q] > 0.0:
+                touched[cand_m[c_idx[q]], cand_b[c_idx[q]]] = 1.0
+        # (4) move; rotate (cos, sin) by δ = ω·h with a 5th-order polynomial, then renormalize
+        for i in range(n_bodies):
+            for b in range(n_batch):
+                px[i, b] += h * vx[i, b]
+                py[i, b] += h * vy[i, b]
+                d = h * om[i, b]
+                d2 = d * d
+                cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
+                sd = d * (1.0 - d2 * ((1.0 / 6.0) - d2 * (1.0 / 120.0)))
+                c0 = rc[i, b]
+                s0 = rs[i, b]
+                c1 = c0 * cd - s0 * sd
+                s1 = s0 * cd + c0 * sd
+                inv = 1.0 / math.sqrt(c1 * c1 + s1 * s1)
+                rc[i, b] = c1 * inv
+                rs[i, b] = s1 * inv
+
+
+@njit(cache=True, error_model="numpy")
+def sense(
+    state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
+    vel_hist, hist_slot, hist_count,
+    touch_hist, touch_slot, touch_count, tx, ty, t_lo, t_hi, phys,
+    table, corners, voxel_centre, centre,
+):  # fmt: skip
+    """Read every sensor of every voxel into ``table[b, v, slot]`` (normalized to [0, 1]).
+
+    Also writes the voxels' outer corners ``corners[b, v, 4, 2]`` (the outer vertex of each
+    corner square, which turns with its body), voxel centres and the robot centre (mean of voxel
+    centres). ``vel_hist[b, v, k]`` / ``touch_hist`` are ring buffers for the moving averages;
+    the caller advances ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions
+    as unit vectors in the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity,
+    vision) says which readings are needed: the others are left as they are.
+    """
+    px, py, vx, vy, om, rc, rs = _unpack(state)
+    n_batch = px.shape[1]
+    n_vox = table.shape[1]
+    half = phys[P_MASS_HALF]
+    area0 = phys[P_SIDE] * phys[P_SIDE]
+    vrange = phys[P_VISION_RANGE]
+    n_touch = touch_hist.shape[2]
+    qx = np.empty(4)
+    qy = np.empty(4)
+    qvx = np.empty(4)
+    qvy = np.empty(4)
+    for b in range(n_batch):
+        lo = t_lo[b]
+        hi = t_hi[b]
+        sx = 0.0
+        sy = 0.0
+        for v in range(n_vox):
+            touch = 0.0
+            area2 = 0.0
+            for q in range(4):
+                m = 4 * v + q
+                i = member_body[m]
+                cs = rc[i, b]
+                sn = rs[i, b]
+                ox = member_offset[m, 0]
+                oy = member_offset[m, 1]
+                rx = cs * ox - sn * oy
+                ry = sn * ox + cs * oy
+                qx[q] = px[i, b] + rx
+                qy[q] = py[i, b] + ry
+                qvx[q] = vx[i, b] - om[i, b] * ry
+                qvy[q] = vy[i, b] + om[i, b] * rx
+                touch = max(touch, touched[m, b])
+                sgx = -half if (q == 0 or q == 3) else half
+                sgy = -half if q < 2 else half
+                corners[b, v, q, 0] = qx[q] + cs * sgx - sn * sgy
+                corners[b, v, q, 1] = qy[q] + sn * sgx + cs * sgy
+            if voxel_sensors[v, 0]:
+                for q in range(4):
+                    q2 = (q + 1) % 4
+                    area2 += corners[b, v, q, 0] * corners[b, v, q2, 1]
+                    area2 -= corners[b, v, q2, 0] * corners[b, v, q, 1]
+                ratio = 0.5 * area2 / area0
+                table[b, v, SLOT_AREA] = 0.5 + 0.5 * math.tanh(4.0 * (ratio - 1.0))
+            cx = 0.25 * (qx[0] + qx[1] + qx[2] + qx[3])
+            cy = 0.25 * (qy[0] + qy[1] + qy[2] + qy[3])
+            voxel_centre[b, v, 0] = cx
+            voxel_centre[b, v, 1] = cy
+            sx += cx
+            sy += cy
+            # voxel frame: mean direction of the bottom (BL->BR) and top (TL->TR) sides
+            ax = (qx[1] - qx[0]) + (qx[2] - qx[3])
+            ay = (qy[1] - qy[0]) + (qy[2] - qy[3])
+            norm = math.sqrt(ax * ax + ay * ay)
+            ux = ax / norm
+            uy = ay / norm
+            # touch, optionally averaged over a window (n_touch = 1: instantaneous)
+            if not voxel_sensors[v, 1]:
+                pass
+            elif n_touch == 1:
+                table[b, v, SLOT_TOUCH] = touch
+            else:
+                touch_hist[b, v, touch_slot] = touch
+                acc = 0.0
+                for k in range(touch_count):
+                    acc += touch_hist[b, v, k]
+                table[b, v, SLOT_TOUCH] = acc / touch_count
+            # velocity of the voxel centre in the voxel frame, averaged over the window
+            if voxel_sensors[v, 2]:
+                cvx = 0.25 * (qvx[0] + qvx[1] + qvx[2] + qvx[3])
+                cvy = 0.25 * (qvy[0] + qvy[1] + qvy[2] + qvy[3])
+                vel_hist[b, v, hist_slot, 0] = cvx * ux + cvy * uy
+                vel_hist[b, v, hist_slot, 1] = -cvx * uy + cvy * ux
+                ax = 0.0
+                ay = 0.0
+                for k in range(hist_count):
+                    ax += vel_hist[b, v, k, 0]
+                    ay += vel_hist[b, v, k, 1]
+                table[b, v, SLOT_VEL_X] = 0.5 + 0.5 * math.tanh(ax / hist_count / 4.0)
+                table[b, v, SLOT_VEL_Y] = 0.5 + 0.5 * math.tanh(ay / hist_count / 4.0)
+            # vision rays from the voxel centre, directions relative to the voxel's x-axis
+            if voxel_sensors[v, 3]:
+                s = _locate(tx, lo, hi, seg[4 * v, b], cx)
+                for r in range(ray_dirs.shape[0]):
+                    dx = ux * ray_dirs[r, 0] - uy * ray_dirs[r, 1]
+                    dy = uy * ray_dirs[r, 0] + ux * ray_dirs[r, 1]
+                    d = _raycast(tx, ty, lo, hi, s, cx, cy, dx, dy, vrange)
+                    table[b, v, SLOT_VISION + r] = d / vrange
+        centre[b, 0] = sx / n_vox
+        centre[b, 1] = sy / n_vox
+
+
+@njit(cache=True, error_model="numpy")
+def member_gaps(state, seg, member_body, member_offset, tx, ty, t_lo, t_hi, radius):
+    """Signed distance of each corner-mass disc to the terrain ``[member, robot]`` (< 0: sunk).
+
+    A diagnostic for tests and validation; values above ``radius`` are reported as ``inf``.
+    """
+    px, py, _vx, _vy, _om, rc, rs = _unpack(state)
+    n_mem = member_body.shape[0]
+    n_batch = px.shape[1]
+    out = np.empty((n_mem, n_batch))
+    for b in range(n_batch):
+        for m in range(n_mem):
+            i = member_body[m]
+            ox = member_offset[m, 0]
+            oy = member_offset[m, 1]
+            mx = px[i, b] + rc[i, b] * ox - rs[i, b] * oy
+            my = py[i, b] + rs[i, b] * ox + rc[i, b] * oy
+            s = _locate(tx, t_lo[b], t_hi[b], seg[m, b], mx)
+            out[m, b] = _terrain_contact(tx, ty, t_lo[b], t_hi[b], s, mx, my, radius, radius)[0]
+    return out

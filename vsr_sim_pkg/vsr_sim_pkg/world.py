@@ -1,0 +1,272 @@
+"""A batch of robots in their own worlds, stepped together: the simulator's narrow contract.
+
+``BatchWorld(morphology, sensors, terrains)`` holds B robots of one morphology, each on its own
+terrain (the ES evaluates its population as one batch, each robot on a fresh hilly terrain).
+Like a Gymnasium vector env: ``reset()`` places the robots and returns the readings
+``[B, n_readings]``; ``step(actuation[B, n_voxels])`` advances 1/60 s and returns the new readings.
+The actuation given to ``step`` acts during that step (2D-VSR-Sim: the controller's output at t
+takes effect in the next physics step). Controllers, pruning and evolution never reach further in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsr_sim_pkg import physics
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import Morphology
+from vsr_sim_pkg.sensors import SensorLayout
+from vsr_sim_pkg.terrain import Terrain
+from vsr_sim_pkg.voxel_model import RobotModel, VoxelParams, build_robot_model
+
+CONTROL_DT_S = 1.0 / 60.0
+#: Vision ray directions relative to the voxel's x-axis: the paper's, and 2D-VSR-Sim's ``l5``.
+VISION_ANGLES = {
+    "paper": tuple(a * math.pi for a in (-0.25, -0.125, 0.0, 0.125, 0.25)),
+    "2d-vsr-sim": tuple(math.radians(a) for a in (-36.0, -18.0, 0.0, 18.0, 36.0)),
+}
+_SLOTS = {
+    "area": (physics.SLOT_AREA,),
+    "touch": (physics.SLOT_TOUCH,),
+    "velocity": (physics.SLOT_VEL_X, physics.SLOT_VEL_Y),
+    "vision": tuple(physics.SLOT_VISION + r for r in range(physics.N_RAYS)),
+}
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Numerical settings and the named switches where 2D-VSR-Sim differs from the paper.
+
+    Defaults follow the paper; each switch names the 2D-VSR-Sim behaviour it turns on.
+    """
+
+    substeps: int = 2
+    vision_angles: str = "paper"  # or "2d-vsr-sim" (±36°, ±18°, 0°)
+    touch_window_s: float = 0.0  # 2D-VSR-Sim averages touch over 0.25 s; the paper reads 0/1
+    velocity_window_s: float = 0.5
+    vision_range_m: float = 10.0
+    sensor_noise_sigma: float = 0.0  # 2D-VSR-Sim's configurations use 0.01 (× |domain| = 1)
+    noise_seed: int = 0
+    placement_x_m: float = 11.0  # the robot's bounding box starts here
+    placement_gap_m: float = 1.0  # smallest gap between a voxel's bottom and the terrain
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 64):
+            raise VsrInputError(f"bad substeps {self.substeps!r}: allowed is an integer 1..64")
+        if self.vision_angles not in VISION_ANGLES:
+            raise VsrInputError(
+                f"unknown vision angles {self.vision_angles!r}: allowed are "
+                + ", ".join(VISION_ANGLES)
+            )
+        for name in ("touch_window_s", "velocity_window_s", "sensor_noise_sigma"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise VsrInputError(f"bad {name} {value!r}: allowed is a finite number >= 0")
+
+
+def _window_steps(window_s: float) -> int:
+    return max(1, round(window_s / CONTROL_DT_S))
+
+
+class BatchWorld:
+    """B robots of one morphology and sensor layout, each on its own terrain."""
+
+    def __init__(
+        self,
+        morphology: Morphology,
+        sensors: SensorLayout,
+        terrains: Sequence[Terrain],
+        options: SimOptions | None = None,
+        params: VoxelParams | None = None,
+    ) -> None:
+        if len(terrains) < 1:
+            raise VsrInputError("a world needs at least one terrain (one per robot)")
+        if sensors.voxels != morphology.voxels:
+            raise VsrInputError(
+                f"sensor layout {sensors.name!r} was made for another morphology than "
+                f"{morphology.name!r}"
+            )
+        self.morphology = morphology
+        self.sensors = sensors
+        self.terrains = tuple(terrains)
+        self.options = options or SimOptions()
+        self.model: RobotModel = build_robot_model(morphology, params)
+        self.n_robots = len(self.terrains)
+        self._build_terrain_arrays()
+        self._phys = self._pack_params()
+        self._obs_index = self._observation_index()
+        self._voxel_sensors = np.array(
+            [[kind in kinds for kind in _SLOTS] for kinds in sensors.sensors], dtype=np.bool_
+        )
+        angles = np.array(VISION_ANGLES[self.options.vision_angles])
+        self._ray_dirs = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        self._noise = np.random.default_rng(self.options.noise_seed)
+        self.reset()
+
+    # ----------------------------------------------------------------------------- set-up
+    def _build_terrain_arrays(self) -> None:
+        xs, ys, lo, hi = [], [], [], []
+        start = 0
+        for terrain in self.terrains:
+            tx = terrain.points[:, 0]
+            ty = terrain.points[:, 1]
+            xs.append(tx)
+            ys.append(ty)
+            lo.append(start)
+            hi.append(start + len(tx) - 1)
+            start += len(tx)
+        self._tx = np.concatenate(xs)
+        self._ty = np.concatenate(ys)
+        self._t_lo = np.array(lo, dtype=np.int64)
+        self._t_hi = np.array(hi, dtype=np.int64)
+
+    def _pack_params(self) -> np.ndarray:
+        p = self.model.params
+        phys = np.zeros(physics.N_PHYS)
+        phys[physics.P_H] = CONTROL_DT_S / self.options.substeps
+        phys[physics.P_GRAVITY] = p.gravity_m_s2
+        phys[physics.P_LIN_DAMP] = p.linear_damping
+        phys[physics.P_ANG_DAMP] = p.angular_damping
+        phys[physics.P_MU] = p.friction
+        phys[physics.P_RESTITUTION] = p.restitution
+        phys[physics.P_REST_THRESHOLD] = p.restitution_threshold_m_s
+        phys[physics.P_RADIUS] = p.mass_side_m / 2.0
+        phys[physics.P_MARGIN] = physics.CONTACT_MARGIN_M
+        phys[physics.P_BAUMGARTE] = 0.2
+        phys[physics.P_MAX_PUSH] = 2.0
+        phys[physics.P_ROPE_MIN] = p.mass_side_m
+        phys[physics.P_VISION_RANGE] = self.options.vision_range_m
+        phys[physics.P_SIDE] = p.side_m
+        phys[physics.P_MASS_HALF] = p.mass_side_m / 2.0
+        return phys
+
+    def _observation_index(self) -> np.ndarray:
+        """Flat indices into the [n_voxels·N_SLOTS] sensor table, in input-vector order."""
+        index = [
+            v * physics.N_SLOTS + slot
+            for v, kinds in enumerate(self.sensors.sensors)
+            for kind in kinds
+            for slot in _SLOTS[kind]
+        ]
+        assert len(index) == self.sensors.n_readings
+        return np.array(index, dtype=np.int64)
+
+    # ----------------------------------------------------------------------------- episode
+    def reset(self) -> np.ndarray:
+        """Place every robot (SIMULATOR.md §4), at rest, t = 0; return the readings."""
+        m = self.model
+        B, nb, nm, nv = self.n_robots, m.n_bodies, m.n_members, m.n_voxels
+        side = m.params.side_m
+        # body state, [field, body, robot] (the kernel's batch-innermost layout)
+        self.state = np.zeros((physics.N_STATE, nb, B))
+        self.state[physics.S_COS] = 1.0
+        vox = np.array(self.morphology.voxels, dtype=np.float64)
+        cx = (vox[:, 0] + 0.5) * side + self.options.placement_x_m
+        for b, terrain in enumerate(self.terrains):
+            ground = terrain.height_at(cx)
+            # lift so that the smallest (voxel bottom - ground under its centre) is the gap
+            dy = self.options.placement_gap_m - np.min(vox[:, 1] * side - ground)
+            self.state[physics.S_PX, :, b] = m.body_rest_pos[:, 0] + self.options.placement_x_m
+            self.state[physics.S_PY, :, b] = m.body_rest_pos[:, 1] + dy
+        self.seg = np.empty((nm, B), dtype=np.int64)
+        member_x = self.state[physics.S_PX][m.member_body] + m.member_offset[:, 0, None]
+        for b in range(B):
+            lo, hi = self._t_lo[b], self._t_hi[b]
+            idx = np.searchsorted(self._tx[lo : hi + 1], member_x[:, b], side="right") - 1
+            self.seg[:, b] = lo + np.clip(idx, 0, hi - lo - 1)
+        self.touched = np.zeros((nm, B))
+        self._vel_hist = np.zeros((B, nv, _window_steps(self.options.velocity_window_s), 2))
+        n_touch = _window_steps(self.options.touch_window_s) if self.options.touch_window_s else 1
+        self._touch_hist = np.zeros((B, nv, n_touch))
+        self._hist_step = 0
+        self.table = np.zeros((B, nv, physics.N_SLOTS))
+        self.corners = np.zeros((B, nv, 4, 2))
+        self.voxel_centre = np.zeros((B, nv, 2))
+        self.centre = np.zeros((B, 2))
+        self.actuation = np.zeros((B, nv))
+        self.t = 0.0
+        self.steps = 0
+        self._sense()
+        return self.observations()
+
+    def step(self, actuation: np.ndarray) -> np.ndarray:
+        """Advance every robot by one control step under ``actuation[B, n_voxels]``."""
+        act = np.asarray(actuation, dtype=np.float64)
+        if act.shape != (self.n_robots, self.model.n_voxels):
+            raise VsrInputError(
+                f"actuation of shape {act.shape}: allowed is "
+                f"({self.n_robots}, {self.model.n_voxels}) (robots, voxels)"
+            )
+        if not np.all(np.isfinite(act)):
+            bad = act[~np.isfinite(act)][0]
+            raise VsrInputError(f"actuation value {bad}: allowed are finite numbers in [-1, 1]")
+        self.actuation = np.clip(act, -1.0, 1.0)
+        m = self.model
+        physics.advance(
+            self.state, self.seg, self.touched, np.ascontiguousarray(self.actuation.T),
+            m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
+            m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
+            m.spring_len, m.spring_k, m.spring_c, m.rope_a, m.rope_b,
+            self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
+            self.options.substeps,
+        )  # fmt: skip
+        self.t += CONTROL_DT_S
+        self.steps += 1
+        self._hist_step += 1
+        self._sense()
+        return self.observations()
+
+    def _sense(self) -> None:
+        m = self.model
+        n_vel = self._vel_hist.shape[2]
+        n_touch = self._touch_hist.shape[2]
+        k = self._hist_step
+        physics.sense(
+            self.state, self.seg, self.touched, m.member_body, m.member_offset,
+            self._voxel_sensors, self._ray_dirs,
+            self._vel_hist, k % n_vel, min(k + 1, n_vel),
+            self._touch_hist, k % n_touch, min(k + 1, n_touch),
+            self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
+            self.table, self.corners, self.voxel_centre, self.centre,
+        )  # fmt: skip
+
+    def observations(self) -> np.ndarray:
+        """Sensor readings ``[B, n_readings]`` in the centralized input-vector order."""
+        obs = self.table.reshape(self.n_robots, -1)[:, self._obs_index]
+        sigma = self.options.sensor_noise_sigma
+        if sigma > 0.0:
+            obs = obs + self._noise.normal(0.0, sigma, size=obs.shape)
+        return obs
+
+    def area_ratios(self) -> np.ndarray:
+        """Current area / rest area per voxel ``[B, n_voxels]`` (from the outer corners)."""
+        c = self.corners
+        x, y = c[..., 0], c[..., 1]
+        area2 = (x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y).sum(axis=-1)
+        return 0.5 * area2 / self.model.params.side_m**2
+
+    def member_positions(self) -> np.ndarray:
+        """World positions of the corner masses ``[B, n_members, 2]``."""
+        m = self.model
+        st = self.state[:, m.member_body]  # [field, member, robot]
+        ox = m.member_offset[:, 0, None]
+        oy = m.member_offset[:, 1, None]
+        x = st[physics.S_PX] + st[physics.S_COS] * ox - st[physics.S_SIN] * oy
+        y = st[physics.S_PY] + st[physics.S_SIN] * ox + st[physics.S_COS] * oy
+        return np.stack([x.T, y.T], axis=-1)
+
+    def penetration_depth(self) -> np.ndarray:
+        """How deep each corner mass's disc is sunk into the terrain ``[B, n_members]`` (>= 0).
+
+        A diagnostic (tests, validation): the true distance to the polyline, not a vertical one.
+        """
+        m = self.model
+        gaps = physics.member_gaps(
+            self.state, self.seg, m.member_body, m.member_offset,
+            self._tx, self._ty, self._t_lo, self._t_hi, m.params.mass_side_m / 2.0,
+        )  # fmt: skip
+        return np.maximum(-gaps, 0.0).T
