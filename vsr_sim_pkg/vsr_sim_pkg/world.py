@@ -270,3 +270,8 @@ class BatchWorld:
             self._tx, self._ty, self._t_lo, self._t_hi, m.params.mass_side_m / 2.0,
         )  # fmt: skip
         return np.maximum(-gaps, 0.0).T
+
+    def voxel_touch(self) -> np.ndarray:
+        """1 where any corner mass of the voxel touched the terrain during the last step."""
+        touched = self.touched.T.reshape(self.n_robots, self.model.n_voxels, 4)
+        return touched.max(axis=2)

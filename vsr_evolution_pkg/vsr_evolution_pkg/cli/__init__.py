@@ -21,6 +21,7 @@ import argparse
 import importlib
 import json
 import sys
+import typing
 from collections.abc import Sequence
 
 PROG = "vsr"
@@ -28,6 +29,7 @@ PROG = "vsr"
 #: Module names (under ``vsr_evolution_pkg.cli``) of the subcommands, in ``--help`` order.
 SUBCOMMANDS: list[str] = [
     "info",
+    "simulate",
 ]
 
 EXIT_USAGE = 2
@@ -43,9 +45,16 @@ def _version() -> str:
         return "unknown"
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (naming the value) instead of usage + error."""
+
+    def error(self, message: str) -> typing.NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {_one_line(message)} (see: {self.prog} -h)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``vsr`` parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineParser(
         prog=PROG,
         description=(
             "Voxel-based soft robots: simulation, neural controllers with synaptic pruning, "

@@ -1,0 +1,85 @@
+"""``vsr simulate``: its JSON, and a one-line error (exit 2, no traceback) for every bad input."""
+
+import json
+
+import pytest
+
+from vsr_evolution_pkg.cli import main
+
+
+def _run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_json_summary(capsys: pytest.CaptureFixture) -> None:
+    code, out, _ = _run(capsys, "simulate", "--controller", "constant:1", "--duration", "10",
+                        "--json")
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["steps"] == 600
+    assert [c[0] for c in summary["centres"]] == [1.0, 2.0, 5.0, 10.0]
+    assert summary["centres"][-1][1:] == summary["centre"]
+    assert summary["centre"][1] == pytest.approx(9.4174, abs=0.15)
+    assert summary["vx_window"][0] == 0.0  # t_start 20 s is past the 10 s episode
+    assert summary["wall_s"] > 0
+
+
+def test_velocity_window_and_sinusoid(capsys: pytest.CaptureFixture) -> None:
+    code, out, _ = _run(capsys, "simulate", "--controller", "sinusoid:1:0.5", "--duration", "12",
+                        "--t-start", "2", "--terrain", "hilly-1-10-rnd", "--seed", "3", "--json")
+    summary = json.loads(out)
+    assert code == 0 and summary["terrain"] == "hilly-1-10-3"
+    assert summary["vx_window"][0] == 2.0
+    x2 = summary["centres"][1][1]
+    x_end = summary["centre"][0]
+    assert summary["vx"] == pytest.approx((x_end - x2) / (summary["vx_window"][1] - 2.0))
+
+
+def test_record_then_reload(capsys: pytest.CaptureFixture, tmp_path) -> None:
+    from vsr_sim_pkg.recording import Recording
+
+    path = tmp_path / "run.npz"
+    code, out, _ = _run(capsys, "simulate", "--duration", "2", "--record", str(path), "--json")
+    assert code == 0 and json.loads(out)["record"] == str(path)
+    rec = Recording.load(path)
+    assert rec.n_steps == 122 and rec.corners.shape == (122, 10, 4, 2)  # t = 0 and 121 steps
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--morphology", "snake-3x1"], "snake-3x1"),
+        (["--morphology", "11-0"], "11-0"),  # ragged
+        (["--morphology", "101"], "not 4-connected"),
+        (["--morphology", ""], "morphology"),
+        (["--sensors", "eyes-everywhere"], "eyes-everywhere"),
+        (["--sensors", "uniform-area-smell"], "smell"),
+        (["--terrain", "hilly-1-10"], "hilly-1-10"),
+        (["--terrain", "mountains"], "mountains"),
+        (["--duration", "0"], "'0'"),
+        (["--duration", "-3"], "'-3'"),
+        (["--duration", "nan"], "'nan'"),
+        (["--controller", "constant:nan"], "nan"),
+        (["--controller", "constant:inf"], "inf"),
+        (["--controller", "constant:2"], "[-1, 1]"),
+        (["--controller", "sinusoid:1"], "sinusoid:1"),
+        (["--controller", "wobble"], "wobble"),
+        (["--substeps", "0"], "substeps"),
+        (["--record", "out.bag"], "out.bag"),
+        (["--controller", "constant:0", "--prune", "weight:0.5"], "weight:0.5"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys: pytest.CaptureFixture, argv: list[str],
+                                      needle: str) -> None:
+    try:
+        code = main(["simulate", "--duration", "1", *argv])
+    except SystemExit as exc:  # argparse's own errors (bad numbers)
+        code = exc.code
+    _, err = capsys.readouterr()
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert needle in lines[0]
+    assert "Traceback" not in err

@@ -1,0 +1,124 @@
+"""The batched world's contract: determinism, batch = one robot at a time, input checks."""
+
+import numpy as np
+import pytest
+
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.terrain import build_terrain
+from vsr_sim_pkg.world import BatchWorld, SimOptions
+
+TERRAINS = ["flat", "hilly-1-10-0", "steppy-1-10-3", "uphill-20", "downhill-10"]
+
+
+def _actuation(n_robots: int, n_voxels: int, steps: int, seed: int = 1) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-1, 1, size=(steps, n_robots, n_voxels))
+
+
+def _trajectory(shape: str, sensors: str, terrains: list[str], act: np.ndarray) -> tuple:
+    morphology = parse_morphology(shape)
+    world = BatchWorld(
+        morphology, parse_sensor_config(sensors, morphology), [build_terrain(t) for t in terrains]
+    )
+    readings, centres = [world.observations()], [world.centre.copy()]
+    for a in act:
+        readings.append(world.step(a))
+        centres.append(world.centre.copy())
+    return np.array(readings), np.array(centres), world.state.copy()
+
+
+@pytest.mark.parametrize(("shape", "sensors"), [("biped-4x3", "spined-touch-sighted"),
+                                                ("worm-5x2", "uniform")])
+def test_batch_is_bit_identical_to_one_robot_at_a_time(shape: str, sensors: str) -> None:
+    n_vox = parse_morphology(shape).n_voxels
+    act = _actuation(len(TERRAINS), n_vox, 400)
+    batch_readings, batch_centres, _ = _trajectory(shape, sensors, TERRAINS, act)
+    for b, terrain in enumerate(TERRAINS):
+        readings, centres, _ = _trajectory(shape, sensors, [terrain], act[:, b : b + 1])
+        assert np.array_equal(readings[:, 0], batch_readings[:, b]), terrain
+        assert np.array_equal(centres[:, 0], batch_centres[:, b]), terrain
+
+
+def test_same_inputs_give_the_same_trajectory() -> None:
+    act = _actuation(2, 10, 300, seed=7)
+    first = _trajectory("biped-4x3", "spined-touch-sighted", ["hilly-1-10-1"] * 2, act)
+    second = _trajectory("biped-4x3", "spined-touch-sighted", ["hilly-1-10-1"] * 2, act)
+    for a, b in zip(first, second, strict=True):
+        assert np.array_equal(a, b)
+
+
+def test_reset_rebuilds_the_initial_state() -> None:
+    morphology = parse_morphology("biped-4x3")
+    world = BatchWorld(morphology, parse_sensor_config("spined-touch-sighted", morphology),
+                       [build_terrain("flat")])
+    first = world.reset()
+    state = world.state.copy()
+    for _ in range(50):
+        world.step(np.ones((1, 10)))
+    assert np.array_equal(world.reset(), first)
+    assert np.array_equal(world.state, state)
+    assert world.t == 0.0 and world.steps == 0
+
+
+def test_placement() -> None:
+    morphology = parse_morphology("biped-4x3")
+    sensors = parse_sensor_config("spined-touch-sighted", morphology)
+    for name in TERRAINS:
+        terrain = build_terrain(name)
+        world = BatchWorld(morphology, sensors, [terrain])
+        corners = world.corners[0]
+        assert corners[..., 0].min() == pytest.approx(11.0)
+        # the smallest gap between a voxel's bottom and the terrain under its centre is 1.0
+        gaps = [corners[v, :2, 1].mean() - terrain.height_at(world.voxel_centre[0, v, 0])
+                for v in range(morphology.n_voxels)]
+        assert min(gaps) == pytest.approx(1.0, abs=1e-9), name
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_actuation_is_rejected(bad: float) -> None:
+    morphology = parse_morphology("worm-5x2")
+    world = BatchWorld(morphology, parse_sensor_config("uniform", morphology),
+                       [build_terrain("flat")])
+    act = np.zeros((1, 10))
+    act[0, 3] = bad
+    with pytest.raises(VsrInputError, match="actuation value"):
+        world.step(act)
+
+
+def test_wrong_actuation_shape_is_rejected() -> None:
+    morphology = parse_morphology("worm-5x2")
+    world = BatchWorld(morphology, parse_sensor_config("uniform", morphology),
+                       [build_terrain("flat")] * 2)
+    with pytest.raises(VsrInputError, match=r"\(2, 10\)"):
+        world.step(np.zeros((1, 10)))
+
+
+def test_actuation_is_clipped_to_the_unit_interval() -> None:
+    morphology = parse_morphology("box-2x2")
+    sensors = parse_sensor_config("uniform", morphology)
+    worlds = [BatchWorld(morphology, sensors, [build_terrain("flat")]) for _ in range(2)]
+    for _ in range(100):
+        worlds[0].step(np.full((1, 4), 5.0))
+        worlds[1].step(np.full((1, 4), 1.0))
+    assert np.array_equal(worlds[0].state, worlds[1].state)
+
+
+def test_bad_options_are_rejected() -> None:
+    with pytest.raises(VsrInputError, match="substeps"):
+        SimOptions(substeps=0)
+    with pytest.raises(VsrInputError, match="vision angles"):
+        SimOptions(vision_angles="sideways")
+    with pytest.raises(VsrInputError, match="touch_window_s"):
+        SimOptions(touch_window_s=float("nan"))
+
+
+def test_touch_window_switch_averages_touch() -> None:
+    morphology = parse_morphology("box-1x1")
+    sensors = parse_sensor_config("uniform-touch", morphology)
+    world = BatchWorld(morphology, sensors, [build_terrain("flat")],
+                       SimOptions(touch_window_s=0.25))
+    readings = [world.step(np.zeros((1, 1)))[0, 0] for _ in range(120)]
+    # the box falls 1 m (about 27 steps), then rests: the averaged touch ramps up over 15 steps
+    ramp = [r for r in readings if 0.0 < r < 1.0]
+    assert len(ramp) >= 10 and readings[-1] == 1.0
