@@ -453,109 +453,115 @@ def advance(
 @njit(cache=True, error_model="numpy")
 def sense(
     state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
-    vel_hist, hist_slot, hist_count,
-    touch_hist, touch_slot, touch_count, tx, ty, t_lo, t_hi, phys,
-    table, corners, voxel_centre, centre,
+    vel_hist, hist_slot, hist_count, touch_hist, touch_slot, touch_count,
+    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre,
 ):  # fmt: skip
-    """Read every sensor of every voxel into ``table[b, v, slot]`` (normalized to [0, 1]).
+    """Read every needed sensor of every voxel into ``table[v, slot, b]`` (normalized to [0, 1]).
 
-    Also writes the voxels' outer corners ``corners[b, v, 4, 2]`` (the outer vertex of each
-    corner square, which turns with its body), voxel centres and the robot centre (mean of voxel
-    centres). ``vel_hist[b, v, k]`` / ``touch_hist`` are ring buffers for the moving averages;
-    the caller advances ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions
-    as unit vectors in the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity,
-    vision) says which readings are needed: the others are left as they are.
+    Also writes the outer corner of every corner square ``corner_w[xy, member, b]`` (it turns
+    with its body), the voxel centres ``vcentre[xy, v, b]`` and the robot centre
+    ``centre[xy, b]`` (the mean of the voxel centres). ``vel_hist[v, k, xy, b]`` and
+    ``touch_hist[v, k, b]`` are ring buffers for the moving averages; the caller advances
+    ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions as unit vectors in
+    the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which
+    readings are needed: the others are left as they are. Batch-innermost like ``advance``.
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
+    n_mem = member_body.shape[0]
     n_batch = px.shape[1]
-    n_vox = table.shape[1]
+    n_vox = table.shape[0]
     half = phys[P_MASS_HALF]
     area0 = phys[P_SIDE] * phys[P_SIDE]
     vrange = phys[P_VISION_RANGE]
-    n_touch = touch_hist.shape[2]
-    qx = np.empty(4)
-    qy = np.empty(4)
-    qvx = np.empty(4)
-    qvy = np.empty(4)
-    for b in range(n_batch):
-        lo = t_lo[b]
-        hi = t_hi[b]
-        sx = 0.0
-        sy = 0.0
-        for v in range(n_vox):
-            touch = 0.0
-            area2 = 0.0
-            for q in range(4):
-                m = 4 * v + q
-                i = member_body[m]
-                cs = rc[i, b]
-                sn = rs[i, b]
-                ox = member_offset[m, 0]
-                oy = member_offset[m, 1]
-                rx = cs * ox - sn * oy
-                ry = sn * ox + cs * oy
-                qx[q] = px[i, b] + rx
-                qy[q] = py[i, b] + ry
-                qvx[q] = vx[i, b] - om[i, b] * ry
-                qvy[q] = vy[i, b] + om[i, b] * rx
-                touch = max(touch, touched[m, b])
-                sgx = -half if (q == 0 or q == 3) else half
-                sgy = -half if q < 2 else half
-                corners[b, v, q, 0] = qx[q] + cs * sgx - sn * sgy
-                corners[b, v, q, 1] = qy[q] + sn * sgx + cs * sgy
-            if voxel_sensors[v, 0]:
+    n_touch = touch_hist.shape[1]
+    qx = np.empty((n_mem, n_batch))
+    qy = np.empty((n_mem, n_batch))
+    qvx = np.empty((n_mem, n_batch))
+    qvy = np.empty((n_mem, n_batch))
+    ux = np.empty(n_batch)
+    uy = np.empty(n_batch)
+    for m in range(n_mem):
+        i = member_body[m]
+        ox = member_offset[m, 0]
+        oy = member_offset[m, 1]
+        q = m % 4
+        sgx = -half if (q == 0 or q == 3) else half
+        sgy = -half if q < 2 else half
+        for b in range(n_batch):
+            rx = rc[i, b] * ox - rs[i, b] * oy
+            ry = rs[i, b] * ox + rc[i, b] * oy
+            qx[m, b] = px[i, b] + rx
+            qy[m, b] = py[i, b] + ry
+            qvx[m, b] = vx[i, b] - om[i, b] * ry
+            qvy[m, b] = vy[i, b] + om[i, b] * rx
+            corner_w[0, m, b] = qx[m, b] + rc[i, b] * sgx - rs[i, b] * sgy
+            corner_w[1, m, b] = qy[m, b] + rs[i, b] * sgx + rc[i, b] * sgy
+    centre[:, :] = 0.0
+    for v in range(n_vox):
+        m0 = 4 * v
+        for b in range(n_batch):
+            cx = 0.25 * (qx[m0, b] + qx[m0 + 1, b] + qx[m0 + 2, b] + qx[m0 + 3, b])
+            cy = 0.25 * (qy[m0, b] + qy[m0 + 1, b] + qy[m0 + 2, b] + qy[m0 + 3, b])
+            vcentre[0, v, b] = cx
+            vcentre[1, v, b] = cy
+            centre[0, b] += cx
+            centre[1, b] += cy
+            # voxel frame: mean direction of the bottom (BL->BR) and top (TL->TR) sides
+            ax = (qx[m0 + 1, b] - qx[m0, b]) + (qx[m0 + 2, b] - qx[m0 + 3, b])
+            ay = (qy[m0 + 1, b] - qy[m0, b]) + (qy[m0 + 2, b] - qy[m0 + 3, b])
+            inv = 1.0 / math.sqrt(ax * ax + ay * ay)
+            ux[b] = ax * inv
+            uy[b] = ay * inv
+        if voxel_sensors[v, 0]:  # area of the outer corners' polygon (shoelace)
+            for b in range(n_batch):
+                area2 = 0.0
                 for q in range(4):
                     q2 = (q + 1) % 4
-                    area2 += corners[b, v, q, 0] * corners[b, v, q2, 1]
-                    area2 -= corners[b, v, q2, 0] * corners[b, v, q, 1]
+                    area2 += corner_w[0, m0 + q, b] * corner_w[1, m0 + q2, b]
+                    area2 -= corner_w[0, m0 + q2, b] * corner_w[1, m0 + q, b]
                 ratio = 0.5 * area2 / area0
-                table[b, v, SLOT_AREA] = 0.5 + 0.5 * math.tanh(4.0 * (ratio - 1.0))
-            cx = 0.25 * (qx[0] + qx[1] + qx[2] + qx[3])
-            cy = 0.25 * (qy[0] + qy[1] + qy[2] + qy[3])
-            voxel_centre[b, v, 0] = cx
-            voxel_centre[b, v, 1] = cy
-            sx += cx
-            sy += cy
-            # voxel frame: mean direction of the bottom (BL->BR) and top (TL->TR) sides
-            ax = (qx[1] - qx[0]) + (qx[2] - qx[3])
-            ay = (qy[1] - qy[0]) + (qy[2] - qy[3])
-            norm = math.sqrt(ax * ax + ay * ay)
-            ux = ax / norm
-            uy = ay / norm
-            # touch, optionally averaged over a window (n_touch = 1: instantaneous)
-            if not voxel_sensors[v, 1]:
-                pass
-            elif n_touch == 1:
-                table[b, v, SLOT_TOUCH] = touch
-            else:
-                touch_hist[b, v, touch_slot] = touch
-                acc = 0.0
-                for k in range(touch_count):
-                    acc += touch_hist[b, v, k]
-                table[b, v, SLOT_TOUCH] = acc / touch_count
-            # velocity of the voxel centre in the voxel frame, averaged over the window
-            if voxel_sensors[v, 2]:
-                cvx = 0.25 * (qvx[0] + qvx[1] + qvx[2] + qvx[3])
-                cvy = 0.25 * (qvy[0] + qvy[1] + qvy[2] + qvy[3])
-                vel_hist[b, v, hist_slot, 0] = cvx * ux + cvy * uy
-                vel_hist[b, v, hist_slot, 1] = -cvx * uy + cvy * ux
+                table[v, SLOT_AREA, b] = 0.5 + 0.5 * math.tanh(4.0 * (ratio - 1.0))
+        if voxel_sensors[v, 1]:  # touch, optionally averaged over a window
+            for b in range(n_batch):
+                touch = max(
+                    max(touched[m0, b], touched[m0 + 1, b]),
+                    max(touched[m0 + 2, b], touched[m0 + 3, b]),
+                )
+                if n_touch == 1:
+                    table[v, SLOT_TOUCH, b] = touch
+                else:
+                    touch_hist[v, touch_slot, b] = touch
+                    acc = 0.0
+                    for k in range(touch_count):
+                        acc += touch_hist[v, k, b]
+                    table[v, SLOT_TOUCH, b] = acc / touch_count
+        if voxel_sensors[v, 2]:  # velocity of the voxel centre in its frame, window-averaged
+            for b in range(n_batch):
+                cvx = 0.25 * (qvx[m0, b] + qvx[m0 + 1, b] + qvx[m0 + 2, b] + qvx[m0 + 3, b])
+                cvy = 0.25 * (qvy[m0, b] + qvy[m0 + 1, b] + qvy[m0 + 2, b] + qvy[m0 + 3, b])
+                vel_hist[v, hist_slot, 0, b] = cvx * ux[b] + cvy * uy[b]
+                vel_hist[v, hist_slot, 1, b] = -cvx * uy[b] + cvy * ux[b]
+            for b in range(n_batch):
                 ax = 0.0
                 ay = 0.0
                 for k in range(hist_count):
-                    ax += vel_hist[b, v, k, 0]
-                    ay += vel_hist[b, v, k, 1]
-                table[b, v, SLOT_VEL_X] = 0.5 + 0.5 * math.tanh(ax / hist_count / 4.0)
-                table[b, v, SLOT_VEL_Y] = 0.5 + 0.5 * math.tanh(ay / hist_count / 4.0)
-            # vision rays from the voxel centre, directions relative to the voxel's x-axis
-            if voxel_sensors[v, 3]:
-                s = _locate(tx, lo, hi, seg[4 * v, b], cx)
+                    ax += vel_hist[v, k, 0, b]
+                    ay += vel_hist[v, k, 1, b]
+                table[v, SLOT_VEL_X, b] = 0.5 + 0.5 * math.tanh(ax / hist_count / 4.0)
+                table[v, SLOT_VEL_Y, b] = 0.5 + 0.5 * math.tanh(ay / hist_count / 4.0)
+        if voxel_sensors[v, 3]:  # vision rays from the voxel centre, relative to its x-axis
+            for b in range(n_batch):
+                cx = vcentre[0, v, b]
+                cy = vcentre[1, v, b]
+                s = _locate(tx, t_lo[b], t_hi[b], seg[m0, b], cx)
                 for r in range(ray_dirs.shape[0]):
-                    dx = ux * ray_dirs[r, 0] - uy * ray_dirs[r, 1]
-                    dy = uy * ray_dirs[r, 0] + ux * ray_dirs[r, 1]
-                    d = _raycast(tx, ty, lo, hi, s, cx, cy, dx, dy, vrange)
-                    table[b, v, SLOT_VISION + r] = d / vrange
-        centre[b, 0] = sx / n_vox
-        centre[b, 1] = sy / n_vox
+                    dx = ux[b] * ray_dirs[r, 0] - uy[b] * ray_dirs[r, 1]
+                    dy = uy[b] * ray_dirs[r, 0] + ux[b] * ray_dirs[r, 1]
+                    d = _raycast(tx, ty, t_lo[b], t_hi[b], s, cx, cy, dx, dy, vrange)
+                    table[v, SLOT_VISION + r, b] = d / vrange
+    for b in range(n_batch):
+        centre[0, b] /= n_vox
+        centre[1, b] /= n_vox
 
 
 @njit(cache=True, error_model="numpy")

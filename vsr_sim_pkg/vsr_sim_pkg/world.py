@@ -179,14 +179,15 @@ class BatchWorld:
             idx = np.searchsorted(self._tx[lo : hi + 1], member_x[:, b], side="right") - 1
             self.seg[:, b] = lo + np.clip(idx, 0, hi - lo - 1)
         self.touched = np.zeros((nm, B))
-        self._vel_hist = np.zeros((B, nv, _window_steps(self.options.velocity_window_s), 2))
+        self._vel_hist = np.zeros((nv, _window_steps(self.options.velocity_window_s), 2, B))
         n_touch = _window_steps(self.options.touch_window_s) if self.options.touch_window_s else 1
-        self._touch_hist = np.zeros((B, nv, n_touch))
+        self._touch_hist = np.zeros((nv, n_touch, B))
         self._hist_step = 0
-        self.table = np.zeros((B, nv, physics.N_SLOTS))
-        self.corners = np.zeros((B, nv, 4, 2))
-        self.voxel_centre = np.zeros((B, nv, 2))
-        self.centre = np.zeros((B, 2))
+        # sensing outputs, batch-innermost as the kernel writes them (public views below)
+        self._table = np.zeros((nv, physics.N_SLOTS, B))
+        self._corners = np.zeros((2, nm, B))
+        self._voxel_centre = np.zeros((2, nv, B))
+        self._centre = np.zeros((2, B))
         self.actuation = np.zeros((B, nv))
         self.t = 0.0
         self.steps = 0
@@ -194,7 +195,12 @@ class BatchWorld:
         return self.observations()
 
     def step(self, actuation: np.ndarray) -> np.ndarray:
-        """Advance every robot by one control step under ``actuation[B, n_voxels]``."""
+        """Advance every robot by one control step under ``actuation[B, n_voxels]``; sense."""
+        self.advance(actuation)
+        return self.sense()
+
+    def advance(self, actuation: np.ndarray) -> None:
+        """The physics half of :meth:`step` (separate so that benchmarks can time it)."""
         act = np.asarray(actuation, dtype=np.float64)
         if act.shape != (self.n_robots, self.model.n_voxels):
             raise VsrInputError(
@@ -217,13 +223,16 @@ class BatchWorld:
         self.t += CONTROL_DT_S
         self.steps += 1
         self._hist_step += 1
+
+    def sense(self) -> np.ndarray:
+        """The sensing half of :meth:`step`: read the sensors, return the readings."""
         self._sense()
         return self.observations()
 
     def _sense(self) -> None:
         m = self.model
-        n_vel = self._vel_hist.shape[2]
-        n_touch = self._touch_hist.shape[2]
+        n_vel = self._vel_hist.shape[1]
+        n_touch = self._touch_hist.shape[1]
         k = self._hist_step
         physics.sense(
             self.state, self.seg, self.touched, m.member_body, m.member_offset,
@@ -231,16 +240,34 @@ class BatchWorld:
             self._vel_hist, k % n_vel, min(k + 1, n_vel),
             self._touch_hist, k % n_touch, min(k + 1, n_touch),
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
-            self.table, self.corners, self.voxel_centre, self.centre,
+            self._table, self._corners, self._voxel_centre, self._centre,
         )  # fmt: skip
 
     def observations(self) -> np.ndarray:
         """Sensor readings ``[B, n_readings]`` in the centralized input-vector order."""
-        obs = self.table.reshape(self.n_robots, -1)[:, self._obs_index]
+        obs = np.ascontiguousarray(
+            self._table.reshape(-1, self.n_robots)[self._obs_index].T
+        )
         sigma = self.options.sensor_noise_sigma
         if sigma > 0.0:
             obs = obs + self._noise.normal(0.0, sigma, size=obs.shape)
         return obs
+
+    @property
+    def centre(self) -> np.ndarray:
+        """Robot centres ``[B, 2]`` (mean of the voxel centres)."""
+        return self._centre.T
+
+    @property
+    def voxel_centre(self) -> np.ndarray:
+        """Voxel centres ``[B, n_voxels, 2]`` (mean of each voxel's corner-mass centres)."""
+        return self._voxel_centre.transpose(2, 1, 0)
+
+    @property
+    def corners(self) -> np.ndarray:
+        """Outer corners ``[B, n_voxels, 4 (BL, BR, TR, TL), 2]`` of every voxel."""
+        nv = self.model.n_voxels
+        return self._corners.reshape(2, nv, 4, self.n_robots).transpose(3, 1, 2, 0)
 
     def area_ratios(self) -> np.ndarray:
         """Current area / rest area per voxel ``[B, n_voxels]`` (from the outer corners)."""

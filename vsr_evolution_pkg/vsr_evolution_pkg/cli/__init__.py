@@ -30,6 +30,8 @@ PROG = "vsr"
 SUBCOMMANDS: list[str] = [
     "info",
     "simulate",
+    "bench",
+    "warmup",
 ]
 
 EXIT_USAGE = 2

@@ -1,0 +1,121 @@
+"""Throughput measurements behind ``vsr bench`` (never run as timed tests).
+
+``simulator_throughput`` times the hot path of evolution: B robots stepped together for a full
+episode, sensing and controller included, on one core. It also splits the wall time into its
+parts (physics, sensing, controller, the Python loop), which is the profile the README reports.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from vsr_controller_pkg.mlp import MLP, n_params, topology
+from vsr_controller_pkg.open_loop import parse_open_loop
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.terrain import build_terrain
+from vsr_sim_pkg.world import BatchWorld, SimOptions
+
+CONTROLLERS = ("mlp", "sinusoid")
+
+
+@dataclass(frozen=True)
+class SimBenchmark:
+    """What ``vsr bench sim --json`` prints."""
+
+    robot_steps_per_s: float
+    single_episode_s: float
+    batch: int
+    steps: int
+    episode_wall_s: float
+    controller: str
+    morphology: str
+    terrain: str
+    substeps: int
+    profile_s: dict[str, float]  # wall time of the batch episode by part
+    threads: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _controller(name: str, morphology, n_readings: int, batch: int, seed: int):
+    if name == "mlp":
+        sizes = topology(n_readings, morphology.n_voxels, 1)
+        theta = np.random.default_rng(seed).uniform(-1, 1, size=(batch, n_params(sizes)))
+        net = MLP(sizes, theta)
+        return lambda t, readings: net.forward(readings)
+    return parse_open_loop("sinusoid:1.0:0.5", morphology)
+
+
+def _episode(world: BatchWorld, controller, duration_s: float) -> tuple[int, dict[str, float]]:
+    """One episode with the parts timed separately (same loop as ``run_episode``)."""
+    parts = {"physics": 0.0, "sensing": 0.0, "controller": 0.0}
+    clock = time.perf_counter
+    world.reset()
+    actuation = np.zeros((world.n_robots, world.model.n_voxels))
+    steps = 0
+    while world.t < duration_s:
+        t0 = clock()
+        world.advance(actuation)
+        t1 = clock()
+        readings = world.sense()
+        t2 = clock()
+        actuation = controller(world.t, readings)
+        t3 = clock()
+        parts["physics"] += t1 - t0
+        parts["sensing"] += t2 - t1
+        parts["controller"] += t3 - t2
+        steps += 1
+    return steps, parts
+
+
+def simulator_throughput(
+    *,
+    batch: int = 48,
+    controller: str = "mlp",
+    morphology: str = "biped-4x3",
+    terrain: str = "hilly-1-10-0",
+    duration_s: float = 60.0,
+    repeats: int = 3,
+    seed: int = 0,
+) -> SimBenchmark:
+    """Best of ``repeats`` batch episodes, plus one robot alone (after a warm-up run)."""
+    shape = parse_morphology(morphology)
+    sensors = parse_sensor_config("spined-touch-sighted", shape)
+    ground = build_terrain(terrain)
+    options = SimOptions()
+
+    def measure(n: int) -> tuple[float, int, dict[str, float]]:
+        world = BatchWorld(shape, sensors, [ground] * n, options)
+        ctrl = _controller(controller, shape, sensors.n_readings, n, seed)
+        best = (np.inf, 0, {})
+        for _ in range(repeats):
+            start = time.perf_counter()
+            steps, parts = _episode(world, ctrl, duration_s)
+            wall = time.perf_counter() - start
+            if wall < best[0]:
+                best = (wall, steps, parts)
+        return best
+
+    measure(1)  # compile / warm caches
+    single_wall, _, _ = measure(1)
+    wall, steps, parts = measure(batch)
+    parts["loop"] = wall - sum(parts.values())
+    return SimBenchmark(
+        robot_steps_per_s=batch * steps / wall,
+        single_episode_s=single_wall,
+        batch=batch,
+        steps=steps,
+        episode_wall_s=wall,
+        controller=controller,
+        morphology=morphology,
+        terrain=terrain,
+        substeps=options.substeps,
+        profile_s={k: round(v, 4) for k, v in parts.items()},
+        threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
+    )

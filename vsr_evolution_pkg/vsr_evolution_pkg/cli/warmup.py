@@ -1,0 +1,35 @@
+"""``vsr warmup``: compile and cache the numba kernels (run by the set-up script)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "warmup", help="compile the simulator kernels into numba's cache",
+        description="Run a tiny episode so that the compiled kernels land in numba's on-disk "
+        "cache; later commands then start in well under a second.",
+    )  # fmt: skip
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.sensors import parse_sensor_config
+    from vsr_sim_pkg.terrain import build_terrain
+    from vsr_sim_pkg.world import BatchWorld
+
+    start = time.perf_counter()
+    morphology = parse_morphology("biped-4x3")
+    world = BatchWorld(
+        morphology, parse_sensor_config("spined-touch-sighted", morphology), [build_terrain("flat")]
+    )
+    for _ in range(3):
+        world.step(np.zeros((1, morphology.n_voxels)))
+    world.penetration_depth()
+    print(f"vsr: kernels ready in {time.perf_counter() - start:.1f} s")
+    return 0
