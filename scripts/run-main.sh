@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The main job: set up (if needed), simulate the biped on flat ground with a sinusoidal gait,
-# render it, and print where the report lies.
+# record and render it (GIF animation, PNG film strip), and print where the report lies.
 #
 #   bash scripts/run-main.sh
 set -euo pipefail
@@ -25,7 +25,9 @@ echo "main: simulating (${EPISODE[*]})" >&2
 mv "$OUT/summary.json.tmp" "$OUT/summary.json"
 
 echo "main: rendering" >&2
-"$VENV/bin/vsr" render "${EPISODE[@]}" --out "$OUT/biped.gif"
+"$VENV/bin/vsr" simulate "${EPISODE[@]}" --record "$OUT/biped.npz" --json >/dev/null
+"$VENV/bin/vsr" render "$OUT/biped.npz" --out "$OUT/biped.gif"
+"$VENV/bin/vsr" render "$OUT/biped.npz" --out "$OUT/biped.png"
 
 echo "main: report in:" >&2
 echo "$OUT"

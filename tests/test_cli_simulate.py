@@ -83,3 +83,29 @@ def test_bad_input_is_one_line_exit_2(capsys: pytest.CaptureFixture, argv: list[
     assert len(lines) == 1, err
     assert needle in lines[0]
     assert "Traceback" not in err
+
+
+def test_render_from_recording_and_from_flags(capsys: pytest.CaptureFixture, tmp_path) -> None:
+    rec = tmp_path / "run.npz"
+    assert main(["simulate", "--duration", "1.5", "--record", str(rec), "--json"]) == 0
+    capsys.readouterr()
+    assert main(["render", str(rec), "--out", str(tmp_path / "strip.png")]) == 0
+    assert main(["render", "--duration", "0.5", "--out", str(tmp_path / "run.gif"),
+                 "--fps", "10"]) == 0
+    assert (tmp_path / "strip.png").stat().st_size > 0
+    assert (tmp_path / "run.gif").stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["missing.npz", "--out", "x.png"], "missing.npz"),
+        (["--duration", "0.2", "--out", "x.bmp"], ".bmp"),
+    ],
+)
+def test_render_bad_input(capsys: pytest.CaptureFixture, tmp_path, argv: list[str],
+                          needle: str) -> None:
+    argv = [str(tmp_path / a) if a.endswith((".npz", ".png", ".bmp")) else a for a in argv]
+    code = main(["render", *argv])
+    _, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err

@@ -27,7 +27,8 @@ FIRST_STEP_CENTRE = (17.00000, 11.09728)
 def _biped_world(vision: str = "paper") -> BatchWorld:
     morphology = parse_morphology("biped-4x3")
     sensors = parse_sensor_config("spined-touch-sighted", morphology)
-    return BatchWorld(morphology, sensors, [build_terrain("flat")], SimOptions(vision_angles=vision))
+    options = SimOptions(vision_angles=vision)
+    return BatchWorld(morphology, sensors, [build_terrain("flat")], options)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +74,7 @@ def test_passive_rest_state(episodes: dict) -> None:
         assert lo - 0.15 < world.voxel_centre[0, v, 1] < hi + 0.15, (x, y)
     readings = world.observations()[0]
     sensors = world.sensors
-    for v, (x, y) in enumerate(morphology.voxels):
+    for v, (_, y) in enumerate(morphology.voxels):
         if y == 0:  # the feet: area reading and touch
             assert readings[sensors.offset_of(v, "area")] == pytest.approx(0.468, abs=0.02)
             assert readings[sensors.offset_of(v, "touch")] == 1.0

@@ -88,7 +88,7 @@ def _window(tx, ty, lo, hi, s, x, reach):
     return j0, j1, top
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _terrain_contact(tx, ty, lo, hi, s, px, py, radius, margin):
     """(gap φ, normal x, normal y) of a disc of ``radius`` at (px, py) against the terrain.
 
@@ -127,7 +127,7 @@ def _terrain_contact(tx, ty, lo, hi, s, px, py, radius, margin):
     return -d - radius, (qx - px) / d, (qy - py) / d
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _raycast(tx, ty, lo, hi, s, ox, oy, dx, dy, dmax):
     """Distance along the unit ray (o, d) to the terrain, or ``dmax`` when nothing is hit."""
     ex_ = ox + dx * dmax
@@ -154,7 +154,7 @@ def _raycast(tx, ty, lo, hi, s, ox, oy, dx, dy, dmax):
     return best
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rope_impulse(
     vx, vy, om, px, py, rx, ry, member_body, inv_mass, inv_inertia,
     ma, mb, b, rope_min, beta, max_push, h,
@@ -164,9 +164,10 @@ def _rope_impulse(
     ib = member_body[mb]
     dx = px[ib, b] + rx[mb, b] - px[ia, b] - rx[ma, b]
     dy = py[ib, b] + ry[mb, b] - py[ia, b] - ry[ma, b]
-    length = math.sqrt(dx * dx + dy * dy)
-    if length >= rope_min:
+    d2 = dx * dx + dy * dy
+    if d2 >= rope_min * rope_min:
         return
+    length = math.sqrt(d2)
     nx = dx / length
     ny = dy / length
     vax = vx[ia, b] - om[ia, b] * ry[ma, b]

@@ -69,7 +69,7 @@ def area_colour(area_ratio: np.ndarray | float) -> np.ndarray:
     rgb = np.where(a[..., None] < 1.0, _RED + (_YELLOW - _RED) * low,
                    _YELLOW + (_GREEN - _YELLOW) * high)  # fmt: skip
     rgb = np.where(finite[..., None], rgb, 0.6)
-    return np.concatenate([rgb, np.ones(a.shape + (1,))], axis=-1)
+    return np.concatenate([rgb, np.ones((*a.shape, 1))], axis=-1)
 
 
 def area_colormap(n: int = 256) -> ListedColormap:
@@ -120,6 +120,19 @@ def _voxel_polys(corners: np.ndarray) -> list[np.ndarray]:
     return [c for c in corners if np.all(np.isfinite(c))]
 
 
+def _contact_edges(rec: Recording, corners: np.ndarray) -> list[np.ndarray]:
+    """For each given voxel, its edge nearest to the ground (the one that touches it).
+
+    Not simply BL-BR: a robot that has tipped over touches the ground with other edges.
+    """
+    if len(corners) == 0:
+        return []
+    edges = np.stack([corners, np.roll(corners, -1, axis=1)], axis=2)  # [m, 4, 2 ends, 2]
+    mid = edges.mean(axis=2)
+    clearance = mid[..., 1] - rec.terrain.height_at(mid[..., 0])
+    return list(edges[np.arange(len(corners)), np.argmin(clearance, axis=1)])
+
+
 def _nearest_index(t: np.ndarray, times: np.ndarray) -> np.ndarray:
     """Index of the recorded step nearest to each requested time (``t`` is increasing)."""
     right = np.clip(np.searchsorted(t, times), 1, max(len(t) - 1, 1))
@@ -163,9 +176,7 @@ def snapshot_times(rec: Recording, n: int = 6) -> tuple[list[int], list[bool]]:
     return indices, [i in idx_marked for i in indices]
 
 
-def render_png(
-    rec: Recording, path: str | Path, *, times: Sequence[float] | None = None
-) -> Path:
+def render_png(rec: Recording, path: str | Path, *, times: Sequence[float] | None = None) -> Path:
     """Write a film strip of the run (like the paper's Figure 1) and its x(t) trajectory.
 
     Top: one panel per snapshot time (default: six evenly spaced times plus the pruning time),
@@ -195,13 +206,12 @@ def render_png(
     shown = rec.corners[indices].reshape(len(indices), -1, 2)
     extent = np.nanmax(shown, axis=1) - np.nanmin(shown, axis=1)
     size = float(np.nanmax(extent)) if np.isfinite(extent).any() else 1.0
-    half_w = 0.5 * size + 0.35 * size
-    below, above = 0.45 * size, 1.0 * size
+    half_w = 0.5 * size + 0.3 * size
 
     fig = Figure(figsize=(16, 6), dpi=100)
     canvas = FigureCanvasAgg(fig)
     n = len(indices)
-    grid = fig.add_gridspec(2, n, height_ratios=[3.2, 1.0], hspace=0.38, wspace=0.08,
+    grid = fig.add_gridspec(2, n, height_ratios=[2.4, 1.0], hspace=0.3, wspace=0.08,
                             left=0.04, right=0.985, top=0.9, bottom=0.1)  # fmt: skip
     morph = rec.morphology.name
     fig.suptitle(
@@ -214,8 +224,13 @@ def render_png(
         corners = rec.corners[k]
         cx = float(rec.centre[k, 0])
         ground = float(rec.terrain.height_at(cx))
-        y_low = min(ground, float(np.nanmin(corners[..., 1]))) - below
-        y_high = y_low + below + above + size * 0.2
+        # Fill the panel's box at equal aspect: its height in metres follows its pixel shape.
+        box = ax.get_position()
+        height_m = (
+            2 * half_w * (box.height * fig.get_figheight()) / (box.width * fig.get_figwidth())
+        )
+        y_low = min(ground, float(np.nanmin(corners[..., 1]))) - 0.3 * min(height_m, 1.5 * size)
+        y_high = y_low + height_m
         x0, x1 = cx - half_w, cx + half_w
         ax.add_patch(Polygon(_terrain_polygon(rec, x0, x1, y_low), closed=True,
                              facecolor=_TERRAIN_FACE, edgecolor=_TERRAIN_EDGE, lw=1.0))  # fmt: skip
@@ -350,7 +365,6 @@ class FrameRenderer:
         self.ground = Polygon(np.zeros((3, 2)), closed=True, facecolor=_TERRAIN_FACE,
                               edgecolor=_TERRAIN_EDGE, lw=1.0, zorder=2)  # fmt: skip
         ax.add_patch(self.ground)
-        self.trail = ax.plot([], [], color="#7a7a7a", lw=1.0, ls=":", zorder=2.5)[0]
         self.voxels = PolyCollection([], edgecolors=_OUTLINE, linewidths=0.7, zorder=3)
         ax.add_collection(self.voxels)
         self.touch = LineCollection([], colors=_TOUCH, linewidths=2.5, zorder=4)
@@ -386,14 +400,11 @@ class FrameRenderer:
         gx = np.arange(np.ceil(x0 / self.grid), np.floor(x1 / self.grid) + 1) * self.grid
         self.gridlines.set_segments([((x, y0), (x, y1)) for x in gx])
         self.ground.set_xy(_terrain_polygon(rec, x0 - 1.0, x1 + 1.0, y0))
-        start = max(0, k - 600)
-        self.trail.set_data(rec.centre[start : k + 1, 0], rec.centre[start : k + 1, 1])
         corners = rec.corners[k]
         self.voxels.set_verts(_voxel_polys(corners))
         finite = np.all(np.isfinite(corners), axis=(1, 2))
         self.voxels.set_facecolor(area_colour(rec.area_ratio[k][finite]))
-        touching = (rec.touch[k] > 0) & finite
-        self.touch.set_segments(list(corners[touching][:, :2]))  # BL-BR: the bottom edge
+        self.touch.set_segments(_contact_edges(rec, corners[(rec.touch[k] > 0) & finite]))
         done = [tp for tp in self.prunings if tp <= t + 1e-9]
         just = bool(done) and t - done[-1] < 1.0
         self.voxels.set_edgecolor(_PRUNE if just else _OUTLINE)
@@ -464,7 +475,7 @@ def render_animation(
 ) -> Path:  # fmt: skip
     """Write a GIF or MP4 of the run, the camera following the robot at a fixed scale.
 
-    Each frame shows the voxels coloured by area ratio (touching voxels' bottom edges in blue),
+    Each frame shows the voxels coloured by area ratio (touching voxels' ground-side edges in blue),
     the ground around the robot (``window`` metres wide), the time, and from the pruning on a red
     "pruned at t = …" label and red time (the outlines flash red for a second at the pruning
     itself). Frames are the steps nearest to every ``speed / fps`` simulated seconds; see
@@ -474,15 +485,17 @@ def render_animation(
     suffix = path.suffix.lower()
     _check_animation_args(fps, speed, max_frames)
     if suffix == ".mp4":
-        if importlib.util.find_spec("imageio_ffmpeg") is None:
+        if not _has_ffmpeg():
             raise VsrInputError(
                 f"cannot write {str(path)!r}: mp4 needs the 'imageio-ffmpeg' package "
                 "(pip install imageio-ffmpeg), or write a .gif instead"
             )
         import imageio.v2 as iio
 
+        # veryfast: the default x264 preset, not the drawing, would limit the frame rate.
         with iio.get_writer(path, format="FFMPEG", fps=fps, codec="libx264", quality=7,
-                            pixelformat="yuv420p", macro_block_size=2) as writer:  # fmt: skip
+                            pixelformat="yuv420p", macro_block_size=2,
+                            ffmpeg_params=["-preset", "veryfast"]) as writer:  # fmt: skip
             for frame in iter_frames(rec, fps=fps, speed=speed, max_frames=max_frames,
                                      size=_even(size), window=window):  # fmt: skip
                 writer.append_data(frame)
@@ -498,8 +511,13 @@ def render_animation(
         for k in frame_indices(rec, fps=fps, speed=speed, max_frames=max_frames)
     ]
     frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
-                   duration=max(int(round(1000 / fps)), 10), loop=0, optimize=False)  # fmt: skip
+                   duration=max(round(1000 / fps), 10), loop=0, optimize=False)  # fmt: skip
     return path
+
+
+def _has_ffmpeg() -> bool:
+    """Whether imageio can write MP4 (its ffmpeg plugin ships in ``imageio-ffmpeg``)."""
+    return importlib.util.find_spec("imageio_ffmpeg") is not None
 
 
 def _even(size: tuple[int, int]) -> tuple[int, int]:

@@ -30,6 +30,7 @@ PROG = "vsr"
 SUBCOMMANDS: list[str] = [
     "info",
     "simulate",
+    "render",
     "bench",
     "warmup",
 ]
