@@ -29,7 +29,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--repeats", type=positive_int, default=3, help="best of N (default: 3)")
     sim.add_argument("--terrain", default="hilly-1-10-0", help="default: %(default)s")
     add_json_argument(sim)
-    sim.set_defaults(func=run_sim)
+    sim.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch on the benchmark target."""
+    return {"sim": run_sim}[args.target](args)
 
 
 def run_sim(args: argparse.Namespace) -> int:
