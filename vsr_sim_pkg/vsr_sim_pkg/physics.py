@@ -154,41 +154,6 @@ def _raycast(tx, ty, lo, hi, s, ox, oy, dx, dy, dmax):
     return best
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _rope_impulse(
-    vx, vy, om, px, py, rx, ry, member_body, inv_mass, inv_inertia,
-    ma, mb, b, rope_min, beta, max_push, h,
-):  # fmt: skip
-    """Velocity impulse that stops two members closer than ``rope_min`` from approaching."""
-    ia = member_body[ma]
-    ib = member_body[mb]
-    dx = px[ib, b] + rx[mb, b] - px[ia, b] - rx[ma, b]
-    dy = py[ib, b] + ry[mb, b] - py[ia, b] - ry[ma, b]
-    d2 = dx * dx + dy * dy
-    if d2 >= rope_min * rope_min:
-        return
-    length = math.sqrt(d2)
-    nx = dx / length
-    ny = dy / length
-    vax = vx[ia, b] - om[ia, b] * ry[ma, b]
-    vay = vy[ia, b] + om[ia, b] * rx[ma, b]
-    vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
-    vby = vy[ib, b] + om[ib, b] * rx[mb, b]
-    vrel = (vbx - vax) * nx + (vby - vay) * ny
-    target = min(beta * (rope_min - length) / h, max_push)
-    if vrel < target:
-        ra = rx[ma, b] * ny - ry[ma, b] * nx
-        rb = rx[mb, b] * ny - ry[mb, b] * nx
-        kk = inv_mass[ia] + ra * ra * inv_inertia[ia] + inv_mass[ib] + rb * rb * inv_inertia[ib]
-        j = (target - vrel) / kk
-        vx[ia, b] -= j * nx * inv_mass[ia]
-        vy[ia, b] -= j * ny * inv_mass[ia]
-        om[ia, b] -= j * ra * inv_inertia[ia]
-        vx[ib, b] += j * nx * inv_mass[ib]
-        vy[ib, b] += j * ny * inv_mass[ib]
-        om[ib, b] += j * rb * inv_inertia[ib]
-
-
 @njit(cache=True, error_model="numpy")
 def advance(
     state, seg, touched, actuation,
@@ -227,6 +192,13 @@ def advance(
     buf_tb = np.empty(n_batch)
     rope_r = np.empty(n_rope * n_batch, dtype=np.int64)
     rope_bi = np.empty(n_rope * n_batch, dtype=np.int64)
+    r_a = np.empty(n_rope * n_batch, dtype=np.int64)
+    r_b = np.empty(n_rope * n_batch, dtype=np.int64)
+    r_rob = np.empty(n_rope * n_batch, dtype=np.int64)
+    r_nx = np.empty(n_rope * n_batch)
+    r_ny = np.empty(n_rope * n_batch)
+    r_k = np.empty(n_rope * n_batch)
+    r_target = np.empty(n_rope * n_batch)
     wx = np.empty((n_mem, n_batch))  # member positions at the start of the step
     wy = np.empty((n_mem, n_batch))
     rx = np.empty((n_mem, n_batch))
@@ -237,7 +209,15 @@ def advance(
     n_pairs = n_mem * n_batch
     cand_m = np.empty(n_pairs, dtype=np.int64)
     cand_b = np.empty(n_pairs, dtype=np.int64)
-    c_idx = np.empty(n_pairs, dtype=np.int64)
+    c_mem = np.empty(n_pairs, dtype=np.int64)
+    c_rob = np.empty(n_pairs, dtype=np.int64)
+    c_body = np.empty(n_pairs, dtype=np.int64)
+    c_qx = np.empty(n_pairs)
+    c_qy = np.empty(n_pairs)
+    c_rn = np.empty(n_pairs)
+    c_rt = np.empty(n_pairs)
+    c_kn = np.empty(n_pairs)
+    c_kt = np.empty(n_pairs)
     c_nx = np.empty(n_pairs)
     c_ny = np.empty(n_pairs)
     c_target = np.empty(n_pairs)
@@ -358,7 +338,8 @@ def advance(
                 vx[i, b] = (vx[i, b] + h * fx[i, b] * im) * lin
                 vy[i, b] = (vy[i, b] + h * (fy[i, b] * im - g)) * lin
                 om[i, b] = (om[i, b] + h * tq[i, b] * ii) * ang
-        # (3a) contacts of the candidates (positions at the start of the substep)
+        # (3a) contacts of the candidates (positions at the start of the substep); the
+        # geometry (lever arms, effective masses) is fixed for the substep, so it is computed once
         n_c = 0
         for q in range(n_cand):
             m = cand_m[q]
@@ -381,58 +362,107 @@ def advance(
                     target = min(beta * (-phi) / h, max_push)
                     if vn < -e_thr:
                         target = max(target, -e_rest * vn)
-                c_idx[n_c] = q
+                rn = qx * ny - qy * nx
+                rt = qx * nx + qy * ny  # lever arm across the tangent t = (-ny, nx)
+                c_mem[n_c] = m
+                c_rob[n_c] = b
+                c_body[n_c] = i
                 c_nx[n_c] = nx
                 c_ny[n_c] = ny
+                c_qx[n_c] = qx
+                c_qy[n_c] = qy
+                c_rn[n_c] = rn
+                c_rt[n_c] = rt
+                c_kn[n_c] = 1.0 / (inv_mass[i] + rn * rn * inv_inertia[i])
+                c_kt[n_c] = 1.0 / (inv_mass[i] + rt * rt * inv_inertia[i])
                 c_target[n_c] = target
                 c_jn[n_c] = 0.0
                 c_jt[n_c] = 0.0
                 n_c += 1
-        # (3b) two Gauss-Seidel passes over the ropes (adjacent corner masses of a voxel never
-        # closer than rope_min) and the contacts: normal impulse >= 0, then Coulomb friction
+        # ropes that are taut now (adjacent corner masses of a voxel closer than rope_min)
+        n_r = 0
+        for q in range(n_rc):
+            ma = rope_a[rope_r[q]]
+            mb = rope_b[rope_r[q]]
+            b = rope_bi[q]
+            ia = member_body[ma]
+            ib = member_body[mb]
+            dx = px[ib, b] + rx[mb, b] - px[ia, b] - rx[ma, b]
+            dy = py[ib, b] + ry[mb, b] - py[ia, b] - ry[ma, b]
+            d2 = dx * dx + dy * dy
+            if d2 < rope_min * rope_min:
+                length = math.sqrt(d2)
+                nx = dx / length
+                ny = dy / length
+                ra = rx[ma, b] * ny - ry[ma, b] * nx
+                rb = rx[mb, b] * ny - ry[mb, b] * nx
+                kk = inv_mass[ia] + ra * ra * inv_inertia[ia]
+                kk += inv_mass[ib] + rb * rb * inv_inertia[ib]
+                r_a[n_r] = ma
+                r_b[n_r] = mb
+                r_rob[n_r] = b
+                r_nx[n_r] = nx
+                r_ny[n_r] = ny
+                r_k[n_r] = 1.0 / kk
+                r_target[n_r] = min(beta * (rope_min - length) / h, max_push)
+                n_r += 1
+        # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push apart;
+        # normal impulse >= 0, then Coulomb friction |j_t| <= mu j_n (accumulated per contact)
         for _it in range(N_ITERATIONS):
             # ropes first, so that the terrain (next) has the last word in each pass
-            for q in range(n_rc):
-                _rope_impulse(
-                    vx, vy, om, px, py, rx, ry, member_body, inv_mass, inv_inertia,
-                    rope_a[rope_r[q]], rope_b[rope_r[q]], rope_bi[q], rope_min, beta, max_push, h,
-                )  # fmt: skip
+            for q in range(n_r):
+                ma = r_a[q]
+                mb = r_b[q]
+                b = r_rob[q]
+                ia = member_body[ma]
+                ib = member_body[mb]
+                nx = r_nx[q]
+                ny = r_ny[q]
+                vax = vx[ia, b] - om[ia, b] * ry[ma, b]
+                vay = vy[ia, b] + om[ia, b] * rx[ma, b]
+                vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
+                vby = vy[ib, b] + om[ib, b] * rx[mb, b]
+                vrel = (vbx - vax) * nx + (vby - vay) * ny
+                if vrel < r_target[q]:
+                    j = (r_target[q] - vrel) * r_k[q]
+                    ra = rx[ma, b] * ny - ry[ma, b] * nx
+                    rb = rx[mb, b] * ny - ry[mb, b] * nx
+                    vx[ia, b] -= j * nx * inv_mass[ia]
+                    vy[ia, b] -= j * ny * inv_mass[ia]
+                    om[ia, b] -= j * ra * inv_inertia[ia]
+                    vx[ib, b] += j * nx * inv_mass[ib]
+                    vy[ib, b] += j * ny * inv_mass[ib]
+                    om[ib, b] += j * rb * inv_inertia[ib]
             for q in range(n_c):
-                m = cand_m[c_idx[q]]
-                b = cand_b[c_idx[q]]
-                i = member_body[m]
+                b = c_rob[q]
+                i = c_body[q]
                 im = inv_mass[i]
                 ii = inv_inertia[i]
                 nx = c_nx[q]
                 ny = c_ny[q]
-                qx = rx[m, b] - radius * nx
-                qy = ry[m, b] - radius * ny
+                qx = c_qx[q]
+                qy = c_qy[q]
                 wvx = vx[i, b] - om[i, b] * qy
                 wvy = vy[i, b] + om[i, b] * qx
-                rn = qx * ny - qy * nx
-                jn = c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) / (im + rn * rn * ii)
-                jn_new = max(jn, 0.0)
+                jn_new = max(c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) * c_kn[q], 0.0)
                 dj = jn_new - c_jn[q]
                 c_jn[q] = jn_new
                 vx[i, b] += dj * nx * im
                 vy[i, b] += dj * ny * im
-                om[i, b] += dj * rn * ii
-                tnx = -ny
-                tny = nx
+                om[i, b] += dj * c_rn[q] * ii
                 wvx = vx[i, b] - om[i, b] * qy
                 wvy = vy[i, b] + om[i, b] * qx
-                rt = qx * tny - qy * tnx
-                bound = mu * c_jn[q]
-                jt = c_jt[q] - (wvx * tnx + wvy * tny) / (im + rt * rt * ii)
+                bound = mu * jn_new
+                jt = c_jt[q] - (wvy * nx - wvx * ny) * c_kt[q]
                 jt_new = min(max(jt, -bound), bound)
                 dj = jt_new - c_jt[q]
                 c_jt[q] = jt_new
-                vx[i, b] += dj * tnx * im
-                vy[i, b] += dj * tny * im
-                om[i, b] += dj * rt * ii
+                vx[i, b] -= dj * ny * im
+                vy[i, b] += dj * nx * im
+                om[i, b] += dj * c_rt[q] * ii
         for q in range(n_c):
             if c_jn[q] > 0.0:
-                touched[cand_m[c_idx[q]], cand_b[c_idx[q]]] = 1.0
+                touched[c_mem[q], c_rob[q]] = 1.0
         # (4) move; rotate (cos, sin) by δ = ω·h with a 5th-order polynomial, then renormalize
         for i in range(n_bodies):
             for b in range(n_batch):
