@@ -122,3 +122,13 @@ def test_touch_window_switch_averages_touch() -> None:
     # the box falls 1 m (about 27 steps), then rests: the averaged touch ramps up over 15 steps
     ramp = [r for r in readings if 0.0 < r < 1.0]
     assert len(ramp) >= 10 and readings[-1] == 1.0
+
+
+def test_vectorizable_tanh_matches_libm() -> None:
+    import math
+
+    from vsr_sim_pkg.physics import _tanh
+
+    xs = np.concatenate([np.linspace(-30, 30, 20001), np.geomspace(1e-12, 1, 200)])
+    worst = max(abs(_tanh(float(x)) - math.tanh(float(x))) for x in np.concatenate([xs, -xs]))
+    assert worst <= 4.5e-16

@@ -54,6 +54,35 @@ ROPE_SLACK_M = 0.15
 N_ITERATIONS = 2
 
 
+# exp/tanh written out so that loops over robots vectorize (libm's tanh is a scalar call: it was
+# a fifth of the sensing time). Range reduction exp(y) = 2^k·exp(r), |r| <= ln2/2, and a
+# degree-13 Taylor polynomial: |relative error| < 3e-16 (tests compare with math.tanh).
+_LOG2E = 1.4426950408889634
+_LN2_HI = 0.6931471803691238
+_LN2_LO = 1.9082149292705877e-10
+_POW2 = 2.0 ** np.arange(0, 64, dtype=np.float64)
+_INV_FACT = np.array([1.0 / math.factorial(n) for n in range(14)])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _exp_nonneg(y):
+    """exp(y) for 0 <= y <= 44 (what tanh needs)."""
+    k = math.floor(y * _LOG2E + 0.5)
+    r = (y - k * _LN2_HI) - k * _LN2_LO
+    p = _INV_FACT[13]
+    for n in range(12, -1, -1):
+        p = p * r + _INV_FACT[n]
+    return p * _POW2[int(k)]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _tanh(x):
+    """tanh(x) to within 1e-15 absolute, vectorizable (no libm call)."""
+    a = min(abs(x), 22.0)  # tanh(22) == 1.0 in double precision
+    t = 1.0 - 2.0 / (_exp_nonneg(2.0 * a) + 1.0)
+    return t if x >= 0.0 else -t
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _unpack(state):
     """Views of the body state fields: position, velocity, angular velocity, rotation."""
@@ -511,6 +540,8 @@ def sense(
     qvy = np.empty((n_mem, n_batch))
     ux = np.empty(n_batch)
     uy = np.empty(n_batch)
+    sum_x = np.empty(n_batch)
+    sum_y = np.empty(n_batch)
     for m in range(n_mem):
         i = member_body[m]
         ox = member_offset[m, 0]
@@ -551,7 +582,7 @@ def sense(
                     area2 += corner_w[0, m0 + q, b] * corner_w[1, m0 + q2, b]
                     area2 -= corner_w[0, m0 + q2, b] * corner_w[1, m0 + q, b]
                 ratio = 0.5 * area2 / area0
-                table[v, SLOT_AREA, b] = 0.5 + 0.5 * math.tanh(4.0 * (ratio - 1.0))
+                table[v, SLOT_AREA, b] = 0.5 + 0.5 * _tanh(4.0 * (ratio - 1.0))
         if voxel_sensors[v, 1]:  # touch, optionally averaged over a window
             for b in range(n_batch):
                 touch = max(
@@ -572,14 +603,15 @@ def sense(
                 cvy = 0.25 * (qvy[m0, b] + qvy[m0 + 1, b] + qvy[m0 + 2, b] + qvy[m0 + 3, b])
                 vel_hist[v, hist_slot, 0, b] = cvx * ux[b] + cvy * uy[b]
                 vel_hist[v, hist_slot, 1, b] = -cvx * uy[b] + cvy * ux[b]
+            sum_x[:] = 0.0
+            sum_y[:] = 0.0
+            for k in range(hist_count):  # window sums, vectorized over the robots
+                for b in range(n_batch):
+                    sum_x[b] += vel_hist[v, k, 0, b]
+                    sum_y[b] += vel_hist[v, k, 1, b]
             for b in range(n_batch):
-                ax = 0.0
-                ay = 0.0
-                for k in range(hist_count):
-                    ax += vel_hist[v, k, 0, b]
-                    ay += vel_hist[v, k, 1, b]
-                table[v, SLOT_VEL_X, b] = 0.5 + 0.5 * math.tanh(ax / hist_count / 4.0)
-                table[v, SLOT_VEL_Y, b] = 0.5 + 0.5 * math.tanh(ay / hist_count / 4.0)
+                table[v, SLOT_VEL_X, b] = 0.5 + 0.5 * _tanh(sum_x[b] / hist_count / 4.0)
+                table[v, SLOT_VEL_Y, b] = 0.5 + 0.5 * _tanh(sum_y[b] / hist_count / 4.0)
         if voxel_sensors[v, 3]:  # vision rays from the voxel centre, relative to its x-axis
             for b in range(n_batch):
                 cx = vcentre[0, v, b]
