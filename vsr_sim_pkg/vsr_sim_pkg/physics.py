@@ -192,9 +192,10 @@ def advance(
 ):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
-    ``state[S_*, body, robot]`` is updated in place; ``actuation[voxel, robot]`` in
+    ``state[S_*, body, robot]`` is updated in place; ``actuation[robot, voxel]`` is clipped to
     [-1, 1] (+1 contracts); ``touched[member, robot]`` becomes 1 for members that received a
-    contact impulse during the step.
+    contact impulse during the step. Returns -1, or the flat index of the first non-finite
+    actuation value (then nothing was changed).
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_bodies, n_batch = px.shape
@@ -253,13 +254,19 @@ def advance(
     c_jn = np.empty(n_pairs)
     c_jt = np.empty(n_pairs)
 
+    n_vox = actuation.shape[1]
+    for b in range(n_batch):
+        for v in range(n_vox):
+            f = actuation[b, v]
+            if not (-math.inf < f < math.inf):
+                return b * n_vox + v  # reject non-finite actuation before touching the state
     for s in range(n_spr):
         r_min = spring_len[s, 0]
         r0 = spring_len[s, 1]
         r_max = spring_len[s, 2]
         v = spring_voxel[s]
         for b in range(n_batch):
-            f = min(1.0, max(-1.0, actuation[v, b]))
+            f = min(1.0, max(-1.0, actuation[b, v]))
             if f >= 0.0:
                 rest[s, b] = r0 - (r0 - r_min) * f
             else:
@@ -508,6 +515,7 @@ def advance(
                 inv = 1.0 / math.sqrt(c1 * c1 + s1 * s1)
                 rc[i, b] = c1 * inv
                 rs[i, b] = s1 * inv
+    return -1
 
 
 @njit(cache=True, error_model="numpy")

@@ -188,7 +188,7 @@ class BatchWorld:
         self._corners = np.zeros((2, nm, B))
         self._voxel_centre = np.zeros((2, nv, B))
         self._centre = np.zeros((2, B))
-        self.actuation = np.zeros((B, nv))
+        self._actuation = np.zeros((B, nv))
         self.t = 0.0
         self.steps = 0
         self._sense()
@@ -201,25 +201,27 @@ class BatchWorld:
 
     def advance(self, actuation: np.ndarray) -> None:
         """The physics half of :meth:`step` (separate so that benchmarks can time it)."""
-        act = np.asarray(actuation, dtype=np.float64)
+        act = actuation
+        if not (isinstance(act, np.ndarray) and act.dtype == np.float64):
+            act = np.asarray(act, dtype=np.float64)
         if act.shape != (self.n_robots, self.model.n_voxels):
             raise VsrInputError(
                 f"actuation of shape {act.shape}: allowed is "
                 f"({self.n_robots}, {self.model.n_voxels}) (robots, voxels)"
             )
-        if not np.all(np.isfinite(act)):
-            bad = act[~np.isfinite(act)][0]
-            raise VsrInputError(f"actuation value {bad}: allowed are finite numbers in [-1, 1]")
-        self.actuation = np.clip(act, -1.0, 1.0)
         m = self.model
-        physics.advance(
-            self.state, self.seg, self.touched, np.ascontiguousarray(self.actuation.T),
+        bad = physics.advance(
+            self.state, self.seg, self.touched, act,
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
             m.spring_len, m.spring_k, m.spring_c, m.rope_a, m.rope_b,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
             self.options.substeps,
         )  # fmt: skip
+        if bad >= 0:
+            value = act.reshape(-1)[bad]
+            raise VsrInputError(f"actuation value {value}: allowed are finite numbers in [-1, 1]")
+        self._actuation = act
         self.t += CONTROL_DT_S
         self.steps += 1
         self._hist_step += 1
@@ -252,6 +254,11 @@ class BatchWorld:
         if sigma > 0.0:
             obs = obs + self._noise.normal(0.0, sigma, size=obs.shape)
         return obs
+
+    @property
+    def actuation(self) -> np.ndarray:
+        """The actuation ``[B, n_voxels]`` that acted during the last step (clipped to [-1, 1])."""
+        return np.clip(self._actuation, -1.0, 1.0)
 
     @property
     def centre(self) -> np.ndarray:
