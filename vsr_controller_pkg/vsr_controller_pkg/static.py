@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import csv
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -166,12 +166,14 @@ def run_static(
     tanh_inputs: bool = False,
     rounding: str = "floor",
     compensate_variance: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> list[StaticRow]:
     """The §5.1 experiment: one :class:`StaticRow` per (topology, scope, criterion, rate, net).
 
     Rows come sorted by n_input, n_layers, scope, criterion (in the order given), rate, net.
     ``tanh_inputs``, ``rounding`` and ``compensate_variance`` are the 2D-VSR-Sim switches of
-    :class:`~vsr_controller_pkg.pruning.PrunableMLP`.
+    :class:`~vsr_controller_pkg.pruning.PrunableMLP`. ``progress(done, total)`` is called after
+    every batch, in units of network parameters processed (the cost is about proportional).
     """
     if isinstance(n_nets, bool) or not isinstance(n_nets, (int, np.integer)) or n_nets < 1:
         raise VsrInputError(f"n_nets must be an integer >= 1: got {n_nets!r}")
@@ -184,6 +186,11 @@ def run_static(
     n_steps = round(duration_s / dt_s) + 1  # k = 0 … 100
     k_prune = round(t_prune_s / dt_s)
     rows: list[StaticRow] = []
+    total = n_nets * sum(
+        n_params(topology(n_input, 1, n_layers))
+        for n_input in input_sizes for n_layers in layer_counts
+    )
+    done = 0
     for n_input in input_sizes:
         x = static_inputs(n_input, n_steps, dt_s)
         for n_layers in layer_counts:
@@ -202,6 +209,9 @@ def run_static(
                 diff = np.abs(y[:, :, k_prune:] - y_ref[:, None, k_prune:])
                 # Equation (1) as printed: Σ over k = 50…100, divided by 50.
                 errors[j0:j1] = diff.sum(axis=2) / (n_steps - 1 - k_prune)
+                done += (j1 - j0) * thetas.shape[1]
+                if progress is not None:
+                    progress(done, total)
             for v, spec in enumerate(specs):
                 for j in range(n_nets):
                     rows.append(
@@ -373,11 +383,20 @@ def plot_fig5(
     return out
 
 
-def static_experiment(out_dir: str | Path, n_nets: int = 10, seed: int = 0) -> dict[str, object]:
-    """``vsr static``: ``static.csv``, ``fig4.png`` and ``fig5.png`` in ``out_dir``; a summary."""
+def static_experiment(
+    out_dir: str | Path,
+    n_nets: int = 10,
+    seed: int = 0,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, object]:
+    """``vsr static``: ``static.csv``, ``fig4.png`` and ``fig5.png`` in ``out_dir``; a summary.
+
+    ``progress`` is passed to :func:`run_static` (the figures take a few more seconds).
+    """
     out = Path(out_dir)
     t0 = time.perf_counter()
-    rows = run_static(n_nets=n_nets, seed=seed)
+    rows = run_static(n_nets=n_nets, seed=seed, progress=progress)
     run_s = time.perf_counter() - t0
     csv_path = write_static_csv(rows, out / "static.csv")
     fig4 = plot_fig4(rows, out / "fig4.png")

@@ -7,24 +7,44 @@ the nodes, so that every front end runs exactly the same episode for the same fl
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from vsr_controller_pkg.controllers import NeuralController, build_controller
+from vsr_controller_pkg.genome import (
+    ControllerConfig,
+    Genome,
+    is_random_genome,
+    load_genome,
+    resolve_genome,
+)
 from vsr_controller_pkg.open_loop import is_open_loop, parse_open_loop
-from vsr_sim_pkg.episode import REPORT_TIMES_S, run_episode
+from vsr_controller_pkg.pruning import parse_prune_spec
+from vsr_evolution_pkg.cli.common import explicit_flags
+from vsr_sim_pkg.episode import REPORT_TIMES_S, Controller, EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recorder, Recording
-from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 NEURAL = ("centralized", "homo-distributed", "hetero-distributed")
+#: Start of the pre-pruning velocity window (EXPERIMENTS.md RQ3: pre-pruning is 5–20 s of life);
+#: 0 when pruning comes earlier.
+PRE_PRUNING_START_S = 5.0
 
 
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """Everything that determines an in-process episode (the CLI's episode flags)."""
+    """Everything that determines an in-process episode (the CLI's episode flags).
+
+    ``controller`` is an open-loop spec (``constant:F``, ``sinusoid:F:P``) or a neural
+    architecture; for the latter ``layers``, ``nc``, ``genome`` (a file, ``random:SEED``, or None
+    for ``random:<seed>``), ``prune`` (``CRITERION:RATE[:SCOPE]`` or None) and ``t_prune_s``
+    apply. ``seed`` seeds the random terrain and the random pruning criterion.
+    """
 
     morphology: str = "biped-4x3"
     sensors: str = "spined-touch-sighted"
@@ -35,31 +55,96 @@ class EpisodeSpec:
     seed: int = 0
     substeps: int | None = None
     record: str | None = None
+    layers: int = 1
+    nc: int = 2
+    genome: str | None = None
+    prune: str | None = None
+    t_prune_s: float = 20.0
+    signal_update: str = "delayed"
+
+    @property
+    def neural(self) -> bool:
+        """Whether the controller is one of the paper's neural architectures."""
+        return self.controller in NEURAL
+
+
+def _no_prune(text: str | None) -> bool:
+    return text is None or text.strip().lower() in ("", "none")
 
 
 def episode_from_args(args: argparse.Namespace) -> EpisodeSpec:
-    """The episode named by parsed ``add_episode_arguments`` flags (validated later, on build)."""
-    if args.controller in NEURAL:
-        raise VsrInputError(
-            f"controller {args.controller!r} is not available yet in this build: allowed now are "
-            "constant:F and sinusoid:FREQ:PHASE_PER_COLUMN"
-        )
-    if getattr(args, "prune", None):
-        raise VsrInputError(
-            f"--prune {args.prune!r} needs a neural controller (centralized, homo-distributed, "
-            f"hetero-distributed); {args.controller!r} has no synapses to prune"
-        )
+    """The episode named by parsed ``add_episode_arguments`` flags (validated later, on build).
+
+    Defaults that depend on other choices, applied only to flags the user did not give:
+    a genome file supplies its architecture, morphology, sensors, layers, nc and pruning;
+    homo-distributed uses the ``uniform`` sensors.
+    """
+    given = explicit_flags(args)
+    values = {
+        "controller": args.controller, "morphology": args.morphology, "sensors": args.sensors,
+        "layers": getattr(args, "layers", 1), "nc": getattr(args, "nc", 2),
+        "prune": getattr(args, "prune", None), "t_prune": getattr(args, "t_prune", 20.0),
+    }
+    genome = getattr(args, "genome", None)
+    if genome is not None and not is_random_genome(genome):
+        if "controller" in given and args.controller not in NEURAL:
+            raise VsrInputError(
+                f"--genome {genome!r} needs a neural controller (centralized, homo-distributed, "
+                f"hetero-distributed): got --controller {args.controller!r}"
+            )
+        config = load_genome(genome).config
+        from_file = {
+            "controller": config.architecture, "morphology": config.morphology.to_grid_string(),
+            "sensors": config.sensors, "layers": config.layers, "nc": config.nc,
+        }
+        if config.prune is not None:
+            from_file |= {"prune": str(config.prune), "t_prune": config.t_prune_s}
+        if _same_shape(config.morphology.name, config.morphology):  # keep the readable name
+            from_file["morphology"] = config.morphology.name
+        for key, value in from_file.items():
+            if key not in given:
+                values[key] = value
+    controller = values["controller"]
+    if controller in NEURAL:
+        if controller == "homo-distributed" and "sensors" not in given and (
+            genome is None or is_random_genome(genome)
+        ):
+            values["sensors"] = "uniform"
+    else:
+        if genome is not None:
+            raise VsrInputError(
+                f"--genome {genome!r} needs a neural controller (centralized, homo-distributed, "
+                f"hetero-distributed); {controller!r} has no parameters"
+            )
+        if not _no_prune(values["prune"]):
+            raise VsrInputError(
+                f"--prune {values['prune']!r} needs a neural controller (centralized, "
+                f"homo-distributed, hetero-distributed); {controller!r} has no synapses to prune"
+            )
     return EpisodeSpec(
-        morphology=args.morphology,
-        sensors=args.sensors,
+        morphology=values["morphology"],
+        sensors=values["sensors"],
         terrain=args.terrain,
         duration_s=args.duration,
-        controller=args.controller,
+        controller=controller,
         t_start_s=args.t_start,
         seed=args.seed,
         substeps=getattr(args, "substeps", None),
         record=getattr(args, "record", None),
+        layers=values["layers"],
+        nc=values["nc"],
+        genome=genome,
+        prune=None if _no_prune(values["prune"]) else values["prune"],
+        t_prune_s=values["t_prune"],
     )
+
+
+def _same_shape(name: str, morphology: Morphology) -> bool:
+    """Whether the morphology name ``name`` parses to ``morphology``'s grid."""
+    try:
+        return parse_morphology(name) == morphology
+    except VsrInputError:
+        return False
 
 
 def run_single_episode(spec: EpisodeSpec) -> dict:
@@ -76,20 +161,63 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
     return summary
 
 
+def _velocity(result: EpisodeResult, t0: float, t1: float) -> float | None:
+    """v_x over [t0, t1] of robot 0, or None when the window is empty."""
+    if t1 - t0 < 1e-9:
+        return None
+    return float(result.velocity_x(t0, t1)[0])
+
+
+def build_neural_controller(
+    spec: EpisodeSpec,
+    morphology: Morphology,
+    sensors: SensorLayout,
+    on_prune: Callable[[float], None] | None = None,
+) -> tuple[NeuralController, Genome]:
+    """The neural controller of ``spec`` for one robot, and the genome it runs."""
+    config = ControllerConfig(
+        architecture=spec.controller, morphology=morphology, sensors=sensors.name,
+        layers=spec.layers, nc=spec.nc,
+        prune=None if spec.prune is None else parse_prune_spec(spec.prune),
+        t_prune_s=spec.t_prune_s,
+    )
+    genome = resolve_genome(spec.genome or f"random:{spec.seed}", config)
+    controller = build_controller(
+        spec.controller, morphology, sensors, spec.layers, spec.nc, genome.theta,
+        prune=config.prune, t_prune_s=spec.t_prune_s, seed=spec.seed, on_prune=on_prune,
+        signal_update=spec.signal_update,
+    )
+    return controller, genome
+
+
 def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Recording | None]:
-    """Run ``spec``; return the summary and, if ``keep``, the per-step recording."""
+    """Run ``spec``; return the summary and, if ``keep``, the per-step recording.
+
+    Neural controllers add ``layers``, ``nc``, ``params``, ``genome`` and the efficiency figures
+    (``active_connections``, ``total_connections``, ``multiply_adds``, ``dense_multiply_adds``:
+    per robot, per control step, at the end of the episode); with pruning also ``prune``,
+    ``t_prune``, ``pruned_at`` and ``vx_pre`` over [5 s (0 if t_p ≤ 5 s), t_p] and ``vx_post``
+    over [t_p, t_f] (None when the episode ends before t_p).
+    """
     morphology = parse_morphology(spec.morphology)
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)
-    if not is_open_loop(spec.controller):
+    if not spec.neural and not is_open_loop(spec.controller):
         raise VsrInputError(
             f"unknown controller {spec.controller!r}: allowed are constant:F, "
             "sinusoid:FREQ:PHASE_PER_COLUMN, " + ", ".join(NEURAL)
         )
-    controller = parse_open_loop(spec.controller, morphology)
     options = SimOptions() if spec.substeps is None else SimOptions(substeps=spec.substeps)
     world = BatchWorld(morphology, sensors, [terrain], options)
     recorder = Recorder(world) if keep else None
+    neural: NeuralController | None = None
+    genome = None
+    if spec.neural:
+        on_prune = (lambda t_s: recorder.event("pruning")) if recorder is not None else None
+        neural, genome = build_neural_controller(spec, morphology, sensors, on_prune)
+        controller: Controller = neural
+    else:
+        controller = parse_open_loop(spec.controller, morphology)
     result = run_episode(world, controller, spec.duration_s, recorder=recorder)
     t_end = float(result.t[-1])
     t0 = spec.t_start_s if spec.t_start_s < t_end else 0.0
@@ -108,5 +236,26 @@ def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Re
         "steps": result.steps,
         "wall_s": result.wall_s,
     }
+    if neural is not None and genome is not None:
+        summary |= {
+            "layers": spec.layers,
+            "nc": spec.nc,
+            "params": neural.n_params,
+            "genome": spec.genome or f"random:{spec.seed}",
+            **neural.efficiency(0),
+        }
+        if neural.prune_spec is not None:
+            t_p = spec.t_prune_s
+            pre = [PRE_PRUNING_START_S if t_p > PRE_PRUNING_START_S else 0.0, min(t_p, t_end)]
+            post = [min(t_p, t_end), t_end]
+            summary |= {
+                "prune": str(neural.prune_spec),
+                "t_prune": t_p,
+                "pruned_at": neural.pruned_at_s,
+                "vx_pre": _velocity(result, *pre),
+                "vx_pre_window": pre,
+                "vx_post": _velocity(result, *post) if t_p < t_end else None,
+                "vx_post_window": post,
+            }
     recording = recorder.recording({"summary": summary}) if recorder is not None else None
     return summary, recording

@@ -30,6 +30,7 @@ PROG = "vsr"
 SUBCOMMANDS: list[str] = [
     "info",
     "simulate",
+    "static",
     "render",
     "bench",
     "warmup",

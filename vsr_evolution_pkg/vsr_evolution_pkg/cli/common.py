@@ -104,6 +104,39 @@ def non_negative_int(text: str) -> int:
 # ---------------------------------------------------------------------------------------------
 # Episode flags (INTERFACES.md, "vsr simulate flags"; shared by simulate / evolve / episode)
 
+#: Attribute of the parsed namespace holding the episode flags given on the command line.
+EXPLICIT_ATTR = "explicit_flags"
+
+
+class _ExplicitStore(argparse.Action):
+    """``store``, and remember that the user gave the flag.
+
+    Some defaults depend on other choices (homo-distributed wants ``uniform`` sensors; a genome
+    file carries its own architecture, morphology and pruning), which is only right for flags the
+    user left alone. A default value cannot tell "left alone" from "typed the default", so the
+    flags record themselves in ``namespace.explicit_flags``.
+    """
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        setattr(namespace, self.dest, values)
+        given = getattr(namespace, EXPLICIT_ATTR, None)
+        if given is None:
+            given = set()
+            setattr(namespace, EXPLICIT_ATTR, given)
+        given.add(self.dest)
+
+
+def explicit_flags(args: argparse.Namespace) -> frozenset[str]:
+    """Destinations of the episode flags given on the command line (see :class:`_ExplicitStore`)."""
+    return frozenset(getattr(args, EXPLICIT_ATTR, None) or ())
+
+
 EPISODE_DEFAULTS: dict[str, Any] = {
     "morphology": "biped-4x3",
     "sensors": "spined-touch-sighted",
@@ -132,8 +165,10 @@ def add_episode_arguments(
     """
     d = EPISODE_DEFAULTS
     group = parser.add_argument_group(title) if title else parser
+    parser.set_defaults(**{EXPLICIT_ATTR: None})
     group.add_argument(
         "--morphology",
+        action=_ExplicitStore,
         metavar="SHAPE",
         default=d["morphology"],
         help="robot shape, e.g. biped-4x3, worm-5x1 (see: vsr info morphology); "
@@ -141,12 +176,16 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--sensors",
+        action=_ExplicitStore,
         metavar="CONF",
         default=d["sensors"],
-        help="sensor configuration of the voxels, e.g. spined-touch-sighted; default: %(default)s",
+        help="sensor configuration of the voxels, e.g. spined-touch-sighted, uniform; default: "
+        "%(default)s, except uniform for homo-distributed (its one network needs the same number "
+        "of readings in every voxel)",
     )
     group.add_argument(
         "--terrain",
+        action=_ExplicitStore,
         metavar="NAME",
         default=d["terrain"],
         help="terrain: flat, hilly-H-W-SEED or hilly-H-W-rnd, ... (see: vsr info terrain); "
@@ -154,6 +193,7 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--duration",
+        action=_ExplicitStore,
         metavar="SECONDS",
         type=positive_float,
         default=d["duration"],
@@ -161,6 +201,7 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--controller",
+        action=_ExplicitStore,
         metavar="KIND",
         default=d["controller"],
         help="constant:F | sinusoid:FREQ:PHASE_PER_COLUMN (voxel in grid column x gets "
@@ -169,6 +210,7 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--layers",
+        action=_ExplicitStore,
         metavar="N",
         type=non_negative_int,
         default=d["layers"],
@@ -176,6 +218,7 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--nc",
+        action=_ExplicitStore,
         metavar="N",
         type=non_negative_int,
         default=d["nc"],
@@ -184,21 +227,27 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--genome",
+        action=_ExplicitStore,
         metavar="FILE.json|random:SEED",
         default=d["genome"],
-        help="controller parameters: a genome JSON file (e.g. best.json of vsr evolve) or "
-        "random:SEED for random weights",
+        help="controller parameters of a neural controller: a genome JSON file (e.g. best.json "
+        "of vsr evolve; its architecture, morphology, sensors, layers, nc and pruning apply to "
+        "every flag not given) or random:SEED for theta ~ U(-1, 1); default: random:SEED with "
+        "SEED = --seed",
     )
     group.add_argument(
         "--prune",
+        action=_ExplicitStore,
         metavar="CRITERION:RATE[:SCOPE]",
         default=d["prune"],
         help="prune the network at --t-prune: criterion weight, signal-mean, abs-signal-mean, "
         "signal-variance or random; RATE in [0, 1] (fraction of synapses removed); scope network "
-        "(default), layer or neuron. Default: no pruning",
+        "(default), layer or neuron; 'none' for no pruning. Default: no pruning (or the genome "
+        "file's)",
     )
     group.add_argument(
         "--t-prune",
+        action=_ExplicitStore,
         metavar="SECONDS",
         type=non_negative_float,
         default=d["t_prune"],
@@ -206,6 +255,7 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--t-start",
+        action=_ExplicitStore,
         metavar="SECONDS",
         type=non_negative_float,
         default=d["t_start"],
@@ -214,12 +264,14 @@ def add_episode_arguments(
     )
     group.add_argument(
         "--record",
+        action=_ExplicitStore,
         metavar="BAGDIR",
         default=d["record"],
         help="record the episode as a rosbag2 directory (MCAP, zstd) at BAGDIR",
     )
     group.add_argument(
         "--seed",
+        action=_ExplicitStore,
         metavar="N",
         type=int,
         default=d["seed"],
@@ -231,8 +283,10 @@ def add_episode_arguments(
 
 __all__ = [
     "EPISODE_DEFAULTS",
+    "EXPLICIT_ATTR",
     "add_episode_arguments",
     "add_json_argument",
+    "explicit_flags",
     "non_negative_float",
     "non_negative_int",
     "positive_float",

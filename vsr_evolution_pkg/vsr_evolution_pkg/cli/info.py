@@ -3,6 +3,8 @@
 * ``vsr info morphology SHAPE --sensors CONF [--json]``: grid, voxel order, sensors per voxel,
   ``n_readings`` (the length of the centralized input vector).
 * ``vsr info terrain NAME [--seed N] [--json]``: the ground polyline.
+* ``vsr info params --morphology SHAPE --sensors CONF --controller ARCH --layers N [--nc 2]
+  [--json]``: ``params``, the length of θ, and the layer sizes of the networks.
 """
 
 from __future__ import annotations
@@ -10,15 +12,21 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vsr_evolution_pkg.cli.common import EPISODE_DEFAULTS, add_json_argument, print_json
+from vsr_evolution_pkg.cli.common import (
+    EPISODE_DEFAULTS,
+    add_json_argument,
+    non_negative_int,
+    print_json,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``vsr info`` and its subcommands."""
     parser = subparsers.add_parser(
         "info",
-        help="describe a morphology with its sensors, or a terrain",
-        description="Describe a morphology with its sensors, or a terrain.",
+        help="describe a morphology with its sensors, a terrain, or a controller's size",
+        description="Describe a morphology with its sensors, a terrain, or the number of "
+        "parameters of a neural controller.",
     )
     parser.set_defaults(func=run)  # the subcommands below set their own func
     sub = parser.add_subparsers(dest="info_command", metavar="WHAT", required=True)
@@ -65,6 +73,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_argument(terrain)
     terrain.set_defaults(func=run_terrain)
+
+    params = sub.add_parser(
+        "params",
+        help="length of theta (params) of a neural controller",
+        description="Length of the parameter vector theta of a neural controller (the genome "
+        "size evolution searches) and the layer sizes of its networks. Hidden layers are as wide "
+        "as their network's input; distributed voxel networks read their sensors plus 4*nc "
+        "communication values and output 1 + 4*nc values.",
+    )
+    params.add_argument("--morphology", metavar="SHAPE", default=EPISODE_DEFAULTS["morphology"],
+                        help="robot shape (see: vsr info morphology); default: %(default)s")
+    params.add_argument("--sensors", metavar="CONF", default=None,
+                        help="sensor configuration; default: spined-touch-sighted, or uniform "
+                        "for homo-distributed")
+    params.add_argument("--controller", metavar="ARCH", default="centralized",
+                        help="centralized | homo-distributed | hetero-distributed; "
+                        "default: %(default)s")
+    params.add_argument("--layers", metavar="N", type=non_negative_int,
+                        default=EPISODE_DEFAULTS["layers"],
+                        help="hidden layers per network; default: %(default)s")
+    params.add_argument("--nc", metavar="N", type=non_negative_int,
+                        default=EPISODE_DEFAULTS["nc"],
+                        help="communication channels per side (distributed only); "
+                        "default: %(default)s")
+    add_json_argument(params)
+    params.set_defaults(func=run_params)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -141,7 +175,64 @@ def run_terrain(args: argparse.Namespace) -> int:
     return 0
 
 
+def params_info(
+    controller: str, shape: str, sensors: str | None, layers: int, nc: int
+) -> dict[str, Any]:
+    """The JSON object of ``vsr info params``."""
+    from vsr_controller_pkg.controllers import controller_topologies
+    from vsr_controller_pkg.mlp import n_params
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    if sensors is None:
+        sensors = "uniform" if controller == "homo-distributed" else EPISODE_DEFAULTS["sensors"]
+    morphology = parse_morphology(shape)
+    layout = parse_sensor_config(sensors, morphology)
+    topologies = controller_topologies(controller, morphology, layout, layers, nc)
+    info: dict[str, Any] = {
+        "controller": controller,
+        "morphology": morphology.name,
+        "sensors": layout.name,
+        "layers": layers,
+        "params": sum(n_params(t) for t in topologies),
+    }
+    if controller != "centralized":
+        info["nc"] = nc
+    if controller == "hetero-distributed":
+        info["voxel_topologies"] = [list(t) for t in topologies]
+        info["voxel_params"] = [n_params(t) for t in topologies]
+    else:
+        info["topology"] = list(topologies[0])
+    if controller == "homo-distributed":
+        info["voxels"] = morphology.n_voxels  # the one network runs in every voxel
+    return info
+
+
+def run_params(args: argparse.Namespace) -> int:
+    """``vsr info params``."""
+    info = params_info(args.controller, args.morphology, args.sensors, args.layers, args.nc)
+    if args.json:
+        print_json(info)
+        return 0
+    head = (f"{info['controller']} controller of {info['morphology']} with {info['sensors']} "
+            f"sensors, {info['layers']} hidden layer(s)")
+    if "nc" in info:
+        head += f", nc = {info['nc']}"
+    lines = [head, f"params: {info['params']}"]
+    if "topology" in info:
+        sizes = "-".join(map(str, info["topology"]))
+        shared = f" (cloned into all {info['voxels']} voxels)" if "voxels" in info else ""
+        lines.append(f"network: {sizes}{shared}")
+    else:
+        for i, (sizes, p) in enumerate(
+            zip(info["voxel_topologies"], info["voxel_params"], strict=True)
+        ):
+            lines.append(f"  voxel {i:3d}: {'-'.join(map(str, sizes))}  ({p} params)")
+    print("\n".join(lines))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Dispatch to the ``vsr info`` subcommand (argparse normally sets ``func`` directly)."""
-    handlers = {"morphology": run_morphology, "terrain": run_terrain}
+    handlers = {"morphology": run_morphology, "terrain": run_terrain, "params": run_params}
     return handlers[args.info_command](args)
