@@ -16,7 +16,7 @@ export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export ROS_LOG_DIR="${ROS_LOG_DIR:-$OUT/ros-log}"
 
-EPISODE=(--morphology biped-4x3 --terrain flat --controller sinusoid:1.0:0.5 --duration 10)
+EPISODE=(--morphology biped-4x3 --terrain flat --controller sinusoid:2.0:-1.0 --duration 10 --t-start 2)
 
 trap 'rm -f "$OUT/summary.json.tmp"' EXIT
 
