@@ -109,3 +109,11 @@ def test_render_bad_input(capsys: pytest.CaptureFixture, tmp_path, argv: list[st
     code = main(["render", *argv])
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1 and needle in err
+
+
+def test_render_corrupt_recording(capsys: pytest.CaptureFixture, tmp_path) -> None:
+    bad = tmp_path / "corrupt.npz"
+    bad.write_bytes(b"this is not a recording")
+    code = main(["render", str(bad), "--out", str(tmp_path / "x.png")])
+    _, err = capsys.readouterr()
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "corrupt.npz" in err
