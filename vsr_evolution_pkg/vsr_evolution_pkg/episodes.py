@@ -93,6 +93,12 @@ def episode_from_args(args: argparse.Namespace) -> EpisodeSpec:
                 f"hetero-distributed): got --controller {args.controller!r}"
             )
         config = load_genome(genome).config
+        if "controller" in given and args.controller != config.architecture:
+            # Said first: the other flags the file supplies may not even fit this architecture.
+            raise VsrInputError(
+                f"genome {genome!r} was made for another controller: it has architecture "
+                f"{config.architecture!r} (not {args.controller!r})"
+            )
         from_file = {
             "controller": config.architecture, "morphology": config.morphology.to_grid_string(),
             "sensors": config.sensors, "layers": config.layers, "nc": config.nc,
@@ -136,6 +142,7 @@ def episode_from_args(args: argparse.Namespace) -> EpisodeSpec:
         genome=genome,
         prune=None if _no_prune(values["prune"]) else values["prune"],
         t_prune_s=values["t_prune"],
+        signal_update=getattr(args, "signal_update", "delayed"),
     )
 
 
@@ -242,6 +249,7 @@ def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Re
             "nc": spec.nc,
             "params": neural.n_params,
             "genome": spec.genome or f"random:{spec.seed}",
+            **({} if spec.controller == "centralized" else {"signal_update": spec.signal_update}),
             **neural.efficiency(0),
         }
         if neural.prune_spec is not None:

@@ -145,6 +145,7 @@ EPISODE_DEFAULTS: dict[str, Any] = {
     "controller": "centralized",
     "layers": 1,
     "nc": 2,
+    "signal_update": "delayed",
     "genome": None,
     "prune": None,
     "t_prune": 20.0,
@@ -159,8 +160,9 @@ def add_episode_arguments(
 ) -> argparse._ArgumentGroup:
     """Add the episode flags of INTERFACES.md to ``parser`` (definitions only).
 
-    Destinations: ``morphology sensors terrain duration controller layers nc genome prune
-    t_prune t_start record seed``. Override a default with ``parser.set_defaults(...)``.
+    Destinations: ``morphology sensors terrain duration controller layers nc signal_update genome
+    prune t_prune t_start record seed``; ``explicit_flags`` holds those given on the command line
+    (read it with :func:`explicit_flags`). Override a default with ``parser.set_defaults(...)``.
     Returns the argument group so callers can add related flags next to them.
     """
     d = EPISODE_DEFAULTS
@@ -224,6 +226,15 @@ def add_episode_arguments(
         default=d["nc"],
         help="communication channels per side between neighbouring voxels of a distributed "
         "controller (n_c); default: %(default)s",
+    )
+    group.add_argument(
+        "--signal-update",
+        action=_ExplicitStore,
+        choices=("delayed", "in-place"),
+        default=d["signal_update"],
+        help="distributed controllers: delayed (the paper: a voxel reads its neighbours' outputs "
+        "of the previous step) or in-place (2D-VSR-Sim: voxels updated in voxel order, reading "
+        "the S and W neighbours' outputs of this step); default: %(default)s",
     )
     group.add_argument(
         "--genome",
