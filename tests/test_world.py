@@ -127,7 +127,7 @@ def test_touch_window_switch_averages_touch() -> None:
 def test_vectorizable_tanh_matches_libm() -> None:
     import math
 
-    from vsr_sim_pkg.physics import _tanh
+    from vsr_sim_pkg.numerics import tanh as _tanh
 
     xs = np.concatenate([np.linspace(-30, 30, 20001), np.geomspace(1e-12, 1, 200)])
     worst = max(abs(_tanh(float(x)) - math.tanh(float(x))) for x in np.concatenate([xs, -xs]))

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from vsr_controller_pkg.mlp import MLP, n_params, topology
+from vsr_controller_pkg.controllers import build_controller, controller_params
 from vsr_controller_pkg.open_loop import parse_open_loop
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
@@ -43,12 +43,12 @@ class SimBenchmark:
         return asdict(self)
 
 
-def _controller(name: str, morphology, n_readings: int, batch: int, seed: int):
+def _controller(name: str, morphology, sensors, batch: int, seed: int):
+    """The controller under test: the real centralized controller (35-35-10, no pruning)."""
     if name == "mlp":
-        sizes = topology(n_readings, morphology.n_voxels, 1)
-        theta = np.random.default_rng(seed).uniform(-1, 1, size=(batch, n_params(sizes)))
-        net = MLP(sizes, theta)
-        return lambda t, readings: net.forward(readings)
+        p = controller_params("centralized", morphology, sensors, 1)
+        theta = np.random.default_rng(seed).uniform(-1, 1, size=(batch, p))
+        return build_controller("centralized", morphology, sensors, 1, 2, theta)
     return parse_open_loop("sinusoid:1.0:0.5", morphology)
 
 
@@ -57,6 +57,8 @@ def _episode(world: BatchWorld, controller, duration_s: float) -> tuple[int, dic
     parts = {"physics": 0.0, "sensing": 0.0, "controller": 0.0}
     clock = time.perf_counter
     world.reset()
+    if hasattr(controller, "reset"):
+        controller.reset()
     actuation = np.zeros((world.n_robots, world.model.n_voxels))
     steps = 0
     while world.t < duration_s:
@@ -92,7 +94,7 @@ def simulator_throughput(
 
     def measure(n: int) -> tuple[float, int, dict[str, float]]:
         world = BatchWorld(shape, sensors, [ground] * n, options)
-        ctrl = _controller(controller, shape, sensors.n_readings, n, seed)
+        ctrl = _controller(controller, shape, sensors, n, seed)
         best = (np.inf, 0, {})
         for _ in range(repeats):
             start = time.perf_counter()

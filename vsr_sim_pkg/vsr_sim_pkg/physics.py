@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from vsr_sim_pkg.numerics import tanh as _tanh
+
 SLOT_AREA, SLOT_TOUCH, SLOT_VEL_X, SLOT_VEL_Y, SLOT_VISION = 0, 1, 2, 3, 4
 N_SLOTS = 9
 N_RAYS = 5
@@ -52,35 +54,6 @@ STEP_MARGIN_M = 0.3
 ROPE_SLACK_M = 0.15
 # Gauss-Seidel passes over ropes and contacts per substep.
 N_ITERATIONS = 2
-
-
-# exp/tanh written out so that loops over robots vectorize (libm's tanh is a scalar call: it was
-# a fifth of the sensing time). Range reduction exp(y) = 2^k·exp(r), |r| <= ln2/2, and a
-# degree-13 Taylor polynomial: |relative error| < 3e-16 (tests compare with math.tanh).
-_LOG2E = 1.4426950408889634
-_LN2_HI = 0.6931471803691238
-_LN2_LO = 1.9082149292705877e-10
-_POW2 = 2.0 ** np.arange(0, 64, dtype=np.float64)
-_INV_FACT = np.array([1.0 / math.factorial(n) for n in range(14)])
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _exp_nonneg(y):
-    """exp(y) for 0 <= y <= 44 (what tanh needs)."""
-    k = math.floor(y * _LOG2E + 0.5)
-    r = (y - k * _LN2_HI) - k * _LN2_LO
-    p = _INV_FACT[13]
-    for n in range(12, -1, -1):
-        p = p * r + _INV_FACT[n]
-    return p * _POW2[int(k)]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _tanh(x):
-    """tanh(x) to within 1e-15 absolute, vectorizable (no libm call)."""
-    a = min(abs(x), 22.0)  # tanh(22) == 1.0 in double precision
-    t = 1.0 - 2.0 / (_exp_nonneg(2.0 * a) + 1.0)
-    return t if x >= 0.0 else -t
 
 
 @njit(cache=True, error_model="numpy", inline="always")
