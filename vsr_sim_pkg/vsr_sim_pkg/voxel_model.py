@@ -8,9 +8,12 @@ welds, but solve the welds exactly by construction: all members welded together 
 Welds therefore cost nothing and can never drift apart, which is what makes an explicit
 integrator stable at a few substeps per 1/60 s step.
 
-Per voxel the 18 joints are replaced by 6 springs between member centres (4 sides, 2 central
-diagonals) at dyn4j's nominal stiffness for two 0.36 bodies (k = m_eff·(2π·8 Hz)², ζ = 0.3).
-With this calibration the passive biped sags as in 2D-VSR-Sim (SIMULATOR.md §9; see
+Per voxel the 18 joints are replaced by 10 springs: each side is two parallel springs between the
+facing corners of its two corner squares (like 2D-VSR-Sim's inner and outer side joints: they
+also keep the squares from spinning freely, which would leave a four-bar shear mechanism between
+rows of voxels), plus the two central diagonals between mass centres; all at dyn4j's nominal
+stiffness for two 0.36 kg bodies (k = m_eff·(2π·8 Hz)², ζ = 0.3). With this calibration the
+passive and actuated biped sag as in 2D-VSR-Sim (SIMULATOR.md §9; see
 ``tests/test_physics_reference.py``). Actuation moves every spring's rest length linearly
 between the lengths that give area ratios 1 ∓ 0.225, exactly as 2D-VSR-Sim does.
 """
