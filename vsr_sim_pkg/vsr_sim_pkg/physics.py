@@ -156,12 +156,48 @@ def _raycast(tx, ty, lo, hi, s, ox, oy, dx, dy, dmax):
     return best
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _spring_force(ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, oax, oay, obx, oby, rest, k, c):
+    """Force on body a (x, y) and the torques on a and b of one spring-damper between anchors.
+
+    (ca, sa), (cb, sb): the bodies' rotations; dp, dv0: position and velocity of b's centre
+    relative to a's; o*: the anchors in the bodies' frames. The force on b is the opposite.
+    """
+    rax = ca * oax - sa * oay
+    ray = sa * oax + ca * oay
+    rbx = cb * obx - sb * oby
+    rby = sb * obx + cb * oby
+    dx = dpx + rbx - rax
+    dy = dpy + rby - ray
+    length = math.sqrt(dx * dx + dy * dy)
+    inv = 1.0 / length
+    nx = dx * inv
+    ny = dy * inv
+    dvx = dvx0 - wb * rby + wa * ray
+    dvy = dvy0 + wb * rbx - wa * rax
+    f = k * (length - rest) + c * (dvx * nx + dvy * ny)
+    return f * nx, f * ny, rax * (f * ny) - ray * (f * nx), rbx * (f * ny) - rby * (f * nx)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
+    """Add a spring's force buffers to body a and subtract them from body b (two clean loops)."""
+    for b in range(buf_fx.shape[0]):
+        fx[ia, b] += buf_fx[b]
+        fy[ia, b] += buf_fy[b]
+        tq[ia, b] += buf_ta[b]
+    for b in range(buf_fx.shape[0]):
+        fx[ib, b] -= buf_fx[b]
+        fy[ib, b] -= buf_fy[b]
+        tq[ib, b] -= buf_tb[b]
+
+
 @njit(cache=True, error_model="numpy")
 def advance(
     state, seg, touched, actuation,
     member_body, member_offset, inv_mass, inv_inertia,
     spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
-    spring_k, spring_c, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub,
+    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub,
 ):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
@@ -304,7 +340,46 @@ def advance(
         fx[:, :] = 0.0
         fy[:, :] = 0.0
         tq[:, :] = 0.0
-        for s in range(n_spr):
+        # side springs two at a time: a pair shares its bodies and rest length, so the body
+        # state is loaded and the forces accumulated once for both
+        for q in range(n_paired // 2):
+            s = 2 * q
+            ia = spring_body_a[s]
+            ib = spring_body_b[s]
+            o1ax = spring_off_a[s, 0]
+            o1ay = spring_off_a[s, 1]
+            o1bx = spring_off_b[s, 0]
+            o1by = spring_off_b[s, 1]
+            o2ax = spring_off_a[s + 1, 0]
+            o2ay = spring_off_a[s + 1, 1]
+            o2bx = spring_off_b[s + 1, 0]
+            o2by = spring_off_b[s + 1, 1]
+            k = spring_k[s]
+            c = spring_c[s]
+            for b in range(n_batch):
+                ca = rc[ia, b]
+                sa = rs[ia, b]
+                cb = rc[ib, b]
+                sb = rs[ib, b]
+                wa = om[ia, b]
+                wb = om[ib, b]
+                dpx = px[ib, b] - px[ia, b]
+                dpy = py[ib, b] - py[ia, b]
+                dvx0 = vx[ib, b] - vx[ia, b]
+                dvy0 = vy[ib, b] - vy[ia, b]
+                r0 = rest[s, b]
+                f1x, f1y, t1a, t1b = _spring_force(
+                    ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, o1ax, o1ay, o1bx, o1by, r0, k, c
+                )
+                f2x, f2y, t2a, t2b = _spring_force(
+                    ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, o2ax, o2ay, o2bx, o2by, r0, k, c
+                )
+                buf_fx[b] = f1x + f2x
+                buf_fy[b] = f1y + f2y
+                buf_ta[b] = t1a + t2a
+                buf_tb[b] = t1b + t2b
+            _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
+        for s in range(n_paired, n_spr):
             ia = spring_body_a[s]
             ib = spring_body_b[s]
             oax = spring_off_a[s, 0]
@@ -313,33 +388,14 @@ def advance(
             oby = spring_off_b[s, 1]
             k = spring_k[s]
             c = spring_c[s]
-            # forces into row buffers first, then accumulated: keeps the loop vectorizable
             for b in range(n_batch):
-                rax = rc[ia, b] * oax - rs[ia, b] * oay
-                ray = rs[ia, b] * oax + rc[ia, b] * oay
-                rbx = rc[ib, b] * obx - rs[ib, b] * oby
-                rby = rs[ib, b] * obx + rc[ib, b] * oby
-                dx = px[ib, b] + rbx - px[ia, b] - rax
-                dy = py[ib, b] + rby - py[ia, b] - ray
-                length = math.sqrt(dx * dx + dy * dy)
-                inv = 1.0 / length
-                nx = dx * inv
-                ny = dy * inv
-                dvx = vx[ib, b] - om[ib, b] * rby - vx[ia, b] + om[ia, b] * ray
-                dvy = vy[ib, b] + om[ib, b] * rbx - vy[ia, b] - om[ia, b] * rax
-                f = k * (length - rest[s, b]) + c * (dvx * nx + dvy * ny)
-                buf_fx[b] = f * nx
-                buf_fy[b] = f * ny
-                buf_ta[b] = rax * (f * ny) - ray * (f * nx)
-                buf_tb[b] = rbx * (f * ny) - rby * (f * nx)
-            for b in range(n_batch):
-                fx[ia, b] += buf_fx[b]
-                fy[ia, b] += buf_fy[b]
-                tq[ia, b] += buf_ta[b]
-            for b in range(n_batch):
-                fx[ib, b] -= buf_fx[b]
-                fy[ib, b] -= buf_fy[b]
-                tq[ib, b] -= buf_tb[b]
+                buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _spring_force(
+                    rc[ia, b], rs[ia, b], rc[ib, b], rs[ib, b], om[ia, b], om[ib, b],
+                    px[ib, b] - px[ia, b], py[ib, b] - py[ia, b],
+                    vx[ib, b] - vx[ia, b], vy[ib, b] - vy[ia, b],
+                    oax, oay, obx, oby, rest[s, b], k, c,
+                )  # fmt: skip
+            _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
         for i in range(n_bodies):
             im = inv_mass[i]
             ii = inv_inertia[i]

@@ -104,6 +104,7 @@ class RobotModel:
     spring_len: np.ndarray  # [n_springs, 3] (min, rest, max) lengths
     spring_k: np.ndarray  # [n_springs] N/m
     spring_c: np.ndarray  # [n_springs] N·s/m
+    n_paired_springs: int  # springs [0, n) come in pairs (2q, 2q + 1) sharing bodies and voxel
     rope_a: np.ndarray  # [n_ropes] member index (adjacent members of a voxel)
     rope_b: np.ndarray  # [n_ropes]
 
@@ -181,6 +182,8 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
     half = params.mass_side_m / 2.0
     sides = [(BL, BR), (BR, TR), (TR, TL), (TL, BL)]
     diagonals = [(BL, TR), (BR, TL)]
+    # Side springs first, the two of each side next to each other (the kernel evaluates such a
+    # pair in one pass: same bodies, same rest length), then the diagonals.
     springs: list[tuple[int, np.ndarray, int, np.ndarray, int, np.ndarray, float]] = []
     for v in range(n_vox):
         for a, b in sides:
@@ -191,6 +194,8 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
                 off_a = member_offset[ma] + half * (u + sign * perp)
                 off_b = member_offset[mb] + half * (-u + sign * perp)
                 springs.append((ma, off_a, mb, off_b, v, gap, params.side_spring_share))
+    n_paired = len(springs)
+    for v in range(n_vox):
         for a, b in diagonals:
             ma, mb = 4 * v + a, 4 * v + b
             springs.append(
@@ -216,6 +221,7 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
         spring_len=np.array([sp[5] for sp in springs]),
         spring_k=np.array([sp[6] for sp in springs]) * params.spring_k,
         spring_c=np.array([sp[6] for sp in springs]) * params.spring_c,
+        n_paired_springs=n_paired,
         rope_a=as_int(rope_a),
         rope_b=as_int(rope_b),
     )

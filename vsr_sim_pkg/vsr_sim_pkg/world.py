@@ -214,7 +214,7 @@ class BatchWorld:
             self.state, self.seg, self.touched, act,
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
-            m.spring_len, m.spring_k, m.spring_c, m.rope_a, m.rope_b,
+            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
             self.options.substeps,
         )  # fmt: skip
