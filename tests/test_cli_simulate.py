@@ -67,7 +67,6 @@ def test_record_then_reload(capsys: pytest.CaptureFixture, tmp_path) -> None:
         (["--controller", "sinusoid:1"], "sinusoid:1"),
         (["--controller", "wobble"], "wobble"),
         (["--substeps", "0"], "substeps"),
-        (["--record", "out.bag"], "out.bag"),
         (["--controller", "constant:0", "--prune", "weight:0.5"], "weight:0.5"),
     ],
 )

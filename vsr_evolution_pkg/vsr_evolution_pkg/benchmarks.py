@@ -121,3 +121,61 @@ def simulator_throughput(
         profile_s={k: round(v, 4) for k, v in parts.items()},
         threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
     )
+
+
+@dataclass(frozen=True)
+class EvolveBenchmark:
+    """What ``vsr bench evolve --json`` prints."""
+
+    generation_s: float  # one generation (n_pop evaluations as one batch, files written)
+    projected_run_s: float  # the full run: (n_gen + 1) generations, generation 0 included
+    n_pop: int
+    n_gen: int
+    generations_timed: int
+    duration_s: float
+    prune: str  # "none" without pruning
+    layers: int
+    threads: str
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def evolution_throughput(
+    *,
+    n_pop: int = 48,
+    n_gen: int = 416,
+    generations: int = 3,
+    duration_s: float = 60.0,
+    layers: int = 1,
+    prune: str | None = "weight:0.5",
+    t_start_s: float = 20.0,
+    t_prune_s: float = 20.0,
+) -> EvolveBenchmark:
+    """Time real ``vsr evolve`` generations at paper settings (centralized, hilly-1-10-rnd).
+
+    It runs :func:`~vsr_evolution_pkg.evolution.run_evolution` itself into a temporary
+    directory, so the figure includes terrain generation, checkpointing and the history: what a
+    run costs, not only the simulator. Generation 0 (compilation, caches) is not timed.
+    """
+    import csv
+    import tempfile
+
+    from vsr_evolution_pkg.episodes import EpisodeSpec
+    from vsr_evolution_pkg.es import ESParams
+    from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+
+    spec = EpisodeSpec(terrain="hilly-1-10-rnd", controller="centralized", duration_s=duration_s,
+                       layers=layers, prune=prune, t_prune_s=t_prune_s, t_start_s=t_start_s)
+    config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
+    with tempfile.TemporaryDirectory() as tmp:
+        run_evolution(config, tmp, progress=False)
+        with open(os.path.join(tmp, "history.csv")) as fh:
+            walls = [float(row["wall_s"]) for row in csv.DictReader(fh)]
+    per_generation = float(np.median(np.diff(walls)))
+    return EvolveBenchmark(
+        generation_s=round(per_generation, 4),
+        projected_run_s=round(per_generation * (n_gen + 1), 1),
+        n_pop=n_pop, n_gen=n_gen, generations_timed=generations, duration_s=duration_s,
+        prune=prune or "none", layers=layers, threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
+    )

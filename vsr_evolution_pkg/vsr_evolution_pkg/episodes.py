@@ -7,7 +7,10 @@ the nodes, so that every front end runs exactly the same episode for the same fl
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import signal
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -155,17 +158,58 @@ def _same_shape(name: str, morphology: Morphology) -> bool:
 
 
 def run_single_episode(spec: EpisodeSpec) -> dict:
-    """Run ``spec`` for one robot; return the JSON summary (and write the recording if asked)."""
-    if spec.record is not None and Path(spec.record).suffix != ".npz":
-        raise VsrInputError(
-            f"cannot record to {spec.record!r}: this build records in-process episodes as a "
-            ".npz recording (FILE.npz); rosbag2 bags are not available yet"
-        )
-    recording = None
-    summary, recording = simulate_recorded(spec, keep=spec.record is not None)
-    if recording is not None:
+    """Run ``spec`` for one robot; return the JSON summary (and write the recording if asked).
+
+    ``--record`` paths ending in ``.npz`` get a Recording file; anything else is a new rosbag2
+    bag directory (MCAP + zstd), streamed while the episode runs so that an interrupted run
+    (Ctrl-C, SIGTERM) still leaves a valid bag of the steps so far.
+    """
+    if spec.record is None:
+        summary, _ = simulate_recorded(spec, keep=False)
+        return summary
+    from vsr_evolution_pkg.bags import is_npz
+
+    if is_npz(spec.record):
+        summary, recording = simulate_recorded(spec, keep=True)
+        assert recording is not None
         summary["record"] = str(recording.save(spec.record))
+        return summary
+    summary, _ = simulate_recorded(spec, keep=True, bag=spec.record)
+    summary["record"] = str(spec.record)
     return summary
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into KeyboardInterrupt while a bag is written, so it is closed cleanly."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
+    """The episode flags worth storing in a bag (with the genome's θ inline: reproducible)."""
+    meta: dict = {
+        "controller": spec.controller, "duration": spec.duration_s, "t_start": spec.t_start_s,
+        "seed": spec.seed, "substeps": spec.substeps,
+    }
+    if spec.neural:
+        meta |= {
+            "layers": spec.layers, "nc": spec.nc, "signal_update": spec.signal_update,
+            "genome": spec.genome or f"random:{spec.seed}", "prune": spec.prune,
+            "t_prune": spec.t_prune_s if spec.prune else None,
+            "theta": None if genome is None else [float(v) for v in genome.theta],
+        }
+    return meta
 
 
 def _velocity(result: EpisodeResult, t0: float, t1: float) -> float | None:
@@ -175,6 +219,24 @@ def _velocity(result: EpisodeResult, t0: float, t1: float) -> float | None:
     return float(result.velocity_x(t0, t1)[0])
 
 
+def controller_config(
+    spec: EpisodeSpec, morphology: Morphology, sensors: SensorLayout
+) -> ControllerConfig:
+    """What θ parametrises in ``spec``'s neural controller (the configuration a genome stores)."""
+    return ControllerConfig(
+        architecture=spec.controller, morphology=morphology, sensors=sensors.name,
+        layers=spec.layers, nc=spec.nc,
+        prune=None if spec.prune is None else parse_prune_spec(spec.prune),
+        t_prune_s=spec.t_prune_s,
+    )
+
+
+def pruning_windows(t_prune_s: float, t_end_s: float) -> tuple[list[float], list[float]]:
+    """The v_x windows before pruning, [5 s (0 if t_p ≤ 5 s), t_p], and after, [t_p, t_f]."""
+    start = PRE_PRUNING_START_S if t_prune_s > PRE_PRUNING_START_S else 0.0
+    return [start, min(t_prune_s, t_end_s)], [min(t_prune_s, t_end_s), t_end_s]
+
+
 def build_neural_controller(
     spec: EpisodeSpec,
     morphology: Morphology,
@@ -182,12 +244,7 @@ def build_neural_controller(
     on_prune: Callable[[float], None] | None = None,
 ) -> tuple[NeuralController, Genome]:
     """The neural controller of ``spec`` for one robot, and the genome it runs."""
-    config = ControllerConfig(
-        architecture=spec.controller, morphology=morphology, sensors=sensors.name,
-        layers=spec.layers, nc=spec.nc,
-        prune=None if spec.prune is None else parse_prune_spec(spec.prune),
-        t_prune_s=spec.t_prune_s,
-    )
+    config = controller_config(spec, morphology, sensors)
     genome = resolve_genome(spec.genome or f"random:{spec.seed}", config)
     controller = build_controller(
         spec.controller, morphology, sensors, spec.layers, spec.nc, genome.theta,
@@ -197,8 +254,13 @@ def build_neural_controller(
     return controller, genome
 
 
-def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Recording | None]:
+def simulate_recorded(
+    spec: EpisodeSpec, *, keep: bool = True, bag: str | Path | None = None
+) -> tuple[dict, Recording | None]:
     """Run ``spec``; return the summary and, if ``keep``, the per-step recording.
+
+    With ``bag`` every step is also streamed into a new rosbag2 bag at that path
+    (:mod:`vsr_evolution_pkg.bags`), closed cleanly even when the run is interrupted.
 
     Neural controllers add ``layers``, ``nc``, ``params``, ``genome`` and the efficiency figures
     (``active_connections``, ``total_connections``, ``multiply_adds``, ``dense_multiply_adds``:
@@ -216,22 +278,52 @@ def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Re
         )
     options = SimOptions() if spec.substeps is None else SimOptions(substeps=spec.substeps)
     world = BatchWorld(morphology, sensors, [terrain], options)
-    recorder = Recorder(world) if keep else None
+    recorder: Recorder | None = None
     neural: NeuralController | None = None
     genome = None
     if spec.neural:
-        on_prune = (lambda t_s: recorder.event("pruning")) if recorder is not None else None
+        on_prune = (lambda t_s: recorder.event("pruning")) if keep or bag else None
         neural, genome = build_neural_controller(spec, morphology, sensors, on_prune)
         controller: Controller = neural
     else:
         controller = parse_open_loop(spec.controller, morphology)
-    result = run_episode(world, controller, spec.duration_s, recorder=recorder)
+    with ExitStack() as stack:
+        steps = None
+        if bag is not None:
+            from vsr_evolution_pkg.bags import BagRecorder, BagWriter, StepWriter, run_metadata
+
+            writer = stack.enter_context(BagWriter(bag))
+            stack.enter_context(_sigterm_as_interrupt())
+            meta = run_metadata(morphology, sensors, terrain, bag_run_metadata(spec, genome))
+            steps = StepWriter(writer, sensors, terrain, meta)
+            recorder = BagRecorder(world, steps)
+        elif keep:
+            recorder = Recorder(world)
+        result = run_episode(world, controller, spec.duration_s, recorder=recorder)
+        summary, recording = _summarize(spec, result, neural, genome, recorder, morphology,
+                                        sensors.name, terrain.name)  # fmt: skip
+        if steps is not None:
+            steps.finish(recording.metadata if recording is not None else {})
+    return summary, recording if keep else None
+
+
+def _summarize(
+    spec: EpisodeSpec,
+    result: EpisodeResult,
+    neural: NeuralController | None,
+    genome: Genome | None,
+    recorder: Recorder | None,
+    morphology: Morphology,
+    sensors_name: str,
+    terrain_name: str,
+) -> tuple[dict, Recording | None]:
+    """The JSON summary of a finished episode, and the recording when one was kept."""
     t_end = float(result.t[-1])
     t0 = spec.t_start_s if spec.t_start_s < t_end else 0.0
     summary = {
         "morphology": morphology.name,
-        "sensors": sensors.name,
-        "terrain": terrain.name,
+        "sensors": sensors_name,
+        "terrain": terrain_name,
         "controller": spec.controller,
         "duration": spec.duration_s,
         "vx": float(result.velocity_x(t0)[0]),
@@ -254,8 +346,7 @@ def simulate_recorded(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Re
         }
         if neural.prune_spec is not None:
             t_p = spec.t_prune_s
-            pre = [PRE_PRUNING_START_S if t_p > PRE_PRUNING_START_S else 0.0, min(t_p, t_end)]
-            post = [min(t_p, t_end), t_end]
+            pre, post = pruning_windows(t_p, t_end)
             summary |= {
                 "prune": str(neural.prune_spec),
                 "t_prune": t_p,

@@ -32,8 +32,10 @@ SUBCOMMANDS: list[str] = [
     "simulate",
     "static",
     "render",
+    "bag",
     "bench",
     "warmup",
+    "evolve",
 ]
 
 EXIT_USAGE = 2

@@ -10,10 +10,11 @@ from vsr_evolution_pkg.cli.common import add_json_argument, positive_int, print_
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "bench", help="measure throughput (sim)",
+        "bench", help="measure throughput (sim, evolve)",
         description="Measure throughput on one core. sim: robot-steps per second of a batch of "
         "robots stepped together for a 60 s episode, sensing and controller included, and the "
-        "wall time of one robot's episode alone.",
+        "wall time of one robot's episode alone. evolve: the wall time of one ES generation at "
+        "the paper's settings and the projected wall time of a whole run.",
     )  # fmt: skip
     targets = parser.add_subparsers(dest="target", metavar="TARGET", required=True)
     sim = targets.add_parser(
@@ -30,11 +31,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--terrain", default="hilly-1-10-0", help="default: %(default)s")
     add_json_argument(sim)
     sim.set_defaults(func=run)
+    evolve = targets.add_parser(
+        "evolve", help="one ES generation at paper settings, and the projected run",
+        description="Real vsr evolve generations (48 robots as one batch, 60 s episodes on fresh "
+        "hilly-1-10-rnd terrains, centralized one hidden layer, weight:0.5 pruning at 20 s, "
+        "checkpoints written), one core: generation_s (median over --generations, generation 0 "
+        "untimed) and projected_run_s for the 416-generation run (417 generations of 48).",
+    )  # fmt: skip
+    evolve.add_argument("--generations", type=positive_int, default=3,
+                        help="generations timed (default: 3)")
+    add_json_argument(evolve)
+    evolve.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch on the benchmark target."""
-    return {"sim": run_sim}[args.target](args)
+    return {"sim": run_sim, "evolve": run_evolve}[args.target](args)
 
 
 def run_sim(args: argparse.Namespace) -> int:
@@ -57,4 +69,21 @@ def run_sim(args: argparse.Namespace) -> int:
         )
         for part, seconds in result.profile_s.items():
             print(f"  {part:10s} {seconds:7.3f} s  {100 * seconds / total:5.1f} %")
+    return 0
+
+
+def run_evolve(args: argparse.Namespace) -> int:
+    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    from vsr_evolution_pkg.benchmarks import evolution_throughput
+
+    result = evolution_throughput(generations=args.generations)
+    if args.json:
+        print_json(result.as_dict())
+    else:
+        print(
+            f"one generation ({result.n_pop} robots x {result.duration_s:g} s, centralized "
+            f"{result.layers} hidden layer, {result.prune}): {result.generation_s:.2f} s; "
+            f"projected {result.n_gen}-generation run: {result.projected_run_s / 60:.1f} min"
+        )
     return 0

@@ -13,11 +13,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="draw a run as PNG (film strip), GIF or MP4 (animation)",
         description="Draw a run: voxels coloured by area ratio (red contracted, yellow at rest, "
         "green expanded) over the terrain, with the time and the pruning moment marked. The run "
-        "is SOURCE (a .npz recording from `vsr simulate --record`) or, without SOURCE, an "
+        "is SOURCE (a rosbag2 bag directory or a .npz recording from `vsr simulate --record`; a "
+        "truncated bag is drawn from its readable part, with a warning) or, without SOURCE, an "
         "in-process episode described by the episode flags. Headless.",
     )
     parser.add_argument("source", nargs="?", metavar="SOURCE",
-                        help="a recording (FILE.npz); default: simulate the episode flags")
+                        help="a bag directory (BAGDIR) or a recording (FILE.npz); default: "
+                        "simulate the episode flags")
     parser.add_argument("--out", required=True, metavar="FILE.png|gif|mp4",
                         help="output file; the suffix picks the format")
     parser.add_argument("--fps", type=float, default=20.0, help="animation frames per second of "
@@ -31,12 +33,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.bags import load_source
     from vsr_evolution_pkg.episodes import episode_from_args, simulate_recorded
-    from vsr_sim_pkg.recording import Recording
     from vsr_sim_pkg.render import render
 
     if args.source is not None:
-        recording = Recording.load(args.source)
+        recording = load_source(args.source, salvage=True)
     else:
         _, recording = simulate_recorded(episode_from_args(args))
     path = render(recording, args.out, fps=args.fps, speed=args.speed)

@@ -1,0 +1,260 @@
+"""Bags of in-process runs: MCAP validity, three readers, exact read-back, info, damage, render.
+
+One short neural run with pruning (2 s, pruned at 1 s, so ``/vsr/events`` has a message) is
+recorded once per module through the CLI; the tests read it in the different ways the issue asks
+for. The interrupt test runs ``vsr`` as a subprocess and signals it while it records.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vsr_evolution_pkg.bags import bag_info, read_bag, write_recording
+from vsr_evolution_pkg.cli import main
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.errors import VsrInputError
+
+RUN = ["--duration", "2", "--controller", "centralized", "--prune", "weight:0.5",
+       "--t-prune", "1", "--seed", "3"]  # fmt: skip
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A bag of the RUN episode, recorded by ``vsr simulate --record DIR``."""
+    path = tmp_path_factory.mktemp("bags") / "run"
+    assert main(["simulate", *RUN, "--record", str(path), "--json"]) == 0
+    return path
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    """The Recording of the same episode, kept in memory (no bag involved)."""
+    import argparse
+
+    from vsr_evolution_pkg.cli.common import add_episode_arguments
+    from vsr_evolution_pkg.episodes import episode_from_args, simulate_recorded
+
+    parser = argparse.ArgumentParser()
+    add_episode_arguments(parser)
+    _, rec = simulate_recorded(episode_from_args(parser.parse_args(RUN)), keep=True)
+    return rec
+
+
+def _mcap(bag_dir: Path) -> Path:
+    files = sorted(bag_dir.glob("*.mcap"))
+    assert len(files) == 1
+    return files[0]
+
+
+def test_bag_layout_and_doctor(bag: Path) -> None:
+    """A rosbag2 v9 directory (metadata.yaml + zstd MCAP) that pymcap-cli's doctor accepts."""
+    assert (bag / "metadata.yaml").is_file()
+    exe = BIN / "pymcap-cli"
+    if not exe.exists():
+        pytest.skip("pymcap-cli is not installed")
+    proc = subprocess.run([str(exe), "doctor", str(_mcap(bag))], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "passed" in proc.stdout
+
+
+def test_read_with_rosbags_anyreader(bag: Path) -> None:
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([bag], default_typestore=rm.typestore()) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections}
+        assert topics["/clock"] == "rosgraph_msgs/msg/Clock"
+        assert topics["/vsr/centre"] == "geometry_msgs/msg/PointStamped"
+        assert topics["/vsr/markers"] == "visualization_msgs/msg/MarkerArray"
+        assert topics["/vsr/voxel_0_0/sensors"] == "std_msgs/msg/Float64MultiArray"
+        n = 0
+        for conn, ts, raw in reader.messages():
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == "/vsr/centre":
+                assert rm.stamp_to_ns(msg.header.stamp) == ts  # bag time = sim time
+            if conn.topic == "/vsr/events":
+                assert msg.data == "pruning" and abs(ts / 1e9 - 1.0) < 0.02
+            n += 1
+        assert n == reader.message_count
+
+
+def test_read_with_mcap_ros2(bag: Path) -> None:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    seen: dict[str, int] = {}
+    with _mcap(bag).open("rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        assert reader.get_header().profile == "ros2"
+        for _, channel, message, decoded in reader.iter_decoded_messages():
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            if channel.topic == "/vsr/snapshot":
+                dims = [d.label for d in decoded.layout.dim]
+                assert dims == ["voxel", "corner", "xy"] and decoded.layout.data_offset == 1
+                assert decoded.data[0] == pytest.approx(message.log_time / 1e9, abs=1e-9)
+            if channel.topic == "/vsr/voxel_3_0/sensors":
+                assert "touch" in decoded.layout.dim[0].label.split(",")
+    assert seen["/vsr/snapshot"] == seen["/clock"] == 122  # t = 0 and 121 steps
+    assert seen["/vsr/metadata"] == 1
+
+
+def test_fast_encoders_match_the_typestore(in_process) -> None:
+    """The templated CDR encoders give exactly the bytes of rosbags' generic serializer."""
+    rec = in_process
+    for k in (0, rec.n_steps - 1):
+        t = float(rec.t[k])
+        assert rm.voxel_markers_cdr(t, rec.corners[k], rec.area_ratio[k]) == rm.serialize(
+            rm.voxel_markers_msg(t, rec.corners[k], rec.area_ratio[k])
+        )
+        for values, dims in ((rec.corners[k], rm.SNAPSHOT_DIMS), (rec.touch[k], ("voxel",)),
+                             (rec.readings[k, :0], ("",)), (rec.readings[k, :3], ("a,b,c",))):
+            assert rm.array_cdr(t, values, dims) == rm.serialize(rm.array_msg(t, values, dims))
+
+
+def test_markers_show_area_colours_and_terrain(bag: Path, in_process) -> None:
+    from rosbags.highlevel import AnyReader
+
+    from vsr_sim_pkg.render import area_colour
+
+    with AnyReader([bag], default_typestore=rm.typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == "/vsr/markers"]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+    terrain = msgs[0].markers[0]
+    assert terrain.ns == "terrain" and terrain.type == terrain.LINE_STRIP
+    np.testing.assert_array_equal(rm.marker_points(terrain), in_process.terrain.points)
+    last = msgs[-1].markers
+    assert [m.id for m in last] == list(range(in_process.morphology.n_voxels))
+    colours = area_colour(in_process.area_ratio[-1])
+    for m, rgba in zip(last, colours):
+        assert m.type == m.TRIANGLE_LIST and len(m.points) == 6
+        np.testing.assert_allclose([m.color.r, m.color.g, m.color.b, m.color.a], rgba, atol=1e-6)
+
+
+def test_read_back_equals_in_process_recording(bag: Path, in_process) -> None:
+    rec = read_bag(bag)
+    ref = in_process
+    assert rec.morphology == ref.morphology and rec.morphology.name == ref.morphology.name
+    assert rec.sensor_config == ref.sensor_config and rec.terrain.name == ref.terrain.name
+    np.testing.assert_array_equal(rec.terrain.points, ref.terrain.points)
+    for name in ("t", "centre", "corners", "area_ratio", "touch", "readings", "actuation"):
+        np.testing.assert_array_equal(getattr(rec, name), getattr(ref, name), err_msg=name)
+    assert rec.events == ref.events and rec.events and rec.events[0][1] == "pruning"
+    summary, ref_summary = dict(rec.metadata["summary"]), dict(ref.metadata["summary"])
+    summary.pop("wall_s"), ref_summary.pop("wall_s")
+    assert summary == ref_summary
+
+
+def test_write_recording_round_trip(tmp_path: Path, in_process) -> None:
+    """A finished Recording (e.g. loaded from .npz) converts to a bag and back unchanged."""
+    path = write_recording(in_process, tmp_path / "converted")
+    rec = read_bag(path)
+    np.testing.assert_array_equal(rec.corners, in_process.corners)
+    np.testing.assert_array_equal(rec.readings, in_process.readings)
+    assert rec.events == in_process.events
+
+
+def test_bag_info_json(bag: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["bag", "info", str(bag), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    counts = {t["name"]: t["count"] for t in info["topics"]}
+    assert counts["/vsr/snapshot"] == 122 and counts["/vsr/events"] == 1
+    assert counts["/vsr/markers"] == 123  # terrain once + one per step
+    assert len([t for t in counts if t.endswith("/sensors")]) == 10
+    assert info["message_count"] == sum(counts.values())
+    assert info["duration_s"] == pytest.approx(121 / 60, abs=1e-6)
+    meta = info["metadata"]
+    assert meta["morphology_name"] == "biped-4x3" and meta["controller"] == "centralized"
+    assert meta["prune"] == "weight:0.5" and meta["genome"] == "random:3"
+    assert meta["terrain"] == "flat" and meta["complete"] is True
+    assert isinstance(meta["theta"], list) and len(meta["theta"]) > 0
+    assert meta["steps"] == 122 and meta["recording_metadata"]["summary"]["steps"] == 121
+    assert main(["bag", "info", str(bag)]) == 0
+    assert "/vsr/snapshot" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("keep", [0, 100, 0.5])
+def test_damaged_bag_is_one_line_error(bag: Path, tmp_path: Path, capsys, keep: float) -> None:
+    damaged = tmp_path / "damaged"
+    shutil.copytree(bag, damaged)
+    mcap = _mcap(damaged)
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: int(len(data) * keep) if isinstance(keep, float) else keep])
+    for argv in (["bag", "info", str(damaged)],
+                 ["render", str(damaged), "--out", str(tmp_path / "x.png")]):  # fmt: skip
+        code = main(argv)
+        _, err = capsys.readouterr()
+        assert code == 2, err
+        assert len(err.strip().splitlines()) == 1 and mcap.name in err, err
+        assert "Traceback" not in err
+
+
+def test_truncated_long_bag_is_salvaged(tmp_path: Path, in_process, capsys) -> None:
+    """A bag cut in the middle (a crash) still renders from its complete MCAP chunks."""
+    from dataclasses import replace
+
+    ref, reps = in_process, 15  # ~1,800 steps: several 1 MiB chunks
+    span = float(ref.t[-1]) + 1 / 60
+    rec = replace(ref, t=np.concatenate([ref.t + i * span for i in range(reps)]),
+                  **{k: np.concatenate([getattr(ref, k)] * reps)
+                     for k in ("centre", "corners", "area_ratio", "touch", "readings",
+                               "actuation")})  # fmt: skip
+    path = write_recording(rec, tmp_path / "long")
+    mcap = _mcap(path)
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[: len(data) * 2 // 3])
+    with pytest.raises(VsrInputError, match=r"long\.mcap"):
+        read_bag(path)
+    part = read_bag(path, salvage=True)
+    assert 0 < part.n_steps < rec.n_steps
+    np.testing.assert_array_equal(part.corners, rec.corners[: part.n_steps])
+    assert "readable steps" in capsys.readouterr().err
+    assert main(["render", str(path), "--out", str(tmp_path / "x.png")]) == 0
+
+
+def test_existing_bag_path_is_refused(bag: Path, capsys: pytest.CaptureFixture) -> None:
+    assert main(["simulate", "--duration", "0.1", "--record", str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "exists already" in err and str(bag) in err
+
+
+def test_render_from_bag(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    out = tmp_path / "strip.png"
+    assert main(["render", str(bag), "--out", str(out), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["steps"] == 121
+    assert out.stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Signals) -> None:
+    """Signal ``vsr simulate --record`` mid-run: exit 130 and a closed, readable partial bag."""
+    path = tmp_path / "interrupted"
+    proc = subprocess.Popen(
+        [str(BIN / "vsr"), "simulate", "--duration", "60", "--record", str(path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    mcap = path / "interrupted.mcap"
+    deadline = time.monotonic() + 60
+    # Wait until the first chunk is on disk: the run is then well under way.
+    while not (mcap.exists() and mcap.stat().st_size > 10_000) and proc.poll() is None:
+        assert time.monotonic() < deadline, "the recording never started"
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    info = bag_info(path)
+    assert info["metadata"]["complete"] is False
+    rec = read_bag(path)
+    assert 1 < rec.n_steps < 3601
+    np.testing.assert_array_equal(np.diff(rec.t) > 0, True)

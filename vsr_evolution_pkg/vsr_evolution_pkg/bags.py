@@ -1,0 +1,495 @@
+"""rosbag2 bags of runs: writing (MCAP + zstd), reading back into a Recording, summarising.
+
+A bag is a rosbag2 directory (``metadata.yaml`` + ``<name>.mcap``, ROS2-NOTES.md "Bags") holding
+the topics of :mod:`vsr_sim_pkg.ros_messages`, written with rosbags' ``Writer`` (MCAP storage,
+zstd chunk compression: ~4× smaller than the raw CDR of these float64 messages). Why bags
+rather than only ``.npz``:
+any ROS 2 tool (Foxglove, ``ros2 bag``, ``mcap`` + ``mcap-ros2-support``) can open them, and the
+same layout comes from in-process runs and from the live graph.
+
+* :class:`BagWriter` streams messages; it is a context manager that *closes* the bag on every
+  exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an
+  exception, which leaves an MCAP without summary and no ``metadata.yaml``): an interrupted run
+  leaves a valid bag of the steps so far, marked ``vsr.complete: "false"``.
+* :class:`BagRecorder` is a :class:`~vsr_sim_pkg.recording.Recorder` that also streams each step.
+* :func:`read_bag` rebuilds the :class:`~vsr_sim_pkg.recording.Recording` exactly (float64 values
+  and the float sim times travel in the messages), so analysis and rendering read bags and
+  ``.npz`` alike; ``salvage=True`` recovers the complete chunks of a truncated MCAP.
+* :func:`bag_info` is ``vsr bag info``.
+
+Run description: the rosbag2 v9 ``custom_data`` of ``metadata.yaml`` (string → string, keys
+``vsr.*``; written at close) and, for bags whose metadata never got written (a crash) and for MCAP
+tools, the same JSON once on ``/vsr/metadata`` at t = 0.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Iterator
+from contextlib import suppress
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import Morphology, parse_morphology
+from vsr_sim_pkg.recording import Recorder, Recording
+from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
+from vsr_sim_pkg.terrain import Terrain, build_terrain
+
+#: Version of the vsr bag layout, in custom_data ``vsr.format`` and the metadata JSON.
+BAG_FORMAT = "1"
+#: Prefix of the custom_data keys this module writes.
+CUSTOM_PREFIX = "vsr."
+
+
+def is_npz(path: str | Path) -> bool:
+    """Whether ``path`` names a ``.npz`` Recording file (anything else is a bag directory)."""
+    return Path(path).suffix.lower() == ".npz"
+
+
+class BagWriter:
+    """A rosbag2 MCAP+zstd bag being written; use as a context manager (closes on any exit).
+
+    ``write(topic_name, msg, t)`` adds a connection on first use of a topic, serialises the
+    message and stores it with timestamp = sim time in ns.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise VsrInputError(
+                f"cannot record to {str(self.path)!r}: it exists already (a bag is a new "
+                "directory; remove it or choose another path)"
+            )
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._connections: dict[str, Any] = {}
+        self._open = False
+        self.messages = 0
+
+    def open(self) -> BagWriter:
+        """Create the bag directory and its MCAP file."""
+        self._writer.open()
+        self._open = True
+        return self
+
+    def write(self, topic_name: str, msg: Any, t: float) -> None:
+        """Store ``msg`` on ``topic_name`` at sim time ``t``."""
+        self.write_raw(topic_name, msg.__msgtype__, rm.serialize(msg), t)
+
+    def write_raw(self, topic_name: str, msgtype: str, data: bytes, t: float) -> None:
+        """Store already serialised CDR bytes (the live recorder's ``raw=True`` messages)."""
+        conn = self._connections.get(topic_name)
+        if conn is None:
+            conn = self._writer.add_connection(topic_name, msgtype, typestore=rm.typestore())
+            self._connections[topic_name] = conn
+        self._writer.write(conn, rm.time_ns(t), data)
+        self.messages += 1
+
+    def set_custom_data(self, data: dict[str, Any]) -> None:
+        """Put ``data`` in metadata.yaml's custom_data (non-strings as JSON), keys ``vsr.*``."""
+        for key, value in data.items():
+            text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+            self._writer.set_custom_data(f"{CUSTOM_PREFIX}{key}", text)
+
+    def close(self) -> None:
+        """Write the MCAP summary and metadata.yaml; idempotent."""
+        if self._open:
+            self._open = False
+            self._writer.close()
+
+    def __enter__(self) -> BagWriter:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close cleanly whatever happened, so the steps so far stay readable."""
+        if exc_type is not None:
+            with suppress(Exception):
+                self._writer.set_custom_data(f"{CUSTOM_PREFIX}complete", "false")
+        try:
+            self.close()
+        except Exception:
+            with suppress(Exception):
+                self._writer.abort()
+            if exc_type is None:
+                raise
+
+
+def run_metadata(
+    morphology: Morphology, sensors: SensorLayout, terrain: Terrain, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """The run description stored in a bag (JSON-able): what :func:`read_bag` needs, and more."""
+    return {
+        "format": BAG_FORMAT,
+        "morphology": morphology.to_grid_string(),
+        "morphology_name": morphology.name,
+        "sensors": sensors.name,
+        "terrain": terrain.name,
+        **extra,
+    }
+
+
+class StepWriter:
+    """Writes one robot's steps to a :class:`BagWriter` in the ros_messages layout."""
+
+    def __init__(self, bag: BagWriter, sensors: SensorLayout, terrain: Terrain,
+                 metadata: dict[str, Any], *, marker_every: int = 1) -> None:  # fmt: skip
+        self.bag = bag
+        self.marker_every = max(1, int(marker_every))
+        self.sensors = sensors
+        self.terrain = terrain
+        self.metadata = metadata
+        self._labels = [(",".join(sensors.voxel_labels(i)),) for i in range(sensors.n_voxels)]
+        self._topics = [rm.voxel_sensor_topic(x, y) for x, y in sensors.voxels]
+        self._slices = [
+            slice(o, o + n) for o, n in zip(sensors.offsets, sensors.readings_per_voxel)
+        ]
+        self.steps = 0
+        bag.set_custom_data(metadata | {"complete": "false"})
+
+    def step(self, t: float, centre: np.ndarray, corners: np.ndarray, area_ratio: np.ndarray,
+             touch: np.ndarray, readings: np.ndarray, actuation: np.ndarray) -> None:  # fmt: skip
+        """Write every topic of one step (the description and the terrain before the first)."""
+        bag = self.bag
+        if self.steps == 0:
+            bag.write(rm.topic("metadata"), rm.metadata_msg(self.metadata), t)
+            bag.write(rm.topic("markers"), rm.terrain_marker_msg(t, self.terrain.points), t)
+        bag.write(rm.topic("clock"), rm.clock_msg(t), t)
+        bag.write(rm.topic("centre"), rm.centre_msg(t, centre), t)
+        arrays = (("snapshot", corners, rm.SNAPSHOT_DIMS), ("area_ratio", area_ratio, ("voxel",)),
+                  ("touch", touch, ("voxel",)), ("actuation", actuation, ("voxel",)))  # fmt: skip
+        for name, values, dims in arrays:
+            bag.write_raw(rm.topic(name), rm.FLOAT64_ARRAY, rm.array_cdr(t, values, dims), t)
+        readings = np.asarray(readings, dtype=np.float64)
+        for name, labels, sl in zip(self._topics, self._labels, self._slices):
+            bag.write_raw(name, rm.FLOAT64_ARRAY, rm.array_cdr(t, readings[sl], labels), t)
+        if self.steps % self.marker_every == 0:
+            bag.write_raw(rm.topic("markers"), rm.MARKER_ARRAY,
+                          rm.voxel_markers_cdr(t, corners, area_ratio), t)  # fmt: skip
+        self.steps += 1
+        bag.set_custom_data({"steps": str(self.steps)})
+
+    def event(self, t: float, name: str) -> None:
+        """A moment of the episode (e.g. ``pruning``) on ``/vsr/events``."""
+        self.bag.write(rm.topic("events"), rm.string_msg(name), t)
+
+    def finish(self, recording_metadata: dict[str, Any] | None = None) -> None:
+        """Mark the bag complete and store the Recording's metadata (e.g. the run summary)."""
+        self.bag.set_custom_data({"complete": "true",
+                                  "recording_metadata": recording_metadata or {}})
+
+
+class BagRecorder(Recorder):
+    """A :class:`Recorder` that also streams every captured step and event into a bag."""
+
+    def __init__(self, world: Any, writer: StepWriter, robot: int = 0) -> None:
+        super().__init__(world, robot)
+        self.writer = writer
+
+    def capture(self, readings: np.ndarray) -> None:
+        """Record the step in memory (for the summary/return value) and in the bag."""
+        super().capture(readings)
+        r = self._rows
+        self.writer.step(float(r["t"][-1]), r["centre"][-1], r["corners"][-1], r["area"][-1],
+                         r["touch"][-1], r["readings"][-1], r["actuation"][-1])  # fmt: skip
+
+    def event(self, name: str) -> None:
+        super().event(name)
+        self.writer.event(*self.events[-1])
+
+
+def write_recording(rec: Recording, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+    """Write a finished :class:`Recording` as a bag at ``path`` (e.g. to convert a ``.npz``)."""
+    sensors = parse_sensor_config(rec.sensor_config, rec.morphology)
+    meta = run_metadata(rec.morphology, sensors, rec.terrain, extra or {})
+    events = sorted(rec.events)
+    with BagWriter(path) as bag:
+        writer = StepWriter(bag, sensors, rec.terrain, meta)
+        for k in range(rec.n_steps):
+            t = float(rec.t[k])
+            writer.step(t, rec.centre[k], rec.corners[k], rec.area_ratio[k], rec.touch[k],
+                        rec.readings[k], rec.actuation[k])  # fmt: skip
+            while events and events[0][0] <= t:
+                writer.event(*events.pop(0))
+        for event in events:
+            writer.event(*event)
+        writer.finish(rec.metadata)
+    return Path(path)
+
+
+# ------------------------------------------------------------------------------------------------
+# Reading
+
+
+def _mcap_files(path: Path) -> list[Path]:
+    return sorted(path.glob("*.mcap")) if path.is_dir() else [path]
+
+
+def _bag_dir(path: str | Path) -> Path:
+    """The bag directory named by ``path`` (the directory or its ``.mcap`` file)."""
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(2, "No such file or directory", str(p))
+    if p.is_file() and p.suffix == ".mcap" and (p.parent / "metadata.yaml").exists():
+        return p.parent
+    return p
+
+
+def _damaged(path: Path, exc: BaseException) -> VsrInputError:
+    files = [f for f in _mcap_files(path) if f.exists()]
+    where = str(files[0]) if files else str(path)
+    detail = " ".join(str(exc).split()) or type(exc).__name__
+    return VsrInputError(f"cannot read bag {where!r}: damaged or not a rosbag2 MCAP bag ({detail})")
+
+
+def _custom_data(path: Path) -> dict[str, str]:
+    """The rosbag2 ``custom_data`` of a bag's metadata.yaml (empty when there is none)."""
+    import yaml
+
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        return {}
+    info = (yaml.safe_load(meta.read_text(encoding="utf-8")) or {}).get(
+        "rosbag2_bagfile_information", {}
+    )
+    return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+
+
+def _chunk_compression(files: list[Path]) -> str:
+    """Compression of the MCAP chunks (rosbag2 ``STORAGE`` mode leaves metadata.yaml's empty)."""
+    from mcap.reader import make_reader
+
+    kinds: set[str] = set()
+    for file in files:
+        with suppress(Exception), file.open("rb") as f:
+            summary = make_reader(f).get_summary()
+            if summary is not None:
+                kinds |= {c.compression or "none" for c in summary.chunk_indexes}
+    return ",".join(sorted(kinds)) or "none"
+
+
+def _messages_anyreader(path: Path) -> tuple[list[tuple[str, str, int, bytes]], dict[str, str]]:
+    """All (topic, msgtype, timestamp, raw) of a bag in time order, and its custom_data."""
+    from rosbags.highlevel import AnyReader
+
+    out = []
+    with AnyReader([path], default_typestore=rm.typestore()) as reader:
+        custom = _custom_data(path)
+        for conn, ts, raw in reader.messages():
+            out.append((conn.topic, conn.msgtype, int(ts), bytes(raw)))
+    return out, custom
+
+
+def _messages_salvage(path: Path) -> list[tuple[str, str, int, bytes]]:
+    """The messages of the complete records of (possibly truncated) MCAP files, in time order."""
+    from mcap.stream_reader import StreamReader
+
+    out = []
+    for file in _mcap_files(path):
+        schemas: dict[int, str] = {}
+        channels: dict[int, tuple[str, str]] = {}
+        with file.open("rb") as f:
+            try:
+                for record in StreamReader(f, skip_magic=False).records:
+                    kind = type(record).__name__
+                    if kind == "Schema":
+                        schemas[record.id] = record.name
+                    elif kind == "Channel":
+                        channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+                    elif kind == "Message" and record.channel_id in channels:
+                        name, msgtype = channels[record.channel_id]
+                        out.append((name, msgtype, int(record.log_time), bytes(record.data)))
+            except Exception:  # the damaged tail: keep what came before it
+                pass
+    out.sort(key=lambda m: m[2])
+    return out
+
+
+def read_bag(path: str | Path, *, salvage: bool = False) -> Recording:
+    """The :class:`Recording` stored in a bag directory (or its ``.mcap``), rebuilt exactly.
+
+    Steps are the ``/vsr/snapshot`` messages; a step missing any per-step topic (the cut-off tail
+    of an interrupted recording) is dropped. A damaged bag raises a one-line
+    :class:`VsrInputError` naming the file, unless ``salvage`` is set: then the messages of its
+    complete MCAP chunks are used (with a warning on stderr) when there are any.
+    """
+    p = _bag_dir(path)
+    damage: VsrInputError | None = None
+    try:
+        messages, custom = _messages_anyreader(p)
+    except Exception as exc:
+        damage = _damaged(p, exc)
+        if not salvage:
+            raise damage from exc
+        messages, custom = _messages_salvage(p), _custom_data(p)
+    try:
+        rec = _recording_from_messages(messages, custom)
+    except (KeyError, ValueError, IndexError) as exc:
+        if damage is not None:
+            raise damage from exc
+        raise VsrInputError(f"{str(p)!r} is not a complete vsr bag: {exc}") from exc
+    if damage is not None:
+        print(f"vsr: warning: {damage}; using its {rec.n_steps} readable steps", file=sys.stderr)
+    return rec
+
+
+def _recording_from_messages(
+    messages: list[tuple[str, str, int, bytes]], custom: dict[str, str]
+) -> Recording:
+    meta: dict[str, Any] = {}
+    per_step: dict[str, dict[float, np.ndarray]] = {
+        k: {} for k in ("snapshot", "area_ratio", "touch", "actuation")
+    }
+    centres: dict[int, np.ndarray] = {}
+    sensors_by_pos: dict[tuple[int, int], dict[float, np.ndarray]] = {}
+    terrain_points: np.ndarray | None = None
+    raw_events: list[tuple[int, str]] = []
+    snap_topics = {rm.topic(k): k for k in per_step}
+    for name, msgtype, ts, raw in messages:
+        if name in snap_topics:
+            t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
+            per_step[snap_topics[name]][t] = values
+        elif name == rm.topic("centre"):
+            msg = rm.deserialize(raw, msgtype)
+            centres[rm.stamp_to_ns(msg.header.stamp)] = np.array([msg.point.x, msg.point.y])
+        elif (pos := rm.parse_voxel_sensor_topic(name)) is not None:
+            t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
+            sensors_by_pos.setdefault(pos, {})[t] = values
+        elif name == rm.topic("metadata") and not meta:
+            meta = json.loads(rm.deserialize(raw, msgtype).data)
+        elif name == rm.topic("events"):
+            raw_events.append((ts, str(rm.deserialize(raw, msgtype).data)))
+        elif name == rm.topic("markers") and terrain_points is None:
+            for marker in rm.deserialize(raw, msgtype).markers:
+                if marker.ns == rm.MARKER_NS_TERRAIN:
+                    terrain_points = rm.marker_points(marker)
+    if not meta:
+        meta = {k[len(CUSTOM_PREFIX):]: v for k, v in custom.items()
+                if k.startswith(CUSTOM_PREFIX)}  # fmt: skip
+    if "morphology" not in meta:
+        raise KeyError("no run description (/vsr/metadata or custom_data vsr.morphology)")
+    morphology = Morphology(meta.get("morphology_name", meta["morphology"]),
+                            parse_morphology(meta["morphology"]).grid)  # fmt: skip
+    sensors = parse_sensor_config(meta["sensors"], morphology)
+    if terrain_points is None:
+        terrain = build_terrain(meta["terrain"])
+    else:
+        terrain = Terrain(meta["terrain"], terrain_points)
+    sensor_steps = [sensors_by_pos.get(pos, {}) for pos in sensors.voxels]
+    times = [t for t in sorted(per_step["snapshot"])
+             if all(t in per_step[k] for k in per_step)
+             and rm.time_ns(t) in centres
+             and all(t in s or n == 0 for s, n in zip(sensor_steps, sensors.readings_per_voxel))]
+    if not times:
+        raise ValueError("it holds no complete step")
+    n_v = morphology.n_voxels
+    readings = np.array([
+        np.concatenate([s[t] if n else np.zeros(0) for s, n in
+                        zip(sensor_steps, sensors.readings_per_voxel)] or [np.zeros(0)])
+        for t in times
+    ]).reshape(len(times), sensors.n_readings)  # fmt: skip
+    by_ns = {rm.time_ns(t): t for t in times}
+    events = [(by_ns.get(ts, ts / 1e9), name) for ts, name in raw_events]
+    rec_meta = custom.get(f"{CUSTOM_PREFIX}recording_metadata")
+    return Recording(
+        morphology=morphology,
+        terrain=terrain,
+        sensor_config=sensors.name,
+        t=np.array(times, dtype=np.float64),
+        centre=np.array([centres[rm.time_ns(t)] for t in times]),
+        corners=np.array([per_step["snapshot"][t] for t in times]).reshape(len(times), n_v, 4, 2),
+        area_ratio=np.array([per_step["area_ratio"][t] for t in times]).reshape(len(times), n_v),
+        touch=np.array([per_step["touch"][t] for t in times]).reshape(len(times), n_v),
+        readings=readings,
+        actuation=np.array([per_step["actuation"][t] for t in times]).reshape(len(times), n_v),
+        events=events,
+        metadata=json.loads(rec_meta) if rec_meta else {},
+    )
+
+
+def _typed_custom(custom: dict[str, str], known: dict[str, Any]) -> dict[str, Any]:
+    """The ``vsr.*`` custom_data with this module's own keys typed back (the rest as strings).
+
+    custom_data is string → string; the typed copy of the run description is ``/vsr/metadata``
+    (``known``), so only what is not there, or only known at close, is taken from here.
+    """
+    out: dict[str, Any] = {}
+    for key, value in custom.items():
+        if not key.startswith(CUSTOM_PREFIX):
+            continue
+        k = key[len(CUSTOM_PREFIX):]
+        if k == "complete":
+            out[k] = value == "true"
+        elif k == "steps" and value.isdigit():
+            out[k] = int(value)
+        elif k == "recording_metadata":
+            with suppress(json.JSONDecodeError):
+                out[k] = json.loads(value)
+        elif k not in known:
+            out[k] = value
+    return out
+
+
+def load_source(path: str | Path, *, salvage: bool = False) -> Recording:
+    """A Recording from a ``.npz`` file or a bag directory (what ``vsr render`` reads)."""
+    return Recording.load(path) if is_npz(path) else read_bag(path, salvage=salvage)
+
+
+def bag_info(path: str | Path) -> dict[str, Any]:
+    """``vsr bag info``: topics (type, count), totals, time span, storage, size, run metadata."""
+    from rosbags.highlevel import AnyReader
+
+    p = _bag_dir(path)
+    try:
+        with AnyReader([p], default_typestore=rm.typestore()) as reader:
+            counts: dict[str, int] = {}
+            types: dict[str, str] = {}
+            for conn in reader.connections:
+                counts[conn.topic] = counts.get(conn.topic, 0) + int(conn.msgcount)
+                types[conn.topic] = conn.msgtype
+            custom = _custom_data(p)
+            start, end = int(reader.start_time), int(reader.end_time)
+            meta_raw = None
+            for conn, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == rm.topic("metadata")]
+            ):
+                meta_raw = rm.deserialize(raw, conn.msgtype).data
+                break
+    except Exception as exc:
+        raise _damaged(p, exc) from exc
+    metadata: dict[str, Any] = json.loads(meta_raw) if meta_raw else {}
+    metadata |= _typed_custom(custom, metadata)
+    files = _mcap_files(p)
+    return {
+        "path": str(p),
+        "files": [str(f) for f in files],
+        "size_bytes": sum(f.stat().st_size for f in files),
+        "storage": "mcap" if all(f.suffix == ".mcap" for f in files) else "sqlite3",
+        "compression": _chunk_compression(files),
+        "start_ns": start,
+        "end_ns": end,
+        "duration_s": (end - start) / 1e9 if end >= start else 0.0,
+        "message_count": sum(counts.values()),
+        "topics": [{"name": n, "type": types[n], "count": counts[n]} for n in sorted(counts)],
+        "metadata": metadata,
+    }
+
+
+def iter_topics(info: dict[str, Any]) -> Iterator[str]:
+    """Readable lines of the topic table of a :func:`bag_info` result."""
+    width = max((len(t["name"]) for t in info["topics"]), default=0)
+    for t in info["topics"]:
+        yield f"  {t['name']:<{width}}  {t['count']:>7}  {t['type']}"

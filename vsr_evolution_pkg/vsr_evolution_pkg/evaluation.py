@@ -1,0 +1,105 @@
+"""Fitness of a whole ES population as one batch episode of the simulator.
+
+A generation is one :class:`~vsr_sim_pkg.world.BatchWorld` with B = n_pop robots, each on its
+own terrain (a fresh ``hilly-1-10-rnd`` per evaluation in the paper), because the batched
+kernels make B robots cost far less than B episodes. The controller is the one ``vsr simulate``
+builds for the same flags (:func:`~vsr_evolution_pkg.episodes.controller_config`), with one θ
+row per robot and one fresh seed per evaluation that, as ``--seed`` does in ``vsr simulate``,
+seeds both the random terrain and the random pruning criterion: so an evaluation replays with
+``vsr simulate --genome best.json --terrain hilly-1-10-rnd --seed <its seed>``.
+
+Fitness is v_x over [t_i, t_f] (§5.2); with pruning, v_x before ([5 s, t_p]) and after
+([t_p, t_f]) pruning are recorded too (NaN without pruning), as ``vsr simulate`` reports them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from vsr_controller_pkg.controllers import build_controller
+from vsr_controller_pkg.genome import ControllerConfig
+from vsr_evolution_pkg.episodes import EpisodeSpec, controller_config, pruning_windows
+from vsr_sim_pkg.episode import EpisodeResult, run_episode
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.terrain import build_terrain, is_random_terrain
+from vsr_sim_pkg.world import BatchWorld, SimOptions
+
+__all__ = ["SEED_BOUND", "PopulationEvaluation", "PopulationEvaluator", "draw_seeds"]
+
+#: Evaluation seeds are drawn from [0, SEED_BOUND): valid Java longs and SeedSequence entropy.
+SEED_BOUND = 2**31
+
+
+@dataclass(frozen=True)
+class PopulationEvaluation:
+    """One batch of evaluations: per robot fitness, pre/post-pruning v_x, and its terrain."""
+
+    fitness: np.ndarray  # [B] v_x over [t_i, t_f], m/s
+    vx_pre: np.ndarray  # [B] v_x over [5 s (0 if t_p <= 5 s), t_p]; NaN without pruning
+    vx_post: np.ndarray  # [B] v_x over [t_p, t_f]; NaN without pruning
+    terrains: tuple[str, ...]  # resolved names, e.g. hilly-1-10-12345
+    seeds: tuple[int, ...]  # the evaluation seed of each robot (terrain and random pruning)
+    wall_s: float
+
+
+def draw_seeds(rng: np.random.Generator, n: int) -> list[int]:
+    """``n`` fresh evaluation seeds from ``rng``."""
+    return [int(s) for s in rng.integers(0, SEED_BOUND, size=n)]
+
+
+class PopulationEvaluator:
+    """Evaluates θ batches under one episode configuration (parsed once, reused every generation).
+
+    ``spec`` must name a neural controller; its ``genome``/``record`` fields are not used.
+    """
+
+    def __init__(self, spec: EpisodeSpec, options: SimOptions | None = None) -> None:
+        if not spec.neural:
+            raise VsrInputError(
+                f"evolution needs a neural controller (centralized, homo-distributed, "
+                f"hetero-distributed): got {spec.controller!r}"
+            )
+        self.spec = spec
+        self.options = options or SimOptions()
+        self.morphology = parse_morphology(spec.morphology)
+        self.sensors = parse_sensor_config(spec.sensors, self.morphology)
+        self.config: ControllerConfig = controller_config(spec, self.morphology, self.sensors)
+        self.n_params = self.config.n_params
+        self.random_terrain = is_random_terrain(spec.terrain)
+        build_terrain(spec.terrain, seed=0)  # a bad name fails now, not after a generation
+
+    def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
+        """Run every row of ``thetas`` [B, p] in one batch episode; robot b with evaluation seed
+        ``seeds[b]`` (its random terrain, ignored by a fixed one, and its random pruning)."""
+        spec = self.spec
+        terrains = [build_terrain(spec.terrain, seed=s) for s in seeds]
+        controller = build_controller(
+            spec.controller, self.morphology, self.sensors, spec.layers, spec.nc, thetas,
+            prune=self.config.prune, t_prune_s=spec.t_prune_s, seed=seeds,
+            signal_update=spec.signal_update,
+        )
+        world = BatchWorld(self.morphology, self.sensors, terrains, self.options)
+        result = run_episode(world, controller, spec.duration_s)
+        fitness = result.velocity_x(spec.t_start_s)
+        nan = np.full(len(terrains), np.nan)
+        vx_pre, vx_post = nan, nan.copy()
+        if self.config.prune is not None:
+            pre, post = pruning_windows(spec.t_prune_s, float(result.t[-1]))
+            vx_pre, vx_post = _window_velocity(result, pre), _window_velocity(result, post)
+        return PopulationEvaluation(
+            fitness=fitness, vx_pre=vx_pre, vx_post=vx_post,
+            terrains=tuple(t.name for t in terrains), seeds=tuple(seeds),
+            wall_s=result.wall_s,
+        )
+
+
+def _window_velocity(result: EpisodeResult, window: list[float]) -> np.ndarray:
+    """v_x per robot over ``window``, NaN where it is empty (pruning at or after the end)."""
+    t0, t1 = window
+    if t1 - t0 < 1e-9:
+        return np.full(result.centre.shape[1], np.nan)
+    return result.velocity_x(t0, t1)
