@@ -21,5 +21,9 @@ setup(
     description="Neural controllers with synaptic pruning, and controller nodes.",
     license="MIT",
     python_requires=">=3.11",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [
+            "central_controller_node = vsr_controller_pkg.central_controller_node:main",
+        ]
+    },
 )

@@ -23,5 +23,5 @@ setup(
     ),
     license="MIT",
     python_requires=">=3.11",
-    entry_points={"console_scripts": []},
+    entry_points={"console_scripts": ["sim_node = vsr_sim_pkg.sim_node:main"]},
 )

@@ -36,6 +36,9 @@ SUBCOMMANDS: list[str] = [
     "bench",
     "warmup",
     "evolve",
+    "campaign",
+    "episode",
+    "ros",
 ]
 
 EXIT_USAGE = 2

@@ -42,11 +42,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="generations timed (default: 3)")
     add_json_argument(evolve)
     evolve.set_defaults(func=run)
+    ros = targets.add_parser(
+        "ros", help="lockstep steps/s through the ROS 2 graph vs in-process",
+        description="A 60 s biped-4x3 episode (centralized random MLP, flat) through the ROS 2 "
+        "graph (sim_node + central_controller_node, two processes, lockstep; best of "
+        "--repeats) and the same episode in-process. distributed (10 voxel controller nodes) is "
+        "null until voxel_controller_node exists.",
+    )  # fmt: skip
+    ros.add_argument("--repeats", type=positive_int, default=2, help="best of N (default: 2)")
+    ros.add_argument("--duration", type=float, default=60.0, help="default: %(default)s s")
+    add_json_argument(ros)
+    ros.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch on the benchmark target."""
-    return {"sim": run_sim, "evolve": run_evolve}[args.target](args)
+    return {"sim": run_sim, "evolve": run_evolve, "ros": run_ros}[args.target](args)
 
 
 def run_sim(args: argparse.Namespace) -> int:
@@ -86,4 +97,31 @@ def run_evolve(args: argparse.Namespace) -> int:
             f"{result.layers} hidden layer, {result.prune}): {result.generation_s:.2f} s; "
             f"projected {result.n_gen}-generation run: {result.projected_run_s / 60:.1f} min"
         )
+    return 0
+
+
+def run_ros(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.episodes import EpisodeSpec, run_single_episode
+    from vsr_evolution_pkg.ros_episode import run_ros_episode
+
+    spec = EpisodeSpec(controller="centralized", duration_s=args.duration,
+                       t_start_s=min(20.0, args.duration / 2), genome="random:0")  # fmt: skip
+    graph = max((run_ros_episode(spec) for _ in range(args.repeats)),
+                key=lambda s: s["steps_per_s"])  # fmt: skip
+    local = min((run_single_episode(spec) for _ in range(args.repeats)),
+                key=lambda s: s["wall_s"])  # fmt: skip
+    result = {
+        "centralized": {"steps_per_s": graph["steps_per_s"], "steps": graph["steps"],
+                        "wall_s": graph["wall_s"], "vx": graph["vx"]},
+        "distributed": None,
+        "in_process": {"steps_per_s": local["steps"] / local["wall_s"], "steps": local["steps"],
+                       "wall_s": local["wall_s"], "vx": local["vx"]},
+    }  # fmt: skip
+    if args.json:
+        print_json(result)
+    else:
+        for name, r in result.items():
+            print(f"{name:12s} " + ("not available" if r is None else
+                                    f"{r['steps_per_s']:9,.0f} steps/s ({r['steps']} steps in "
+                                    f"{r['wall_s']:.2f} s)"))
     return 0

@@ -1,0 +1,335 @@
+"""The ROS 2 graph: sim and central controller nodes as processes; ``vsr episode --backend ros``.
+
+Every test has its own ``ROS_DOMAIN_ID`` (from the pid and a counter: safe under ``pytest -n 2``
+and beside other runs), discovery on loopback, ``ROS_LOG_DIR`` in ``tmp_path``, and waits on graph
+matching (never on fixed sleeps).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip("rclpy")
+
+from vsr_evolution_pkg.ros_episode import (  # noqa: E402
+    FASTDDS_PROFILE,
+    NodeProcess,
+    ros_environment,
+    start_node,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+VSR = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
+_counter = itertools.count()
+EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", "3",
+           "--t-start", "1", "--t-prune", "1.5"]  # fmt: skip
+
+
+def _domain() -> int:
+    return 1 + (os.getpid() * 13 + next(_counter) * 37) % 200
+
+
+@pytest.fixture
+def ros(tmp_path: Path):
+    """A private domain: the env for node processes, and a test node in its own context."""
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    domain = _domain()
+    profile = tmp_path / "fastdds.xml"
+    profile.write_text(FASTDDS_PROFILE)
+    logs = tmp_path / "log"
+    logs.mkdir()
+    env = ros_environment(domain, logs, profile)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("test_node", namespace="/vsr", context=ctx)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    procs: list[NodeProcess] = []
+
+    class Ros:
+        def __init__(self) -> None:
+            self.domain, self.env, self.logs, self.node, self.procs = domain, env, logs, node, procs
+
+        def start(self, package: str, exe: str, **params) -> NodeProcess:
+            p = start_node(package, exe, params, env, logs)
+            procs.append(p)
+            return p
+
+        def spin_until(self, done, timeout_s: float = 15.0) -> bool:
+            deadline = time.monotonic() + timeout_s
+            while not done():
+                if time.monotonic() > deadline:
+                    return False
+                ex.spin_once(timeout_sec=0.02)
+            return True
+
+        def call(self, name: str, timeout_s: float = 15.0):
+            from std_srvs.srv import Trigger
+
+            client = node.create_client(Trigger, f"/vsr/{name}")
+            assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
+            fut = client.call_async(Trigger.Request())
+            assert self.spin_until(fut.done, timeout_s), f"no answer from {name}"
+            return fut.result()
+
+    try:
+        yield Ros()
+    finally:
+        for p in procs:
+            p.stop()
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _vsr(args: list[str], env: dict[str, str] | None = None, timeout: float = 60.0):
+    return subprocess.run(VSR + args, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                          env=env)  # fmt: skip
+
+
+# --------------------------------------------------------------------------- equivalence
+@pytest.mark.parametrize("prune", ["weight:0.5", "signal-variance:0.3:neuron"])
+def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path,
+                                                                 prune: str) -> None:
+    """Data-driven criteria also match: the controller node sees exactly the same steps."""
+    env = ros_environment(_domain(), tmp_path, None)
+    flags = [*EPISODE, "--prune", prune, "--terrain", "hilly-1-10-0"]
+    sim = _vsr(["simulate", *flags, "--json"])
+    assert sim.returncode == 0, sim.stderr
+    ros = _vsr(["episode", "--backend", "ros", *flags, "--json", "--domain-id",
+                env["ROS_DOMAIN_ID"], "--log-dir", str(tmp_path / "log")], env=env)  # fmt: skip
+    assert ros.returncode == 0, ros.stderr
+    a, b = json.loads(sim.stdout), json.loads(ros.stdout)
+    for key in ("vx", "vx_pre", "vx_post", "centre", "centres", "steps", "vx_window", "prune",
+                "pruned_at", "active_connections", "total_connections", "params"):
+        assert b[key] == a[key], key  # identical floats: the same code on the same inputs
+    assert b["backend"] == "ros" and b["wall_s"] > 0
+
+
+# --------------------------------------------------------------------------- controller node
+def test_prune_service_answers_failures_and_the_node_keeps_running(ros) -> None:
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    n = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3")).n_readings
+    ctrl = ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1",
+                     prune_criterion="signal-mean", prune_rate=0.5)  # fmt: skip
+    answer = ros.call("prune")
+    assert not answer.success and "no readings" in answer.message
+
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    replies: list[float] = []
+    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/readings", qos)
+    ros.node.create_subscription(Float64MultiArray, "/vsr/actuation",
+                                 lambda m: replies.append(m.data[0]), qos)  # fmt: skip
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    pub.publish(array_cdr(1 / 60, np.zeros(n), ("reading",)))
+    assert ros.spin_until(lambda: replies)
+    assert replies == [1 / 60]  # the actuation answers the same sim time
+
+    params = AsyncParameterClient(ros.node, "/vsr/central_controller_node")
+    assert ros.spin_until(params.services_are_ready)
+    fut = params.set_parameters([Parameter("prune_rate", value=1.5)])
+    assert ros.spin_until(fut.done)
+    answer = ros.call("prune")
+    assert not answer.success and "invalid pruning parameters" in answer.message
+    fut = params.set_parameters([Parameter("prune_rate", value=0.5)])
+    assert ros.spin_until(fut.done)
+    answer = ros.call("prune")
+    assert answer.success, answer.message
+    assert json.loads(answer.message)["active_connections"] < json.loads(
+        answer.message)["total_connections"]  # fmt: skip
+    answer = ros.call("prune")
+    assert not answer.success and "already pruned" in answer.message
+    assert ctrl.proc.poll() is None
+
+
+# --------------------------------------------------------------------------- faults
+def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -> None:
+    from geometry_msgs.msg import PointStamped
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    sim = ros.start("vsr_sim_pkg", "sim_node", duration=600.0, actuation_timeout_s=1.0)
+    ctrl = ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+    centres: list[object] = []
+    events: list[str] = []
+    ros.node.create_subscription(PointStamped, "/vsr/centre", centres.append, qos)
+    ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
+    deadline = time.monotonic() + 20
+    while not ros.call("start").success:
+        assert time.monotonic() < deadline, "the sim node never matched the controller"
+        ros.spin_until(lambda: False, 0.1)
+    assert ros.spin_until(lambda: len(centres) > 20)
+    ctrl.proc.kill()
+    killed = time.monotonic()
+    assert ros.spin_until(lambda: any(e.startswith("failed") for e in events), 5.0)
+    assert time.monotonic() - killed < 1.0 + 2.0
+    status = json.loads(ros.call("status").message)
+    assert status["state"] == "failed" and "actuation_timeout_s" in status["reason"]
+    assert sim.proc.poll() is None  # the node keeps running (and can be reset)
+    assert ros.call("reset").success
+
+
+def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> None:
+    """The orchestrator notices its controller process dying and says so (exit 1, one line)."""
+    import vsr_evolution_pkg.ros_episode as re_mod
+
+    real = re_mod.start_node
+
+    def start_broken(package, exe, params, env, logs):
+        if exe == "central_controller_node":
+            params = dict(params, morphology="no-such-shape")  # dies while starting
+        return real(package, exe, params, env, logs)
+
+    monkeypatch.setattr(re_mod, "start_node", start_broken)
+    from vsr_evolution_pkg.episodes import EpisodeSpec
+
+    spec = EpisodeSpec(controller="centralized", duration_s=3.0, t_start_s=1.0, genome="random:1")
+    start = time.monotonic()
+    with pytest.raises(re_mod.RosEpisodeError, match="central_controller_node exited"):
+        re_mod.run_ros_episode(spec, domain_id=_domain(), log_dir=tmp_path / "log",
+                               actuation_timeout_s=1.0)  # fmt: skip
+    assert time.monotonic() - start < 25
+
+
+def test_bad_actuation_is_rejected_and_logged(ros) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray, String
+
+    from vsr_sim_pkg.ros_messages import array_cdr
+
+    sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0, actuation_timeout_s=3.0)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    events: list[str] = []
+    readings: list[float] = []
+    ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
+    ros.node.create_subscription(Float64MultiArray, "/vsr/readings",
+                                 lambda m: readings.append(m.data[0]), qos)  # fmt: skip
+    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/actuation", qos)
+    deadline = time.monotonic() + 20
+    while not ros.call("start").success:
+        assert time.monotonic() < deadline
+        ros.spin_until(lambda: False, 0.1)
+    assert ros.spin_until(lambda: readings)
+    t = readings[-1]
+    pub.publish(array_cdr(t, np.zeros(3), ("voxel",)))  # wrong length
+    pub.publish(array_cdr(t, np.full(10, np.nan), ("voxel",)))  # NaN
+    pub.publish(array_cdr(t, np.zeros(10), ("voxel",)))  # valid: the sim steps on
+    assert ros.spin_until(lambda: len(readings) >= 2)
+    status = json.loads(ros.call("status").message)
+    assert status["rejected_actuations"] == 2 and status["state"] == "running"
+    assert sim.proc.poll() is None
+    log = (ros.logs / "sim_node.out").read_text()
+    assert "rejected actuation" in log
+
+
+@pytest.mark.parametrize("package,exe,service", [
+    ("vsr_sim_pkg", "sim_node", "status"),
+    ("vsr_controller_pkg", "central_controller_node", "controller_status"),
+])
+def test_sigterm_stops_a_node_within_5_s(ros, package: str, exe: str, service: str) -> None:
+    proc = ros.start(package, exe)
+    assert ros.call(service).success  # up and spinning
+    proc.proc.send_signal(signal.SIGTERM)
+    start = time.monotonic()
+    proc.proc.wait(timeout=5.0)
+    assert time.monotonic() - start < 5.0
+    assert proc.proc.returncode in (0, -signal.SIGTERM), proc.tail()
+
+
+def test_sigterm_while_starting_exits_cleanly(ros) -> None:
+    proc = ros.start("vsr_sim_pkg", "sim_node")
+    assert ros.spin_until(lambda: "sim_node" in ros.node.get_node_names(), 20.0)
+    proc.proc.send_signal(signal.SIGTERM)
+    proc.proc.wait(timeout=5.0)
+    assert proc.proc.returncode in (0, -signal.SIGTERM), proc.tail()
+
+
+# --------------------------------------------------------------------------- tooling, packaging
+@pytest.mark.slow
+def test_vsr_ros_run_and_introspection(ros) -> None:
+    env = ros.env
+    proc = subprocess.Popen([*VSR, "ros", "run", "vsr_sim_pkg", "sim_node"], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        out = _vsr(["ros", "service", "call", "/vsr/status", "--json", "--timeout", "20"], env=env)
+        assert out.returncode == 0, out.stderr
+        answer = json.loads(out.stdout)
+        assert answer["success"] and json.loads(answer["message"])["state"] == "idle"
+        out = _vsr(["ros", "node", "list", "--json", "--wait", "3"], env=env)
+        assert {"name": "/vsr/sim_node"} in json.loads(out.stdout)["nodes"]
+        out = _vsr(["ros", "topic", "list", "--json", "--wait", "3"], env=env)
+        names = {t["name"] for t in json.loads(out.stdout)["topics"]}
+        assert {"/vsr/readings", "/vsr/centre", "/vsr/voxel_0_0/sensors", "/clock"} <= names
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)
+
+
+@pytest.mark.slow
+def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
+    colcon = Path(sys.executable).parent / "colcon"
+    if not colcon.is_file():
+        pytest.skip("colcon is not installed (run scripts/setup.sh)")
+    build = subprocess.run(
+        [str(colcon), "--log-base", str(tmp_path / "clog"), "build", "--base-paths", "ros_ws/src",
+         "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install"),
+         "--packages-select", "vsr_sim_pkg", "vsr_controller_pkg",
+         "--event-handlers", "console_direct-"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        env=dict(os.environ, COLCON_HOME=str(tmp_path / "colcon-home")),
+    )  # fmt: skip
+    assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-2000:]
+    for pkg, exe, service in (("vsr_sim_pkg", "sim_node", "status"),
+                              ("vsr_controller_pkg", "central_controller_node",
+                               "controller_status")):  # fmt: skip
+        path = tmp_path / "install" / pkg / "lib" / pkg / exe
+        assert os.access(path, os.X_OK), path
+        proc = subprocess.Popen([str(path)], env=ros.env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)  # fmt: skip
+        try:
+            assert ros.call(service, timeout_s=20).success
+        finally:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=5)
+
+
+def test_parse_array_cdr_reads_any_float64_multiarray() -> None:
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+
+    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_sim_pkg.sim_node import parse_array_cdr
+
+    data, offset = parse_array_cdr(array_cdr(0.25, np.arange(10.0), ("voxel",)))
+    assert offset == 1 and data[0] == 0.25 and list(data[1:]) == list(range(10))
+    dims = [MultiArrayDimension(label="abcde", size=2, stride=2),
+            MultiArrayDimension(label="x", size=1, stride=1)]  # fmt: skip
+    msg = Float64MultiArray(layout=MultiArrayLayout(dim=dims, data_offset=1), data=[3.0, 4.0, 5.0])
+    data, offset = parse_array_cdr(serialize_message(msg))
+    assert offset == 1 and list(data) == [3.0, 4.0, 5.0]
+    with pytest.raises(ValueError):
+        parse_array_cdr(serialize_message(msg)[:-8])

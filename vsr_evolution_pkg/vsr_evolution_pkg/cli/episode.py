@@ -1,0 +1,71 @@
+"""``vsr episode``: one episode through the ROS 2 graph (nodes as processes), or in-process."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from vsr_evolution_pkg.cli.common import (
+    add_episode_arguments,
+    add_json_argument,
+    positive_float,
+    print_json,
+)
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "episode",
+        help="run one episode through the ROS 2 graph (sim and controller nodes as processes)",
+        description="Run one episode with --backend ros: start vsr_sim_pkg sim_node and "
+        "vsr_controller_pkg central_controller_node as processes (resolved like ros2 run) in a "
+        "private ROS domain, run it in lockstep, call the prune service at t_p, stop the nodes, "
+        "and print the same summary as vsr simulate (the same v_x for the same flags). "
+        "--backend inprocess is vsr simulate.",
+    )
+    add_episode_arguments(parser)
+    parser.add_argument("--backend", choices=("ros", "inprocess"), default="ros",
+                        help="where the episode runs; default: %(default)s")
+    parser.add_argument("--substeps", type=int, default=None, metavar="N",
+                        help="physics substeps per 1/60 s control step (default: the simulator's)")
+    parser.add_argument("--actuation-timeout", type=positive_float, default=5.0,
+                        metavar="SECONDS",
+                        help="the episode fails when no actuation arrives within this wall "
+                        "time; default: %(default)s s")
+    parser.add_argument("--graph-timeout", type=positive_float, default=20.0, metavar="SECONDS",
+                        help="how long to wait for the nodes to appear and match; default: "
+                        "%(default)s s")
+    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
+                        help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
+                        "derived from the process id)")
+    parser.add_argument("--log-dir", default=None, metavar="DIR",
+                        help="ROS_LOG_DIR and node output of the run (default: a temporary dir)")
+    add_json_argument(parser)
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.episodes import episode_from_args, run_single_episode
+
+    spec = episode_from_args(args)
+    if args.backend == "inprocess":
+        summary = run_single_episode(spec)
+    else:
+        from vsr_evolution_pkg.ros_episode import RosEpisodeError, run_ros_episode
+
+        try:
+            summary = run_ros_episode(
+                spec, actuation_timeout_s=args.actuation_timeout,
+                graph_timeout_s=args.graph_timeout, domain_id=args.domain_id,
+                log_dir=args.log_dir,
+            )  # fmt: skip
+        except RosEpisodeError as exc:
+            print(f"vsr: error: episode through the ROS 2 graph failed: {exc}", file=sys.stderr)
+            return 1
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"v_x = {summary['vx']:.6f} m/s over [{summary['vx_window'][0]:g}, "
+              f"{summary['vx_window'][1]:g}] s; {summary['steps']} steps in "
+              f"{summary['wall_s']:.2f} s ({args.backend})")
+    return 0

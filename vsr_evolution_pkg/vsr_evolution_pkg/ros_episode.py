@@ -1,0 +1,379 @@
+"""One episode through the ROS 2 graph: ``vsr episode --backend ros``.
+
+The orchestrator starts ``vsr_sim_pkg sim_node`` and ``vsr_controller_pkg
+central_controller_node`` as processes, resolved like ``ros2 run`` (:func:`resolve_node`), in a
+private ROS domain (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own
+``ROS_LOG_DIR`` and a Fast DDS profile that shortens discovery), waits until the graph is matched
+(its own subscriptions to ``/vsr/centre`` and ``/vsr/events`` have a publisher, the services are
+ready, and ``/vsr/start`` accepts: the sim checks its own readings/actuation matching; no fixed
+sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim (``hold_at_s``), calls
+the controller's ``/vsr/prune`` service and resumes, which is exactly when ``vsr simulate``
+prunes (before the controller acts on the first step with t >= t_p). The summary is computed
+from the ``/vsr/centre`` messages with the same code as ``vsr simulate`` (the step times are the
+simulator's float64 accumulation of 1/60 s, checked against the stamps), so v_x is identical.
+The nodes are stopped with SIGINT, then killed after 5 s.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from vsr_evolution_pkg.episodes import EpisodeSpec, _summarize, _velocity, pruning_windows
+from vsr_sim_pkg.episode import EpisodeResult
+from vsr_sim_pkg.errors import VsrInputError
+
+#: Namespace of the graph.
+NAMESPACE = "/vsr"
+#: Seconds to wait for a node to exit after SIGINT before killing it.
+STOP_GRACE_S = 5.0
+
+#: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
+#: cross-process discovery went from ~3 s to ~0.6 s).
+FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="vsr_fast_discovery" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>20</count><period><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+</profiles>
+"""
+
+NODE_MODULES = {
+    ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",
+    ("vsr_controller_pkg", "central_controller_node"): "vsr_controller_pkg.central_controller_node",
+}
+
+
+class RosEpisodeError(RuntimeError):
+    """The episode through the graph failed (a node died, timed out, refused)."""
+
+
+def resolve_node(package: str, executable: str) -> list[str]:
+    """The command that runs ``executable`` of ``package``, like ``ros2 run``.
+
+    ``get_package_prefix(package)`` then ``<prefix>/lib/<package>/<executable>``; only when the
+    package is not in the ament index or that file is missing, ``python -m <module>`` with this
+    interpreter (a source checkout without ``scripts/setup.sh``).
+    """
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+        try:
+            path = Path(get_package_prefix(package)) / "lib" / package / executable
+            if path.is_file() and os.access(path, os.X_OK):
+                return [str(path)]
+        except (PackageNotFoundError, ValueError, KeyError):
+            pass
+    except ImportError:
+        pass
+    module = NODE_MODULES.get((package, executable))
+    if module is None:
+        raise VsrInputError(f"no executable {executable!r} in package {package!r}")
+    return [sys.executable, "-m", module]
+
+
+def ros_environment(domain_id: int, log_dir: Path, profile: Path | None) -> dict[str, str]:
+    """The environment of the nodes: private domain, loopback discovery, logs in ``log_dir``."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_LOG_DIR"] = str(log_dir)
+    env["PYTHONUNBUFFERED"] = "1"
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:  # the PyPI wheels do not set it; the venv is an ament prefix
+        prefixes.append(sys.prefix)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(prefixes)
+    if profile is not None:
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+    return env
+
+
+def default_domain_id() -> int:
+    """A domain for this run: ``ROS_DOMAIN_ID`` if set, else one derived from the pid (1..200)."""
+    given = os.environ.get("ROS_DOMAIN_ID")
+    if given:
+        return int(given)
+    return 1 + os.getpid() % 200
+
+
+def _params(values: dict[str, object]) -> list[str]:
+    out = ["--ros-args"]
+    for key, value in values.items():
+        text = repr(float(value)) if isinstance(value, float) else str(value)
+        out += ["-p", f"{key}:={text}"]
+    return out
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    proc: subprocess.Popen
+    log: Path
+
+    def tail(self, n: int = 5) -> str:
+        try:
+            lines = self.log.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+    def stop(self) -> None:
+        if self.proc.poll() is not None:
+            return
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def start_node(package: str, executable: str, params: dict[str, object], env: dict[str, str],
+               log_dir: Path) -> NodeProcess:  # fmt: skip
+    """Start ``package executable`` with ``params`` (``--ros-args -p``); output to a log file."""
+    argv = resolve_node(package, executable) + _params(params)
+    log = log_dir / f"{executable}.out"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL)  # fmt: skip
+    return NodeProcess(executable, proc, log)
+
+
+def run_ros_episode(
+    spec: EpisodeSpec,
+    *,
+    actuation_timeout_s: float = 5.0,
+    graph_timeout_s: float = 20.0,
+    domain_id: int | None = None,
+    log_dir: str | Path | None = None,
+) -> dict:
+    """Run ``spec`` through the graph (centralized controller); return the ``vsr simulate`` JSON."""
+    if spec.controller != "centralized":
+        raise VsrInputError(
+            f"--backend ros runs the centralized controller only (for now): got {spec.controller!r}"
+        )
+    if spec.record is not None:
+        raise VsrInputError("--record is not supported with --backend ros yet")
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.sensors import parse_sensor_config
+    from vsr_sim_pkg.terrain import build_terrain
+
+    morphology = parse_morphology(spec.morphology)  # input errors before any process starts
+    sensors = parse_sensor_config(spec.sensors, morphology)
+    terrain = build_terrain(spec.terrain, seed=spec.seed)
+    prune = None
+    if spec.prune is not None:
+        from vsr_controller_pkg.pruning import parse_prune_spec
+
+        prune = parse_prune_spec(spec.prune)
+    domain = default_domain_id() if domain_id is None else int(domain_id)
+    with tempfile.TemporaryDirectory(prefix="vsr-ros-episode-") as tmp:
+        run_dir = Path(tmp)
+        logs = Path(log_dir) if log_dir is not None else run_dir / "log"
+        logs.mkdir(parents=True, exist_ok=True)
+        profile = run_dir / "fastdds.xml"
+        profile.write_text(FASTDDS_PROFILE)
+        env = ros_environment(domain, logs, profile)
+        sim_params: dict[str, object] = {
+            "morphology": spec.morphology, "sensors": spec.sensors, "terrain": spec.terrain,
+            "duration": float(spec.duration_s), "seed": spec.seed,
+            "substeps": spec.substeps or 0, "actuation_timeout_s": float(actuation_timeout_s),
+            "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
+        }
+        ctrl_params: dict[str, object] = {
+            "morphology": spec.morphology, "sensors": spec.sensors, "layers": spec.layers,
+            "genome": spec.genome or f"random:{spec.seed}", "seed": spec.seed,
+        }
+        if prune is not None:
+            ctrl_params |= {"prune_criterion": prune.criterion, "prune_rate": float(prune.rate),
+                            "prune_scope": prune.scope}  # fmt: skip
+        nodes: list[NodeProcess] = []
+        try:
+            nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs))
+            nodes.append(start_node("vsr_controller_pkg", "central_controller_node", ctrl_params,
+                                    env, logs))  # fmt: skip
+            run = _Orchestrator(domain, profile, nodes, actuation_timeout_s, graph_timeout_s)
+            try:
+                raw = run.run(prune is not None)
+            finally:
+                run.close()
+        finally:
+            for node in nodes:
+                node.stop()
+    return _summary(spec, morphology, sensors.name, terrain.name, raw)
+
+
+def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str,
+             raw: dict) -> dict:  # fmt: skip
+    """The ``vsr simulate`` summary of the recorded centres (same code, same floats)."""
+    from vsr_sim_pkg.world import CONTROL_DT_S
+
+    stamps = raw["stamps_ns"]
+    times = [0.0]
+    while len(times) < len(stamps):
+        times.append(times[-1] + CONTROL_DT_S)  # the simulator's own accumulation of t
+    from vsr_sim_pkg.ros_messages import time_ns
+
+    if [time_ns(t) for t in times] != stamps:
+        raise RosEpisodeError("the /vsr/centre stamps are not the steps 0, 1/60, 2/60, …")
+    centres = np.array(raw["centres"], dtype=np.float64)[:, None, :]
+    result = EpisodeResult(np.array(times), centres, raw["wall_s"])
+    summary, _ = _summarize(spec, result, None, None, None, morphology, sensors_name, terrain_name)
+    summary |= {"backend": "ros", "layers": spec.layers, "nc": spec.nc, "genome": spec.genome
+                or f"random:{spec.seed}", "steps_per_s": result.steps / max(raw["wall_s"], 1e-9)}
+    summary |= raw.get("controller", {})
+    if spec.prune is not None:
+        from vsr_controller_pkg.pruning import parse_prune_spec
+
+        t_end = float(result.t[-1])
+        pre, post = pruning_windows(spec.t_prune_s, t_end)
+        summary |= {
+            "prune": str(parse_prune_spec(spec.prune)), "t_prune": spec.t_prune_s,
+            "pruned_at": raw.get("pruned_at"),
+            "vx_pre": _velocity(result, *pre), "vx_pre_window": pre,
+            "vx_post": _velocity(result, *post) if spec.t_prune_s < t_end else None,
+            "vx_post_window": post,
+        }
+    return summary
+
+
+class _Orchestrator:
+    """The orchestrating node (own rclpy context) that drives one lockstep episode."""
+
+    def __init__(self, domain: int, profile: Path, nodes: list[NodeProcess],
+                 actuation_timeout_s: float, graph_timeout_s: float) -> None:  # fmt: skip
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+        import rclpy
+        from geometry_msgs.msg import PointStamped
+        from rclpy.experimental import EventsExecutor
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import String
+        from std_srvs.srv import Trigger
+
+        self.nodes = nodes
+        self.actuation_timeout_s = actuation_timeout_s
+        self.graph_timeout_s = graph_timeout_s
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
+        self.node = rclpy.create_node("episode_orchestrator", namespace=NAMESPACE,
+                                      context=self.context)  # fmt: skip
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+        self.stamps: list[int] = []
+        self.centres: list[tuple[float, float]] = []
+        self.events: list[str] = []
+        self.sub_centre = self.node.create_subscription(
+            PointStamped, f"{NAMESPACE}/centre", self._on_centre, qos)
+        self.sub_events = self.node.create_subscription(
+            String, f"{NAMESPACE}/events", lambda m: self.events.append(m.data), qos)
+        self.trigger = Trigger
+        self.clients = {name: self.node.create_client(Trigger, f"{NAMESPACE}/{name}")
+                        for name in ("start", "resume", "status", "prune", "controller_status")}
+
+    def _on_centre(self, msg) -> None:
+        stamp = msg.header.stamp
+        self.stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
+        self.centres.append((msg.point.x, msg.point.y))
+
+    def _check_nodes(self) -> None:
+        for node in self.nodes:
+            code = node.proc.poll()
+            if code is not None:
+                raise RosEpisodeError(
+                    f"{node.name} exited with code {code} during the episode"
+                    + (f": {node.tail()}" if node.tail() else ""))
+
+    def _spin_until(self, done, timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline:
+                raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for {what}")
+            self._check_nodes()
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def call(self, name: str, timeout_s: float = 10.0):
+        future = self.clients[name].call_async(self.trigger.Request())
+        self._spin_until(future.done, timeout_s, f"the answer of {NAMESPACE}/{name}")
+        return future.result()
+
+    def run(self, prune: bool) -> dict:
+        g = self.graph_timeout_s
+        self._spin_until(lambda: self.sub_centre.get_publisher_count() >= 1
+                         and self.sub_events.get_publisher_count() >= 1, g, "the sim node's topics")
+        for name, client in self.clients.items():
+            self._spin_until(client.service_is_ready, g, f"the service {NAMESPACE}/{name}")
+        deadline = time.monotonic() + g
+        while True:  # the sim accepts once it has matched the controller itself
+            answer = self.call("start")
+            if answer.success:
+                break
+            if time.monotonic() > deadline:
+                raise RosEpisodeError(f"the sim node did not start: {answer.message}")
+            self.executor.spin_once(timeout_sec=0.05)
+        start = time.perf_counter()
+        pruned_at = None
+        seen = 0
+        last_progress, last_count = time.monotonic(), 0
+        stall_s = self.actuation_timeout_s + 5.0
+        while True:
+            self.executor.spin_once(timeout_sec=0.05)
+            self._check_nodes()
+            while seen < len(self.events):
+                event = self.events[seen]
+                seen += 1
+                if event.startswith("failed"):
+                    raise RosEpisodeError(f"the sim node reports: {event}")
+                if event.startswith("held"):
+                    pruned_at = float(event.split("t=", 1)[1])
+                    if prune:
+                        answer = self.call("prune")
+                        if not answer.success:
+                            raise RosEpisodeError(f"pruning at t_p failed: {answer.message}")
+                    if not self.call("resume").success:
+                        raise RosEpisodeError("the sim node did not resume after pruning")
+            if "done" in self.events:
+                status = json.loads(self.call("status").message)
+                if len(self.centres) >= status["steps"] + 1:
+                    break
+            if len(self.centres) != last_count:
+                last_progress, last_count = time.monotonic(), len(self.centres)
+            elif time.monotonic() - last_progress > stall_s:
+                raise RosEpisodeError(f"no progress of the sim node for {stall_s:g} s")
+        wall_s = time.perf_counter() - start
+        ctrl = json.loads(self.call("controller_status").message)
+        controller = {k: ctrl[k] for k in ("params", "active_connections", "total_connections",
+                                           "multiply_adds", "dense_multiply_adds") if k in ctrl}
+        return {"stamps_ns": self.stamps, "centres": self.centres, "wall_s": wall_s,
+                "sim_wall_s": status.get("wall_s"), "pruned_at": pruned_at,
+                "controller": controller}
+
+    def close(self) -> None:
+        import rclpy
+
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
