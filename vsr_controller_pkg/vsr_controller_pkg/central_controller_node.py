@@ -20,9 +20,7 @@ from __future__ import annotations
 
 import json
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -34,6 +32,7 @@ from vsr_controller_pkg.pruning import PruningStateError, parse_prune_spec
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_runtime import spin_node
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.sim_node import parse_array_cdr
 
@@ -159,23 +158,7 @@ class CentralControllerNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run vsr_controller_pkg central_controller_node``."""
-    from rclpy.experimental import EventsExecutor
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
-
-    try:
-        rclpy.init(args=args)
-        node = CentralControllerNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)  # EventsExecutor hangs without a timeout
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _impl.RCLError:
-        if rclpy.ok():  # a real error; otherwise SIGINT/SIGTERM came while the node was built
-            raise
-    finally:
-        rclpy.try_shutdown()
+    spin_node(CentralControllerNode, args)
 
 
 if __name__ == "__main__":

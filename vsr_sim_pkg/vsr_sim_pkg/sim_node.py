@@ -38,10 +38,8 @@ import json
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -50,6 +48,7 @@ from std_srvs.srv import Trigger
 
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_runtime import spin_node
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
@@ -318,23 +317,7 @@ def rm_header(t: float):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run vsr_sim_pkg sim_node``."""
-    from rclpy.experimental import EventsExecutor
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
-
-    try:
-        rclpy.init(args=args)
-        node = SimNode()
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)  # EventsExecutor hangs without a timeout
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _impl.RCLError:
-        if rclpy.ok():  # a real error; otherwise SIGINT/SIGTERM came while the node was built
-            raise
-    finally:
-        rclpy.try_shutdown()
+    spin_node(SimNode, args)
 
 
 if __name__ == "__main__":
