@@ -52,7 +52,7 @@ from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 
 from .mlp import n_params, topology
-from .pruning import PrunableMLP, PruneSpec, PruningStateError, parse_prune_spec
+from .pruning import PrunableMLP, PruneSpec, PruningStateError, parse_prune_spec, per_robot_seeds
 
 __all__ = [
     "ARCHITECTURES",
@@ -165,23 +165,6 @@ def voxel_seed(robot_seed: int, voxel: int) -> int:
     return int(np.random.SeedSequence([int(robot_seed), int(voxel), 0x5EED]).generate_state(1)[0])
 
 
-def _robot_seeds(seed: int | Sequence[int] | np.ndarray, batch: int) -> list[int]:
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
-        values = [int(seed)] * batch
-    else:
-        try:
-            values = [int(s) for s in seed]  # type: ignore[union-attr]
-        except (TypeError, ValueError):
-            raise VsrInputError(
-                f"seed must be an integer or {batch} integers: got {seed!r}"
-            ) from None
-        if len(values) != batch:
-            raise VsrInputError(f"need one seed per robot ({batch}): got {len(values)}")
-    if any(v < 0 for v in values):
-        raise VsrInputError(f"seeds must be non-negative integers: got {seed!r}")
-    return values
-
-
 def _describe(architecture: str, morph: Morphology, layout: SensorLayout, n_layers: int,
               n_c: int) -> str:
     comm = "" if architecture == "centralized" else f", n_c = {n_c}"
@@ -236,7 +219,7 @@ class NeuralController:
         if t_prune_s is not None and not (np.isfinite(t_prune_s) and t_prune_s >= 0):
             raise VsrInputError(f"t_prune_s must be a finite number >= 0: got {t_prune_s!r}")
         self.t_prune_s = None if t_prune_s is None else float(t_prune_s)
-        self.robot_seeds = _robot_seeds(seed, self.batch_size)
+        self.robot_seeds = per_robot_seeds(seed, self.batch_size)
         self.on_prune = on_prune
         #: Time of the (first) pruning in this life, None before.
         self.pruned_at_s: float | None = None

@@ -363,7 +363,8 @@ def _as_specs(spec: object, batch: int) -> tuple[PruneSpec, ...] | None:
     return tuple(out)
 
 
-def _as_seeds(seeds: int | Sequence[int] | np.ndarray, batch: int) -> list[int]:
+def per_robot_seeds(seeds: int | Sequence[int] | np.ndarray, batch: int) -> list[int]:
+    """One non-negative seed per robot: an int for all of them, or ``batch`` ints."""
     if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
         values = [int(seeds)] * batch
     else:
@@ -428,7 +429,7 @@ class PrunableMLP:
         self.t_prune_s = t_prune_s
         self.reprune_every_step = bool(reprune_every_step)
         self.compensate_variance = bool(compensate_variance)
-        self._seeds = _as_seeds(seeds, self.batch_size)
+        self._seeds = per_robot_seeds(seeds, self.batch_size)
         if self.specs is not None:
             self._criterion = np.array([CRITERIA.index(s.criterion) for s in self.specs])
             self._rates = np.array([s.rate for s in self.specs])

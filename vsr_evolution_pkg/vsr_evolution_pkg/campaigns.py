@@ -37,6 +37,7 @@ import numpy as np
 from vsr_evolution_pkg.episodes import EpisodeSpec
 from vsr_evolution_pkg.es import ESParams
 from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+from vsr_evolution_pkg.output_dirs import ensure_writable_dir
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
@@ -368,16 +369,8 @@ CAMPAIGNS: dict[str, Campaign] = {
 
 # ----------------------------------------------------------------------------------- executors
 def _prepare_campaign_dir(out: Path) -> None:
-    if out.exists() and not out.is_dir():
-        raise VsrInputError(f"--out {str(out)!r} is a file, not a directory")
-    try:
-        (out / "runs").mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise VsrInputError(f"cannot write the campaign directory --out {str(out)!r}: "
-                            f"{exc.strerror or exc}") from None
+    ensure_writable_dir(out, "campaign directory")
+    (out / "runs").mkdir(exist_ok=True)
 
 
 def _local(tasks: list[RunTask], workers: int, done: Callable[[dict[str, Any]], None]) -> None:

@@ -43,6 +43,7 @@ from vsr_controller_pkg.genome import Genome, save_genome
 from vsr_evolution_pkg.episodes import EpisodeSpec
 from vsr_evolution_pkg.es import ESParams, ESState, EvolutionStrategy
 from vsr_evolution_pkg.evaluation import PopulationEvaluation, PopulationEvaluator, draw_seeds
+from vsr_evolution_pkg.output_dirs import ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
@@ -250,21 +251,13 @@ def _write_config(path: Path, config: EvolutionConfig) -> None:
 
 def _prepare_out(out: Path, resume: bool) -> None:
     """Create ``out`` (or accept it with ``resume``) and check that it is writable."""
-    if out.exists() and not out.is_dir():
-        raise VsrInputError(f"--out {str(out)!r} is a file, not a directory")
+    reject_file(out)
     if out.is_dir() and any(out.iterdir()) and not resume:
         raise VsrInputError(
             f"--out {str(out)!r} already exists and is not empty: add --resume to continue that "
             "run, or choose another --out (nothing was overwritten)"
         )
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise VsrInputError(f"cannot write the run directory --out {str(out)!r}: "
-                            f"{exc.strerror or exc}") from None
+    ensure_writable_dir(out, "run directory")
 
 
 def run_evolution(config: EvolutionConfig, out: str | Path, *, resume: bool = False,
