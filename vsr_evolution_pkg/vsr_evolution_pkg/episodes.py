@@ -290,7 +290,7 @@ def simulate_recorded(
     with ExitStack() as stack:
         steps = None
         if bag is not None:
-            from vsr_evolution_pkg.bags import BagRecorder, BagWriter, StepWriter, run_metadata
+            from vsr_sim_pkg.bag_writer import BagRecorder, BagWriter, StepWriter, run_metadata
 
             writer = stack.enter_context(BagWriter(bag))
             stack.enter_context(_sigterm_as_interrupt())

@@ -1,0 +1,218 @@
+"""Writing rosbag2 bags of runs (MCAP + zstd): the one writer of every vsr bag.
+
+It lives beside the simulator (not with the readers in ``vsr_evolution_pkg.bags``) because the
+simulator node records bags itself (its ``record`` parameter) and ``vsr_sim_pkg`` must not depend
+on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
+
+* :class:`BagWriter` streams messages; it is a context manager that *closes* the bag on every
+  exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an
+  exception, which leaves an MCAP without summary and no ``metadata.yaml``): an interrupted run
+  leaves a valid bag of the steps so far, marked ``vsr.complete: "false"``.
+* :class:`StepWriter` writes one robot's steps; :class:`BagRecorder` is a
+  :class:`~vsr_sim_pkg.recording.Recorder` that also streams each step;
+  :func:`write_recording` converts a finished :class:`~vsr_sim_pkg.recording.Recording`.
+
+Run description: the rosbag2 v9 ``custom_data`` of ``metadata.yaml`` (string → string, keys
+``vsr.*``; written at close) and, for bags whose metadata never got written (a crash) and for MCAP
+tools, the same JSON once on ``/vsr/metadata`` at t = 0.
+"""
+
+from __future__ import annotations
+
+import json
+from contextlib import suppress
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import Morphology
+from vsr_sim_pkg.recording import Recorder, Recording
+from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
+from vsr_sim_pkg.terrain import Terrain
+
+BAG_FORMAT = "1"
+#: Prefix of the custom_data keys this module writes.
+CUSTOM_PREFIX = "vsr."
+
+
+
+class BagWriter:
+    """A rosbag2 MCAP+zstd bag being written; use as a context manager (closes on any exit).
+
+    ``write(topic_name, msg, t)`` adds a connection on first use of a topic, serialises the
+    message and stores it with timestamp = sim time in ns.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise VsrInputError(
+                f"cannot record to {str(self.path)!r}: it exists already (a bag is a new "
+                "directory; remove it or choose another path)"
+            )
+        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._connections: dict[str, Any] = {}
+        self._open = False
+        self.messages = 0
+
+    def open(self) -> BagWriter:
+        """Create the bag directory and its MCAP file."""
+        self._writer.open()
+        self._open = True
+        return self
+
+    def write(self, topic_name: str, msg: Any, t: float) -> None:
+        """Store ``msg`` on ``topic_name`` at sim time ``t``."""
+        self.write_raw(topic_name, msg.__msgtype__, rm.serialize(msg), t)
+
+    def write_raw(self, topic_name: str, msgtype: str, data: bytes, t: float) -> None:
+        """Store already serialised CDR bytes (the live recorder's ``raw=True`` messages)."""
+        conn = self._connections.get(topic_name)
+        if conn is None:
+            conn = self._writer.add_connection(topic_name, msgtype, typestore=rm.typestore())
+            self._connections[topic_name] = conn
+        self._writer.write(conn, rm.time_ns(t), data)
+        self.messages += 1
+
+    def set_custom_data(self, data: dict[str, Any]) -> None:
+        """Put ``data`` in metadata.yaml's custom_data (non-strings as JSON), keys ``vsr.*``."""
+        for key, value in data.items():
+            text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
+            self._writer.set_custom_data(f"{CUSTOM_PREFIX}{key}", text)
+
+    def close(self) -> None:
+        """Write the MCAP summary and metadata.yaml; idempotent."""
+        if self._open:
+            self._open = False
+            self._writer.close()
+
+    def __enter__(self) -> BagWriter:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        """Close cleanly whatever happened, so the steps so far stay readable."""
+        if exc_type is not None:
+            with suppress(Exception):
+                self._writer.set_custom_data(f"{CUSTOM_PREFIX}complete", "false")
+        try:
+            self.close()
+        except Exception:
+            with suppress(Exception):
+                self._writer.abort()
+            if exc_type is None:
+                raise
+
+
+def run_metadata(
+    morphology: Morphology, sensors: SensorLayout, terrain: Terrain, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """The run description stored in a bag (JSON-able): what :func:`read_bag` needs, and more."""
+    return {
+        "format": BAG_FORMAT,
+        "morphology": morphology.to_grid_string(),
+        "morphology_name": morphology.name,
+        "sensors": sensors.name,
+        "terrain": terrain.name,
+        **extra,
+    }
+
+
+class StepWriter:
+    """Writes one robot's steps to a :class:`BagWriter` in the ros_messages layout."""
+
+    def __init__(self, bag: BagWriter, sensors: SensorLayout, terrain: Terrain,
+                 metadata: dict[str, Any], *, marker_every: int = 1) -> None:  # fmt: skip
+        self.bag = bag
+        self.marker_every = max(1, int(marker_every))
+        self.sensors = sensors
+        self.terrain = terrain
+        self.metadata = metadata
+        self._labels = [(",".join(sensors.voxel_labels(i)),) for i in range(sensors.n_voxels)]
+        self._topics = [rm.voxel_sensor_topic(x, y) for x, y in sensors.voxels]
+        self._slices = [
+            slice(o, o + n) for o, n in zip(sensors.offsets, sensors.readings_per_voxel)
+        ]
+        self.steps = 0
+        bag.set_custom_data(metadata | {"complete": "false"})
+
+    def step(self, t: float, centre: np.ndarray, corners: np.ndarray, area_ratio: np.ndarray,
+             touch: np.ndarray, readings: np.ndarray, actuation: np.ndarray) -> None:  # fmt: skip
+        """Write every topic of one step (the description and the terrain before the first)."""
+        bag = self.bag
+        if self.steps == 0:
+            bag.write(rm.topic("metadata"), rm.metadata_msg(self.metadata), t)
+            bag.write(rm.topic("markers"), rm.terrain_marker_msg(t, self.terrain.points), t)
+        bag.write(rm.topic("clock"), rm.clock_msg(t), t)
+        bag.write(rm.topic("centre"), rm.centre_msg(t, centre), t)
+        arrays = (("snapshot", corners, rm.SNAPSHOT_DIMS), ("area_ratio", area_ratio, ("voxel",)),
+                  ("touch", touch, ("voxel",)), ("actuation", actuation, ("voxel",)))  # fmt: skip
+        for name, values, dims in arrays:
+            bag.write_raw(rm.topic(name), rm.FLOAT64_ARRAY, rm.array_cdr(t, values, dims), t)
+        readings = np.asarray(readings, dtype=np.float64)
+        for name, labels, sl in zip(self._topics, self._labels, self._slices):
+            bag.write_raw(name, rm.FLOAT64_ARRAY, rm.array_cdr(t, readings[sl], labels), t)
+        if self.steps % self.marker_every == 0:
+            bag.write_raw(rm.topic("markers"), rm.MARKER_ARRAY,
+                          rm.voxel_markers_cdr(t, corners, area_ratio), t)  # fmt: skip
+        self.steps += 1
+        bag.set_custom_data({"steps": str(self.steps)})
+
+    def event(self, t: float, name: str) -> None:
+        """A moment of the episode (e.g. ``pruning``) on ``/vsr/events``."""
+        self.bag.write(rm.topic("events"), rm.string_msg(name), t)
+
+    def finish(self, recording_metadata: dict[str, Any] | None = None) -> None:
+        """Mark the bag complete and store the Recording's metadata (e.g. the run summary)."""
+        self.bag.set_custom_data({"complete": "true",
+                                  "recording_metadata": recording_metadata or {}})
+
+
+class BagRecorder(Recorder):
+    """A :class:`Recorder` that also streams every captured step and event into a bag."""
+
+    def __init__(self, world: Any, writer: StepWriter, robot: int = 0) -> None:
+        super().__init__(world, robot)
+        self.writer = writer
+
+    def capture(self, readings: np.ndarray) -> None:
+        """Record the step in memory (for the summary/return value) and in the bag."""
+        super().capture(readings)
+        r = self._rows
+        self.writer.step(float(r["t"][-1]), r["centre"][-1], r["corners"][-1], r["area"][-1],
+                         r["touch"][-1], r["readings"][-1], r["actuation"][-1])  # fmt: skip
+
+    def event(self, name: str) -> None:
+        super().event(name)
+        self.writer.event(*self.events[-1])
+
+
+def write_recording(rec: Recording, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
+    """Write a finished :class:`Recording` as a bag at ``path`` (e.g. to convert a ``.npz``)."""
+    sensors = parse_sensor_config(rec.sensor_config, rec.morphology)
+    meta = run_metadata(rec.morphology, sensors, rec.terrain, extra or {})
+    events = sorted(rec.events)
+    with BagWriter(path) as bag:
+        writer = StepWriter(bag, sensors, rec.terrain, meta)
+        for k in range(rec.n_steps):
+            t = float(rec.t[k])
+            writer.step(t, rec.centre[k], rec.corners[k], rec.area_ratio[k], rec.touch[k],
+                        rec.readings[k], rec.actuation[k])  # fmt: skip
+            while events and events[0][0] <= t:
+                writer.event(*events.pop(0))
+        for event in events:
+            writer.event(*event)
+        writer.finish(rec.metadata)
+    return Path(path)
