@@ -39,6 +39,7 @@ SUBCOMMANDS: list[str] = [
     "campaign",
     "episode",
     "ros",
+    "analyze",
 ]
 
 EXIT_USAGE = 2

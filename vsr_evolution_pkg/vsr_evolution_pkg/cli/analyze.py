@@ -1,0 +1,106 @@
+"""``vsr analyze``: the paper's §5.5 behaviour analysis (features, PCA, scatter plots) of bags."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from vsr_evolution_pkg.cli.common import add_json_argument, print_json
+
+#: More sources than this get a progress bar (on a terminal).
+_PROGRESS_MIN_SOURCES = 4
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "analyze",
+        help="behaviour features, PCA and scatter plots from bags (§5.5 of the paper)",
+        description="Extract the behaviour features of the paper's §5.5 (spectra of the centre "
+        "of mass motion and footprint gait descriptors, after Medvet et al. 2021) from each "
+        "SOURCE over each window of life, reduce them to 2 principal components and plot them: "
+        "DIR/features.csv, DIR/pca.csv, DIR/pca.png and, with criterion and rate labels, "
+        "DIR/scatter.png (one panel per criterion x rate, as Figures 14-15). A window past the "
+        "end of a recording is an error; a damaged (truncated) bag is analysed up to its last "
+        "readable step, with a warning.",
+    )
+    parser.add_argument("sources", nargs="+", metavar="SOURCE",
+                        help="a bag directory (from `vsr simulate --record BAGDIR`) or a .npz "
+                        "recording")  # fmt: skip
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--windows", default="5:20,20:60", metavar="T0:T1[,T0:T1...]",
+                        help="windows of life in seconds (default: %(default)s, before and "
+                        "after pruning at 20 s)")  # fmt: skip
+    parser.add_argument("--labels", metavar="FILE.csv|FILE.json",
+                        help="extra columns per source: a CSV with a 'source' column, or a JSON "
+                        "object {SOURCE: {column: value}}; 'criterion' and 'rate' columns give "
+                        "the criterion x rate scatter (criterion 'none' or rate 0: the "
+                        "baseline)")  # fmt: skip
+    add_json_argument(parser)
+    parser.set_defaults(func=run)
+
+
+def _value(text: str) -> Any:
+    """A CSV cell as int, float or the string itself."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def read_labels(path: str | Path) -> dict[str, dict[str, Any]]:
+    """``--labels``: {source: {column: value}} from a CSV (``source`` column) or a JSON file."""
+    from vsr_sim_pkg.errors import VsrInputError
+
+    path = Path(path)
+    text = path.read_text()
+    if path.suffix.lower() == ".json":
+        data = json.loads(text)
+        if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+            raise VsrInputError(f"--labels {str(path)!r}: expected a JSON object "
+                                "{SOURCE: {column: value}}")  # fmt: skip
+        return {str(k): dict(v) for k, v in data.items()}
+    reader = csv.DictReader(text.splitlines())
+    if reader.fieldnames is None or "source" not in reader.fieldnames:
+        raise VsrInputError(f"--labels {str(path)!r}: expected a CSV with a 'source' column")
+    out: dict[str, dict[str, Any]] = {}
+    for row in reader:
+        source = row.pop("source")
+        out[source] = {k: _value(v) for k, v in row.items() if k is not None}
+    return out
+
+
+def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[str, dict]:
+    """Labels keyed by each SOURCE as typed, matching the file's keys also as resolved paths."""
+    resolved = {str(Path(k).resolve()): v for k, v in labels.items()}
+    out = {}
+    for s in sources:
+        found = labels.get(s, resolved.get(str(Path(s).resolve())))
+        if found is not None:
+            out[s] = found
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.behaviour import analyze_sources, parse_windows
+
+    windows = parse_windows(args.windows)
+    labels = _labels_for(args.sources, read_labels(args.labels)) if args.labels else None
+    progress = len(args.sources) >= _PROGRESS_MIN_SOURCES and sys.stderr.isatty()
+    summary = analyze_sources(args.sources, args.out, windows, labels, progress=progress)
+    if args.json:
+        print_json(summary)
+    else:
+        ratio = summary["explained_variance_ratio"]
+        print(f"{summary['rows']} rows ({summary['sources']} sources x "
+              f"{len(summary['windows'])} windows); PC1 {100 * ratio[0]:.1f}%, "
+              f"PC2 {100 * ratio[1]:.1f}% of variance")  # fmt: skip
+        for path in summary["files"].values():
+            if path:
+                print(path)
+    return 0
