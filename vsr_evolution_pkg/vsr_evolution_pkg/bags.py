@@ -185,9 +185,14 @@ def _recording_from_messages(
     messages: list[tuple[str, str, int, bytes]], custom: dict[str, str]
 ) -> Recording:
     meta: dict[str, Any] = {}
+    # A live recording (vsr bag record) holds the controllers' commands on the actuation topics,
+    # stamped with the state they answer: they act during the *next* step (live_recorder.py).
+    live = custom.get(f"{CUSTOM_PREFIX}source") == "live"
     per_step: dict[str, dict[float, np.ndarray]] = {
-        k: {} for k in ("snapshot", "area_ratio", "touch", "actuation")
+        k: {} for k in ("snapshot", "area_ratio", "touch") + (() if live else ("actuation",))
     }
+    commands: dict[float, np.ndarray] = {}
+    voxel_commands: dict[tuple[int, int], dict[float, float]] = {}
     centres: dict[int, np.ndarray] = {}
     sensors_by_pos: dict[tuple[int, int], dict[float, np.ndarray]] = {}
     terrain_points: np.ndarray | None = None
@@ -197,6 +202,12 @@ def _recording_from_messages(
         if name in snap_topics:
             t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
             per_step[snap_topics[name]][t] = values
+        elif live and name == rm.topic("actuation"):
+            t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
+            commands[t] = values
+        elif live and (pos := _voxel_actuation_topic(name)) is not None:
+            t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
+            voxel_commands.setdefault(pos, {})[t] = float(values.reshape(-1)[0])
         elif name == rm.topic("centre"):
             msg = rm.deserialize(raw, msgtype)
             centres[rm.stamp_to_ns(msg.header.stamp)] = np.array([msg.point.x, msg.point.y])
@@ -249,10 +260,41 @@ def _recording_from_messages(
         area_ratio=np.array([per_step["area_ratio"][t] for t in times]).reshape(len(times), n_v),
         touch=np.array([per_step["touch"][t] for t in times]).reshape(len(times), n_v),
         readings=readings,
-        actuation=np.array([per_step["actuation"][t] for t in times]).reshape(len(times), n_v),
+        actuation=(
+            _applied_commands(times, commands, voxel_commands, sensors.voxels)
+            if live
+            else np.array([per_step["actuation"][t] for t in times]).reshape(len(times), n_v)
+        ),
         events=events,
         metadata=json.loads(rec_meta) if rec_meta else {},
     )
+
+
+def _voxel_actuation_topic(name: str) -> tuple[int, int] | None:
+    """Grid position of a per-voxel command topic ``/vsr/voxel_X_Y/actuation``, else None."""
+    if not name.endswith("/actuation"):
+        return None
+    return rm.parse_voxel_sensor_topic(name[: -len("/actuation")] + "/sensors")
+
+
+def _applied_commands(
+    times: list[float],
+    commands: dict[float, np.ndarray],
+    voxel_commands: dict[tuple[int, int], dict[float, float]],
+    voxels: list[tuple[int, int]],
+) -> np.ndarray:
+    """Live bags: the actuation applied during the step ending at ``times[k]`` is the command
+    answering the state of ``times[k - 1]`` (0 for the first step and where none was heard)."""
+    out = np.zeros((len(times), len(voxels)))
+    for k in range(1, len(times)):
+        prev = times[k - 1]
+        if prev in commands:
+            out[k] = commands[prev]
+        for i, pos in enumerate(voxels):
+            value = voxel_commands.get(pos, {}).get(prev)
+            if value is not None:
+                out[k, i] = value
+    return out
 
 
 def _typed_custom(custom: dict[str, str], known: dict[str, Any]) -> dict[str, Any]:
@@ -298,9 +340,9 @@ def bag_info(path: str | Path) -> dict[str, Any]:
             custom = _custom_data(p)
             start, end = int(reader.start_time), int(reader.end_time)
             meta_raw = None
-            for conn, _, raw in reader.messages(
-                [c for c in reader.connections if c.topic == rm.topic("metadata")]
-            ):
+            meta_conns = [c for c in reader.connections if c.topic == rm.topic("metadata")]
+            # (an empty connection list would mean *every* connection to AnyReader.messages)
+            for conn, _, raw in reader.messages(meta_conns) if meta_conns else ():
                 meta_raw = rm.deserialize(raw, conn.msgtype).data
                 break
     except Exception as exc:

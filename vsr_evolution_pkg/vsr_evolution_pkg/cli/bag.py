@@ -1,20 +1,22 @@
 """``vsr bag``: rosbag2 tooling for installs without ros2cli (PyPI has no ``ros2 bag``).
 
 ``vsr bag info BAG`` summarises a bag (topics, message counts, time span, size, the run
-description stored in it). ``vsr bag record`` (recording the live ROS graph) comes with the nodes.
+description stored in it). ``vsr bag record -o BAGDIR`` records the live ROS 2 graph
+(:mod:`vsr_evolution_pkg.live_recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
+like the bags of in-process runs.
 """
 
 from __future__ import annotations
 
 import argparse
 
-from vsr_evolution_pkg.cli.common import add_json_argument, print_json
+from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "bag",
-        help="rosbag2 bags: summarise them (info)",
+        help="rosbag2 bags: record the live graph (record), summarise a bag (info)",
         description="rosbag2 tooling (MCAP bags as written by `vsr simulate --record BAGDIR`).",
     )
     sub = parser.add_subparsers(dest="bag_command", metavar="SUBCOMMAND", title="subcommands")
@@ -28,16 +30,61 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("bag", metavar="BAG", help="a bag directory (or its .mcap file)")
     add_json_argument(info)
     info.set_defaults(func=run)
+    rec = sub.add_parser(
+        "record",
+        help="record the live ROS 2 graph into a bag",
+        description="Record topics of the live graph (this ROS_DOMAIN_ID) into a new rosbag2 "
+        "MCAP+zstd bag, timestamped with sim time. By default every /vsr/* topic and /clock "
+        "(topics appearing later are picked up too). Stops after --duration seconds of wall "
+        "time, when the episode ends (--until-done: `done`/`failed` on /vsr/events), or on "
+        "Ctrl-C / SIGTERM; the bag is closed and readable in every case.",
+    )
+    rec.add_argument("topics", nargs="*", metavar="TOPIC",
+                     help="topics or fnmatch patterns (default: '/vsr/*' '/clock')")
+    rec.add_argument("-o", "--output", required=True, metavar="BAGDIR",
+                     help="the new bag directory (must not exist)")
+    rec.add_argument("--duration", type=positive_float, metavar="SECONDS",
+                     help="stop after this much wall time")
+    rec.add_argument("--until-done", action="store_true",
+                     help="stop when the episode ends (/vsr/events says done or failed)")
+    add_json_argument(rec)
+    rec.set_defaults(func=run)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Dispatch ``vsr bag SUBCOMMAND`` (only ``info`` so far)."""
-    if getattr(args, "bag_command", None) == "info":
+    """Dispatch ``vsr bag SUBCOMMAND``."""
+    command = getattr(args, "bag_command", None)
+    if command == "info":
         return run_info(args)
+    if command == "record":
+        return run_record(args)
     from vsr_sim_pkg.errors import VsrInputError
 
-    raise VsrInputError("'bag' needs a subcommand: info (see: vsr bag --help)")
+    raise VsrInputError("'bag' needs a subcommand: record, info (see: vsr bag --help)")
+
+
+def run_record(args: argparse.Namespace) -> int:
+    """``vsr bag record``: a :class:`~vsr_evolution_pkg.live_recorder.LiveRecorder` session."""
+    import sys
+    from dataclasses import asdict
+
+    from vsr_evolution_pkg.graph_tools import GraphSession
+    from vsr_evolution_pkg.live_recorder import DEFAULT_PATTERNS, LiveRecorder
+
+    patterns = tuple(args.topics) or DEFAULT_PATTERNS
+    with GraphSession("vsr_bag_recorder") as session:
+        recorder = LiveRecorder(session, args.output, patterns)
+        print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
+              file=sys.stderr)  # fmt: skip
+        stats = recorder.record(args.duration, args.until_done)
+    if args.json:
+        print_json(asdict(stats))
+    else:
+        print(f"bag: {stats.path}: {stats.messages} messages on {len(stats.topics)} topics, "
+              f"sim time {stats.sim_time_s:.3f} s, {stats.wall_s:.1f} s wall "
+              f"(stopped by {stats.stopped_by})")  # fmt: skip
+    return 0
 
 
 def run_info(args: argparse.Namespace) -> int:

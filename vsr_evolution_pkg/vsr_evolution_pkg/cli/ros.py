@@ -4,20 +4,26 @@
 ``<prefix>/lib/<PKG>/<EXE>``) and execs it. ``vsr ros node list``, ``vsr ros topic list`` and
 ``vsr ros service list`` ask rclpy's graph API in the current ``ROS_DOMAIN_ID`` after a
 discovery window (``--wait``, default 1 s: without a daemon, a new participant must first hear
-the others). ``vsr ros service call NAME`` calls a service whose request is empty
-(``std_srvs/Trigger``, ``std_srvs/Empty``) and prints the answer.
+the others). ``vsr ros topic echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service
+call NAME`` (an empty request: ``std_srvs/Trigger``, ``std_srvs/Empty``) work like their
+``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph_tools`).
 """
 
 from __future__ import annotations
 
 import argparse
 
-from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_json_argument,
+    positive_float,
+    positive_int,
+    print_json,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "ros", help="ROS 2 tooling without ros2cli: run, node/topic/service introspection",
+        "ros", help="ROS 2 tooling without ros2cli: run, node/topic/service/param tools",
         description="ROS 2 tooling over rclpy's graph API, for installs without ros2cli.",
     )  # fmt: skip
     sub = parser.add_subparsers(dest="ros_command", metavar="SUBCOMMAND", title="subcommands")
@@ -26,12 +32,52 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run_p.add_argument("executable", metavar="EXE")
     run_p.add_argument("rest", nargs=argparse.REMAINDER, metavar="ARGS")
     run_p.set_defaults(func=_run)
-    for group in ("node", "topic", "service"):
+    for group in ("node", "topic", "service", "param"):
         g = sub.add_parser(group, help=f"{group} introspection")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
-        lst = gs.add_parser("list", help=f"the {group}s of the graph")
-        _common(lst)
-        lst.set_defaults(func=_list, what=group)
+        if group != "param":
+            lst = gs.add_parser("list", help=f"the {group}s of the graph")
+            _common(lst)
+            lst.set_defaults(func=_list, what=group)
+        if group == "topic":
+            echo = gs.add_parser("echo", help="print the messages of a topic",
+                                 description="Print the next messages of TOPIC (its type is "
+                                 "found in the graph; the subscription copies the publishers' "
+                                 "QoS). One YAML-ish block per message, or one JSON object per "
+                                 "line with --json.")  # fmt: skip
+            echo.add_argument("topic", metavar="TOPIC")
+            echo.add_argument("--count", type=positive_int, default=1,
+                              help="messages to print (default: %(default)s)")
+            echo.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
+                              help="give up after this long (default: %(default)s s)")
+            add_json_argument(echo)
+            echo.set_defaults(func=_echo)
+            hz = gs.add_parser("hz", help="message rate of a topic",
+                               description="Count the messages of TOPIC over a wall-clock "
+                               "window and print the rate and the spread of the intervals.")
+            hz.add_argument("topic", metavar="TOPIC")
+            hz.add_argument("--window", type=positive_float, default=2.0, metavar="SECONDS",
+                            help="measuring window (default: %(default)s s)")
+            hz.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
+                            help="wait this long for a publisher (default: %(default)s s)")
+            add_json_argument(hz)
+            hz.set_defaults(func=_hz)
+        if group == "param":
+            for verb, text in (("list", "the parameters of a node and their values"),
+                               ("get", "parameter values of a node"),
+                               ("set", "set a parameter of a node (the value is YAML)")):
+                q = gs.add_parser(verb, help=text)
+                q.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
+                if verb == "get":
+                    q.add_argument("names", nargs="+", metavar="NAME")
+                elif verb == "set":
+                    q.add_argument("name", metavar="NAME")
+                    q.add_argument("value", metavar="VALUE",
+                                   help="YAML, as ros2 param set: 0.5, true, weight, '[1, 2]'")
+                q.add_argument("--timeout", type=positive_float, default=10.0,
+                               metavar="SECONDS", help="default: %(default)s s")
+                add_json_argument(q)
+                q.set_defaults(func=_param, verb=verb)
         if group == "service":
             call = gs.add_parser("call", help="call a service with an empty request (Trigger)")
             call.add_argument("name", metavar="NAME")
@@ -76,37 +122,10 @@ def _run(args: argparse.Namespace) -> int:
     return 0  # not reached
 
 
-class _Session:
-    def __init__(self) -> None:
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = rclpy.create_node("vsr_ros_cli", context=self.context,
-                                      start_parameter_services=False)  # fmt: skip
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_for(self, seconds: float, done=lambda: False) -> bool:
-        import time
-
-        deadline = time.monotonic() + seconds
-        while not done():
-            if time.monotonic() >= deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.05)
-        return True
-
-    def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
-
-
 def _list(args: argparse.Namespace) -> int:
-    s = _Session()
+    from vsr_evolution_pkg.graph_tools import GraphSession
+
+    s = GraphSession()
     try:
         s.spin_for(args.wait)
         me = s.node.get_fully_qualified_name()
@@ -141,7 +160,9 @@ def _call(args: argparse.Namespace) -> int:
     else:
         raise VsrInputError(f"unsupported service type {args.type!r}: allowed are "
                             "std_srvs/srv/Trigger, std_srvs/srv/Empty")  # fmt: skip
-    s = _Session()
+    from vsr_evolution_pkg.graph_tools import GraphSession
+
+    s = GraphSession()
     try:
         client = s.node.create_client(Srv, args.name)
         if not s.spin_for(max(args.timeout, args.wait), client.service_is_ready):
@@ -158,4 +179,78 @@ def _call(args: argparse.Namespace) -> int:
     else:
         for key, value in result.items():
             print(f"{key}: {value}")
+    return 0
+
+
+def _echo(args: argparse.Namespace) -> int:
+    import json
+
+    from vsr_evolution_pkg.graph_tools import GraphSession, echo
+
+    def show(message: dict) -> None:
+        if args.json:
+            print(json.dumps(message), flush=True)
+        else:
+            _print_yaml(message)
+            print("---", flush=True)
+
+    with GraphSession() as s:
+        got = echo(s, args.topic, args.count, args.timeout, show)
+    if got < args.count:
+        from vsr_sim_pkg.errors import VsrInputError
+
+        raise VsrInputError(f"got {got} of {args.count} messages on {args.topic!r} within "
+                            f"{args.timeout:g} s")  # fmt: skip
+    return 0
+
+
+def _print_yaml(value: object, indent: int = 0) -> None:
+    pad = "  " * indent
+    for key, item in value.items():  # type: ignore[attr-defined]
+        if isinstance(item, dict):
+            print(f"{pad}{key}:")
+            _print_yaml(item, indent + 1)
+        elif isinstance(item, list) and item and isinstance(item[0], dict):
+            print(f"{pad}{key}:")
+            for element in item:
+                print(f"{pad}- ")
+                _print_yaml(element, indent + 1)
+        else:
+            print(f"{pad}{key}: {item}")
+
+
+def _hz(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph_tools import GraphSession, hz
+
+    with GraphSession() as s:
+        result = hz(s, args.topic, args.window, args.timeout)
+    if args.json:
+        print_json(result)
+    elif result["messages"] < 2:
+        print(f"{args.topic}: {result['messages']} message(s) in {args.window:g} s")
+    else:
+        print(f"{args.topic}: average rate {result['rate_hz']:.1f} Hz over "
+              f"{result['messages']} messages; intervals min {result['min_s'] * 1e3:.2f} ms, "
+              f"max {result['max_s'] * 1e3:.2f} ms, std {result['std_s'] * 1e3:.2f} ms")
+    return 0
+
+
+def _param(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph_tools import GraphSession, param_get, param_set
+
+    with GraphSession() as s:
+        if args.verb == "set":
+            result = param_set(s, args.node, args.name, args.value, args.timeout)
+        else:
+            names = [] if args.verb == "list" else list(args.names)
+            result = param_get(s, args.node, names, args.timeout)
+    if args.json:
+        print_json(result)
+    elif args.verb == "set":
+        print("set: ok" if result["successful"] else f"set: refused: {result['reason']}")
+    else:
+        for name, value in result.items():
+            print(f"{name}: {value}")
+    if args.verb == "set" and not result["successful"]:
+        return 1
     return 0

@@ -1,0 +1,132 @@
+"""``vsr ros topic echo|hz``, ``vsr ros param list|get|set`` and ``vsr bag record`` on a live graph.
+
+A sim node and a central controller node run as processes in a private ``ROS_DOMAIN_ID``; the
+tools run as ``vsr`` subprocesses in that domain. Waits are on the graph (subscription counts),
+never on fixed sleeps.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip("rclpy")
+
+from test_ros_graph import ROOT, VSR, ros  # noqa: E402,F401  (the fixture)
+
+from vsr_evolution_pkg.live_recorder import message_time  # noqa: E402
+from vsr_sim_pkg import ros_messages as rm  # noqa: E402
+
+
+def _vsr(ros, args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(VSR + args, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+                          env=ros.env)  # fmt: skip
+
+
+def _spawn(ros, args: list[str]) -> subprocess.Popen:
+    return subprocess.Popen(VSR + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=ROOT, env=ros.env)  # fmt: skip
+
+
+def _start_episode(ros) -> None:
+    deadline = time.monotonic() + 20
+    while not ros.call("start").success:
+        assert time.monotonic() < deadline, "the sim never matched its controller"
+        ros.spin_until(lambda: False, 0.1)
+
+
+def test_param_list_get_set_on_a_running_node(ros) -> None:
+    ros.start("vsr_sim_pkg", "sim_node", duration=7.0)
+    assert ros.call("status").success  # up
+    got = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "duration", "morphology", "--json"])
+    assert got.returncode == 0, got.stderr
+    assert json.loads(got.stdout) == {"duration": 7.0, "morphology": "biped-4x3"}
+    listed = _vsr(ros, ["ros", "param", "list", "/vsr/sim_node", "--json"])
+    assert listed.returncode == 0, listed.stderr
+    assert {"duration", "terrain", "sensors", "seed"} <= set(json.loads(listed.stdout))
+    done = _vsr(ros, ["ros", "param", "set", "/vsr/sim_node", "duration", "2.5"])
+    assert done.returncode == 0 and "ok" in done.stdout, done.stderr
+    got = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "duration", "--json"])
+    assert json.loads(got.stdout) == {"duration": 2.5}
+    missing = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "no_such", "--timeout", "5"])
+    assert missing.returncode == 2 and "no parameter 'no_such'" in missing.stderr
+    absent = _vsr(ros, ["ros", "param", "get", "/vsr/nobody", "x", "--timeout", "1"])
+    assert absent.returncode == 2 and "no parameter services" in absent.stderr
+    relative = _vsr(ros, ["ros", "param", "get", "sim_node", "x"])
+    assert relative.returncode == 2 and "fully qualified" in relative.stderr
+
+
+def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
+    ros.start("vsr_sim_pkg", "sim_node", duration=2.0)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    bag = tmp_path / "live"
+    recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--until-done", "--json"])
+    echo = _spawn(ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json"])
+    # both subscribe to the centre once they have seen its publisher
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2, 20)
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/events") >= 1, 20)
+    _start_episode(ros)
+    out, err = echo.communicate(timeout=30)
+    assert echo.returncode == 0, err
+    messages = [json.loads(line) for line in out.splitlines()]
+    assert len(messages) == 3
+    assert messages[0]["header"]["frame_id"] == rm.FRAME_ID
+    assert {"x", "y", "z"} <= set(messages[0]["point"])
+    out, err = recorder.communicate(timeout=30)
+    assert recorder.returncode == 0, err
+    stats = json.loads(out)
+    assert stats["stopped_by"] == "event: done"
+    steps = round(2.0 * 60)  # 60 control steps per second
+    assert stats["topics"]["/vsr/centre"] >= steps
+    assert abs(stats["sim_time_s"] - 2.0) < 0.02
+    info = _vsr(ros, ["bag", "info", str(bag), "--json"])
+    assert info.returncode == 0, info.stderr
+    topics = json.loads(info.stdout)["topics"]
+    names = {t["name"] for t in topics}
+    assert {"/vsr/centre", "/clock", "/vsr/readings", "/vsr/actuation", "/vsr/events"} <= names
+    assert "/vsr/voxel_0_0/sensors" in names
+
+
+def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
+    ros.start("vsr_sim_pkg", "sim_node", duration=600.0)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    hz = _spawn(ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--json"])
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/clock") >= 1, 20)
+    _start_episode(ros)
+    out, err = hz.communicate(timeout=30)
+    assert hz.returncode == 0, err
+    result = json.loads(out)
+    assert result["messages"] > 50 and result["rate_hz"] > 50  # lockstep runs far above 50 Hz
+    nobody = _vsr(ros, ["ros", "topic", "echo", "/vsr/nothing", "--timeout", "1"])
+    assert nobody.returncode == 2 and "no publisher of topic '/vsr/nothing'" in nobody.stderr
+
+
+def test_recording_nothing_is_a_clear_error(ros, tmp_path: Path) -> None:
+    rec = _vsr(ros, ["bag", "record", "-o", str(tmp_path / "b"), "--duration", "1"])
+    assert rec.returncode == 2 and "recorded no message" in rec.stderr
+    again = _vsr(ros, ["bag", "record", "-o", str(tmp_path / "b"), "--duration", "1"])
+    assert again.returncode == 2 and "exists already" in again.stderr
+
+
+def test_message_time_reads_the_sim_time_of_every_stamped_layout() -> None:
+    t = 12.345
+    assert message_time(rm.CLOCK, rm.serialize(rm.clock_msg(t))) == pytest.approx(t, abs=1e-9)
+    assert message_time(rm.POINT_STAMPED, rm.serialize(rm.centre_msg(t, [1.0, 2.0]))) == \
+        pytest.approx(t, abs=1e-9)  # fmt: skip
+    assert message_time(rm.FLOAT64_ARRAY, rm.array_cdr(t, np.array([1.0, 2.0]), ("voxel",))) == t
+    corners = np.zeros((2, 4, 2))
+    markers = rm.voxel_markers_cdr(t, corners, np.ones(2))
+    assert message_time(rm.MARKER_ARRAY, markers) == pytest.approx(t, abs=1e-9)
+    assert message_time(rm.STRING, rm.serialize(rm.string_msg("done"))) is None
+    assert message_time(rm.FLOAT64_ARRAY, b"\x00\x01") is None
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))

@@ -1,0 +1,227 @@
+"""Introspection of a live ROS 2 graph over rclpy: what ``vsr ros`` and ``vsr bag record`` use.
+
+PyPI has no ros2cli, so ``ros2 topic echo|hz``, ``ros2 param get|set`` and ``ros2 bag record``
+are rebuilt here on rclpy's graph API. Everything spins an ``EventsExecutor`` with a timeout
+(ROS2-NOTES.md: without one it hangs) and waits on the graph (publisher counts, service
+readiness) rather than on fixed sleeps.
+
+* :class:`GraphSession`: one private context + node + executor, closed on exit.
+* :func:`message_class` turns ``pkg/msg/Type`` (or ``pkg/Type``) into the rclpy class.
+* :func:`offered_qos` makes a subscription that matches what the publishers offer (a best-effort
+  publisher never reaches a reliable subscription; a transient-local one replays its latched
+  message, e.g. ``/vsr/metadata``, only to a transient-local subscription).
+* :func:`to_plain` turns a message into dicts/lists/numbers for printing or JSON.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from vsr_sim_pkg.errors import VsrInputError
+
+
+class GraphSession:
+    """A private rclpy context with one node, for command-line tools (a context manager)."""
+
+    def __init__(self, name: str = "vsr_ros_cli") -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_for(self, seconds: float, done: Callable[[], bool] = lambda: False) -> bool:
+        """Spin until ``done()`` (True) or for ``seconds`` (False)."""
+        deadline = time.monotonic() + seconds
+        while not done():
+            if time.monotonic() >= deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def wait_future(self, future: Any, seconds: float, what: str) -> Any:
+        """The result of ``future``, or a clear error after ``seconds``."""
+        if not self.spin_for(seconds, future.done):
+            raise VsrInputError(f"{what} did not answer within {seconds:g} s")
+        return future.result()
+
+    def topic_type(self, topic: str, seconds: float) -> str:
+        """The type of ``topic`` once a publisher of it is seen (error after ``seconds``)."""
+        found: dict[str, str] = {}
+
+        def seen() -> bool:
+            for name, types in self.node.get_topic_names_and_types():
+                if name == topic and types and self.node.count_publishers(topic) > 0:
+                    found["type"] = types[0]
+                    return True
+            return False
+
+        if not self.spin_for(seconds, seen):
+            raise VsrInputError(f"no publisher of topic {topic!r} appeared within {seconds:g} s "
+                                "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)")
+        return found["type"]
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> GraphSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy class of ``pkg/msg/Type`` (``pkg/Type`` accepted); a clear error otherwise."""
+    parts = type_name.split("/")
+    if len(parts) == 2:
+        parts = [parts[0], "msg", parts[1]]
+    if len(parts) != 3 or not all(parts):
+        raise VsrInputError(f"bad message type {type_name!r}: expected pkg/msg/Type")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise VsrInputError(f"unknown message type {type_name!r}: {exc}") from exc
+
+
+def offered_qos(node: Any, topic: str, depth: int = 100) -> Any:
+    """A subscription QoS compatible with every publisher of ``topic`` (reliable if all are)."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    infos = node.get_publishers_info_by_topic(topic)
+    reliable = all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE for i in infos)
+    latched = bool(infos) and all(
+        i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos
+    )
+    return QoSProfile(
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def to_plain(msg: Any) -> Any:
+    """``msg`` as nested dicts / lists / numbers / strings (arrays become lists)."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {name: to_plain(getattr(msg, name)) for name in msg.get_fields_and_field_types()}
+    if isinstance(msg, (list, tuple)):
+        return [to_plain(v) for v in msg]
+    if hasattr(msg, "tolist"):  # numpy arrays and array.array
+        return msg.tolist()
+    if isinstance(msg, float) and not math.isfinite(msg):
+        return str(msg)
+    if isinstance(msg, bytes):
+        return list(msg)
+    return msg
+
+
+def echo(session: GraphSession, topic: str, count: int, timeout_s: float,
+         on_message: Callable[[dict[str, Any]], None]) -> int:  # fmt: skip
+    """Hand the next ``count`` messages of ``topic`` to ``on_message``; the number received."""
+    cls = message_class(session.topic_type(topic, timeout_s))
+    received = 0
+
+    def callback(msg: Any) -> None:
+        nonlocal received
+        if received < count:
+            received += 1
+            on_message(to_plain(msg))
+
+    sub = session.node.create_subscription(cls, topic, callback,
+                                           offered_qos(session.node, topic))  # fmt: skip
+    try:
+        session.spin_for(timeout_s, lambda: received >= count)
+    finally:
+        session.node.destroy_subscription(sub)
+    return received
+
+
+def hz(session: GraphSession, topic: str, window_s: float, timeout_s: float) -> dict[str, Any]:
+    """Message rate of ``topic`` over ``window_s`` of wall time (raw bytes: no deserialising)."""
+    cls = message_class(session.topic_type(topic, timeout_s))
+    stamps: list[float] = []
+    sub = session.node.create_subscription(
+        cls, topic, lambda _raw: stamps.append(time.monotonic()),
+        offered_qos(session.node, topic), raw=True,
+    )  # fmt: skip
+    try:
+        session.spin_for(window_s)
+    finally:
+        session.node.destroy_subscription(sub)
+    result: dict[str, Any] = {"topic": topic, "messages": len(stamps), "window_s": window_s}
+    if len(stamps) >= 2:
+        gaps = np.diff(np.asarray(stamps))
+        mean = float(gaps.mean())
+        result.update(rate_hz=1.0 / mean if mean > 0 else math.inf, min_s=float(gaps.min()),
+                      max_s=float(gaps.max()), std_s=float(gaps.std()))  # fmt: skip
+    else:
+        result["rate_hz"] = 0.0
+    return result
+
+
+def _node_name(name: str) -> str:
+    if not name.startswith("/"):
+        raise VsrInputError(f"node name {name!r} must be fully qualified, e.g. /vsr/sim_node")
+    return name
+
+
+def param_get(session: GraphSession, node_name: str, names: list[str], timeout_s: float
+              ) -> dict[str, Any]:  # fmt: skip
+    """Values of parameters ``names`` of ``node_name`` (all of them when ``names`` is empty)."""
+    from rclpy.parameter import parameter_value_to_python
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(session.node, _node_name(node_name))
+    if not session.spin_for(timeout_s, lambda: client.services_are_ready()):
+        raise VsrInputError(f"node {node_name!r} has no parameter services within {timeout_s:g} s "
+                            "(check `vsr ros node list`)")
+    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
+    known = sorted(listed.result.names)
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise VsrInputError(f"node {node_name!r} has no parameter {missing[0]!r}; it has: "
+                            f"{', '.join(known)}")  # fmt: skip
+    names = names or known
+    answer = session.wait_future(client.get_parameters(names), timeout_s, "get_parameters")
+    values = {}
+    for name, value in zip(names, answer.values):
+        if value.type == 0:  # PARAMETER_NOT_SET
+            raise VsrInputError(f"node {node_name!r} has no parameter {name!r}")
+        values[name] = to_plain(parameter_value_to_python(value))
+    return values
+
+
+def param_set(session: GraphSession, node_name: str, name: str, text: str, timeout_s: float
+              ) -> dict[str, Any]:  # fmt: skip
+    """Set parameter ``name`` of ``node_name`` to ``text`` read as YAML (as ``ros2 param set``)."""
+    import yaml
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"cannot read parameter value {text!r}: {exc}") from exc
+    try:
+        param = Parameter(name, value=value)
+    except (TypeError, ValueError) as exc:
+        raise VsrInputError(f"unsupported parameter value {text!r}: {exc}") from exc
+    client = AsyncParameterClient(session.node, _node_name(node_name))
+    if not session.spin_for(timeout_s, lambda: client.services_are_ready()):
+        raise VsrInputError(f"node {node_name!r} has no parameter services within {timeout_s:g} s")
+    answer = session.wait_future(client.set_parameters([param]), timeout_s, "set_parameters")
+    result = answer.results[0]
+    return {"node": node_name, "name": name, "value": to_plain(value),
+            "successful": bool(result.successful), "reason": result.reason}  # fmt: skip
