@@ -566,6 +566,15 @@ def _colours(window_names: Sequence[str]) -> dict[str, Any]:
     return {w: cmap(i % 10) for i, w in enumerate(window_names)}
 
 
+def _window_handles(window_names: Sequence[str]) -> list[Any]:
+    """Legend entries of one size per window (the bubbles' sizes carry v_x, not the window)."""
+    from matplotlib.lines import Line2D
+
+    colours = _colours(window_names)
+    return [Line2D([], [], ls="", marker="o", ms=7, color=colours[w], label=f"{w} s")
+            for w in window_names]  # fmt: skip
+
+
 def _new_figure(n_rows: int, n_cols: int, size: tuple[float, float]) -> tuple[Any, Any]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -604,7 +613,7 @@ def _plot_pca(
     ax.set_xlabel(f"PC1 ({100 * ratio[0]:.1f}% of variance)")
     ax.set_ylabel(f"PC2 ({100 * ratio[1]:.1f}% of variance)")
     ax.set_title("Behaviour features (bubble area ∝ $v_x$)")
-    ax.legend(title="window", fontsize="small")
+    ax.legend(handles=_window_handles(window_names), title="window", fontsize="small")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
@@ -640,9 +649,7 @@ def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path:
                 ax.set_ylabel(f"{criterion}\nPC2")
             if i == len(criteria) - 1:
                 ax.set_xlabel("PC1")
-    handles = [
-        axes[0, 0].scatter([], [], s=40, color=colours[w], label=f"{w} s") for w in window_names
-    ]
+    handles = _window_handles(window_names)
     fig.legend(handles=handles, loc="upper right", title="window", fontsize="small")
     fig.suptitle("PCA of behaviour features (bubble area ∝ $v_x$)")
     fig.tight_layout(rect=(0, 0, 0.9, 0.96))
