@@ -21,5 +21,8 @@ setup(
     description="Evolution strategy, experiments, analysis, bags, the vsr CLI.",
     license="MIT",
     python_requires=">=3.11",
-    entry_points={"console_scripts": ["vsr = vsr_evolution_pkg.cli:main"]},
+    entry_points={"console_scripts": [
+        "vsr = vsr_evolution_pkg.cli:main",
+        "evolution_node = vsr_evolution_pkg.evolution_node:main",
+    ]},
 )

@@ -33,6 +33,7 @@ import math
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ from vsr_evolution_pkg.output_dirs import ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
+    "BACKENDS",
     "CHECKPOINT",
     "CHECKPOINT_FORMAT",
     "CHECKPOINT_VERSION",
@@ -56,6 +58,8 @@ __all__ = [
 ]
 
 CHECKPOINT = "checkpoint.npz"
+#: Where the episodes of a run are evaluated (the result is the same).
+BACKENDS = ("in-process", "ros")
 CHECKPOINT_FORMAT = "vsr-es-checkpoint"
 CHECKPOINT_VERSION = 1
 HISTORY_COLUMNS = ("generation", "evaluations", "best", "median", "mean", "worst",
@@ -260,16 +264,36 @@ def _prepare_out(out: Path, resume: bool) -> None:
     ensure_writable_dir(out, "run directory")
 
 
-def run_evolution(config: EvolutionConfig, out: str | Path, *, resume: bool = False,
-                  progress: bool = True) -> dict[str, Any]:
+def run_evolution(
+    config: EvolutionConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = True,
+    backend: str = "in-process",
+    on_generation: Callable[[dict[str, Any]], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
     """Run (or, with ``resume``, continue from ``out/checkpoint.npz``) one evolution; return a
     summary (best fitness, generations, evaluations, wall time, paths).
 
     ``resume`` without a checkpoint starts from scratch (a run killed before generation 0 ended).
+    ``backend`` evaluates in-process (one batch) or ``ros`` (each robot an episode through the
+    graph: :mod:`.graph_evaluation`; same floats). ``on_generation`` gets each generation's
+    history row once it is checkpointed (the evolution node publishes it); ``should_stop`` is
+    asked before each generation: True ends the run early with its checkpoint (``stopped`` in
+    the summary), to be continued with ``resume``.
     """
     out = Path(out)
+    if backend not in BACKENDS:
+        raise VsrInputError(f"unknown backend {backend!r}: allowed are {', '.join(BACKENDS)}")
     _prepare_out(out, resume)
-    evaluator = PopulationEvaluator(config.episode)
+    if backend == "ros":
+        from vsr_evolution_pkg.graph_evaluation import GraphEvaluator
+
+        evaluator: Any = GraphEvaluator(config.episode)
+    else:
+        evaluator = PopulationEvaluator(config.episode)
     es = EvolutionStrategy(evaluator.n_params, config.es)
     config_hash = config.result_hash()
     ckpt_path = out / CHECKPOINT
@@ -283,8 +307,12 @@ def run_evolution(config: EvolutionConfig, out: str | Path, *, resume: bool = Fa
     wall_before = ckpt.wall_s if ckpt is not None else 0.0
     started = time.perf_counter()
     bar = _progress_bar(config, state, enabled=progress)
+    stopped = False
     try:
         while state.generation < config.generations:
+            if should_stop is not None and should_stop():
+                stopped = True
+                break
             population, state = es.ask(state)
             generation = state.generation + 1
             rng = np.random.default_rng([config.episode.seed, generation, _EVAL_STREAM])
@@ -296,6 +324,8 @@ def run_evolution(config: EvolutionConfig, out: str | Path, *, resume: bool = Fa
             _write_history(out / "history.csv", history)
             save_genome(_best_genome(evaluator, config, ckpt), out / "best.json")
             _save_checkpoint(ckpt_path, ckpt, config_hash)
+            if on_generation is not None:
+                on_generation(history[-1] | {"total_generations": config.generations})
             if bar is not None:
                 bar.set_postfix(evals=state.evaluations, best=f"{state.best_fitness:.4f}",
                                 refresh=False)
@@ -303,14 +333,17 @@ def run_evolution(config: EvolutionConfig, out: str | Path, *, resume: bool = Fa
     finally:
         if bar is not None:
             bar.close()
-    assert ckpt is not None  # at least generation 0 ran or was loaded
+    if ckpt is None:  # stopped before generation 0 ended: nothing to report yet
+        return {"out": str(out), "generations": -1, "evaluations": 0, "best": None,
+                "best_vx_pre": None, "best_vx_post": None, "params": evaluator.n_params,
+                "wall_s": 0.0, "best_genome": None, "stopped": stopped, "backend": backend}
     return {
         "out": str(out), "generations": state.generation, "evaluations": state.evaluations,
         "best": ckpt.history[-1]["best"] if ckpt.history else None,
         "best_vx_pre": ckpt.history[-1]["best_vx_pre"] if ckpt.history else None,
         "best_vx_post": ckpt.history[-1]["best_vx_post"] if ckpt.history else None,
         "params": evaluator.n_params, "wall_s": ckpt.wall_s,
-        "best_genome": str(out / "best.json"),
+        "best_genome": str(out / "best.json"), "stopped": stopped, "backend": backend,
     }
 
 

@@ -28,7 +28,8 @@ DEFAULTS: dict[str, Any] = {"pop": 48, "sigma": 0.35, "quiet": False}
 #: Episode flags that make no sense for evolution (θ is what evolves; episodes are not recorded).
 _NOT_FOR_EVOLVE = ("genome", "record")
 #: Keys a --config file may not set (they say how to run, not what to run).
-_NOT_IN_CONFIG = ("config", "resume", "json", "func", "command", EXPLICIT_ATTR, "evolve_actions")
+_NOT_IN_CONFIG = ("config", "resume", "json", "func", "command", EXPLICIT_ATTR, "evolve_actions",
+                  "backend")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -73,6 +74,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                        "flags override it")
     group.add_argument("--quiet", action="store_true", default=None,
                        help="no progress bar on stderr")
+    group.add_argument("--backend", choices=("in-process", "ros"), default="in-process",
+                       help="where episodes run: in-process, the whole population as one batch "
+                       "(default, fast), or ros: each robot an episode through the ROS 2 graph "
+                       "(sim and controller nodes as processes; the same result, ~100x slower)")
     add_json_argument(parser)
     parser.set_defaults(func=run, evolve_actions={a.dest: a for a in parser._actions})
 
@@ -135,10 +140,12 @@ def _convert(action: argparse.Action, key: object, value: object, path: str) -> 
     return converted
 
 
-def run(args: argparse.Namespace) -> int:
+def config_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~vsr_evolution_pkg.evolution.EvolutionConfig` of parsed ``vsr evolve`` flags
+    (``--config`` applied, defaults filled, ``--out`` required); the evolution node uses it too."""
     from vsr_evolution_pkg.episodes import episode_from_args
     from vsr_evolution_pkg.es import ESParams
-    from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+    from vsr_evolution_pkg.evolution import EvolutionConfig
     from vsr_sim_pkg.errors import VsrInputError
 
     if args.config is not None:
@@ -155,11 +162,17 @@ def run(args: argparse.Namespace) -> int:
     if args.out is None:
         raise VsrInputError("vsr evolve needs --out DIR (or out: DIR in the --config file)")
     spec = episode_from_args(args)
-    config = EvolutionConfig.from_budget(
+    return EvolutionConfig.from_budget(
         spec, ESParams(n_pop=args.pop, sigma=args.sigma), args.gens, args.evals
     )
+
+
+def run(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.evolution import run_evolution
+
+    config = config_from_args(args)
     summary = run_evolution(config, Path(args.out), resume=args.resume,
-                            progress=not args.quiet)
+                            progress=not args.quiet, backend=args.backend)  # fmt: skip
     if args.json:
         print_json(summary)
     else:

@@ -1,0 +1,165 @@
+"""``evolution_node``: one evolutionary run as a ROS 2 node (a thin adapter over :mod:`.evolution`).
+
+The run is exactly ``vsr evolve``'s: the same configuration (``config``: a YAML file with the
+flag names as keys; ``args``: more ``vsr evolve`` flags, e.g. ``"--gens 5 --pop 12"``; ``out``:
+the run directory), the same run directory and checkpoints, the same result. ``backend`` is
+``in-process`` (the population as one batch, the fast default) or ``ros`` (each robot an episode
+through the graph: sim and controller nodes started as processes in this node's domain).
+
+Interface (namespace ``/vsr``):
+
+* services ``/vsr/evolution/start``, ``/vsr/evolution/stop``, ``/vsr/evolution/status``
+  (``std_srvs/Trigger``; status answers a JSON object in ``message``). ``start`` begins the run,
+  or continues it from its checkpoint after a ``stop`` or a restart of the node (``--resume``
+  semantics: the final result is the one of an uninterrupted run). ``stop`` ends the run after
+  the generation in progress; its checkpoint is kept.
+* ``/vsr/evolution/progress`` (``std_msgs/String``, JSON): one message per generation with the
+  history.csv row (generation, evaluations, best, median, …), and a last one with the summary.
+* ``autostart`` (default false) starts the run as soon as the node is up.
+
+The evolution runs in a worker thread, so the services answer while a generation is being
+evaluated (the physics kernels hold the GIL for about a millisecond at a time).
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import threading
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from std_msgs.msg import String
+from std_srvs.srv import Trigger
+
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.ros_runtime import spin_node
+
+NAMESPACE = "/vsr"
+
+
+def evolution_config(config: str, out: str, args: str) -> tuple[Any, Path]:
+    """The run of the node's parameters, parsed exactly as ``vsr evolve`` parses its flags."""
+    from vsr_evolution_pkg.cli import build_parser
+    from vsr_evolution_pkg.cli.evolve import config_from_args
+
+    argv = ["evolve", *shlex.split(args)]
+    if config:
+        argv += ["--config", config]
+    if out:
+        argv += ["--out", out]
+    try:
+        parsed = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse reports the bad flag on stderr
+        raise VsrInputError(f"bad evolution args {args!r} (see vsr evolve --help)") from exc
+    return config_from_args(parsed), Path(parsed.out)
+
+
+class EvolutionNode(Node):
+    """Start/stop/status services over a worker thread running :func:`run_evolution`."""
+
+    def __init__(self) -> None:
+        super().__init__("evolution_node", namespace=NAMESPACE)
+        for name, default in (("config", ""), ("out", ""), ("args", ""),
+                              ("backend", "in-process"), ("autostart", False)):  # fmt: skip
+            self.declare_parameter(name, default)
+        self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", 100)
+        self.create_service(Trigger, "/vsr/evolution/start", self._on_start)
+        self.create_service(Trigger, "/vsr/evolution/stop", self._on_stop)
+        self.create_service(Trigger, "/vsr/evolution/status", self._on_status)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._status: dict[str, Any] = {"state": "idle"}
+        if self.get_parameter("autostart").value:
+            ok, message = self._start()
+            (self.get_logger().info if ok else self.get_logger().error)(message)
+
+    # -------------------------------------------------------------------------------- services
+    def _start(self) -> tuple[bool, str]:
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                return False, f"already {self._status['state']}"
+            p = {n: self.get_parameter(n).value for n in ("config", "out", "args", "backend")}
+            try:
+                config, out = evolution_config(str(p["config"]), str(p["out"]), str(p["args"]))
+            except VsrInputError as exc:
+                self._status = {"state": "failed", "error": str(exc)}
+                return False, str(exc)
+            resume = (out / "checkpoint.npz").exists()
+            self._stop.clear()
+            self._status = {"state": "running", "out": str(out), "backend": p["backend"],
+                            "resumed": resume, "generation": None,
+                            "total_generations": config.generations}  # fmt: skip
+            self._thread = threading.Thread(target=self._work, name="evolution", daemon=True,
+                                            args=(config, out, resume, str(p["backend"])))
+            self._thread.start()
+        return True, f"{'resumed' if resume else 'started'} the run in {out}"
+
+    def _work(self, config: Any, out: Path, resume: bool, backend: str) -> None:
+        from vsr_evolution_pkg.evolution import run_evolution
+
+        try:
+            summary = run_evolution(config, out, resume=resume, progress=False, backend=backend,
+                                    on_generation=self._progress,
+                                    should_stop=self._stop.is_set)  # fmt: skip
+        except Exception as exc:  # reported on status and the log, the node keeps running
+            with self._lock:
+                self._status |= {"state": "failed", "error": f"{type(exc).__name__}: {exc}"}
+            self.get_logger().error(f"evolution failed: {exc}")
+            return
+        with self._lock:
+            self._status |= {"state": "stopped" if summary["stopped"] else "finished",
+                             "summary": summary}  # fmt: skip
+        self._publish({"event": self._status["state"], "summary": summary})
+        self.get_logger().info(f"evolution {self._status['state']}: best {summary['best']}")
+
+    def _progress(self, row: dict[str, Any]) -> None:
+        with self._lock:
+            self._status |= {"generation": row["generation"], "evaluations": row["evaluations"],
+                             "best": row["best"]}  # fmt: skip
+        self._publish({"event": "generation", **row})
+
+    def _publish(self, payload: dict[str, Any]) -> None:
+        from contextlib import suppress
+
+        with suppress(Exception):  # after shutdown publishing raises; progress is best effort
+            self.pub_progress.publish(String(data=json.dumps(payload, default=str)))
+
+    def _on_start(self, request: Trigger.Request, response: Trigger.Response):
+        response.success, response.message = self._start()
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
+        with self._lock:
+            running = self._thread is not None and self._thread.is_alive()
+            if running:
+                self._stop.set()
+                self._status["state"] = "stopping"
+        response.success = running
+        response.message = ("stopping after the generation in progress" if running
+                            else f"not running ({self._status['state']})")  # fmt: skip
+        return response
+
+    def _on_status(self, request: Trigger.Request, response: Trigger.Response):
+        with self._lock:
+            response.message = json.dumps(self._status, default=str)
+        response.success = True
+        return response
+
+    def destroy_node(self) -> None:
+        """Ask the run to stop (its checkpoint stays resumable) before going away."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run vsr_evolution_pkg evolution_node``."""
+    spin_node(EvolutionNode, args)
+
+
+if __name__ == "__main__":
+    main()
