@@ -12,12 +12,26 @@ a finished run leaves ``result.json`` (written last, atomically) and is skipped;
 continues from its checkpoint (``run_evolution(..., resume=True)``), which is also how a Dask
 task whose worker died is retried without losing its generations.
 
-Campaigns: ``rq1`` (§5.2, Figure 6: best fitness vs ρ), ``post-pruning`` (§5.2.3, Figure 8: the
-centralized bests re-assessed on a new random hilly terrain; those evolved without pruning also
-with each pruning variant) and ``rq2`` (§5.3, Figure 10: every best re-assessed on the 17
-terrains with its own pruning). Scales change budgets only, never the protocol: ``paper`` is
-EXPERIMENTS.md's (n_pop 48, 416 generations, 10 seeds, 60 s, t_i = t_p = 20 s), ``smoke`` is
-minutes on a laptop, ``test`` seconds (for the test suite).
+Campaigns (the registry :data:`CAMPAIGNS`): ``static`` (§5.1, Figures 4–5; no evolution,
+:mod:`.campaign_static`), ``rq1`` (§5.2, Figure 6: best fitness vs ρ), ``rq1-worm`` (§5.2.2,
+Figure 7: the centralized runs on the worm beside rq1's biped ones), ``post-pruning`` (§5.2.3,
+Figure 8: the centralized bests re-assessed on a new random hilly terrain; those evolved without
+pruning also with each pruning variant), ``rq2`` (§5.3, Figure 10: every best re-assessed on the
+17 terrains with its own pruning), ``rq3`` (§5.4, Figures 11–13: centralized 1-hidden-layer
+runs with t_i = t_p and with the life-long fitness t_i = t_p / 4) and ``behaviour`` (§5.5,
+Figures 14–15: rq3's bests recorded on flat terrain and analysed by
+:func:`vsr_evolution_pkg.behaviour.analyze`). The re-assessments live in
+:mod:`.campaign_reassess`, the tables and figures in :mod:`.campaign_reports`.
+
+Scales change budgets only, never the protocol: ``paper`` is EXPERIMENTS.md's (n_pop 48, 416
+generations, 10 seeds, 60 s, t_i = t_p = 20 s; life-long t_i = 5 s), ``smoke`` is minutes on a
+laptop, ``test`` seconds (for the test suite); every time keeps the paper's ratios to t_f.
+
+Reuse across campaigns (``runs_from``): a run is the same run in every campaign when its
+:class:`RunSpec` (hence its seed) and its evolution configuration (config.yaml, budget included)
+are equal, so a campaign copies the finished evolution of such a run from another campaign's
+directory and only does its own re-assessments; a run whose configuration differs is evolved
+afresh (:func:`reuse_runs`).
 """
 
 from __future__ import annotations
@@ -27,16 +41,15 @@ import hashlib
 import json
 import math
 import os
+import shutil
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from vsr_evolution_pkg.episodes import EpisodeSpec
 from vsr_evolution_pkg.es import ESParams
-from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+from vsr_evolution_pkg.evolution import CHECKPOINT, EvolutionConfig, run_evolution
 from vsr_evolution_pkg.output_dirs import ensure_writable_dir
 from vsr_sim_pkg.errors import VsrInputError
 
@@ -60,7 +73,10 @@ CRITERIA = ("weight", "abs-signal-mean", "random")
 RATES = (0.125, 0.25, 0.5, 0.75)
 #: Columns that say which run a row is (results.csv).
 IDENTITY_COLUMNS = ("run_id", "morphology", "architecture", "layers", "criterion", "rate",
-                    "seed_index", "seed")
+                    "seed_index", "fitness", "seed")
+#: The two fitness definitions: §5.2's v_x after pruning only (t_i = t_p) and §5.4's v_x over
+#: both phases of life (t_i < t_p).
+FITNESS = ("post-pruning", "life-long")
 RESULT = "result.json"
 
 
@@ -87,6 +103,12 @@ class Scale:
     sigma: float = 0.35
     terrains: tuple[str, ...] | None = None  # rq2: None = the 17 of §5.3
 
+    @property
+    def t_life_start_s(self) -> float:
+        """§5.4's t_i of the life-long fitness: 5 s of 60 with t_p = 20 s in the paper, i.e.
+        t_p / 4 at every scale (smoke: 1.25 s of 15; a derived value, so it is in no hash)."""
+        return self.t_prune_s / 4.0
+
     def describe(self) -> str:
         """One line for --help and the campaign's log."""
         return (f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
@@ -108,7 +130,12 @@ SCALES: dict[str, Scale] = {
 
 @dataclass(frozen=True)
 class RunSpec:
-    """The identity of one evolutionary run; ``criterion`` "none" (rate 0) is the baseline."""
+    """The identity of one evolutionary run; ``criterion`` "none" (rate 0) is the baseline.
+
+    ``fitness`` "post-pruning" (t_i = t_p, §5.2) or "life-long" (t_i = t_p / 4, §5.4); the
+    default keeps the run ids, hence the seeds, of the post-pruning runs of every campaign equal,
+    which is what lets rq3 and behaviour reuse rq1's runs.
+    """
 
     morphology: str
     architecture: str
@@ -116,6 +143,7 @@ class RunSpec:
     criterion: str
     rate: float
     seed_index: int
+    fitness: str = "post-pruning"
 
     @property
     def baseline(self) -> bool:
@@ -131,7 +159,8 @@ class RunSpec:
     def run_id(self) -> str:
         """A readable, unique directory name, e.g. ``biped-4x3.centralized.l1.weight-0.5.s3``."""
         variant = "none" if self.baseline else f"{self.criterion}-{self.rate:g}"
-        return (f"{self.morphology}.{self.architecture}.l{self.layers}.{variant}"
+        life = ".life" if self.fitness == "life-long" else ""
+        return (f"{self.morphology}.{self.architecture}.l{self.layers}.{variant}{life}"
                 f".s{self.seed_index}")
 
     @property
@@ -144,12 +173,16 @@ class RunSpec:
         """The identity columns of results.csv."""
         return {"run_id": self.run_id, **asdict(self), "seed": self.seed}
 
+    def t_start_s(self, scale: Scale) -> float:
+        """t_i of the run's fitness at ``scale``."""
+        return scale.t_life_start_s if self.fitness == "life-long" else scale.t_start_s
+
     def episode(self, scale: Scale) -> EpisodeSpec:
         """The fitness episode of the run at ``scale`` (evolution on hilly-1-10-rnd)."""
         return EpisodeSpec(
             morphology=self.morphology, sensors=SENSORS[self.architecture],
             terrain="hilly-1-10-rnd", duration_s=scale.duration_s, controller=self.architecture,
-            t_start_s=scale.t_start_s, seed=self.seed, layers=self.layers, prune=self.prune,
+            t_start_s=self.t_start_s(scale), seed=self.seed, layers=self.layers, prune=self.prune,
             t_prune_s=scale.t_prune_s,
         )
 
@@ -164,62 +197,14 @@ def variants(scale: Scale) -> list[tuple[str, float]]:
     return [("none", 0.0)] + [(c, r) for c in scale.criteria for r in scale.rates]
 
 
-def grid_runs(scale: Scale, architectures: Sequence[str], morphology: str = "biped-4x3"
+def grid_runs(scale: Scale, architectures: Sequence[str], morphology: str = "biped-4x3", *,
+              layers: Sequence[int] | None = None, fitness: str = "post-pruning"
               ) -> list[RunSpec]:
-    """architectures × topologies × variants × seeds, in a fixed order."""
-    return [RunSpec(morphology, a, n, c, r, s)
-            for a in architectures for n in scale.layers for c, r in variants(scale)
-            for s in range(scale.seeds)]
-
-
-# ------------------------------------------------------------------------------ re-assessment
-def _seed_of(*parts: object) -> int:
-    text = "/".join(str(p) for p in parts)
-    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big") % 2**31
-
-
-def _evaluate(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> float:
-    from vsr_evolution_pkg.evaluation import PopulationEvaluator
-
-    evaluation = PopulationEvaluator(spec).evaluate(theta[None, :], [seed])
-    return float(evaluation.fitness[0])
-
-
-def _best_theta(run_dir: Path) -> np.ndarray:
-    from vsr_controller_pkg.genome import load_genome
-
-    return np.asarray(load_genome(str(run_dir / "best.json")).theta, dtype=float)
-
-
-def reassess_post_pruning(run: RunSpec, scale: Scale, run_dir: Path) -> list[dict[str, Any]]:
-    """§5.2.3: the best on a new random hilly terrain, with its own pruning; a baseline best also
-    unpruned and with every pruning variant of ``scale`` (at t_p)."""
-    theta = _best_theta(run_dir)
-    base = run.episode(scale)
-    seed = _seed_of(run.run_id, "post-pruning")
-    todo = [(run.criterion, run.rate)] if not run.baseline else variants(scale)
-    rows = []
-    for criterion, rate in todo:
-        prune = None if criterion == "none" else f"{criterion}:{rate:g}"
-        vx = _evaluate(replace(base, prune=prune), theta, seed)
-        rows.append({"reassess_criterion": criterion, "reassess_rate": rate, "vx": vx})
-    return rows
-
-
-def reassess_terrains(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, float]:
-    """§5.3: v_x of the best on each re-assessment terrain, with the pruning it evolved with."""
-    from vsr_sim_pkg.terrain import REASSESSMENT_TERRAINS
-
-    theta = _best_theta(run_dir)
-    base = run.episode(scale)
-    seed = _seed_of(run.run_id, "terrains")  # seeds the random pruning criterion only
-    terrains = scale.terrains or REASSESSMENT_TERRAINS
-    return {t: _evaluate(replace(base, terrain=t), theta, seed) for t in terrains}
-
-
-REASSESSMENTS: dict[str, Callable[[RunSpec, Scale, Path], Any]] = {
-    "post-pruning": reassess_post_pruning, "terrains": reassess_terrains,
-}
+    """architectures × topologies (``layers``, default the scale's) × variants × seeds, in a
+    fixed order."""
+    return [RunSpec(morphology, a, n, c, r, s, fitness)
+            for a in architectures for n in (scale.layers if layers is None else layers)
+            for c, r in variants(scale) for s in range(scale.seeds)]
 
 
 # ------------------------------------------------------------------------------------ one run
@@ -255,6 +240,8 @@ def execute_run(task: RunTask) -> dict[str, Any]:
 
     Runs in a worker process (local pool or Dask); quiet (the campaign shows the progress).
     """
+    from vsr_evolution_pkg.campaign_reassess import REASSESSMENTS
+
     done = load_finished(task)
     if done is not None:
         return done
@@ -288,83 +275,138 @@ def _finite(obj: Any) -> Any:
 # ----------------------------------------------------------------------------------- campaigns
 @dataclass(frozen=True)
 class Campaign:
-    """A named experiment: which runs, which re-assessments, how to aggregate them."""
+    """A named experiment: which runs, which re-assessments, how to aggregate them.
+
+    ``aggregate`` names a function ``aggregate_<name>(out, scale, results)`` of
+    :mod:`.campaign_reports` (by name: that module imports this one, and this one stays light for
+    the CLI). A campaign with ``evolves`` False (static) has no runs and does all its work there.
+    """
 
     name: str
     description: str
     runs: Callable[[Scale], list[RunSpec]]
     reassess: tuple[str, ...] = ()
-    aggregate: Callable[[Path, Scale, list[dict[str, Any]]], dict[str, Any]] = field(
-        default=lambda out, scale, results: {})
+    aggregate: str = ""
+    evolves: bool = True
+
+    def aggregator(self) -> Callable[[Path, Scale, list[dict[str, Any]]], dict[str, Any]]:
+        """The aggregation function."""
+        from vsr_evolution_pkg import campaign_reports
+
+        return getattr(campaign_reports, f"aggregate_{self.aggregate}")
 
 
-def _aggregate_rq1(out: Path, scale: Scale, results: list[dict[str, Any]]) -> dict[str, Any]:
-    from vsr_evolution_pkg.figures import plot_grid
-    from vsr_evolution_pkg.stats import baseline_tests, write_rows, write_stats
-
-    rows = [_result_row(r) for r in results]
-    write_rows(out / "results.csv", rows)
-    tests = baseline_tests(rows, "best")
-    summary = write_stats(out, tests)
-    plot_grid(rows, "best", out / "rq1.png", scale,
-              title="RQ1 (Figure 6): best fitness vs pruning rate", ylabel="best v_x [m/s]")
-    return summary | {"figures": ["rq1.png"]}
+WORM = "worm-5x2"  # SIMULATOR.md: the paper's worm, 10 voxels like the biped
 
 
-def _aggregate_rq2(out: Path, scale: Scale, results: list[dict[str, Any]]) -> dict[str, Any]:
-    from vsr_evolution_pkg.figures import plot_grid
-    from vsr_evolution_pkg.stats import baseline_tests, write_rows, write_stats
-
-    rows = []
-    for r in results:
-        per_terrain = r["reassess"]["terrains"]
-        values = [v for v in per_terrain.values() if v is not None]
-        row = _result_row(r) | {"vx_terrains": float(np.mean(values)) if values else None}
-        rows.append(row | {f"vx_{t}": v for t, v in per_terrain.items()})
-    write_rows(out / "results.csv", rows)
-    summary = write_stats(out, baseline_tests(rows, "vx_terrains"))
-    plot_grid(rows, "vx_terrains", out / "rq2.png", scale,
-              title="RQ2 (Figure 10): v_x averaged over the re-assessment terrains",
-              ylabel="mean v_x [m/s]")
-    return summary | {"figures": ["rq2.png"]}
-
-
-def _aggregate_post(out: Path, scale: Scale, results: list[dict[str, Any]]) -> dict[str, Any]:
-    from vsr_evolution_pkg.figures import plot_post_pruning
-    from vsr_evolution_pkg.stats import post_pruning_tests, write_rows, write_stats
-
-    rows = []
-    for r in results:
-        for re_row in r["reassess"]["post-pruning"]:
-            rows.append(_result_row(r) | re_row)
-    write_rows(out / "results.csv", rows)
-    summary = write_stats(out, post_pruning_tests(rows))
-    plot_post_pruning(rows, out / "post-pruning.png", scale)
-    return summary | {"figures": ["post-pruning.png"]}
-
-
-def _result_row(result: dict[str, Any]) -> dict[str, Any]:
-    keys = (*IDENTITY_COLUMNS, "best", "vx_pre", "vx_post", "generations", "evaluations")
-    return {k: result[k] for k in keys}
+def _rq3_runs(scale: Scale) -> list[RunSpec]:
+    """§5.4: centralized, one hidden layer, biped; t_i = t_p (rq1's runs) and life-long."""
+    return [run for fitness in FITNESS
+            for run in grid_runs(scale, ("centralized",), layers=(1,), fitness=fitness)]
 
 
 CAMPAIGNS: dict[str, Campaign] = {
+    "static": Campaign(
+        "static", "§5.1 (Figures 4 and 5): pruning on static, disembodied random networks: "
+        "9 topologies x nets x 3 scopes x 5 criteria x rates; e vs rho; Mann-Whitney U of each "
+        "criterion vs random", lambda scale: [], aggregate="static", evolves=False),
     "rq1": Campaign(
         "rq1", "§5.2 RQ1 (Figure 6): 3 architectures x 3 topologies x (3 criteria x 4 rates + "
         "baseline) x seeds, biped; best fitness vs rho, Mann-Whitney U vs the baseline",
-        lambda scale: grid_runs(scale, scale.architectures), aggregate=_aggregate_rq1),
+        lambda scale: grid_runs(scale, scale.architectures), aggregate="rq1"),
+    "rq1-worm": Campaign(
+        "rq1-worm", f"§5.2.2 (Figure 7): centralized, 3 topologies x 13 variants x seeds on the "
+        f"worm ({WORM}), beside rq1's centralized biped runs (reused with --runs-from); best "
+        "fitness vs rho per morphology, Mann-Whitney U vs the baseline",
+        lambda scale: (grid_runs(scale, ("centralized",))
+                       + grid_runs(scale, ("centralized",), morphology=WORM)),
+        aggregate="rq1_worm"),
     "post-pruning": Campaign(
         "post-pruning", "§5.2.3 (Figure 8): the centralized biped bests re-assessed on a new "
         "random hilly terrain; those evolved without pruning also pruned at t_p with every "
         "variant; evolved-with vs evolved-without pruning per rho",
         lambda scale: grid_runs(scale, ("centralized",)), reassess=("post-pruning",),
-        aggregate=_aggregate_post),
+        aggregate="post_pruning"),
     "rq2": Campaign(
         "rq2", "§5.3 RQ2 (Figure 10): the RQ1 bests re-assessed, with their own pruning, on the "
         "17 terrains; mean v_x vs rho, Mann-Whitney U vs the baseline",
         lambda scale: grid_runs(scale, scale.architectures), reassess=("terrains",),
-        aggregate=_aggregate_rq2),
+        aggregate="rq2"),
+    "rq3": Campaign(
+        "rq3", "§5.4 RQ3 (Figures 11-13): centralized, 1 hidden layer, biped, evolved with "
+        "t_i = t_p (rq1's runs) and with the life-long fitness t_i = t_p / 4 (5 s of 60); "
+        "fitness, pre/post-pruning v_x, 17-terrain re-assessment vs rho",
+        _rq3_runs, reassess=("terrains", "phases"), aggregate="rq3"),
+    "behaviour": Campaign(
+        "behaviour", "§5.5 (Figures 14 and 15): rq3's runs re-assessed on flat terrain into a "
+        "bag each; behaviour features before/after pruning, PCA, scatter per criterion x rho",
+        _rq3_runs, reassess=("behaviour",), aggregate="behaviour"),
 }
+
+
+# ------------------------------------------------------------------------------------ reuse
+#: The files of a finished evolution (checkpoint last: its presence means the others are there).
+_EVOLUTION_FILES = ("config.yaml", "history.csv", "best.json", CHECKPOINT)
+
+
+def check_runs_from(sources: Sequence[str | Path], out: Path) -> list[Path]:
+    """The ``--runs-from`` directories, checked: each must be another campaign directory."""
+    dirs = []
+    for src in sources:
+        path = Path(src).absolute()
+        if not ((path / "campaign.json").is_file() and (path / "runs").is_dir()):
+            raise VsrInputError(f"--runs-from {str(src)!r} is not a campaign directory (no "
+                                "campaign.json and runs/ in it): allowed are --out directories "
+                                "of vsr campaign")
+        if path == out:
+            raise VsrInputError(f"--runs-from {str(src)!r} is the --out directory itself")
+        dirs.append(path)
+    return dirs
+
+
+def _same_evolution(task: RunTask, src: Path) -> bool:
+    """Whether ``src`` holds a finished evolution of ``task``'s run with ``task``'s very
+    configuration: same identity and seed (result.json) and the same config.yaml, budget
+    included. Anything unreadable or different is not reused (it is evolved afresh)."""
+    import yaml
+
+    try:
+        done = json.loads((src / RESULT).read_text())
+        config = yaml.safe_load((src / "config.yaml").read_text())
+    except (OSError, ValueError, yaml.YAMLError):
+        return False
+    want = task.run.config(task.scale)
+    return (isinstance(done, dict) and done.get("run_id") == task.run.run_id
+            and done.get("seed") == task.run.seed
+            and done.get("generations") == want.generations
+            and config == json.loads(json.dumps(want.to_dict()))
+            and (src / CHECKPOINT).is_file())
+
+
+def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> int:
+    """Copy into each not yet started run of ``tasks`` the finished evolution of the same run
+    from the first of ``sources`` that has it; return how many were copied.
+
+    Why a copy (not a link): a campaign directory stays self-contained and its resume never
+    touches another campaign's files. The copied run then only does its re-assessments:
+    ``run_evolution(resume=True)`` finds the finished checkpoint and evaluates nothing.
+    """
+    reused = 0
+    for task in tasks:
+        dest = Path(task.run_dir)
+        if (dest / CHECKPOINT).exists() or load_finished(task) is not None:
+            continue  # started or done here: its own checkpoint wins
+        src = next((s / "runs" / task.run.run_id for s in sources
+                    if _same_evolution(task, s / "runs" / task.run.run_id)), None)
+        if src is None:
+            continue
+        dest.mkdir(parents=True, exist_ok=True)
+        for name in _EVOLUTION_FILES:
+            tmp = dest / f".{name}.tmp"
+            shutil.copy2(src / name, tmp)
+            os.replace(tmp, dest / name)
+        reused += 1
+    return reused
 
 
 # ----------------------------------------------------------------------------------- executors
@@ -463,11 +505,15 @@ def _check_campaign_file(out: Path, name: str, scale: Scale) -> None:
 
 def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: str = "local",
                  workers: int = 1, address: str | None = None, timeout_s: float = 10.0,
-                 dask_processes: bool = True, progress: bool = True) -> dict[str, Any]:
+                 dask_processes: bool = True, progress: bool = True,
+                 runs_from: Sequence[str | Path] = ()) -> dict[str, Any]:
     """Run (or resume) campaign ``name`` at ``scale`` into ``out``; aggregate; return a summary.
 
     ``executor``: "local" (``workers`` processes; 1 = in this process) or "dask" (``address``
     of a scheduler, or a LocalCluster of ``workers`` workers; ``timeout_s`` to connect).
+    ``runs_from``: other campaign directories whose finished evolutions of the same runs (same
+    identity and configuration) are copied instead of evolved again (:func:`reuse_runs`); the
+    summary's ``reused`` counts them, ``evolved`` the runs that did evolve here.
     """
     if name not in CAMPAIGNS:
         raise VsrInputError(f"unknown campaign {name!r}: allowed are {', '.join(CAMPAIGNS)}")
@@ -481,10 +527,16 @@ def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: st
         raise VsrInputError(f"bad --workers {workers}: allowed is an integer >= 1")
     campaign = CAMPAIGNS[name]
     out = Path(out).absolute()
+    sources = check_runs_from(runs_from, out)
     _prepare_campaign_dir(out)
     _check_campaign_file(out, name, scale)
+    if not campaign.evolves:
+        summary = campaign.aggregator()(out, scale, [])
+        return {"campaign": name, "scale": scale.name, "out": str(out), "reused": 0,
+                "evolved": 0, **summary}
     tasks = [RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess)
              for run in campaign.runs(scale)]
+    reused = reuse_runs(tasks, sources)
     results: dict[str, dict[str, Any]] = {}
     todo = []
     for task in tasks:
@@ -513,9 +565,10 @@ def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: st
             _local(todo, workers, done)
 
     ordered = [results[t.run.run_id] for t in tasks]
-    summary = campaign.aggregate(out, scale, ordered)
+    summary = campaign.aggregator()(out, scale, ordered)
     return {"campaign": name, "scale": scale.name, "out": str(out), "runs": len(tasks),
-            "skipped": len(tasks) - len(todo), "ran": len(todo), **summary}
+            "skipped": len(tasks) - len(todo), "ran": len(todo), "reused": reused,
+            "evolved": len(todo) - reused, **summary}
 
 
 def _bar(total: int, initial: int, name: str, enabled: bool) -> Any:

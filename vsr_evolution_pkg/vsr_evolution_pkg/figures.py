@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["plot_grid", "plot_post_pruning"]
+__all__ = ["plot_grid", "plot_phases", "plot_post_pruning"]
 
 _COLOURS = {"weight": "tab:blue", "abs-signal-mean": "tab:orange", "random": "tab:green",
             "signal-mean": "tab:red", "signal-variance": "tab:purple"}
@@ -48,19 +48,35 @@ def _line(ax: Any, xs: Sequence[float], groups: Sequence[Sequence[float]], label
     ax.fill_between(xs, q[:, 0], q[:, 2], color=colour, alpha=0.2, lw=0)
 
 
+def _panel_label(key: str | None, value: Any, scale: Any) -> str:
+    """A panel's title part for one grouping column (``fitness`` spelled as t_i/t_p)."""
+    if key is None:
+        return ""
+    if key == "layers":
+        return f"n_layers = {value}"
+    if key == "fitness":
+        if value == "life-long":
+            return f"t_i = {scale.t_life_start_s:g} s, t_p = {scale.t_prune_s:g} s"
+        return f"t_i = t_p = {scale.t_prune_s:g} s"
+    return str(value)
+
+
 def plot_grid(rows: Sequence[dict[str, Any]], key: str, path: Path, scale: Any, *,
-              title: str, ylabel: str) -> None:
-    """Figure 6 / 10 layout: ``key`` vs ρ, one row per architecture, one column per topology,
-    one line per criterion, the no-pruning baseline as a horizontal line and band."""
-    archs = list(dict.fromkeys(str(r["architecture"]) for r in rows))
-    layers = sorted({int(r["layers"]) for r in rows})
+              title: str, ylabel: str, row: str | None = "architecture", col: str = "layers"
+              ) -> None:
+    """Figures 6, 7, 10, 11, 13: ``key`` vs ρ, one panel row per value of column ``row``
+    (architecture; morphology for Figure 7; None: one row), one panel column per value of
+    ``col`` (topology; fitness definition for Figures 11 and 13), one line per criterion, the
+    no-pruning baseline as a horizontal line and band."""
+    row_values = list(dict.fromkeys(r[row] for r in rows)) if row is not None else [None]
+    col_values = list(dict.fromkeys(r[col] for r in rows))  # the campaign's (sorted) run order
     criteria = list(dict.fromkeys(str(r["criterion"]) for r in rows if r["criterion"] != "none"))
     rates = sorted({float(r["rate"]) for r in rows if r["criterion"] != "none"})
-    fig, axes = _figure(len(archs), len(layers))
-    for i, arch in enumerate(archs):
-        for j, n in enumerate(layers):
+    fig, axes = _figure(len(row_values), len(col_values))
+    for i, rv in enumerate(row_values):
+        for j, cv in enumerate(col_values):
             ax = axes[i][j]
-            cell = [r for r in rows if r["architecture"] == arch and int(r["layers"]) == n]
+            cell = [r for r in rows if (row is None or r[row] == rv) and r[col] == cv]
             base = [_num(r[key]) for r in cell if r["criterion"] == "none"]
             q1, med, q3 = _quartiles(base)
             if math.isfinite(med):
@@ -70,17 +86,49 @@ def plot_grid(rows: Sequence[dict[str, Any]], key: str, path: Path, scale: Any, 
                 groups = [[_num(r[key]) for r in cell
                            if r["criterion"] == c and float(r["rate"]) == rate] for rate in rates]
                 _line(ax, rates, groups, c, _COLOURS.get(c, "tab:gray"))
-            ax.set_title(f"{arch}, n_layers = {n}", fontsize=9)
-            if i == len(archs) - 1:
+            parts = [_panel_label(row, rv, scale), _panel_label(col, cv, scale)]
+            ax.set_title(", ".join(p for p in parts if p), fontsize=9)
+            if i == len(row_values) - 1:
                 ax.set_xlabel("pruning rate ρ")
             if j == 0:
                 ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
+    _finish(fig, axes, path, f"{title}\n{scale.describe()}")
+
+
+def _finish(fig: Any, axes: Any, path: Path, title: str, ncol: int = 4) -> None:
+    """The shared legend below the panels, the title above, and the PNG."""
     handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)
-    fig.suptitle(f"{title}\n{scale.describe()}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.07, 1, 0.93))
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), ncol), fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    legend_rows = math.ceil(len(labels) / ncol) if labels else 1
+    fig.tight_layout(rect=(0, 0.035 + 0.04 * legend_rows, 1, 0.93))
     fig.savefig(path, dpi=100)
+
+
+def plot_phases(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
+    """Figure 12: re-assessed v_x before pruning (solid) and after (dashed) vs ρ, colour =
+    criterion; the no-pruning runs are every line's ρ = 0 point (same windows, no pruning)."""
+    from vsr_evolution_pkg.campaign_reassess import phase_windows
+
+    (a0, a1), (b0, b1) = phase_windows(scale)
+    criteria = list(dict.fromkeys(str(r["criterion"]) for r in rows if r["criterion"] != "none"))
+    rates = [0.0, *sorted({float(r["rate"]) for r in rows if r["criterion"] != "none"})]
+    fig, axes = _figure(1, 1)
+    fig.set_size_inches(8.0, 5.0)
+    ax = axes[0][0]
+    for c in criteria:
+        for key, style, when in (("reassess_vx_pre", "-", f"before ({a0:g}–{a1:g} s)"),
+                                 ("reassess_vx_post", "--", f"after ({b0:g}–{b1:g} s)")):
+            groups = [[_num(r[key]) for r in rows
+                       if (r["criterion"] == "none" if rate == 0 else
+                           r["criterion"] == c and float(r["rate"]) == rate)] for rate in rates]
+            _line(ax, rates, groups, f"{c}, {when}", _COLOURS.get(c, "tab:gray"), style)
+    ax.set_xlabel("pruning rate ρ")
+    ax.set_ylabel("re-assessed v_x [m/s]")
+    ax.grid(alpha=0.3)
+    _finish(fig, axes, path, "RQ3 (Figure 12): v_x before and after pruning, life-long fitness "
+            f"(t_i = {scale.t_life_start_s:g} s)\n{scale.describe()}", ncol=2)
 
 
 def plot_post_pruning(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
@@ -114,8 +162,4 @@ def plot_post_pruning(rows: Sequence[dict[str, Any]], path: Path, scale: Any) ->
             if j == 0:
                 ax.set_ylabel("re-assessed v_x [m/s]")
             ax.grid(alpha=0.3)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 4), fontsize=8)
-    fig.suptitle(f"Post-pruning (Figure 8), centralized biped\n{scale.describe()}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.07, 1, 0.93))
-    fig.savefig(path, dpi=100)
+    _finish(fig, axes, path, f"Post-pruning (Figure 8), centralized biped\n{scale.describe()}")

@@ -15,11 +15,11 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ALPHA", "STATS_COLUMNS", "baseline_tests", "mann_whitney", "post_pruning_tests",
-           "read_rows", "write_rows", "write_stats"]
+__all__ = ["ALPHA", "STATS_COLUMNS", "baseline_tests", "criterion_vs_random_tests",
+           "mann_whitney", "post_pruning_tests", "read_rows", "write_rows", "write_stats"]
 
 ALPHA = 0.05
-STATS_COLUMNS = ("group", "variant", "n_variant", "n_baseline", "median_variant",
+STATS_COLUMNS = ("metric", "group", "variant", "n_variant", "n_baseline", "median_variant",
                  "median_baseline", "U", "p", "significant")
 
 
@@ -83,29 +83,33 @@ def _median(values: Sequence[float]) -> float:
     return float(np.median(values)) if values else math.nan
 
 
-def _test(group: str, variant: str, a: list[float], b: list[float]) -> dict[str, Any]:
+def _test(group: str, variant: str, a: list[float], b: list[float], metric: str
+          ) -> dict[str, Any]:
     u, p = mann_whitney(a, b)
-    return {"group": group, "variant": variant, "n_variant": len(a), "n_baseline": len(b),
+    return {"metric": metric, "group": group, "variant": variant, "n_variant": len(a),
+            "n_baseline": len(b),
             "median_variant": _median(a), "median_baseline": _median(b), "U": u, "p": p,
             "significant": (p <= ALPHA) if math.isfinite(p) else None}
 
 
 def baseline_tests(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, Any]]:
     """Every pruned variant vs the baseline (criterion "none") of its morphology × architecture
-    × topology, on column ``key``; in first-seen order."""
-    groups: dict[tuple[str, str, str], dict[str, list[dict[str, Any]]]] = {}
+    × topology (× fitness definition: life-long runs are a group of their own), on column
+    ``key``; in first-seen order."""
+    groups: dict[str, dict[str, list[dict[str, Any]]]] = {}
     for row in rows:
-        g = (str(row["morphology"]), str(row["architecture"]), str(row["layers"]))
+        g = f"{row['morphology']}/{row['architecture']}/l{row['layers']}"
+        if row.get("fitness", "post-pruning") != "post-pruning":
+            g += f"/{row['fitness']}"
         variant = "none" if row["criterion"] == "none" else \
             f"{row['criterion']}:{float(row['rate']):g}"
         groups.setdefault(g, {}).setdefault(variant, []).append(row)
     tests = []
-    for (morph, arch, layers), by_variant in groups.items():
+    for g, by_variant in groups.items():
         base = _values(by_variant.get("none", []), key)
         for variant, vrows in by_variant.items():
             if variant != "none":
-                tests.append(_test(f"{morph}/{arch}/l{layers}", variant, _values(vrows, key),
-                                   base))
+                tests.append(_test(g, variant, _values(vrows, key), base, key))
     return tests
 
 
@@ -123,18 +127,51 @@ def post_pruning_tests(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         target = without if row["criterion"] == "none" else with_p
         if row["vx"] is not None and math.isfinite(float(row["vx"])):
             target.setdefault(key, []).append(float(row["vx"]))
-    return [_test(g, v, with_p.get((g, v), []), without.get((g, v), []))
+    return [_test(g, v, with_p.get((g, v), []), without.get((g, v), []), "vx")
             for g, v in sorted(set(with_p) | set(without))]
 
 
-def write_stats(out: Path, tests: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """stats.csv and stats-summary.txt ("p > 0.05 in K of N comparisons"); returns K and N."""
-    write_rows(out / "stats.csv", tests, STATS_COLUMNS)
+def criterion_vs_random_tests(rows: Sequence[dict[str, Any]], key: str = "e"
+                              ) -> list[dict[str, Any]]:
+    """§5.1 (static campaign): per topology × scope × ρ > 0, each criterion's ``key`` over the
+    networks vs that of the random criterion ("baseline"), the paper's reference for a criterion
+    that uses no information; ρ = 0 prunes nothing and is left out."""
+    cells: dict[tuple[str, float], dict[str, list[float]]] = {}
+    for row in rows:
+        rate = float(row["rate"])
+        if rate <= 0:
+            continue
+        g = f"n{row['n_input']}/l{row['n_layers']}/{row['scope']}"
+        cells.setdefault((g, rate), {}).setdefault(str(row["criterion"]), []).extend(
+            _values([row], key))
+    tests = []
+    for (g, rate), by_criterion in cells.items():
+        base = by_criterion.get("random", [])
+        for criterion, values in by_criterion.items():
+            if criterion != "random":
+                tests.append(_test(g, f"{criterion}:{rate:g}", values, base, key))
+    return tests
+
+
+def _summary_line(tests: Sequence[dict[str, Any]], prefix: str = "") -> tuple[int, int, str]:
     valid = [t for t in tests if math.isfinite(t["p"])]
     k = sum(1 for t in valid if t["p"] > ALPHA)
-    line = (f"p > {ALPHA:g} (no significant difference from the baseline) in {k} of "
+    line = (f"{prefix}p > {ALPHA:g} (no significant difference from the baseline) in {k} of "
             f"{len(valid)} comparisons")
     if len(valid) < len(tests):
-        line += f" ({len(tests) - len(valid)} not testable: no values)"
-    (out / "stats-summary.txt").write_text(line + "\n")
-    return {"not_significant": k, "comparisons": len(valid), "stats_summary": line}
+        line += f" ({len(tests) - len(valid)} not testable: no values or all tied)"
+    return k, len(valid), line
+
+
+def write_stats(out: Path, tests: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """stats.csv and stats-summary.txt ("p > 0.05 in K of N comparisons", then one such line
+    per metric when there are several); returns K and N over all tests."""
+    write_rows(out / "stats.csv", tests, STATS_COLUMNS)
+    k, n, line = _summary_line(tests)
+    metrics = list(dict.fromkeys(t["metric"] for t in tests))
+    lines = [line]
+    if len(metrics) > 1:
+        lines += [_summary_line([t for t in tests if t["metric"] == m], f"{m}: ")[2]
+                  for m in metrics]
+    (out / "stats-summary.txt").write_text("\n".join(lines) + "\n")
+    return {"not_significant": k, "comparisons": n, "stats_summary": line}
