@@ -24,6 +24,8 @@ setup(
     entry_points={
         "console_scripts": [
             "central_controller_node = vsr_controller_pkg.central_controller_node:main",
+            "voxel_controller_node = vsr_controller_pkg.voxel_controller_node:main",
+            "voxel_controller_host = vsr_controller_pkg.voxel_controller_node:host_main",
         ]
     },
 )

@@ -63,6 +63,7 @@ __all__ = [
     "HeteroDistributedController",
     "HomoDistributedController",
     "NeuralController",
+    "VoxelNetworkController",
     "build_controller",
     "controller_params",
     "controller_topologies",
@@ -602,3 +603,127 @@ def build_controller(
            else HeteroDistributedController)
     return cls(morphology, sensors, n_layers, n_c, theta, prune, t_prune_s=t_prune_s, seed=seed,
                **options)
+
+
+class VoxelNetworkController:
+    """One voxel's network of a distributed controller for one robot: what a voxel node runs.
+
+    The graph runs one of these per voxel (``voxel_controller_node``) where the in-process
+    :class:`DistributedController` batches all voxels. It is built from the same pieces, so the
+    floats are the same: the voxel's slice of θ (hetero) or the whole θ (homo), its own
+    :class:`PrunableMLP` with the seed :func:`voxel_seed` gives that voxel in-process, its input
+    ``[own readings, i_N, i_E, i_S, i_W]`` and output ``[a, o_N, o_E, o_S, o_W]``. Only the
+    ``delayed`` signal update exists here: a voxel reads its neighbours' outputs of the previous
+    control step (the in-place update would need a chain of messages within one step).
+    """
+
+    def __init__(
+        self,
+        architecture: str,
+        morphology: Morphology | str,
+        sensors: SensorLayout | str,
+        n_layers: int,
+        n_c: int,
+        theta: np.ndarray | Sequence[float],
+        voxel: int,
+        prune: PruneSpec | str | None = None,
+        *,
+        seed: int = 0,
+        **switches: Any,
+    ) -> None:
+        if _check_architecture(architecture) == "centralized":
+            raise VsrInputError("a voxel network belongs to a distributed controller: allowed "
+                                "homo-distributed, hetero-distributed")
+        self.architecture = architecture
+        self.morphology, self.sensors = _resolve(morphology, sensors)
+        self.n_c = _check_count("n_c", n_c)
+        self.n_layers = _check_count("n_layers", n_layers)
+        if not 0 <= int(voxel) < self.morphology.n_voxels:
+            raise VsrInputError(
+                f"voxel {voxel} is not in {self.morphology.name}: allowed 0 .. "
+                f"{self.morphology.n_voxels - 1}")
+        self.voxel = int(voxel)
+        topologies = controller_topologies(architecture, self.morphology, self.sensors,
+                                           self.n_layers, self.n_c)  # fmt: skip
+        #: Length of the robot's θ (the controller's ``n_params``), not only this voxel's part.
+        self.n_params = sum(n_params(s) for s in topologies)
+        full = np.asarray(theta, dtype=np.float64).reshape(-1)
+        if full.size != self.n_params:
+            raise VsrInputError(
+                f"theta for {_describe(architecture, self.morphology, self.sensors, n_layers, n_c)}"
+                f" must have {self.n_params} parameters: got {full.size}")
+        if architecture == "homo-distributed":
+            sizes, own = topologies[0], full
+        else:
+            starts = np.cumsum([0, *(n_params(s) for s in topologies)])
+            sizes, own = topologies[self.voxel], full[starts[self.voxel]:starts[self.voxel + 1]]
+        self.prune_spec = parse_prune_spec(prune) if isinstance(prune, str) else prune
+        self.net = PrunableMLP(sizes, own[None, :], self.prune_spec,
+                               seeds=[voxel_seed(int(seed), self.voxel)], t_prune_s=None,
+                               **switches)  # fmt: skip
+        o = self.sensors.offsets[self.voxel]
+        self.readings = slice(o, o + self.sensors.readings_per_voxel[self.voxel])
+        #: Neighbour voxel index per direction (N, E, S, W), -1 where there is none.
+        self.neighbours = {d: self.morphology.neighbour(self.voxel, d) for d in DIRECTIONS}
+        self.pruned_at_s: float | None = None
+
+    @property
+    def n_readings(self) -> int:
+        """Readings of this voxel (the first inputs of its network)."""
+        return self.readings.stop - self.readings.start
+
+    @property
+    def pruned(self) -> bool:
+        """Whether this voxel's network has been pruned in this life."""
+        return self.pruned_at_s is not None
+
+    def comm_input(self, outputs: dict[str, np.ndarray | None]) -> np.ndarray:
+        """``[i_N, i_E, i_S, i_W]`` from the neighbours' last outputs ``[o_N, o_E, o_S, o_W]``.
+
+        ``outputs[D]`` is the neighbour in direction D's output vector (None or missing: no
+        neighbour, or none yet: zeros); from it the voxel reads the block of the opposite side.
+        """
+        nc = self.n_c
+        x = np.zeros(4 * nc)
+        for d, direction in enumerate(DIRECTIONS):
+            out = outputs.get(direction)
+            if out is not None:
+                block = DIRECTIONS.index(_OPPOSITE[direction])
+                x[d * nc:(d + 1) * nc] = out[block * nc:(block + 1) * nc]
+        return x
+
+    def step(self, t_s: float, own_readings: np.ndarray, comm: np.ndarray) -> np.ndarray:
+        """The network's output ``[a, o_N, o_E, o_S, o_W]`` (statistics gathered while due)."""
+        x = np.empty((1, self.n_readings + 4 * self.n_c))
+        x[0, : self.n_readings] = own_readings
+        x[0, self.n_readings:] = comm
+        return self.net.step(x, float(t_s))[0]
+
+    def reset(self) -> None:
+        """Start a new life: unpruned, no statistics."""
+        self.net.reset()
+        self.pruned_at_s = None
+
+    def prune(self, t_s: float | None = None) -> None:
+        """Prune this voxel's network now (the checks of :meth:`NeuralController.prune`)."""
+        if self.prune_spec is None:
+            raise PruningStateError("no pruning configured for this controller")
+        if self.pruned_at_s is not None and not self.net.reprune_every_step:
+            raise PruningStateError("the controller is already pruned (pruning happens once)")
+        if self.prune_spec.data_driven and self.net.n_observed == 0:
+            raise PruningStateError(
+                f"pruning criterion {self.prune_spec.criterion!r} ranks connections by their "
+                "signals, but no control step was observed yet")
+        self.net.prune()
+        if self.pruned_at_s is None:
+            self.pruned_at_s = float(t_s) if t_s is not None else float("nan")
+
+    def efficiency(self, robot: int = 0) -> dict[str, int]:
+        """Connections and operations per step of this voxel's network (sum over voxels: the
+        controller's figures in-process)."""
+        return {
+            "active_connections": int(self.net.active_connections[robot]),
+            "total_connections": int(self.net.total_connections),
+            "multiply_adds": int(self.net.multiply_adds[robot]),
+            "dense_multiply_adds": int(self.net.dense_multiply_adds),
+        }

@@ -1,17 +1,22 @@
 """One episode through the ROS 2 graph: ``vsr episode --backend ros``.
 
-The orchestrator starts ``vsr_sim_pkg sim_node`` and ``vsr_controller_pkg
-central_controller_node`` as processes, resolved like ``ros2 run`` (:func:`resolve_node`), in a
-private ROS domain (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own
-``ROS_LOG_DIR`` and a Fast DDS profile that shortens discovery), waits until the graph is matched
-(its own subscriptions to ``/vsr/centre`` and ``/vsr/events`` have a publisher, the services are
-ready, and ``/vsr/start`` accepts: the sim checks its own readings/actuation matching; no fixed
-sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim (``hold_at_s``), calls
-the controller's ``/vsr/prune`` service and resumes, which is exactly when ``vsr simulate``
-prunes (before the controller acts on the first step with t >= t_p). The summary is computed
-from the ``/vsr/centre`` messages with the same code as ``vsr simulate`` (the step times are the
-simulator's float64 accumulation of 1/60 s, checked against the stamps), so v_x is identical.
-The nodes are stopped with SIGINT, then killed after 5 s.
+The orchestrator starts ``vsr_sim_pkg sim_node`` and the controller nodes as processes, resolved
+like ``ros2 run`` (:func:`resolve_node`): ``central_controller_node`` for ``centralized``; for
+``homo-distributed`` / ``hetero-distributed`` the sim takes per-voxel actuation and one
+``voxel_controller_node`` per voxel runs, either all in one ``voxel_controller_host`` process
+on one EventsExecutor (``voxel_hosting="host"``, the default: it meets the 700 steps/s target)
+or one process per voxel (``"process"``). Everything runs in a private ROS domain
+(``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own ``ROS_LOG_DIR`` and a
+Fast DDS profile that shortens discovery). The orchestrator waits until the graph is matched
+(the sim's ``/vsr/events`` has a publisher, every service is ready, the voxel nodes report their
+neighbours' channels matched, and ``/vsr/start`` accepts: the sim checks its own lockstep
+topics; no fixed sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim
+(``hold_at_s``), calls every controller node's prune service and resumes, which is exactly when
+``vsr simulate`` prunes (before the controller acts on the first step with t >= t_p). The summary
+is computed from the sim's ``/vsr/trajectory`` (every step's time and centre, read once at the
+end) with the same code as ``vsr simulate``, so v_x is identical. ``--record`` is the sim
+node's ``record`` parameter (the node writes the bag, with the run description of
+``vsr simulate``). The nodes are stopped with SIGINT, then killed after 5 s.
 """
 
 from __future__ import annotations
@@ -59,6 +64,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 NODE_MODULES = {
     ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",
     ("vsr_controller_pkg", "central_controller_node"): "vsr_controller_pkg.central_controller_node",
+    ("vsr_controller_pkg", "voxel_controller_node"): "vsr_controller_pkg.voxel_controller_node",
 }
 
 
@@ -147,14 +153,28 @@ class NodeProcess:
 
 
 def start_node(package: str, executable: str, params: dict[str, object], env: dict[str, str],
-               log_dir: Path) -> NodeProcess:  # fmt: skip
-    """Start ``package executable`` with ``params`` (``--ros-args -p``); output to a log file."""
+               log_dir: Path, remap: dict[str, str] | None = None) -> NodeProcess:  # fmt: skip
+    """Start ``package executable`` with ``params`` (``--ros-args -p``); output to a log file.
+
+    ``remap`` adds ``-r FROM:=TO`` rules (``__node`` renames the node: one voxel node each).
+    """
     argv = resolve_node(package, executable) + _params(params)
-    log = log_dir / f"{executable}.out"
+    for old, new in (remap or {}).items():
+        argv += ["-r", f"{old}:={new}"]
+    name = (remap or {}).get("__node", executable)
+    log = log_dir / f"{name}.out"
     with open(log, "wb") as out:
         proc = subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL)  # fmt: skip
-    return NodeProcess(executable, proc, log)
+    return NodeProcess(name, proc, log)
+
+
+#: How ``vsr episode --backend ros`` runs the voxel controllers of a distributed controller:
+#: ``host``: all voxel nodes in one process on one EventsExecutor (``voxel_controller_host``,
+#: the default: faster, ROS2-NOTES ~1,030 lockstep steps/s), ``process``: one
+#: ``voxel_controller_node`` process per voxel (~600-710 steps/s, closest to a robot's layout).
+VOXEL_HOSTING = ("host", "process")
+DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 
 
 def run_ros_episode(
@@ -164,14 +184,24 @@ def run_ros_episode(
     graph_timeout_s: float = 20.0,
     domain_id: int | None = None,
     log_dir: str | Path | None = None,
+    voxel_hosting: str = "host",
 ) -> dict:
-    """Run ``spec`` through the graph (centralized controller); return the ``vsr simulate`` JSON."""
-    if spec.controller != "centralized":
+    """Run ``spec`` through the graph; return the ``vsr simulate`` JSON (same floats).
+
+    ``centralized``: sim_node + central_controller_node. ``homo-distributed`` /
+    ``hetero-distributed``: sim_node with per-voxel actuation and one voxel controller node per
+    voxel (``voxel_hosting``, :data:`VOXEL_HOSTING`). ``spec.record``: the sim node writes the bag.
+    """
+    if spec.controller not in ("centralized", *DISTRIBUTED):
         raise VsrInputError(
-            f"--backend ros runs the centralized controller only (for now): got {spec.controller!r}"
+            "--backend ros runs the neural controllers (centralized, homo-distributed, "
+            f"hetero-distributed): got {spec.controller!r}"
         )
-    if spec.record is not None:
-        raise VsrInputError("--record is not supported with --backend ros yet")
+    if voxel_hosting not in VOXEL_HOSTING:
+        raise VsrInputError(f"voxel hosting {voxel_hosting!r}: allowed {', '.join(VOXEL_HOSTING)}")
+    if spec.controller in DISTRIBUTED and spec.signal_update != "delayed":
+        raise VsrInputError("--backend ros supports the delayed signal update only")
+    from vsr_evolution_pkg.episodes import bag_run_metadata, build_neural_controller
     from vsr_sim_pkg.morphology import parse_morphology
     from vsr_sim_pkg.sensors import parse_sensor_config
     from vsr_sim_pkg.terrain import build_terrain
@@ -179,11 +209,20 @@ def run_ros_episode(
     morphology = parse_morphology(spec.morphology)  # input errors before any process starts
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)
+    _, genome = build_neural_controller(spec, morphology, sensors)  # θ checks, as in-process
     prune = None
     if spec.prune is not None:
         from vsr_controller_pkg.pruning import parse_prune_spec
 
         prune = parse_prune_spec(spec.prune)
+    if spec.record is not None:
+        from vsr_evolution_pkg.bags import is_npz
+
+        if is_npz(spec.record):
+            raise VsrInputError("--backend ros records bags only (a directory, not .npz)")
+        if Path(spec.record).exists():
+            raise VsrInputError(f"cannot record to {spec.record!r}: it exists already")
+    distributed = spec.controller in DISTRIBUTED
     domain = default_domain_id() if domain_id is None else int(domain_id)
     with tempfile.TemporaryDirectory(prefix="vsr-ros-episode-") as tmp:
         run_dir = Path(tmp)
@@ -197,20 +236,40 @@ def run_ros_episode(
             "duration": float(spec.duration_s), "seed": spec.seed,
             "substeps": spec.substeps or 0, "actuation_timeout_s": float(actuation_timeout_s),
             "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
+            "actuation_input": "voxels" if distributed else "array",
+            "publish_voxel_topics": distributed,
         }
+        if spec.record is not None:
+            meta = run_dir / "metadata.json"
+            meta.write_text(json.dumps(bag_run_metadata(spec, genome)))
+            sim_params |= {"record": str(Path(spec.record).resolve()), "metadata_file": str(meta)}
         ctrl_params: dict[str, object] = {
             "morphology": spec.morphology, "sensors": spec.sensors, "layers": spec.layers,
             "genome": spec.genome or f"random:{spec.seed}", "seed": spec.seed,
         }
+        if distributed:
+            ctrl_params |= {"architecture": spec.controller, "nc": spec.nc}
         if prune is not None:
             ctrl_params |= {"prune_criterion": prune.criterion, "prune_rate": float(prune.rate),
                             "prune_scope": prune.scope}  # fmt: skip
+        voxels = list(morphology.voxels) if distributed else []
         nodes: list[NodeProcess] = []
         try:
             nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs))
-            nodes.append(start_node("vsr_controller_pkg", "central_controller_node", ctrl_params,
-                                    env, logs))  # fmt: skip
-            run = _Orchestrator(domain, profile, nodes, actuation_timeout_s, graph_timeout_s)
+            if not distributed:
+                nodes.append(start_node("vsr_controller_pkg", "central_controller_node",
+                                        ctrl_params, env, logs))  # fmt: skip
+            elif voxel_hosting == "host":
+                nodes.append(start_node("vsr_controller_pkg", "voxel_controller_host",
+                                        ctrl_params, env, logs))  # fmt: skip
+            else:
+                for x, y in voxels:
+                    nodes.append(start_node(
+                        "vsr_controller_pkg", "voxel_controller_node",
+                        ctrl_params | {"x": x, "y": y}, env, logs,
+                        remap={"__node": f"voxel_controller_{x}_{y}"}))
+            run = _Orchestrator(domain, profile, nodes, actuation_timeout_s, graph_timeout_s,
+                                voxels)  # fmt: skip
             try:
                 raw = run.run(prune is not None)
             finally:
@@ -218,7 +277,10 @@ def run_ros_episode(
         finally:
             for node in nodes:
                 node.stop()
-    return _summary(spec, morphology, sensors.name, terrain.name, raw)
+    summary = _summary(spec, morphology, sensors.name, terrain.name, raw)
+    if spec.record is not None:
+        summary["record"] = str(spec.record)
+    return summary
 
 
 def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str,
@@ -226,14 +288,11 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     """The ``vsr simulate`` summary of the recorded centres (same code, same floats)."""
     from vsr_sim_pkg.world import CONTROL_DT_S
 
-    stamps = raw["stamps_ns"]
     times = [0.0]
-    while len(times) < len(stamps):
+    while len(times) < len(raw["times"]):
         times.append(times[-1] + CONTROL_DT_S)  # the simulator's own accumulation of t
-    from vsr_sim_pkg.ros_messages import time_ns
-
-    if [time_ns(t) for t in times] != stamps:
-        raise RosEpisodeError("the /vsr/centre stamps are not the steps 0, 1/60, 2/60, …")
+    if times != raw["times"]:
+        raise RosEpisodeError("the sim's trajectory times are not the steps 0, 1/60, 2/60, …")
     centres = np.array(raw["centres"], dtype=np.float64)[:, None, :]
     result = EpisodeResult(np.array(times), centres, raw["wall_s"])
     summary, _ = _summarize(spec, result, None, None, None, morphology, sensors_name, terrain_name)
@@ -256,19 +315,27 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
 
 
 class _Orchestrator:
-    """The orchestrating node (own rclpy context) that drives one lockstep episode."""
+    """The orchestrating node (own rclpy context) that drives one lockstep episode.
+
+    It subscribes only ``/vsr/events`` (a handful of messages per episode): the centres come
+    once at the end from the sim's ``/vsr/trajectory`` service, so the orchestrator costs the
+    lockstep loop nothing (a ``/vsr/centre`` subscription in the hot loop cost a publish and a
+    deserialisation per step, on a machine with fewer cores than processes).
+    """
 
     def __init__(self, domain: int, profile: Path, nodes: list[NodeProcess],
-                 actuation_timeout_s: float, graph_timeout_s: float) -> None:  # fmt: skip
+                 actuation_timeout_s: float, graph_timeout_s: float,
+                 voxels: list[tuple[int, int]] | None = None) -> None:  # fmt: skip
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
         import rclpy
-        from geometry_msgs.msg import PointStamped
         from rclpy.experimental import EventsExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
+
+        from vsr_sim_pkg import ros_messages as rm
 
         self.nodes = nodes
         self.actuation_timeout_s = actuation_timeout_s
@@ -281,21 +348,23 @@ class _Orchestrator:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-        self.stamps: list[int] = []
-        self.centres: list[tuple[float, float]] = []
         self.events: list[str] = []
-        self.sub_centre = self.node.create_subscription(
-            PointStamped, f"{NAMESPACE}/centre", self._on_centre, qos)
         self.sub_events = self.node.create_subscription(
             String, f"{NAMESPACE}/events", lambda m: self.events.append(m.data), qos)
         self.trigger = Trigger
+        names = ["start", "resume", "status", "trajectory"]
+        if voxels:  # one prune / status service per voxel node
+            self.prune_services = [rm.voxel_service(x, y, "prune", NAMESPACE) for x, y in voxels]
+            self.status_services = [rm.voxel_service(x, y, "controller_status", NAMESPACE)
+                                    for x, y in voxels]  # fmt: skip
+        else:
+            self.prune_services = [f"{NAMESPACE}/prune"]
+            self.status_services = [f"{NAMESPACE}/controller_status"]
         self.clients = {name: self.node.create_client(Trigger, f"{NAMESPACE}/{name}")
-                        for name in ("start", "resume", "status", "prune", "controller_status")}
-
-    def _on_centre(self, msg) -> None:
-        stamp = msg.header.stamp
-        self.stamps.append(int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec))
-        self.centres.append((msg.point.x, msg.point.y))
+                        for name in names}  # fmt: skip
+        for name in self.prune_services + self.status_services:
+            self.clients[name] = self.node.create_client(Trigger, name)
+        self.distributed = bool(voxels)
 
     def _check_nodes(self) -> None:
         for node in self.nodes:
@@ -315,27 +384,45 @@ class _Orchestrator:
 
     def call(self, name: str, timeout_s: float = 10.0):
         future = self.clients[name].call_async(self.trigger.Request())
-        self._spin_until(future.done, timeout_s, f"the answer of {NAMESPACE}/{name}")
+        self._spin_until(future.done, timeout_s, f"the answer of {name}")
         return future.result()
+
+    def call_all(self, names: list[str], timeout_s: float = 10.0) -> list:
+        """Call several Trigger services at once (the voxel nodes answer in parallel)."""
+        futures = [self.clients[n].call_async(self.trigger.Request()) for n in names]
+        self._spin_until(lambda: all(f.done() for f in futures), timeout_s,
+                         f"the answers of {len(names)} services")  # fmt: skip
+        return [f.result() for f in futures]
+
+    def _controller_statuses(self) -> list[dict]:
+        return [json.loads(a.message) for a in self.call_all(self.status_services)]
 
     def run(self, prune: bool) -> dict:
         g = self.graph_timeout_s
-        self._spin_until(lambda: self.sub_centre.get_publisher_count() >= 1
-                         and self.sub_events.get_publisher_count() >= 1, g, "the sim node's topics")
+        self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1, g,
+                         "the sim node's topics")  # fmt: skip
         for name, client in self.clients.items():
-            self._spin_until(client.service_is_ready, g, f"the service {NAMESPACE}/{name}")
+            self._spin_until(client.service_is_ready, g, f"the service {name}")
+        if self.distributed:  # the voxel nodes must hear each other before the first step
+            deadline = time.monotonic() + g
+            while not all(s.get("channels_matched") for s in self._controller_statuses()):
+                if time.monotonic() > deadline:
+                    raise RosEpisodeError("the voxel controller nodes did not match their "
+                                          f"neighbours' channels within {g:g} s")  # fmt: skip
+                self._pause(0.05)
         deadline = time.monotonic() + g
-        while True:  # the sim accepts once it has matched the controller itself
+        while True:  # the sim accepts once it has matched the controllers itself
             answer = self.call("start")
             if answer.success:
                 break
             if time.monotonic() > deadline:
                 raise RosEpisodeError(f"the sim node did not start: {answer.message}")
-            self.executor.spin_once(timeout_sec=0.05)
+            self._pause(0.05)
         start = time.perf_counter()
         pruned_at = None
         seen = 0
-        last_progress, last_count = time.monotonic(), 0
+        last_poll, last_steps = time.monotonic(), -1
+        last_progress = time.monotonic()
         stall_s = self.actuation_timeout_s + 5.0
         while True:
             self.executor.spin_once(timeout_sec=0.05)
@@ -348,26 +435,41 @@ class _Orchestrator:
                 if event.startswith("held"):
                     pruned_at = float(event.split("t=", 1)[1])
                     if prune:
-                        answer = self.call("prune")
-                        if not answer.success:
-                            raise RosEpisodeError(f"pruning at t_p failed: {answer.message}")
+                        for name, answer in zip(self.prune_services,
+                                                self.call_all(self.prune_services)):
+                            if not answer.success:
+                                raise RosEpisodeError(
+                                    f"pruning at t_p failed ({name}): {answer.message}")
                     if not self.call("resume").success:
                         raise RosEpisodeError("the sim node did not resume after pruning")
             if "done" in self.events:
-                status = json.loads(self.call("status").message)
-                if len(self.centres) >= status["steps"] + 1:
-                    break
-            if len(self.centres) != last_count:
-                last_progress, last_count = time.monotonic(), len(self.centres)
-            elif time.monotonic() - last_progress > stall_s:
-                raise RosEpisodeError(f"no progress of the sim node for {stall_s:g} s")
+                break
+            if time.monotonic() - last_poll > 2.0:  # progress check without a per-step topic
+                last_poll = time.monotonic()
+                steps = json.loads(self.call("status").message)["steps"]
+                if steps != last_steps:
+                    last_steps, last_progress = steps, time.monotonic()
+                elif time.monotonic() - last_progress > stall_s:
+                    raise RosEpisodeError(f"no progress of the sim node for {stall_s:g} s")
         wall_s = time.perf_counter() - start
-        ctrl = json.loads(self.call("controller_status").message)
-        controller = {k: ctrl[k] for k in ("params", "active_connections", "total_connections",
-                                           "multiply_adds", "dense_multiply_adds") if k in ctrl}
-        return {"stamps_ns": self.stamps, "centres": self.centres, "wall_s": wall_s,
+        status = json.loads(self.call("status").message)
+        trajectory = json.loads(self.call("trajectory").message)
+        statuses = self._controller_statuses()
+        controller: dict = {}
+        if all(k in statuses[0] for k in ("params", "active_connections")):
+            controller["params"] = statuses[0]["params"]
+            for key in ("active_connections", "total_connections", "multiply_adds",
+                        "dense_multiply_adds"):  # fmt: skip
+                controller[key] = sum(int(s[key]) for s in statuses)
+        return {"times": trajectory["t"], "centres": trajectory["centre"], "wall_s": wall_s,
                 "sim_wall_s": status.get("wall_s"), "pruned_at": pruned_at,
                 "controller": controller}
+
+    def _pause(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self._check_nodes()
+            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
 
     def close(self) -> None:
         import rclpy

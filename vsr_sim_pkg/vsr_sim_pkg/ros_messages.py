@@ -89,6 +89,25 @@ def voxel_sensor_topic(x: int, y: int, namespace: str = NAMESPACE) -> str:
     return topic(f"voxel_{x}_{y}/sensors", namespace)
 
 
+def voxel_actuation_topic(x: int, y: int, namespace: str = NAMESPACE) -> str:
+    """``/vsr/voxel_X_Y/actuation``: one voxel controller's actuation (``data = [t, a]``)."""
+    return topic(f"voxel_{x}_{y}/actuation", namespace)
+
+
+def voxel_channels_topic(x: int, y: int, namespace: str = NAMESPACE) -> str:
+    """``/vsr/voxel_X_Y/channels``: a voxel controller's outputs ``[o_N, o_E, o_S, o_W]``.
+
+    ``data = [t, *outputs]`` with dims (``direction`` 4, ``channel`` n_c): what the neighbours
+    read at the next control step (the paper's one-step delay).
+    """
+    return topic(f"voxel_{x}_{y}/channels", namespace)
+
+
+def voxel_service(x: int, y: int, name: str, namespace: str = NAMESPACE) -> str:
+    """``/vsr/voxel_X_Y/NAME``: a voxel controller node's service (``prune``, ``status``)."""
+    return topic(f"voxel_{x}_{y}/{name}", namespace)
+
+
 def parse_voxel_sensor_topic(name: str, namespace: str = NAMESPACE) -> tuple[int, int] | None:
     """Grid position (x, y) of a voxel sensor topic, or None for other topics."""
     prefix = topic("voxel_", namespace)
@@ -412,8 +431,11 @@ __all__ = [
     "time_ns",
     "topic",
     "typestore",
+    "voxel_actuation_topic",
     "voxel_array_msg",
+    "voxel_channels_topic",
     "voxel_markers_cdr",
     "voxel_markers_msg",
     "voxel_sensor_topic",
+    "voxel_service",
 ]

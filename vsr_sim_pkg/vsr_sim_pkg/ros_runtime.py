@@ -1,7 +1,11 @@
-"""The one spin loop every node's ``main()`` uses (rclpy imported only here, at call time).
+"""What every vsr node shares: the spin loop, the lockstep QoS and the raw array parser.
+
+rclpy is imported only inside the functions (at call time), so this module stays importable (and
+:func:`parse_array_cdr` testable) without ROS.
 
 ``rclpy.experimental.EventsExecutor`` hangs (99 % CPU, deaf to signals) when spun without a
-timeout (ROS2-NOTES.md), so every spin has one; SIGINT/SIGTERM end the loop cleanly.
+timeout (ROS2-NOTES.md), so every spin has one; SIGINT/SIGTERM end the loop cleanly and each
+node's ``close()`` (if it has one: the sim node closes its bag there) runs before shutdown.
 """
 
 from __future__ import annotations
@@ -9,19 +13,98 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
+#: Depth of the lockstep topics: one message per step is in flight, the rest is headroom for
+#: slow observers.
+QOS_DEPTH = 1000
+
+
+def lockstep_qos() -> Any:
+    """The QoS of every lockstep topic: reliable, keep last :data:`QOS_DEPTH`."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def latched_qos() -> Any:
+    """Reliable, transient local, depth 1: a late subscriber still gets the last message."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+
+
+#: Layouts seen by :func:`parse_array_cdr`, by message length: (prefix bytes, data position,
+#: count, data_offset). A topic's messages all share one layout (labels and shape are fixed),
+#: so after the first message parsing is one prefix comparison instead of walking the dims.
+_LAYOUTS: dict[int, tuple[bytes, int, int, int]] = {}
+
+
+def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
+    """``(data, data_offset)`` of a little-endian CDR ``std_msgs/Float64MultiArray``.
+
+    Lockstep subscriptions take the raw bytes (``raw=True``): building the Python message costs
+    more than the rest of a step. Raises ValueError on anything malformed. The returned array
+    is a read-only view of ``raw``.
+    """
+    known = _LAYOUTS.get(len(raw))
+    if known is not None and raw.startswith(known[0]):
+        _, pos, n, offset = known
+        return np.frombuffer(raw, dtype="<f8", count=n, offset=pos), offset
+    mv = memoryview(raw)
+    if len(mv) < 4 or mv[1] != 1:  # encapsulation CDR_LE
+        raise ValueError("not little-endian CDR")
+    body = mv[4:]
+    pos = 0
+
+    def u32() -> int:
+        nonlocal pos
+        pos = (pos + 3) & ~3
+        if pos + 4 > len(body):
+            raise ValueError("truncated")
+        value = int.from_bytes(body[pos:pos + 4], "little")
+        pos += 4
+        return value
+
+    for _ in range(u32()):  # dims: label, size, stride
+        length = u32()
+        pos += length
+        u32()
+        u32()
+    offset = u32()
+    n = u32()
+    pos = (pos + 7) & ~7
+    if pos + 8 * n > len(body):
+        raise ValueError("truncated data")
+    if 4 + pos + 8 * n == len(raw) and len(_LAYOUTS) < 1024:
+        _LAYOUTS[len(raw)] = (bytes(raw[:4 + pos]), 4 + pos, n, offset)
+    return np.frombuffer(body[pos:pos + 8 * n], dtype="<f8"), offset
+
 
 def spin_node(make_node: Callable[[], Any], args: list[str] | None = None) -> None:
     """Initialise rclpy, build the node with ``make_node``, spin until shutdown, clean up."""
+    spin_nodes(lambda: [make_node()], args)
+
+
+def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = None) -> None:
+    """:func:`spin_node` for several nodes in one process, all on one EventsExecutor.
+
+    One executor for many nodes is much cheaper than one process per node (ROS2-NOTES: 10 voxel
+    controllers in one process ~1,030 lockstep steps/s, as 10 processes ~600-710).
+    """
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
+    nodes: list[Any] = []
     try:
         rclpy.init(args=args)
-        node = make_node()
         executor = EventsExecutor()
-        executor.add_node(node)
+        for node in make_nodes():
+            nodes.append(node)
+            executor.add_node(node)
         while rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -30,4 +113,8 @@ def spin_node(make_node: Callable[[], Any], args: list[str] | None = None) -> No
         if rclpy.ok():  # a real error; otherwise SIGINT/SIGTERM came while the node was built
             raise
     finally:
+        for node in nodes:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
         rclpy.try_shutdown()

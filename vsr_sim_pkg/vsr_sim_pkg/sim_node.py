@@ -1,109 +1,106 @@
 """``sim_node``: the simulator as a ROS 2 node (a thin adapter over :class:`BatchWorld`).
 
 One robot, built from the parameters ``morphology``, ``sensors``, ``terrain`` and ``seed`` with
-the same builders as ``vsr simulate``. Topics (namespace ``namespace``, default ``/vsr``; layouts
-of :mod:`vsr_sim_pkg.ros_messages`, every ``Float64MultiArray`` carries the exact float64 sim time
-in ``data[0]`` with ``layout.data_offset = 1``):
+the same builders as ``vsr simulate``. Topics (namespace ``/vsr``; layouts of
+:mod:`vsr_sim_pkg.ros_messages`, the same as in bags; every ``Float64MultiArray`` carries the
+exact float64 sim time in ``data[0]`` with ``layout.data_offset = 1``):
 
 * publishes ``/clock``, ``/vsr/centre`` (``PointStamped``), ``/vsr/readings`` (all readings, for a
   central controller), ``/vsr/voxel_X_Y/sensors`` (per voxel, ``dim[0].label`` = sensor labels),
-  ``/vsr/events`` (``std_msgs/String``: ``started``, ``held t=…``, ``done``, ``failed: …``);
-* subscribes ``/vsr/actuation`` (``Float64MultiArray``, one value per voxel, ``data[0]`` = the
-  sim time of the state it answers);
-* services ``/vsr/start``, ``/vsr/reset``, ``/vsr/resume``, ``/vsr/status`` (``std_srvs/Trigger``;
-  status answers a JSON object in ``message``).
+  ``/vsr/snapshot`` (voxel corners), ``/vsr/area_ratio``, ``/vsr/touch``, ``/vsr/markers``
+  (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps; the terrain at the
+  start and again whenever a new subscriber appears), ``/vsr/metadata`` (the JSON run
+  description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``, ``held t=…``,
+  ``done``, ``failed: …``);
+* subscribes ``/vsr/actuation`` (``actuation_input = array``, the default: one value per voxel,
+  for the central controller) or every ``/vsr/voxel_X_Y/actuation`` (``actuation_input =
+  voxels``: ``data = [t, a]`` from the voxel controller nodes);
+* services ``/vsr/start``, ``/vsr/reset``, ``/vsr/resume``, ``/vsr/status`` (JSON in
+  ``message``) and ``/vsr/trajectory`` (JSON ``{"t": [...], "centre": [[x, y], ...]}`` of every
+  published state: an orchestrator reads the episode's centres once at the end instead of
+  subscribing to ``/vsr/centre`` in the hot loop; ``repr`` floats, so exact).
+
+Observer topics cost nothing while nobody listens: which publishers have subscribers is checked
+every 0.1 s (not per step) and nothing is computed or serialised for the others. The lockstep
+topics (``readings`` or the voxel sensors) are always published.
 
 Lockstep (``mode = lockstep``, the default): after ``start`` the node publishes the placement
 (t = 0: centre and clock, no readings: the in-process loop calls no controller there), steps
 once under zero actuation, then for each step k publishes its state and waits for the actuation
-stamped with t_k before stepping under it, until t >= ``duration``. The step is
-identified by its exact float64 sim time, so late or duplicated answers are ignored.
+stamped with t_k (with ``voxels``: one from every voxel) before stepping under it, until
+t >= ``duration``. Late or duplicated answers are ignored. A message of the wrong length or with
+NaN/inf values is dropped with a warning log line and the node keeps waiting; if no valid
+actuation comes within ``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
+an error log line, ``status`` says ``failed``); the node keeps running and can be reset.
 
-Rejected actuation: a message of the wrong length or with NaN/inf values is dropped with a warning
-log line and the node keeps waiting for a valid actuation of that step; if none comes within
-``actuation_timeout_s`` (wall time) the episode fails (``failed: …`` on ``/vsr/events``, an error
-log line, ``status`` says ``failed``); the node keeps running and can be reset.
+Realtime (``mode = realtime``): a wall-clock timer steps the world every 1/60 s under the latest
+valid actuation received (whatever its stamp; zeros before any, per voxel with ``voxels``),
+publishing each state: for viewers and live controllers, not reproducible.
 
 ``hold_at_s`` (>= 0) makes the node stop before publishing the state of the first step with
 t >= hold_at_s (``held`` on ``/vsr/events``) until ``resume`` is called: an orchestrator uses it to
-call a controller's prune service exactly at t_p, as ``vsr simulate`` prunes.
+call the controllers' prune services exactly at t_p, as ``vsr simulate`` prunes; at the resume a
+recording gets the event ``hold_event`` (default ``pruning``) at that step's time.
 
-``start`` only succeeds once the node's ``readings`` publisher and ``actuation`` subscription are
-matched (so no state is lost to discovery); callers retry until then.
+``record`` (a new bag directory; empty: off) makes the node write the episode itself with
+:class:`~vsr_sim_pkg.bag_writer.BagWriter` and :class:`~vsr_sim_pkg.bag_writer.StepWriter`,
+exactly as ``vsr simulate --record`` does (``metadata_file``: a JSON object merged into the
+run description, e.g. the controller and θ). The bag is opened at ``start`` and closed when the
+episode ends, at ``reset`` and on SIGINT/SIGTERM (then marked incomplete); after a reset the next
+episode records to ``<record>-2``, ``<record>-3``, …
+
+``start`` only succeeds once the lockstep topics are matched (``readings`` and ``actuation``, or
+every voxel's sensors and actuation), so no state is lost to discovery; callers retry.
 """
 
 from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
-from vsr_sim_pkg.ros_runtime import spin_node
+from vsr_sim_pkg.ros_runtime import (  # noqa: F401  (parse_array_cdr: re-exported for callers)
+    QOS_DEPTH,
+    latched_qos,
+    lockstep_qos,
+    parse_array_cdr,
+    spin_node,
+)
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
-from vsr_sim_pkg.world import BatchWorld, SimOptions
+from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions
 
 #: Slack on time comparisons (the controllers' pruning schedule uses the same).
 T_SLACK_S = 1e-9
-#: Depth of the lockstep topics: one message per step is in flight, the rest is headroom for
-#: slow observers (the orchestrator records every centre).
-QOS_DEPTH = 1000
-
-
-def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
-    """``(data, data_offset)`` of a little-endian CDR ``std_msgs/Float64MultiArray``.
-
-    Lockstep subscriptions take the raw bytes (``raw=True``): building the Python message costs
-    more than the rest of a step. Raises ValueError on anything malformed.
-    """
-    mv = memoryview(raw)
-    if len(mv) < 4 or mv[1] != 1:  # encapsulation CDR_LE
-        raise ValueError("not little-endian CDR")
-    body = mv[4:]
-    pos = 0
-
-    def u32() -> int:
-        nonlocal pos
-        pos = (pos + 3) & ~3
-        if pos + 4 > len(body):
-            raise ValueError("truncated")
-        value = int.from_bytes(body[pos:pos + 4], "little")
-        pos += 4
-        return value
-
-    for _ in range(u32()):  # dims: label, size, stride
-        length = u32()
-        pos += length
-        u32()
-        u32()
-    offset = u32()
-    n = u32()
-    pos = (pos + 7) & ~7
-    if pos + 8 * n > len(body):
-        raise ValueError("truncated data")
-    return np.frombuffer(body[pos:pos + 8 * n], dtype="<f8"), offset
-
-
-def lockstep_qos() -> QoSProfile:
-    """The QoS of every lockstep topic: reliable, keep last :data:`QOS_DEPTH`."""
-    return QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
-
+MODES = ("lockstep", "realtime")
+ACTUATION_INPUTS = ("array", "voxels")
+#: Seconds between checks of which observer topics have subscribers.
+OBSERVER_REFRESH_S = 0.1
 
 def _stamp(t: float):
     from builtin_interfaces.msg import Time
 
     sec, nanosec = divmod(rm.time_ns(t), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
+
+
+def _choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise VsrInputError(f"unsupported {name} {value!r}: allowed {', '.join(allowed)}")
+    return value
 
 
 class SimNode(Node):
@@ -119,24 +116,39 @@ class SimNode(Node):
         self.declare_parameter("seed", 0, dyn)
         self.declare_parameter("substeps", 0, dyn)  # 0: the simulator's default
         self.declare_parameter("mode", "lockstep")
+        self.declare_parameter("actuation_input", "array")
         self.declare_parameter("actuation_timeout_s", 5.0, dyn)
         self.declare_parameter("hold_at_s", -1.0, dyn)
+        self.declare_parameter("hold_event", "pruning")
         self.declare_parameter("autostart", False)
         self.declare_parameter("publish_voxel_topics", True)
+        self.declare_parameter("marker_every", 1, dyn)
+        self.declare_parameter("record", "")
+        self.declare_parameter("metadata_file", "")
         p = self.get_parameter
-        self.mode = p("mode").value
-        if self.mode != "lockstep":  # realtime is not implemented yet
-            raise ValueError(f"unsupported mode {self.mode!r}: allowed is lockstep")
-        morphology = parse_morphology(p("morphology").value)
-        self.layout = parse_sensor_config(p("sensors").value, morphology)
-        terrain = build_terrain(p("terrain").value, seed=int(p("seed").value))
+        self.mode = _choice("mode", p("mode").value, MODES)
+        self.actuation_input = _choice("actuation_input", p("actuation_input").value,
+                                       ACTUATION_INPUTS)  # fmt: skip
+        self.morphology = parse_morphology(p("morphology").value)
+        self.layout = parse_sensor_config(p("sensors").value, self.morphology)
+        self.terrain = build_terrain(p("terrain").value, seed=int(p("seed").value))
         substeps = int(p("substeps").value)
         options = SimOptions() if substeps <= 0 else SimOptions(substeps=substeps)
-        self.world = BatchWorld(morphology, self.layout, [terrain], options)
-        self.n_voxels = morphology.n_voxels
+        self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)
+        self.n_voxels = self.morphology.n_voxels
         self.duration_s = float(p("duration").value)
         self.timeout_s = float(p("actuation_timeout_s").value)
         self.hold_at_s = float(p("hold_at_s").value)
+        self.hold_event = str(p("hold_event").value)
+        self.marker_every = max(1, int(p("marker_every").value))
+        self.record = str(p("record").value).strip()
+        if self.record and Path(self.record).exists():
+            raise VsrInputError(f"cannot record to {self.record!r}: it exists already (a bag is "
+                                "a new directory)")  # fmt: skip
+        self.metadata = self._run_metadata(str(p("metadata_file").value).strip())
+        self._episodes = 0
+        self._bag: Any = None
+        self._steps_writer: Any = None
 
         qos = lockstep_qos()
         ns = self.get_namespace()
@@ -144,59 +156,152 @@ class SimNode(Node):
         self.pub_centre = self.create_publisher(PointStamped, rm.topic("centre", ns), qos)
         self.pub_readings = self.create_publisher(Float64MultiArray, rm.topic("readings", ns), qos)
         self.pub_events = self.create_publisher(String, rm.topic("events", ns), qos)
+        self.pub_arrays = {name: self.create_publisher(Float64MultiArray, rm.topic(name, ns), qos)
+                           for name in ("snapshot", "area_ratio", "touch")}  # fmt: skip
+        self.pub_markers = self.create_publisher(MarkerArray, rm.topic("markers", ns), qos)
+        self.pub_metadata = self.create_publisher(String, rm.topic("metadata", ns), latched_qos())
+        self.pub_metadata.publish(String(data=json.dumps(self.metadata, sort_keys=True)))
+        self._terrain_cdr = rm.serialize(rm.terrain_marker_msg(0.0, self.terrain.points))
         self.voxel_pubs = []
-        if p("publish_voxel_topics").value:
+        if p("publish_voxel_topics").value or self.actuation_input == "voxels":
             for i, (x, y) in enumerate(self.layout.voxels):
                 o, n = self.layout.offsets[i], self.layout.readings_per_voxel[i]
                 pub = self.create_publisher(Float64MultiArray, rm.voxel_sensor_topic(x, y, ns), qos)
                 labels = (",".join(self.layout.voxel_labels(i)),)
                 self.voxel_pubs.append((pub, slice(o, o + n), labels))
-        self.create_subscription(Float64MultiArray, rm.topic("actuation", ns), self._on_actuation,
-                                 qos, raw=True)  # fmt: skip
+        self.actuation_subs = []
+        if self.actuation_input == "array":
+            self.actuation_subs.append(self.create_subscription(
+                Float64MultiArray, rm.topic("actuation", ns), self._on_actuation, qos, raw=True))
+        else:
+            for i, (x, y) in enumerate(self.layout.voxels):
+                self.actuation_subs.append(self.create_subscription(
+                    Float64MultiArray, rm.voxel_actuation_topic(x, y, ns),
+                    lambda raw, i=i: self._on_voxel_actuation(i, raw), qos, raw=True))
         self.create_service(Trigger, rm.topic("start", ns), self._on_start)
         self.create_service(Trigger, rm.topic("reset", ns), self._on_reset)
         self.create_service(Trigger, rm.topic("resume", ns), self._on_resume)
         self.create_service(Trigger, rm.topic("status", ns), self._on_status)
-        self.create_timer(0.1, self._watchdog)
+        self.create_service(Trigger, rm.topic("trajectory", ns), self._on_trajectory)
+        self.create_timer(OBSERVER_REFRESH_S, self._watchdog)
+        if self.mode == "realtime":
+            self.create_timer(CONTROL_DT_S, self._realtime_tick)
+        self._marker_subs = 0
+        self._refresh_observers()
         self._reset_state()
         self._autostart = bool(p("autostart").value)
 
+    def _run_metadata(self, path: str) -> dict[str, Any]:
+        from vsr_sim_pkg.bag_writer import run_metadata
+
+        extra: dict[str, Any] = {}
+        if path:
+            try:
+                extra = json.loads(Path(path).read_text())
+            except (OSError, ValueError) as exc:
+                raise VsrInputError(f"cannot read metadata_file {path!r}: {exc}") from None
+            if not isinstance(extra, dict):
+                raise VsrInputError(f"metadata_file {path!r} must hold a JSON object")
+        return run_metadata(self.morphology, self.layout, self.terrain, extra)
+
     # ------------------------------------------------------------------ episode state
     def _reset_state(self) -> None:
+        self.close()  # an episode being recorded ends here
         self.state = "idle"  # idle | running | held | done | failed
         self.reason = ""
         self.readings = self.world.reset()
         self.actuation = np.zeros((1, self.n_voxels))
+        self._voxel_got = np.zeros(self.n_voxels, dtype=bool)
+        self._voxel_act = np.zeros(self.n_voxels)
         self.waiting_t: float | None = None
         self.last_progress = time.monotonic()
         self.rejected = 0
         self.wall_start = 0.0
         self.wall_s = 0.0
+        self.traj_t: list[float] = []
+        self.traj_c: list[tuple[float, float]] = []
 
     def _event(self, text: str) -> None:
         self.pub_events.publish(String(data=text))
 
+    def _refresh_observers(self) -> None:
+        """Which observer topics have subscribers (checked every 0.1 s, not every step)."""
+        self._clock_on = self.pub_clock.get_subscription_count() > 0
+        self._centre_on = self.pub_centre.get_subscription_count() > 0
+        self._readings_on = (self.actuation_input == "array"
+                             or self.pub_readings.get_subscription_count() > 0)
+        self._arrays_on = [(name, pub) for name, pub in self.pub_arrays.items()
+                           if pub.get_subscription_count() > 0]  # fmt: skip
+        markers = self.pub_markers.get_subscription_count()
+        if markers > self._marker_subs:  # a new viewer: it needs the terrain (sent once)
+            self.pub_markers.publish(self._terrain_cdr)
+        self._marker_subs = markers
+        lockstep = self.actuation_input == "voxels"
+        self._voxel_on = [(pub, sl, labels) for pub, sl, labels in self.voxel_pubs
+                          if lockstep or pub.get_subscription_count() > 0]  # fmt: skip
+
     def _publish_state(self, readings: bool = True) -> None:
-        # Observers' topics are skipped while nobody listens: each publish costs ~0.1 ms, a
-        # large part of a lockstep step.
         t, w = self.world.t, self.world
-        if self.pub_clock.get_subscription_count():
+        c = w.centre[0]
+        self.traj_t.append(t)
+        self.traj_c.append((float(c[0]), float(c[1])))
+        if self._clock_on:
             self.pub_clock.publish(Clock(clock=_stamp(t)))
-        if self.pub_centre.get_subscription_count():
-            c = w.centre[0]
+        if self._centre_on:
             self.pub_centre.publish(PointStamped(
                 header=rm_header(t), point=Point(x=float(c[0]), y=float(c[1]), z=0.0)))
+        need_views = self._arrays_on or self._marker_subs or self._steps_writer is not None
+        if need_views:
+            views = {"snapshot": w.corners[0], "area_ratio": w.area_ratios()[0],
+                     "touch": w.voxel_touch()[0]}  # fmt: skip
+            dims = {"snapshot": rm.SNAPSHOT_DIMS, "area_ratio": ("voxel",), "touch": ("voxel",)}
+            for name, pub in self._arrays_on:
+                pub.publish(rm.array_cdr(t, views[name], dims[name]))
+            if self._marker_subs and w.steps % self.marker_every == 0:
+                self.pub_markers.publish(
+                    rm.voxel_markers_cdr(t, views["snapshot"], views["area_ratio"]))
+            if self._steps_writer is not None:
+                self._steps_writer.step(t, c, views["snapshot"], views["area_ratio"],
+                                        views["touch"], self.readings[0], w.actuation[0])
         if not readings:
             return
         r = self.readings[0]
-        for pub, sl, labels in self.voxel_pubs:
-            if pub.get_subscription_count():
-                pub.publish(rm.array_cdr(t, r[sl], labels))
-        self.pub_readings.publish(rm.array_cdr(t, r, ("reading",)))
+        for pub, sl, labels in self._voxel_on:
+            pub.publish(rm.array_cdr(t, r[sl], labels))
+        if self._readings_on:
+            self.pub_readings.publish(rm.array_cdr(t, r, ("reading",)))
 
+    # ------------------------------------------------------------------ recording
+    def _open_bag(self) -> None:
+        if not self.record:
+            return
+        from vsr_sim_pkg.bag_writer import BagWriter, StepWriter
+
+        self._episodes += 1
+        path = self.record if self._episodes == 1 else f"{self.record}-{self._episodes}"
+        self._bag = BagWriter(path).open()
+        meta = self.metadata | ({} if self._episodes == 1 else {"episode": self._episodes})
+        self._steps_writer = StepWriter(self._bag, self.layout, self.terrain, meta,
+                                        marker_every=self.marker_every)  # fmt: skip
+
+    def _finish_bag(self) -> None:
+        if self._steps_writer is not None:
+            self._steps_writer.finish({"sim": {"steps": self.world.steps, "wall_s": self.wall_s,
+                                               "mode": self.mode}})  # fmt: skip
+        self.close()
+
+    def close(self) -> None:
+        """Close the bag being written (complete or not); idempotent. Also called at shutdown."""
+        bag, self._bag, self._steps_writer = self._bag, None, None
+        if bag is not None:
+            bag.close()
+
+    # ------------------------------------------------------------------ stepping
     def _begin(self) -> None:
         self.state = "running"
         self.wall_start = time.perf_counter()
+        self._open_bag()
+        self._refresh_observers()
         self._event("started")
         # Placement (t = 0): centre and clock only. Readings would make a controller act (and
         # collect pruning statistics) on a step that the in-process loop never shows it.
@@ -217,11 +322,12 @@ class SimNode(Node):
     def _release(self) -> None:
         self._publish_state()
         if self.world.t < self.duration_s:
-            self.waiting_t = self.world.t
+            self.waiting_t = self.world.t if self.mode == "lockstep" else None
         else:
             self.waiting_t = None
             self.state = "done"
             self.wall_s = time.perf_counter() - self.wall_start
+            self._finish_bag()
             self._event("done")
             self.get_logger().info(
                 f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
@@ -231,31 +337,63 @@ class SimNode(Node):
         self.get_logger().error(f"episode failed: {reason}")
         self._event(f"failed: {reason}")
 
+    def _realtime_tick(self) -> None:
+        if self.state == "running":
+            self._advance()
+
     # ------------------------------------------------------------------ callbacks
-    def _on_actuation(self, raw: bytes) -> None:
+    def _reject(self, what: str) -> None:
+        self.rejected += 1
+        when = f"t={self.waiting_t:.4f} s" if self.waiting_t is not None else "realtime"
+        self.get_logger().warning(
+            f"rejected actuation for {when}: {what}; still waiting for a valid one")
+
+    def _actuation_values(self, raw: bytes, expected: int) -> tuple[float, np.ndarray] | None:
+        """``(t, values)`` of a valid actuation message for the current step, else None."""
         try:
             data, offset = parse_array_cdr(raw)
         except ValueError as exc:
             self.get_logger().warning(f"rejected malformed actuation message: {exc}")
-            return
-        if self.state != "running" or self.waiting_t is None or data.size < 1:
-            return
-        if data[0] != self.waiting_t:  # a late answer to an earlier step (or a future one)
-            return
+            return None
+        if self.state != "running" or data.size < 1:
+            return None
+        if self.mode == "lockstep" and (self.waiting_t is None or data[0] != self.waiting_t):
+            return None  # a late answer to an earlier step (or a future one)
         values = data[max(offset, 1):]
-        if values.size != self.n_voxels or not np.all(np.isfinite(values)):
-            self.rejected += 1
-            what = (f"{values.size} values (allowed: {self.n_voxels})"
-                    if values.size != self.n_voxels else "NaN or infinite values")
-            self.get_logger().warning(
-                f"rejected actuation for t={self.waiting_t:.4f} s: {what}; still waiting for a "
-                "valid one")  # fmt: skip
+        if values.size != expected:
+            self._reject(f"{values.size} values (allowed: {expected})")
+            return None
+        if not np.all(np.isfinite(values)):
+            self._reject("NaN or infinite values")
+            return None
+        return float(data[0]), values
+
+    def _on_actuation(self, raw: bytes) -> None:
+        got = self._actuation_values(raw, self.n_voxels)
+        if got is None:
             return
-        self.actuation = values.reshape(1, self.n_voxels).copy()
-        self.waiting_t = None
-        self._advance()
+        self.actuation = got[1].reshape(1, self.n_voxels).copy()
+        if self.mode == "lockstep":
+            self.waiting_t = None
+            self._advance()
+
+    def _on_voxel_actuation(self, voxel: int, raw: bytes) -> None:
+        got = self._actuation_values(raw, 1)
+        if got is None:
+            return
+        self._voxel_act[voxel] = got[1][0]
+        if self.mode == "realtime":
+            self.actuation = self._voxel_act.reshape(1, -1).copy()
+            return
+        self._voxel_got[voxel] = True
+        if self._voxel_got.all():
+            self.actuation = self._voxel_act.reshape(1, -1).copy()
+            self._voxel_got[:] = False
+            self.waiting_t = None
+            self._advance()
 
     def _watchdog(self) -> None:
+        self._refresh_observers()
         if self._autostart and self.state == "idle" and self._matched():
             self._autostart = False
             self._begin()
@@ -267,18 +405,27 @@ class SimNode(Node):
             )
 
     def _matched(self) -> bool:
-        return (self.pub_readings.get_subscription_count() >= 1
-                and self.count_publishers(rm.topic("actuation", self.get_namespace())) >= 1)
+        if self.actuation_input == "array":
+            return (self.pub_readings.get_subscription_count() >= 1
+                    and self.actuation_subs[0].get_publisher_count() >= 1)
+        return (all(pub.get_subscription_count() >= 1 for pub, _, _ in self.voxel_pubs)
+                and all(sub.get_publisher_count() >= 1 for sub in self.actuation_subs))
 
     def _on_start(self, request, response):
         if self.state != "idle":
             response.success = False
             response.message = f"not idle (state {self.state}): reset first"
-        elif not self._matched():
+        elif self.mode == "lockstep" and not self._matched():
             response.success = False
-            response.message = "no controller matched yet (readings / actuation)"
+            response.message = (f"no controller matched yet ({self.actuation_input} actuation "
+                                "and its readings)")  # fmt: skip
         else:
-            self._begin()
+            try:
+                self._begin()
+            except VsrInputError as exc:  # e.g. the numbered bag directory exists
+                self.state = "idle"
+                response.success, response.message = False, str(exc)
+                return response
             response.success, response.message = True, "started"
         return response
 
@@ -294,6 +441,8 @@ class SimNode(Node):
             return response
         self.state = "running"
         self.last_progress = time.monotonic()
+        if self._steps_writer is not None and self.hold_event:
+            self._steps_writer.event(self.world.t, self.hold_event)
         self._release()
         response.success, response.message = True, f"resumed at t={self.world.t!r}"
         return response
@@ -303,9 +452,15 @@ class SimNode(Node):
         response.message = json.dumps({
             "state": self.state, "reason": self.reason, "t": self.world.t,
             "steps": self.world.steps, "duration": self.duration_s, "mode": self.mode,
+            "actuation_input": self.actuation_input, "recording": self._bag is not None,
             "rejected_actuations": self.rejected, "wall_s": self.wall_s,
             "n_voxels": self.n_voxels, "n_readings": self.layout.n_readings,
         })  # fmt: skip
+        return response
+
+    def _on_trajectory(self, request, response):
+        response.success = True
+        response.message = json.dumps({"t": self.traj_t, "centre": self.traj_c})
         return response
 
 

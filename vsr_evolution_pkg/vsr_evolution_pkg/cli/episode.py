@@ -17,10 +17,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "episode",
         help="run one episode through the ROS 2 graph (sim and controller nodes as processes)",
-        description="Run one episode with --backend ros: start vsr_sim_pkg sim_node and "
-        "vsr_controller_pkg central_controller_node as processes (resolved like ros2 run) in a "
-        "private ROS domain, run it in lockstep, call the prune service at t_p, stop the nodes, "
-        "and print the same summary as vsr simulate (the same v_x for the same flags). "
+        description="Run one episode with --backend ros: start vsr_sim_pkg sim_node and the "
+        "controller nodes as processes (resolved like ros2 run) in a private ROS domain: "
+        "central_controller_node for centralized, one voxel_controller_node per voxel for "
+        "homo-/hetero-distributed (see --voxel-nodes); run it in lockstep, call the prune "
+        "services at t_p, stop the nodes, and print the same summary as vsr simulate (the same "
+        "v_x for the same flags). --record BAGDIR makes the sim node write the bag. "
         "--backend inprocess is vsr simulate.",
     )
     add_episode_arguments(parser)
@@ -38,6 +40,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
                         "derived from the process id)")
+    parser.add_argument("--voxel-nodes", choices=("host", "process"), default="host",
+                        help="distributed controllers: host = all voxel nodes in one process on "
+                        "one executor (faster), process = one process per voxel; default: "
+                        "%(default)s")
     parser.add_argument("--log-dir", default=None, metavar="DIR",
                         help="ROS_LOG_DIR and node output of the run (default: a temporary dir)")
     add_json_argument(parser)
@@ -57,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
             summary = run_ros_episode(
                 spec, actuation_timeout_s=args.actuation_timeout,
                 graph_timeout_s=args.graph_timeout, domain_id=args.domain_id,
-                log_dir=args.log_dir,
+                log_dir=args.log_dir, voxel_hosting=args.voxel_nodes,
             )  # fmt: skip
         except RosEpisodeError as exc:
             print(f"vsr: error: episode through the ROS 2 graph failed: {exc}", file=sys.stderr)

@@ -1,0 +1,142 @@
+"""What the central and the voxel controller nodes share: parameters, genome, prune and status.
+
+Both nodes are thin adapters over a core controller object with the same pruning interface
+(``prune_spec``, ``pruned``, ``pruned_at_s``, ``prune(t)``, ``efficiency(0)``, ``n_params``):
+:class:`~vsr_controller_pkg.controllers.CentralizedController` for the central node,
+:class:`~vsr_controller_pkg.controllers.VoxelNetworkController` for a voxel node. So the prune
+service (one per node, ``std_srvs/Trigger``) behaves the same everywhere: it prunes with the node
+parameters ``prune_criterion``, ``prune_rate``, ``prune_scope`` read at the call (changeable at
+run time), and answers ``success: false`` with a message (the node keeps running) when the
+parameters are invalid, when no data has been seen yet, when already pruned, or when a
+data-driven criterion is asked for after the episode ran with another one (its statistics were
+not collected). weight/random need no history: the controller is rebuilt for them.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from std_srvs.srv import Trigger
+
+from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
+from vsr_controller_pkg.pruning import PruneSpec, PruningStateError, parse_prune_spec
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+
+
+class ControllerNode(Node):
+    """Base of the controller nodes: common parameters, the genome, prune/status services.
+
+    Subclasses call :meth:`_setup_controller` once they know what to build, and implement
+    :meth:`_build` (the core controller for a PruneSpec or None).
+    """
+
+    def __init__(self, name: str, *, default_sensors: str = "spined-touch-sighted",
+                 **node_kwargs: Any) -> None:  # fmt: skip
+        node_kwargs.setdefault("namespace", "/vsr")
+        super().__init__(name, **node_kwargs)
+        dyn = ParameterDescriptor(dynamic_typing=True)  # accept 3 as well as 3.0
+        self.declare_parameter("morphology", "biped-4x3")
+        self.declare_parameter("sensors", default_sensors)
+        self.declare_parameter("layers", 1, dyn)
+        self.declare_parameter("nc", 2, dyn)
+        self.declare_parameter("genome", "random:0")
+        self.declare_parameter("seed", 0, dyn)
+        self.declare_parameter("prune_criterion", "", dyn)
+        self.declare_parameter("prune_rate", 0.0, dyn)
+        self.declare_parameter("prune_scope", "network", dyn)
+        p = self.get_parameter
+        self.morphology = parse_morphology(p("morphology").value)
+        self.sensors = parse_sensor_config(p("sensors").value, self.morphology)
+        self.layers = int(p("layers").value)
+        self.nc = int(p("nc").value)
+        self.seed = int(p("seed").value)
+        self.last_t: float | None = None
+        self.steps = 0
+        self.controller: Any = None
+        self.genome: Genome | None = None
+
+    def _setup_controller(self, architecture: str, prune_service: str,
+                          status_service: str) -> None:  # fmt: skip
+        """Resolve the genome, build the controller, offer the prune and status services."""
+        try:
+            spec = self._prune_spec()
+        except VsrInputError as exc:  # answered at the prune call; the node still runs
+            self.get_logger().warning(f"invalid pruning parameters: {exc}")
+            spec = None
+        config = ControllerConfig(
+            architecture=architecture, morphology=self.morphology, sensors=self.sensors.name,
+            layers=self.layers, nc=0 if architecture == "centralized" else self.nc, prune=spec,
+        )
+        self.genome = resolve_genome(str(self.get_parameter("genome").value), config)
+        self.controller = self._build(spec)
+        self.create_service(Trigger, prune_service, self._on_prune)
+        self.create_service(Trigger, status_service, self._on_status)
+
+    def _build(self, spec: PruneSpec | None) -> Any:
+        raise NotImplementedError
+
+    def _prune_spec(self) -> PruneSpec | None:
+        """The PruneSpec the pruning parameters name now (None: no pruning)."""
+        p = self.get_parameter
+        criterion = str(p("prune_criterion").value).strip()
+        if criterion in ("", "none"):
+            return None
+        try:
+            rate = float(p("prune_rate").value)
+        except (TypeError, ValueError):
+            raise VsrInputError(
+                f"prune_rate must be a number: got {p('prune_rate').value!r}") from None
+        return parse_prune_spec(f"{criterion}:{rate!r}:{p('prune_scope').value}")
+
+    def _efficiency(self) -> dict[str, int]:
+        return {k: int(v) for k, v in self.controller.efficiency(0).items()}
+
+    def _on_prune(self, request: Any, response: Any) -> Any:
+        response.success = False
+        try:
+            spec = self._prune_spec()
+        except VsrInputError as exc:
+            response.message = f"invalid pruning parameters: {exc}"
+            return response
+        if spec is None:
+            response.message = "no pruning configured: set prune_criterion (and prune_rate)"
+            return response
+        if self.last_t is None:
+            response.message = "no readings seen yet: pruning needs at least one control step"
+            return response
+        if self.controller.pruned:
+            response.message = f"already pruned at t={self.controller.pruned_at_s:g} s (once)"
+            return response
+        if spec != self.controller.prune_spec:
+            if spec.data_driven:
+                response.message = (
+                    f"criterion {spec.criterion!r} needs signal statistics from the start of the "
+                    f"episode, but it ran with {self.controller.prune_spec}")
+                return response
+            self.controller = self._build(spec)  # weight/random need no history
+        try:
+            self.controller.prune(self.last_t)
+        except PruningStateError as exc:
+            response.message = str(exc)
+            return response
+        response.success = True
+        response.message = json.dumps({"pruned": str(spec), "t": self.last_t,
+                                       **self._efficiency()})  # fmt: skip
+        self.get_logger().info(f"pruned {spec} after t={self.last_t:.4f} s")
+        return response
+
+    def _on_status(self, request: Any, response: Any) -> Any:
+        response.success = True
+        response.message = json.dumps({
+            "steps": self.steps, "last_t": self.last_t, "params": self.controller.n_params,
+            "pruned": self.controller.pruned, **self._status_extra(), **self._efficiency()})
+        return response
+
+    def _status_extra(self) -> dict[str, Any]:
+        """More fields of the status JSON (e.g. whether a voxel node's channels are matched)."""
+        return {}

@@ -1,0 +1,199 @@
+"""``voxel_controller_node``: one voxel's network of a distributed controller, as a ROS 2 node.
+
+One node per voxel, at grid position (``x``, ``y``) of ``morphology`` (namespace ``/vsr``):
+
+* subscribes ``/vsr/voxel_X_Y/sensors`` (its own readings, ``data[0]`` = sim time t) and the
+  ``/vsr/voxel_X'_Y'/channels`` of its (up to four) neighbours;
+* publishes ``/vsr/voxel_X_Y/channels`` (``data = [t, o_N, o_E, o_S, o_W]``, dims ``direction`` ×
+  ``channel``) and ``/vsr/voxel_X_Y/actuation`` (``data = [t, a]``) for each t;
+* services ``/vsr/voxel_X_Y/prune`` and ``/vsr/voxel_X_Y/controller_status`` (Trigger; the
+  rules of :class:`~vsr_controller_pkg.controller_node.ControllerNode`; status also says
+  ``channels_matched``, which an orchestrator waits for before starting the sim).
+
+Parameters: ``architecture`` (``homo-distributed``: one θ cloned into every voxel;
+``hetero-distributed``: this voxel's slice of θ), ``x``, ``y``, and those of the central node
+(``morphology``, ``sensors`` (default ``uniform``), ``layers``, ``nc``, ``genome``, ``seed``,
+``prune_criterion``, ``prune_rate``, ``prune_scope``). The network is a
+:class:`~vsr_controller_pkg.controllers.VoxelNetworkController`: the same θ slice, pruning
+seed and per-voxel statistics as in-process, so the graph's floats equal ``vsr simulate``'s.
+
+One-step delay (the paper, ``signal_update="delayed"``): the readings of step t_k are combined
+with the neighbours' channel outputs of the previous control step t_{k-1} (zeros at the first
+step). Topics are not ordered with respect to each other, so the node buffers: it computes step
+t_k once it holds its readings for t_k and every neighbour's channels stamped with its own
+previous step time. Readings with a time at or before the previous one start a new life for the
+signals (a reset sim): the buffers are cleared (pruning state is kept, as in the central node).
+
+``voxel_controller_host`` runs one such node per voxel of ``morphology`` in a single process on
+one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from vsr_controller_pkg.controller_node import ControllerNode
+from vsr_controller_pkg.controllers import VoxelNetworkController
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_runtime import lockstep_qos, parse_array_cdr, spin_node, spin_nodes
+
+DISTRIBUTED = ("homo-distributed", "hetero-distributed")
+
+
+class VoxelControllerNode(ControllerNode):
+    """One voxel's controller; ``voxel=(x, y)`` overrides the ``x``/``y`` parameters (host)."""
+
+    def __init__(self, name: str = "voxel_controller_node",
+                 voxel: tuple[int, int] | None = None) -> None:  # fmt: skip
+        overrides = None
+        if voxel is not None:
+            overrides = [Parameter("x", value=int(voxel[0])), Parameter("y", value=int(voxel[1]))]
+        super().__init__(name, default_sensors="uniform", parameter_overrides=overrides)
+        dyn = ParameterDescriptor(dynamic_typing=True)
+        self.declare_parameter("architecture", "homo-distributed")
+        self.declare_parameter("x", -1, dyn)
+        self.declare_parameter("y", -1, dyn)
+        self.declare_parameter("signal_update", "delayed")
+        p = self.get_parameter
+        self.architecture = str(p("architecture").value)
+        if self.architecture not in DISTRIBUTED:
+            raise VsrInputError(f"architecture {self.architecture!r}: allowed "
+                                f"{', '.join(DISTRIBUTED)}")  # fmt: skip
+        if p("signal_update").value != "delayed":
+            raise VsrInputError("signal_update: the graph supports 'delayed' only (the paper's "
+                                "one-step delay)")  # fmt: skip
+        self.x, self.y = int(p("x").value), int(p("y").value)
+        self.voxel = self.morphology.index_of(self.x, self.y)
+        if self.voxel < 0:
+            raise VsrInputError(f"no voxel at x={self.x}, y={self.y} in {self.morphology.name}: "
+                                f"allowed {list(self.morphology.voxels)}")  # fmt: skip
+        ns = self.get_namespace()
+        self._setup_controller(self.architecture, rm.voxel_service(self.x, self.y, "prune", ns),
+                               rm.voxel_service(self.x, self.y, "controller_status", ns))
+        ctrl = self.controller
+        self.n_readings = ctrl.n_readings
+        self.n_out = 4 * self.nc
+        qos = lockstep_qos()
+        self.pub_channels = self.create_publisher(
+            Float64MultiArray, rm.voxel_channels_topic(self.x, self.y, ns), qos)
+        self.pub_actuation = self.create_publisher(
+            Float64MultiArray, rm.voxel_actuation_topic(self.x, self.y, ns), qos)
+        self.create_subscription(Float64MultiArray, rm.voxel_sensor_topic(self.x, self.y, ns),
+                                 self._on_sensors, qos, raw=True)  # fmt: skip
+        #: Per existing neighbour direction: its channel outputs by sim time.
+        self._inbox: dict[str, dict[float, np.ndarray]] = {}
+        self._channel_subs = []
+        for direction, j in ctrl.neighbours.items():
+            if j < 0:
+                continue
+            nx, ny = self.morphology.voxels[j]
+            self._inbox[direction] = {}
+            self._channel_subs.append(self.create_subscription(
+                Float64MultiArray, rm.voxel_channels_topic(nx, ny, ns),
+                lambda raw, d=direction: self._on_channels(d, raw), qos, raw=True))
+        self._pending: tuple[float, np.ndarray] | None = None
+        self._prev_t: float | None = None
+
+    def _build(self, spec):
+        return VoxelNetworkController(self.architecture, self.morphology, self.sensors,
+                                      self.layers, self.nc, self.genome.theta, self.voxel,
+                                      spec, seed=self.seed)  # fmt: skip
+
+    def channels_matched(self) -> bool:
+        """Whether every neighbour's channels reach this node and this node's reach them."""
+        return (self.pub_channels.get_subscription_count() >= len(self._channel_subs)
+                and all(s.get_publisher_count() >= 1 for s in self._channel_subs))
+
+    def _status_extra(self) -> dict[str, Any]:
+        return {"voxel": [self.x, self.y], "channels_matched": self.channels_matched()}
+
+    # ------------------------------------------------------------------ lockstep
+    def _on_sensors(self, raw: bytes) -> None:
+        try:
+            data, offset = parse_array_cdr(raw)
+        except ValueError as exc:
+            self.get_logger().warning(f"ignored malformed sensors message: {exc}")
+            return
+        values = data[max(offset, 1):]
+        if data.size < 1 or values.size != self.n_readings:
+            self.get_logger().warning(
+                f"ignored sensors with {values.size} values (allowed: {self.n_readings})")
+            return
+        t = float(data[0])
+        if self._prev_t is not None and t <= self._prev_t:  # a new episode: signals start at 0
+            self._prev_t = None
+            for box in self._inbox.values():
+                box.clear()
+        self._pending = (t, values.copy())
+        self._try_step()
+
+    def _on_channels(self, direction: str, raw: bytes) -> None:
+        try:
+            data, offset = parse_array_cdr(raw)
+        except ValueError as exc:
+            self.get_logger().warning(f"ignored malformed channels message: {exc}")
+            return
+        values = data[max(offset, 1):]
+        if data.size < 1 or values.size != self.n_out:
+            self.get_logger().warning(
+                f"ignored channels with {values.size} values (allowed: {self.n_out})")
+            return
+        self._inbox[direction][float(data[0])] = values.copy()
+        self._try_step()
+
+    def _try_step(self) -> None:
+        """Compute the pending step once the neighbours' outputs of the previous one are in."""
+        if self._pending is None:
+            return
+        outputs: dict[str, np.ndarray | None] = {}
+        if self._prev_t is not None:
+            for direction, box in self._inbox.items():
+                out = box.get(self._prev_t)
+                if out is None:
+                    return  # wait for that neighbour
+                outputs[direction] = out
+        t, readings = self._pending
+        self._pending = None
+        ctrl = self.controller
+        y = ctrl.step(t, readings, ctrl.comm_input(outputs))
+        self.pub_channels.publish(rm.array_cdr(t, y[1:].reshape(4, self.nc),
+                                               ("direction", "channel")))  # fmt: skip
+        self.pub_actuation.publish(rm.array_cdr(t, y[:1], ("voxel",)))
+        for box in self._inbox.values():
+            for old in [k for k in box if k < t]:
+                del box[old]
+        self._prev_t = self.last_t = t
+        self.steps += 1
+
+
+def _host_nodes() -> list[Node]:
+    """One voxel node per voxel of the ``morphology`` parameter (read by a small host node)."""
+    host = Node("voxel_controller_host", namespace="/vsr")
+    host.declare_parameter("morphology", "biped-4x3")
+    morphology = parse_morphology(host.get_parameter("morphology").value)
+    nodes: list[Node] = [host]
+    for x, y in morphology.voxels:
+        nodes.append(VoxelControllerNode(f"voxel_controller_{x}_{y}", voxel=(x, y)))
+    return nodes
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run vsr_controller_pkg voxel_controller_node``."""
+    spin_node(VoxelControllerNode, args)
+
+
+def host_main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run vsr_controller_pkg voxel_controller_host``: all voxels."""
+    spin_nodes(_host_nodes, args)
+
+
+if __name__ == "__main__":
+    main()
