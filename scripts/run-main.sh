@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# The main job: set up (if needed), simulate the biped on flat ground with a sinusoidal gait,
-# record and render it (GIF animation, PNG film strip), and print where the report lies.
+# The main job: set up (if needed), then the whole story with `vsr demo`: evolve a controller
+# with pruning, run the best through the ROS 2 graph (prune service at t_p) while the simulator
+# node records a bag, analyse and render the bag, and print the report folder.
 #
-#   bash scripts/run-main.sh
+#   bash scripts/run-main.sh            # report in out/main (replaced on each run)
+#   bash scripts/run-main.sh --gens 60  # extra flags go to `vsr demo` (see vsr demo --help)
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -11,23 +13,14 @@ bash scripts/setup.sh
 
 VENV="$ROOT/.venv"
 OUT="$ROOT/out/main"
-mkdir -p "$OUT"
 export AMENT_PREFIX_PATH="$VENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# Keep ROS traffic on loopback (the default multicasts to the subnet) and logs with the report.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-export ROS_LOG_DIR="${ROS_LOG_DIR:-$OUT/ros-log}"
+LOGS="$(mktemp -d "${TMPDIR:-/tmp}/vsr-main-log.XXXXXX")"
+export ROS_LOG_DIR="${ROS_LOG_DIR:-$LOGS}"
+trap 'rm -rf "$LOGS"' EXIT
 
-EPISODE=(--morphology biped-4x3 --terrain flat --controller sinusoid:2.0:-1.0 --duration 10 --t-start 2)
-
-trap 'rm -f "$OUT/summary.json.tmp"' EXIT
-
-echo "main: simulating (${EPISODE[*]})" >&2
-"$VENV/bin/vsr" simulate "${EPISODE[@]}" --json >"$OUT/summary.json.tmp"
-mv "$OUT/summary.json.tmp" "$OUT/summary.json"
-
-echo "main: rendering" >&2
-"$VENV/bin/vsr" simulate "${EPISODE[@]}" --record "$OUT/biped.npz" --json >/dev/null
-"$VENV/bin/vsr" render "$OUT/biped.npz" --out "$OUT/biped.gif"
-"$VENV/bin/vsr" render "$OUT/biped.npz" --out "$OUT/biped.png"
-
+rm -rf "$OUT"
+"$VENV/bin/vsr" demo --out "$OUT" "$@" >/dev/null
 echo "main: report in:" >&2
 echo "$OUT"

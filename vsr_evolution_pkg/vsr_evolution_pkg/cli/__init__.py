@@ -28,6 +28,7 @@ PROG = "vsr"
 
 #: Module names (under ``vsr_evolution_pkg.cli``) of the subcommands, in ``--help`` order.
 SUBCOMMANDS: list[str] = [
+    "demo",
     "info",
     "simulate",
     "static",
@@ -96,10 +97,26 @@ def _fail(message: str) -> int:
     return EXIT_USAGE
 
 
+def _default_ament_prefix() -> None:
+    """Let the ament index find this environment's packages when nobody set it up.
+
+    The ROS wheels do not set ``AMENT_PREFIX_PATH`` (ROS2-NOTES.md) while the venv holds a full
+    ament index under ``share/``: default to it, so ``vsr ros run``, ``vsr episode --backend
+    ros`` and ``vsr demo`` work from a bare ``.venv/bin/vsr`` (a sourced workspace still wins).
+    """
+    import os
+
+    if not os.environ.get("AMENT_PREFIX_PATH") and os.path.isdir(
+        os.path.join(sys.prefix, "share", "ament_index")
+    ):
+        os.environ["AMENT_PREFIX_PATH"] = sys.prefix
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vsr`` console script; returns the exit code."""
     from vsr_sim_pkg.errors import VsrInputError
 
+    _default_ament_prefix()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)  # argparse errors: SystemExit(2) with its usage message
