@@ -9,7 +9,7 @@ import pytest
 from test_campaigns import _cli  # the `vsr campaign` runner of the rq1 tests (tests/ on path)
 
 from vsr_evolution_pkg.campaigns import CAMPAIGNS, SCALES, run_campaign
-from vsr_evolution_pkg.cli.campaign import CAMPAIGN_NAMES
+from vsr_evolution_pkg.cli.campaign import CAMPAIGN_NAMES, SCALE_NAMES
 from vsr_evolution_pkg.stats import read_rows
 from vsr_sim_pkg.errors import VsrInputError
 
@@ -36,6 +36,7 @@ def rq3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_cli_lists_every_campaign(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     assert tuple(CAMPAIGNS) == CAMPAIGN_NAMES
+    assert set(SCALES) == set(SCALE_NAMES)
     code, _, err = _cli(capsys, "rq9", "--out", str(tmp_path / "x"))
     assert code == 2 and "invalid choice: 'rq9'" in err
     assert all(name in err for name in CAMPAIGNS)
@@ -193,3 +194,6 @@ def test_paper_sizes_of_the_new_campaigns() -> None:
     assert {r.run_id for r in CAMPAIGNS["rq3"].runs(paper) if r.fitness == "post-pruning"} \
         <= rq1_ids
     assert SCALES["smoke"].t_life_start_s == SCALES["smoke"].duration_s / 12
+    fig8 = SCALES["smoke-fig8"]  # post-pruning's Figure 8 at a laptop's budget: 50 runs
+    assert len(CAMPAIGNS["post-pruning"].runs(fig8)) == 50
+    assert (fig8.pop, fig8.duration_s, fig8.t_prune_s) == (12, 15.0, 5.0)

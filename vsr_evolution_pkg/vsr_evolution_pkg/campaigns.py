@@ -121,6 +121,13 @@ SCALES: dict[str, Scale] = {
     # 4 seeds: the fewest with which a two-sided Mann-Whitney U of 4 vs 4 can reach p <= 0.05.
     "smoke": Scale("smoke", pop=12, generations=15, seeds=4, duration_s=15.0,
                    t_start_s=5.0, t_prune_s=5.0),
+    # Figure 8 at a laptop's budget: smoke's 15 generations do not show that controllers
+    # evolved with pruning are the more robust to it (p > 0.05 in 35 of 36); 60 generations and
+    # 10 seeds on the variants where the paper's effect is largest do (weight at rho = 0.75:
+    # p = 0.014; 50 runs, 7 CPU-minutes). For post-pruning only (its runs are no rq1 runs).
+    "smoke-fig8": Scale("smoke-fig8", pop=12, generations=60, seeds=10, duration_s=15.0,
+                        t_start_s=5.0, t_prune_s=5.0, architectures=("centralized",),
+                        layers=(1,), criteria=("weight", "random"), rates=(0.5, 0.75)),
     "test": Scale("test", pop=6, generations=1, seeds=2, duration_s=3.0, t_start_s=1.0,
                   t_prune_s=1.0, architectures=("centralized",), layers=(0,),
                   criteria=("weight", "random"), rates=(0.5,),

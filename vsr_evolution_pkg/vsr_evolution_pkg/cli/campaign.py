@@ -44,7 +44,11 @@ generations, 4 seeds (the fewest with which a Mann–Whitney U test can give p <
 episodes, t_i = t_p = 5 s, life-long t_i = 1.25 s (every time at the paper's ratio to t_f; rq1:
 468 runs, about 37 CPU-minutes: 30 min with ``--workers 2`` on a 2-core VM, a few minutes with
 ``--workers 8``); ``test`` = seconds, for the test suite (centralized, n_layers 0 (rq3 and
-behaviour: 1), weight/random at ρ = 0.5 only).
+behaviour: 1), weight/random at ρ = 0.5 only). ``smoke-fig8`` is for ``post-pruning``: smoke's
+15 generations are too few for Figure 8's effect (evolved-with-pruning more robust to pruning:
+p > 0.05 in 35 of 36 at smoke); n_pop 12, 60 generations, 10 seeds, 15 s, centralized,
+n_layers 1, weight/random at ρ 0.5/0.75 (50 runs, 7 CPU-minutes) shows it for weight at ρ = 0.75
+(re-assessed v_x 1.45 vs 0.06 m/s, p = 0.014), not for random.
 
 The campaign directory ``OUT``::
 
@@ -101,7 +105,7 @@ from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, posi
 
 #: = tuple(campaigns.CAMPAIGNS) (a test checks): spelled out so that --help imports no numpy.
 CAMPAIGN_NAMES = ("static", "rq1", "rq1-worm", "post-pruning", "rq2", "rq3", "behaviour")
-SCALE_NAMES = ("smoke", "paper", "test")
+SCALE_NAMES = ("smoke", "paper", "smoke-fig8", "test")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -115,7 +119,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("name", metavar="NAME", choices=CAMPAIGN_NAMES,
                         help="campaign: " + ", ".join(CAMPAIGN_NAMES))
     parser.add_argument("--scale", choices=SCALE_NAMES, default="smoke",
-                        help="budgets: smoke (minutes), paper (the paper's; a cluster), test "
+                        help="budgets: smoke (minutes), paper (the paper's; a cluster), "
+                        "smoke-fig8 (post-pruning's Figure 8 effect in 7 CPU-minutes), test "
                         "(seconds); default: %(default)s")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="campaign directory (created; an existing one is resumed)")
