@@ -298,6 +298,8 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     summary, _ = _summarize(spec, result, None, None, None, morphology, sensors_name, terrain_name)
     summary |= {"backend": "ros", "layers": spec.layers, "nc": spec.nc, "genome": spec.genome
                 or f"random:{spec.seed}", "steps_per_s": result.steps / max(raw["wall_s"], 1e-9)}
+    if spec.controller != "centralized":
+        summary["signal_update"] = spec.signal_update
     summary |= raw.get("controller", {})
     if spec.prune is not None:
         from vsr_controller_pkg.pruning import parse_prune_spec

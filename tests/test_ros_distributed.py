@@ -1,0 +1,218 @@
+"""Distributed controllers through the ROS 2 graph, the sim node's observer topics and recording.
+
+Same isolation as tests/test_ros_graph.py (its ``ros`` fixture: a private ``ROS_DOMAIN_ID`` per
+test, loopback discovery, logs in ``tmp_path``, waits on matching, never fixed sleeps).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vsr_controller_pkg.controllers import (
+    VoxelNetworkController,
+    build_controller,
+    controller_params,
+)
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+
+SHORT = ["--genome", "random:1", "--duration", "2", "--t-start", "0.5", "--t-prune", "1"]
+
+
+# --------------------------------------------------------------------------- core, no ROS
+@pytest.mark.parametrize("arch,sensors", [("homo-distributed", "uniform"),
+                                          ("hetero-distributed", "spined-touch-sighted")])
+@pytest.mark.parametrize("prune", ["signal-variance:0.3:neuron", "random:0.5", "weight:0.4:layer"])
+def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, sensors: str,
+                                                                    prune: str) -> None:
+    """One VoxelNetworkController per voxel, signals passed with the one-step delay, equals the
+    batched DistributedController bit for bit, pruning (per voxel, own seed) included."""
+    m = parse_morphology("biped-4x3")
+    s = parse_sensor_config(sensors, m)
+    theta = np.random.default_rng(1).uniform(-1, 1, controller_params(arch, m, s, 1, 2))
+    batched = build_controller(arch, m, s, 1, 2, theta, prune=prune, t_prune_s=0.5, seed=3)
+    voxels = [VoxelNetworkController(arch, m, s, 1, 2, theta, v, prune, seed=3)
+              for v in range(m.n_voxels)]  # fmt: skip
+    outputs: list[np.ndarray | None] = [None] * m.n_voxels
+    rng = np.random.default_rng(0)
+    for k in range(1, 61):
+        t = k / 60
+        r = rng.normal(size=(1, s.n_readings))
+        a = batched(t, r)[0]
+        if t + 1e-9 >= 0.5 and not voxels[0].pruned:
+            for v in voxels:
+                v.prune(t)
+        ys = [v.step(t, r[0, v.readings],
+                     v.comm_input({d: outputs[j] if j >= 0 else None
+                                   for d, j in v.neighbours.items()}))
+              for v in voxels]  # fmt: skip
+        outputs = [y[1:] for y in ys]
+        assert np.array_equal(a, [y[0] for y in ys]), k
+    for key in ("active_connections", "total_connections", "multiply_adds"):
+        assert sum(v.efficiency()[key] for v in voxels) == batched.efficiency(0)[key]
+
+
+# --------------------------------------------------------------------------- graph
+rclpy = pytest.importorskip("rclpy")
+import test_ros_graph as graph  # noqa: E402  (tests/ is on sys.path: pytest's rootdir mode)
+
+from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+
+ros = graph.ros  # the fixture: private domain, test node, node processes stopped at the end
+_domain, _vsr = graph._domain, graph._vsr
+
+KEYS = ("vx", "vx_pre", "vx_post", "centre", "centres", "steps", "vx_window", "prune",
+        "pruned_at", "active_connections", "total_connections", "multiply_adds", "params")
+
+
+def _episode(tmp_path: Path, flags: list[str]) -> dict:
+    env = ros_environment(_domain(), tmp_path, None)
+    out = _vsr(["episode", "--backend", "ros", *flags, "--json", "--domain-id",
+                env["ROS_DOMAIN_ID"], "--log-dir", str(tmp_path / "log")], env=env)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)
+
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.mark.parametrize("controller,hosting", [("homo-distributed", "host"),
+                                                ("hetero-distributed", "host"),
+                                                ("hetero-distributed", "process")])
+def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
+        tmp_path: Path, controller: str, hosting: str) -> None:
+    flags = ["--controller", controller, *SHORT, "--prune", "abs-signal-mean:0.5:neuron",
+             "--terrain", "hilly-1-10-0"]  # fmt: skip
+    sim = _vsr(["simulate", *flags, "--json"])
+    assert sim.returncode == 0, sim.stderr
+    a = json.loads(sim.stdout)
+    b = _episode(tmp_path, [*flags, "--voxel-nodes", hosting])
+    for key in KEYS:
+        assert b[key] == a[key], key
+    assert b["signal_update"] == "delayed" and b["backend"] == "ros"
+
+
+def test_the_sim_node_records_the_bag_of_simulate(tmp_path: Path) -> None:
+    """Same genome, terrain, pruning: the node's bag reads back into the in-process arrays."""
+    from vsr_evolution_pkg.bags import read_bag
+
+    flags = ["--controller", "homo-distributed", *SHORT, "--prune", "signal-mean:0.5",
+             "--terrain", "hilly-1-10-0"]  # fmt: skip
+    sim = _vsr(["simulate", *flags, "--record", str(tmp_path / "inproc"), "--json"])
+    assert sim.returncode == 0, sim.stderr
+    b = _episode(tmp_path, [*flags, "--record", str(tmp_path / "graph")])
+    assert b["record"] == str(tmp_path / "graph")
+    x, y = read_bag(tmp_path / "inproc"), read_bag(tmp_path / "graph")
+    for name in ("t", "centre", "corners", "area_ratio", "touch", "readings", "actuation"):
+        assert np.array_equal(getattr(x, name), getattr(y, name)), name
+    assert x.events == y.events and [e for _, e in y.events] == ["pruning"]
+    assert x.morphology == y.morphology and x.terrain.name == y.terrain.name
+    assert np.array_equal(x.terrain.points, y.terrain.points)
+
+
+def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray
+
+    from vsr_sim_pkg.ros_messages import array_cdr
+
+    node = ros.start("vsr_controller_pkg", "voxel_controller_node", x=0, y=0, genome="random:2",
+                     prune_criterion="signal-mean", prune_rate=0.5)  # fmt: skip
+    answer = ros.call("voxel_0_0/prune")
+    assert not answer.success and "no readings" in answer.message
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    replies: list[tuple[float, int]] = []
+    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/voxel_0_0/sensors", qos)
+    ros.node.create_subscription(Float64MultiArray, "/vsr/voxel_0_0/actuation",
+                                 lambda m: replies.append((m.data[0], len(m.data))), qos)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    n = parse_sensor_config("uniform", parse_morphology("biped-4x3")).readings_per_voxel[0]
+    pub.publish(array_cdr(1 / 60, np.zeros(n), ("r",)))  # first step: signals are zeros
+    assert ros.spin_until(lambda: replies)
+    assert replies == [(1 / 60, 2)]
+
+    params = AsyncParameterClient(ros.node, "/vsr/voxel_controller_node")
+    assert ros.spin_until(params.services_are_ready)
+    fut = params.set_parameters([Parameter("prune_scope", value="everything")])
+    assert ros.spin_until(fut.done)
+    answer = ros.call("voxel_0_0/prune")
+    assert not answer.success and "invalid pruning parameters" in answer.message
+    fut = params.set_parameters([Parameter("prune_scope", value="neuron")])
+    assert ros.spin_until(fut.done)
+    answer = ros.call("voxel_0_0/prune")  # another data-driven variant: no statistics for it
+    assert not answer.success and "needs signal statistics" in answer.message
+    fut = params.set_parameters([Parameter("prune_scope", value="network")])
+    assert ros.spin_until(fut.done)
+    answer = ros.call("voxel_0_0/prune")
+    assert answer.success, answer.message
+    info = json.loads(answer.message)
+    assert info["active_connections"] < info["total_connections"]
+    answer = ros.call("voxel_0_0/prune")
+    assert not answer.success and "already pruned" in answer.message
+    status = json.loads(ros.call("voxel_0_0/controller_status").message)
+    assert status["pruned"] and status["voxel"] == [0, 0] and status["steps"] == 1
+    assert node.proc.poll() is None
+
+
+def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_sigterm(
+        ros, tmp_path: Path) -> None:
+    """Realtime mode steps with no controller at all (zero actuation); a viewer gets markers
+    (terrain and voxels), snapshots and the latched metadata; SIGTERM leaves a readable bag."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64MultiArray, String
+    from visualization_msgs.msg import MarkerArray
+
+    from vsr_evolution_pkg.bags import read_bag
+
+    bag = tmp_path / "live"
+    sim = ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=600.0,
+                    record=str(bag), marker_every=2)  # fmt: skip
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+    snapshots: list[object] = []
+    markers: list[str] = []
+    meta: list[str] = []
+    ros.node.create_subscription(Float64MultiArray, "/vsr/snapshot", snapshots.append, qos)
+    ros.node.create_subscription(MarkerArray, "/vsr/markers",
+                                 lambda m: markers.extend(x.ns for x in m.markers), qos)
+    ros.node.create_subscription(String, "/vsr/metadata", lambda m: meta.append(m.data), latched)
+    assert ros.spin_until(lambda: meta, 20.0)
+    assert json.loads(meta[0])["morphology_name"] == "biped-4x3"
+    assert ros.call("start").success
+    assert ros.spin_until(lambda: len(snapshots) > 10 and "terrain" in markers
+                          and "voxels" in markers, 20.0)  # fmt: skip
+    assert snapshots[-1].layout.dim[0].label == "voxel" and snapshots[-1].layout.data_offset == 1
+    status = json.loads(ros.call("status").message)
+    assert status["mode"] == "realtime" and status["recording"]
+    sim.proc.send_signal(signal.SIGTERM)
+    sim.proc.wait(timeout=10.0)
+    rec = read_bag(bag)
+    assert rec.n_steps > 10 and rec.t[0] == 0.0 and np.all(np.diff(rec.t) > 0)
+    assert np.all(rec.actuation == 0.0)
+
+
+def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,
+                                                                           tmp_path: Path) -> None:
+    from vsr_evolution_pkg.bags import read_bag
+
+    bag = tmp_path / "ep"
+    ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, record=str(bag))
+    assert ros.call("start").success
+    deadline = time.monotonic() + 20
+    while json.loads(ros.call("status").message)["state"] != "done":
+        assert time.monotonic() < deadline
+        ros.spin_until(lambda: False, 0.1)
+    assert ros.call("reset").success
+    assert ros.call("start").success
+    assert ros.call("reset").success  # mid-episode: closed, marked incomplete
+    assert read_bag(bag).n_steps == 31 + 1  # the placement and the steps to 0.5 s
+    assert read_bag(tmp_path / "ep-2").n_steps >= 1
