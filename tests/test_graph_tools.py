@@ -69,9 +69,14 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     bag = tmp_path / "live"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--until-done", "--json"])
     echo = _spawn(ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json"])
-    # both subscribe to the centre once they have seen its publisher
+    # both subscribe to the centre once they have seen its publisher; the recorder to the rest
     assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2, 20)
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/events") >= 1, 20)
+    recorded = ["/vsr/events", "/vsr/snapshot", "/vsr/area_ratio", "/vsr/touch", "/clock",
+                "/vsr/voxel_0_0/sensors", "/vsr/voxel_3_2/sensors", "/vsr/metadata"]  # fmt: skip
+    for name in recorded:
+        assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
+    # /vsr/actuation: the controller is subscribed to it already, so count the recorder's too
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/actuation") >= 2, 20)
     _start_episode(ros)
     out, err = echo.communicate(timeout=30)
     assert echo.returncode == 0, err
@@ -92,6 +97,23 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     names = {t["name"] for t in topics}
     assert {"/vsr/centre", "/clock", "/vsr/readings", "/vsr/actuation", "/vsr/events"} <= names
     assert "/vsr/voxel_0_0/sensors" in names
+    # the live bag is the in-process recording of the same episode, step for step
+    npz = tmp_path / "local.npz"
+    sim = _vsr(ros, ["simulate", "--controller", "centralized", "--genome", "random:1",
+                     "--duration", "2", "--t-start", "1", "--record", str(npz)])  # fmt: skip
+    assert sim.returncode == 0, sim.stderr
+    from vsr_evolution_pkg.bags import read_bag
+    from vsr_sim_pkg.recording import Recording
+
+    live, local = read_bag(bag), Recording.load(npz)
+    assert live.n_steps == local.n_steps
+    np.testing.assert_array_equal(live.morphology.grid, local.morphology.grid)
+    np.testing.assert_array_equal(live.t, local.t)
+    for name in ("centre", "corners", "area_ratio", "touch", "actuation"):
+        np.testing.assert_array_equal(getattr(live, name), getattr(local, name), err_msg=name)
+    sent = ~np.isnan(live.readings).any(axis=1)  # none before the first controlled step
+    assert sent.sum() >= live.n_steps - 2
+    np.testing.assert_array_equal(live.readings[sent], local.readings[sent])
 
 
 def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:

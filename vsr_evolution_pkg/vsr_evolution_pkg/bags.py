@@ -235,15 +235,17 @@ def _recording_from_messages(
     else:
         terrain = Terrain(meta["terrain"], terrain_points)
     sensor_steps = [sensors_by_pos.get(pos, {}) for pos in sensors.voxels]
+    # A live graph sends no readings before the first controlled step: there they are NaN.
     times = [t for t in sorted(per_step["snapshot"])
              if all(t in per_step[k] for k in per_step)
              and rm.time_ns(t) in centres
-             and all(t in s or n == 0 for s, n in zip(sensor_steps, sensors.readings_per_voxel))]
+             and (live or all(t in s or n == 0
+                              for s, n in zip(sensor_steps, sensors.readings_per_voxel)))]
     if not times:
         raise ValueError("it holds no complete step")
     n_v = morphology.n_voxels
     readings = np.array([
-        np.concatenate([s[t] if n else np.zeros(0) for s, n in
+        np.concatenate([s.get(t, np.full(n, np.nan)) if n else np.zeros(0) for s, n in
                         zip(sensor_steps, sensors.readings_per_voxel)] or [np.zeros(0)])
         for t in times
     ]).reshape(len(times), sensors.n_readings)  # fmt: skip

@@ -47,7 +47,7 @@ def _stamp_seconds(raw: bytes, offset: int = 4) -> float:
 
 def message_time(msgtype: str, raw: bytes) -> float | None:
     """The sim time carried by a vsr message, or None for messages without one."""
-    from vsr_sim_pkg.sim_node import parse_array_cdr
+    from vsr_sim_pkg.ros_runtime import parse_array_cdr
 
     try:
         if msgtype == rm.FLOAT64_ARRAY:
