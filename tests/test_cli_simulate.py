@@ -1,6 +1,7 @@
 """``vsr simulate``: its JSON, and a one-line error (exit 2, no traceback) for every bad input."""
 
 import json
+import math
 
 import pytest
 
@@ -35,6 +36,15 @@ def test_velocity_window_and_sinusoid(capsys: pytest.CaptureFixture) -> None:
     x2 = summary["centres"][1][1]
     x_end = summary["centre"][0]
     assert summary["vx"] == pytest.approx((x_end - x2) / (summary["vx_window"][1] - 2.0))
+
+
+def test_t_start_at_the_end_measures_the_whole_episode(capsys: pytest.CaptureFixture) -> None:
+    """The default t_i = 20 s with a 20 s episode leaves no window: v_x over [0, end]."""
+    code, out, err = _run(capsys, "simulate", "--duration", "20", "--json")
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["vx_window"][0] == 0.0 and summary["vx_window"][1] >= 20.0
+    assert math.isfinite(summary["vx"])
 
 
 def test_record_then_reload(capsys: pytest.CaptureFixture, tmp_path) -> None:

@@ -319,7 +319,9 @@ def _summarize(
 ) -> tuple[dict, Recording | None]:
     """The JSON summary of a finished episode, and the recording when one was kept."""
     t_end = float(result.t[-1])
-    t0 = spec.t_start_s if spec.t_start_s < t_end else 0.0
+    # t_i at (or within half a step of) the end leaves no window: v_x over the whole episode
+    starts_before_end = spec.t_start_s < t_end and result.index_at(spec.t_start_s) < result.steps
+    t0 = spec.t_start_s if starts_before_end else 0.0
     summary = {
         "morphology": morphology.name,
         "sensors": sensors_name,
