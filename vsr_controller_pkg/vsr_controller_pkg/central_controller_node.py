@@ -17,6 +17,7 @@ parameter set); the service's rules are those of
 
 from __future__ import annotations
 
+import numpy as np
 from std_msgs.msg import Float64MultiArray
 
 from vsr_controller_pkg.controller_node import ControllerNode
@@ -38,6 +39,8 @@ class CentralControllerNode(ControllerNode):
         self.pub = self.create_publisher(Float64MultiArray, rm.topic("actuation", ns), qos)
         self.create_subscription(Float64MultiArray, rm.topic("readings", ns), self._on_readings,
                                  qos, raw=True)  # fmt: skip
+        # The first array_cdr of a layout loads the rosbags typestore (~0.3 s): not in step 1.
+        rm.array_cdr(0.0, np.zeros(self.morphology.n_voxels), ("voxel",))
 
     def _build(self, spec):
         # No pruning schedule (t_prune_s=None): here pruning happens on the service call only.

@@ -46,13 +46,20 @@ from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_runtime import lockstep_qos, parse_array_cdr, spin_node, spin_nodes
 
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
+OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
 
 
 class VoxelControllerNode(ControllerNode):
-    """One voxel's controller; ``voxel=(x, y)`` overrides the ``x``/``y`` parameters (host)."""
+    """One voxel's controller; ``voxel=(x, y)`` overrides the ``x``/``y`` parameters (host).
 
-    def __init__(self, name: str = "voxel_controller_node",
-                 voxel: tuple[int, int] | None = None) -> None:  # fmt: skip
+    ``cohosted``: grid positions of voxel nodes in this same process (the host). Their channels
+    are handed over by a direct call (:meth:`link`) instead of a DDS round trip, as rclcpp's
+    intra-process communication would; the ``channels`` topic is still published whenever
+    anyone else subscribes (checked every 0.1 s).
+    """
+
+    def __init__(self, name: str = "voxel_controller_node", voxel: tuple[int, int] | None = None,
+                 cohosted: frozenset[tuple[int, int]] = frozenset()) -> None:  # fmt: skip
         overrides = None
         if voxel is not None:
             overrides = [Parameter("x", value=int(voxel[0])), Parameter("y", value=int(voxel[1]))]
@@ -91,25 +98,44 @@ class VoxelControllerNode(ControllerNode):
         #: Per existing neighbour direction: its channel outputs by sim time.
         self._inbox: dict[str, dict[float, np.ndarray]] = {}
         self._channel_subs = []
+        #: Co-hosted neighbours to hand this node's channels to: (node, direction from them).
+        self._local_peers: list[tuple[VoxelControllerNode, str]] = []
         for direction, j in ctrl.neighbours.items():
             if j < 0:
                 continue
             nx, ny = self.morphology.voxels[j]
             self._inbox[direction] = {}
+            if (nx, ny) in cohosted:
+                continue  # linked in-process by the host
             self._channel_subs.append(self.create_subscription(
                 Float64MultiArray, rm.voxel_channels_topic(nx, ny, ns),
                 lambda raw, d=direction: self._on_channels(d, raw), qos, raw=True))
         self._pending: tuple[float, np.ndarray] | None = None
         self._prev_t: float | None = None
+        self._n_remote_peers = len(self._channel_subs)
+        self._publish_channels = True
+        self.create_timer(0.1, self._refresh_channel_subscribers)
+        # The first array_cdr of a layout loads the rosbags typestore (~0.3 s): not in step 1.
+        rm.array_cdr(0.0, np.zeros((4, self.nc)), ("direction", "channel"))
+        rm.array_cdr(0.0, np.zeros(1), ("voxel",))
 
     def _build(self, spec):
         return VoxelNetworkController(self.architecture, self.morphology, self.sensors,
                                       self.layers, self.nc, self.genome.theta, self.voxel,
                                       spec, seed=self.seed)  # fmt: skip
 
+    def link(self, peer: VoxelControllerNode, direction: str) -> None:
+        """Hand this node's channels to co-hosted ``peer``, its neighbour in ``direction``
+        as seen from the peer."""
+        self._local_peers.append((peer, direction))
+
+    def _refresh_channel_subscribers(self) -> None:
+        self._publish_channels = (not self._local_peers
+                                  or self.pub_channels.get_subscription_count() > 0)
+
     def channels_matched(self) -> bool:
         """Whether every neighbour's channels reach this node and this node's reach them."""
-        return (self.pub_channels.get_subscription_count() >= len(self._channel_subs)
+        return (self.pub_channels.get_subscription_count() >= self._n_remote_peers
                 and all(s.get_publisher_count() >= 1 for s in self._channel_subs))
 
     def _status_extra(self) -> dict[str, Any]:
@@ -146,7 +172,10 @@ class VoxelControllerNode(ControllerNode):
             self.get_logger().warning(
                 f"ignored channels with {values.size} values (allowed: {self.n_out})")
             return
-        self._inbox[direction][float(data[0])] = values.copy()
+        self._receive(direction, float(data[0]), values.copy())
+
+    def _receive(self, direction: str, t: float, values: np.ndarray) -> None:
+        self._inbox[direction][t] = values
         self._try_step()
 
     def _try_step(self) -> None:
@@ -164,14 +193,18 @@ class VoxelControllerNode(ControllerNode):
         self._pending = None
         ctrl = self.controller
         y = ctrl.step(t, readings, ctrl.comm_input(outputs))
-        self.pub_channels.publish(rm.array_cdr(t, y[1:].reshape(4, self.nc),
-                                               ("direction", "channel")))  # fmt: skip
         self.pub_actuation.publish(rm.array_cdr(t, y[:1], ("voxel",)))
         for box in self._inbox.values():
             for old in [k for k in box if k < t]:
                 del box[old]
         self._prev_t = self.last_t = t
         self.steps += 1
+        out = y[1:]
+        if self._publish_channels:
+            self.pub_channels.publish(rm.array_cdr(t, out.reshape(4, self.nc),
+                                                   ("direction", "channel")))  # fmt: skip
+        for peer, direction in self._local_peers:
+            peer._receive(direction, t, out)
 
 
 def _host_nodes() -> list[Node]:
@@ -179,10 +212,14 @@ def _host_nodes() -> list[Node]:
     host = Node("voxel_controller_host", namespace="/vsr")
     host.declare_parameter("morphology", "biped-4x3")
     morphology = parse_morphology(host.get_parameter("morphology").value)
-    nodes: list[Node] = [host]
-    for x, y in morphology.voxels:
-        nodes.append(VoxelControllerNode(f"voxel_controller_{x}_{y}", voxel=(x, y)))
-    return nodes
+    here = frozenset(morphology.voxels)
+    voxels = [VoxelControllerNode(f"voxel_controller_{x}_{y}", voxel=(x, y), cohosted=here)
+              for x, y in morphology.voxels]  # fmt: skip
+    for node in voxels:  # node -> its neighbour j, which sees node in the opposite direction
+        for direction, j in node.controller.neighbours.items():
+            if j >= 0:
+                node.link(voxels[j], OPPOSITE[direction])
+    return [host, *voxels]
 
 
 def main(args: list[str] | None = None) -> None:

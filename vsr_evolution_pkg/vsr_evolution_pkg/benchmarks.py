@@ -179,3 +179,124 @@ def evolution_throughput(
         n_pop=n_pop, n_gen=n_gen, generations_timed=generations, duration_s=duration_s,
         prune=prune or "none", layers=layers, threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
     )
+
+
+# ------------------------------------------------------------------------------ ROS graph
+#: The echo side of :func:`transport_baseline`: a node that answers every raw message at once.
+_ECHO_NODE = """
+import rclpy
+from rclpy.experimental import EventsExecutor
+from std_msgs.msg import Float64MultiArray
+from vsr_sim_pkg.ros_runtime import lockstep_qos
+rclpy.init()
+node = rclpy.create_node("bench_echo", namespace="/bench")
+pub = node.create_publisher(Float64MultiArray, "/bench/pong", lockstep_qos())
+node.create_subscription(Float64MultiArray, "/bench/ping", pub.publish, lockstep_qos(), raw=True)
+ex = EventsExecutor()
+ex.add_node(node)
+try:
+    while rclpy.ok():
+        ex.spin_once(timeout_sec=0.1)
+except BaseException:
+    pass
+"""
+
+
+def transport_baseline(steps: int = 2000, n_values: int = 70, timeout_s: float = 30.0) -> dict:
+    """Lockstep ping-pong of raw ``Float64MultiArray`` bytes between two processes.
+
+    The same pattern as sim node <-> central controller (one reliable message each way per
+    step, EventsExecutor, ``raw=True``) without physics or network: the ceiling the graph's
+    lockstep steps/s can reach on this machine (under its current load).
+    """
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import Float64MultiArray
+
+    from vsr_evolution_pkg.ros_episode import (
+        FASTDDS_PROFILE,
+        default_domain_id,
+        ros_environment,
+    )
+    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_sim_pkg.ros_runtime import lockstep_qos
+
+    with tempfile.TemporaryDirectory(prefix="vsr-bench-") as tmp:
+        profile = Path(tmp) / "fastdds.xml"
+        profile.write_text(FASTDDS_PROFILE)
+        domain = default_domain_id()
+        env = ros_environment(domain, Path(tmp), profile)
+        echo = subprocess.Popen([sys.executable, "-c", _ECHO_NODE], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = rclpy.create_node("bench_ping", namespace="/bench", context=ctx)
+            ex = EventsExecutor(context=ctx)
+            ex.add_node(node)
+            got = [0]
+            pub = node.create_publisher(Float64MultiArray, "/bench/ping", lockstep_qos())
+            sub = node.create_subscription(Float64MultiArray, "/bench/pong",
+                                           lambda raw: got.__setitem__(0, got[0] + 1),
+                                           lockstep_qos(), raw=True)  # fmt: skip
+            deadline = time.monotonic() + timeout_s
+            while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
+                if time.monotonic() > deadline or echo.poll() is not None:
+                    raise RuntimeError("the echo node did not match")
+                ex.spin_once(timeout_sec=0.05)
+            payload = array_cdr(0.0, np.zeros(n_values), ("reading",))
+            start = time.perf_counter()
+            for k in range(steps):
+                pub.publish(payload)
+                while got[0] <= k:
+                    if time.monotonic() > deadline:
+                        raise RuntimeError("the echo node stopped answering")
+                    ex.spin_once(timeout_sec=0.05)
+            wall = time.perf_counter() - start
+            ex.shutdown(timeout_sec=1.0)
+        finally:
+            rclpy.try_shutdown(context=ctx)
+            echo.terminate()
+            echo.wait(10)
+    return {"steps_per_s": steps / wall, "steps": steps, "wall_s": wall}
+
+
+def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
+    """What ``vsr bench ros --json`` prints: lockstep steps/s through the graph and in-process.
+
+    ``centralized``: sim_node + central_controller_node (two processes). ``distributed``:
+    sim_node + 10 voxel controller nodes for the biped (homo-distributed, ``uniform``
+    sensors), hosted in one process (the ``vsr episode`` default). ``in_process``: the
+    centralized episode of ``vsr simulate``. ``transport``: :func:`transport_baseline`, the
+    ceiling of any two-process lockstep on this machine now. Best of ``repeats`` each.
+    """
+    from vsr_evolution_pkg.episodes import EpisodeSpec, run_single_episode
+    from vsr_evolution_pkg.ros_episode import run_ros_episode
+
+    t_start = min(20.0, duration_s / 2)
+    central = EpisodeSpec(controller="centralized", duration_s=duration_s, t_start_s=t_start,
+                          genome="random:0")  # fmt: skip
+    distributed = EpisodeSpec(controller="homo-distributed", sensors="uniform",
+                              duration_s=duration_s, t_start_s=t_start, genome="random:0")
+
+    def best(runs: list[dict]) -> dict:
+        r = max(runs, key=lambda s: s["steps"] / s["wall_s"])
+        return {"steps_per_s": r["steps"] / r["wall_s"], "steps": r["steps"],
+                "wall_s": r["wall_s"], "vx": r["vx"]}  # fmt: skip
+
+    return {
+        "centralized": best([run_ros_episode(central) for _ in range(repeats)]),
+        "distributed": best([run_ros_episode(distributed) for _ in range(repeats)])
+        | {"voxel_nodes": 10, "hosting": "host"},
+        "in_process": best([run_single_episode(central) for _ in range(repeats)]),
+        "transport": max((transport_baseline() for _ in range(repeats)),
+                         key=lambda r: r["steps_per_s"]),
+    }

@@ -187,9 +187,20 @@ class SimNode(Node):
         if self.mode == "realtime":
             self.create_timer(CONTROL_DT_S, self._realtime_tick)
         self._marker_subs = 0
+        self._warm_layouts()
         self._refresh_observers()
         self._reset_state()
         self._autostart = bool(p("autostart").value)
+
+    def _warm_layouts(self) -> None:
+        """Build every topic's CDR prefix now, not during the first (timed) steps."""
+        r, nv = np.zeros(self.layout.n_readings), self.n_voxels
+        rm.array_cdr(0.0, r, ("reading",))
+        for _, sl, labels in self.voxel_pubs:
+            rm.array_cdr(0.0, r[sl], labels)
+        rm.array_cdr(0.0, np.zeros((nv, 4, 2)), rm.SNAPSHOT_DIMS)
+        rm.array_cdr(0.0, np.zeros(nv), ("voxel",))
+        rm.voxel_markers_cdr(0.0, np.zeros((nv, 4, 2)), np.ones(nv))
 
     def _run_metadata(self, path: str) -> dict[str, Any]:
         from vsr_sim_pkg.bag_writer import run_metadata

@@ -44,10 +44,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evolve.set_defaults(func=run)
     ros = targets.add_parser(
         "ros", help="lockstep steps/s through the ROS 2 graph vs in-process",
-        description="A 60 s biped-4x3 episode (centralized random MLP, flat) through the ROS 2 "
-        "graph (sim_node + central_controller_node, two processes, lockstep; best of "
-        "--repeats) and the same episode in-process. distributed (10 voxel controller nodes) is "
-        "null until voxel_controller_node exists.",
+        description="A 60 s biped-4x3 episode (random MLP, flat) through the ROS 2 graph in "
+        "lockstep, best of --repeats: centralized (sim_node + central_controller_node, two "
+        "processes), distributed (sim_node + 10 homo-distributed voxel controller nodes hosted "
+        "in one process), the centralized episode in-process, and transport: a raw two-process "
+        "ping-pong of the same messages (the ceiling of lockstep on this machine now).",
     )  # fmt: skip
     ros.add_argument("--repeats", type=positive_int, default=2, help="best of N (default: 2)")
     ros.add_argument("--duration", type=float, default=60.0, help="default: %(default)s s")
@@ -101,22 +102,9 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def run_ros(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.episodes import EpisodeSpec, run_single_episode
-    from vsr_evolution_pkg.ros_episode import run_ros_episode
+    from vsr_evolution_pkg.benchmarks import ros_throughput
 
-    spec = EpisodeSpec(controller="centralized", duration_s=args.duration,
-                       t_start_s=min(20.0, args.duration / 2), genome="random:0")  # fmt: skip
-    graph = max((run_ros_episode(spec) for _ in range(args.repeats)),
-                key=lambda s: s["steps_per_s"])  # fmt: skip
-    local = min((run_single_episode(spec) for _ in range(args.repeats)),
-                key=lambda s: s["wall_s"])  # fmt: skip
-    result = {
-        "centralized": {"steps_per_s": graph["steps_per_s"], "steps": graph["steps"],
-                        "wall_s": graph["wall_s"], "vx": graph["vx"]},
-        "distributed": None,
-        "in_process": {"steps_per_s": local["steps"] / local["wall_s"], "steps": local["steps"],
-                       "wall_s": local["wall_s"], "vx": local["vx"]},
-    }  # fmt: skip
+    result = ros_throughput(duration_s=args.duration, repeats=args.repeats)
     if args.json:
         print_json(result)
     else:
