@@ -149,7 +149,8 @@ def echo(session: GraphSession, topic: str, count: int, timeout_s: float,
 
 
 def hz(session: GraphSession, topic: str, window_s: float, timeout_s: float) -> dict[str, Any]:
-    """Message rate of ``topic`` over ``window_s`` of wall time (raw bytes: no deserialising)."""
+    """Message rate of ``topic`` over ``window_s`` of wall time from its first message (waited
+    for up to ``timeout_s``), received as raw bytes (no deserialising)."""
     cls = message_class(session.topic_type(topic, timeout_s))
     stamps: list[float] = []
     sub = session.node.create_subscription(
@@ -157,7 +158,9 @@ def hz(session: GraphSession, topic: str, window_s: float, timeout_s: float) -> 
         offered_qos(session.node, topic), raw=True,
     )  # fmt: skip
     try:
-        session.spin_for(window_s)
+        if session.spin_for(timeout_s, lambda: bool(stamps)):
+            session.spin_for(max(0.0, stamps[0] + window_s - time.monotonic()))
+            stamps[:] = [t for t in stamps if t <= stamps[0] + window_s]
     finally:
         session.node.destroy_subscription(sub)
     result: dict[str, Any] = {"topic": topic, "messages": len(stamps), "window_s": window_s}

@@ -54,12 +54,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             echo.set_defaults(func=_echo)
             hz = gs.add_parser("hz", help="message rate of a topic",
                                description="Count the messages of TOPIC over a wall-clock "
-                               "window and print the rate and the spread of the intervals.")
+                               "window from the first one received and print the rate and the "
+                               "spread of the intervals.")
             hz.add_argument("topic", metavar="TOPIC")
             hz.add_argument("--window", type=positive_float, default=2.0, metavar="SECONDS",
                             help="measuring window (default: %(default)s s)")
             hz.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
-                            help="wait this long for a publisher (default: %(default)s s)")
+                            help="wait this long for a publisher and its first message "
+                            "(default: %(default)s s)")
             add_json_argument(hz)
             hz.set_defaults(func=_hz)
         if group == "param":
