@@ -216,3 +216,20 @@ def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,
     assert ros.call("reset").success  # mid-episode: closed, marked incomplete
     assert read_bag(bag).n_steps == 31 + 1  # the placement and the steps to 0.5 s
     assert read_bag(tmp_path / "ep-2").n_steps >= 1
+
+
+def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
+    """``vsr ros run`` finds the new executable like ``ros2 run`` (venv ament index, lib/)."""
+    import subprocess
+
+    proc = subprocess.Popen([*graph.VSR, "ros", "run", "vsr_controller_pkg",
+                             "voxel_controller_node", "--ros-args", "-p", "x:=3", "-p", "y:=2",
+                             "-p", "architecture:=hetero-distributed", "-p",
+                             "sensors:=spined-touch-sighted"], env=ros.env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        status = json.loads(ros.call("voxel_3_2/controller_status", timeout_s=20).message)
+        assert status["voxel"] == [3, 2] and status["steps"] == 0 and not status["pruned"]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=10)

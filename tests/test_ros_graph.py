@@ -249,6 +249,7 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
 @pytest.mark.parametrize("package,exe,service", [
     ("vsr_sim_pkg", "sim_node", "status"),
     ("vsr_controller_pkg", "central_controller_node", "controller_status"),
+    ("vsr_controller_pkg", "voxel_controller_host", "voxel_0_0/controller_status"),
 ])
 def test_sigterm_stops_a_node_within_5_s(ros, package: str, exe: str, service: str) -> None:
     proc = ros.start(package, exe)
@@ -305,7 +306,9 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
     assert build.returncode == 0, build.stdout[-2000:] + build.stderr[-2000:]
     for pkg, exe, service in (("vsr_sim_pkg", "sim_node", "status"),
                               ("vsr_controller_pkg", "central_controller_node",
-                               "controller_status")):  # fmt: skip
+                               "controller_status"),
+                              ("vsr_controller_pkg", "voxel_controller_host",
+                               "voxel_3_2/controller_status")):  # fmt: skip
         path = tmp_path / "install" / pkg / "lib" / pkg / exe
         assert os.access(path, os.X_OK), path
         proc = subprocess.Popen([str(path)], env=ros.env, stdout=subprocess.DEVNULL,

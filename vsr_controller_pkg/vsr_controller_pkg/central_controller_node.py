@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray
 from vsr_controller_pkg.controller_node import ControllerNode
 from vsr_controller_pkg.controllers import build_controller
 from vsr_sim_pkg import ros_messages as rm
-from vsr_sim_pkg.ros_runtime import lockstep_qos, parse_array_cdr, spin_node
+from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node
 
 
 class CentralControllerNode(ControllerNode):
@@ -48,17 +48,10 @@ class CentralControllerNode(ControllerNode):
                                 self.genome.theta, prune=spec, t_prune_s=None, seed=self.seed)
 
     def _on_readings(self, raw: bytes) -> None:
-        try:
-            data, offset = parse_array_cdr(raw)
-        except ValueError as exc:
-            self.get_logger().warning(f"ignored malformed readings message: {exc}")
+        got = self._stamped_values(raw, self.n_readings, "readings")
+        if got is None:
             return
-        values = data[max(offset, 1):]
-        if data.size < 1 or values.size != self.n_readings:
-            self.get_logger().warning(
-                f"ignored readings with {values.size} values (allowed: {self.n_readings})")
-            return
-        t = float(data[0])
+        t, values = got
         actuation = self.controller(t, values.reshape(1, -1))
         self.last_t = t
         self.steps += 1

@@ -25,6 +25,7 @@ from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
 from vsr_controller_pkg.pruning import PruneSpec, PruningStateError, parse_prune_spec
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_runtime import parse_array_cdr
 from vsr_sim_pkg.sensors import parse_sensor_config
 
 
@@ -92,6 +93,21 @@ class ControllerNode(Node):
             raise VsrInputError(
                 f"prune_rate must be a number: got {p('prune_rate').value!r}") from None
         return parse_prune_spec(f"{criterion}:{rate!r}:{p('prune_scope').value}")
+
+    def _stamped_values(self, raw: bytes, expected: int, what: str) -> tuple[float, Any] | None:
+        """``(t, values)`` of a raw stamped array with ``expected`` values; None (and a warning
+        line) for anything else: a bad message never stops the node."""
+        try:
+            data, offset = parse_array_cdr(raw)
+        except ValueError as exc:
+            self.get_logger().warning(f"ignored malformed {what} message: {exc}")
+            return None
+        values = data[max(offset, 1):]
+        if data.size < 1 or values.size != expected:
+            self.get_logger().warning(
+                f"ignored {what} with {values.size} values (allowed: {expected})")
+            return None
+        return float(data[0]), values
 
     def _efficiency(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.controller.efficiency(0).items()}

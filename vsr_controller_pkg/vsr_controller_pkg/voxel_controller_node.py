@@ -43,7 +43,7 @@ from vsr_controller_pkg.controllers import VoxelNetworkController
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
-from vsr_sim_pkg.ros_runtime import lockstep_qos, parse_array_cdr, spin_node, spin_nodes
+from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node, spin_nodes
 
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
@@ -143,17 +143,10 @@ class VoxelControllerNode(ControllerNode):
 
     # ------------------------------------------------------------------ lockstep
     def _on_sensors(self, raw: bytes) -> None:
-        try:
-            data, offset = parse_array_cdr(raw)
-        except ValueError as exc:
-            self.get_logger().warning(f"ignored malformed sensors message: {exc}")
+        got = self._stamped_values(raw, self.n_readings, "sensors")
+        if got is None:
             return
-        values = data[max(offset, 1):]
-        if data.size < 1 or values.size != self.n_readings:
-            self.get_logger().warning(
-                f"ignored sensors with {values.size} values (allowed: {self.n_readings})")
-            return
-        t = float(data[0])
+        t, values = got
         if self._prev_t is not None and t <= self._prev_t:  # a new episode: signals start at 0
             self._prev_t = None
             for box in self._inbox.values():
@@ -162,17 +155,9 @@ class VoxelControllerNode(ControllerNode):
         self._try_step()
 
     def _on_channels(self, direction: str, raw: bytes) -> None:
-        try:
-            data, offset = parse_array_cdr(raw)
-        except ValueError as exc:
-            self.get_logger().warning(f"ignored malformed channels message: {exc}")
-            return
-        values = data[max(offset, 1):]
-        if data.size < 1 or values.size != self.n_out:
-            self.get_logger().warning(
-                f"ignored channels with {values.size} values (allowed: {self.n_out})")
-            return
-        self._receive(direction, float(data[0]), values.copy())
+        got = self._stamped_values(raw, self.n_out, "channels")
+        if got is not None:
+            self._receive(direction, got[0], got[1].copy())
 
     def _receive(self, direction: str, t: float, values: np.ndarray) -> None:
         self._inbox[direction][t] = values

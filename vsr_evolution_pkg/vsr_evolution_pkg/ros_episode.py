@@ -65,6 +65,8 @@ NODE_MODULES = {
     ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",
     ("vsr_controller_pkg", "central_controller_node"): "vsr_controller_pkg.central_controller_node",
     ("vsr_controller_pkg", "voxel_controller_node"): "vsr_controller_pkg.voxel_controller_node",
+    ("vsr_controller_pkg", "voxel_controller_host"):
+        "vsr_controller_pkg.voxel_controller_node:host_main",
 }
 
 
@@ -93,6 +95,9 @@ def resolve_node(package: str, executable: str) -> list[str]:
     module = NODE_MODULES.get((package, executable))
     if module is None:
         raise VsrInputError(f"no executable {executable!r} in package {package!r}")
+    if ":" in module:  # an entry point that is not the module's main
+        mod, func = module.split(":")
+        return [sys.executable, "-c", f"from {mod} import {func}; {func}()"]
     return [sys.executable, "-m", module]
 
 
