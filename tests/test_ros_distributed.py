@@ -39,6 +39,8 @@ def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, 
     batched = build_controller(arch, m, s, 1, 2, theta, prune=prune, t_prune_s=0.5, seed=3)
     voxels = [VoxelNetworkController(arch, m, s, 1, 2, theta, v, prune, seed=3)
               for v in range(m.n_voxels)]  # fmt: skip
+    twins = [VoxelNetworkController(arch, m, s, 1, 2, theta, v, prune, seed=3)
+             for v in range(m.n_voxels)]  # fmt: skip
     outputs: list[np.ndarray | None] = [None] * m.n_voxels
     rng = np.random.default_rng(0)
     for k in range(1, 61):
@@ -46,12 +48,13 @@ def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, 
         r = rng.normal(size=(1, s.n_readings))
         a = batched(t, r)[0]
         if t + 1e-9 >= 0.5 and not voxels[0].pruned:
-            for v in voxels:
+            for v in voxels + twins:
                 v.prune(t)
-        ys = [v.step(t, r[0, v.readings],
-                     v.comm_input({d: outputs[j] if j >= 0 else None
-                                   for d, j in v.neighbours.items()}))
-              for v in voxels]  # fmt: skip
+        given = [{d: outputs[j] if j >= 0 else None for d, j in v.neighbours.items()}
+                 for v in voxels]  # fmt: skip
+        ys = [v.step(t, r[0, v.readings], v.comm_input(g)) for v, g in zip(voxels, given)]
+        fast = [v.step_from(t, r[0, v.readings], g) for v, g in zip(twins, given)]
+        assert all(np.array_equal(a_, b_) for a_, b_ in zip(ys, fast))  # the node's hot path
         outputs = [y[1:] for y in ys]
         assert np.array_equal(a, [y[0] for y in ys]), k
     for key in ("active_connections", "total_connections", "multiply_adds"):

@@ -666,6 +666,15 @@ class VoxelNetworkController:
         #: Neighbour voxel index per direction (N, E, S, W), -1 where there is none.
         self.neighbours = {d: self.morphology.neighbour(self.voxel, d) for d in DIRECTIONS}
         self.pruned_at_s: float | None = None
+        # step_from's input buffer: the inputs of missing neighbours stay 0 for good.
+        nc, r = self.n_c, self.n_readings
+        self._x = np.zeros((1, r + 4 * nc))
+        self._gather = [
+            (direction, slice(r + d * nc, r + (d + 1) * nc),
+             slice(DIRECTIONS.index(_OPPOSITE[direction]) * nc,
+                   (DIRECTIONS.index(_OPPOSITE[direction]) + 1) * nc))
+            for d, direction in enumerate(DIRECTIONS) if self.neighbours[direction] >= 0
+        ]  # fmt: skip
 
     @property
     def n_readings(self) -> int:
@@ -697,6 +706,21 @@ class VoxelNetworkController:
         x = np.empty((1, self.n_readings + 4 * self.n_c))
         x[0, : self.n_readings] = own_readings
         x[0, self.n_readings:] = comm
+        return self.net.step(x, float(t_s))[0]
+
+    def step_from(self, t_s: float, own_readings: np.ndarray,
+                  outputs: dict[str, np.ndarray | None]) -> np.ndarray:  # fmt: skip
+        """:meth:`step` with the input built in place from the neighbours' outputs (the same
+        values as ``step(t, own, comm_input(outputs))``, without the temporaries: the node's
+        hot path)."""
+        x = self._x
+        x[0, : self.n_readings] = own_readings
+        for direction, into, block in self._gather:
+            out = outputs.get(direction)
+            if out is None:
+                x[0, into] = 0.0
+            else:
+                x[0, into] = out[block]
         return self.net.step(x, float(t_s))[0]
 
     def reset(self) -> None:

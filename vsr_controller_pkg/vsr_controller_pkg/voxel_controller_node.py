@@ -30,6 +30,7 @@ one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faste
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -115,9 +116,9 @@ class VoxelControllerNode(ControllerNode):
         self._n_remote_peers = len(self._channel_subs)
         self._publish_channels = True
         self.create_timer(0.1, self._refresh_channel_subscribers)
-        # The first array_cdr of a layout loads the rosbags typestore (~0.3 s): not in step 1.
+        # Built now: the first layout loads the rosbags typestore (~0.3 s), not in step 1.
         rm.array_cdr(0.0, np.zeros((4, self.nc)), ("direction", "channel"))
-        rm.array_cdr(0.0, np.zeros(1), ("voxel",))
+        self._actuation_prefix = rm.array_cdr_prefix(("voxel",), (1,))
 
     def _build(self, spec):
         return VoxelNetworkController(self.architecture, self.morphology, self.sensors,
@@ -177,11 +178,13 @@ class VoxelControllerNode(ControllerNode):
         t, readings = self._pending
         self._pending = None
         ctrl = self.controller
-        y = ctrl.step(t, readings, ctrl.comm_input(outputs))
-        self.pub_actuation.publish(rm.array_cdr(t, y[:1], ("voxel",)))
+        y = ctrl.step_from(t, readings, outputs)
+        self.pub_actuation.publish(self._actuation_prefix + struct.pack("<dd", t, y[0]))
         for box in self._inbox.values():
-            for old in [k for k in box if k < t]:
-                del box[old]
+            box.pop(self._prev_t, None)  # the outputs just used
+            if len(box) > 1:  # anything else older than t (e.g. after a neighbour's restart)
+                for old in [k for k in box if k < t]:
+                    del box[old]
         self._prev_t = self.last_t = t
         self.steps += 1
         out = y[1:]

@@ -218,6 +218,15 @@ def _array_prefix(dim_labels: tuple[str, ...], shape: tuple[int, ...]) -> bytes:
     return raw[: len(raw) - 8 * n]
 
 
+def array_cdr_prefix(dim_labels: Sequence[str], shape: Sequence[int]) -> bytes:
+    """The fixed first bytes of every :func:`array_cdr` message of this layout.
+
+    A hot loop that publishes one layout can append ``struct.pack("<d…", t, *values)`` to it
+    itself (the same bytes as :func:`array_cdr`, without the numpy temporaries).
+    """
+    return _array_prefix(tuple(dim_labels), tuple(int(d) for d in shape))
+
+
 def array_cdr(t: float, values: np.ndarray, dim_labels: Sequence[str]) -> bytes:
     """The CDR bytes of ``serialize(array_msg(t, values, dim_labels))``, quickly."""
     v = np.asarray(values, dtype=np.float64)
@@ -411,6 +420,7 @@ __all__ = [
     "STRING",
     "TOPIC_TYPES",
     "array_cdr",
+    "array_cdr_prefix",
     "array_from_msg",
     "array_msg",
     "centre_msg",
