@@ -8,6 +8,7 @@ never on fixed sleeps.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import time
@@ -130,6 +131,31 @@ def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
     assert result["messages"] > 50 and result["rate_hz"] > 50  # lockstep runs far above 50 Hz
     nobody = _vsr(ros, ["ros", "topic", "echo", "/vsr/nothing", "--timeout", "1"])
     assert nobody.returncode == 2 and "no publisher of topic '/vsr/nothing'" in nobody.stderr
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_while_recording_leaves_a_readable_bag(ros, tmp_path: Path, sig) -> None:
+    ros.start("vsr_sim_pkg", "sim_node", duration=600.0)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    bag = tmp_path / "cut"
+    recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--json"])
+    for name in ("/vsr/snapshot", "/vsr/centre", "/vsr/touch", "/vsr/metadata"):
+        assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
+    _start_episode(ros)
+    centres = []
+    from geometry_msgs.msg import PointStamped
+
+    ros.node.create_subscription(PointStamped, "/vsr/centre", centres.append, 1000)
+    assert ros.spin_until(lambda: len(centres) > 120, 30)  # two seconds of sim time at least
+    recorder.send_signal(sig)
+    out, err = recorder.communicate(timeout=10)
+    assert recorder.returncode == 0, err
+    assert json.loads(out)["stopped_by"] == "signal"
+    from vsr_evolution_pkg.bags import bag_info, read_bag
+
+    rec = read_bag(bag)
+    assert rec.n_steps > 10  # (the recorder lags a lockstep sim: what it had is kept)
+    assert bag_info(bag)["metadata"]["complete"] is False  # cut short, and says so
 
 
 def test_recording_nothing_is_a_clear_error(ros, tmp_path: Path) -> None:

@@ -15,6 +15,13 @@ latest sim time seen. The run description on ``/vsr/metadata`` also goes into th
 stamped with the state it answers (it acts during the next step), not the applied actuation that
 in-process bags store.
 
+A lockstep simulator does not wait for observers: at ~1,600-3,000 steps/s and ~20 topics per
+step it publishes far more than a Python recorder takes in, so a long live recording of a
+lockstep episode misses messages (each topic's queue keeps the last 1,000). For a complete bag
+of a graph episode use the simulator node's ``record`` parameter (``vsr episode --backend ros
+--record``), which writes every step itself; ``vsr bag record`` is for realtime graphs, short
+episodes and topics of your own.
+
 The bag is closed on every exit: duration reached, the episode's ``done``/``failed`` event
 (``until_done``), SIGINT/SIGTERM (rclpy's handlers end the spin) or an error.
 """

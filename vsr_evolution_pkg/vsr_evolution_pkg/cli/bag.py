@@ -72,8 +72,10 @@ def run_record(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph_tools import GraphSession
     from vsr_evolution_pkg.live_recorder import DEFAULT_PATTERNS, LiveRecorder
 
+    from vsr_evolution_pkg.episodes import sigterm_as_interrupt
+
     patterns = tuple(args.topics) or DEFAULT_PATTERNS
-    with GraphSession("vsr_bag_recorder") as session:
+    with GraphSession("vsr_bag_recorder") as session, sigterm_as_interrupt():
         recorder = LiveRecorder(session, args.output, patterns)
         print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
               file=sys.stderr)  # fmt: skip
