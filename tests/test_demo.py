@@ -7,7 +7,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from test_ros_graph import ROOT, VSR, ros  # noqa: F401  (the fixture: a private ROS domain)
 
 pytestmark = pytest.mark.ros
@@ -15,7 +14,7 @@ SMALL = ["--pop", "4", "--gens", "1", "--duration", "8", "--t-prune", "6", "--qu
 
 
 def _demo(args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(VSR + ["demo", *args], capture_output=True, text=True, cwd=ROOT,
+    return subprocess.run([*VSR, "demo", *args], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=300)  # fmt: skip
 
 
@@ -33,7 +32,7 @@ def test_demo_writes_the_whole_report(ros, tmp_path: Path) -> None:
                  "evolution/history.csv", "evolution/best.json"):  # fmt: skip
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     assert summary["behaviour"]["rows"] == 4  # 2 recordings x 2 windows
-    info = subprocess.run(VSR + ["bag", "info", str(out / "episode_bag"), "--json"],
+    info = subprocess.run([*VSR, "bag", "info", str(out / "episode_bag"), "--json"],
                           capture_output=True, text=True, cwd=ROOT)  # fmt: skip
     meta = json.loads(info.stdout)["metadata"]
     assert meta["prune"] == "weight:0.5" and meta["terrain"] == "flat"
@@ -43,7 +42,7 @@ def test_demo_writes_the_whole_report(ros, tmp_path: Path) -> None:
     flags = ["--controller", "centralized", "--genome", str(out / "evolution" / "best.json"),
              "--terrain", "flat", "--duration", "8", "--t-start", "5", "--prune", "weight:0.5",
              "--t-prune", "6", "--seed", "1", "--record", str(inproc)]  # fmt: skip
-    sim = subprocess.run(VSR + ["simulate", *flags], capture_output=True, text=True, cwd=ROOT)
+    sim = subprocess.run([*VSR, "simulate", *flags], capture_output=True, text=True, cwd=ROOT)
     assert sim.returncode == 0, sim.stderr
     from vsr_evolution_pkg.bags import read_bag
     from vsr_evolution_pkg.behaviour import window_features

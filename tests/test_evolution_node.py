@@ -23,7 +23,7 @@ NODE_RUN = "--pop 4 --duration 2 --t-start 1 --terrain hilly-1-10-rnd --seed 2 -
 
 
 def _evolve(args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(VSR + ["evolve", *args], capture_output=True, text=True, cwd=ROOT,
+    return subprocess.run([*VSR, "evolve", *args], capture_output=True, text=True, cwd=ROOT,
                           env=env, timeout=300)  # fmt: skip
 
 

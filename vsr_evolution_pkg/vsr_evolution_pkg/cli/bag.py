@@ -69,10 +69,9 @@ def run_record(args: argparse.Namespace) -> int:
     import sys
     from dataclasses import asdict
 
+    from vsr_evolution_pkg.episodes import sigterm_as_interrupt
     from vsr_evolution_pkg.graph_tools import GraphSession
     from vsr_evolution_pkg.live_recorder import DEFAULT_PATTERNS, LiveRecorder
-
-    from vsr_evolution_pkg.episodes import sigterm_as_interrupt
 
     patterns = tuple(args.topics) or DEFAULT_PATTERNS
     with GraphSession("vsr_bag_recorder") as session, sigterm_as_interrupt():
