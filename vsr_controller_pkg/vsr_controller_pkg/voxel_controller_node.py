@@ -25,7 +25,10 @@ previous step time. Readings with a time at or before the previous one start a n
 signals (a reset sim): the buffers are cleared (pruning state is kept, as in the central node).
 
 ``voxel_controller_host`` runs one such node per voxel of ``morphology`` in a single process on
-one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep.
+one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep. The
+co-hosted nodes hand their channel outputs to each other by a direct call (what rclcpp's
+intra-process communication does; rclpy has none), and publish ``channels`` only while someone
+else subscribes: a DDS round trip per neighbour pair per step was a third of the step.
 """
 
 from __future__ import annotations

@@ -225,7 +225,7 @@ def transport_baseline(steps: int = 2000, n_values: int = 70, timeout_s: float =
         ros_environment,
     )
     from vsr_sim_pkg.ros_messages import array_cdr
-    from vsr_sim_pkg.ros_runtime import lockstep_qos
+    from vsr_sim_pkg.ros_runtime import lockstep_qos, parse_array_cdr
 
     with tempfile.TemporaryDirectory(prefix="vsr-bench-") as tmp:
         profile = Path(tmp) / "fastdds.xml"
@@ -242,24 +242,34 @@ def transport_baseline(steps: int = 2000, n_values: int = 70, timeout_s: float =
             node = rclpy.create_node("bench_ping", namespace="/bench", context=ctx)
             ex = EventsExecutor(context=ctx)
             ex.add_node(node)
-            got = [0]
+            last = [float("nan")]  # the stamp (data[0]) of the last pong
+
+            def on_pong(raw: bytes) -> None:
+                last[0] = float(parse_array_cdr(raw)[0][0])
+
             pub = node.create_publisher(Float64MultiArray, "/bench/ping", lockstep_qos())
-            sub = node.create_subscription(Float64MultiArray, "/bench/pong",
-                                           lambda raw: got.__setitem__(0, got[0] + 1),
+            sub = node.create_subscription(Float64MultiArray, "/bench/pong", on_pong,
                                            lockstep_qos(), raw=True)  # fmt: skip
             deadline = time.monotonic() + timeout_s
+
+            def wait_for(stamp: float, resend: bytes | None = None) -> None:
+                while last[0] != stamp:
+                    if time.monotonic() > deadline or echo.poll() is not None:
+                        raise RuntimeError("the echo node does not answer")
+                    if resend is not None:  # until both sides have matched each other
+                        pub.publish(resend)
+                    ex.spin_once(timeout_sec=0.05)
+
             while pub.get_subscription_count() < 1 or sub.get_publisher_count() < 1:
                 if time.monotonic() > deadline or echo.poll() is not None:
                     raise RuntimeError("the echo node did not match")
                 ex.spin_once(timeout_sec=0.05)
-            payload = array_cdr(0.0, np.zeros(n_values), ("reading",))
+            wait_for(-1.0, resend=array_cdr(-1.0, np.zeros(n_values), ("reading",)))
+            values = np.zeros(n_values)
             start = time.perf_counter()
             for k in range(steps):
-                pub.publish(payload)
-                while got[0] <= k:
-                    if time.monotonic() > deadline:
-                        raise RuntimeError("the echo node stopped answering")
-                    ex.spin_once(timeout_sec=0.05)
+                pub.publish(array_cdr(float(k), values, ("reading",)))
+                wait_for(float(k))
             wall = time.perf_counter() - start
             ex.shutdown(timeout_sec=1.0)
         finally:
