@@ -200,7 +200,7 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_sigter
     sim.proc.wait(timeout=10.0)
     rec = read_bag(bag)
     assert rec.n_steps > 10 and rec.t[0] == 0.0 and np.all(np.diff(rec.t) > 0)
-    assert np.all(rec.actuation == 0.0)
+    assert np.all(rec.actuation[0] == 0.0)  # (later rows: whatever valid actuation came in)
 
 
 def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,

@@ -37,10 +37,15 @@ class CentralControllerNode(ControllerNode):
         self.n_readings = self.sensors.n_readings
         qos = lockstep_qos()
         self.pub = self.create_publisher(Float64MultiArray, rm.topic("actuation", ns), qos)
-        self.create_subscription(Float64MultiArray, rm.topic("readings", ns), self._on_readings,
-                                 qos, raw=True)  # fmt: skip
+        self.sub = self.create_subscription(Float64MultiArray, rm.topic("readings", ns),
+                                            self._on_readings, qos, raw=True)  # fmt: skip
         # The first array_cdr of a layout loads the rosbags typestore (~0.3 s): not in step 1.
         rm.array_cdr(0.0, np.zeros(self.morphology.n_voxels), ("voxel",))
+
+    def _status_extra(self) -> dict:
+        # Both ends of both lockstep topics, as seen from here: the sim checks its own ends.
+        return {"matched": (self.pub.get_subscription_count() >= 1
+                            and self.sub.get_publisher_count() >= 1)}
 
     def _build(self, spec):
         # No pruning schedule (t_prune_s=None): here pruning happens on the service call only.

@@ -97,8 +97,9 @@ class VoxelControllerNode(ControllerNode):
             Float64MultiArray, rm.voxel_channels_topic(self.x, self.y, ns), qos)
         self.pub_actuation = self.create_publisher(
             Float64MultiArray, rm.voxel_actuation_topic(self.x, self.y, ns), qos)
-        self.create_subscription(Float64MultiArray, rm.voxel_sensor_topic(self.x, self.y, ns),
-                                 self._on_sensors, qos, raw=True)  # fmt: skip
+        self.sub_sensors = self.create_subscription(
+            Float64MultiArray, rm.voxel_sensor_topic(self.x, self.y, ns), self._on_sensors, qos,
+            raw=True)
         #: Per existing neighbour direction: its channel outputs by sim time.
         self._inbox: dict[str, dict[float, np.ndarray]] = {}
         self._channel_subs = []
@@ -143,7 +144,11 @@ class VoxelControllerNode(ControllerNode):
                 and all(s.get_publisher_count() >= 1 for s in self._channel_subs))
 
     def _status_extra(self) -> dict[str, Any]:
-        return {"voxel": [self.x, self.y], "channels_matched": self.channels_matched()}
+        channels = self.channels_matched()
+        sim = (self.pub_actuation.get_subscription_count() >= 1
+               and self.sub_sensors.get_publisher_count() >= 1)
+        return {"voxel": [self.x, self.y], "channels_matched": channels,
+                "matched": channels and sim}
 
     # ------------------------------------------------------------------ lockstep
     def _on_sensors(self, raw: bytes) -> None:

@@ -410,13 +410,15 @@ class _Orchestrator:
                          "the sim node's topics")  # fmt: skip
         for name, client in self.clients.items():
             self._spin_until(client.service_is_ready, g, f"the service {name}")
-        if self.distributed:  # the voxel nodes must hear each other before the first step
-            deadline = time.monotonic() + g
-            while not all(s.get("channels_matched") for s in self._controller_statuses()):
-                if time.monotonic() > deadline:
-                    raise RosEpisodeError("the voxel controller nodes did not match their "
-                                          f"neighbours' channels within {g:g} s")  # fmt: skip
-                self._pause(0.05)
+        # Discovery is not symmetric: the sim checks its ends of the lockstep topics, each
+        # controller node its own (and a voxel node its neighbours' channels); a first message
+        # written before its writer has matched the reader would be lost.
+        deadline = time.monotonic() + g
+        while not all(s.get("matched", True) for s in self._controller_statuses()):
+            if time.monotonic() > deadline:
+                raise RosEpisodeError("the controller nodes did not match the sim (and their "
+                                      f"neighbours' channels) within {g:g} s")  # fmt: skip
+            self._pause(0.05)
         deadline = time.monotonic() + g
         while True:  # the sim accepts once it has matched the controllers itself
             answer = self.call("start")
