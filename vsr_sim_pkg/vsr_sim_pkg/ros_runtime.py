@@ -97,6 +97,7 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+    from rclpy.task import Future
 
     nodes: list[Any] = []
     try:
@@ -105,8 +106,12 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
         for node in make_nodes():
             nodes.append(node)
             executor.add_node(node)
+        # spin_until_future_complete on a future that never completes handles every event of
+        # the 0.1 s in C++; spin_once returns to Python after each one (measured: sim + 10
+        # voxel nodes in one process ~1,150-1,500 -> ~1,500-1,800 lockstep steps/s).
+        never = Future()
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_until_future_complete(never, timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _impl.RCLError:
