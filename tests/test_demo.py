@@ -7,7 +7,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from test_ros_graph import ROOT, VSR, ros  # noqa: F401  (the fixture: a private ROS domain)
+from rosgraph import ROOT, VSR
 
 pytestmark = pytest.mark.ros
 SMALL = ["--pop", "4", "--gens", "1", "--duration", "8", "--t-prune", "6", "--quiet"]

@@ -15,7 +15,7 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from test_ros_graph import ROOT, VSR, ros  # noqa: E402,F401  (the fixture)
+from rosgraph import ROOT, VSR  # noqa: E402
 
 RUN = ["--pop", "4", "--duration", "2", "--t-start", "1", "--t-prune", "1.5", "--prune",
        "weight:0.5", "--terrain", "hilly-1-10-rnd", "--seed", "4", "--quiet"]  # fmt: skip

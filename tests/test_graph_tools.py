@@ -20,7 +20,7 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from test_ros_graph import ROOT, VSR, ros  # noqa: E402,F401  (the fixture)
+from rosgraph import ROOT, VSR  # noqa: E402
 
 from vsr_evolution_pkg.live_recorder import message_time  # noqa: E402
 from vsr_sim_pkg import ros_messages as rm  # noqa: E402

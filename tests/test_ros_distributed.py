@@ -63,12 +63,11 @@ def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, 
 
 # --------------------------------------------------------------------------- graph
 rclpy = pytest.importorskip("rclpy")
-import test_ros_graph as graph  # noqa: E402  (tests/ is on sys.path: pytest's rootdir mode)
+from rosgraph import VSR, reserve_domain, run_vsr  # noqa: E402
 
 from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
 
-ros = graph.ros  # the fixture: private domain, test node, node processes stopped at the end
-_domain, _vsr = graph._domain, graph._vsr
+_domain, _vsr = reserve_domain, run_vsr
 
 KEYS = ("vx", "vx_pre", "vx_post", "centre", "centres", "steps", "vx_window", "prune",
         "pruned_at", "active_connections", "total_connections", "multiply_adds", "params")
@@ -225,7 +224,7 @@ def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
     """``vsr ros run`` finds the new executable like ``ros2 run`` (venv ament index, lib/)."""
     import subprocess
 
-    proc = subprocess.Popen([*graph.VSR, "ros", "run", "vsr_controller_pkg",
+    proc = subprocess.Popen([*VSR, "ros", "run", "vsr_controller_pkg",
                              "voxel_controller_node", "--ros-args", "-p", "x:=3", "-p", "y:=2",
                              "-p", "architecture:=hetero-distributed", "-p",
                              "sensors:=spined-touch-sighted"], env=ros.env,

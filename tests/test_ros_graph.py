@@ -1,13 +1,12 @@
 """The ROS 2 graph: sim and central controller nodes as processes; ``vsr episode --backend ros``.
 
-Every test has its own ``ROS_DOMAIN_ID`` (from the pid and a counter: safe under ``pytest -n 2``
-and beside other runs), discovery on loopback, ``ROS_LOG_DIR`` in ``tmp_path``, and waits on graph
-matching (never on fixed sleeps).
+Every test has its own ``ROS_DOMAIN_ID`` (reserved machine-wide: ``tests/rosgraph.py``; safe
+under ``pytest -n 2`` and beside other runs), discovery on loopback, ``ROS_LOG_DIR`` in
+``tmp_path``, and waits on graph matching (never on fixed sleeps).
 """
 
 from __future__ import annotations
 
-import itertools
 import json
 import os
 import signal
@@ -22,92 +21,22 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from vsr_evolution_pkg.ros_episode import (  # noqa: E402
-    FASTDDS_PROFILE,
-    NodeProcess,
-    ros_environment,
-    start_node,
-)
+from rosgraph import ROOT, VSR, reserve_domain, run_vsr  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-VSR = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
-_counter = itertools.count()
+from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+
+_vsr = run_vsr
+
 EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", "3",
            "--t-start", "1", "--t-prune", "1.5"]  # fmt: skip
 
 
-def _domain() -> int:
-    return 1 + (os.getpid() * 13 + next(_counter) * 37) % 200
-
-
-@pytest.fixture
-def ros(tmp_path: Path):
-    """A private domain: the env for node processes, and a test node in its own context."""
-    from rclpy.experimental import EventsExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    domain = _domain()
-    profile = tmp_path / "fastdds.xml"
-    profile.write_text(FASTDDS_PROFILE)
-    logs = tmp_path / "log"
-    logs.mkdir()
-    env = ros_environment(domain, logs, profile)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("test_node", namespace="/vsr", context=ctx)
-    ex = EventsExecutor(context=ctx)
-    ex.add_node(node)
-    procs: list[NodeProcess] = []
-
-    class Ros:
-        def __init__(self) -> None:
-            self.domain, self.env, self.logs, self.node, self.procs = domain, env, logs, node, procs
-
-        def start(self, package: str, exe: str, **params) -> NodeProcess:
-            p = start_node(package, exe, params, env, logs)
-            procs.append(p)
-            return p
-
-        def spin_until(self, done, timeout_s: float = 15.0) -> bool:
-            deadline = time.monotonic() + timeout_s
-            while not done():
-                if time.monotonic() > deadline:
-                    return False
-                ex.spin_once(timeout_sec=0.02)
-            return True
-
-        def call(self, name: str, timeout_s: float = 15.0):
-            from std_srvs.srv import Trigger
-
-            client = node.create_client(Trigger, f"/vsr/{name}")
-            assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
-            fut = client.call_async(Trigger.Request())
-            assert self.spin_until(fut.done, timeout_s), f"no answer from {name}"
-            return fut.result()
-
-    try:
-        yield Ros()
-    finally:
-        for p in procs:
-            p.stop()
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
-
-
-def _vsr(args: list[str], env: dict[str, str] | None = None, timeout: float = 60.0):
-    return subprocess.run(VSR + args, capture_output=True, text=True, timeout=timeout, cwd=ROOT,
-                          env=env)  # fmt: skip
-
-
 # --------------------------------------------------------------------------- equivalence
 @pytest.mark.parametrize("prune", ["weight:0.5", "signal-variance:0.3:neuron"])
-def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path,
-                                                                 prune: str) -> None:
+def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path, prune: str,
+                                                                 ros_domain: int) -> None:
     """Data-driven criteria also match: the controller node sees exactly the same steps."""
-    env = ros_environment(_domain(), tmp_path, None)
+    env = ros_environment(ros_domain, tmp_path, None)
     flags = [*EPISODE, "--prune", prune, "--terrain", "hilly-1-10-0"]
     sim = _vsr(["simulate", *flags, "--json"])
     assert sim.returncode == 0, sim.stderr
@@ -210,7 +139,7 @@ def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> N
     spec = EpisodeSpec(controller="centralized", duration_s=3.0, t_start_s=1.0, genome="random:1")
     start = time.monotonic()
     with pytest.raises(re_mod.RosEpisodeError, match="central_controller_node exited"):
-        re_mod.run_ros_episode(spec, domain_id=_domain(), log_dir=tmp_path / "log",
+        re_mod.run_ros_episode(spec, domain_id=reserve_domain(), log_dir=tmp_path / "log",
                                actuation_timeout_s=1.0)  # fmt: skip
     assert time.monotonic() - start < 25
 

@@ -1,0 +1,33 @@
+"""Fixtures shared by the test modules (plain helpers live in ``tests/rosgraph.py``)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture
+def ros(tmp_path: Path) -> Iterator[object]:
+    """A private ROS domain with a test node; node processes started on it stop at the end."""
+    pytest.importorskip("rclpy")
+    from rosgraph import RosHarness
+
+    harness = RosHarness(tmp_path)
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+@pytest.fixture
+def ros_domain() -> Iterator[int]:
+    """A ``ROS_DOMAIN_ID`` reserved for this test (for ``vsr episode --domain-id``)."""
+    from rosgraph import release_domain, reserve_domain
+
+    domain = reserve_domain()
+    try:
+        yield domain
+    finally:
+        release_domain(domain)

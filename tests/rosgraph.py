@@ -1,0 +1,121 @@
+"""What the ROS 2 tests share: paths, the ``vsr`` command, a private ``ROS_DOMAIN_ID`` per test,
+and :class:`RosHarness` behind the ``ros`` fixture of ``conftest.py``.
+
+Domains are *reserved* (an exclusive ``flock`` on a file per id in the temp dir, held until the
+test ends), so two test processes on one machine (``pytest -n 2``, or two people's runs) never
+share a domain: a shared one lets one test's nodes answer another's.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import itertools
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import IO, Any
+
+ROOT = Path(__file__).resolve().parents[1]
+VSR = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
+#: Domain ids handed out (Fast DDS allows 0-232; 0 is everyone's default, so never used).
+DOMAINS = range(1, 201)
+_counter = itertools.count()
+_held: dict[int, IO[str]] = {}
+
+
+def reserve_domain() -> int:
+    """A ``ROS_DOMAIN_ID`` no other process on this machine holds; :func:`release_domain` it."""
+    lock_dir = Path(tempfile.gettempdir()) / "vsr-test-ros-domains"
+    lock_dir.mkdir(exist_ok=True)
+    start = os.getpid() * 13 + next(_counter) * 37
+    for k in range(len(DOMAINS)):
+        domain = DOMAINS[(start + k) % len(DOMAINS)]
+        if domain in _held:
+            continue
+        fh = (lock_dir / f"{domain}.lock").open("w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            fh.close()
+            continue
+        _held[domain] = fh
+        return domain
+    raise RuntimeError(f"every ROS domain in {DOMAINS} is held by another test process")
+
+
+def release_domain(domain: int) -> None:
+    fh = _held.pop(domain, None)
+    if fh is not None:
+        fh.close()
+
+
+def run_vsr(args: list[str], env: dict[str, str] | None = None, timeout: float = 60.0
+            ) -> subprocess.CompletedProcess:  # fmt: skip
+    """``vsr ARGS`` as a subprocess in the repository root."""
+    return subprocess.run([*VSR, *args], capture_output=True, text=True, timeout=timeout,
+                          cwd=ROOT, env=env)  # fmt: skip
+
+
+class RosHarness:
+    """A private domain: the env for node processes, and a test node in its own context."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        from vsr_evolution_pkg.ros_episode import FASTDDS_PROFILE, ros_environment
+
+        self.domain = reserve_domain()
+        profile = tmp_path / "fastdds.xml"
+        profile.write_text(FASTDDS_PROFILE)
+        self.logs = tmp_path / "log"
+        self.logs.mkdir()
+        self.env = ros_environment(self.domain, self.logs, profile)
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=self.domain,
+                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
+        self.node = rclpy.create_node("test_node", namespace="/vsr", context=self.context)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.procs: list[Any] = []
+
+    def start(self, package: str, exe: str, **params: Any) -> Any:
+        """Start ``PKG EXE`` with ``params`` as a node process in this domain."""
+        from vsr_evolution_pkg.ros_episode import start_node
+
+        p = start_node(package, exe, params, self.env, self.logs)
+        self.procs.append(p)
+        return p
+
+    def spin_until(self, done: Any, timeout_s: float = 15.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def call(self, name: str, timeout_s: float = 15.0) -> Any:
+        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer."""
+        from std_srvs.srv import Trigger
+
+        client = self.node.create_client(Trigger, f"/vsr/{name}")
+        assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
+        fut = client.call_async(Trigger.Request())
+        assert self.spin_until(fut.done, timeout_s), f"no answer from {name}"
+        return fut.result()
+
+    def close(self) -> None:
+        for p in self.procs:
+            p.stop()
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+        release_domain(self.domain)
