@@ -240,7 +240,7 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
     """Signal ``vsr simulate --record`` mid-run: exit 130 and a closed, readable partial bag."""
     path = tmp_path / "interrupted"
     proc = subprocess.Popen(
-        [str(BIN / "vsr"), "simulate", "--duration", "60", "--record", str(path)],
+        [str(BIN / "vsr"), "simulate", "--duration", "600", "--record", str(path)],  # never ends
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     mcap = path / "interrupted.mcap"
@@ -256,5 +256,5 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
     info = bag_info(path)
     assert info["metadata"]["complete"] is False
     rec = read_bag(path)
-    assert 1 < rec.n_steps < 3601
+    assert 1 < rec.n_steps < 36001
     np.testing.assert_array_equal(np.diff(rec.t) > 0, True)

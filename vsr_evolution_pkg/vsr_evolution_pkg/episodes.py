@@ -180,7 +180,7 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
 
 
 @contextmanager
-def sigterm_as_interrupt() -> Iterator[None]:
+def _sigterm_as_interrupt() -> Iterator[None]:
     """Turn SIGTERM into KeyboardInterrupt while a bag is written, so it is closed cleanly."""
     if threading.current_thread() is not threading.main_thread():
         yield
@@ -293,7 +293,7 @@ def simulate_recorded(
             from vsr_sim_pkg.bag_writer import BagRecorder, BagWriter, StepWriter, run_metadata
 
             writer = stack.enter_context(BagWriter(bag))
-            stack.enter_context(sigterm_as_interrupt())
+            stack.enter_context(_sigterm_as_interrupt())
             meta = run_metadata(morphology, sensors, terrain, bag_run_metadata(spec, genome))
             steps = StepWriter(writer, sensors, terrain, meta)
             recorder = BagRecorder(world, steps)

@@ -29,13 +29,17 @@ from vsr_sim_pkg.errors import VsrInputError
 class GraphSession:
     """A private rclpy context with one node, for command-line tools (a context manager)."""
 
-    def __init__(self, name: str = "vsr_ros_cli") -> None:
+    def __init__(self, name: str = "vsr_ros_cli", *, signal_handlers: bool = True) -> None:
+        """``signal_handlers=False`` leaves SIGINT/SIGTERM to the caller (rclpy's own handlers
+        shut the context down, which a loop that must finish its work cannot always see)."""
         import rclpy
         from rclpy.experimental import EventsExecutor
+        from rclpy.signals import SignalHandlerOptions
 
         self.rclpy = rclpy
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
+        rclpy.init(context=self.context, signal_handler_options=options)
         self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)

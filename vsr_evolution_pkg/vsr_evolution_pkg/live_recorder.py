@@ -32,6 +32,7 @@ import fnmatch
 import json
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -142,8 +143,10 @@ class LiveRecorder:
         elif topic == self.events_topic and (text == "done" or text.startswith("failed")):
             self._finished = text
 
-    def record(self, duration_s: float | None, until_done: bool) -> RecordStats:
-        """Record until ``duration_s`` of wall time, the episode's end event, or a signal."""
+    def record(self, duration_s: float | None, until_done: bool,
+               stop: Callable[[], bool] = lambda: False) -> RecordStats:  # fmt: skip
+        """Record until ``duration_s`` of wall time, the episode's end event, ``stop()`` (the
+        CLI's SIGINT/SIGTERM flag) or the context's shutdown."""
         from rclpy.executors import ExternalShutdownException
 
         start = time.monotonic()
@@ -153,6 +156,9 @@ class LiveRecorder:
             self.bag.set_custom_data({"source": "live", "complete": "false"})
             while True:
                 now = time.monotonic()
+                if stop() or not self.session.context.ok():
+                    self.stats.stopped_by = "signal"
+                    break
                 if duration_s is not None and now - start >= duration_s:
                     self.stats.stopped_by = "duration"
                     break

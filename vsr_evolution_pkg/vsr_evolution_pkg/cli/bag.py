@@ -66,19 +66,28 @@ def run(args: argparse.Namespace) -> int:
 
 def run_record(args: argparse.Namespace) -> int:
     """``vsr bag record``: a :class:`~vsr_evolution_pkg.live_recorder.LiveRecorder` session."""
+    import signal
     import sys
     from dataclasses import asdict
 
-    from vsr_evolution_pkg.episodes import sigterm_as_interrupt
     from vsr_evolution_pkg.graph_tools import GraphSession
     from vsr_evolution_pkg.live_recorder import DEFAULT_PATTERNS, LiveRecorder
 
     patterns = tuple(args.topics) or DEFAULT_PATTERNS
-    with GraphSession("vsr_bag_recorder") as session, sigterm_as_interrupt():
-        recorder = LiveRecorder(session, args.output, patterns)
-        print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
-              file=sys.stderr)  # fmt: skip
-        stats = recorder.record(args.duration, args.until_done)
+    stopping: list[int] = []
+    # Our own handlers, not rclpy's: a signal only sets a flag, which the loop sees between two
+    # spins before it closes the bag (rclpy's handler shuts the context down mid-callback).
+    previous = {s: signal.signal(s, lambda signum, _frame: stopping.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
+    try:
+        with GraphSession("vsr_bag_recorder", signal_handlers=False) as session:
+            recorder = LiveRecorder(session, args.output, patterns)
+            print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
+                  file=sys.stderr)  # fmt: skip
+            stats = recorder.record(args.duration, args.until_done, stop=lambda: bool(stopping))
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     if args.json:
         print_json(asdict(stats))
     else:
