@@ -33,6 +33,7 @@ SUBCOMMANDS: list[str] = [
     "simulate",
     "static",
     "render",
+    "analyze",
     "bag",
     "bench",
     "warmup",
@@ -40,7 +41,6 @@ SUBCOMMANDS: list[str] = [
     "campaign",
     "episode",
     "ros",
-    "analyze",
 ]
 
 EXIT_USAGE = 2

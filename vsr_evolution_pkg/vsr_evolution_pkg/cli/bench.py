@@ -10,7 +10,7 @@ from vsr_evolution_pkg.cli.common import add_json_argument, positive_int, print_
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "bench", help="measure throughput (sim, evolve)",
+        "bench", help="measure throughput (sim, ros, evolve)",
         description="Measure throughput on one core. sim: robot-steps per second of a batch of "
         "robots stepped together for a 60 s episode, sensing and controller included, and the "
         "wall time of one robot's episode alone. evolve: the wall time of one ES generation at "
