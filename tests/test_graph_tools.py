@@ -31,9 +31,25 @@ def _vsr(ros, args: list[str], timeout: float = 60.0) -> subprocess.CompletedPro
                           env=ros.env)  # fmt: skip
 
 
+_spawned: list[subprocess.Popen] = []
+
+
+@pytest.fixture(autouse=True)
+def _no_leftover_processes():
+    """A tool still running when its test failed (a timeout) is killed, not left behind."""
+    yield
+    while _spawned:
+        proc = _spawned.pop()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def _spawn(ros, args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen(VSR + args, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen([*VSR, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=ROOT, env=ros.env)  # fmt: skip
+    _spawned.append(proc)
+    return proc
 
 
 def _start_episode(ros) -> None:
