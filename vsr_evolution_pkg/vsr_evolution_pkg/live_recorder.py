@@ -40,6 +40,7 @@ from typing import Any
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.bag_writer import BagWriter
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.ros_runtime import parse_array_cdr
 
 #: Topics recorded when none are named: everything of the vsr namespace, and /clock.
 DEFAULT_PATTERNS = ("/vsr/*", "/clock")
@@ -55,8 +56,6 @@ def _stamp_seconds(raw: bytes, offset: int = 4) -> float:
 
 def message_time(msgtype: str, raw: bytes) -> float | None:
     """The sim time carried by a vsr message, or None for messages without one."""
-    from vsr_sim_pkg.ros_runtime import parse_array_cdr
-
     try:
         if msgtype == rm.FLOAT64_ARRAY:
             data, offset = parse_array_cdr(raw)
