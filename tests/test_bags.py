@@ -242,6 +242,9 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
     proc = subprocess.Popen(
         [str(BIN / "vsr"), "simulate", "--duration", "600", "--record", str(path)],  # never ends
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        # a shell runs background jobs with SIGINT ignored, and Python keeps it so: undo that,
+        # as the user's terminal would have it
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     mcap = path / "interrupted.mcap"
     deadline = time.monotonic() + 60
