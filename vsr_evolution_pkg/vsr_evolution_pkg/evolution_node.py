@@ -78,6 +78,9 @@ class EvolutionNode(Node):
 
     # -------------------------------------------------------------------------------- services
     def _start(self) -> tuple[bool, str]:
+        ended = ("stopped", "finished", "failed")
+        if self._thread is not None and self._status.get("state") in ended:
+            self._thread.join(timeout=10.0)  # its last lines (progress, log) may still run
         with self._lock:
             if self._thread is not None and self._thread.is_alive():
                 return False, f"already {self._status['state']}"
