@@ -1,0 +1,12 @@
+# Parameters of `vsr_controller_pkg central_controller_node` (the values are the defaults).
+/vsr/central_controller_node:
+  ros__parameters:
+    morphology: biped-4x3
+    sensors: spined-touch-sighted
+    layers: 1                      # hidden layers (as wide as the input)
+    nc: 2                          # (distributed controllers only)
+    genome: random:0               # a genome file (vsr evolve's best.json) or random:SEED
+    seed: 0                        # random pruning
+    prune_criterion: ""            # weight, signal-mean, abs-signal-mean, signal-variance, random
+    prune_rate: 0.0                # in [0, 1)
+    prune_scope: network           # network, layer, neuron

@@ -1,0 +1,21 @@
+# Parameters of `vsr_sim_pkg sim_node` (the values are the defaults); use with
+#   ros2 run vsr_sim_pkg sim_node --ros-args --params-file ros_ws/config/sim_node.yaml
+#   vsr ros run vsr_sim_pkg sim_node --ros-args --params-file ros_ws/config/sim_node.yaml
+/vsr/sim_node:
+  ros__parameters:
+    morphology: biped-4x3          # a named shape or a grid string (rows top first, '-' between)
+    sensors: spined-touch-sighted  # or uniform, uniform-K, ...
+    terrain: flat                  # flat, hilly-H-W-SEED, hilly-1-10-rnd (needs seed), steppy-...
+    duration: 60.0                 # s of simulated time
+    seed: 0                        # random terrains
+    substeps: 0                    # physics substeps per control step; 0: the simulator default (2)
+    mode: lockstep                 # lockstep (waits for each step's actuation) or realtime
+    actuation_input: array         # array (/vsr/actuation) or voxels (/vsr/voxel_X_Y/actuation)
+    actuation_timeout_s: 5.0       # wall time without a valid actuation before the episode fails
+    hold_at_s: -1.0                # >= 0: stop before this sim time until /vsr/resume (pruning)
+    hold_event: pruning            # the event written to the bag when resumed after the hold
+    autostart: false               # start the episode without a /vsr/start call
+    publish_voxel_topics: true     # /vsr/voxel_X_Y/sensors
+    marker_every: 1                # /vsr/markers every N steps
+    record: ""                     # a bag directory: the node records the episode itself
+    metadata_file: ""              # JSON merged into the run description of the bag
