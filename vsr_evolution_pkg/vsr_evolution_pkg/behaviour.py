@@ -434,27 +434,16 @@ def analyze(
     labels: Mapping[str, Mapping[str, Any]] | None = None,
     *,
     salvage: bool = True,
+    progress: bool = False,
+    warn: Callable[[str], None] = _warn,
 ) -> dict[str, Any]:
     """§5.5 over ``sources`` (bag dirs or ``.npz``): CSVs and figures in ``out``; a summary.
 
     ``labels[str(source)]`` adds columns to that source's rows (e.g. ``criterion``, ``rate``,
     ``campaign``, ``seed``); with ``criterion`` and ``rate`` the criterion × ρ ``scatter.png`` is
     drawn too (``criterion`` ``none`` or ρ = 0 is the baseline, the ρ = 0 column of every row).
+    ``progress`` shows a bar over the sources; ``warn`` receives each warning (default: stderr).
     """
-    return analyze_sources(sources, out, windows, labels, salvage=salvage)
-
-
-def analyze_sources(
-    sources: Sequence[str | Path],
-    out: str | Path,
-    windows: Sequence[tuple[float, float]] = DEFAULT_WINDOWS,
-    labels: Mapping[str, Mapping[str, Any]] | None = None,
-    *,
-    salvage: bool = True,
-    progress: bool = False,
-    warn: Callable[[str], None] = _warn,
-) -> dict[str, Any]:
-    """:func:`analyze` with a progress bar over the sources (``progress``) and a warning sink."""
     from vsr_evolution_pkg.output_dirs import ensure_writable_dir
 
     wins = validate_windows(windows)

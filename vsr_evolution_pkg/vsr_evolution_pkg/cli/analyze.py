@@ -87,12 +87,12 @@ def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[s
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.behaviour import analyze_sources, parse_windows
+    from vsr_evolution_pkg.behaviour import analyze, parse_windows
 
     windows = parse_windows(args.windows)
     labels = _labels_for(args.sources, read_labels(args.labels)) if args.labels else None
     progress = len(args.sources) >= _PROGRESS_MIN_SOURCES and sys.stderr.isatty()
-    summary = analyze_sources(args.sources, args.out, windows, labels, progress=progress)
+    summary = analyze(args.sources, args.out, windows, labels, progress=progress)
     if args.json:
         print_json(summary)
     else:
