@@ -52,10 +52,11 @@ import sys
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
+from vsr_evolution_pkg.output_dirs import atomic_write
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.recording import Recording
 
@@ -527,15 +528,15 @@ def analyze(
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> None:
     """Floats with repr precision (``features.csv`` reproduces the PCA exactly)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with tmp.open("w", newline="") as f:
+    def write(f: IO[str]) -> None:
         writer = csv.writer(f)
         writer.writerow(columns)
         for r in rows:
             values = [r["label"].get(c, "") if c in r["label"] else r.get(c, "") for c in columns]
             writer.writerow(["" if v is None else repr(v) if isinstance(v, float) else v
                              for v in values])  # fmt: skip
-    tmp.replace(path)
+
+    atomic_write(path, write, newline="")
 
 
 # ---------------------------------------------------------------------------------------------

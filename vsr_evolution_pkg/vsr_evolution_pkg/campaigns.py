@@ -39,7 +39,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import math
 import os
 import shutil
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -50,7 +49,7 @@ from typing import Any
 from vsr_evolution_pkg.episodes import EpisodeSpec
 from vsr_evolution_pkg.es import ESParams
 from vsr_evolution_pkg.evolution import CHECKPOINT, EvolutionConfig, run_evolution
-from vsr_evolution_pkg.output_dirs import ensure_writable_dir
+from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
@@ -262,21 +261,8 @@ def execute_run(task: RunTask) -> dict[str, Any]:
         "reassess": {kind: REASSESSMENTS[kind](task.run, task.scale, run_dir)
                      for kind in task.reassess},
     }
-    tmp = run_dir / (RESULT + ".tmp")
-    tmp.write_text(json.dumps(_finite(result), indent=1))
-    os.replace(tmp, run_dir / RESULT)
+    write_json(run_dir / RESULT, result)
     return json.loads((run_dir / RESULT).read_text())
-
-
-def _finite(obj: Any) -> Any:
-    """NaN/inf -> None, recursively (strict JSON)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 # ----------------------------------------------------------------------------------- campaigns

@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import json
-import math
 import sys
 import time
 from collections.abc import Callable
@@ -80,7 +78,7 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     """Run every step into ``out`` (created; must be new or empty); return the summary."""
     from vsr_evolution_pkg.es import ESParams
     from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
-    from vsr_evolution_pkg.output_dirs import ensure_writable_dir
+    from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
 
     out = Path(out)
     if out.exists() and any(out.iterdir()):
@@ -142,7 +140,7 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
                                 "evolution": str(out / "evolution")}  # fmt: skip
     done()
     summary["total_s"] = round(sum(timings.values()), 3)
-    _write_json(out / "summary.json", summary)
+    write_json(out / "summary.json", summary, indent=2)
     (out / "README.md").write_text(_report(summary))
     return summary
 
@@ -186,22 +184,6 @@ def plot_history(history_csv: Path, out: Path) -> Path:
     fig.tight_layout()
     fig.savefig(out, dpi=120)
     return out
-
-
-def _clean(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_clean(data), indent=2, default=str) + "\n")
-    tmp.replace(path)
 
 
 def _fmt(value: Any) -> str:

@@ -30,7 +30,6 @@ import hashlib
 import io
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -44,7 +43,7 @@ from vsr_controller_pkg.genome import Genome, save_genome
 from vsr_evolution_pkg.episodes import EpisodeSpec
 from vsr_evolution_pkg.es import ESParams, ESState, EvolutionStrategy
 from vsr_evolution_pkg.evaluation import PopulationEvaluation, PopulationEvaluator, draw_seeds
-from vsr_evolution_pkg.output_dirs import ensure_writable_dir, reject_file
+from vsr_evolution_pkg.output_dirs import atomic_write, ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
@@ -153,16 +152,6 @@ class _Checkpoint:
     wall_s: float
 
 
-def _atomic_write(path: Path, write: Any, mode: str = "w") -> None:
-    """Write ``path`` through a temporary file and ``os.replace``: never half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, mode) as fh:
-        write(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
 def _save_checkpoint(path: Path, ckpt: _Checkpoint, config_hash: str) -> None:
     arrays, es_meta = ckpt.state.to_arrays()
     ev = ckpt.evaluation
@@ -173,7 +162,7 @@ def _save_checkpoint(path: Path, ckpt: _Checkpoint, config_hash: str) -> None:
     }
     payload = {**arrays, "fitness_eval": ev.fitness, "vx_pre": ev.vx_pre,
                "vx_post": ev.vx_post, "meta": np.array(json.dumps(meta))}
-    _atomic_write(path, lambda fh: np.savez(fh, **payload), mode="wb")
+    atomic_write(path, lambda fh: np.savez(fh, **payload), mode="wb")
 
 
 def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
@@ -228,7 +217,7 @@ def _write_history(path: Path, rows: list[dict[str, Any]]) -> None:
             writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else
                                  repr(v) if isinstance(v, float) else v)
                              for k, v in row.items()})
-    _atomic_write(path, write)
+    atomic_write(path, write)
 
 
 def _best_genome(evaluator: PopulationEvaluator, config: EvolutionConfig, ckpt: _Checkpoint
@@ -250,7 +239,7 @@ def _best_genome(evaluator: PopulationEvaluator, config: EvolutionConfig, ckpt: 
 def _write_config(path: Path, config: EvolutionConfig) -> None:
     import yaml
 
-    _atomic_write(path, lambda fh: yaml.safe_dump(config.to_dict(), fh, sort_keys=False))
+    atomic_write(path, lambda fh: yaml.safe_dump(config.to_dict(), fh, sort_keys=False))
 
 
 def _prepare_out(out: Path, resume: bool) -> None:

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
+
+from vsr_evolution_pkg.output_dirs import atomic_write
 
 __all__ = ["ALPHA", "STATS_COLUMNS", "baseline_tests", "criterion_vs_random_tests",
            "mann_whitney", "post_pruning_tests", "read_rows", "write_rows", "write_stats"]
@@ -42,13 +43,13 @@ def write_rows(path: Path, rows: Sequence[dict[str, Any]],
         for row in rows:
             seen.update(dict.fromkeys(row))
         columns = list(seen)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", newline="") as fh:
+    def write(fh: IO[str]) -> None:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(columns)
         for row in rows:
             writer.writerow([_cell(row.get(c)) for c in columns])
-    os.replace(tmp, path)
+
+    atomic_write(path, write, newline="")
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
