@@ -29,9 +29,11 @@ from vsr_sim_pkg.errors import VsrInputError
 class GraphSession:
     """A private rclpy context with one node, for command-line tools (a context manager)."""
 
-    def __init__(self, name: str = "vsr_ros_cli", *, signal_handlers: bool = True) -> None:
-        """``signal_handlers=False`` leaves SIGINT/SIGTERM to the caller (rclpy's own handlers
-        shut the context down, which a loop that must finish its work cannot always see)."""
+    def __init__(self, name: str = "vsr_ros_cli", *, namespace: str = "",
+                 domain_id: int | None = None, signal_handlers: bool = True) -> None:  # fmt: skip
+        """``domain_id`` None: ``ROS_DOMAIN_ID``. ``signal_handlers=False`` leaves SIGINT/SIGTERM
+        to the caller (rclpy's own handlers shut the context down, which a loop that must finish
+        its work cannot always see)."""
         import rclpy
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
@@ -39,8 +41,9 @@ class GraphSession:
         self.rclpy = rclpy
         self.context = rclpy.Context()
         options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
-        rclpy.init(context=self.context, signal_handler_options=options)
-        self.node = rclpy.create_node(name, context=self.context, start_parameter_services=False)
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=options)
+        self.node = rclpy.create_node(name, namespace=namespace, context=self.context,
+                                      start_parameter_services=False)  # fmt: skip
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -76,9 +79,11 @@ class GraphSession:
         return found["type"]
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            self.rclpy.try_shutdown(context=self.context)
 
     def __enter__(self) -> GraphSession:
         return self

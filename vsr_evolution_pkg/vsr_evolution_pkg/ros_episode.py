@@ -335,25 +335,19 @@ class _Orchestrator:
                  voxels: list[tuple[int, int]] | None = None) -> None:  # fmt: skip
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-        import rclpy
-        from rclpy.experimental import EventsExecutor
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
 
+        from vsr_evolution_pkg.graph_tools import GraphSession
         from vsr_sim_pkg import ros_messages as rm
 
         self.nodes = nodes
         self.actuation_timeout_s = actuation_timeout_s
         self.graph_timeout_s = graph_timeout_s
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain,
-                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
-        self.node = rclpy.create_node("episode_orchestrator", namespace=NAMESPACE,
-                                      context=self.context)  # fmt: skip
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.session = GraphSession("episode_orchestrator", namespace=NAMESPACE,
+                                    domain_id=domain, signal_handlers=False)  # fmt: skip
+        self.node, self.executor = self.session.node, self.session.executor
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         self.events: list[str] = []
         self.sub_events = self.node.create_subscription(
@@ -481,10 +475,4 @@ class _Orchestrator:
             self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
 
     def close(self) -> None:
-        import rclpy
-
-        try:
-            self.executor.shutdown(timeout_sec=1.0)
-            self.node.destroy_node()
-        finally:
-            rclpy.try_shutdown(context=self.context)
+        self.session.close()
