@@ -63,10 +63,7 @@ class RosHarness:
     """A private domain: the env for node processes, and a test node in its own context."""
 
     def __init__(self, tmp_path: Path) -> None:
-        import rclpy
-        from rclpy.experimental import EventsExecutor
-        from rclpy.signals import SignalHandlerOptions
-
+        from vsr_evolution_pkg.graph_tools import GraphSession
         from vsr_evolution_pkg.ros_episode import FASTDDS_PROFILE, ros_environment
 
         self.domain = reserve_domain()
@@ -77,13 +74,9 @@ class RosHarness:
         self.env = ros_environment(self.domain, self.logs, profile)
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
-        self._rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=self.domain,
-                   signal_handler_options=SignalHandlerOptions.NO)  # fmt: skip
-        self.node = rclpy.create_node("test_node", namespace="/vsr", context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        self.session = GraphSession("test_node", namespace="/vsr", domain_id=self.domain,
+                                    signal_handlers=False)  # fmt: skip
+        self.node, self.executor = self.session.node, self.session.executor
         self.procs: list[Any] = []
 
     def start(self, package: str, exe: str, **params: Any) -> Any:
@@ -115,7 +108,7 @@ class RosHarness:
     def close(self) -> None:
         for p in self.procs:
             p.stop()
-        self.executor.shutdown(timeout_sec=1.0)
-        self.node.destroy_node()
-        self._rclpy.try_shutdown(context=self.context)
-        release_domain(self.domain)
+        try:
+            self.session.close()
+        finally:
+            release_domain(self.domain)
