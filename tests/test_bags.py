@@ -261,3 +261,52 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
     rec = read_bag(path)
     assert 1 < rec.n_steps < 36001
     np.testing.assert_array_equal(np.diff(rec.t) > 0, True)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("during", ["write", "close"])
+def test_signal_inside_the_mcap_writer_waits_for_the_record(
+    tmp_path: Path, in_process, sig: signal.Signals, during: str
+) -> None:
+    """A signal that lands inside rosbags' writer is raised only once the record is whole.
+
+    The signal is sent from inside the writer's own ``write``/``close``, i.e. exactly where an
+    unprotected ``KeyboardInterrupt`` would cut an MCAP record in two (the CI failure this guards
+    against); the bag must still read back, and the previous handlers come back afterwards.
+    """
+    import os
+
+    from vsr_sim_pkg.bag_writer import BagWriter, StepWriter, run_metadata
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    rec = in_process
+    sensors = parse_sensor_config(rec.sensor_config, rec.morphology)
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    path = tmp_path / "held"
+    steps_written = 0
+    with pytest.raises(KeyboardInterrupt, match=f"signal {int(sig)}"):
+        with BagWriter(path, signals=True) as bag:
+            inner = bag._writer
+            real = getattr(inner, during)
+
+            def signalling(*args, _real=real):
+                os.kill(os.getpid(), sig)  # delivered at the next bytecode: inside _real
+                return _real(*args)
+
+            writer = StepWriter(bag, sensors, rec.terrain, run_metadata(
+                rec.morphology, sensors, rec.terrain, {}))  # fmt: skip
+            for k in range(rec.n_steps):
+                if during == "write" and k == 50:
+                    inner.write = signalling
+                writer.step(float(rec.t[k]), rec.centre[k], rec.corners[k], rec.area_ratio[k],
+                            rec.touch[k], rec.readings[k], rec.actuation[k])  # fmt: skip
+                steps_written += 1
+            inner.close = signalling
+    assert {s: signal.getsignal(s) for s in before} == before
+    back = read_bag(path)
+    if during == "write":
+        assert steps_written == 50  # step 50's first message was stored, then the interrupt
+        assert back.n_steps == 50
+    else:
+        assert back.n_steps == rec.n_steps
+    np.testing.assert_array_equal(back.centre, rec.centre[: back.n_steps])

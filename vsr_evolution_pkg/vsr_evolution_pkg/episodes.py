@@ -7,10 +7,8 @@ the nodes, so that every front end runs exactly the same episode for the same fl
 from __future__ import annotations
 
 import argparse
-import signal
-import threading
-from collections.abc import Callable, Iterator
-from contextlib import ExitStack, contextmanager
+from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -179,23 +177,6 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
     return summary
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM into KeyboardInterrupt while a bag is written, so it is closed cleanly."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
     """The episode flags worth storing in a bag (with the genome's θ inline: reproducible)."""
     meta: dict = {
@@ -292,8 +273,7 @@ def simulate_recorded(
         if bag is not None:
             from vsr_sim_pkg.bag_writer import BagRecorder, BagWriter, StepWriter, run_metadata
 
-            writer = stack.enter_context(BagWriter(bag))
-            stack.enter_context(_sigterm_as_interrupt())
+            writer = stack.enter_context(BagWriter(bag, signals=True))
             meta = run_metadata(morphology, sensors, terrain, bag_run_metadata(spec, genome))
             steps = StepWriter(writer, sensors, terrain, meta)
             recorder = BagRecorder(world, steps)

@@ -8,6 +8,10 @@ on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
   exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an
   exception, which leaves an MCAP without summary and no ``metadata.yaml``): an interrupted run
   leaves a valid bag of the steps so far, marked ``vsr.complete: "false"``.
+* ``BagWriter(path, signals=True)`` (for a CLI's main thread; nodes leave signals to rclpy)
+  turns SIGINT/SIGTERM into a ``KeyboardInterrupt`` raised *between* two messages, never inside
+  rosbags' MCAP writer or its close: a signal landing mid-record would leave a half-written
+  record in front of the summary, i.e. a bag no reader can open.
 * :class:`StepWriter` writes one robot's steps; :class:`BagRecorder` is a
   :class:`~vsr_sim_pkg.recording.Recorder` that also streams each step;
   :func:`write_recording` converts a finished :class:`~vsr_sim_pkg.recording.Recording`.
@@ -20,6 +24,8 @@ tools, the same JSON once on ``/vsr/metadata`` at t = 0.
 from __future__ import annotations
 
 import json
+import signal
+import threading
 from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
@@ -47,7 +53,7 @@ class BagWriter:
     message and stores it with timestamp = sim time in ns.
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, signals: bool = False) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
@@ -61,6 +67,10 @@ class BagWriter:
         self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._connections: dict[str, Any] = {}
         self._open = False
+        self._writing = False
+        self._pending: int | None = None  # a signal that arrived during a write
+        self._signals = signals
+        self._previous_handlers: dict[int, Any] = {}
         self.messages = 0
 
     def open(self) -> BagWriter:
@@ -75,12 +85,42 @@ class BagWriter:
 
     def write_raw(self, topic_name: str, msgtype: str, data: bytes, t: float) -> None:
         """Store already serialised CDR bytes (the live recorder's ``raw=True`` messages)."""
-        conn = self._connections.get(topic_name)
-        if conn is None:
-            conn = self._writer.add_connection(topic_name, msgtype, typestore=rm.typestore())
-            self._connections[topic_name] = conn
-        self._writer.write(conn, rm.time_ns(t), data)
-        self.messages += 1
+        self._writing = True
+        try:
+            conn = self._connections.get(topic_name)
+            if conn is None:
+                conn = self._writer.add_connection(topic_name, msgtype, typestore=rm.typestore())
+                self._connections[topic_name] = conn
+            self._writer.write(conn, rm.time_ns(t), data)
+            self.messages += 1
+        finally:
+            self._writing = False
+        self._raise_pending()
+
+    def _raise_pending(self) -> None:
+        """Raise the signal held back during a write, now that the bag is consistent again."""
+        if self._pending is not None:
+            signum, self._pending = self._pending, None
+            raise KeyboardInterrupt(f"signal {signum}")
+
+    def _hold_signals(self) -> None:
+        """Install the handler that raises SIGINT/SIGTERM between writes (main thread only)."""
+        if not self._signals or threading.current_thread() is not threading.main_thread():
+            return
+
+        def handler(signum: int, _frame: object) -> None:
+            if self._writing:
+                self._pending = signum
+            else:
+                raise KeyboardInterrupt(f"signal {signum}")
+
+        for s in (signal.SIGINT, signal.SIGTERM):
+            self._previous_handlers[s] = signal.signal(s, handler)
+
+    def _release_signals(self) -> None:
+        for s, previous in self._previous_handlers.items():
+            signal.signal(s, previous)
+        self._previous_handlers.clear()
 
     def set_custom_data(self, data: dict[str, Any]) -> None:
         """Put ``data`` in metadata.yaml's custom_data (non-strings as JSON), keys ``vsr.*``."""
@@ -92,10 +132,17 @@ class BagWriter:
         """Write the MCAP summary and metadata.yaml; idempotent."""
         if self._open:
             self._open = False
-            self._writer.close()
+            self._writing = True  # a signal now waits until the summary is written
+            try:
+                self._writer.close()
+            finally:
+                self._writing = False
+            self._raise_pending()
 
     def __enter__(self) -> BagWriter:
-        return self.open()
+        self.open()
+        self._hold_signals()
+        return self
 
     def __exit__(
         self,
@@ -114,6 +161,8 @@ class BagWriter:
                 self._writer.abort()
             if exc_type is None:
                 raise
+        finally:
+            self._release_signals()
 
 
 def run_metadata(
