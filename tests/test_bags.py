@@ -284,24 +284,26 @@ def test_signal_inside_the_mcap_writer_waits_for_the_record(
     before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     path = tmp_path / "held"
     steps_written = 0
-    with pytest.raises(KeyboardInterrupt, match=f"signal {int(sig)}"):
-        with BagWriter(path, signals=True) as bag:
-            inner = bag._writer
-            real = getattr(inner, during)
+    with (
+        pytest.raises(KeyboardInterrupt, match=f"signal {int(sig)}"),
+        BagWriter(path, signals=True) as bag,
+    ):
+        inner = bag._writer
+        real = getattr(inner, during)
 
-            def signalling(*args, _real=real):
-                os.kill(os.getpid(), sig)  # delivered at the next bytecode: inside _real
-                return _real(*args)
+        def signalling(*args, _real=real):
+            os.kill(os.getpid(), sig)  # delivered at the next bytecode: inside _real
+            return _real(*args)
 
-            writer = StepWriter(bag, sensors, rec.terrain, run_metadata(
-                rec.morphology, sensors, rec.terrain, {}))  # fmt: skip
-            for k in range(rec.n_steps):
-                if during == "write" and k == 50:
-                    inner.write = signalling
-                writer.step(float(rec.t[k]), rec.centre[k], rec.corners[k], rec.area_ratio[k],
-                            rec.touch[k], rec.readings[k], rec.actuation[k])  # fmt: skip
-                steps_written += 1
-            inner.close = signalling
+        writer = StepWriter(bag, sensors, rec.terrain, run_metadata(
+            rec.morphology, sensors, rec.terrain, {}))  # fmt: skip
+        for k in range(rec.n_steps):
+            if during == "write" and k == 50:
+                inner.write = signalling
+            writer.step(float(rec.t[k]), rec.centre[k], rec.corners[k], rec.area_ratio[k],
+                        rec.touch[k], rec.readings[k], rec.actuation[k])  # fmt: skip
+            steps_written += 1
+        inner.close = signalling
     assert {s: signal.getsignal(s) for s in before} == before
     back = read_bag(path)
     if during == "write":
