@@ -86,6 +86,7 @@ pytestmark = pytest.mark.ros
 
 @pytest.mark.parametrize("controller,hosting", [("homo-distributed", "host"),
                                                 ("hetero-distributed", "host"),
+                                                ("hetero-distributed", "same-process"),
                                                 ("hetero-distributed", "process")])
 def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
         tmp_path: Path, controller: str, hosting: str) -> None:
@@ -94,7 +95,8 @@ def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
     sim = _vsr(["simulate", *flags, "--json"])
     assert sim.returncode == 0, sim.stderr
     a = json.loads(sim.stdout)
-    b = _episode(tmp_path, [*flags, "--voxel-nodes", hosting])
+    hosting_flags = ["--same-process"] if hosting == "same-process" else ["--voxel-nodes", hosting]
+    b = _episode(tmp_path, [*flags, *hosting_flags])
     for key in KEYS:
         assert b[key] == a[key], key
     assert b["signal_update"] == "delayed" and b["backend"] == "ros"
@@ -235,3 +237,40 @@ def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)
+
+
+def test_voxel_nodes_flag_offers_every_hosting() -> None:
+    """The CLI spells ``ros_episode.VOXEL_HOSTING`` out (to stay fast to import): same list."""
+    from vsr_evolution_pkg.cli import build_parser
+    from vsr_evolution_pkg.ros_episode import VOXEL_HOSTING
+
+    episode = build_parser()._subparsers._group_actions[0].choices["episode"]
+    action = next(a for a in episode._actions if a.dest == "voxel_nodes")
+    assert tuple(action.choices) == VOXEL_HOSTING
+
+
+def test_bench_ros_reports_every_configuration(ros_domain: int) -> None:
+    """``vsr bench ros --json`` runs each configuration and reports its steps (no timing)."""
+    import os
+
+    env = os.environ | {"ROS_DOMAIN_ID": str(ros_domain)}
+    out = run_vsr(["bench", "ros", "--duration", "1", "--repeats", "1", "--json"], env=env,
+                  timeout=240)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    graph = ["centralized", "centralized_same_process", "distributed", "distributed_same_process"]
+    assert set(result) == {*graph, "in_process", "transport"}
+    for name in [*graph, "in_process"]:
+        assert result[name]["steps"] == 60, name  # 1 s at 60 Hz
+        assert result[name]["steps_per_s"] > 0
+    # the same random genome and flat terrain: the configurations agree on the robot's v_x
+    assert result["distributed"]["vx"] == result["distributed_same_process"]["vx"]
+    assert result["centralized"]["vx"] == result["centralized_same_process"]["vx"]
+    assert result["centralized"]["vx"] == result["in_process"]["vx"]
+
+
+def test_same_process_with_one_process_per_voxel_is_refused(tmp_path: Path) -> None:
+    out = _vsr(["episode", "--controller", "homo-distributed", "--sensors", "uniform",
+                "--duration", "1", "--same-process", "--voxel-nodes", "process"])  # fmt: skip
+    assert out.returncode == 2
+    assert "one process per voxel" in out.stderr and "Traceback" not in out.stderr

@@ -32,15 +32,21 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
 
 
 # --------------------------------------------------------------------------- equivalence
-@pytest.mark.parametrize("prune", ["weight:0.5", "signal-variance:0.3:neuron"])
+@pytest.mark.parametrize("prune,hosting", [("weight:0.5", []),
+                                           ("signal-variance:0.3:neuron", []),
+                                           ("signal-variance:0.3:neuron", ["--same-process"])])
 def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path, prune: str,
+                                                                 hosting: list[str],
                                                                  ros_domain: int) -> None:
-    """Data-driven criteria also match: the controller node sees exactly the same steps."""
+    """Data-driven criteria also match: the controller node sees exactly the same steps.
+
+    ``--same-process`` (the sim node inside the controller's process) changes nothing either.
+    """
     env = ros_environment(ros_domain, tmp_path, None)
     flags = [*EPISODE, "--prune", prune, "--terrain", "hilly-1-10-0"]
     sim = _vsr(["simulate", *flags, "--json"])
     assert sim.returncode == 0, sim.stderr
-    ros = _vsr(["episode", "--backend", "ros", *flags, "--json", "--domain-id",
+    ros = _vsr(["episode", "--backend", "ros", *flags, *hosting, "--json", "--domain-id",
                 env["ROS_DOMAIN_ID"], "--log-dir", str(tmp_path / "log")], env=env)  # fmt: skip
     assert ros.returncode == 0, ros.stderr
     a, b = json.loads(sim.stdout), json.loads(ros.stdout)

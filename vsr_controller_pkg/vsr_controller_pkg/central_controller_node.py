@@ -12,7 +12,8 @@ node parameters ``prune_criterion`` (``weight``, ``signal-mean``, ``abs-signal-m
 (``network``, ``layer``, ``neuron``), read at the call (so changeable at run time with a
 parameter set); the service's rules are those of
 :class:`~vsr_controller_pkg.controller_node.ControllerNode`. ``/vsr/controller_status``
-(Trigger) answers JSON.
+(Trigger) answers JSON. With ``with_sim:=true`` the process runs the sim node too
+(:func:`~vsr_controller_pkg.controller_node.with_sim`).
 """
 
 from __future__ import annotations
@@ -20,10 +21,10 @@ from __future__ import annotations
 import numpy as np
 from std_msgs.msg import Float64MultiArray
 
-from vsr_controller_pkg.controller_node import ControllerNode
+from vsr_controller_pkg.controller_node import ControllerNode, with_sim
 from vsr_controller_pkg.controllers import build_controller
 from vsr_sim_pkg import ros_messages as rm
-from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node
+from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_nodes
 
 
 class CentralControllerNode(ControllerNode):
@@ -65,7 +66,12 @@ class CentralControllerNode(ControllerNode):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run vsr_controller_pkg central_controller_node``."""
-    spin_node(CentralControllerNode, args)
+
+    def nodes() -> list:
+        node = CentralControllerNode()
+        return with_sim(node, [node])
+
+    spin_nodes(nodes, args)
 
 
 if __name__ == "__main__":

@@ -156,3 +156,23 @@ class ControllerNode(Node):
     def _status_extra(self) -> dict[str, Any]:
         """More fields of the status JSON (e.g. whether a voxel node's channels are matched)."""
         return {}
+
+
+def with_sim(host: Any, nodes: list[Any]) -> list[Any]:
+    """``nodes``, led by the simulator node when ``host``'s ``with_sim`` parameter is true.
+
+    One process then runs the sim and the controller(s) on one executor (what an rclcpp
+    component container does): every topic, service and message is the same, but no lockstep
+    step waits for another process to be scheduled, most of a step's cost on a machine with
+    fewer cores than processes. The sim node reads its own parameters (``sim_node.yaml``) from
+    the same command line.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+
+    host.declare_parameter("with_sim", False, ParameterDescriptor(
+        description="also run vsr_sim_pkg's sim node in this process"))  # fmt: skip
+    if not host.get_parameter("with_sim").value:
+        return nodes
+    from vsr_sim_pkg.sim_node import SimNode
+
+    return [SimNode(), *nodes]

@@ -28,7 +28,9 @@ signals (a reset sim): the buffers are cleared (pruning state is kept, as in the
 one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep. The
 co-hosted nodes hand their channel outputs to each other by a direct call (what rclcpp's
 intra-process communication does; rclpy has none), and publish ``channels`` only while someone
-else subscribes: a DDS round trip per neighbour pair per step was a third of the step.
+else subscribes: a DDS round trip per neighbour pair per step was a third of the step. With
+``with_sim:=true`` the host runs the sim node too
+(:func:`~vsr_controller_pkg.controller_node.with_sim`).
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from vsr_controller_pkg.controller_node import ControllerNode
+from vsr_controller_pkg.controller_node import ControllerNode, with_sim
 from vsr_controller_pkg.controllers import VoxelNetworkController
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
@@ -204,7 +206,8 @@ class VoxelControllerNode(ControllerNode):
 
 
 def _host_nodes() -> list[Node]:
-    """One voxel node per voxel of the ``morphology`` parameter (read by a small host node)."""
+    """One voxel node per voxel of the ``morphology`` parameter (read by a small host node),
+    and the simulator node too when ``with_sim`` is set."""
     host = Node("voxel_controller_host", namespace="/vsr")
     host.declare_parameter("morphology", "biped-4x3")
     morphology = parse_morphology(host.get_parameter("morphology").value)
@@ -215,7 +218,7 @@ def _host_nodes() -> list[Node]:
         for direction, j in node.controller.neighbours.items():
             if j >= 0:
                 node.link(voxels[j], OPPOSITE[direction])
-    return [host, *voxels]
+    return with_sim(host, [host, *voxels])
 
 
 def main(args: list[str] | None = None) -> None:

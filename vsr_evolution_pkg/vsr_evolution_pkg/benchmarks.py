@@ -284,9 +284,11 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
 
     ``centralized``: sim_node + central_controller_node (two processes). ``distributed``:
     sim_node + 10 voxel controller nodes for the biped (homo-distributed, ``uniform``
-    sensors), hosted in one process (the ``vsr episode`` default). ``in_process``: the
-    centralized episode of ``vsr simulate``. ``transport``: :func:`transport_baseline`, the
-    ceiling of any two-process lockstep on this machine now. Best of ``repeats`` each.
+    sensors), hosted in one process (the ``vsr episode`` default). ``*_same_process``: the same,
+    with the sim node in the controller process (``vsr episode --same-process``).
+    ``in_process``: the centralized episode of ``vsr simulate``. ``transport``:
+    :func:`transport_baseline`, the ceiling of any two-process lockstep on this machine now.
+    Best of ``repeats`` each.
     """
     from vsr_evolution_pkg.episodes import EpisodeSpec, run_single_episode
     from vsr_evolution_pkg.ros_episode import run_ros_episode
@@ -302,10 +304,15 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
         return {"steps_per_s": r["steps"] / r["wall_s"], "steps": r["steps"],
                 "wall_s": r["wall_s"], "vx": r["vx"]}  # fmt: skip
 
+    def runs(spec: EpisodeSpec, same_process: bool) -> dict:
+        return best([run_ros_episode(spec, same_process=same_process) for _ in range(repeats)])
+
+    ten = {"voxel_nodes": 10, "hosting": "host"}
     return {
-        "centralized": best([run_ros_episode(central) for _ in range(repeats)]),
-        "distributed": best([run_ros_episode(distributed) for _ in range(repeats)])
-        | {"voxel_nodes": 10, "hosting": "host"},
+        "centralized": runs(central, False),
+        "centralized_same_process": runs(central, True),
+        "distributed": runs(distributed, False) | ten,
+        "distributed_same_process": runs(distributed, True) | ten,
         "in_process": best([run_single_episode(central) for _ in range(repeats)]),
         "transport": max((transport_baseline() for _ in range(repeats)),
                          key=lambda r: r["steps_per_s"]),

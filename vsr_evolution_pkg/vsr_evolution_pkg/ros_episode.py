@@ -3,20 +3,22 @@
 The orchestrator starts ``vsr_sim_pkg sim_node`` and the controller nodes as processes, resolved
 like ``ros2 run`` (:func:`resolve_node`): ``central_controller_node`` for ``centralized``; for
 ``homo-distributed`` / ``hetero-distributed`` the sim takes per-voxel actuation and one
-``voxel_controller_node`` per voxel runs, either all in one ``voxel_controller_host`` process
-on one EventsExecutor (``voxel_hosting="host"``, the default: it meets the 700 steps/s target)
-or one process per voxel (``"process"``). Everything runs in a private ROS domain
-(``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own ``ROS_LOG_DIR`` and a
-Fast DDS profile that shortens discovery). The orchestrator waits until the graph is matched
+``voxel_controller_node`` per voxel runs, either all in one ``voxel_controller_host`` process on
+one EventsExecutor (``voxel_hosting="host"``, the default) or one process per voxel
+(``"process"``). ``same_process`` runs the sim node inside the controller process (the ``with_sim``
+parameter of ``central_controller_node`` / ``voxel_controller_host``): the same topics and
+services, no second process to wake per lockstep step, the fastest. Everything runs in a private
+ROS domain (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own ``ROS_LOG_DIR``
+and a Fast DDS profile that shortens discovery). The orchestrator waits until the graph is matched
 (the sim's ``/vsr/events`` has a publisher, every service is ready, the voxel nodes report their
-neighbours' channels matched, and ``/vsr/start`` accepts: the sim checks its own lockstep
-topics; no fixed sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim
+neighbours' channels matched, and ``/vsr/start`` accepts: the sim checks its own lockstep topics;
+no fixed sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim
 (``hold_at_s``), calls every controller node's prune service and resumes, which is exactly when
 ``vsr simulate`` prunes (before the controller acts on the first step with t >= t_p). The summary
-is computed from the sim's ``/vsr/trajectory`` (every step's time and centre, read once at the
-end) with the same code as ``vsr simulate``, so v_x is identical. ``--record`` is the sim
-node's ``record`` parameter (the node writes the bag, with the run description of
-``vsr simulate``). The nodes are stopped with SIGINT, then killed after 5 s.
+is computed from the sim's ``/vsr/trajectory`` (every step's time and centre, read once at the end)
+with the same code as ``vsr simulate``, so v_x is identical. ``--record`` is the sim node's
+``record`` parameter (the node writes the bag, with the run description of ``vsr simulate``). The
+nodes are stopped with SIGINT, then killed after 5 s.
 """
 
 from __future__ import annotations
@@ -190,12 +192,15 @@ def run_ros_episode(
     domain_id: int | None = None,
     log_dir: str | Path | None = None,
     voxel_hosting: str = "host",
+    same_process: bool = False,
 ) -> dict:
     """Run ``spec`` through the graph; return the ``vsr simulate`` JSON (same floats).
 
     ``centralized``: sim_node + central_controller_node. ``homo-distributed`` /
     ``hetero-distributed``: sim_node with per-voxel actuation and one voxel controller node per
-    voxel (``voxel_hosting``, :data:`VOXEL_HOSTING`). ``spec.record``: the sim node writes the bag.
+    voxel (``voxel_hosting``, :data:`VOXEL_HOSTING`). ``same_process``: the sim node runs in the
+    controller process (not with one process per voxel). ``spec.record``: the sim node writes
+    the bag.
     """
     if spec.controller not in ("centralized", *DISTRIBUTED):
         raise VsrInputError(
@@ -204,6 +209,9 @@ def run_ros_episode(
         )
     if voxel_hosting not in VOXEL_HOSTING:
         raise VsrInputError(f"voxel hosting {voxel_hosting!r}: allowed {', '.join(VOXEL_HOSTING)}")
+    if same_process and spec.controller in DISTRIBUTED and voxel_hosting == "process":
+        raise VsrInputError("the sim node can share a process with the controllers only when "
+                            "they are in one process: not with one process per voxel")
     if spec.controller in DISTRIBUTED and spec.signal_update != "delayed":
         raise VsrInputError("--backend ros supports the delayed signal update only")
     from vsr_evolution_pkg.episodes import bag_run_metadata, build_neural_controller
@@ -259,8 +267,11 @@ def run_ros_episode(
                             "prune_scope": prune.scope}  # fmt: skip
         voxels = list(morphology.voxels) if distributed else []
         nodes: list[NodeProcess] = []
+        if same_process:  # one command line: each node in the process reads its own keys
+            ctrl_params |= sim_params | {"with_sim": True}
         try:
-            nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs))
+            if not same_process:
+                nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs))
             if not distributed:
                 nodes.append(start_node("vsr_controller_pkg", "central_controller_node",
                                         ctrl_params, env, logs))  # fmt: skip

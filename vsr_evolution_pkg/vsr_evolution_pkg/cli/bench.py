@@ -47,8 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="A 60 s biped-4x3 episode (random MLP, flat) through the ROS 2 graph in "
         "lockstep, best of --repeats: centralized (sim_node + central_controller_node, two "
         "processes), distributed (sim_node + 10 homo-distributed voxel controller nodes hosted "
-        "in one process), the centralized episode in-process, and transport: a raw two-process "
-        "ping-pong of the same messages (the ceiling of lockstep on this machine now).",
+        "in one process), each also *_same_process (the sim node inside the controller "
+        "process: vsr episode --same-process), the centralized episode in-process, and "
+        "transport: a raw two-process ping-pong of the same messages (the ceiling of lockstep "
+        "on this machine now).",
     )  # fmt: skip
     ros.add_argument("--repeats", type=positive_int, default=2, help="best of N (default: 2)")
     ros.add_argument("--duration", type=float, default=60.0, help="default: %(default)s s")
@@ -109,7 +111,7 @@ def run_ros(args: argparse.Namespace) -> int:
         print_json(result)
     else:
         for name, r in result.items():
-            print(f"{name:12s} " + ("not available" if r is None else
+            print(f"{name:24s} " + ("not available" if r is None else
                                     f"{r['steps_per_s']:9,.0f} steps/s ({r['steps']} steps in "
                                     f"{r['wall_s']:.2f} s)"))
     return 0

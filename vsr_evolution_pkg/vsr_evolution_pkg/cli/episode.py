@@ -40,10 +40,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
                         "derived from the process id)")
+    # ros_episode.VOXEL_HOSTING (spelled out: importing ros_episode costs 1.3 s; a test compares)
     parser.add_argument("--voxel-nodes", choices=("host", "process"), default="host",
                         help="distributed controllers: host = all voxel nodes in one process on "
                         "one executor (faster), process = one process per voxel; default: "
                         "%(default)s")
+    parser.add_argument("--same-process", action="store_true",
+                        help="run the sim node inside the controller process (its with_sim "
+                        "parameter): the same topics and services, the fastest lockstep; not "
+                        "with --voxel-nodes process")
     parser.add_argument("--log-dir", default=None, metavar="DIR",
                         help="ROS_LOG_DIR and node output of the run (default: a temporary dir)")
     add_json_argument(parser)
@@ -64,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
                 spec, actuation_timeout_s=args.actuation_timeout,
                 graph_timeout_s=args.graph_timeout, domain_id=args.domain_id,
                 log_dir=args.log_dir, voxel_hosting=args.voxel_nodes,
+                same_process=args.same_process,
             )  # fmt: skip
         except RosEpisodeError as exc:
             print(f"vsr: error: episode through the ROS 2 graph failed: {exc}", file=sys.stderr)
