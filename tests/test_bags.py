@@ -286,7 +286,7 @@ def test_signal_inside_the_mcap_writer_waits_for_the_record(
     steps_written = 0
     with (
         pytest.raises(KeyboardInterrupt, match=f"signal {int(sig)}"),
-        BagWriter(path, signals=True) as bag,
+        BagWriter(path, hold=(signal.SIGINT, signal.SIGTERM)) as bag,
     ):
         inner = bag._writer
         real = getattr(inner, during)

@@ -166,10 +166,12 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     assert node.proc.poll() is None
 
 
-def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_sigterm(
-        ros, tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_signal(
+        ros, tmp_path: Path, sig: signal.Signals) -> None:
     """Realtime mode steps with no controller at all (zero actuation); a viewer gets markers
-    (terrain and voxels), snapshots and the latched metadata; SIGTERM leaves a readable bag."""
+    (terrain and voxels), snapshots and the latched metadata; SIGTERM or SIGINT (which rclpy
+    turns into a KeyboardInterrupt inside a callback) leaves a readable bag."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Float64MultiArray, String
     from visualization_msgs.msg import MarkerArray
@@ -197,8 +199,8 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_sigter
     assert snapshots[-1].layout.dim[0].label == "voxel" and snapshots[-1].layout.data_offset == 1
     status = json.loads(ros.call("status").message)
     assert status["mode"] == "realtime" and status["recording"]
-    sim.proc.send_signal(signal.SIGTERM)
-    sim.proc.wait(timeout=10.0)
+    sim.proc.send_signal(sig)
+    assert sim.proc.wait(timeout=10.0) == 0
     rec = read_bag(bag)
     assert rec.n_steps > 10 and rec.t[0] == 0.0 and np.all(np.diff(rec.t) > 0)
     assert np.all(rec.actuation[0] == 0.0)  # (later rows: whatever valid actuation came in)

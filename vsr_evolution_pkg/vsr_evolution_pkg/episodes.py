@@ -7,6 +7,7 @@ the nodes, so that every front end runs exactly the same episode for the same fl
 from __future__ import annotations
 
 import argparse
+import signal
 from collections.abc import Callable
 from contextlib import ExitStack
 from dataclasses import dataclass
@@ -273,7 +274,7 @@ def simulate_recorded(
         if bag is not None:
             from vsr_sim_pkg.bag_writer import BagRecorder, BagWriter, StepWriter, run_metadata
 
-            writer = stack.enter_context(BagWriter(bag, signals=True))
+            writer = stack.enter_context(BagWriter(bag, hold=(signal.SIGINT, signal.SIGTERM)))
             meta = run_metadata(morphology, sensors, terrain, bag_run_metadata(spec, genome))
             steps = StepWriter(writer, sensors, terrain, meta)
             recorder = BagRecorder(world, steps)

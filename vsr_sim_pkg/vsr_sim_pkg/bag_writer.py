@@ -8,10 +8,12 @@ on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
   exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an
   exception, which leaves an MCAP without summary and no ``metadata.yaml``): an interrupted run
   leaves a valid bag of the steps so far, marked ``vsr.complete: "false"``.
-* ``BagWriter(path, signals=True)`` (for a CLI's main thread; nodes leave signals to rclpy)
-  turns SIGINT/SIGTERM into a ``KeyboardInterrupt`` raised *between* two messages, never inside
-  rosbags' MCAP writer or its close: a signal landing mid-record would leave a half-written
-  record in front of the summary, i.e. a bag no reader can open.
+* ``BagWriter(path, hold=(signal.SIGINT, …))`` turns those signals into a ``KeyboardInterrupt``
+  raised *between* two messages, never inside rosbags' MCAP writer or its close: a signal landing
+  mid-record would leave a half-written record in front of the summary, i.e. a bag no reader can
+  open. The CLI holds SIGINT and SIGTERM; the sim node holds SIGINT only (rclpy's own SIGINT
+  handler passes it on to Python as a ``KeyboardInterrupt``, while its SIGTERM handler just shuts
+  the context down, which is safe). Handlers belong to the main thread: elsewhere nothing is held.
 * :class:`StepWriter` writes one robot's steps; :class:`BagRecorder` is a
   :class:`~vsr_sim_pkg.recording.Recorder` that also streams each step;
   :func:`write_recording` converts a finished :class:`~vsr_sim_pkg.recording.Recording`.
@@ -53,7 +55,7 @@ class BagWriter:
     message and stores it with timestamp = sim time in ns.
     """
 
-    def __init__(self, path: str | Path, *, signals: bool = False) -> None:
+    def __init__(self, path: str | Path, *, hold: tuple[int, ...] = ()) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
         from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
@@ -69,14 +71,15 @@ class BagWriter:
         self._open = False
         self._writing = False
         self._pending: int | None = None  # a signal that arrived during a write
-        self._signals = signals
+        self._hold = tuple(hold)
         self._previous_handlers: dict[int, Any] = {}
         self.messages = 0
 
     def open(self) -> BagWriter:
-        """Create the bag directory and its MCAP file."""
+        """Create the bag directory and its MCAP file (and hold the ``hold`` signals)."""
         self._writer.open()
         self._open = True
+        self._hold_signals()
         return self
 
     def write(self, topic_name: str, msg: Any, t: float) -> None:
@@ -105,7 +108,7 @@ class BagWriter:
 
     def _hold_signals(self) -> None:
         """Install the handler that raises SIGINT/SIGTERM between writes (main thread only)."""
-        if not self._signals or threading.current_thread() is not threading.main_thread():
+        if not self._hold or threading.current_thread() is not threading.main_thread():
             return
 
         def handler(signum: int, _frame: object) -> None:
@@ -114,7 +117,7 @@ class BagWriter:
             else:
                 raise KeyboardInterrupt(f"signal {signum}")
 
-        for s in (signal.SIGINT, signal.SIGTERM):
+        for s in self._hold:
             self._previous_handlers[s] = signal.signal(s, handler)
 
     def _release_signals(self) -> None:
@@ -129,7 +132,7 @@ class BagWriter:
             self._writer.set_custom_data(f"{CUSTOM_PREFIX}{key}", text)
 
     def close(self) -> None:
-        """Write the MCAP summary and metadata.yaml; idempotent."""
+        """Write the MCAP summary and metadata.yaml, give the signals back; idempotent."""
         if self._open:
             self._open = False
             self._writing = True  # a signal now waits until the summary is written
@@ -137,12 +140,11 @@ class BagWriter:
                 self._writer.close()
             finally:
                 self._writing = False
+                self._release_signals()
             self._raise_pending()
 
     def __enter__(self) -> BagWriter:
-        self.open()
-        self._hold_signals()
-        return self
+        return self.open()
 
     def __exit__(
         self,
@@ -161,8 +163,6 @@ class BagWriter:
                 self._writer.abort()
             if exc_type is None:
                 raise
-        finally:
-            self._release_signals()
 
 
 def run_metadata(

@@ -56,6 +56,7 @@ every voxel's sensors and actuation), so no state is lost to discovery; callers 
 from __future__ import annotations
 
 import json
+import signal
 import time
 from pathlib import Path
 from typing import Any
@@ -290,7 +291,9 @@ class SimNode(Node):
 
         self._episodes += 1
         path = self.record if self._episodes == 1 else f"{self.record}-{self._episodes}"
-        self._bag = BagWriter(path).open()
+        # rclpy passes SIGINT on to Python as a KeyboardInterrupt in whatever callback runs: hold
+        # it while a message is being written (SIGTERM only shuts the context down: no need)
+        self._bag = BagWriter(path, hold=(signal.SIGINT,)).open()
         meta = self.metadata | ({} if self._episodes == 1 else {"episode": self._episodes})
         self._steps_writer = StepWriter(self._bag, self.layout, self.terrain, meta,
                                         marker_every=self.marker_every)  # fmt: skip
