@@ -135,9 +135,11 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     replies: list[tuple[float, int]] = []
     pub = ros.node.create_publisher(Float64MultiArray, "/vsr/voxel_0_0/sensors", qos)
-    ros.node.create_subscription(Float64MultiArray, "/vsr/voxel_0_0/actuation",
-                                 lambda m: replies.append((m.data[0], len(m.data))), qos)
-    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    sub = ros.node.create_subscription(Float64MultiArray, "/vsr/voxel_0_0/actuation",
+                                       lambda m: replies.append((m.data[0], len(m.data))), qos)
+    # both directions matched: the node's answer to a reply-less writer would be lost
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
+                          and sub.get_publisher_count() >= 1)  # fmt: skip
     n = parse_sensor_config("uniform", parse_morphology("biped-4x3")).readings_per_voxel[0]
     pub.publish(array_cdr(1 / 60, np.zeros(n), ("r",)))  # first step: signals are zeros
     assert ros.spin_until(lambda: replies)

@@ -76,9 +76,11 @@ def test_prune_service_answers_failures_and_the_node_keeps_running(ros) -> None:
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     replies: list[float] = []
     pub = ros.node.create_publisher(Float64MultiArray, "/vsr/readings", qos)
-    ros.node.create_subscription(Float64MultiArray, "/vsr/actuation",
-                                 lambda m: replies.append(m.data[0]), qos)  # fmt: skip
-    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    sub = ros.node.create_subscription(Float64MultiArray, "/vsr/actuation",
+                                       lambda m: replies.append(m.data[0]), qos)  # fmt: skip
+    # both directions matched: the node's answer to a reply-less writer would be lost
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
+                          and sub.get_publisher_count() >= 1)  # fmt: skip
     pub.publish(array_cdr(1 / 60, np.zeros(n), ("reading",)))
     assert ros.spin_until(lambda: replies)
     assert replies == [1 / 60]  # the actuation answers the same sim time
@@ -168,7 +170,7 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     while not ros.call("start").success:
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
-    assert ros.spin_until(lambda: readings)
+    assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
     t = readings[-1]
     pub.publish(array_cdr(t, np.zeros(3), ("voxel",)))  # wrong length
     pub.publish(array_cdr(t, np.full(10, np.nan), ("voxel",)))  # NaN
