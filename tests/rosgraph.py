@@ -59,6 +59,10 @@ def run_vsr(args: list[str], env: dict[str, str] | None = None, timeout: float =
                           cwd=ROOT, env=env)  # fmt: skip
 
 
+#: Seconds without an answer after which :meth:`RosHarness.call` asks a status service again.
+RESEND_S = 2.0
+
+
 class RosHarness:
     """A private domain: the env for node processes, and a test node in its own context."""
 
@@ -96,13 +100,23 @@ class RosHarness:
         return True
 
     def call(self, name: str, timeout_s: float = 15.0) -> Any:
-        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer."""
+        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer.
+
+        A status service (read-only) is asked again every :data:`RESEND_S` without an answer:
+        ``service_is_ready`` sees only the client's side of discovery, and the server drops a
+        response whose reader it has not matched yet (Fast DDS waits 100 ms for it), which
+        happened under CI load. Other services change state, so they are asked once.
+        """
         from std_srvs.srv import Trigger
 
         client = self.node.create_client(Trigger, f"/vsr/{name}")
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
+        resend = RESEND_S if name.endswith("status") else timeout_s
+        deadline = time.monotonic() + timeout_s
         fut = client.call_async(Trigger.Request())
-        assert self.spin_until(fut.done, timeout_s), f"no answer from {name}"
+        while not self.spin_until(fut.done, min(resend, max(0.0, deadline - time.monotonic()))):
+            assert time.monotonic() < deadline, f"no answer from {name}"
+            fut = client.call_async(Trigger.Request())
         return fut.result()
 
     def close(self) -> None:
