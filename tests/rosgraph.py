@@ -59,10 +59,6 @@ def run_vsr(args: list[str], env: dict[str, str] | None = None, timeout: float =
                           cwd=ROOT, env=env)  # fmt: skip
 
 
-#: Seconds without an answer after which :meth:`RosHarness.call` asks a status service again.
-RESEND_S = 2.0
-
-
 class RosHarness:
     """A private domain: the env for node processes, and a test node in its own context."""
 
@@ -100,24 +96,15 @@ class RosHarness:
         return True
 
     def call(self, name: str, timeout_s: float = 15.0) -> Any:
-        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer.
-
-        A status service (read-only) is asked again every :data:`RESEND_S` without an answer:
-        ``service_is_ready`` sees only the client's side of discovery, and the server drops a
-        response whose reader it has not matched yet (Fast DDS waits 100 ms for it), which
-        happened under CI load. Other services change state, so they are asked once.
-        """
+        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer (a lost
+        answer of a read-only service is asked for again: ``GraphSession.call_triggers``)."""
         from std_srvs.srv import Trigger
 
         client = self.node.create_client(Trigger, f"/vsr/{name}")
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
-        resend = RESEND_S if name.endswith("status") else timeout_s
-        deadline = time.monotonic() + timeout_s
-        fut = client.call_async(Trigger.Request())
-        while not self.spin_until(fut.done, min(resend, max(0.0, deadline - time.monotonic()))):
-            assert time.monotonic() < deadline, f"no answer from {name}"
-            fut = client.call_async(Trigger.Request())
-        return fut.result()
+        (answer,) = self.session.call_triggers([client], timeout_s)
+        assert answer is not None, f"no answer from {name}"
+        return answer
 
     def close(self) -> None:
         for p in self.procs:

@@ -196,3 +196,36 @@ def test_message_time_reads_the_sim_time_of_every_stamped_layout() -> None:
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))
+
+
+class _LossyClient:
+    """A Trigger client whose first ``lost`` answers never come (a dropped response)."""
+
+    def __init__(self, srv_name: str, lost: int) -> None:
+        self.srv_name, self.lost, self.calls = srv_name, lost, 0
+
+    def call_async(self, request):
+        from rclpy.task import Future
+        from std_srvs.srv import Trigger
+
+        self.calls += 1
+        future = Future()
+        if self.calls > self.lost:
+            future.set_result(Trigger.Response(success=True, message=str(self.calls)))
+        return future
+
+
+def test_call_triggers_asks_a_read_only_service_again(monkeypatch) -> None:
+    """A lost status answer is asked for again; a lost start is not (it changes state)."""
+    from vsr_evolution_pkg import graph_tools
+    from vsr_evolution_pkg.graph_tools import GraphSession
+
+    monkeypatch.setattr(graph_tools, "RESEND_S", 0.1)
+    status = _LossyClient("/vsr/voxel_0_0/controller_status", lost=2)
+    start = _LossyClient("/vsr/start", lost=1)
+    waits: list[None] = []
+    with GraphSession("resend_test", signal_handlers=False) as session:
+        answers = session.call_triggers([status, start], 1.0, lambda: waits.append(None))
+    assert answers[0].success and answers[0].message == "3" and status.calls == 3
+    assert answers[1] is None and start.calls == 1
+    assert waits  # on_wait ran between spins

@@ -5,7 +5,9 @@ are rebuilt here on rclpy's graph API. Everything spins an ``EventsExecutor`` wi
 (ROS2-NOTES.md: without one it hangs) and waits on the graph (publisher counts, service
 readiness) rather than on fixed sleeps.
 
-* :class:`GraphSession`: one private context + node + executor, closed on exit.
+* :class:`GraphSession`: one private context + node + executor, closed on exit; its
+  :meth:`~GraphSession.call_triggers` calls ``std_srvs/Trigger`` services, asking a read-only
+  one again when its answer was lost.
 * :func:`message_class` turns ``pkg/msg/Type`` (or ``pkg/Type``) into the rclpy class.
 * :func:`offered_qos` makes a subscription that matches what the publishers offer (a best-effort
   publisher never reaches a reliable subscription; a transient-local one replays its latched
@@ -24,6 +26,12 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+
+#: Seconds without an answer after which :meth:`GraphSession.call_triggers` asks a read-only
+#: service again.
+RESEND_S = 2.0
+#: Services that only report (asking twice changes nothing), by the last part of their name.
+READ_ONLY_SERVICES = ("status", "controller_status", "trajectory")
 
 
 class GraphSession:
@@ -62,6 +70,34 @@ class GraphSession:
             raise VsrInputError(f"{what} did not answer within {seconds:g} s")
         return future.result()
 
+    def call_triggers(self, clients: list[Any], timeout_s: float,
+                      on_wait: Callable[[], None] = lambda: None) -> list[Any]:  # fmt: skip
+        """Call the ``std_srvs/Trigger`` ``clients`` at once; their answers (None: none came).
+
+        A read-only service (:data:`READ_ONLY_SERVICES`) without an answer after
+        :data:`RESEND_S` is asked again: ``service_is_ready`` sees only this side of discovery,
+        and a server drops a response whose reader it has not matched yet (Fast DDS waits
+        100 ms for it; seen under CI load). The others change state (start, resume, prune), so
+        they are asked once. ``on_wait`` runs between spins (e.g. to check node processes).
+        """
+        from std_srvs.srv import Trigger
+
+        request = Trigger.Request()
+        futures = [c.call_async(request) for c in clients]
+        deadline = time.monotonic() + timeout_s
+        resend_at = time.monotonic() + RESEND_S
+        while not all(f.done() for f in futures):
+            now = time.monotonic()
+            if now > deadline:
+                break
+            if now > resend_at:
+                resend_at = now + RESEND_S
+                futures = [f if f.done() or not _read_only(c.srv_name) else c.call_async(request)
+                           for c, f in zip(clients, futures)]  # fmt: skip
+            on_wait()
+            self.executor.spin_once(timeout_sec=0.05)
+        return [f.result() if f.done() else None for f in futures]
+
     def topic_type(self, topic: str, seconds: float) -> str:
         """The type of ``topic`` once a publisher of it is seen (error after ``seconds``)."""
         found: dict[str, str] = {}
@@ -90,6 +126,10 @@ class GraphSession:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _read_only(service: str) -> bool:
+    return service.rsplit("/", 1)[-1] in READ_ONLY_SERVICES
 
 
 def message_class(type_name: str) -> Any:

@@ -43,14 +43,6 @@ from vsr_sim_pkg.errors import VsrInputError
 NAMESPACE = "/vsr"
 #: Seconds to wait for a node to exit after SIGINT before killing it.
 STOP_GRACE_S = 5.0
-#: Seconds without an answer after which a read-only service is asked again.
-RESEND_S = 2.0
-#: Services that only report (asking twice changes nothing), by the last part of their name.
-READ_ONLY_SERVICES = ("status", "controller_status", "trajectory")
-
-
-def _read_only(service: str) -> bool:
-    return service.rsplit("/", 1)[-1] in READ_ONLY_SERVICES
 
 #: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
 #: cross-process discovery went from ~3 s to ~0.6 s).
@@ -406,31 +398,15 @@ class _Orchestrator:
         return self.call_all([name], timeout_s)[0]
 
     def call_all(self, names: list[str], timeout_s: float = 10.0) -> list:
-        """Call several Trigger services at once (the voxel nodes answer in parallel).
-
-        A read-only service (:data:`READ_ONLY_SERVICES`) without an answer after
-        :data:`RESEND_S` is asked again: ``service_is_ready`` sees only this side of discovery,
-        and a server drops a response whose reader it has not matched yet (Fast DDS waits
-        100 ms for it). The others change state (start, resume, prune), so they are asked once.
-        """
-        request = self.trigger.Request()
-        futures = [self.clients[n].call_async(request) for n in names]
-        deadline = time.monotonic() + timeout_s
-        resend_at = time.monotonic() + RESEND_S
-        while not all(f.done() for f in futures):
-            now = time.monotonic()
-            if now > deadline:
-                missing = [n for n, f in zip(names, futures) if not f.done()]
-                raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for the "
-                                      f"answer of {', '.join(missing)}")  # fmt: skip
-            if now > resend_at:
-                resend_at = now + RESEND_S
-                futures = [f if f.done() or not _read_only(n)
-                           else self.clients[n].call_async(request)
-                           for n, f in zip(names, futures)]  # fmt: skip
-            self._check_nodes()
-            self.executor.spin_once(timeout_sec=0.05)
-        return [f.result() for f in futures]
+        """Call several Trigger services at once (the voxel nodes answer in parallel); a lost
+        answer of a read-only one is asked for again (:meth:`GraphSession.call_triggers`)."""
+        answers = self.session.call_triggers([self.clients[n] for n in names], timeout_s,
+                                             self._check_nodes)  # fmt: skip
+        missing = [n for n, a in zip(names, answers) if a is None]
+        if missing:
+            raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for the answer of "
+                                  f"{', '.join(missing)}")
+        return answers
 
     def _controller_statuses(self) -> list[dict]:
         return [json.loads(a.message) for a in self.call_all(self.status_services)]
