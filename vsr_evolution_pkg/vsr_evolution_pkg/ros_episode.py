@@ -43,6 +43,9 @@ from vsr_sim_pkg.errors import VsrInputError
 NAMESPACE = "/vsr"
 #: Seconds to wait for a node to exit after SIGINT before killing it.
 STOP_GRACE_S = 5.0
+#: Seconds to wait for the answer of ``start`` before asking the sim's status whether it started
+#: (an answer can be lost while discovery completes; asking ``start`` twice would refuse).
+START_ANSWER_S = 2.0
 
 #: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
 #: cross-process discovery went from ~3 s to ~0.6 s).
@@ -428,11 +431,18 @@ class _Orchestrator:
             self._pause(0.05)
         deadline = time.monotonic() + g
         while True:  # the sim accepts once it has matched the controllers itself
-            answer = self.call("start")
-            if answer.success:
+            (answer,) = self.session.call_triggers([self.clients["start"]], START_ANSWER_S,
+                                                   self._check_nodes)  # fmt: skip
+            if answer is None:  # lost (see call_triggers), or not sent: the sim's state tells
+                if json.loads(self.call("status").message)["state"] != "idle":
+                    break
+                message = "no answer to start"
+            elif answer.success:
                 break
+            else:
+                message = answer.message
             if time.monotonic() > deadline:
-                raise RosEpisodeError(f"the sim node did not start: {answer.message}")
+                raise RosEpisodeError(f"the sim node did not start: {message}")
             self._pause(0.05)
         start = time.perf_counter()
         pruned_at = None
