@@ -14,7 +14,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -88,12 +87,7 @@ class RosHarness:
         return p
 
     def spin_until(self, done: Any, timeout_s: float = 15.0) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.02)
-        return True
+        return self.session.spin_for(timeout_s, done)
 
     def call(self, name: str, timeout_s: float = 15.0) -> Any:
         """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer (a lost

@@ -55,13 +55,17 @@ class GraphSession:
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def spin_for(self, seconds: float, done: Callable[[], bool] = lambda: False) -> bool:
-        """Spin until ``done()`` (True) or for ``seconds`` (False)."""
+    def spin_for(self, seconds: float, done: Callable[[], bool] = lambda: False,
+                 on_wait: Callable[[], None] = lambda: None) -> bool:  # fmt: skip
+        """Spin until ``done()`` (True) or for ``seconds`` (False); ``on_wait`` runs before each
+        spin (e.g. to check node processes, raising if one died)."""
         deadline = time.monotonic() + seconds
         while not done():
-            if time.monotonic() >= deadline:
+            left = deadline - time.monotonic()
+            if left <= 0.0:
                 return False
-            self.executor.spin_once(timeout_sec=0.05)
+            on_wait()
+            self.executor.spin_once(timeout_sec=min(0.05, left))
         return True
 
     def wait_future(self, future: Any, seconds: float, what: str) -> Any:
@@ -84,18 +88,17 @@ class GraphSession:
 
         request = Trigger.Request()
         futures = [c.call_async(request) for c in clients]
-        deadline = time.monotonic() + timeout_s
-        resend_at = time.monotonic() + RESEND_S
-        while not all(f.done() for f in futures):
-            now = time.monotonic()
-            if now > deadline:
-                break
-            if now > resend_at:
-                resend_at = now + RESEND_S
-                futures = [f if f.done() or not _read_only(c.srv_name) else c.call_async(request)
-                           for c, f in zip(clients, futures)]  # fmt: skip
+        resend_at = [time.monotonic() + RESEND_S]
+
+        def resend_and_wait() -> None:
+            if time.monotonic() > resend_at[0]:
+                resend_at[0] = time.monotonic() + RESEND_S
+                for i, (c, f) in enumerate(zip(clients, futures)):
+                    if not f.done() and _read_only(c.srv_name):
+                        futures[i] = c.call_async(request)
             on_wait()
-            self.executor.spin_once(timeout_sec=0.05)
+
+        self.spin_for(timeout_s, lambda: all(f.done() for f in futures), resend_and_wait)
         return [f.result() if f.done() else None for f in futures]
 
     def topic_type(self, topic: str, seconds: float) -> str:

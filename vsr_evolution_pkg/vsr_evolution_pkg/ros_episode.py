@@ -390,12 +390,8 @@ class _Orchestrator:
                     + (f": {node.tail()}" if node.tail() else ""))
 
     def _spin_until(self, done, timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not done():
-            if time.monotonic() > deadline:
-                raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for {what}")
-            self._check_nodes()
-            self.executor.spin_once(timeout_sec=0.05)
+        if not self.session.spin_for(timeout_s, done, self._check_nodes):
+            raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for {what}")
 
     def call(self, name: str, timeout_s: float = 10.0):
         return self.call_all([name], timeout_s)[0]
@@ -492,10 +488,7 @@ class _Orchestrator:
                 "controller": controller}
 
     def _pause(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self._check_nodes()
-            self.executor.spin_once(timeout_sec=max(0.0, min(0.05, end - time.monotonic())))
+        self.session.spin_for(seconds, on_wait=self._check_nodes)
 
     def close(self) -> None:
         self.session.close()
