@@ -6,6 +6,13 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Tests assert behaviour, never speed: no per-example deadline and no "too slow" health check,
+# which a loaded machine (CI beside other work) trips at random.
+settings.register_profile(
+    "vsr", deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True)
+settings.load_profile("vsr")
 
 
 @pytest.fixture

@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
+
 # Range reduction exp(y) = 2^k·exp(r), |r| <= ln2/2, and a degree-13 Taylor polynomial:
 # |relative error| < 3e-16 (tests compare with math.tanh).
 _LOG2E = 1.4426950408889634

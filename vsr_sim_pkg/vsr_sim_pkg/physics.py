@@ -26,6 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
+from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
 from vsr_sim_pkg.numerics import tanh as _tanh
 
 SLOT_AREA, SLOT_TOUCH, SLOT_VEL_X, SLOT_VEL_Y, SLOT_VISION = 0, 1, 2, 3, 4

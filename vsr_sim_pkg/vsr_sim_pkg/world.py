@@ -201,9 +201,11 @@ class BatchWorld:
 
     def advance(self, actuation: np.ndarray) -> None:
         """The physics half of :meth:`step` (separate so that benchmarks can time it)."""
-        act = actuation
-        if not (isinstance(act, np.ndarray) and act.dtype == np.float64):
-            act = np.asarray(act, dtype=np.float64)
+        act = np.asarray(actuation, dtype=np.float64)
+        if not (act.flags.c_contiguous and act.flags.writeable):
+            # one kernel signature (C-contiguous, writeable): a read-only or strided view would
+            # compile the kernel again (tens of seconds) on a path `vsr warmup` did not take
+            act = np.array(act, order="C")
         if act.shape != (self.n_robots, self.model.n_voxels):
             raise VsrInputError(
                 f"actuation of shape {act.shape}: allowed is "

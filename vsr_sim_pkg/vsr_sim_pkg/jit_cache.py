@@ -1,0 +1,119 @@
+"""Where the compiled kernels are cached: one cache per environment, found by every entry point.
+
+numba's own locators key a cache by the absolute path of the source file, so the same kernels
+imported from the source tree (editable install), from a colcon ``install/`` and from a
+site-packages copy were three caches, and a node started from a colcon install compiled for
+about 50 s on its first start. :class:`PackageCacheLocator` keys the cache by the module's path
+*inside its package* (``vsr_sim_pkg/physics.py``) under one root and checks the source by its
+content hash (not its mtime), so every copy of the same source shares one cache, compiled once
+by ``vsr warmup`` (``scripts/setup.sh`` runs it).
+
+The root is the first writable of ``$VSR_NUMBA_CACHE_DIR``, ``$NUMBA_CACHE_DIR``,
+``<sys.prefix>/var/cache/vsr-numba`` (inside the virtual environment: the nodes run with its
+interpreter whether they come from the venv or from a colcon build against it) and
+``$XDG_CACHE_HOME/vsr-numba`` (``~/.cache``). :func:`install` must run before the first
+``@njit(cache=True)`` of the project is decorated: the modules with kernels import this one
+first.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+#: The packages whose kernels this locator caches (any other code keeps numba's locators).
+PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
+
+
+def cache_roots() -> list[Path]:
+    """The candidate cache roots, in order of preference."""
+    roots = [os.environ.get(name) for name in ("VSR_NUMBA_CACHE_DIR", "NUMBA_CACHE_DIR")]
+    out = [Path(r) for r in roots if r]
+    out.append(Path(sys.prefix) / "var" / "cache" / "vsr-numba")
+    xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    out.append(Path(xdg) / "vsr-numba")
+    return out
+
+
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError:
+        return False
+    return True
+
+
+_ROOT: list[Path | None] = []
+
+
+def cache_root() -> Path | None:
+    """The cache root in use (the first writable candidate; None: numba's own locators)."""
+    if not _ROOT:
+        _ROOT.append(next((r for r in cache_roots() if _writable(r)), None))
+    return _ROOT[0]
+
+
+def package_subpath(py_file: str) -> str | None:
+    """``vsr_sim_pkg`` for ``…/vsr_sim_pkg/physics.py`` (the directory inside the package), or
+    None for a file outside :data:`PACKAGES`."""
+    parts = Path(os.path.abspath(py_file)).parts
+    for i in range(len(parts) - 2, -1, -1):
+        if parts[i] in PACKAGES:
+            return os.path.join(*parts[i:-1])
+    return None
+
+
+@functools.cache
+def _content_hash(path: str) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _locator_class() -> type:
+    from numba.core import caching
+
+    base = getattr(caching, "UserProvidedCacheLocator", None) or caching._UserProvidedCacheLocator
+
+    class PackageCacheLocator(base):  # type: ignore[misc, valid-type]
+        """numba's user-provided-directory locator, with a package-relative subpath."""
+
+        def __init__(self, py_func, py_file) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = str(cache_root() / package_subpath(py_file))
+
+        def get_source_stamp(self):
+            # the content, not the mtime: a copied source (colcon install) is the same source
+            return _content_hash(self._py_file)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if cache_root() is None or package_subpath(py_file) is None:
+                return None
+            if not os.path.exists(py_file):
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    return PackageCacheLocator
+
+
+def install() -> None:
+    """Put :class:`PackageCacheLocator` first in numba's locator list (idempotent)."""
+    from numba.core import caching
+
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl
+    if any(c.__name__ == "PackageCacheLocator" for c in impl._locator_classes):
+        return
+    impl._locator_classes.insert(0, _locator_class())
+
+
+install()
