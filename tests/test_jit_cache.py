@@ -82,7 +82,8 @@ def test_a_copied_package_shares_the_cache(tmp_path: Path) -> None:
         "from vsr_sim_pkg.terrain import build_terrain\n"
         "from vsr_sim_pkg.world import BatchWorld\n"
         "m = parse_morphology('biped-4x3')\n"
-        "w = BatchWorld(m, parse_sensor_config('spined-touch-sighted', m), [build_terrain('flat')])\n"
+        "s = parse_sensor_config('spined-touch-sighted', m)\n"
+        "w = BatchWorld(m, s, [build_terrain('flat')])\n"
         "w.step(np.zeros((1, m.n_voxels))); w.penetration_depth()\n"
     )
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
