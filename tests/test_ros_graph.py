@@ -248,13 +248,18 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
                                "voxel_3_2/controller_status")):  # fmt: skip
         path = tmp_path / "install" / pkg / "lib" / pkg / exe
         assert os.access(path, os.X_OK), path
-        proc = subprocess.Popen([str(path)], env=ros.env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)  # fmt: skip
+        out = tmp_path / f"{exe}.out"
+        with out.open("wb") as fh:  # NUMBA_DEBUG_CACHE: a compile prints "data saved"
+            proc = subprocess.Popen([str(path)], env=dict(ros.env, NUMBA_DEBUG_CACHE="1"),
+                                    stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
         try:
             assert ros.call(service, timeout_s=20).success
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=5)
+        log = out.read_text(errors="replace")
+        assert "data saved" not in log, log[-2000:]
+        assert "data loaded" in log or pkg != "vsr_sim_pkg", log[-2000:]  # the sim's kernels
 
 
 def test_parse_array_cdr_reads_any_float64_multiarray() -> None:
