@@ -216,3 +216,62 @@ def test_dask_worker_lost_mid_run_is_retried(tmp_path: Path) -> None:
     assert box["summary"]["ran"] == 1
     assert (tmp_path / "dask" / "results.csv").read_text() == \
         (tmp_path / "ref" / "results.csv").read_text()
+
+
+_INTERRUPTIBLE = '''
+import sys
+from dataclasses import replace
+from vsr_evolution_pkg.campaigns import SCALES, run_campaign
+from vsr_sim_pkg.processes import sigterm_interrupts
+scale = replace(SCALES["test"], generations=int(sys.argv[2]))
+with sigterm_interrupts():  # as the vsr CLI does
+    run_campaign("rq1", scale, sys.argv[1], workers=2, progress=False)
+'''
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
+def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: str,
+                                                                         tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the whole process group) or SIGTERM (to the parent only) of a campaign
+    with 2 workers: it exits within 10 s, no worker is left, and running it again gives the
+    results.csv of an uninterrupted campaign."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    psutil = pytest.importorskip("psutil")
+    gens = 30
+    out = tmp_path / "interrupted"
+    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTIBLE, str(out), str(gens)],
+                            start_new_session=True, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not any(len(h.read_text().splitlines()) >= 4
+                      for h in out.glob("runs/*/history.csv")):  # fmt: skip
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "no run got going"
+            time.sleep(0.1)
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert workers, "no worker processes"
+        sent = time.monotonic()
+        if how == "ctrl-c":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)
+        assert time.monotonic() - sent < 10
+        _, alive = psutil.wait_procs(workers, timeout=5)
+        assert not alive, f"workers left running: {alive}"
+        assert proc.returncode != 0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert not (out / "results.csv").exists()  # it really was interrupted
+    scale = replace(TEST, generations=gens)
+    run_campaign("rq1", scale, out, workers=2, progress=False)
+    run_campaign("rq1", scale, tmp_path / "ref", progress=False)
+    assert (out / "results.csv").read_text() == (tmp_path / "ref" / "results.csv").read_text()

@@ -136,10 +136,10 @@ def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> N
 
     real = re_mod.start_node
 
-    def start_broken(package, exe, params, env, logs):
+    def start_broken(package, exe, params, env, logs, **kwargs):
         if exe == "central_controller_node":
             params = dict(params, morphology="no-such-shape")  # dies while starting
-        return real(package, exe, params, env, logs)
+        return real(package, exe, params, env, logs, **kwargs)
 
     monkeypatch.setattr(re_mod, "start_node", start_broken)
     from vsr_evolution_pkg.episodes import EpisodeSpec

@@ -50,7 +50,10 @@ class ControllerNode(Node):
         self.declare_parameter("prune_criterion", "", dyn)
         self.declare_parameter("prune_rate", 0.0, dyn)
         self.declare_parameter("prune_scope", "network", dyn)
+        self.declare_parameter("run_id", "", ParameterDescriptor(
+            description="an orchestrator's run id, echoed in status answers"))
         p = self.get_parameter
+        self.run_id = str(p("run_id").value)
         self.morphology = parse_morphology(p("morphology").value)
         self.sensors = parse_sensor_config(p("sensors").value, self.morphology)
         self.layers = int(p("layers").value)
@@ -150,7 +153,8 @@ class ControllerNode(Node):
         response.success = True
         response.message = json.dumps({
             "steps": self.steps, "last_t": self.last_t, "params": self.controller.n_params,
-            "pruned": self.controller.pruned, **self._status_extra(), **self._efficiency()})
+            "pruned": self.controller.pruned, "run_id": self.run_id, **self._status_extra(),
+            **self._efficiency()})
         return response
 
     def _status_extra(self) -> dict[str, Any]:

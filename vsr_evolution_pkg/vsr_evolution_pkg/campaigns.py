@@ -41,6 +41,7 @@ import hashlib
 import json
 import os
 import shutil
+import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -418,11 +419,49 @@ def _local(tasks: list[RunTask], workers: int, done: Callable[[dict[str, Any]], 
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     # spawn: no fork of a process holding numba/threads state.
-    with ProcessPoolExecutor(max_workers=workers,
-                             mp_context=multiprocessing.get_context("spawn")) as pool:
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
+                               initargs=(os.getpid(),),
+                               mp_context=multiprocessing.get_context("spawn"))  # fmt: skip
+    futures = []
+    try:
         futures = [pool.submit(execute_run, task) for task in tasks]
         for future in as_completed(futures):
             done(future.result())
+    except BaseException:
+        # Ctrl-C, SIGTERM (the CLI's Terminated) or a failed run: queued runs must not start
+        # and running ones must stop now (the pool's own shutdown would wait for all of them).
+        # An interrupted run resumes from its last checkpoint on the next call.
+        for future in futures:
+            future.cancel()
+        _stop_workers()
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _worker_init(parent_pid: int) -> None:
+    """A campaign worker: Ctrl-C is the parent's to handle, and the worker dies with it."""
+    import signal
+
+    from vsr_sim_pkg.processes import die_with_parent
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    die_with_parent(parent_pid, signal.SIGKILL)
+
+
+def _stop_workers(grace_s: float = 3.0) -> None:
+    """Terminate this process's multiprocessing children (the pool's workers), then kill."""
+    import multiprocessing
+
+    children = multiprocessing.active_children()
+    for child in children:
+        child.terminate()
+    deadline = time.monotonic() + grace_s
+    for child in children:
+        child.join(max(0.0, deadline - time.monotonic()))
+        if child.is_alive():
+            child.kill()
+            child.join()
 
 
 @contextlib.contextmanager

@@ -7,24 +7,35 @@ like ``ros2 run`` (:func:`resolve_node`): ``central_controller_node`` for ``cent
 one EventsExecutor (``voxel_hosting="host"``, the default) or one process per voxel
 (``"process"``). ``same_process`` runs the sim node inside the controller process (the ``with_sim``
 parameter of ``central_controller_node`` / ``voxel_controller_host``): the same topics and
-services, no second process to wake per lockstep step, the fastest. Everything runs in a private
-ROS domain (``ROS_DOMAIN_ID``, ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, its own ``ROS_LOG_DIR``
-and a Fast DDS profile that shortens discovery). The orchestrator waits until the graph is matched
-(the sim's ``/vsr/events`` has a publisher, every service is ready, the voxel nodes report their
-neighbours' channels matched, and ``/vsr/start`` accepts: the sim checks its own lockstep topics;
-no fixed sleeps), runs the lockstep episode, and at t_p (``--prune``) holds the sim
-(``hold_at_s``), calls every controller node's prune service and resumes, which is exactly when
-``vsr simulate`` prunes (before the controller acts on the first step with t >= t_p). The summary
-is computed from the sim's ``/vsr/trajectory`` (every step's time and centre, read once at the end)
-with the same code as ``vsr simulate``, so v_x is identical. ``--record`` is the sim node's
-``record`` parameter (the node writes the bag, with the run description of ``vsr simulate``). The
-nodes are stopped with SIGINT, then killed after 5 s.
+services, no second process to wake per lockstep step, the fastest.
+
+**A private graph.** Every run has a random ``run_id``; its nodes live in the namespace
+``/vsr/run_<run_id>`` (``/clock`` remapped into it too) and answer every status with that id,
+which the orchestrator checks. So two runs on one machine, in one ``ROS_DOMAIN_ID``, can never
+drive or hear each other's nodes. Discovery stays on the machine
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, a Fast DDS profile that shortens discovery), logs
+go to the run's ``ROS_LOG_DIR``. The nodes die with the orchestrator, however it ends: SIGINT and
+SIGTERM unwind it (nodes stopped with SIGINT, killed after 5 s), and on SIGKILL the kernel sends
+them SIGTERM (:func:`~vsr_sim_pkg.processes.die_with_parent`).
+
+**Decided by state.** The orchestrator waits until the graph is matched (the sim's ``events``
+has a publisher, every service is ready, the controller nodes report their lockstep topics, and
+a voxel node its neighbours' channels, matched; no fixed sleeps), starts the episode, and at t_p
+(``--prune``) the sim holds (``hold_at_s``); the orchestrator calls every controller node's prune
+service and resumes, which is exactly when ``vsr simulate`` prunes. Each of those requests is
+confirmed by the nodes' status, so a lost, late or duplicated answer never fails an episode that
+is in fact running or done (:class:`_Orchestrator`). Every wait derives from one setting,
+``$VSR_ROS_WAIT_S`` (default 60 s, :func:`~vsr_sim_pkg.ros_runtime.ros_wait_s`). The summary is
+computed from the sim's ``trajectory`` (every step's time and centre, read once at the end) with
+the same code as ``vsr simulate``, so v_x is identical. ``--record`` is the sim node's ``record``
+parameter (the node writes the bag, with the run description of ``vsr simulate``).
 """
 
 from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import subprocess
 import sys
@@ -38,14 +49,25 @@ import numpy as np
 from vsr_evolution_pkg.episodes import EpisodeSpec, _summarize, _velocity, pruning_windows
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.processes import child_environment
+from vsr_sim_pkg.ros_runtime import WAIT_ENV, ros_wait_s
 
-#: Namespace of the graph.
+#: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
 #: Seconds to wait for a node to exit after SIGINT before killing it.
 STOP_GRACE_S = 5.0
-#: Seconds to wait for the answer of ``start`` before asking the sim's status whether it started
-#: (an answer can be lost while discovery completes; asking ``start`` twice would refuse).
+#: Seconds to wait for the answer of a state-changing request (start, prune, resume) before
+#: asking the state whether it took effect (then, if not, the request is sent again).
 START_ANSWER_S = 2.0
+#: Seconds between two looks at the sim's status during the episode (events wake it sooner).
+STATUS_POLL_S = 1.0
+#: The sim node's services the orchestrator uses.
+SIM_SERVICES = ("start", "resume", "status", "trajectory")
+
+
+def run_namespace(run_id: str) -> str:
+    """The private namespace of one run's nodes."""
+    return f"{NAMESPACE}/run_{run_id}"
 
 #: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
 #: cross-process discovery went from ~3 s to ~0.6 s).
@@ -131,9 +153,18 @@ def default_domain_id() -> int:
 
 
 def _params(values: dict[str, object]) -> list[str]:
+    """``--ros-args -p key:=value …``; the values are YAML, so a string is quoted (a run id
+    or a one-row grid such as ``111`` would otherwise arrive as an integer)."""
     out = ["--ros-args"]
     for key, value in values.items():
-        text = repr(float(value)) if isinstance(value, float) else str(value)
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, float):
+            text = repr(value)
+        elif isinstance(value, int):
+            text = str(value)
+        else:
+            text = "'" + str(value).replace("'", "''") + "'"
         out += ["-p", f"{key}:={text}"]
     return out
 
@@ -163,19 +194,25 @@ class NodeProcess:
 
 
 def start_node(package: str, executable: str, params: dict[str, object], env: dict[str, str],
-               log_dir: Path, remap: dict[str, str] | None = None) -> NodeProcess:  # fmt: skip
+               log_dir: Path, remap: dict[str, str] | None = None,
+               namespace: str | None = None) -> NodeProcess:  # fmt: skip
     """Start ``package executable`` with ``params`` (``--ros-args -p``); output to a log file.
 
-    ``remap`` adds ``-r FROM:=TO`` rules (``__node`` renames the node: one voxel node each).
+    ``remap`` adds ``-r FROM:=TO`` rules (``__node`` renames the node: one voxel node each);
+    ``namespace`` moves every node of the process (``__ns``) and ``/clock`` below it. The
+    process dies with this one (:func:`~vsr_sim_pkg.processes.child_environment`).
     """
     argv = resolve_node(package, executable) + _params(params)
-    for old, new in (remap or {}).items():
+    rules = dict(remap or {})
+    if namespace is not None:
+        rules |= {"__ns": namespace, "/clock": f"{namespace}/clock"}
+    for old, new in rules.items():
         argv += ["-r", f"{old}:={new}"]
-    name = (remap or {}).get("__node", executable)
+    name = rules.get("__node", executable)
     log = log_dir / f"{name}.out"
     with open(log, "wb") as out:
-        proc = subprocess.Popen(argv, env=env, stdout=out, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL)  # fmt: skip
+        proc = subprocess.Popen(argv, env=child_environment(env), stdout=out,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)  # fmt: skip
     return NodeProcess(name, proc, log)
 
 
@@ -190,12 +227,13 @@ DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 def run_ros_episode(
     spec: EpisodeSpec,
     *,
-    actuation_timeout_s: float = 5.0,
-    graph_timeout_s: float = 20.0,
+    actuation_timeout_s: float | None = None,
+    graph_timeout_s: float | None = None,
     domain_id: int | None = None,
     log_dir: str | Path | None = None,
     voxel_hosting: str = "host",
     same_process: bool = False,
+    namespace: str | None = None,
 ) -> dict:
     """Run ``spec`` through the graph; return the ``vsr simulate`` JSON (same floats).
 
@@ -203,7 +241,9 @@ def run_ros_episode(
     ``hetero-distributed``: sim_node with per-voxel actuation and one voxel controller node per
     voxel (``voxel_hosting``, :data:`VOXEL_HOSTING`). ``same_process``: the sim node runs in the
     controller process (not with one process per voxel). ``spec.record``: the sim node writes
-    the bag.
+    the bag. ``graph_timeout_s`` (default ``$VSR_ROS_WAIT_S``, 60 s) bounds every wait for the
+    graph; ``actuation_timeout_s`` (default half of it) is the sim's wait for an actuation.
+    ``namespace``: where the nodes live (default: this run's own, :func:`run_namespace`).
     """
     if spec.controller not in ("centralized", *DISTRIBUTED):
         raise VsrInputError(
@@ -240,6 +280,11 @@ def run_ros_episode(
             raise VsrInputError(f"cannot record to {spec.record!r}: it exists already")
     distributed = spec.controller in DISTRIBUTED
     domain = default_domain_id() if domain_id is None else int(domain_id)
+    wait_s = ros_wait_s() if graph_timeout_s is None else float(graph_timeout_s)
+    if actuation_timeout_s is None:
+        actuation_timeout_s = max(5.0, wait_s / 2)
+    run_id = secrets.token_hex(4)
+    ns = run_namespace(run_id) if namespace is None else namespace
     with tempfile.TemporaryDirectory(prefix="vsr-ros-episode-") as tmp:
         run_dir = Path(tmp)
         logs = Path(log_dir) if log_dir is not None else run_dir / "log"
@@ -253,7 +298,7 @@ def run_ros_episode(
             "substeps": spec.substeps or 0, "actuation_timeout_s": float(actuation_timeout_s),
             "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
             "actuation_input": "voxels" if distributed else "array",
-            "publish_voxel_topics": distributed,
+            "publish_voxel_topics": distributed, "run_id": run_id,
         }
         if spec.record is not None:
             meta = run_dir / "metadata.json"
@@ -261,7 +306,7 @@ def run_ros_episode(
             sim_params |= {"record": str(Path(spec.record).resolve()), "metadata_file": str(meta)}
         ctrl_params: dict[str, object] = {
             "morphology": spec.morphology, "sensors": spec.sensors, "layers": spec.layers,
-            "genome": spec.genome or f"random:{spec.seed}", "seed": spec.seed,
+            "genome": spec.genome or f"random:{spec.seed}", "seed": spec.seed, "run_id": run_id,
         }
         if distributed:
             ctrl_params |= {"architecture": spec.controller, "nc": spec.nc}
@@ -274,21 +319,23 @@ def run_ros_episode(
             ctrl_params |= sim_params | {"with_sim": True}
         try:
             if not same_process:
-                nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs))
+                nodes.append(start_node("vsr_sim_pkg", "sim_node", sim_params, env, logs,
+                                        namespace=ns))  # fmt: skip
             if not distributed:
                 nodes.append(start_node("vsr_controller_pkg", "central_controller_node",
-                                        ctrl_params, env, logs))  # fmt: skip
+                                        ctrl_params, env, logs, namespace=ns))  # fmt: skip
             elif voxel_hosting == "host":
                 nodes.append(start_node("vsr_controller_pkg", "voxel_controller_host",
-                                        ctrl_params, env, logs))  # fmt: skip
+                                        ctrl_params, env, logs, namespace=ns))  # fmt: skip
             else:
                 for x, y in voxels:
                     nodes.append(start_node(
                         "vsr_controller_pkg", "voxel_controller_node",
                         ctrl_params | {"x": x, "y": y}, env, logs,
-                        remap={"__node": f"voxel_controller_{x}_{y}"}))
-            run = _Orchestrator(domain, profile, nodes, actuation_timeout_s, graph_timeout_s,
-                                voxels)  # fmt: skip
+                        remap={"__node": f"voxel_controller_{x}_{y}"}, namespace=ns))
+            run = _Orchestrator(domain, profile, nodes, namespace=ns, run_id=run_id,
+                                wait_s=wait_s, stall_s=float(actuation_timeout_s) + 5.0,
+                                voxels=voxels)  # fmt: skip
             try:
                 raw = run.run(prune is not None)
             finally:
@@ -335,17 +382,25 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     return summary
 
 
+
 class _Orchestrator:
     """The orchestrating node (own rclpy context) that drives one lockstep episode.
 
-    It subscribes only ``/vsr/events`` (a handful of messages per episode): the centres come
-    once at the end from the sim's ``/vsr/trajectory`` service, so the orchestrator costs the
-    lockstep loop nothing (a ``/vsr/centre`` subscription in the hot loop cost a publish and a
-    deserialisation per step, on a machine with fewer cores than processes).
+    It decides from the nodes' *state*, never from one answer: ``start``, ``prune`` and
+    ``resume`` are requests whose answer may be lost, late or (after a resend) a refusal of the
+    duplicate, so each is confirmed by asking the state (:meth:`_request`): the sim's status
+    says whether it left ``idle`` or ``held``, a controller's status whether it pruned. The
+    nodes answer with their ``run_id`` and every answer is checked against this run's, and they
+    live in this run's own namespace, so another graph on the same ``ROS_DOMAIN_ID`` can neither
+    be driven nor be heard.
+
+    It subscribes only ``events`` (a handful of messages per episode, which wake it up; the
+    status decides): the centres come once at the end from the sim's ``trajectory`` service,
+    so the orchestrator costs the lockstep loop nothing.
     """
 
-    def __init__(self, domain: int, profile: Path, nodes: list[NodeProcess],
-                 actuation_timeout_s: float, graph_timeout_s: float,
+    def __init__(self, domain: int, profile: Path, nodes: list[NodeProcess], *,
+                 namespace: str, run_id: str, wait_s: float, stall_s: float,
                  voxels: list[tuple[int, int]] | None = None) -> None:  # fmt: skip
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
@@ -357,30 +412,30 @@ class _Orchestrator:
         from vsr_sim_pkg import ros_messages as rm
 
         self.nodes = nodes
-        self.actuation_timeout_s = actuation_timeout_s
-        self.graph_timeout_s = graph_timeout_s
-        self.session = GraphSession("episode_orchestrator", namespace=NAMESPACE,
+        self.run_id = run_id
+        self.wait_s = wait_s
+        self.stall_s = stall_s
+        self.session = GraphSession("episode_orchestrator", namespace=namespace,
                                     domain_id=domain, signal_handlers=False)  # fmt: skip
         self.node, self.executor = self.session.node, self.session.executor
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         self.events: list[str] = []
         self.sub_events = self.node.create_subscription(
-            String, f"{NAMESPACE}/events", lambda m: self.events.append(m.data), qos)
-        self.trigger = Trigger
-        names = ["start", "resume", "status", "trajectory"]
+            String, rm.topic("events", namespace), lambda m: self.events.append(m.data), qos)
         if voxels:  # one prune / status service per voxel node
-            self.prune_services = [rm.voxel_service(x, y, "prune", NAMESPACE) for x, y in voxels]
-            self.status_services = [rm.voxel_service(x, y, "controller_status", NAMESPACE)
+            self.prune_services = [rm.voxel_service(x, y, "prune", namespace) for x, y in voxels]
+            self.status_services = [rm.voxel_service(x, y, "controller_status", namespace)
                                     for x, y in voxels]  # fmt: skip
         else:
-            self.prune_services = [f"{NAMESPACE}/prune"]
-            self.status_services = [f"{NAMESPACE}/controller_status"]
-        self.clients = {name: self.node.create_client(Trigger, f"{NAMESPACE}/{name}")
-                        for name in names}  # fmt: skip
-        for name in self.prune_services + self.status_services:
-            self.clients[name] = self.node.create_client(Trigger, name)
-        self.distributed = bool(voxels)
+            self.prune_services = [rm.topic("prune", namespace)]
+            self.status_services = [rm.topic("controller_status", namespace)]
+        sim = {name: rm.topic(name, namespace) for name in SIM_SERVICES}
+        self.sim_services = sim
+        self.clients = {name: self.node.create_client(Trigger, name)
+                        for name in [*sim.values(), *self.prune_services,
+                                     *self.status_services]}  # fmt: skip
 
+    # ------------------------------------------------------------------ asking
     def _check_nodes(self) -> None:
         for node in self.nodes:
             code = node.proc.poll()
@@ -389,94 +444,129 @@ class _Orchestrator:
                     f"{node.name} exited with code {code} during the episode"
                     + (f": {node.tail()}" if node.tail() else ""))
 
-    def _spin_until(self, done, timeout_s: float, what: str) -> None:
-        if not self.session.spin_for(timeout_s, done, self._check_nodes):
-            raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for {what}")
+    def _spin_until(self, done, what: str) -> None:
+        if not self.session.spin_for(self.wait_s, done, self._check_nodes):
+            raise RosEpisodeError(f"timed out after {self.wait_s:g} s waiting for {what} "
+                                  f"(raise {WAIT_ENV} on a loaded machine)")  # fmt: skip
 
-    def call(self, name: str, timeout_s: float = 10.0):
-        return self.call_all([name], timeout_s)[0]
+    def _pause(self, seconds: float) -> None:
+        self.session.spin_for(seconds, on_wait=self._check_nodes)
 
-    def call_all(self, names: list[str], timeout_s: float = 10.0) -> list:
-        """Call several Trigger services at once (the voxel nodes answer in parallel); a lost
-        answer of a read-only one is asked for again (:meth:`GraphSession.call_triggers`)."""
-        answers = self.session.call_triggers([self.clients[n] for n in names], timeout_s,
+    def _ours(self, service: str, answer) -> dict:
+        """The JSON of a read-only ``answer``, checked to come from this run's node."""
+        try:
+            data = json.loads(answer.message)
+        except ValueError:
+            raise RosEpisodeError(f"{service} answered {answer.message!r}, not JSON") from None
+        if data.get("run_id") != self.run_id:
+            raise RosEpisodeError(f"{service} answered for run {data.get('run_id')!r}, not for "
+                                  f"this run {self.run_id!r}: another graph uses these names")
+        return data
+
+    def _read(self, services: list[str]) -> list[dict]:
+        """The answers of read-only services (asked again while lost: ``call_triggers``)."""
+        answers = self.session.call_triggers([self.clients[s] for s in services], self.wait_s,
                                              self._check_nodes)  # fmt: skip
-        missing = [n for n, a in zip(names, answers) if a is None]
+        missing = [s for s, a in zip(services, answers) if a is None]
         if missing:
-            raise RosEpisodeError(f"timed out after {timeout_s:g} s waiting for the answer of "
-                                  f"{', '.join(missing)}")
-        return answers
+            raise RosEpisodeError(f"no answer from {', '.join(missing)} within {self.wait_s:g} s "
+                                  f"(raise {WAIT_ENV} on a loaded machine)")  # fmt: skip
+        return [self._ours(s, a) for s, a in zip(services, answers)]
 
-    def _controller_statuses(self) -> list[dict]:
-        return [json.loads(a.message) for a in self.call_all(self.status_services)]
+    def status(self) -> dict:
+        return self._read([self.sim_services["status"]])[0]
 
-    def run(self, prune: bool) -> dict:
-        g = self.graph_timeout_s
-        self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1, g,
+    def _request(self, service: str, happened, *, retry_refused: bool) -> None:
+        """Ask ``service`` (a state-changing Trigger) until ``happened()`` says it took effect.
+
+        A success answer is enough. A lost or late answer, or the refusal of a resent duplicate
+        (``not idle``, ``already pruned``, ``not held``), is settled by ``happened()``; a
+        refusal while it has not happened is an error, or (``retry_refused``: e.g. ``start``
+        before the sim has matched its controllers) asked again until :attr:`wait_s` passes.
+        """
+        deadline = time.monotonic() + self.wait_s
+        while True:
+            (answer,) = self.session.call_triggers([self.clients[service]], START_ANSWER_S,
+                                                   self._check_nodes)  # fmt: skip
+            if answer is not None and answer.success:
+                return
+            if happened():
+                return
+            message = "no answer" if answer is None else answer.message
+            if answer is not None and not retry_refused:
+                raise RosEpisodeError(f"{service} refused: {message}")
+            if time.monotonic() > deadline:
+                raise RosEpisodeError(f"{service} did not take effect within {self.wait_s:g} s: "
+                                      f"{message}")  # fmt: skip
+            self._pause(0.05)
+
+    # ------------------------------------------------------------------ the episode
+    def _wait_for_graph(self) -> None:
+        self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1,
                          "the sim node's topics")  # fmt: skip
         for name, client in self.clients.items():
-            self._spin_until(client.service_is_ready, g, f"the service {name}")
-        # Discovery is not symmetric: the sim checks its ends of the lockstep topics, each
-        # controller node its own (and a voxel node its neighbours' channels); a first message
-        # written before its writer has matched the reader would be lost.
-        deadline = time.monotonic() + g
-        while not all(s.get("matched", True) for s in self._controller_statuses()):
+            self._spin_until(client.service_is_ready, f"the service {name}")
+        # Discovery is not symmetric: the sim checks its ends of the lockstep topics (start
+        # refuses until then), each controller node its own (and a voxel node its neighbours'
+        # channels); a first message written before its writer matched the reader is lost.
+        deadline = time.monotonic() + self.wait_s
+        while not all(s.get("matched", True) for s in self._read(self.status_services)):
             if time.monotonic() > deadline:
                 raise RosEpisodeError("the controller nodes did not match the sim (and their "
-                                      f"neighbours' channels) within {g:g} s")  # fmt: skip
+                                      f"neighbours' channels) within {self.wait_s:g} s")
             self._pause(0.05)
-        deadline = time.monotonic() + g
-        while True:  # the sim accepts once it has matched the controllers itself
-            (answer,) = self.session.call_triggers([self.clients["start"]], START_ANSWER_S,
-                                                   self._check_nodes)  # fmt: skip
-            if answer is None:  # lost (see call_triggers), or not sent: the sim's state tells
-                if json.loads(self.call("status").message)["state"] != "idle":
-                    break
-                message = "no answer to start"
-            elif answer.success:
-                break
-            else:
-                message = answer.message
-            if time.monotonic() > deadline:
-                raise RosEpisodeError(f"the sim node did not start: {message}")
-            self._pause(0.05)
+
+    def _prune_and_resume(self, prune: bool) -> None:
+        if prune:
+            for prune_service, status_service in zip(self.prune_services, self.status_services):
+                self._request(prune_service,
+                              lambda s=status_service: self._read([s])[0]["pruned"],
+                              retry_refused=False)  # fmt: skip
+        self._request(self.sim_services["resume"], lambda: self.status()["state"] != "held",
+                      retry_refused=False)  # fmt: skip
+
+    def run(self, prune: bool) -> dict:
+        self._wait_for_graph()
+        self._request(self.sim_services["start"], lambda: self.status()["state"] != "idle",
+                      retry_refused=True)  # fmt: skip
         start = time.perf_counter()
         pruned_at = None
         seen = 0
-        last_poll, last_steps = time.monotonic(), -1
-        last_progress = time.monotonic()
-        stall_s = self.actuation_timeout_s + 5.0
+        next_poll = 0.0
+        last_steps, last_progress = -1, time.monotonic()
         while True:
             self.executor.spin_once(timeout_sec=0.05)
             self._check_nodes()
-            while seen < len(self.events):
-                event = self.events[seen]
-                seen += 1
-                if event.startswith("failed"):
-                    raise RosEpisodeError(f"the sim node reports: {event}")
-                if event.startswith("held"):
-                    pruned_at = float(event.split("t=", 1)[1])
-                    if prune:
-                        for name, answer in zip(self.prune_services,
-                                                self.call_all(self.prune_services)):
-                            if not answer.success:
-                                raise RosEpisodeError(
-                                    f"pruning at t_p failed ({name}): {answer.message}")
-                    if not self.call("resume").success:
-                        raise RosEpisodeError("the sim node did not resume after pruning")
-            if "done" in self.events:
+            woken = seen < len(self.events)  # an event: look at the state now
+            seen = len(self.events)
+            if not woken and time.monotonic() < next_poll:
+                continue
+            status = self.status()
+            next_poll = time.monotonic() + STATUS_POLL_S
+            state = status["state"]
+            if state == "failed":
+                raise RosEpisodeError(f"the sim node reports: failed: {status['reason']}")
+            if state == "idle":
+                raise RosEpisodeError("the sim node was reset during the episode")
+            if status.get("episode") != 1:
+                raise RosEpisodeError(f"the sim node ran episode {status.get('episode')}, not "
+                                      "the one episode of this run")  # fmt: skip
+            if state == "done":
                 break
-            if time.monotonic() - last_poll > 2.0:  # progress check without a per-step topic
-                last_poll = time.monotonic()
-                steps = json.loads(self.call("status").message)["steps"]
-                if steps != last_steps:
-                    last_steps, last_progress = steps, time.monotonic()
-                elif time.monotonic() - last_progress > stall_s:
-                    raise RosEpisodeError(f"no progress of the sim node for {stall_s:g} s")
+            if state == "held":
+                pruned_at = float(status["t"])
+                self._prune_and_resume(prune)
+                continue
+            if status["steps"] != last_steps:
+                last_steps, last_progress = status["steps"], time.monotonic()
+            elif time.monotonic() - last_progress > self.stall_s:
+                raise RosEpisodeError(f"no progress of the sim node for {self.stall_s:g} s")
         wall_s = time.perf_counter() - start
-        status = json.loads(self.call("status").message)
-        trajectory = json.loads(self.call("trajectory").message)
-        statuses = self._controller_statuses()
+        status, trajectory = self._read([self.sim_services["status"],
+                                         self.sim_services["trajectory"]])  # fmt: skip
+        if trajectory.get("episode") != 1:
+            raise RosEpisodeError(f"the trajectory is of episode {trajectory.get('episode')}")
+        statuses = self._read(self.status_services)
         controller: dict = {}
         if all(k in statuses[0] for k in ("params", "active_connections")):
             controller["params"] = statuses[0]["params"]
@@ -486,9 +576,6 @@ class _Orchestrator:
         return {"times": trajectory["t"], "centres": trajectory["centre"], "wall_s": wall_s,
                 "sim_wall_s": status.get("wall_s"), "pruned_at": pruned_at,
                 "controller": controller}
-
-    def _pause(self, seconds: float) -> None:
-        self.session.spin_for(seconds, on_wait=self._check_nodes)
 
     def close(self) -> None:
         self.session.close()

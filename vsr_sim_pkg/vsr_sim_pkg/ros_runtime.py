@@ -10,10 +10,36 @@ node's ``close()`` (if it has one: the sim node closes its bag there) runs befor
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from vsr_sim_pkg.processes import die_with_parent
+
+#: The one setting every wait on the graph derives from (discovery, answers, starting): seconds,
+#: from ``$VSR_ROS_WAIT_S``. Generous, because a loaded 2-core machine can take tens of seconds to
+#: schedule three processes; nothing waits this long when the graph is healthy.
+WAIT_ENV = "VSR_ROS_WAIT_S"
+DEFAULT_WAIT_S = 60.0
+
+
+def ros_wait_s() -> float:
+    """How long to wait for the graph (``$VSR_ROS_WAIT_S``, default :data:`DEFAULT_WAIT_S`)."""
+    given = os.environ.get(WAIT_ENV, "").strip()
+    if not given:
+        return DEFAULT_WAIT_S
+    try:
+        value = float(given)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        from vsr_sim_pkg.errors import VsrInputError
+
+        raise VsrInputError(f"{WAIT_ENV}={given!r}: allowed is a positive number of seconds")
+    return value
+
 
 #: Depth of the lockstep topics: one message per step is in flight, the rest is headroom for
 #: slow observers.
@@ -100,6 +126,7 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     from rclpy.task import Future
 
     nodes: list[Any] = []
+    die_with_parent()  # started by an orchestrator (VSR_PARENT_PID): do not outlive it
     try:
         rclpy.init(args=args)
         executor = EventsExecutor()

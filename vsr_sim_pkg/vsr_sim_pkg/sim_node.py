@@ -126,7 +126,10 @@ class SimNode(Node):
         self.declare_parameter("marker_every", 1, dyn)
         self.declare_parameter("record", "")
         self.declare_parameter("metadata_file", "")
+        self.declare_parameter("run_id", "", ParameterDescriptor(
+            description="an orchestrator's run id, echoed in status and trajectory answers"))
         p = self.get_parameter
+        self.run_id = str(p("run_id").value)
         self.mode = _choice("mode", p("mode").value, MODES)
         self.actuation_input = _choice("actuation_input", p("actuation_input").value,
                                        ACTUATION_INPUTS)  # fmt: skip
@@ -147,7 +150,8 @@ class SimNode(Node):
             raise VsrInputError(f"cannot record to {self.record!r}: it exists already (a bag is "
                                 "a new directory)")  # fmt: skip
         self.metadata = self._run_metadata(str(p("metadata_file").value).strip())
-        self._episodes = 0
+        self._episodes = 0  # recorded episodes (bag numbering)
+        self._episodes_started = 0  # every start (status and trajectory say which episode)
         self._bag: Any = None
         self._steps_writer: Any = None
 
@@ -313,6 +317,7 @@ class SimNode(Node):
     # ------------------------------------------------------------------ stepping
     def _begin(self) -> None:
         self.state = "running"
+        self._episodes_started += 1
         self.wall_start = time.perf_counter()
         self._open_bag()
         self._refresh_observers()
@@ -469,12 +474,15 @@ class SimNode(Node):
             "actuation_input": self.actuation_input, "recording": self._bag is not None,
             "rejected_actuations": self.rejected, "wall_s": self.wall_s,
             "n_voxels": self.n_voxels, "n_readings": self.layout.n_readings,
+            "run_id": self.run_id, "episode": self._episodes_started,
         })  # fmt: skip
         return response
 
     def _on_trajectory(self, request, response):
         response.success = True
-        response.message = json.dumps({"t": self.traj_t, "centre": self.traj_c})
+        response.message = json.dumps({"t": self.traj_t, "centre": self.traj_c,
+                                       "run_id": self.run_id,
+                                       "episode": self._episodes_started})  # fmt: skip
         return response
 
 

@@ -115,6 +115,7 @@ def _default_ament_prefix() -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vsr`` console script; returns the exit code."""
     from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.processes import sigterm_interrupts
 
     _default_ament_prefix()
     try:
@@ -123,7 +124,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         func = getattr(args, "func", None)
         if func is None:  # a command group without a required subcommand
             parser.error(f"'{args.command}' needs a subcommand (see: vsr {args.command} --help)")
-        code = func(args)
+        with sigterm_interrupts():  # SIGTERM unwinds like Ctrl-C: what was started is stopped
+            code = func(args)
         sys.stdout.flush()
         return int(code or 0)
     except VsrInputError as exc:
@@ -132,9 +134,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"invalid JSON: {exc}")
     except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
         return _fail(_os_error_message(exc))
-    except KeyboardInterrupt:
-        print(f"{PROG}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        code = getattr(exc, "exit_code", EXIT_INTERRUPTED)  # Terminated: 143
+        print(f"{PROG}: {'terminated' if code != EXIT_INTERRUPTED else 'interrupted'}",
+              file=sys.stderr)  # fmt: skip
+        return code
     except BrokenPipeError:
         # The reader went away (``vsr ... | head``): stop quietly, without a second error when
         # the interpreter flushes stdout at exit.

@@ -30,13 +30,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="where the episode runs; default: %(default)s")
     parser.add_argument("--substeps", type=int, default=None, metavar="N",
                         help="physics substeps per 1/60 s control step (default: the simulator's)")
-    parser.add_argument("--actuation-timeout", type=positive_float, default=5.0,
+    parser.add_argument("--actuation-timeout", type=positive_float, default=None,
                         metavar="SECONDS",
                         help="the episode fails when no actuation arrives within this wall "
-                        "time; default: %(default)s s")
-    parser.add_argument("--graph-timeout", type=positive_float, default=20.0, metavar="SECONDS",
-                        help="how long to wait for the nodes to appear and match; default: "
-                        "%(default)s s")
+                        "time; default: half of --graph-timeout (at least 5 s)")
+    parser.add_argument("--graph-timeout", type=positive_float, default=None, metavar="SECONDS",
+                        help="the longest wait for the graph: nodes appearing and matching, "
+                        "answers, the start; default: $VSR_ROS_WAIT_S, else 60 s")
+    parser.add_argument("--namespace", default=None, metavar="NS",
+                        help="where the nodes live, e.g. /vsr to watch them with vsr ros topic "
+                        "echo (then no other graph may use it); default: the run's own "
+                        "/vsr/run_<id>, so concurrent runs never meet")
     parser.add_argument("--domain-id", type=int, default=None, metavar="N",
                         help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
                         "derived from the process id)")
@@ -69,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
                 spec, actuation_timeout_s=args.actuation_timeout,
                 graph_timeout_s=args.graph_timeout, domain_id=args.domain_id,
                 log_dir=args.log_dir, voxel_hosting=args.voxel_nodes,
-                same_process=args.same_process,
+                same_process=args.same_process, namespace=args.namespace,
             )  # fmt: skip
         except RosEpisodeError as exc:
             print(f"vsr: error: episode through the ROS 2 graph failed: {exc}", file=sys.stderr)

@@ -1,0 +1,160 @@
+"""Faults and concurrency of ``vsr episode --backend ros``: the graph of a run is private, the
+protocol is decided by state, and the nodes never outlive the orchestrator.
+
+* Two and four runs at once, in **one** ``ROS_DOMAIN_ID``, each give exactly the floats of ``vsr
+  simulate`` (different genomes: a run that heard another's nodes would get other floats).
+* The orchestrator killed with SIGTERM or SIGKILL takes its node processes with it.
+* Lost, late and duplicated answers to start / prune / resume are settled by the nodes' state
+  (the orchestrator against fake clients that lose or refuse).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.ros
+rclpy = pytest.importorskip("rclpy")
+psutil = pytest.importorskip("psutil")
+
+from rosgraph import ROOT, VSR, run_vsr  # noqa: E402
+
+from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+
+FLAGS = ["--controller", "centralized", "--duration", "2", "--t-start", "0.5",
+         "--terrain", "hilly-1-10-0"]  # fmt: skip
+
+
+def _flags(k: int) -> list[str]:
+    """Run k: its own genome, and pruning (hold, prune service, resume) on every other run."""
+    extra = ["--prune", "abs-signal-mean:0.5", "--t-prune", "1"] if k % 2 else []
+    return [*FLAGS, "--genome", f"random:{k + 1}", *extra]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [2, 4])
+def test_concurrent_episodes_in_one_domain_never_meet(n: int, tmp_path: Path,
+                                                      ros_domain: int) -> None:  # fmt: skip
+    env = ros_environment(ros_domain, tmp_path, None)
+    procs = [subprocess.Popen([*VSR, "episode", "--backend", "ros", *_flags(k), "--json",
+                               "--log-dir", str(tmp_path / f"log{k}")], cwd=ROOT, env=env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for k in range(n)]  # fmt: skip
+    outs = [p.communicate(timeout=600) for p in procs]
+    for k, (p, (out, err)) in enumerate(zip(procs, outs)):
+        assert p.returncode == 0, f"run {k}: {err}"
+        sim = run_vsr(["simulate", *_flags(k), "--json"])
+        assert sim.returncode == 0, sim.stderr
+        a, b = json.loads(sim.stdout), json.loads(out)
+        for key in ("vx", "centre", "centres", "steps") + (("vx_pre", "vx_post") if k % 2 else ()):
+            assert b[key] == a[key], (k, key)
+    assert len({json.loads(o)["vx"] for o, _ in outs}) == n  # the runs really differ
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_orchestrator_takes_its_nodes_with_it(sig: int, tmp_path: Path,
+                                                       ros_domain: int) -> None:  # fmt: skip
+    env = ros_environment(ros_domain, tmp_path, None)
+    logs = tmp_path / "log"
+    proc = subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
+                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        kids: list = []
+        while len(kids) < 2:  # sim + controller node processes
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < deadline, "the nodes never started"
+            kids = psutil.Process(proc.pid).children(recursive=True)
+            time.sleep(0.2)
+        time.sleep(1.0)  # let them get into their spin loops (or not: both must end)
+        proc.send_signal(sig)
+        _, alive = psutil.wait_procs(kids, timeout=10)
+        assert not alive, f"left running after {signal.Signals(sig).name}: {alive}"
+        code = proc.wait(timeout=10)
+        assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 143), code
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+# --------------------------------------------------------------------------- protocol by state
+class _Answer:
+    def __init__(self, success: bool, message: str = "") -> None:
+        self.success, self.message = success, message
+
+
+class _ScriptedSession:
+    """Stands in for GraphSession: each call of a service gets the next scripted answer."""
+
+    def __init__(self, answers: dict[str, list]) -> None:
+        self.answers = answers
+        self.sent: list[str] = []
+
+    def call_triggers(self, clients, timeout_s, on_wait=None):
+        self.sent += clients
+        return [self.answers[c].pop(0) if self.answers[c] else None for c in clients]
+
+    def spin_for(self, seconds, done=lambda: False, on_wait=lambda: None):
+        return done()
+
+
+def _orchestrator(session: _ScriptedSession):
+    from vsr_evolution_pkg.ros_episode import _Orchestrator
+
+    o = _Orchestrator.__new__(_Orchestrator)
+    o.session, o.run_id, o.wait_s, o.nodes = session, "abc", 5.0, []
+    o.clients = {name: name for name in session.answers}
+    return o
+
+
+def _status(state: str, run_id: str = "abc", **more) -> _Answer:
+    return _Answer(True, json.dumps({"state": state, "run_id": run_id, **more}))
+
+
+def test_a_lost_start_answer_then_a_refused_duplicate_is_a_started_episode() -> None:
+    session = _ScriptedSession({
+        "start": [None, _Answer(False, "not idle (state running): reset first")],
+        "status": [_status("idle"), _status("running")],  # the first start was still queued
+    })  # fmt: skip
+    o = _orchestrator(session)
+    o.sim_services = {"status": "status"}
+    o._request("start", lambda: o.status()["state"] != "idle", retry_refused=True)
+    assert session.sent.count("start") == 2  # resent once, and the refusal settled by state
+
+
+def test_a_lost_prune_answer_is_settled_by_the_controller_status() -> None:
+    session = _ScriptedSession({"prune": [None],
+                                "controller_status": [_status("", pruned=True)]})  # fmt: skip
+    o = _orchestrator(session)
+    o._request("prune", lambda: o._read(["controller_status"])[0]["pruned"],
+               retry_refused=False)  # fmt: skip
+    assert session.sent.count("prune") == 1
+
+
+def test_a_real_refusal_fails_with_its_reason() -> None:
+    from vsr_evolution_pkg.ros_episode import RosEpisodeError
+
+    session = _ScriptedSession({"prune": [_Answer(False, "no readings seen yet")],
+                                "controller_status": [_status("", pruned=False)]})  # fmt: skip
+    o = _orchestrator(session)
+    with pytest.raises(RosEpisodeError, match="prune refused: no readings seen yet"):
+        o._request("prune", lambda: o._read(["controller_status"])[0]["pruned"],
+                   retry_refused=False)  # fmt: skip
+
+
+def test_an_answer_from_another_run_is_an_error() -> None:
+    from vsr_evolution_pkg.ros_episode import RosEpisodeError
+
+    session = _ScriptedSession({"status": [_status("running", run_id="other")]})
+    o = _orchestrator(session)
+    o.sim_services = {"status": "status"}
+    with pytest.raises(RosEpisodeError, match="not for this run 'abc'"):
+        o.status()
