@@ -234,8 +234,8 @@ with sigterm_interrupts():  # as the vsr CLI does
 def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: str,
                                                                          tmp_path: Path) -> None:
     """Ctrl-C (SIGINT to the whole process group) or SIGTERM (to the parent only) of a campaign
-    with 2 workers: it exits within 10 s, no worker is left, and running it again gives the
-    results.csv of an uninterrupted campaign."""
+    with 2 workers: it exits within 10 s, no queued run starts, no worker is left, and running
+    it again gives the results.csv of an uninterrupted campaign."""
     import os
     import signal
     import subprocess
@@ -256,6 +256,7 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: st
             time.sleep(0.1)
         workers = psutil.Process(proc.pid).children(recursive=True)
         assert workers, "no worker processes"
+        started = set(out.glob("runs/*"))
         sent = time.monotonic()
         if how == "ctrl-c":
             os.killpg(proc.pid, signal.SIGINT)
@@ -266,6 +267,8 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: st
         _, alive = psutil.wait_procs(workers, timeout=5)
         assert not alive, f"workers left running: {alive}"
         assert proc.returncode != 0
+        # queued runs never start (at most one a worker took at the very moment of the signal)
+        assert len(set(out.glob("runs/*")) - started) <= 1, "queued runs started after it"
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
