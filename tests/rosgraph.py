@@ -17,6 +17,11 @@ import tempfile
 from pathlib import Path
 from typing import IO, Any
 
+from vsr_sim_pkg.ros_runtime import ros_wait_s
+
+#: Every wait of the tests on the graph: the one setting the orchestrator uses too
+#: ($VSR_ROS_WAIT_S, default 60 s; nothing waits this long when the graph is healthy).
+WAIT_S = ros_wait_s()
 ROOT = Path(__file__).resolve().parents[1]
 VSR = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
 #: Domain ids handed out (Fast DDS allows 0-232; 0 is everyone's default, so never used).
@@ -86,10 +91,10 @@ class RosHarness:
         self.procs.append(p)
         return p
 
-    def spin_until(self, done: Any, timeout_s: float = 15.0) -> bool:
+    def spin_until(self, done: Any, timeout_s: float = WAIT_S) -> bool:
         return self.session.spin_for(timeout_s, done)
 
-    def call(self, name: str, timeout_s: float = 15.0) -> Any:
+    def call(self, name: str, timeout_s: float = WAIT_S) -> Any:
         """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer (a lost
         answer of a read-only service is asked for again: ``GraphSession.call_triggers``)."""
         from std_srvs.srv import Trigger

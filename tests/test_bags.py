@@ -234,6 +234,7 @@ def test_render_from_bag(bag: Path, tmp_path: Path, capsys: pytest.CaptureFixtur
     assert out.stat().st_size > 0
 
 
+@pytest.mark.e2e
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Signals) -> None:

@@ -182,6 +182,7 @@ def test_stats_match_scipy(tmp_path: Path) -> None:
     assert len(read_rows(tmp_path / "stats.csv")) == 4
 
 
+@pytest.mark.e2e
 @pytest.mark.slow
 def test_dask_worker_lost_mid_run_is_retried(tmp_path: Path) -> None:
     """SIGKILL the only worker in the middle of a run: Dask retries the task on the restarted
@@ -229,6 +230,7 @@ with sigterm_interrupts():  # as the vsr CLI does
 '''
 
 
+@pytest.mark.e2e
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
 def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: str,

@@ -15,7 +15,7 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import ROOT, VSR  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
 
 RUN = ["--pop", "4", "--duration", "2", "--t-start", "1", "--t-prune", "1.5", "--prune",
        "weight:0.5", "--terrain", "hilly-1-10-rnd", "--seed", "4", "--quiet"]  # fmt: skip
@@ -71,14 +71,14 @@ def test_node_runs_stops_and_resumes_to_the_uninterrupted_result(ros, tmp_path: 
     answer = ros.call("evolution/start")
     assert answer.success, answer.message
     assert ros.call("evolution/start").success is False  # already running
-    assert ros.spin_until(lambda: any(m["event"] == "generation" for m in messages), 60)
+    assert ros.spin_until(lambda: any(m["event"] == "generation" for m in messages))
     assert ros.call("evolution/stop").success
-    assert ros.spin_until(lambda: _status(ros)["state"] == "stopped", 60)
+    assert ros.spin_until(lambda: _status(ros)["state"] == "stopped")
     stopped_at = _status(ros)["generation"]
     assert 0 <= stopped_at < 40
     answer = ros.call("evolution/start")
     assert answer.success and "resumed" in answer.message, answer.message
-    assert ros.spin_until(lambda: _status(ros)["state"] == "finished", 120)
+    assert ros.spin_until(lambda: _status(ros)["state"] == "finished", 2 * WAIT_S)
     status = _status(ros)
     assert status["generation"] == 40 and status["summary"]["generations"] == 40
     gens = [m["generation"] for m in messages if m["event"] == "generation"]

@@ -116,6 +116,7 @@ def _evolve_cmd(out: Path, *extra: str) -> list[str]:
             "--gens", "25", "--out", str(out), *extra]
 
 
+@pytest.mark.e2e
 @pytest.mark.slow
 def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_NUM_THREADS="1")

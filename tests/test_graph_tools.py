@@ -20,7 +20,7 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import ROOT, VSR  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
 
 from vsr_evolution_pkg.live_recorder import message_time  # noqa: E402
 from vsr_sim_pkg import ros_messages as rm  # noqa: E402
@@ -53,7 +53,7 @@ def _spawn(ros, args: list[str]) -> subprocess.Popen:
 
 
 def _start_episode(ros) -> None:
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + WAIT_S
     while not ros.call("start").success:
         assert time.monotonic() < deadline, "the sim never matched its controller"
         ros.spin_until(lambda: False, 0.1)
@@ -88,21 +88,21 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     echo = _spawn(ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json",
                         "--timeout", "40"])
     # both subscribe to the centre once they have seen its publisher; the recorder to the rest
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2, 20)
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2)
     recorded = ["/vsr/events", "/vsr/snapshot", "/vsr/area_ratio", "/vsr/touch", "/clock",
                 "/vsr/voxel_0_0/sensors", "/vsr/voxel_3_2/sensors", "/vsr/metadata"]  # fmt: skip
     for name in recorded:
         assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
     # /vsr/actuation: the controller is subscribed to it already, so count the recorder's too
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/actuation") >= 2, 20)
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/actuation") >= 2)
     _start_episode(ros)
-    out, err = echo.communicate(timeout=30)
+    out, err = echo.communicate(timeout=2 * WAIT_S)
     assert echo.returncode == 0, err
     messages = [json.loads(line) for line in out.splitlines()]
     assert len(messages) == 3
     assert messages[0]["header"]["frame_id"] == rm.FRAME_ID
     assert {"x", "y", "z"} <= set(messages[0]["point"])
-    out, err = recorder.communicate(timeout=30)
+    out, err = recorder.communicate(timeout=2 * WAIT_S)
     assert recorder.returncode == 0, err
     stats = json.loads(out)
     assert stats["stopped_by"] == "event: done"
@@ -139,9 +139,9 @@ def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
     hz = _spawn(ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--timeout", "40",
                       "--json"])
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/clock") >= 1, 20)
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/clock") >= 1)
     _start_episode(ros)
-    out, err = hz.communicate(timeout=30)
+    out, err = hz.communicate(timeout=2 * WAIT_S)
     assert hz.returncode == 0, err
     result = json.loads(out)
     assert result["messages"] > 50 and result["rate_hz"] > 50  # lockstep runs far above 50 Hz
@@ -164,7 +164,7 @@ def test_a_signal_while_recording_leaves_a_readable_bag(ros, tmp_path: Path, sig
     ros.node.create_subscription(PointStamped, "/vsr/centre", centres.append, 1000)
     assert ros.spin_until(lambda: len(centres) > 120, 30)  # two seconds of sim time at least
     recorder.send_signal(sig)
-    out, err = recorder.communicate(timeout=10)
+    out, err = recorder.communicate(timeout=WAIT_S)
     assert recorder.returncode == 0, err
     assert json.loads(out)["stopped_by"] == "signal"
     from vsr_evolution_pkg.bags import bag_info, read_bag

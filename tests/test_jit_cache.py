@@ -18,6 +18,8 @@ from rosgraph import ROOT, VSR
 
 from vsr_sim_pkg import jit_cache
 
+pytestmark = pytest.mark.e2e
+
 
 def _no_compile(proc: subprocess.CompletedProcess, what: str) -> None:
     assert proc.returncode == 0, f"{what}: {proc.stderr[-2000:]}"

@@ -63,7 +63,7 @@ def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, 
 
 # --------------------------------------------------------------------------- graph
 rclpy = pytest.importorskip("rclpy")
-from rosgraph import VSR, reserve_domain, run_vsr  # noqa: E402
+from rosgraph import VSR, WAIT_S, reserve_domain, run_vsr  # noqa: E402
 
 from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
 
@@ -193,16 +193,16 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     ros.node.create_subscription(MarkerArray, "/vsr/markers",
                                  lambda m: markers.extend(x.ns for x in m.markers), qos)
     ros.node.create_subscription(String, "/vsr/metadata", lambda m: meta.append(m.data), latched)
-    assert ros.spin_until(lambda: meta, 20.0)
+    assert ros.spin_until(lambda: meta)
     assert json.loads(meta[0])["morphology_name"] == "biped-4x3"
     assert ros.call("start").success
     assert ros.spin_until(lambda: len(snapshots) > 10 and "terrain" in markers
-                          and "voxels" in markers, 20.0)  # fmt: skip
+                          and "voxels" in markers)  # fmt: skip
     assert snapshots[-1].layout.dim[0].label == "voxel" and snapshots[-1].layout.data_offset == 1
     status = json.loads(ros.call("status").message)
     assert status["mode"] == "realtime" and status["recording"]
     sim.proc.send_signal(sig)
-    assert sim.proc.wait(timeout=10.0) == 0
+    assert sim.proc.wait(timeout=WAIT_S) == 0
     rec = read_bag(bag)
     assert rec.n_steps > 10 and rec.t[0] == 0.0 and np.all(np.diff(rec.t) > 0)
     assert np.all(rec.actuation[0] == 0.0)  # (later rows: whatever valid actuation came in)
@@ -215,7 +215,7 @@ def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,
     bag = tmp_path / "ep"
     ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, record=str(bag))
     assert ros.call("start").success
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + WAIT_S
     while json.loads(ros.call("status").message)["state"] != "done":
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
@@ -236,7 +236,7 @@ def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
                              "sensors:=spined-touch-sighted"], env=ros.env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        status = json.loads(ros.call("voxel_3_2/controller_status", timeout_s=20).message)
+        status = json.loads(ros.call("voxel_3_2/controller_status").message)
         assert status["voxel"] == [3, 2] and status["steps"] == 0 and not status["pruned"]
     finally:
         proc.send_signal(signal.SIGINT)

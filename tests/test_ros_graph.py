@@ -21,7 +21,7 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import ROOT, VSR, reserve_domain, run_vsr  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S, reserve_domain, run_vsr  # noqa: E402
 
 from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
 
@@ -115,14 +115,14 @@ def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -
     events: list[str] = []
     ros.node.create_subscription(PointStamped, "/vsr/centre", centres.append, qos)
     ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + WAIT_S
     while not ros.call("start").success:
         assert time.monotonic() < deadline, "the sim node never matched the controller"
         ros.spin_until(lambda: False, 0.1)
     assert ros.spin_until(lambda: len(centres) > 20)
     ctrl.proc.kill()
     killed = time.monotonic()
-    assert ros.spin_until(lambda: any(e.startswith("failed") for e in events), 5.0)
+    assert ros.spin_until(lambda: any(e.startswith("failed") for e in events))
     assert time.monotonic() - killed < 1.0 + 2.0
     status = json.loads(ros.call("status").message)
     assert status["state"] == "failed" and "actuation_timeout_s" in status["reason"]
@@ -166,7 +166,7 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     ros.node.create_subscription(Float64MultiArray, "/vsr/readings",
                                  lambda m: readings.append(m.data[0]), qos)  # fmt: skip
     pub = ros.node.create_publisher(Float64MultiArray, "/vsr/actuation", qos)
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + WAIT_S
     while not ros.call("start").success:
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
@@ -200,9 +200,9 @@ def test_sigterm_stops_a_node_within_5_s(ros, package: str, exe: str, service: s
 
 def test_sigterm_while_starting_exits_cleanly(ros) -> None:
     proc = ros.start("vsr_sim_pkg", "sim_node")
-    assert ros.spin_until(lambda: "sim_node" in ros.node.get_node_names(), 20.0)
+    assert ros.spin_until(lambda: "sim_node" in ros.node.get_node_names())
     proc.proc.send_signal(signal.SIGTERM)
-    proc.proc.wait(timeout=5.0)
+    proc.proc.wait(timeout=WAIT_S)  # clean, not fast: a loaded machine may take a while
     assert proc.proc.returncode in (0, -signal.SIGTERM), proc.tail()
 
 
@@ -253,7 +253,7 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
             proc = subprocess.Popen([str(path)], env=dict(ros.env, NUMBA_DEBUG_CACHE="1"),
                                     stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
         try:
-            assert ros.call(service, timeout_s=20).success
+            assert ros.call(service).success
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=5)

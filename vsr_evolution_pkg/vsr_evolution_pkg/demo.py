@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -110,6 +111,8 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
         for k in ("vx", "vx_pre", "vx_post")
     )
     if not summary["ros"].get("ok"):  # the report still needs a recording of the episode
+        if bag.is_dir():  # what the failed graph episode left (the demo's own output)
+            shutil.rmtree(bag)
         _simulate(dataclasses.replace(replay, record=str(bag)))
     unpruned = out / "unpruned_bag"
     summary["unpruned"] = _simulate(dataclasses.replace(replay, prune=None, record=str(unpruned)))
