@@ -22,7 +22,7 @@ pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 psutil = pytest.importorskip("psutil")
 
-from rosgraph import ROOT, VSR, run_vsr  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S, run_vsr  # noqa: E402
 
 from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
 
@@ -66,19 +66,54 @@ def test_a_killed_orchestrator_takes_its_nodes_with_it(sig: int, tmp_path: Path,
                              "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
-        kids: list = []
-        while len(kids) < 2:  # sim + controller node processes
-            assert proc.poll() is None, proc.stderr.read()
-            assert time.monotonic() < deadline, "the nodes never started"
-            kids = psutil.Process(proc.pid).children(recursive=True)
-            time.sleep(0.2)
+        kids = _node_children(proc, 2)  # sim + controller node processes
         time.sleep(1.0)  # let them get into their spin loops (or not: both must end)
         proc.send_signal(sig)
         _, alive = psutil.wait_procs(kids, timeout=10)
         assert not alive, f"left running after {signal.Signals(sig).name}: {alive}"
         code = proc.wait(timeout=10)
         assert code == (-signal.SIGKILL if sig == signal.SIGKILL else 143), code
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+
+def _node_children(proc: subprocess.Popen, n: int) -> list:
+    deadline = time.monotonic() + WAIT_S
+    kids: list = []
+    while len(kids) < n:
+        assert proc.poll() is None, proc.stderr.read() if proc.stderr else proc.returncode
+        assert time.monotonic() < deadline, "the nodes never started"
+        kids = psutil.Process(proc.pid).children(recursive=True)
+        time.sleep(0.2)
+    return kids
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", ["sim_node", "central_controller_node"])
+def test_a_node_killed_mid_episode_fails_it_in_one_line_and_leaves_nothing(
+        victim: str, tmp_path: Path, ros_domain: int) -> None:  # fmt: skip
+    env = ros_environment(ros_domain, tmp_path, None)
+    logs = tmp_path / "log"
+    proc = subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
+                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        kids = _node_children(proc, 2)
+        deadline = time.monotonic() + WAIT_S  # until the episode runs (the sim logs it)
+        while "episode 1 started" not in (logs / "sim_node.out").read_text(errors="replace"):
+            assert time.monotonic() < deadline, "the episode never started"
+            time.sleep(0.2)
+        target = next(k for k in kids if any(victim in part for part in k.cmdline()))
+        target.kill()
+        _, err = proc.communicate(timeout=WAIT_S)
+        assert proc.returncode == 1, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and f"{victim} exited with code -9" in lines[0], err
+        _, alive = psutil.wait_procs(kids, timeout=10)
+        assert not alive, alive
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -322,6 +322,7 @@ class SimNode(Node):
         self._open_bag()
         self._refresh_observers()
         self._event("started")
+        self.get_logger().info(f"episode {self._episodes_started} started")
         # Placement (t = 0): centre and clock only. Readings would make a controller act (and
         # collect pruning statistics) on a step that the in-process loop never shows it.
         self._publish_state(readings=False)
