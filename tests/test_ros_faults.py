@@ -60,11 +60,8 @@ def test_concurrent_episodes_in_one_domain_never_meet(n: int, tmp_path: Path,
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_a_killed_orchestrator_takes_its_nodes_with_it(sig: int, tmp_path: Path,
                                                        ros_domain: int) -> None:  # fmt: skip
-    env = ros_environment(ros_domain, tmp_path, None)
     logs = tmp_path / "log"
-    proc = subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
-                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = _long_episode(ros_environment(ros_domain, tmp_path, None), logs)
     try:
         kids = _node_children(proc, 2)  # sim + controller node processes
         time.sleep(1.0)  # let them get into their spin loops (or not: both must end)
@@ -78,6 +75,11 @@ def test_a_killed_orchestrator_takes_its_nodes_with_it(sig: int, tmp_path: Path,
             proc.kill()
             proc.wait()
 
+def _long_episode(env: dict[str, str], logs: Path) -> subprocess.Popen:
+    """A ``vsr episode`` that runs until something stops it (600 s)."""
+    return subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
+                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
 def _node_children(proc: subprocess.Popen, n: int) -> list:
@@ -95,11 +97,8 @@ def _node_children(proc: subprocess.Popen, n: int) -> list:
 @pytest.mark.parametrize("victim", ["sim_node", "central_controller_node"])
 def test_a_node_killed_mid_episode_fails_it_in_one_line_and_leaves_nothing(
         victim: str, tmp_path: Path, ros_domain: int) -> None:  # fmt: skip
-    env = ros_environment(ros_domain, tmp_path, None)
     logs = tmp_path / "log"
-    proc = subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
-                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = _long_episode(ros_environment(ros_domain, tmp_path, None), logs)
     try:
         kids = _node_children(proc, 2)
         deadline = time.monotonic() + WAIT_S  # until the episode runs (the sim logs it)
