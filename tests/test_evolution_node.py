@@ -70,7 +70,8 @@ def test_node_runs_stops_and_resumes_to_the_uninterrupted_result(ros, tmp_path: 
     assert ros.call("evolution/stop").success is False  # nothing to stop
     answer = ros.call("evolution/start")
     assert answer.success, answer.message
-    assert ros.call("evolution/start").success is False  # already running
+    again = ros.call("evolution/start")  # idempotent: a resent start changes nothing
+    assert again.success and "already running" in again.message, again.message
     assert ros.spin_until(lambda: any(m["event"] == "generation" for m in messages))
     assert ros.call("evolution/stop").success
     assert ros.spin_until(lambda: _status(ros)["state"] == "stopped")

@@ -11,8 +11,9 @@ Interface (namespace ``/vsr``):
 * services ``/vsr/evolution/start``, ``/vsr/evolution/stop``, ``/vsr/evolution/status``
   (``std_srvs/Trigger``; status answers a JSON object in ``message``). ``start`` begins the run,
   or continues it from its checkpoint after a ``stop`` or a restart of the node (``--resume``
-  semantics: the final result is the one of an uninterrupted run). ``stop`` ends the run after
-  the generation in progress; its checkpoint is kept.
+  semantics: the final result is the one of an uninterrupted run); a ``start`` of the running
+  run succeeds and changes nothing (a client may resend it after a lost answer). ``stop`` ends
+  the run after the generation in progress; its checkpoint is kept.
 * ``/vsr/evolution/progress`` (``std_msgs/String``, JSON): one message per generation with the
   history.csv row (generation, evaluations, best, median, …), and a last one with the summary.
 * ``autostart`` (default false) starts the run as soon as the node is up.
@@ -83,7 +84,11 @@ class EvolutionNode(Node):
             self._thread.join(timeout=10.0)  # its last lines (progress, log) may still run
         with self._lock:
             if self._thread is not None and self._thread.is_alive():
-                return False, f"already {self._status['state']}"
+                # idempotent: a resent start (its first answer lost) of the running run is fine
+                state = self._status["state"]
+                if state == "running":
+                    return True, f"already running (generation {self._status['generation']})"
+                return False, f"{state}: start it again once it has stopped"
             p = {n: self.get_parameter(n).value for n in ("config", "out", "args", "backend")}
             try:
                 config, out = evolution_config(str(p["config"]), str(p["out"]), str(p["args"]))
