@@ -192,3 +192,22 @@ def test_an_answer_from_another_run_is_an_error() -> None:
     o.sim_services = {"status": "status"}
     with pytest.raises(RosEpisodeError, match="not for this run 'abc'"):
         o.status()
+
+
+def test_die_with_parent_binds_only_the_direct_child(tmp_path: Path) -> None:
+    """A child started with VSR_PARENT_PID of its parent runs; a process that inherited the
+    variable from further up (its parent is someone else) exits at once; neither passes it on."""
+    import os
+    import sys
+
+    from vsr_sim_pkg.processes import PARENT_ENV, child_environment
+
+    script = ("import os; from vsr_sim_pkg.processes import die_with_parent, PARENT_ENV; "
+              "die_with_parent(); print(PARENT_ENV in os.environ)")  # fmt: skip
+    ok = subprocess.run([sys.executable, "-c", script], env=child_environment(dict(os.environ)),
+                        capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert ok.returncode == 0 and ok.stdout.strip() == "False", ok.stderr
+    stray = dict(os.environ, **{PARENT_ENV: "1"})  # pid 1 is nobody's parent here
+    orphan = subprocess.run([sys.executable, "-c", script], env=stray, capture_output=True,
+                            text=True, timeout=60)  # fmt: skip
+    assert orphan.returncode == 128 + signal.SIGTERM and orphan.stdout == ""

@@ -39,7 +39,8 @@ def die_with_parent(parent_pid: int | None = None, sig: int = signal.SIGTERM) ->
     then exits at once.
     """
     if parent_pid is None:
-        given = os.environ.get(PARENT_ENV, "")
+        # popped: it names *this* process's parent, not that of anything this one starts
+        given = os.environ.pop(PARENT_ENV, "")
         if not given.isdigit():
             return
         parent_pid = int(given)
