@@ -211,3 +211,10 @@ def test_die_with_parent_binds_only_the_direct_child(tmp_path: Path) -> None:
     orphan = subprocess.run([sys.executable, "-c", script], env=stray, capture_output=True,
                             text=True, timeout=60)  # fmt: skip
     assert orphan.returncode == 128 + signal.SIGTERM and orphan.stdout == ""
+
+
+@pytest.mark.parametrize("namespace", ["vsr", "/vsr/", "/1robot", "/a b", ""])
+def test_a_bad_namespace_is_refused_before_any_node_starts(namespace: str) -> None:
+    proc = run_vsr(["episode", "--backend", "ros", "--duration", "1", "--namespace", namespace])
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "absolute ROS 2 namespace" in proc.stderr

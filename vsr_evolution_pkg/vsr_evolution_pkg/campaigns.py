@@ -410,58 +410,94 @@ def _prepare_campaign_dir(out: Path) -> None:
 
 
 def _local(tasks: list[RunTask], workers: int, done: Callable[[dict[str, Any]], None]) -> None:
-    """In this process (workers == 1: no start-up cost, easy to debug) or a spawn pool."""
+    """In this process (workers == 1: no start-up cost, easy to debug) or in worker processes.
+
+    The workers are plain spawn processes, one pipe each, fed one run at a time by this loop (no
+    queue threads): so one Ctrl-C or SIGTERM (the CLI's ``Terminated``) here stops everything at
+    once, queued runs never start, and no worker is left (``concurrent.futures``' pool turned a
+    worker's KeyboardInterrupt into a failed task and took the next, and its shutdown waited for
+    every queued run; terminating its workers could leave its manager thread hanging). An
+    interrupted run resumes from its last checkpoint on the next call.
+    """
     if workers <= 1 or len(tasks) <= 1:
         for task in tasks:
             done(execute_run(task))
         return
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from multiprocessing.connection import wait
 
-    # spawn: no fork of a process holding numba/threads state.
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_worker_init,
-                               initargs=(os.getpid(),),
-                               mp_context=multiprocessing.get_context("spawn"))  # fmt: skip
-    futures = []
+    ctx = multiprocessing.get_context("spawn")  # no fork of a process holding numba/threads
+    queue = list(tasks)
+    procs: list[Any] = []
+    busy: dict[Any, RunTask] = {}  # a worker's pipe -> the run it is doing
+    finished = False
     try:
-        futures = [pool.submit(execute_run, task) for task in tasks]
-        for future in as_completed(futures):
-            done(future.result())
-    except BaseException:
-        # Ctrl-C, SIGTERM (the CLI's Terminated) or a failed run: queued runs must not start
-        # and running ones must stop now (the pool's own shutdown would wait for all of them).
-        # An interrupted run resumes from its last checkpoint on the next call.
-        for future in futures:
-            future.cancel()
-        _stop_workers()
-        raise
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        for _ in range(min(workers, len(tasks))):
+            conn, child_conn = ctx.Pipe()
+            proc = ctx.Process(target=_worker, args=(child_conn, os.getpid()), daemon=True)
+            proc.start()
+            child_conn.close()
+            procs.append((proc, conn))
+            busy[conn] = queue.pop(0)
+            conn.send(busy[conn])
+        while busy:
+            for conn in wait(list(busy)):
+                task = busy.pop(conn)
+                try:
+                    kind, payload = conn.recv()
+                except EOFError:
+                    raise RuntimeError(f"the worker running {task.run.run_id} died") from None
+                if kind == "error":
+                    raise payload
+                done(payload)
+                if queue:
+                    busy[conn] = queue.pop(0)
+                    conn.send(busy[conn])
+        for _, conn in procs:
+            conn.send(None)  # done: each worker returns
+        finished = True
+    finally:  # interrupted or failed: stop the workers now; else let them return
+        _stop_workers([proc for proc, _ in procs], grace_s=10.0 if finished else 0.0)
 
 
-def _worker_init(parent_pid: int) -> None:
-    """A campaign worker: Ctrl-C is the parent's to handle, and the worker dies with it."""
+def _worker(conn: Any, parent_pid: int) -> None:
+    """A campaign worker: runs what the pipe sends until None. Ctrl-C is the parent's to handle
+    (it terminates the workers), and the worker dies with the parent."""
     import signal
 
     from vsr_sim_pkg.processes import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     die_with_parent(parent_pid, signal.SIGKILL)
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        try:
+            conn.send(("ok", execute_run(task)))
+        except Exception as exc:  # the parent raises it, as if the run had failed there
+            try:
+                conn.send(("error", exc))
+            except Exception:  # not picklable
+                conn.send(("error", RuntimeError(f"{type(exc).__name__}: {exc}")))
 
 
-def _stop_workers(grace_s: float = 3.0) -> None:
-    """Terminate this process's multiprocessing children (the pool's workers), then kill."""
-    import multiprocessing
-
-    children = multiprocessing.active_children()
-    for child in children:
-        child.terminate()
+def _stop_workers(procs: list[Any], grace_s: float) -> None:
+    """Wait ``grace_s`` for the workers to return, then terminate (and at last kill) them."""
     deadline = time.monotonic() + grace_s
-    for child in children:
-        child.join(max(0.0, deadline - time.monotonic()))
-        if child.is_alive():
-            child.kill()
-            child.join()
+    for proc in procs:
+        proc.join(max(0.0, deadline - time.monotonic()))
+    alive = [proc for proc in procs if proc.is_alive()]
+    for proc in alive:
+        proc.terminate()
+    for proc in alive:
+        proc.join(3.0)
+        if proc.is_alive():
+            proc.kill()
+            proc.join()
 
 
 @contextlib.contextmanager

@@ -69,6 +69,17 @@ def run_namespace(run_id: str) -> str:
     """The private namespace of one run's nodes."""
     return f"{NAMESPACE}/run_{run_id}"
 
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` if it is a valid absolute ROS 2 namespace, else a one-line error."""
+    import re
+
+    if not re.fullmatch(r"(/[A-Za-z_][A-Za-z0-9_]*)+", namespace):
+        raise VsrInputError(f"namespace {namespace!r}: allowed is an absolute ROS 2 namespace "
+                            "such as /vsr or /lab/robot_1 (tokens of letters, digits and _, "
+                            "not starting with a digit)")  # fmt: skip
+    return namespace
+
 #: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
 #: cross-process discovery went from ~3 s to ~0.6 s).
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
@@ -257,6 +268,8 @@ def run_ros_episode(
                             "they are in one process: not with one process per voxel")
     if spec.controller in DISTRIBUTED and spec.signal_update != "delayed":
         raise VsrInputError("--backend ros supports the delayed signal update only")
+    if namespace is not None:
+        check_namespace(namespace)
     from vsr_evolution_pkg.episodes import bag_run_metadata, build_neural_controller
     from vsr_sim_pkg.morphology import parse_morphology
     from vsr_sim_pkg.sensors import parse_sensor_config
