@@ -58,7 +58,7 @@ NAMESPACE = "/vsr"
 STOP_GRACE_S = 5.0
 #: Seconds to wait for the answer of a state-changing request (start, prune, resume) before
 #: asking the state whether it took effect (then, if not, the request is sent again).
-START_ANSWER_S = 2.0
+REQUEST_ANSWER_S = 2.0
 #: Seconds between two looks at the sim's status during the episode (events wake it sooner).
 STATUS_POLL_S = 1.0
 #: The sim node's services the orchestrator uses.
@@ -442,10 +442,9 @@ class _Orchestrator:
         else:
             self.prune_services = [rm.topic("prune", namespace)]
             self.status_services = [rm.topic("controller_status", namespace)]
-        sim = {name: rm.topic(name, namespace) for name in SIM_SERVICES}
-        self.sim_services = sim
+        self.sim_services = {name: rm.topic(name, namespace) for name in SIM_SERVICES}
         self.clients = {name: self.node.create_client(Trigger, name)
-                        for name in [*sim.values(), *self.prune_services,
+                        for name in [*self.sim_services.values(), *self.prune_services,
                                      *self.status_services]}  # fmt: skip
 
     # ------------------------------------------------------------------ asking
@@ -499,7 +498,7 @@ class _Orchestrator:
         """
         deadline = time.monotonic() + self.wait_s
         while True:
-            (answer,) = self.session.call_triggers([self.clients[service]], START_ANSWER_S,
+            (answer,) = self.session.call_triggers([self.clients[service]], REQUEST_ANSWER_S,
                                                    self._check_nodes)  # fmt: skip
             if answer is not None and answer.success:
                 return
