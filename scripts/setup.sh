@@ -4,11 +4,12 @@
 #   bash scripts/setup.sh          # idempotent; fast (no pip) when nothing changed
 #
 # Steps: check python3 >= 3.11 -> create .venv -> pip install requirements-dev.txt (runtime +
-# test tools) -> pip install -e the three ament_python packages -> register them in the venv's
-# ament index -> `vsr warmup` (numba cache) when that subcommand exists.
+# test tools) at the versions of requirements.lock -> pip install -e the three ament_python
+# packages -> register them in the venv's ament index -> `vsr warmup` (numba cache).
 #
 # Environment: PYTHON=/path/to/python3.X picks the interpreter (default: python3);
-# VSR_FORCE_SETUP=1 ignores the stamp and reinstalls; VSR_SKIP_WARMUP=1 skips the warm-up.
+# VSR_FORCE_SETUP=1 ignores the stamp and reinstalls; VSR_UNLOCKED=1 ignores the lock (newest
+# allowed versions); VSR_SKIP_WARMUP=1 skips the warm-up.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -51,7 +52,7 @@ fi
 
 # --- 3. dependencies and the three packages (skipped while the stamp is current) ------------
 # The stamp is a hash of everything that decides what pip installs.
-stamp_inputs=(requirements*.txt scripts/setup.sh)
+stamp_inputs=(requirements*.txt requirements.lock scripts/setup.sh)
 for pkg in "${PACKAGES[@]}"; do stamp_inputs+=("$pkg/setup.py" "$pkg/setup.cfg"); done
 want="$("$VPY" - "${stamp_inputs[@]}" <<'EOF'
 import hashlib, sys
@@ -71,14 +72,22 @@ if [ "${VSR_FORCE_SETUP:-0}" != "1" ] && [ "$want" = "$have" ] && [ -x "$VENV/bi
   log "dependencies up to date (stamp $STAMP)"
 else
   rm -f "$STAMP"
-  log "installing dependencies (requirements-dev.txt); this takes a few minutes the first time"
-  req=requirements-dev.txt
-  [ -f "$req" ] || req=requirements.txt
-  "$VPY" -m pip install --disable-pip-version-check -r "$req"
+  req=(-r requirements-dev.txt)
+  # The exact versions CI tested (scripts/lock.sh writes the lock); VSR_UNLOCKED=1 resolves the
+  # newest versions that requirements-dev.txt allows instead.
+  if [ -f requirements.lock ] && [ "${VSR_UNLOCKED:-0}" != "1" ]; then
+    req+=(-c requirements.lock)
+  fi
+  log "installing dependencies (${req[*]}); this takes a few minutes the first time"
+  "$VPY" -m pip install --disable-pip-version-check "${req[@]}"
   log "installing the three packages in editable mode"
   editable=()
   for pkg in "${PACKAGES[@]}"; do editable+=(-e "./$pkg"); done
-  "$VPY" -m pip install --disable-pip-version-check --no-deps "${editable[@]}"
+  # compat mode: a path entry per package (a .pth) instead of an import hook. From the
+  # repository root the outer vsr_*_pkg/ folders are namespace-package candidates, and Python
+  # only prefers a regular package over them when that package is found on sys.path itself.
+  "$VPY" -m pip install --disable-pip-version-check --no-deps \
+    --config-settings editable_mode=compat "${editable[@]}"
   [ -x "$VENV/bin/vsr" ] || die "pip did not install $VENV/bin/vsr"
   echo "$want" >"$STAMP"
 fi

@@ -67,8 +67,8 @@ class RosHarness:
     """A private domain: the env for node processes, and a test node in its own context."""
 
     def __init__(self, tmp_path: Path) -> None:
-        from vsr_evolution_pkg.graph_tools import GraphSession
-        from vsr_evolution_pkg.ros_episode import FASTDDS_PROFILE, ros_environment
+        from vsr_evolution_pkg.graph.episode import FASTDDS_PROFILE, ros_environment
+        from vsr_evolution_pkg.graph.tools import GraphSession
 
         self.domain = reserve_domain()
         profile = tmp_path / "fastdds.xml"
@@ -85,7 +85,7 @@ class RosHarness:
 
     def start(self, package: str, exe: str, **params: Any) -> Any:
         """Start ``PKG EXE`` with ``params`` as a node process in this domain."""
-        from vsr_evolution_pkg.ros_episode import start_node
+        from vsr_evolution_pkg.graph.episode import start_node
 
         p = start_node(package, exe, params, self.env, self.logs)
         self.procs.append(p)

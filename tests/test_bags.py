@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vsr_evolution_pkg.bags import bag_info, read_bag, write_recording
+from vsr_evolution_pkg.analysis.bags import bag_info, read_bag, write_recording
 from vsr_evolution_pkg.cli import main
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
@@ -41,8 +41,8 @@ def in_process():
     """The Recording of the same episode, kept in memory (no bag involved)."""
     import argparse
 
-    from vsr_evolution_pkg.cli.common import add_episode_arguments
-    from vsr_evolution_pkg.episodes import episode_from_args, simulate_recorded
+    from vsr_evolution_pkg.cli.common import add_episode_arguments, episode_from_args
+    from vsr_evolution_pkg.evolution.episodes import simulate_recorded
 
     parser = argparse.ArgumentParser()
     add_episode_arguments(parser)

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vsr_evolution_pkg import behaviour as bh
-from vsr_evolution_pkg.bags import load_source
+from vsr_evolution_pkg.analysis import behaviour as bh
+from vsr_evolution_pkg.analysis.bags import load_source
 from vsr_evolution_pkg.cli import main
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.recording import Recording
@@ -33,8 +33,8 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def in_process() -> Recording:
-    from vsr_evolution_pkg.cli.common import add_episode_arguments
-    from vsr_evolution_pkg.episodes import episode_from_args, simulate_recorded
+    from vsr_evolution_pkg.cli.common import add_episode_arguments, episode_from_args
+    from vsr_evolution_pkg.evolution.episodes import simulate_recorded
 
     parser = argparse.ArgumentParser()
     add_episode_arguments(parser)

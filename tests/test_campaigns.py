@@ -9,9 +9,10 @@ from pathlib import Path
 import pytest
 from scipy.stats import mannwhitneyu
 
-from vsr_evolution_pkg.campaigns import CAMPAIGNS, SCALES, RunSpec, grid_runs, run_campaign
 from vsr_evolution_pkg.cli import main
-from vsr_evolution_pkg.stats import baseline_tests, read_rows, write_stats
+from vsr_evolution_pkg.experiments.campaigns import CAMPAIGNS, run_campaign
+from vsr_evolution_pkg.experiments.specs import SCALES, RunSpec, grid_runs
+from vsr_evolution_pkg.experiments.stats import baseline_tests, read_rows, write_stats
 
 TEST = SCALES["test"]
 
@@ -61,7 +62,7 @@ def test_unfinished_run_resumes(tmp_path: Path) -> None:
     """A run killed mid-way (a checkpoint, no result.json) continues to the uninterrupted result."""
     import shutil
 
-    from vsr_evolution_pkg.evolution import run_evolution
+    from vsr_evolution_pkg.evolution.runs import run_evolution
 
     small = replace(TEST, criteria=("weight",), seeds=1, generations=2)
     ref = run_campaign("rq1", small, tmp_path / "a", progress=False)
@@ -222,7 +223,8 @@ def test_dask_worker_lost_mid_run_is_retried(tmp_path: Path) -> None:
 _INTERRUPTIBLE = '''
 import sys
 from dataclasses import replace
-from vsr_evolution_pkg.campaigns import SCALES, run_campaign
+from vsr_evolution_pkg.experiments.campaigns import run_campaign
+from vsr_evolution_pkg.experiments.specs import SCALES
 from vsr_sim_pkg.processes import sigterm_interrupts
 scale = replace(SCALES["test"], generations=int(sys.argv[2]))
 with sigterm_interrupts():  # as the vsr CLI does

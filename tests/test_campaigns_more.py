@@ -8,9 +8,10 @@ from pathlib import Path
 import pytest
 from test_campaigns import _cli  # the `vsr campaign` runner of the rq1 tests (tests/ on path)
 
-from vsr_evolution_pkg.campaigns import CAMPAIGNS, SCALES, run_campaign
 from vsr_evolution_pkg.cli.campaign import CAMPAIGN_NAMES, SCALE_NAMES
-from vsr_evolution_pkg.stats import read_rows
+from vsr_evolution_pkg.experiments.campaigns import CAMPAIGNS, run_campaign
+from vsr_evolution_pkg.experiments.specs import SCALES
+from vsr_evolution_pkg.experiments.stats import read_rows
 from vsr_sim_pkg.errors import VsrInputError
 
 TEST = SCALES["test"]
@@ -55,7 +56,7 @@ def test_runs_from_must_be_a_campaign(capsys: pytest.CaptureFixture, tmp_path: P
 
 def test_static_campaign_outputs_and_resume(tmp_path: Path) -> None:
     from vsr_controller_pkg.static import run_static
-    from vsr_evolution_pkg.campaign_static import STATIC_SCALES
+    from vsr_evolution_pkg.experiments.static import STATIC_SCALES
 
     out = tmp_path / "static"
     summary = run_campaign("static", TEST, out, progress=False)

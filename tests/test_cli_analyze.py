@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from vsr_evolution_pkg.behaviour import FEATURE_NAMES
+from vsr_evolution_pkg.analysis.behaviour import FEATURE_NAMES
 from vsr_evolution_pkg.cli import main
 
 RUN = ["--controller", "sinusoid:2:-1", "--duration", "7"]

@@ -14,7 +14,8 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from vsr_evolution_pkg.campaigns import SCALES, run_campaign
+from vsr_evolution_pkg.experiments.campaigns import run_campaign
+from vsr_evolution_pkg.experiments.specs import SCALES
 
 DASK = str(Path(sys.executable).with_name("dask"))
 

@@ -44,8 +44,8 @@ def test_demo_writes_the_whole_report(ros, tmp_path: Path) -> None:
              "--t-prune", "6", "--seed", "1", "--record", str(inproc)]  # fmt: skip
     sim = subprocess.run([*VSR, "simulate", *flags], capture_output=True, text=True, cwd=ROOT)
     assert sim.returncode == 0, sim.stderr
-    from vsr_evolution_pkg.bags import read_bag
-    from vsr_evolution_pkg.behaviour import window_features
+    from vsr_evolution_pkg.analysis.bags import read_bag
+    from vsr_evolution_pkg.analysis.behaviour import window_features
 
     graph_rec, local_rec = read_bag(out / "episode_bag"), read_bag(inproc)
     for t0, t1 in ((5.0, 6.0), (6.0, 8.0)):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vsr_evolution_pkg.es import ESParams, ESState, EvolutionStrategy, rank
+from vsr_evolution_pkg.evolution.es import ESParams, ESState, EvolutionStrategy, rank
 from vsr_sim_pkg.errors import VsrInputError
 
 

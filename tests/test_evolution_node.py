@@ -19,7 +19,11 @@ from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
 
 RUN = ["--pop", "4", "--duration", "2", "--t-start", "1", "--t-prune", "1.5", "--prune",
        "weight:0.5", "--terrain", "hilly-1-10-rnd", "--seed", "4", "--quiet"]  # fmt: skip
-NODE_RUN = "--pop 4 --duration 2 --t-start 1 --terrain hilly-1-10-rnd --seed 2 --gens 40 --quiet"
+#: The node's run as its parameters, and the same run as ``vsr evolve`` flags.
+NODE_RUN = {"pop": 4, "duration": 2.0, "t_start": 1, "terrain": "hilly-1-10-rnd", "seed": 2,
+            "gens": 40}
+NODE_RUN_FLAGS = ["--pop", "4", "--duration", "2", "--t-start", "1", "--terrain",
+                  "hilly-1-10-rnd", "--seed", "2", "--gens", "40", "--quiet"]
 
 
 def _evolve(args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
@@ -63,7 +67,7 @@ def _status(ros) -> dict:
 
 def test_node_runs_stops_and_resumes_to_the_uninterrupted_result(ros, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    ros.start("vsr_evolution_pkg", "evolution_node", out=str(out), args=NODE_RUN)
+    ros.start("vsr_evolution_pkg", "evolution_node", out=str(out), **NODE_RUN)
     messages: list[dict] = []
     _progress(ros, messages)
     assert _status(ros)["state"] == "idle"
@@ -85,15 +89,17 @@ def test_node_runs_stops_and_resumes_to_the_uninterrupted_result(ros, tmp_path: 
     gens = [m["generation"] for m in messages if m["event"] == "generation"]
     assert gens[0] == 0 and gens[-1] == 40
     reference = tmp_path / "reference"
-    done = _evolve([*NODE_RUN.split(), "--out", str(reference)])
+    done = _evolve([*NODE_RUN_FLAGS, "--out", str(reference)])
     assert done.returncode == 0, done.stderr
     assert _history(out) == _history(reference)
     assert _theta(out) == _theta(reference)
 
 
 def test_node_refuses_bad_configuration_and_keeps_running(ros, tmp_path: Path) -> None:
-    ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"),
-              args="--pop 0")  # fmt: skip
+    ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"), pop=0,
+              prune="weight:0.5")  # fmt: skip
     answer = ros.call("evolution/start")
-    assert answer.success is False and "evolution args" in answer.message
+    assert answer.success is False, answer.message
+    assert ("bad pop 0 in the node's parameters (population size n_pop): allowed is an "
+            "integer >= 4") in answer.message
     assert _status(ros)["state"] == "failed"

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from vsr_evolution_pkg.cli import main
-from vsr_evolution_pkg.evolution import HISTORY_COLUMNS
+from vsr_evolution_pkg.evolution.runs import HISTORY_COLUMNS
 
 #: A short episode with pruning inside it: tests measure the protocol, not the robots.
 TINY = ["--pop", "8", "--duration", "3", "--t-start", "1", "--t-prune", "1.5",
@@ -224,7 +224,7 @@ def test_unwritable_out(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
 
 
 def test_bench_evolve_projects_the_run() -> None:
-    from vsr_evolution_pkg.benchmarks import evolution_throughput
+    from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
     result = evolution_throughput(n_pop=4, generations=2, duration_s=2, t_start_s=1,
                                   t_prune_s=1)

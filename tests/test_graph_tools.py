@@ -22,7 +22,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
 
-from vsr_evolution_pkg.live_recorder import message_time  # noqa: E402
+from vsr_evolution_pkg.graph.recorder import message_time  # noqa: E402
 from vsr_sim_pkg import ros_messages as rm  # noqa: E402
 
 
@@ -120,7 +120,7 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     sim = _vsr(ros, ["simulate", "--controller", "centralized", "--genome", "random:1",
                      "--duration", "2", "--t-start", "1", "--record", str(npz)])  # fmt: skip
     assert sim.returncode == 0, sim.stderr
-    from vsr_evolution_pkg.bags import read_bag
+    from vsr_evolution_pkg.analysis.bags import read_bag
     from vsr_sim_pkg.recording import Recording
 
     live, local = read_bag(bag), Recording.load(npz)
@@ -167,7 +167,7 @@ def test_a_signal_while_recording_leaves_a_readable_bag(ros, tmp_path: Path, sig
     out, err = recorder.communicate(timeout=WAIT_S)
     assert recorder.returncode == 0, err
     assert json.loads(out)["stopped_by"] == "signal"
-    from vsr_evolution_pkg.bags import bag_info, read_bag
+    from vsr_evolution_pkg.analysis.bags import bag_info, read_bag
 
     rec = read_bag(bag)
     assert rec.n_steps > 10  # (the recorder lags a lockstep sim: what it had is kept)
@@ -217,8 +217,8 @@ class _LossyClient:
 
 def test_call_triggers_asks_a_read_only_service_again(monkeypatch) -> None:
     """A lost status answer is asked for again; a lost start is not (it changes state)."""
-    from vsr_evolution_pkg import graph_tools
-    from vsr_evolution_pkg.graph_tools import GraphSession
+    from vsr_evolution_pkg.graph import tools as graph_tools
+    from vsr_evolution_pkg.graph.tools import GraphSession
 
     monkeypatch.setattr(graph_tools, "RESEND_S", 0.1)
     status = _LossyClient("/vsr/voxel_0_0/controller_status", lost=2)

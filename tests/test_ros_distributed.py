@@ -65,7 +65,7 @@ def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, 
 rclpy = pytest.importorskip("rclpy")
 from rosgraph import VSR, WAIT_S, reserve_domain, run_vsr  # noqa: E402
 
-from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+from vsr_evolution_pkg.graph.episode import ros_environment  # noqa: E402
 
 _domain, _vsr = reserve_domain, run_vsr
 
@@ -104,7 +104,7 @@ def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
 
 def test_the_sim_node_records_the_bag_of_simulate(tmp_path: Path) -> None:
     """Same genome, terrain, pruning: the node's bag reads back into the in-process arrays."""
-    from vsr_evolution_pkg.bags import read_bag
+    from vsr_evolution_pkg.analysis.bags import read_bag
 
     flags = ["--controller", "homo-distributed", *SHORT, "--prune", "signal-mean:0.5",
              "--terrain", "hilly-1-10-0"]  # fmt: skip
@@ -178,7 +178,7 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     from std_msgs.msg import Float64MultiArray, String
     from visualization_msgs.msg import MarkerArray
 
-    from vsr_evolution_pkg.bags import read_bag
+    from vsr_evolution_pkg.analysis.bags import read_bag
 
     bag = tmp_path / "live"
     sim = ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=600.0,
@@ -210,7 +210,7 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
 
 def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,
                                                                            tmp_path: Path) -> None:
-    from vsr_evolution_pkg.bags import read_bag
+    from vsr_evolution_pkg.analysis.bags import read_bag
 
     bag = tmp_path / "ep"
     ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, record=str(bag))
@@ -246,7 +246,7 @@ def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
 def test_voxel_nodes_flag_offers_every_hosting() -> None:
     """The CLI spells ``ros_episode.VOXEL_HOSTING`` out (to stay fast to import): same list."""
     from vsr_evolution_pkg.cli import build_parser
-    from vsr_evolution_pkg.ros_episode import VOXEL_HOSTING
+    from vsr_evolution_pkg.graph.episode import VOXEL_HOSTING
 
     episode = build_parser()._subparsers._group_actions[0].choices["episode"]
     action = next(a for a in episode._actions if a.dest == "voxel_nodes")

@@ -24,7 +24,7 @@ psutil = pytest.importorskip("psutil")
 
 from rosgraph import ROOT, VSR, WAIT_S, run_vsr  # noqa: E402
 
-from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+from vsr_evolution_pkg.graph.episode import ros_environment  # noqa: E402
 
 FLAGS = ["--controller", "centralized", "--duration", "2", "--t-start", "0.5",
          "--terrain", "hilly-1-10-0"]  # fmt: skip
@@ -141,7 +141,7 @@ class _ScriptedSession:
 
 
 def _orchestrator(session: _ScriptedSession):
-    from vsr_evolution_pkg.ros_episode import _Orchestrator
+    from vsr_evolution_pkg.graph.episode import _Orchestrator
 
     o = _Orchestrator.__new__(_Orchestrator)
     o.session, o.run_id, o.wait_s, o.nodes = session, "abc", 5.0, []
@@ -174,7 +174,7 @@ def test_a_lost_prune_answer_is_settled_by_the_controller_status() -> None:
 
 
 def test_a_real_refusal_fails_with_its_reason() -> None:
-    from vsr_evolution_pkg.ros_episode import RosEpisodeError
+    from vsr_evolution_pkg.graph.episode import RosEpisodeError
 
     session = _ScriptedSession({"prune": [_Answer(False, "no readings seen yet")],
                                 "controller_status": [_status("", pruned=False)]})  # fmt: skip
@@ -185,7 +185,7 @@ def test_a_real_refusal_fails_with_its_reason() -> None:
 
 
 def test_an_answer_from_another_run_is_an_error() -> None:
-    from vsr_evolution_pkg.ros_episode import RosEpisodeError
+    from vsr_evolution_pkg.graph.episode import RosEpisodeError
 
     session = _ScriptedSession({"status": [_status("running", run_id="other")]})
     o = _orchestrator(session)

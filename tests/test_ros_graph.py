@@ -23,7 +23,7 @@ rclpy = pytest.importorskip("rclpy")
 
 from rosgraph import ROOT, VSR, WAIT_S, reserve_domain, run_vsr  # noqa: E402
 
-from vsr_evolution_pkg.ros_episode import ros_environment  # noqa: E402
+from vsr_evolution_pkg.graph.episode import ros_environment  # noqa: E402
 
 _vsr = run_vsr
 
@@ -132,7 +132,7 @@ def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -
 
 def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> None:
     """The orchestrator notices its controller process dying and says so (exit 1, one line)."""
-    import vsr_evolution_pkg.ros_episode as re_mod
+    import vsr_evolution_pkg.graph.episode as re_mod
 
     real = re_mod.start_node
 
@@ -142,7 +142,7 @@ def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> N
         return real(package, exe, params, env, logs, **kwargs)
 
     monkeypatch.setattr(re_mod, "start_node", start_broken)
-    from vsr_evolution_pkg.episodes import EpisodeSpec
+    from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
 
     spec = EpisodeSpec(controller="centralized", duration_s=3.0, t_start_s=1.0, genome="random:1")
     start = time.monotonic()

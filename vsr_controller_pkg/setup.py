@@ -6,6 +6,8 @@ what ``ros2 run`` / ``vsr ros run`` resolve against.
 
 from setuptools import find_packages, setup
 
+ROS = ["ros-jazzy-rclpy[fastrtps]>=7.1", "ros-jazzy-common-interfaces>=5.3",
+       "ros-jazzy-std-srvs>=5.3"]
 PACKAGE = "vsr_controller_pkg"
 
 setup(
@@ -16,7 +18,11 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=['numpy'],
+    install_requires=["numpy>=1.26", "vsr_sim_pkg"],
+    extras_require={
+        "plots": ["matplotlib>=3.8"],  # the static characterization's figures
+        "ros": ROS,  # the controller nodes
+    },
     zip_safe=False,
     description="Neural controllers with synaptic pruning, and controller nodes.",
     license="MIT",

@@ -6,6 +6,8 @@ what ``ros2 run`` / ``vsr ros run`` resolve against.
 
 from setuptools import find_packages, setup
 
+ROS = ["ros-jazzy-rclpy[fastrtps]>=7.1", "ros-jazzy-common-interfaces>=5.3",
+       "ros-jazzy-std-srvs>=5.3"]
 PACKAGE = "vsr_sim_pkg"
 
 setup(
@@ -16,7 +18,14 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
     ],
-    install_requires=['numpy', 'numba'],
+    # The simulator itself needs numpy and numba only; bags (--record) need rosbags.
+    install_requires=["numpy>=1.26", "numba>=0.60", "rosbags>=0.11"],
+    extras_require={
+        # vsr_sim_pkg.render: frames (matplotlib), gif (imageio, pillow), mp4 (imageio-ffmpeg)
+        "video": ["matplotlib>=3.8", "imageio>=2.31", "imageio-ffmpeg>=0.5", "pillow>=10.0"],
+        "ros": ROS,  # the simulator node
+        "gym": ["gymnasium>=1.0"],  # vsr_sim_pkg.envs: VsrLocomotion-v0
+    },
     zip_safe=False,
     description=(
         "2D voxel-based soft robot simulator (batched, numba) and its ROS 2 simulator node."

@@ -1,9 +1,12 @@
-# Parameters of `vsr_evolution_pkg evolution_node` (the values are examples); the run is
-# `vsr evolve --config CONFIG ARGS --out OUT`, started by a call to /vsr/evolution/start.
+# Parameters of `vsr_evolution_pkg evolution_node` (the values are examples). The run is the
+# `vsr evolve` run of these settings (over the `config` file's, when one is given), started by a
+# call to /vsr/evolution/start. A setting left out takes the file's value or its default.
 /vsr/evolution_node:
   ros__parameters:
-    config: ""                     # a YAML file with vsr evolve flag names as keys (optional)
-    args: "--gens 50 --pop 24 --prune weight:0.5"   # more vsr evolve flags
+    config: ""                     # a YAML file of run settings, e.g. a run's config.yaml (optional)
     out: out/evolution_node        # the run directory (resumed from its checkpoint if present)
     backend: in-process            # or ros: each robot an episode through the graph
     autostart: false
+    gens: 50                       # generations after the initial one
+    pop: 24                        # population size
+    prune: weight:0.5              # CRITERION:RATE[:SCOPE] at t_prune, or none

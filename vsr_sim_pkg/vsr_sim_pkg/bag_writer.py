@@ -1,8 +1,8 @@
 """Writing rosbag2 bags of runs (MCAP + zstd): the one writer of every vsr bag.
 
-It lives beside the simulator (not with the readers in ``vsr_evolution_pkg.bags``) because the
-simulator node records bags itself (its ``record`` parameter) and ``vsr_sim_pkg`` must not depend
-on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
+It lives beside the simulator (not with the readers in ``vsr_evolution_pkg.analysis.bags``)
+because the simulator node records bags itself (its ``record`` parameter) and ``vsr_sim_pkg``
+must not depend on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
 
 * :class:`BagWriter` streams messages; it is a context manager that *closes* the bag on every
   exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an

@@ -1,7 +1,8 @@
 """Topic names and ROS 2 Jazzy messages of a robot's state: one definition for bags and nodes.
 
 Bags (``vsr simulate --record``) and the future ROS 2 nodes publish the same topics with the same
-layouts, so that one reader (``vsr_evolution_pkg.bags.read_bag``) and any ROS tool understand both.
+layouts, so that one reader (``vsr_evolution_pkg.analysis.bags.read_bag``) and any ROS tool
+understand both.
 Everything here is pure Python over the rosbags typestore (``Stores.ROS2_JAZZY``): importable and
 testable without rclpy, and the CDR bytes it makes are what ``rclpy`` would publish.
 

@@ -87,7 +87,7 @@ def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[s
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.behaviour import analyze, parse_windows
+    from vsr_evolution_pkg.analysis.behaviour import analyze, parse_windows
 
     windows = parse_windows(args.windows)
     labels = _labels_for(args.sources, read_labels(args.labels)) if args.labels else None

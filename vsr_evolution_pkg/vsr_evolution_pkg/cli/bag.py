@@ -2,7 +2,7 @@
 
 ``vsr bag info BAG`` summarises a bag (topics, message counts, time span, size, the run
 description stored in it). ``vsr bag record -o BAGDIR`` records the live ROS 2 graph
-(:mod:`vsr_evolution_pkg.live_recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
+(:mod:`vsr_evolution_pkg.graph.recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
 like the bags of in-process runs.
 """
 
@@ -65,13 +65,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def run_record(args: argparse.Namespace) -> int:
-    """``vsr bag record``: a :class:`~vsr_evolution_pkg.live_recorder.LiveRecorder` session."""
+    """``vsr bag record``: a :class:`~vsr_evolution_pkg.graph.recorder.LiveRecorder` session."""
     import signal
     import sys
     from dataclasses import asdict
 
-    from vsr_evolution_pkg.graph_tools import GraphSession
-    from vsr_evolution_pkg.live_recorder import DEFAULT_PATTERNS, LiveRecorder
+    from vsr_evolution_pkg.graph.recorder import DEFAULT_PATTERNS, LiveRecorder
+    from vsr_evolution_pkg.graph.tools import GraphSession
 
     patterns = tuple(args.topics) or DEFAULT_PATTERNS
     stopping: list[int] = []
@@ -98,8 +98,8 @@ def run_record(args: argparse.Namespace) -> int:
 
 
 def run_info(args: argparse.Namespace) -> int:
-    """``vsr bag info``: print the :func:`~vsr_evolution_pkg.bags.bag_info` summary."""
-    from vsr_evolution_pkg.bags import bag_info, iter_topics
+    """``vsr bag info``: print the :func:`~vsr_evolution_pkg.analysis.bags.bag_info` summary."""
+    from vsr_evolution_pkg.analysis.bags import bag_info, iter_topics
 
     info = bag_info(args.bag)
     if args.json:

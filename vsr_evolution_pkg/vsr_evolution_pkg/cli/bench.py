@@ -67,7 +67,7 @@ def run_sim(args: argparse.Namespace) -> int:
     # one core, as the contract says (must be set before numba/numpy start their pools)
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    from vsr_evolution_pkg.benchmarks import simulator_throughput
+    from vsr_evolution_pkg.workflows.benchmarks import simulator_throughput
 
     result = simulator_throughput(
         batch=args.batch, controller=args.controller, terrain=args.terrain, repeats=args.repeats
@@ -89,7 +89,7 @@ def run_sim(args: argparse.Namespace) -> int:
 def run_evolve(args: argparse.Namespace) -> int:
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    from vsr_evolution_pkg.benchmarks import evolution_throughput
+    from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
     result = evolution_throughput(generations=args.generations)
     if args.json:
@@ -104,7 +104,7 @@ def run_evolve(args: argparse.Namespace) -> int:
 
 
 def run_ros(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.benchmarks import ros_throughput
+    from vsr_evolution_pkg.workflows.benchmarks import ros_throughput
 
     result = ros_throughput(duration_s=args.duration, repeats=args.repeats)
     if args.json:

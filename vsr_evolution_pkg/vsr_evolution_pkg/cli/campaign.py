@@ -84,7 +84,7 @@ process itself). With Dask, one task per run::
 On SLURM, dask-jobqueue starts the workers as jobs; a small driver script does the same::
 
     from dask_jobqueue import SLURMCluster
-    from vsr_evolution_pkg.campaigns import run_campaign
+    from vsr_evolution_pkg.experiments.campaigns import run_campaign
     cluster = SLURMCluster(cores=16, processes=16, memory="32GB", walltime="04:00:00")
     cluster.scale(jobs=8)
     run_campaign("rq1", "paper", "/shared/campaigns/rq1", executor="dask",
@@ -143,7 +143,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.campaigns import run_campaign
+    from vsr_evolution_pkg.experiments.campaigns import run_campaign
     from vsr_sim_pkg.errors import VsrInputError
 
     if args.address is not None and args.executor != "dask":

@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from pathlib import PurePath
 from typing import Any, TextIO
 
+from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
+
 # ---------------------------------------------------------------------------------------------
 # JSON output
 
@@ -137,22 +139,14 @@ def explicit_flags(args: argparse.Namespace) -> frozenset[str]:
     return frozenset(getattr(args, EXPLICIT_ATTR, None) or ())
 
 
-EPISODE_DEFAULTS: dict[str, Any] = {
-    "morphology": "biped-4x3",
-    "sensors": "spined-touch-sighted",
-    "terrain": "flat",
-    "duration": 60.0,
-    "controller": "centralized",
-    "layers": 1,
-    "nc": 2,
-    "signal_update": "delayed",
-    "genome": None,
-    "prune": None,
-    "t_prune": 20.0,
-    "t_start": 20.0,
-    "record": None,
-    "seed": 0,
-}
+def episode_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~vsr_evolution_pkg.evolution.episodes.EpisodeSpec` of parsed
+    :func:`add_episode_arguments` flags (the flags given on the command line count as chosen)."""
+    from vsr_evolution_pkg.evolution.episodes import episode_spec
+
+    return episode_spec(vars(args), explicit_flags(args))
+
+
 
 
 def add_episode_arguments(

@@ -15,7 +15,7 @@ from vsr_evolution_pkg.cli.common import (
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from vsr_evolution_pkg.demo import DemoConfig
+    from vsr_evolution_pkg.workflows.demo import DemoConfig
 
     d = DemoConfig()
     parser = subparsers.add_parser(
@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from vsr_controller_pkg.pruning import parse_prune_spec
-    from vsr_evolution_pkg.demo import DemoConfig, run_demo
+    from vsr_evolution_pkg.workflows.demo import DemoConfig, run_demo
 
     parse_prune_spec(args.prune)  # a bad spec fails before the evolution, not after it
     config = DemoConfig(pop=args.pop, gens=args.gens, duration_s=args.duration,

@@ -60,13 +60,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.episodes import episode_from_args, run_single_episode
+    from vsr_evolution_pkg.cli.common import episode_from_args
+    from vsr_evolution_pkg.evolution.episodes import run_single_episode
 
     spec = episode_from_args(args)
     if args.backend == "inprocess":
         summary = run_single_episode(spec)
     else:
-        from vsr_evolution_pkg.ros_episode import RosEpisodeError, run_ros_episode
+        from vsr_evolution_pkg.graph.episode import RosEpisodeError, run_ros_episode
 
         try:
             summary = run_ros_episode(

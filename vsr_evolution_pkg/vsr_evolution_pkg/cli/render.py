@@ -33,8 +33,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.bags import load_source
-    from vsr_evolution_pkg.episodes import episode_from_args, simulate_recorded
+    from vsr_evolution_pkg.analysis.bags import load_source
+    from vsr_evolution_pkg.cli.common import episode_from_args
+    from vsr_evolution_pkg.evolution.episodes import simulate_recorded
     from vsr_sim_pkg.render import render
 
     if args.source is not None:

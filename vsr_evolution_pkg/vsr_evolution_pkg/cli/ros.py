@@ -6,7 +6,7 @@
 discovery window (``--wait``, default 1 s: without a daemon, a new participant must first hear
 the others). ``vsr ros topic echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service
 call NAME`` (an empty request: ``std_srvs/Trigger``, ``std_srvs/Empty``) work like their
-``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph_tools`).
+``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph.tools`).
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ def _run(args: argparse.Namespace) -> int:
     import os
     import sys
 
-    from vsr_evolution_pkg.ros_episode import resolve_node
+    from vsr_evolution_pkg.graph.episode import resolve_node
 
     env = dict(os.environ)
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
@@ -125,7 +125,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _list(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph_tools import GraphSession
+    from vsr_evolution_pkg.graph.tools import GraphSession
 
     s = GraphSession()
     try:
@@ -162,7 +162,7 @@ def _call(args: argparse.Namespace) -> int:
     else:
         raise VsrInputError(f"unsupported service type {args.type!r}: allowed are "
                             "std_srvs/srv/Trigger, std_srvs/srv/Empty")  # fmt: skip
-    from vsr_evolution_pkg.graph_tools import GraphSession
+    from vsr_evolution_pkg.graph.tools import GraphSession
 
     s = GraphSession()
     try:
@@ -187,7 +187,7 @@ def _call(args: argparse.Namespace) -> int:
 def _echo(args: argparse.Namespace) -> int:
     import json
 
-    from vsr_evolution_pkg.graph_tools import GraphSession, echo
+    from vsr_evolution_pkg.graph.tools import GraphSession, echo
 
     def show(message: dict) -> None:
         if args.json:
@@ -222,7 +222,7 @@ def _print_yaml(value: object, indent: int = 0) -> None:
 
 
 def _hz(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph_tools import GraphSession, hz
+    from vsr_evolution_pkg.graph.tools import GraphSession, hz
 
     with GraphSession() as s:
         result = hz(s, args.topic, args.window, args.timeout)
@@ -238,7 +238,7 @@ def _hz(args: argparse.Namespace) -> int:
 
 
 def _param(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph_tools import GraphSession, param_get, param_set
+    from vsr_evolution_pkg.graph.tools import GraphSession, param_get, param_set
 
     with GraphSession() as s:
         if args.verb == "set":

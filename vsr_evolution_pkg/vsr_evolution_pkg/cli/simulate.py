@@ -30,7 +30,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.episodes import episode_from_args, run_single_episode
+    from vsr_evolution_pkg.cli.common import episode_from_args
+    from vsr_evolution_pkg.evolution.episodes import run_single_episode
 
     spec = episode_from_args(args)
     summary = run_single_episode(spec)

@@ -109,7 +109,7 @@ def _finish(fig: Any, axes: Any, path: Path, title: str, ncol: int = 4) -> None:
 def plot_phases(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
     """Figure 12: re-assessed v_x before pruning (solid) and after (dashed) vs ρ, colour =
     criterion; the no-pruning runs are every line's ρ = 0 point (same windows, no pruning)."""
-    from vsr_evolution_pkg.campaign_reassess import phase_windows
+    from vsr_evolution_pkg.experiments.specs import phase_windows
 
     (a0, a1), (b0, b1) = phase_windows(scale)
     criteria = list(dict.fromkeys(str(r["criterion"]) for r in rows if r["criterion"] != "none"))

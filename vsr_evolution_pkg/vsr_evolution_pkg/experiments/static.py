@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from vsr_evolution_pkg.campaigns import Scale
+from vsr_evolution_pkg.experiments.specs import Scale
 
 __all__ = ["STATIC_SCALES", "StaticScale", "aggregate_static"]
 
@@ -74,7 +74,11 @@ def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale) -> tuple[
 def aggregate_static(out: Path, scale: Scale, results: list[dict[str, Any]]) -> dict[str, Any]:
     """Compute (or resume) every topology, then results.csv, stats.csv, fig4.png, fig5.png."""
     from vsr_controller_pkg.static import plot_fig4, plot_fig5
-    from vsr_evolution_pkg.stats import criterion_vs_random_tests, write_rows, write_stats
+    from vsr_evolution_pkg.experiments.stats import (
+        criterion_vs_random_tests,
+        write_rows,
+        write_stats,
+    )
 
     budget = STATIC_SCALES.get(scale.name, STATIC_SCALES["smoke"])
     rows, skipped = [], 0

@@ -11,9 +11,9 @@ Timestamps are **sim time** (as in bags of in-process runs): the lockstep
 ``MarkerArray`` in their header stamp; other messages (``/vsr/events``, ``/vsr/metadata``) get the
 latest sim time seen. The run description on ``/vsr/metadata`` also goes into the bag's
 ``custom_data`` (so ``vsr bag info`` shows it), with ``vsr.source: live``, which tells
-:func:`vsr_evolution_pkg.bags.read_bag` that ``/vsr/actuation`` holds the controller's *command*
-stamped with the state it answers (it acts during the next step), not the applied actuation that
-in-process bags store.
+:func:`vsr_evolution_pkg.analysis.bags.read_bag` that ``/vsr/actuation`` holds the controller's
+*command* stamped with the state it answers (it acts during the next step), not the applied
+actuation that in-process bags store.
 
 A lockstep simulator does not wait for observers: at ~1,600-3,000 steps/s and ~20 topics per
 step it publishes far more than a Python recorder takes in, so a long live recording of a
@@ -102,7 +102,7 @@ class LiveRecorder:
 
     def discover(self) -> None:
         """Subscribe to every new matching topic that has a publisher."""
-        from vsr_evolution_pkg.graph_tools import message_class, offered_qos
+        from vsr_evolution_pkg.graph.tools import message_class, offered_qos
 
         node = self.session.node
         for topic, types in node.get_topic_names_and_types():

@@ -1,7 +1,8 @@
 """Evaluating a population through the ROS 2 graph (``vsr evolve --backend ros``, the evolution
-node's ``backend: ros``): the embodied counterpart of :class:`.evaluation.PopulationEvaluator`.
+node's ``backend: ros``): the embodied counterpart of
+:class:`vsr_evolution_pkg.evolution.evaluation.PopulationEvaluator`.
 
-Each robot is one lockstep episode of :func:`.ros_episode.run_ros_episode` (simulator and
+Each robot is one lockstep episode of :func:`.episode.run_ros_episode` (simulator and
 controller nodes as processes, the prune service called at t_p) with the robot's θ as a genome
 file and its evaluation seed as the episode seed, which is exactly what the in-process batch gives
 that robot (terrain and random pruning come from the same seed, and the batch is bit-identical to
@@ -20,13 +21,17 @@ from pathlib import Path
 import numpy as np
 
 from vsr_controller_pkg.genome import Genome, save_genome
-from vsr_evolution_pkg.episodes import EpisodeSpec
-from vsr_evolution_pkg.evaluation import PopulationEvaluation, PopulationEvaluator
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
+from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluation, PopulationEvaluator
+from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.terrain import build_terrain
 
 
 class GraphEvaluator:
-    """Same interface as :class:`PopulationEvaluator` (``n_params``, ``config``, ``evaluate``)."""
+    """Same interface as :class:`PopulationEvaluator` (an
+    :class:`~vsr_evolution_pkg.evolution.evaluation.Evaluator`)."""
+
+    backend = "ros"
 
     def __init__(self, spec: EpisodeSpec, *, actuation_timeout_s: float = 10.0) -> None:
         self._in_process = PopulationEvaluator(spec)  # validation, θ size, controller config
@@ -38,7 +43,7 @@ class GraphEvaluator:
 
     def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
         """One graph episode per row of ``thetas`` (robot b with evaluation seed ``seeds[b]``)."""
-        from vsr_evolution_pkg.ros_episode import run_ros_episode
+        from vsr_evolution_pkg.graph.episode import run_ros_episode
 
         started = time.perf_counter()
         n = len(seeds)
@@ -63,3 +68,14 @@ class GraphEvaluator:
 
 def _number(value: object) -> float:
     return float("nan") if value is None else float(value)  # type: ignore[arg-type]
+
+
+#: Where the episodes of a run can be evaluated (the result is the same).
+BACKENDS = ("in-process", "ros")
+
+
+def backend_evaluator(backend: str, spec: EpisodeSpec) -> GraphEvaluator | None:
+    """The evaluator ``run_evolution`` gets for ``backend`` (None: its in-process default)."""
+    if backend not in BACKENDS:
+        raise VsrInputError(f"bad backend {backend!r}: allowed are {', '.join(BACKENDS)}")
+    return GraphEvaluator(spec) if backend == "ros" else None

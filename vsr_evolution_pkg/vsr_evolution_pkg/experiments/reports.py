@@ -1,6 +1,6 @@
 """What each campaign writes from its runs' results: ``results.csv``, ``stats.csv`` (+
 ``stats-summary.txt``) and its figures (``aggregate_<name>``, looked up by
-:meth:`~vsr_evolution_pkg.campaigns.Campaign.aggregator`).
+:meth:`~vsr_evolution_pkg.experiments.campaigns.Campaign.aggregator`).
 
 Why every table is rebuilt from the runs' ``result.json`` on every call: a resumed or extended
 campaign then never carries a stale row, and the files are the same whatever the executor.
@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from vsr_evolution_pkg.campaign_static import aggregate_static
-from vsr_evolution_pkg.campaigns import IDENTITY_COLUMNS, Scale
-from vsr_evolution_pkg.figures import plot_grid, plot_phases, plot_post_pruning
-from vsr_evolution_pkg.stats import (
+from vsr_evolution_pkg.experiments.figures import plot_grid, plot_phases, plot_post_pruning
+from vsr_evolution_pkg.experiments.specs import IDENTITY_COLUMNS, Scale
+from vsr_evolution_pkg.experiments.static import aggregate_static
+from vsr_evolution_pkg.experiments.stats import (
     baseline_tests,
     post_pruning_tests,
     read_rows,
@@ -122,13 +122,14 @@ def _pca_shifts(pca_csv: Path) -> dict[str, float]:
 
 def aggregate_behaviour(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
     """Figures 14 (t_i = t_p runs) and 15 (life-long runs): the flat-terrain bags analysed by
-    :func:`vsr_evolution_pkg.behaviour.analyze` over the two windows of life, one directory each
+    :func:`vsr_evolution_pkg.analysis.behaviour.analyze` over the two windows of life, one
+    directory each
     (``fig14/``, ``fig15/``: features.csv, pca.csv, pca.png, scatter.png), the scatter copied to
     ``fig14.png``/``fig15.png``. stats.csv: Mann–Whitney U, variant vs baseline, of the PCA
     shift between the windows (does pruning change the behaviour more than no pruning?) and of
     the flat v_x."""
-    from vsr_evolution_pkg.behaviour import analyze
-    from vsr_evolution_pkg.campaign_reassess import behaviour_windows
+    from vsr_evolution_pkg.analysis.behaviour import analyze
+    from vsr_evolution_pkg.experiments.reassess import behaviour_windows
 
     rows = []
     for r in results:

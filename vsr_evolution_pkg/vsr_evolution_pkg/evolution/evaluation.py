@@ -3,7 +3,7 @@
 A generation is one :class:`~vsr_sim_pkg.world.BatchWorld` with B = n_pop robots, each on its
 own terrain (a fresh ``hilly-1-10-rnd`` per evaluation in the paper), because the batched
 kernels make B robots cost far less than B episodes. The controller is the one ``vsr simulate``
-builds for the same flags (:func:`~vsr_evolution_pkg.episodes.controller_config`), with one θ
+builds for the same flags (:func:`.episodes.controller_config`), with one θ
 row per robot and one fresh seed per evaluation that, as ``--seed`` does in ``vsr simulate``,
 seeds both the random terrain and the random pruning criterion: so an evaluation replays with
 ``vsr simulate --genome best.json --terrain hilly-1-10-rnd --seed <its seed>``.
@@ -15,12 +15,13 @@ Fitness is v_x over [t_i, t_f] (§5.2); with pruning, v_x before ([5 s, t_p]) an
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
 from vsr_controller_pkg.controllers import build_controller
 from vsr_controller_pkg.genome import ControllerConfig
-from vsr_evolution_pkg.episodes import EpisodeSpec, controller_config, pruning_windows
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, controller_config, pruning_windows
 from vsr_sim_pkg.episode import EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
@@ -28,7 +29,7 @@ from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain, is_random_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
-__all__ = ["SEED_BOUND", "PopulationEvaluation", "PopulationEvaluator", "draw_seeds"]
+__all__ = ["SEED_BOUND", "Evaluator", "PopulationEvaluation", "PopulationEvaluator", "draw_seeds"]
 
 #: Evaluation seeds are drawn from [0, SEED_BOUND): valid Java longs and SeedSequence entropy.
 SEED_BOUND = 2**31
@@ -51,11 +52,28 @@ def draw_seeds(rng: np.random.Generator, n: int) -> list[int]:
     return [int(s) for s in rng.integers(0, SEED_BOUND, size=n)]
 
 
+class Evaluator(Protocol):
+    """What an evolutionary run needs from whatever evaluates its populations."""
+
+    #: Where the episodes run, for the run's summary (``in-process``, ``ros``).
+    backend: str
+    #: The controller configuration every genome of the run has.
+    config: ControllerConfig
+    #: Length of θ.
+    n_params: int
+
+    def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
+        """Fitness and report of every row of ``thetas`` (robot b with seed ``seeds[b]``)."""
+        ...
+
+
 class PopulationEvaluator:
     """Evaluates θ batches under one episode configuration (parsed once, reused every generation).
 
     ``spec`` must name a neural controller; its ``genome``/``record`` fields are not used.
     """
+
+    backend = "in-process"
 
     def __init__(self, spec: EpisodeSpec, options: SimOptions | None = None) -> None:
         if not spec.neural:

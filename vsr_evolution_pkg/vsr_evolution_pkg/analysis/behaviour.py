@@ -398,7 +398,7 @@ def _warn(message: str) -> None:
 
 def _load(source: str | Path, salvage: bool) -> tuple[Recording, bool]:
     """The recording of ``source`` and whether it came from a damaged (salvaged) bag."""
-    from vsr_evolution_pkg.bags import is_npz, load_source
+    from vsr_evolution_pkg.analysis.bags import is_npz, load_source
 
     path = Path(source)
     if not path.exists():

@@ -16,7 +16,6 @@ in-process recording of the same episode, and ``summary.json`` says why (``ros.o
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import shutil
 import sys
@@ -26,10 +25,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from vsr_evolution_pkg.evolution.plots import plot_history
 from vsr_sim_pkg.errors import VsrInputError
 
 if TYPE_CHECKING:  # the CLI imports this module to show the defaults: keep it light
-    from vsr_evolution_pkg.episodes import EpisodeSpec
+    from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
 
 
 @dataclass(frozen=True)
@@ -53,7 +53,7 @@ class DemoConfig:
 
 
 def _episode(config: DemoConfig, **changes: Any) -> EpisodeSpec:
-    from vsr_evolution_pkg.episodes import EpisodeSpec
+    from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
 
     base = EpisodeSpec(
         morphology="biped-4x3", sensors="spined-touch-sighted", terrain="hilly-1-10-rnd",
@@ -77,8 +77,8 @@ def _step(log: Callable[[str], None], timings: dict[str, float], name: str) -> C
 def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
              log: Callable[[str], None] | None = None) -> dict[str, Any]:  # fmt: skip
     """Run every step into ``out`` (created; must be new or empty); return the summary."""
-    from vsr_evolution_pkg.es import ESParams
-    from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+    from vsr_evolution_pkg.evolution.es import ESParams
+    from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
     from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
 
     out = Path(out)
@@ -119,7 +119,7 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     done()
 
     done = _step(log, timings, "behaviour analysis (§5.5) of the recordings")
-    from vsr_evolution_pkg.behaviour import analyze
+    from vsr_evolution_pkg.analysis.behaviour import analyze
 
     criterion, rate = config.prune.split(":")[:2]
     labels = {str(bag): {"criterion": criterion, "rate": float(rate), "run": "pruned"},
@@ -129,14 +129,15 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     done()
 
     done = _step(log, timings, "rendering (GIF, film strip, fitness history)")
-    from vsr_evolution_pkg.bags import load_source
+    from vsr_evolution_pkg.analysis.bags import load_source
     from vsr_sim_pkg.render import render
 
     recording = load_source(bag)
     files = {
         "gif": str(render(recording, out / "episode.gif", speed=config.gif_speed)),
         "film_strip": str(render(recording, out / "episode.png")),
-        "fitness": str(plot_history(out / "evolution" / "history.csv", out / "fitness.png")),
+        "fitness": str(plot_history(out / "evolution" / "history.csv", out / "fitness.png",
+                                    "evolution with pruning (post-pruning fitness)")),
     }
     summary["files"] = files | {"bag": str(bag), "unpruned_bag": str(unpruned),
                                 "features": str(out / "behaviour" / "features.csv"),
@@ -151,7 +152,7 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
 def _ros_episode(spec: EpisodeSpec) -> dict[str, Any]:
     """The graph episode's summary, or why it could not run (the demo goes on without it)."""
     try:
-        from vsr_evolution_pkg.ros_episode import run_ros_episode
+        from vsr_evolution_pkg.graph.episode import run_ros_episode
 
         return {"ok": True, "summary": run_ros_episode(spec)}
     except ImportError as exc:
@@ -161,32 +162,9 @@ def _ros_episode(spec: EpisodeSpec) -> dict[str, Any]:
 
 
 def _simulate(spec: EpisodeSpec) -> dict[str, Any]:
-    from vsr_evolution_pkg.episodes import run_single_episode
+    from vsr_evolution_pkg.evolution.episodes import run_single_episode
 
     return run_single_episode(spec)
-
-
-def plot_history(history_csv: Path, out: Path) -> Path:
-    """Best and median fitness per generation (the run's learning curve)."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    with history_csv.open() as fh:
-        rows = list(csv.DictReader(fh))
-    gens = [int(r["generation"]) for r in rows]
-    fig = Figure(figsize=(6.0, 3.6))
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    for key, style in (("best", "-"), ("median", "--")):
-        ax.plot(gens, [float(r[key]) for r in rows], style, label=key)
-    ax.set_xlabel("generation")
-    ax.set_ylabel("fitness v_x (m/s)")
-    ax.set_title("evolution with pruning (post-pruning fitness)")
-    ax.grid(alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out, dpi=120)
-    return out
 
 
 def _fmt(value: Any) -> str:

@@ -154,16 +154,16 @@ def evolution_throughput(
 ) -> EvolveBenchmark:
     """Time real ``vsr evolve`` generations at paper settings (centralized, hilly-1-10-rnd).
 
-    It runs :func:`~vsr_evolution_pkg.evolution.run_evolution` itself into a temporary
+    It runs :func:`~vsr_evolution_pkg.evolution.runs.run_evolution` itself into a temporary
     directory, so the figure includes terrain generation, checkpointing and the history: what a
     run costs, not only the simulator. Generation 0 (compilation, caches) is not timed.
     """
     import csv
     import tempfile
 
-    from vsr_evolution_pkg.episodes import EpisodeSpec
-    from vsr_evolution_pkg.es import ESParams
-    from vsr_evolution_pkg.evolution import EvolutionConfig, run_evolution
+    from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
+    from vsr_evolution_pkg.evolution.es import ESParams
+    from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
 
     spec = EpisodeSpec(terrain="hilly-1-10-rnd", controller="centralized", duration_s=duration_s,
                        layers=layers, prune=prune, t_prune_s=t_prune_s, t_start_s=t_start_s)
@@ -219,7 +219,7 @@ def transport_baseline(steps: int = 2000, n_values: int = 70, timeout_s: float =
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import Float64MultiArray
 
-    from vsr_evolution_pkg.ros_episode import (
+    from vsr_evolution_pkg.graph.episode import (
         FASTDDS_PROFILE,
         default_domain_id,
         ros_environment,
@@ -290,8 +290,8 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
     :func:`transport_baseline`, the ceiling of any two-process lockstep on this machine now.
     Best of ``repeats`` each.
     """
-    from vsr_evolution_pkg.episodes import EpisodeSpec, run_single_episode
-    from vsr_evolution_pkg.ros_episode import run_ros_episode
+    from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, run_single_episode
+    from vsr_evolution_pkg.graph.episode import run_ros_episode
 
     t_start = min(20.0, duration_s / 2)
     central = EpisodeSpec(controller="centralized", duration_s=duration_s, t_start_s=t_start,

@@ -32,7 +32,7 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,14 +40,19 @@ from typing import Any
 import numpy as np
 
 from vsr_controller_pkg.genome import Genome, save_genome
-from vsr_evolution_pkg.episodes import EpisodeSpec
-from vsr_evolution_pkg.es import ESParams, ESState, EvolutionStrategy
-from vsr_evolution_pkg.evaluation import PopulationEvaluation, PopulationEvaluator, draw_seeds
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, episode_spec
+from vsr_evolution_pkg.evolution.es import ESParams, ESState, EvolutionStrategy
+from vsr_evolution_pkg.evolution.evaluation import (
+    Evaluator,
+    PopulationEvaluation,
+    PopulationEvaluator,
+    draw_seeds,
+)
+from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS, check_settings
 from vsr_evolution_pkg.output_dirs import atomic_write, ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
-    "BACKENDS",
     "CHECKPOINT",
     "CHECKPOINT_FORMAT",
     "CHECKPOINT_VERSION",
@@ -57,8 +62,6 @@ __all__ = [
 ]
 
 CHECKPOINT = "checkpoint.npz"
-#: Where the episodes of a run are evaluated (the result is the same).
-BACKENDS = ("in-process", "ros")
 CHECKPOINT_FORMAT = "vsr-es-checkpoint"
 CHECKPOINT_VERSION = 1
 HISTORY_COLUMNS = ("generation", "evaluations", "best", "median", "mean", "worst",
@@ -117,6 +120,18 @@ class EvolutionConfig:
                 raise VsrInputError(f"bad --evals {evals}: allowed is an integer >= 1")
             return cls(episode, es, es.generations_for(evals), evals)
         return cls(episode, es, 416 if gens is None else gens)
+
+    @classmethod
+    def from_settings(cls, settings: Mapping[str, Any], where: str = "",
+                      spell: Callable[[str], str] = str) -> EvolutionConfig:
+        """The run of ``settings`` (:data:`~.settings.RUN_SETTINGS`, checked, errors naming
+        them as ``spell`` spells them; a missing one takes its default; ``out`` is not part of
+        the run)."""
+        given = {k: v for k, v in check_settings(settings, where, spell).items() if v is not None}
+        values = {k: s.default for k, s in RUN_SETTINGS.items() if s.default is not None} | given
+        es = ESParams(n_pop=values["pop"], sigma=values["sigma"])
+        return cls.from_budget(episode_spec(values, given=set(given)), es, values.get("gens"),
+                               values.get("evals"))
 
     @property
     def total_evaluations(self) -> int:
@@ -220,7 +235,7 @@ def _write_history(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic_write(path, write)
 
 
-def _best_genome(evaluator: PopulationEvaluator, config: EvolutionConfig, ckpt: _Checkpoint
+def _best_genome(evaluator: Evaluator, config: EvolutionConfig, ckpt: _Checkpoint
                  ) -> Genome:
     state, ev = ckpt.state, ckpt.evaluation
     b = state.best_index
@@ -259,7 +274,7 @@ def run_evolution(
     *,
     resume: bool = False,
     progress: bool = True,
-    backend: str = "in-process",
+    evaluator: Evaluator | None = None,
     on_generation: Callable[[dict[str, Any]], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
@@ -267,22 +282,20 @@ def run_evolution(
     summary (best fitness, generations, evaluations, wall time, paths).
 
     ``resume`` without a checkpoint starts from scratch (a run killed before generation 0 ended).
-    ``backend`` evaluates in-process (one batch) or ``ros`` (each robot an episode through the
-    graph: :mod:`.graph_evaluation`; same floats). ``on_generation`` gets each generation's
+    ``evaluator`` evaluates the populations: by default in-process, the whole population as one
+    batch (:class:`.PopulationEvaluator`); the graph's evaluator
+    (:class:`vsr_evolution_pkg.graph.evaluation.GraphEvaluator`, passed by the front ends that
+    offer ``--backend ros``) runs each robot as an episode through ROS 2 with the same floats.
+    ``on_generation`` gets each generation's
     history row once it is checkpointed (the evolution node publishes it); ``should_stop`` is
     asked before each generation: True ends the run early with its checkpoint (``stopped`` in
     the summary), to be continued with ``resume``.
     """
     out = Path(out)
-    if backend not in BACKENDS:
-        raise VsrInputError(f"unknown backend {backend!r}: allowed are {', '.join(BACKENDS)}")
     _prepare_out(out, resume)
-    if backend == "ros":
-        from vsr_evolution_pkg.graph_evaluation import GraphEvaluator
-
-        evaluator: Any = GraphEvaluator(config.episode)
-    else:
+    if evaluator is None:
         evaluator = PopulationEvaluator(config.episode)
+    backend = evaluator.backend
     es = EvolutionStrategy(evaluator.n_params, config.es)
     config_hash = config.result_hash()
     ckpt_path = out / CHECKPOINT

@@ -1,17 +1,19 @@
-"""One episode described by the CLI's episode flags: built, run, summarized.
+"""One episode described by its settings (the CLI's episode flags): built, run, summarized.
 
-One implementation shared by ``vsr simulate``, ``vsr render`` and (later) ``vsr episode`` and
-the nodes, so that every front end runs exactly the same episode for the same flags.
+One implementation shared by ``vsr simulate``, ``vsr render``, ``vsr episode``, the evolution and
+the nodes, so that every front end runs exactly the same episode for the same settings. The
+settings are plain names and values (:data:`EPISODE_DEFAULTS`); the CLI maps its flags onto them
+and the evolution node its parameters, neither through the other.
 """
 
 from __future__ import annotations
 
-import argparse
 import signal
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from vsr_controller_pkg.controllers import NeuralController, build_controller
 from vsr_controller_pkg.genome import (
@@ -23,7 +25,7 @@ from vsr_controller_pkg.genome import (
 )
 from vsr_controller_pkg.open_loop import is_open_loop, parse_open_loop
 from vsr_controller_pkg.pruning import parse_prune_spec
-from vsr_evolution_pkg.cli.common import explicit_flags
+from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
 from vsr_sim_pkg.episode import REPORT_TIMES_S, Controller, EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
@@ -74,32 +76,32 @@ def _no_prune(text: str | None) -> bool:
     return text is None or text.strip().lower() in ("", "none")
 
 
-def episode_from_args(args: argparse.Namespace) -> EpisodeSpec:
-    """The episode named by parsed ``add_episode_arguments`` flags (validated later, on build).
+def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> EpisodeSpec:
+    """The episode of ``settings`` (names of :data:`EPISODE_DEFAULTS`, plus ``substeps``; a
+    missing one takes its default; validated later, on build).
 
-    Defaults that depend on other choices, applied only to flags the user did not give:
-    a genome file supplies its architecture, morphology, sensors, layers, nc and pruning;
-    homo-distributed uses the ``uniform`` sensors.
+    ``given`` names the settings the user chose. Defaults that depend on other choices apply only
+    to the others: a genome file supplies its architecture, morphology, sensors, layers, nc and
+    pruning; homo-distributed uses the ``uniform`` sensors.
     """
-    given = explicit_flags(args)
-    values = {
-        "controller": args.controller, "morphology": args.morphology, "sensors": args.sensors,
-        "layers": getattr(args, "layers", 1), "nc": getattr(args, "nc", 2),
-        "prune": getattr(args, "prune", None), "t_prune": getattr(args, "t_prune", 20.0),
-    }
-    genome = getattr(args, "genome", None)
+    def setting(name: str) -> Any:
+        return settings.get(name, EPISODE_DEFAULTS[name])
+
+    values = {name: setting(name) for name in
+              ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune")}
+    genome = setting("genome")
     if genome is not None and not is_random_genome(genome):
-        if "controller" in given and args.controller not in NEURAL:
+        if "controller" in given and values["controller"] not in NEURAL:
             raise VsrInputError(
                 f"--genome {genome!r} needs a neural controller (centralized, homo-distributed, "
-                f"hetero-distributed): got --controller {args.controller!r}"
+                f"hetero-distributed): got --controller {values['controller']!r}"
             )
         config = load_genome(genome).config
-        if "controller" in given and args.controller != config.architecture:
+        if "controller" in given and values["controller"] != config.architecture:
             # Said first: the other flags the file supplies may not even fit this architecture.
             raise VsrInputError(
                 f"genome {genome!r} was made for another controller: it has architecture "
-                f"{config.architecture!r} (not {args.controller!r})"
+                f"{config.architecture!r} (not {values['controller']!r})"
             )
         from_file = {
             "controller": config.architecture, "morphology": config.morphology.to_grid_string(),
@@ -132,19 +134,19 @@ def episode_from_args(args: argparse.Namespace) -> EpisodeSpec:
     return EpisodeSpec(
         morphology=values["morphology"],
         sensors=values["sensors"],
-        terrain=args.terrain,
-        duration_s=args.duration,
+        terrain=setting("terrain"),
+        duration_s=setting("duration"),
         controller=controller,
-        t_start_s=args.t_start,
-        seed=args.seed,
-        substeps=getattr(args, "substeps", None),
-        record=getattr(args, "record", None),
+        t_start_s=setting("t_start"),
+        seed=setting("seed"),
+        substeps=settings.get("substeps"),
+        record=setting("record"),
         layers=values["layers"],
         nc=values["nc"],
         genome=genome,
         prune=None if _no_prune(values["prune"]) else values["prune"],
         t_prune_s=values["t_prune"],
-        signal_update=getattr(args, "signal_update", "delayed"),
+        signal_update=setting("signal_update"),
     )
 
 
@@ -166,7 +168,7 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
     if spec.record is None:
         summary, _ = simulate_recorded(spec, keep=False)
         return summary
-    from vsr_evolution_pkg.bags import is_npz
+    from vsr_evolution_pkg.analysis.bags import is_npz
 
     if is_npz(spec.record):
         summary, recording = simulate_recorded(spec, keep=True)
@@ -242,7 +244,7 @@ def simulate_recorded(
     """Run ``spec``; return the summary and, if ``keep``, the per-step recording.
 
     With ``bag`` every step is also streamed into a new rosbag2 bag at that path
-    (:mod:`vsr_evolution_pkg.bags`), closed cleanly even when the run is interrupted.
+    (:mod:`vsr_evolution_pkg.analysis.bags`), closed cleanly even when the run is interrupted.
 
     Neural controllers add ``layers``, ``nc``, ``params``, ``genome`` and the efficiency figures
     (``active_connections``, ``total_connections``, ``multiply_adds``, ``dense_multiply_adds``:

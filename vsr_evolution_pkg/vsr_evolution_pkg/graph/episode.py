@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vsr_evolution_pkg.episodes import EpisodeSpec, _summarize, _velocity, pruning_windows
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, _summarize, _velocity, pruning_windows
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
@@ -270,7 +270,7 @@ def run_ros_episode(
         raise VsrInputError("--backend ros supports the delayed signal update only")
     if namespace is not None:
         check_namespace(namespace)
-    from vsr_evolution_pkg.episodes import bag_run_metadata, build_neural_controller
+    from vsr_evolution_pkg.evolution.episodes import bag_run_metadata, build_neural_controller
     from vsr_sim_pkg.morphology import parse_morphology
     from vsr_sim_pkg.sensors import parse_sensor_config
     from vsr_sim_pkg.terrain import build_terrain
@@ -285,7 +285,7 @@ def run_ros_episode(
 
         prune = parse_prune_spec(spec.prune)
     if spec.record is not None:
-        from vsr_evolution_pkg.bags import is_npz
+        from vsr_evolution_pkg.analysis.bags import is_npz
 
         if is_npz(spec.record):
             raise VsrInputError("--backend ros records bags only (a directory, not .npz)")
@@ -421,7 +421,7 @@ class _Orchestrator:
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
 
-        from vsr_evolution_pkg.graph_tools import GraphSession
+        from vsr_evolution_pkg.graph.tools import GraphSession
         from vsr_sim_pkg import ros_messages as rm
 
         self.nodes = nodes

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from vsr_evolution_pkg.campaigns import RunSpec, Scale, variants
-from vsr_evolution_pkg.episodes import EpisodeSpec
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
+from vsr_evolution_pkg.experiments.specs import RunSpec, Scale, phase_windows, variants
 
-__all__ = ["BEHAVIOUR_BAG", "REASSESSMENTS", "behaviour_windows", "phase_windows"]
+__all__ = ["BEHAVIOUR_BAG", "REASSESSMENTS", "behaviour_windows"]
 
 #: The flat-terrain recording of the behaviour campaign, inside the run directory.
 BEHAVIOUR_BAG = "behaviour-flat"
@@ -35,7 +35,7 @@ def _episode(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> Any:
     """The :class:`~vsr_sim_pkg.episode.EpisodeResult` of one robot (θ, seed) under ``spec``:
     the same controller and world a fitness evaluation builds, kept whole for custom windows."""
     from vsr_controller_pkg.controllers import build_controller
-    from vsr_evolution_pkg.evaluation import PopulationEvaluator
+    from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator
     from vsr_sim_pkg.episode import run_episode
     from vsr_sim_pkg.terrain import build_terrain
     from vsr_sim_pkg.world import BatchWorld
@@ -51,7 +51,7 @@ def _episode(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> Any:
 
 
 def _evaluate(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> float:
-    from vsr_evolution_pkg.evaluation import PopulationEvaluator
+    from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator
 
     evaluation = PopulationEvaluator(spec).evaluate(theta[None, :], [seed])
     return float(evaluation.fitness[0])
@@ -89,12 +89,6 @@ def reassess_terrains(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, fl
     return {t: _evaluate(replace(base, terrain=t), theta, seed) for t in terrains}
 
 
-def phase_windows(scale: Scale) -> tuple[tuple[float, float], tuple[float, float]]:
-    """§5.4's two phases of life: before pruning [t_i(life-long), t_p] (paper 5–20 s) and after
-    [t_p, t_f] (paper 20–60 s), at ``scale``'s proportions."""
-    return (scale.t_life_start_s, scale.t_prune_s), (scale.t_prune_s, scale.duration_s)
-
-
 #: §5.5 analyses the same two windows of life as §5.4.
 behaviour_windows = phase_windows
 
@@ -114,7 +108,7 @@ def reassess_behaviour(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, A
 
     A bag left by an interrupted attempt is replaced (a bag directory cannot be appended to).
     """
-    from vsr_evolution_pkg.episodes import run_single_episode
+    from vsr_evolution_pkg.evolution.episodes import run_single_episode
 
     bag = run_dir / BEHAVIOUR_BAG
     if bag.exists():

@@ -2,7 +2,7 @@
 
 A campaign is a list of run identities (:class:`RunSpec`: morphology, architecture, topology,
 pruning criterion and rate, seed index) generated from a :class:`Scale`, each evolved by
-:func:`~vsr_evolution_pkg.evolution.run_evolution` into ``OUT/runs/<run-id>/``, then aggregated
+:func:`~vsr_evolution_pkg.evolution.runs.run_evolution` into ``OUT/runs/<run-id>/``, then aggregated
 into ``results.csv``, ``stats.csv`` (+ ``stats-summary.txt``) and the paper's figures.
 
 Why the results do not depend on the executor or on the order: a run's seed is a hash of its
@@ -13,15 +13,15 @@ continues from its checkpoint (``run_evolution(..., resume=True)``), which is al
 task whose worker died is retried without losing its generations.
 
 Campaigns (the registry :data:`CAMPAIGNS`): ``static`` (§5.1, Figures 4–5; no evolution,
-:mod:`.campaign_static`), ``rq1`` (§5.2, Figure 6: best fitness vs ρ), ``rq1-worm`` (§5.2.2,
+:mod:`.static`), ``rq1`` (§5.2, Figure 6: best fitness vs ρ), ``rq1-worm`` (§5.2.2,
 Figure 7: the centralized runs on the worm beside rq1's biped ones), ``post-pruning`` (§5.2.3,
 Figure 8: the centralized bests re-assessed on a new random hilly terrain; those evolved without
 pruning also with each pruning variant), ``rq2`` (§5.3, Figure 10: every best re-assessed on the
 17 terrains with its own pruning), ``rq3`` (§5.4, Figures 11–13: centralized 1-hidden-layer
 runs with t_i = t_p and with the life-long fitness t_i = t_p / 4) and ``behaviour`` (§5.5,
 Figures 14–15: rq3's bests recorded on flat terrain and analysed by
-:func:`vsr_evolution_pkg.behaviour.analyze`). The re-assessments live in
-:mod:`.campaign_reassess`, the tables and figures in :mod:`.campaign_reports`.
+:func:`vsr_evolution_pkg.analysis.behaviour.analyze`). The re-assessments live in
+:mod:`.reassess`, the tables and figures in :mod:`.reports`.
 
 Scales change budgets only, never the protocol: ``paper`` is EXPERIMENTS.md's (n_pop 48, 416
 generations, 10 seeds, 60 s, t_i = t_p = 20 s; life-long t_i = 5 s), ``smoke`` is minutes on a
@@ -47,172 +47,26 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from vsr_evolution_pkg.episodes import EpisodeSpec
-from vsr_evolution_pkg.es import ESParams
-from vsr_evolution_pkg.evolution import CHECKPOINT, EvolutionConfig, run_evolution
+from vsr_evolution_pkg.evolution.runs import CHECKPOINT, run_evolution
+from vsr_evolution_pkg.experiments.specs import (
+    FITNESS,
+    RESULT,
+    SCALES,
+    WORM,
+    RunSpec,
+    Scale,
+    grid_runs,
+)
 from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
 from vsr_sim_pkg.errors import VsrInputError
 
 __all__ = [
     "CAMPAIGNS",
-    "IDENTITY_COLUMNS",
-    "SCALES",
     "Campaign",
-    "RunSpec",
     "RunTask",
-    "Scale",
     "execute_run",
     "run_campaign",
 ]
-
-#: The sensor configuration of each architecture (EXPERIMENTS.md, "Controllers").
-SENSORS = {"centralized": "spined-touch-sighted", "homo-distributed": "uniform",
-           "hetero-distributed": "spined-touch-sighted"}
-ARCHITECTURES = tuple(SENSORS)
-CRITERIA = ("weight", "abs-signal-mean", "random")
-RATES = (0.125, 0.25, 0.5, 0.75)
-#: Columns that say which run a row is (results.csv).
-IDENTITY_COLUMNS = ("run_id", "morphology", "architecture", "layers", "criterion", "rate",
-                    "seed_index", "fitness", "seed")
-#: The two fitness definitions: §5.2's v_x after pruning only (t_i = t_p) and §5.4's v_x over
-#: both phases of life (t_i < t_p).
-FITNESS = ("post-pruning", "life-long")
-RESULT = "result.json"
-
-
-@dataclass(frozen=True)
-class Scale:
-    """The budgets of a campaign (never its protocol).
-
-    ``t_start_s`` and ``t_prune_s`` are t_i and t_p (t_f = ``duration_s``); smaller scales keep
-    the paper's proportions (t_i = t_p = t_f / 3). ``architectures``/``layers``/``criteria``/
-    ``rates`` let a scale cover fewer variants.
-    """
-
-    name: str
-    pop: int
-    generations: int
-    seeds: int
-    duration_s: float
-    t_start_s: float
-    t_prune_s: float
-    architectures: tuple[str, ...] = ARCHITECTURES
-    layers: tuple[int, ...] = (0, 1, 2)
-    criteria: tuple[str, ...] = CRITERIA
-    rates: tuple[float, ...] = RATES
-    sigma: float = 0.35
-    terrains: tuple[str, ...] | None = None  # rq2: None = the 17 of §5.3
-
-    @property
-    def t_life_start_s(self) -> float:
-        """§5.4's t_i of the life-long fitness: 5 s of 60 with t_p = 20 s in the paper, i.e.
-        t_p / 4 at every scale (smoke: 1.25 s of 15; a derived value, so it is in no hash)."""
-        return self.t_prune_s / 4.0
-
-    def describe(self) -> str:
-        """One line for --help and the campaign's log."""
-        return (f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
-                f"seeds, {self.duration_s:g} s episodes (t_i = t_p = {self.t_start_s:g} s)")
-
-
-SCALES: dict[str, Scale] = {
-    "paper": Scale("paper", pop=48, generations=416, seeds=10, duration_s=60.0,
-                   t_start_s=20.0, t_prune_s=20.0),
-    # 4 seeds: the fewest with which a two-sided Mann-Whitney U of 4 vs 4 can reach p <= 0.05.
-    "smoke": Scale("smoke", pop=12, generations=15, seeds=4, duration_s=15.0,
-                   t_start_s=5.0, t_prune_s=5.0),
-    # Figure 8 at a laptop's budget: smoke's 15 generations do not show that controllers
-    # evolved with pruning are the more robust to it (p > 0.05 in 35 of 36); 60 generations and
-    # 10 seeds on the variants where the paper's effect is largest do (weight at rho = 0.75:
-    # p = 0.014; 50 runs, 7 CPU-minutes). For post-pruning only (its runs are no rq1 runs).
-    "smoke-fig8": Scale("smoke-fig8", pop=12, generations=60, seeds=10, duration_s=15.0,
-                        t_start_s=5.0, t_prune_s=5.0, architectures=("centralized",),
-                        layers=(1,), criteria=("weight", "random"), rates=(0.5, 0.75)),
-    "test": Scale("test", pop=6, generations=1, seeds=2, duration_s=3.0, t_start_s=1.0,
-                  t_prune_s=1.0, architectures=("centralized",), layers=(0,),
-                  criteria=("weight", "random"), rates=(0.5,),
-                  terrains=("flat", "hilly-1-10-0")),
-}
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """The identity of one evolutionary run; ``criterion`` "none" (rate 0) is the baseline.
-
-    ``fitness`` "post-pruning" (t_i = t_p, §5.2) or "life-long" (t_i = t_p / 4, §5.4); the
-    default keeps the run ids, hence the seeds, of the post-pruning runs of every campaign equal,
-    which is what lets rq3 and behaviour reuse rq1's runs.
-    """
-
-    morphology: str
-    architecture: str
-    layers: int
-    criterion: str
-    rate: float
-    seed_index: int
-    fitness: str = "post-pruning"
-
-    @property
-    def baseline(self) -> bool:
-        """Whether this run evolves without pruning."""
-        return self.criterion == "none"
-
-    @property
-    def prune(self) -> str | None:
-        """The ``--prune`` value of the run (network scope), None for the baseline."""
-        return None if self.baseline else f"{self.criterion}:{self.rate:g}"
-
-    @property
-    def run_id(self) -> str:
-        """A readable, unique directory name, e.g. ``biped-4x3.centralized.l1.weight-0.5.s3``."""
-        variant = "none" if self.baseline else f"{self.criterion}-{self.rate:g}"
-        life = ".life" if self.fitness == "life-long" else ""
-        return (f"{self.morphology}.{self.architecture}.l{self.layers}.{variant}{life}"
-                f".s{self.seed_index}")
-
-    @property
-    def seed(self) -> int:
-        """The run's seed: a hash of its identity (independent of executor and order)."""
-        digest = hashlib.sha256(self.run_id.encode()).digest()
-        return int.from_bytes(digest[:8], "big") % 2**31
-
-    def identity(self) -> dict[str, Any]:
-        """The identity columns of results.csv."""
-        return {"run_id": self.run_id, **asdict(self), "seed": self.seed}
-
-    def t_start_s(self, scale: Scale) -> float:
-        """t_i of the run's fitness at ``scale``."""
-        return scale.t_life_start_s if self.fitness == "life-long" else scale.t_start_s
-
-    def episode(self, scale: Scale) -> EpisodeSpec:
-        """The fitness episode of the run at ``scale`` (evolution on hilly-1-10-rnd)."""
-        return EpisodeSpec(
-            morphology=self.morphology, sensors=SENSORS[self.architecture],
-            terrain="hilly-1-10-rnd", duration_s=scale.duration_s, controller=self.architecture,
-            t_start_s=self.t_start_s(scale), seed=self.seed, layers=self.layers, prune=self.prune,
-            t_prune_s=scale.t_prune_s,
-        )
-
-    def config(self, scale: Scale) -> EvolutionConfig:
-        """The evolution of the run at ``scale``."""
-        return EvolutionConfig(self.episode(scale), ESParams(n_pop=scale.pop, sigma=scale.sigma),
-                               scale.generations)
-
-
-def variants(scale: Scale) -> list[tuple[str, float]]:
-    """(criterion, rate) of the baseline and of every pruned variant at ``scale``."""
-    return [("none", 0.0)] + [(c, r) for c in scale.criteria for r in scale.rates]
-
-
-def grid_runs(scale: Scale, architectures: Sequence[str], morphology: str = "biped-4x3", *,
-              layers: Sequence[int] | None = None, fitness: str = "post-pruning"
-              ) -> list[RunSpec]:
-    """architectures × topologies (``layers``, default the scale's) × variants × seeds, in a
-    fixed order."""
-    return [RunSpec(morphology, a, n, c, r, s, fitness)
-            for a in architectures for n in (scale.layers if layers is None else layers)
-            for c, r in variants(scale) for s in range(scale.seeds)]
-
 
 # ------------------------------------------------------------------------------------ one run
 @dataclass(frozen=True)
@@ -247,7 +101,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
 
     Runs in a worker process (local pool or Dask); quiet (the campaign shows the progress).
     """
-    from vsr_evolution_pkg.campaign_reassess import REASSESSMENTS
+    from vsr_evolution_pkg.experiments.reassess import REASSESSMENTS
 
     done = load_finished(task)
     if done is not None:
@@ -272,7 +126,7 @@ class Campaign:
     """A named experiment: which runs, which re-assessments, how to aggregate them.
 
     ``aggregate`` names a function ``aggregate_<name>(out, scale, results)`` of
-    :mod:`.campaign_reports` (by name: that module imports this one, and this one stays light for
+    :mod:`.reports` (by name: this module stays light for
     the CLI). A campaign with ``evolves`` False (static) has no runs and does all its work there.
     """
 
@@ -285,12 +139,11 @@ class Campaign:
 
     def aggregator(self) -> Callable[[Path, Scale, list[dict[str, Any]]], dict[str, Any]]:
         """The aggregation function."""
-        from vsr_evolution_pkg import campaign_reports
+        from vsr_evolution_pkg.experiments import reports
 
-        return getattr(campaign_reports, f"aggregate_{self.aggregate}")
+        return getattr(reports, f"aggregate_{self.aggregate}")
 
 
-WORM = "worm-5x2"  # SIMULATOR.md: the paper's worm, 10 voxels like the biped
 
 
 def _rq3_runs(scale: Scale) -> list[RunSpec]:

@@ -1,10 +1,14 @@
-"""``evolution_node``: one evolutionary run as a ROS 2 node (a thin adapter over :mod:`.evolution`).
+"""``evolution_node``: one evolutionary run as a ROS 2 node (a thin adapter over
+:mod:`vsr_evolution_pkg.evolution.runs`).
 
-The run is exactly ``vsr evolve``'s: the same configuration (``config``: a YAML file with the
-flag names as keys; ``args``: more ``vsr evolve`` flags, e.g. ``"--gens 5 --pop 12"``; ``out``:
-the run directory), the same run directory and checkpoints, the same result. ``backend`` is
-``in-process`` (the population as one batch, the fast default) or ``ros`` (each robot an episode
-through the graph: sim and controller nodes started as processes in this node's domain).
+The run is exactly ``vsr evolve``'s: the same settings
+(:data:`~vsr_evolution_pkg.evolution.settings.RUN_SETTINGS`, one parameter each, e.g. ``pop``,
+``gens``, ``prune``, ``terrain``; ``config``: a YAML file of settings, e.g. a run's config.yaml,
+under the parameters that are set; ``out``: the run directory), the same run directory and
+checkpoints, the same result. A setting parameter left unset takes the file's value or the
+default. ``backend`` is ``in-process`` (the population as one batch, the fast default) or
+``ros`` (each robot an episode through the graph: sim and controller nodes started as processes
+in this node's domain).
 
 Interface (namespace ``/vsr``):
 
@@ -25,7 +29,6 @@ evaluated (the physics kernels hold the GIL for about a millisecond at a time).
 from __future__ import annotations
 
 import json
-import shlex
 import threading
 from pathlib import Path
 from typing import Any
@@ -34,27 +37,23 @@ from rclpy.node import Node
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from vsr_evolution_pkg.graph.evaluation import backend_evaluator
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.ros_runtime import spin_node
 
 NAMESPACE = "/vsr"
 
 
-def evolution_config(config: str, out: str, args: str) -> tuple[Any, Path]:
-    """The run of the node's parameters, parsed exactly as ``vsr evolve`` parses its flags."""
-    from vsr_evolution_pkg.cli import build_parser
-    from vsr_evolution_pkg.cli.evolve import config_from_args
+def evolution_config(settings: dict[str, Any], config: str) -> tuple[Any, Path]:
+    """The run of the node's setting parameters over the ``config`` file's settings."""
+    from vsr_evolution_pkg.evolution.runs import EvolutionConfig
+    from vsr_evolution_pkg.evolution.settings import merge_settings, read_settings
 
-    argv = ["evolve", *shlex.split(args)]
     if config:
-        argv += ["--config", config]
-    if out:
-        argv += ["--out", out]
-    try:
-        parsed = build_parser().parse_args(argv)
-    except SystemExit as exc:  # argparse reports the bad flag on stderr
-        raise VsrInputError(f"bad evolution args {args!r} (see vsr evolve --help)") from exc
-    return config_from_args(parsed), Path(parsed.out)
+        settings = merge_settings(read_settings(config, f"config file {config!r}"), settings)
+    if settings.get("out") is None:
+        raise VsrInputError("no run directory: set the out parameter (or out: in the config file)")
+    return EvolutionConfig.from_settings(settings, "the node's parameters"), Path(settings["out"])
 
 
 class EvolutionNode(Node):
@@ -62,9 +61,21 @@ class EvolutionNode(Node):
 
     def __init__(self) -> None:
         super().__init__("evolution_node", namespace=NAMESPACE)
-        for name, default in (("config", ""), ("out", ""), ("args", ""),
-                              ("backend", "in-process"), ("autostart", False)):  # fmt: skip
-            self.declare_parameter(name, default)
+        from rcl_interfaces.msg import ParameterDescriptor
+
+        from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+
+        for name, default, text in (
+            ("config", "", "YAML file of run settings (e.g. a run's config.yaml); optional"),
+            ("backend", "in-process", "where episodes run: in-process or ros"),
+            ("autostart", False, "start the run as soon as the node is up"),
+        ):
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
+        for name, setting in RUN_SETTINGS.items():  # unset unless given: file or default wins
+            default = "" if setting.default is None else f"; default: {setting.default}"
+            self.declare_parameter(name, None, ParameterDescriptor(
+                description=f"{setting.help} ({setting.allowed()}{default})",
+                dynamic_typing=True))
         self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", 100)
         self.create_service(Trigger, "/vsr/evolution/start", self._on_start)
         self.create_service(Trigger, "/vsr/evolution/stop", self._on_stop)
@@ -89,27 +100,31 @@ class EvolutionNode(Node):
                 if state == "running":
                     return True, f"already running (generation {self._status['generation']})"
                 return False, f"{state}: start it again once it has stopped"
-            p = {n: self.get_parameter(n).value for n in ("config", "out", "args", "backend")}
+            from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+
+            settings = {n: self.get_parameter(n).value for n in RUN_SETTINGS}
+            backend = str(self.get_parameter("backend").value)
             try:
-                config, out = evolution_config(str(p["config"]), str(p["out"]), str(p["args"]))
+                config, out = evolution_config(settings, str(self.get_parameter("config").value))
+                evaluator = backend_evaluator(backend, config.episode)
             except VsrInputError as exc:
                 self._status = {"state": "failed", "error": str(exc)}
                 return False, str(exc)
             resume = (out / "checkpoint.npz").exists()
             self._stop.clear()
-            self._status = {"state": "running", "out": str(out), "backend": p["backend"],
+            self._status = {"state": "running", "out": str(out), "backend": backend,
                             "resumed": resume, "generation": None,
                             "total_generations": config.generations}  # fmt: skip
             self._thread = threading.Thread(target=self._work, name="evolution", daemon=True,
-                                            args=(config, out, resume, str(p["backend"])))
+                                            args=(config, out, resume, evaluator))
             self._thread.start()
         return True, f"{'resumed' if resume else 'started'} the run in {out}"
 
-    def _work(self, config: Any, out: Path, resume: bool, backend: str) -> None:
-        from vsr_evolution_pkg.evolution import run_evolution
+    def _work(self, config: Any, out: Path, resume: bool, evaluator: Any) -> None:
+        from vsr_evolution_pkg.evolution.runs import run_evolution
 
         try:
-            summary = run_evolution(config, out, resume=resume, progress=False, backend=backend,
+            summary = run_evolution(config, out, resume=resume, progress=False, evaluator=evaluator,
                                     on_generation=self._progress,
                                     should_stop=self._stop.is_set)  # fmt: skip
         except Exception as exc:  # reported on status and the log, the node keeps running

@@ -1,0 +1,53 @@
+"""The researcher's API: flat, lazy, and free of the CLI and of ROS."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
+
+
+def _modules_after(code: str) -> list[str]:
+    """The modules a fresh interpreter has loaded after running ``code``."""
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=300, check=True)  # fmt: skip
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+def test_every_api_name_resolves_without_cli_or_ros() -> None:
+    code = "\n".join(f"import {p}\nfor n in {p}.__all__: getattr({p}, n)" for p in PACKAGES)
+    loaded = _modules_after(code)
+    banned = ("rclpy", "vsr_evolution_pkg.cli", "vsr_evolution_pkg.graph", "matplotlib")
+    assert not [m for m in loaded if m.startswith(banned)]
+
+
+def test_importing_a_package_is_cheap() -> None:
+    loaded = _modules_after("import vsr_sim_pkg, vsr_controller_pkg, vsr_evolution_pkg")
+    assert "numba" not in loaded and "numpy" not in loaded
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_dir_lists_the_api_and_unknown_names_fail(package: str) -> None:
+    module = __import__(package)
+    assert set(module.__all__) <= set(dir(module))
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        module.nope  # noqa: B018
+
+
+def test_the_documented_evaluation_runs() -> None:
+    """The example of vsr_evolution_pkg's docstring, at a small budget."""
+    from vsr_evolution_pkg import EpisodeSpec, PopulationEvaluator
+
+    evaluator = PopulationEvaluator(EpisodeSpec(controller="centralized", terrain="flat",
+                                                duration_s=1.0, t_start_s=0.5))
+    thetas = np.random.default_rng(0).uniform(-1, 1, (3, evaluator.n_params))
+    fitness = evaluator.evaluate(thetas, [0, 1, 2]).fitness
+    assert fitness.shape == (3,) and np.isfinite(fitness).all()
+    again = evaluator.evaluate(thetas[::-1], [2, 1, 0]).fitness
+    assert np.array_equal(again, fitness[::-1])  # a robot's fitness does not depend on its batch

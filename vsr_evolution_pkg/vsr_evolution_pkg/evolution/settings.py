@@ -1,0 +1,162 @@
+"""The settings of an episode and of an evolutionary run: names, types, defaults and checks.
+
+One table for every front end of a run: ``vsr evolve``'s flags and ``--config`` files, a run's
+``config.yaml``, and the evolution node's parameters all name the same settings (the flag names,
+``-`` or ``_``) and are checked here, so a value means the same wherever it is given. Light on
+purpose: importing this module imports no simulator (the CLI reads it on every start).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vsr_sim_pkg.errors import VsrInputError
+
+#: The episode settings and their defaults (the names of the CLI's episode flags, with ``_``).
+EPISODE_DEFAULTS: dict[str, Any] = {
+    "morphology": "biped-4x3",
+    "sensors": "spined-touch-sighted",
+    "terrain": "flat",
+    "duration": 60.0,
+    "controller": "centralized",
+    "layers": 1,
+    "nc": 2,
+    "signal_update": "delayed",
+    "genome": None,
+    "prune": None,
+    "t_prune": 20.0,
+    "t_start": 20.0,
+    "record": None,
+    "seed": 0,
+}
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One setting of a run: its type, default, lower bound and meaning.
+
+    ``kind`` is ``int``, ``float`` or ``str`` (an ``int`` value is taken for a ``float``);
+    ``minimum`` bounds numbers from below (``open`` excludes it); ``choices`` lists the allowed
+    strings; a ``default`` of None means "not set" (the setting is optional).
+    """
+
+    kind: type
+    default: Any
+    help: str
+    minimum: float | None = None
+    open: bool = False
+    choices: tuple[str, ...] = ()
+
+    def allowed(self) -> str:
+        """What is allowed, in words (for error messages)."""
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        what = "an integer" if self.kind is int else "a number" if self.kind is float else "text"
+        if self.minimum is not None:
+            what += f" {'>' if self.open else '>='} {self.minimum:g}"
+        return what
+
+
+_E = EPISODE_DEFAULTS
+#: Every setting of an evolutionary run (``vsr evolve``; the evolution node's parameters).
+RUN_SETTINGS: dict[str, Setting] = {
+    "morphology": Setting(str, _E["morphology"], "robot shape, e.g. biped-4x3, worm-5x2"),
+    "sensors": Setting(str, None, "sensor configuration of the voxels; default: "
+                       f"{_E['sensors']}, uniform for homo-distributed"),
+    "terrain": Setting(str, "hilly-1-10-rnd", "terrain of the fitness episodes"),
+    "duration": Setting(float, _E["duration"], "episode length t_f, s", 0.0, open=True),
+    "controller": Setting(str, _E["controller"], "architecture: centralized, homo-distributed "
+                          "or hetero-distributed"),
+    "layers": Setting(int, _E["layers"], "hidden layers of the MLP(s)", 0),
+    "nc": Setting(int, _E["nc"], "communication channels per side (distributed)", 0),
+    "signal_update": Setting(str, _E["signal_update"], "distributed controllers' channel update",
+                             choices=("delayed", "in-place")),
+    "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
+    "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),
+    "t_start": Setting(float, _E["t_start"], "start of the fitness window t_i, s", 0.0),
+    "seed": Setting(int, _E["seed"], "seed of the run", 0),
+    "pop": Setting(int, 48, "population size n_pop", 4),
+    "sigma": Setting(float, 0.35, "standard deviation of the mutation", 0.0, open=True),
+    "gens": Setting(int, None, "generations after the initial one (default 416)", 0),
+    "evals": Setting(int, None, "evaluation budget instead of gens", 1),
+    "out": Setting(str, None, "run directory"),
+}
+
+
+def setting_name(key: object) -> str:
+    """The setting a key names: flag spelling (``t-start``) or setting spelling (``t_start``)."""
+    return str(key).replace("-", "_")
+
+
+def as_flag(name: str) -> str:
+    """A setting's name as the CLI spells it (``t_start`` -> ``--t-start``)."""
+    return "--" + name.replace("_", "-")
+
+
+def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str], str] = str
+                  ) -> Any:
+    """``value`` as setting ``name`` takes it, or a :class:`VsrInputError` naming the setting
+    (spelled by ``spell``, e.g. :func:`as_flag`) and ``where`` it was given."""
+    at = f" in {where}" if where else ""
+    if name not in RUN_SETTINGS:
+        raise VsrInputError(f"unknown key {spell(name)!r}{at}: allowed are "
+                            + ", ".join(spell(n) for n in RUN_SETTINGS))
+    setting = RUN_SETTINGS[name]
+    if value is None:
+        return None
+    if isinstance(value, dict | list | tuple):
+        raise VsrInputError(f"{spell(name)}{at} must be a single value: got {value!r}")
+    bad = VsrInputError(f"bad {spell(name)} {value!r}{at} ({setting.help}): allowed is "
+                        f"{setting.allowed()}")
+    if setting.kind is str:
+        if not isinstance(value, str) or (setting.choices and value not in setting.choices):
+            raise bad
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise bad
+    if setting.kind is int and not float(value).is_integer():
+        raise bad
+    number = setting.kind(value)
+    if not math.isfinite(number) or (setting.minimum is not None and (
+            number < setting.minimum or (setting.open and number == setting.minimum))):
+        raise bad
+    return number
+
+
+def check_settings(settings: Mapping[Any, Any], where: str = "",
+                   spell: Callable[[str], str] = str) -> dict[str, Any]:
+    """Every key and value of ``settings`` checked; keys in setting spelling."""
+    return {setting_name(k): check_setting(setting_name(k), v, where, spell)
+            for k, v in settings.items()}
+
+
+def read_settings(path: str | Path, where: str | None = None) -> dict[str, Any]:
+    """The checked settings of a YAML mapping file (e.g. a run's config.yaml)."""
+    import yaml
+
+    where = where or repr(str(path))
+    try:
+        with open(path) as fh:
+            data = yaml.safe_load(fh)
+    except OSError as exc:
+        raise VsrInputError(f"cannot read {where}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"{where} is not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise VsrInputError(f"{where} must be a YAML mapping of setting names to values")
+    return check_settings(data, where)
+
+
+def merge_settings(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over``'s values on top; a budget in ``over`` replaces ``base``'s whole."""
+    merged = dict(base)
+    if over.get("gens") is not None or over.get("evals") is not None:
+        merged.pop("gens", None)
+        merged.pop("evals", None)
+    return merged | {k: v for k, v in over.items() if v is not None}
