@@ -11,7 +11,8 @@ from hypothesis import HealthCheck, settings
 # Tests assert behaviour, never speed: no per-example deadline and no "too slow" health check,
 # which a loaded machine (CI beside other work) trips at random.
 settings.register_profile(
-    "vsr", deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True)
+    "vsr", deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True
+)
 settings.load_profile("vsr")
 
 

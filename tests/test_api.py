@@ -44,8 +44,9 @@ def test_the_documented_evaluation_runs() -> None:
     """The example of vsr_evolution_pkg's docstring, at a small budget."""
     from vsr_evolution_pkg import EpisodeSpec, PopulationEvaluator
 
-    evaluator = PopulationEvaluator(EpisodeSpec(controller="centralized", terrain="flat",
-                                                duration_s=1.0, t_start_s=0.5))
+    evaluator = PopulationEvaluator(
+        EpisodeSpec(controller="centralized", terrain="flat", duration_s=1.0, t_start_s=0.5)
+    )
     thetas = np.random.default_rng(0).uniform(-1, 1, (3, evaluator.n_params))
     fitness = evaluator.evaluate(thetas, [0, 1, 2]).fitness
     assert fitness.shape == (3,) and np.isfinite(fitness).all()

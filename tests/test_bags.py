@@ -116,8 +116,12 @@ def test_fast_encoders_match_the_typestore(in_process) -> None:
         assert rm.voxel_markers_cdr(t, rec.corners[k], rec.area_ratio[k]) == rm.serialize(
             rm.voxel_markers_msg(t, rec.corners[k], rec.area_ratio[k])
         )
-        for values, dims in ((rec.corners[k], rm.SNAPSHOT_DIMS), (rec.touch[k], ("voxel",)),
-                             (rec.readings[k, :0], ("",)), (rec.readings[k, :3], ("a,b,c",))):
+        for values, dims in (
+            (rec.corners[k], rm.SNAPSHOT_DIMS),
+            (rec.touch[k], ("voxel",)),
+            (rec.readings[k, :0], ("",)),
+            (rec.readings[k, :3], ("a,b,c",)),
+        ):
             assert rm.array_cdr(t, values, dims) == rm.serialize(rm.array_msg(t, values, dims))
 
 

@@ -43,14 +43,20 @@ def test_rq1_cli_outputs_and_resume(capsys: pytest.CaptureFixture, tmp_path: Pat
         assert math.isfinite(float(r["best"]))
         assert (r["vx_post"] == "") == (r["criterion"] == "none")
         assert sorted(p.name for p in (out / "runs" / r["run_id"]).iterdir()) == [
-            "best.json", "checkpoint.npz", "config.yaml", "history.csv", "result.json"]
+            "best.json",
+            "checkpoint.npz",
+            "config.yaml",
+            "history.csv",
+            "result.json",
+        ]
     stats = read_rows(out / "stats.csv")
     assert [s["variant"] for s in stats] == ["weight:0.5", "random:0.5"]
     assert all(s["n_variant"] == s["n_baseline"] == str(TEST.seeds) for s in stats)
     assert "of 2 comparisons" in (out / "stats-summary.txt").read_text()
     before = (out / "results.csv").read_text()
-    stamp = {r["run_id"]: (out / "runs" / r["run_id"] / "result.json").stat().st_mtime_ns
-             for r in rows}
+    stamp = {
+        r["run_id"]: (out / "runs" / r["run_id"] / "result.json").stat().st_mtime_ns for r in rows
+    }
     # Re-running skips every finished run (their files are untouched) and gives the same table.
     code, stdout, _ = _cli(capsys, "rq1", "--scale", "test", "--out", str(out), "--json")
     assert code == 0 and json.loads(stdout)["skipped"] == 6
@@ -81,26 +87,46 @@ def test_unfinished_run_resumes(tmp_path: Path) -> None:
 def test_local_pool_and_dask_give_identical_results(tmp_path: Path) -> None:
     scale = replace(TEST, criteria=("random",))
     run_campaign("rq1", scale, tmp_path / "serial", progress=False)
-    run_campaign("rq1", scale, tmp_path / "dask", executor="dask", workers=2,
-                 dask_processes=False, progress=False)
+    run_campaign(
+        "rq1",
+        scale,
+        tmp_path / "dask",
+        executor="dask",
+        workers=2,
+        dask_processes=False,
+        progress=False,
+    )
     reference = (tmp_path / "serial" / "results.csv").read_text()
     assert (tmp_path / "dask" / "results.csv").read_text() == reference
-    assert (tmp_path / "dask" / "stats.csv").read_text() == \
-        (tmp_path / "serial" / "stats.csv").read_text()
+    assert (tmp_path / "dask" / "stats.csv").read_text() == (
+        tmp_path / "serial" / "stats.csv"
+    ).read_text()
 
 
 def test_process_pool_gives_identical_results(tmp_path: Path) -> None:
     scale = replace(TEST, criteria=("random",))
     run_campaign("rq1", scale, tmp_path / "serial", progress=False)
     run_campaign("rq1", scale, tmp_path / "pool", workers=2, progress=False)
-    assert (tmp_path / "pool" / "results.csv").read_text() == \
-        (tmp_path / "serial" / "results.csv").read_text()
+    assert (tmp_path / "pool" / "results.csv").read_text() == (
+        tmp_path / "serial" / "results.csv"
+    ).read_text()
 
 
 def test_unreachable_dask_address(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
-    code, stdout, err = _cli(capsys, "rq1", "--scale", "test", "--out", str(tmp_path / "c"),
-                             "--executor", "dask", "--address", "tcp://127.0.0.1:1",
-                             "--timeout", "1")
+    code, stdout, err = _cli(
+        capsys,
+        "rq1",
+        "--scale",
+        "test",
+        "--out",
+        str(tmp_path / "c"),
+        "--executor",
+        "dask",
+        "--address",
+        "tcp://127.0.0.1:1",
+        "--timeout",
+        "1",
+    )
     assert code == 2 and stdout == ""
     assert err.startswith("vsr: error: cannot reach the Dask scheduler") and err.count("\n") == 1
     assert not list((tmp_path / "c" / "runs").iterdir())  # nothing ran
@@ -112,8 +138,16 @@ def test_bad_input(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     (tmp_path / "file").write_text("")
     code, _, err = _cli(capsys, "rq1", "--scale", "test", "--out", str(tmp_path / "file"))
     assert code == 2 and "is a file" in err and err.count("\n") == 1
-    code, _, err = _cli(capsys, "rq1", "--scale", "test", "--out", str(tmp_path / "y"),
-                        "--address", "tcp://127.0.0.1:1")
+    code, _, err = _cli(
+        capsys,
+        "rq1",
+        "--scale",
+        "test",
+        "--out",
+        str(tmp_path / "y"),
+        "--address",
+        "tcp://127.0.0.1:1",
+    )
     assert code == 2 and "--executor dask" in err
 
 
@@ -142,15 +176,23 @@ def test_post_pruning_and_rq2(tmp_path: Path) -> None:
 
 def test_paper_scale_is_the_papers() -> None:
     paper = SCALES["paper"]
-    assert (paper.pop, paper.generations, paper.seeds, paper.duration_s, paper.t_start_s,
-            paper.t_prune_s) == (48, 416, 10, 60.0, 20.0, 20.0)
+    assert (
+        paper.pop,
+        paper.generations,
+        paper.seeds,
+        paper.duration_s,
+        paper.t_start_s,
+        paper.t_prune_s,
+    ) == (48, 416, 10, 60.0, 20.0, 20.0)
     assert len(CAMPAIGNS["rq1"].runs(paper)) == 1170
     assert len(CAMPAIGNS["post-pruning"].runs(paper)) == 390
     run = CAMPAIGNS["rq1"].runs(paper)[0]
     assert run.config(paper).total_evaluations == 20016
     assert len({r.seed for r in CAMPAIGNS["rq1"].runs(paper)}) == 1170  # seeds from identity
-    assert RunSpec("biped-4x3", "centralized", 1, "weight", 0.5, 3).seed == \
+    assert (
         RunSpec("biped-4x3", "centralized", 1, "weight", 0.5, 3).seed
+        == RunSpec("biped-4x3", "centralized", 1, "weight", 0.5, 3).seed
+    )
 
 
 def test_stats_match_scipy(tmp_path: Path) -> None:
@@ -159,9 +201,17 @@ def test_stats_match_scipy(tmp_path: Path) -> None:
     for arch in ("centralized", "homo-distributed"):
         for crit, rate, shift in (("none", 0.0, 0.0), ("weight", 0.5, 0.1), ("random", 0.75, 1.0)):
             for s in range(10):
-                rows.append({"morphology": "biped-4x3", "architecture": arch, "layers": 1,
-                             "criterion": crit, "rate": rate, "best": rng.gauss(-shift, 0.3),
-                             "seed_index": s})
+                rows.append(
+                    {
+                        "morphology": "biped-4x3",
+                        "architecture": arch,
+                        "layers": 1,
+                        "criterion": crit,
+                        "rate": rate,
+                        "best": rng.gauss(-shift, 0.3),
+                        "seed_index": s,
+                    }
+                )
     tests = baseline_tests(rows, "best")
     assert len(tests) == 4
     for t in tests:
@@ -169,11 +219,13 @@ def test_stats_match_scipy(tmp_path: Path) -> None:
         crit, rate = t["variant"].split(":")
 
         def values(c: str, r: float, arch: str = arch) -> list[float]:
-            return [x["best"] for x in rows if x["architecture"] == arch
-                    and x["criterion"] == c and x["rate"] == r]
+            return [
+                x["best"]
+                for x in rows
+                if x["architecture"] == arch and x["criterion"] == c and x["rate"] == r
+            ]
 
-        ref = mannwhitneyu(values(crit, float(rate)), values("none", 0.0),
-                           alternative="two-sided")
+        ref = mannwhitneyu(values(crit, float(rate)), values("none", 0.0), alternative="two-sided")
         assert t["U"] == pytest.approx(ref.statistic) and t["p"] == pytest.approx(ref.pvalue)
         assert t["n_variant"] == t["n_baseline"] == 10
     summary = write_stats(tmp_path, tests)
@@ -197,18 +249,30 @@ def test_dask_worker_lost_mid_run_is_retried(tmp_path: Path) -> None:
 
     scale = replace(TEST, criteria=(), seeds=1, generations=40)  # one baseline run, ~2 s
     run_campaign("rq1", scale, tmp_path / "ref", progress=False)
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
         box: dict[str, object] = {}
-        thread = threading.Thread(target=lambda: box.update(summary=run_campaign(
-            "rq1", scale, tmp_path / "dask", executor="dask",
-            address=cluster.scheduler_address, progress=False)))
+        thread = threading.Thread(
+            target=lambda: box.update(
+                summary=run_campaign(
+                    "rq1",
+                    scale,
+                    tmp_path / "dask",
+                    executor="dask",
+                    address=cluster.scheduler_address,
+                    progress=False,
+                )
+            )
+        )
         thread.start()
-        history = tmp_path / "dask" / "runs" / CAMPAIGNS["rq1"].runs(scale)[0].run_id / \
-            "history.csv"
+        history = (
+            tmp_path / "dask" / "runs" / CAMPAIGNS["rq1"].runs(scale)[0].run_id / "history.csv"
+        )
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and (
-                not history.exists() or len(history.read_text().splitlines()) < 4):
+            not history.exists() or len(history.read_text().splitlines()) < 4
+        ):
             time.sleep(0.05)
         assert history.exists(), "the run never started"
         pid = next(iter(cluster.workers.values())).process.pid
@@ -216,11 +280,12 @@ def test_dask_worker_lost_mid_run_is_retried(tmp_path: Path) -> None:
         thread.join(timeout=120)
         assert not thread.is_alive()
     assert box["summary"]["ran"] == 1
-    assert (tmp_path / "dask" / "results.csv").read_text() == \
-        (tmp_path / "ref" / "results.csv").read_text()
+    assert (tmp_path / "dask" / "results.csv").read_text() == (
+        tmp_path / "ref" / "results.csv"
+    ).read_text()
 
 
-_INTERRUPTIBLE = '''
+_INTERRUPTIBLE = """
 import sys
 from dataclasses import replace
 from vsr_evolution_pkg.experiments.campaigns import run_campaign
@@ -229,14 +294,15 @@ from vsr_sim_pkg.processes import sigterm_interrupts
 scale = replace(SCALES["test"], generations=int(sys.argv[2]))
 with sigterm_interrupts():  # as the vsr CLI does
     run_campaign("rq1", scale, sys.argv[1], workers=2, progress=False)
-'''
+"""
 
 
 @pytest.mark.e2e
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
-def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: str,
-                                                                         tmp_path: Path) -> None:
+def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(
+    how: str, tmp_path: Path
+) -> None:
     """Ctrl-C (SIGINT to the whole process group) or SIGTERM (to the parent only) of a campaign
     with 2 workers: it exits within 10 s, no queued run starts, no worker is left, and running
     it again gives the results.csv of an uninterrupted campaign."""
@@ -249,8 +315,12 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(how: st
     psutil = pytest.importorskip("psutil")
     gens = 30
     out = tmp_path / "interrupted"
-    proc = subprocess.Popen([sys.executable, "-c", _INTERRUPTIBLE, str(out), str(gens)],
-                            start_new_session=True, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _INTERRUPTIBLE, str(out), str(gens)],
+        start_new_session=True,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 120
         while not any(len(h.read_text().splitlines()) >= 4

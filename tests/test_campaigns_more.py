@@ -24,8 +24,10 @@ def _png(path: Path) -> bool:
 
 def _evolution_stamps(out: Path) -> dict[str, tuple[int, str]]:
     """Per run: the checkpoint's mtime and history.csv: what a new evolution would change."""
-    return {d.name: ((d / "checkpoint.npz").stat().st_mtime_ns, (d / "history.csv").read_text())
-            for d in sorted((out / "runs").iterdir())}
+    return {
+        d.name: ((d / "checkpoint.npz").stat().st_mtime_ns, (d / "history.csv").read_text())
+        for d in sorted((out / "runs").iterdir())
+    }
 
 
 @pytest.fixture(scope="module")
@@ -47,8 +49,16 @@ def test_cli_lists_every_campaign(capsys: pytest.CaptureFixture, tmp_path: Path)
 
 def test_runs_from_must_be_a_campaign(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     (tmp_path / "plain").mkdir()
-    code, stdout, err = _cli(capsys, "rq1", "--scale", "test", "--out", str(tmp_path / "o"),
-                             "--runs-from", str(tmp_path / "plain"))
+    code, stdout, err = _cli(
+        capsys,
+        "rq1",
+        "--scale",
+        "test",
+        "--out",
+        str(tmp_path / "o"),
+        "--runs-from",
+        str(tmp_path / "plain"),
+    )
     assert code == 2 and stdout == "" and err.count("\n") == 1
     assert "is not a campaign directory" in err
     assert not (tmp_path / "o").exists()  # refused before anything was written
@@ -71,8 +81,12 @@ def test_static_campaign_outputs_and_resume(tmp_path: Path) -> None:
     # The same rows as one `vsr static` run of the same budget.
     import numpy as np
 
-    ref = run_static(budget.nets, input_sizes=budget.input_sizes,
-                     layer_counts=budget.layer_counts, rates=np.linspace(0, 0.75, budget.rates))
+    ref = run_static(
+        budget.nets,
+        input_sizes=budget.input_sizes,
+        layer_counts=budget.layer_counts,
+        rates=np.linspace(0, 0.75, budget.rates),
+    )
     assert [float(r["e"]) for r in rows] == [r.e for r in ref]
     stats = read_rows(out / "stats.csv")
     # per topology x scope x rho > 0: 4 criteria vs random
@@ -89,8 +103,7 @@ def test_rq1_worm_reuses_rq1(capsys: pytest.CaptureFixture, tmp_path: Path) -> N
     run_campaign("rq1", scale, tmp_path / "rq1", progress=False)
     source = _evolution_stamps(tmp_path / "rq1")
     out = tmp_path / "worm"
-    summary = run_campaign("rq1-worm", scale, out, progress=False,
-                           runs_from=[tmp_path / "rq1"])
+    summary = run_campaign("rq1-worm", scale, out, progress=False, runs_from=[tmp_path / "rq1"])
     n = 2 * scale.seeds  # baseline + weight:0.5, per morphology
     assert (summary["runs"], summary["reused"], summary["evolved"]) == (2 * n, n, n)
     assert summary["figures"] == ["rq1-worm.png"] and _png(out / "rq1-worm.png")
@@ -104,7 +117,9 @@ def test_rq1_worm_reuses_rq1(capsys: pytest.CaptureFixture, tmp_path: Path) -> N
     for r in rows[:n]:
         assert r["best"] == rq1_rows[r["run_id"]]["best"]
     assert [(s["group"], s["variant"]) for s in read_rows(out / "stats.csv")] == [
-        ("biped-4x3/centralized/l0", "weight:0.5"), ("worm-5x2/centralized/l0", "weight:0.5")]
+        ("biped-4x3/centralized/l0", "weight:0.5"),
+        ("worm-5x2/centralized/l0", "weight:0.5"),
+    ]
 
 
 def test_rq3_outputs(rq3_dir: Path) -> None:
@@ -112,8 +127,10 @@ def test_rq3_outputs(rq3_dir: Path) -> None:
     per_arm = 3 * TEST.seeds  # baseline, weight:0.5, random:0.5
     assert [r["fitness"] for r in rows] == ["post-pruning"] * per_arm + ["life-long"] * per_arm
     assert {r["layers"] for r in rows} == {"1"}
-    assert all(r["run_id"].endswith(f".life.s{r['seed_index']}") == (r["fitness"] == "life-long")
-               for r in rows)
+    assert all(
+        r["run_id"].endswith(f".life.s{r['seed_index']}") == (r["fitness"] == "life-long")
+        for r in rows
+    )
     for r in rows:
         assert float(r["reassess_vx_pre"]) == float(r["reassess_vx_pre"])  # finite, not NaN
         assert r["vx_terrains"] != ""
@@ -122,8 +139,8 @@ def test_rq3_outputs(rq3_dir: Path) -> None:
     assert f"t-start: {TEST.t_prune_s / 4}" in config  # life-long t_i = t_p / 4 (paper: 5 s)
     stats = read_rows(rq3_dir / "stats.csv")
     assert [(s["metric"], s["group"]) for s in stats][:4] == [
-        ("best", "biped-4x3/centralized/l1")] * 2 + [
-        ("best", "biped-4x3/centralized/l1/life-long")] * 2
+        ("best", "biped-4x3/centralized/l1")
+    ] * 2 + [("best", "biped-4x3/centralized/l1/life-long")] * 2
     assert len(stats) == 8
     for name in ("fig11.png", "fig12.png", "fig13.png"):
         assert _png(rq3_dir / name), name
@@ -131,12 +148,22 @@ def test_rq3_outputs(rq3_dir: Path) -> None:
     assert len(summary) == 3 and summary[1].startswith("best: ")
 
 
-def test_behaviour_reuses_rq3_and_resumes(capsys: pytest.CaptureFixture, rq3_dir: Path,
-                                          tmp_path: Path) -> None:
+def test_behaviour_reuses_rq3_and_resumes(
+    capsys: pytest.CaptureFixture, rq3_dir: Path, tmp_path: Path
+) -> None:
     source = _evolution_stamps(rq3_dir)
     out = tmp_path / "behaviour"
-    code, stdout, _ = _cli(capsys, "behaviour", "--scale", "test", "--out", str(out),
-                           "--runs-from", str(rq3_dir), "--quiet")
+    code, stdout, _ = _cli(
+        capsys,
+        "behaviour",
+        "--scale",
+        "test",
+        "--out",
+        str(out),
+        "--runs-from",
+        str(rq3_dir),
+        "--quiet",
+    )
     assert code == 0 and "12 reused from --runs-from" in stdout
     assert _evolution_stamps(out) == source  # no evolution happened
     rows = read_rows(out / "results.csv")
@@ -153,8 +180,17 @@ def test_behaviour_reuses_rq3_and_resumes(capsys: pytest.CaptureFixture, rq3_dir
     assert {p["run_id"] for p in pca} == {r["run_id"] for r in rows[6:]}
     assert {s["metric"] for s in read_rows(out / "stats.csv")} == {"pca_shift", "vx_flat"}
     before = (out / "results.csv").read_text()
-    code, stdout, _ = _cli(capsys, "behaviour", "--scale", "test", "--out", str(out), "--json",
-                           "--runs-from", str(rq3_dir))
+    code, stdout, _ = _cli(
+        capsys,
+        "behaviour",
+        "--scale",
+        "test",
+        "--out",
+        str(out),
+        "--json",
+        "--runs-from",
+        str(rq3_dir),
+    )
     summary = json.loads(stdout)
     assert (summary["skipped"], summary["ran"], summary["reused"]) == (12, 0, 0)
     assert (out / "results.csv").read_text() == before
@@ -192,8 +228,9 @@ def test_paper_sizes_of_the_new_campaigns() -> None:
     life = [r for r in CAMPAIGNS["rq3"].runs(paper) if r.fitness == "life-long"]
     assert len(life) == 130 and life[0].episode(paper).t_start_s == 5.0
     rq1_ids = {r.run_id for r in CAMPAIGNS["rq1"].runs(paper)}
-    assert {r.run_id for r in CAMPAIGNS["rq3"].runs(paper) if r.fitness == "post-pruning"} \
-        <= rq1_ids
+    assert {
+        r.run_id for r in CAMPAIGNS["rq3"].runs(paper) if r.fitness == "post-pruning"
+    } <= rq1_ids
     assert SCALES["smoke"].t_life_start_s == SCALES["smoke"].duration_s / 12
     fig8 = SCALES["smoke-fig8"]  # post-pruning's Figure 8 at a laptop's budget: 50 runs
     assert len(CAMPAIGNS["post-pruning"].runs(fig8)) == 50

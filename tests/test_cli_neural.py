@@ -25,8 +25,20 @@ def _json(capsys: pytest.CaptureFixture, *argv: str) -> dict:
 
 
 def test_simulate_centralized_with_pruning(capsys: pytest.CaptureFixture) -> None:
-    s = _json(capsys, "simulate", "--controller", "centralized", "--genome", "random:1",
-              "--prune", "weight:0.5", "--t-prune", "2", "--duration", "4")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "centralized",
+        "--genome",
+        "random:1",
+        "--prune",
+        "weight:0.5",
+        "--t-prune",
+        "2",
+        "--duration",
+        "4",
+    )
     assert s["controller"] == "centralized" and s["params"] == 1620
     assert s["prune"] == "weight:0.5:network" and s["pruned_at"] == pytest.approx(2.0)
     assert s["vx_pre_window"] == [0.0, 2.0] and s["vx_post_window"][0] == 2.0
@@ -39,40 +51,118 @@ def test_simulate_centralized_with_pruning(capsys: pytest.CaptureFixture) -> Non
 
 
 def test_pre_pruning_window_starts_at_5_s(capsys: pytest.CaptureFixture) -> None:
-    s = _json(capsys, "simulate", "--controller", "centralized", "--layers", "0",
-              "--prune", "random:0.25", "--t-prune", "6", "--duration", "6.5")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "centralized",
+        "--layers",
+        "0",
+        "--prune",
+        "random:0.25",
+        "--t-prune",
+        "6",
+        "--duration",
+        "6.5",
+    )
     assert s["vx_pre_window"] == [5.0, 6.0] and s["genome"] == "random:0"  # random:<--seed>
-    s = _json(capsys, "simulate", "--controller", "centralized", "--layers", "0",
-              "--prune", "random:0.25", "--t-prune", "9", "--duration", "1")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "centralized",
+        "--layers",
+        "0",
+        "--prune",
+        "random:0.25",
+        "--t-prune",
+        "9",
+        "--duration",
+        "1",
+    )
     assert s["vx_post"] is None and s["pruned_at"] is None  # the episode ended before t_p
     assert s["active_connections"] == s["total_connections"]
 
 
 def test_distributed_controllers_and_homo_default_sensors(capsys: pytest.CaptureFixture) -> None:
-    s = _json(capsys, "simulate", "--controller", "homo-distributed", "--duration", "1",
-              "--prune", "abs-signal-mean:0.5:neuron", "--t-prune", "0.5")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "homo-distributed",
+        "--duration",
+        "1",
+        "--prune",
+        "abs-signal-mean:0.5:neuron",
+        "--t-prune",
+        "0.5",
+    )
     assert s["sensors"] == "uniform" and s["params"] == 273 and s["nc"] == 2
     assert s["total_connections"] == 2730 > s["active_connections"]
-    s = _json(capsys, "simulate", "--controller", "hetero-distributed", "--duration", "1",
-              "--nc", "1", "--layers", "0")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "hetero-distributed",
+        "--duration",
+        "1",
+        "--nc",
+        "1",
+        "--layers",
+        "0",
+    )
     assert s["sensors"] == "spined-touch-sighted"
-    assert s["params"] == controller_params("hetero-distributed", "biped-4x3",
-                                            "spined-touch-sighted", 0, 1)
+    assert s["params"] == controller_params(
+        "hetero-distributed", "biped-4x3", "spined-touch-sighted", 0, 1
+    )
     assert "vx_pre" not in s and s["signal_update"] == "delayed"  # no pruning
-    s = _json(capsys, "simulate", "--controller", "hetero-distributed", "--duration", "0.5",
-              "--signal-update", "in-place")
+    s = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "hetero-distributed",
+        "--duration",
+        "0.5",
+        "--signal-update",
+        "in-place",
+    )
     assert s["signal_update"] == "in-place"
 
 
-def test_genome_file_reproduces_the_random_genome(capsys: pytest.CaptureFixture,
-                                                  tmp_path) -> None:
+def test_genome_file_reproduces_the_random_genome(capsys: pytest.CaptureFixture, tmp_path) -> None:
     argv = ["--duration", "2", "--t-start", "0.5"]
     config = ControllerConfig("hetero-distributed", "worm-5x2", "spined-touch-sighted", 1, nc=1)
     path = save_genome(random_genome(config, 5), tmp_path / "g.json")
-    by_seed = _json(capsys, "simulate", "--controller", "hetero-distributed", "--morphology",
-                    "worm-5x2", "--layers", "1", "--nc", "1", "--genome", "random:5", *argv)
-    by_file = _json(capsys, "simulate", "--controller", "hetero-distributed", "--morphology",
-                    "worm-5x2", "--layers", "1", "--nc", "1", "--genome", str(path), *argv)
+    by_seed = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "hetero-distributed",
+        "--morphology",
+        "worm-5x2",
+        "--layers",
+        "1",
+        "--nc",
+        "1",
+        "--genome",
+        "random:5",
+        *argv,
+    )
+    by_file = _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "hetero-distributed",
+        "--morphology",
+        "worm-5x2",
+        "--layers",
+        "1",
+        "--nc",
+        "1",
+        "--genome",
+        str(path),
+        *argv,
+    )
     assert by_file["vx"] == by_seed["vx"] and by_file["centre"] == by_seed["centre"]
     # Flags left out come from the file: architecture, morphology, sensors, layers, nc.
     implied = _json(capsys, "simulate", "--genome", str(path), *argv)
@@ -81,8 +171,14 @@ def test_genome_file_reproduces_the_random_genome(capsys: pytest.CaptureFixture,
 
 
 def test_genome_file_supplies_its_pruning(capsys: pytest.CaptureFixture, tmp_path) -> None:
-    config = ControllerConfig("centralized", "biped-4x3", "spined-touch-sighted", 0,
-                              prune="signal-variance:0.5:neuron", t_prune_s=1.0)
+    config = ControllerConfig(
+        "centralized",
+        "biped-4x3",
+        "spined-touch-sighted",
+        0,
+        prune="signal-variance:0.5:neuron",
+        t_prune_s=1.0,
+    )
     path = save_genome(random_genome(config, 2), tmp_path / "g.json")
     s = _json(capsys, "simulate", "--genome", str(path), "--duration", "2")
     assert s["prune"] == "signal-variance:0.5:neuron" and s["t_prune"] == 1.0
@@ -94,8 +190,22 @@ def test_recording_marks_the_pruning(capsys: pytest.CaptureFixture, tmp_path) ->
     from vsr_sim_pkg.recording import Recording
 
     rec = tmp_path / "run.npz"
-    _json(capsys, "simulate", "--controller", "centralized", "--layers", "0", "--prune",
-          "weight:0.3", "--t-prune", "0.5", "--duration", "1", "--record", str(rec))
+    _json(
+        capsys,
+        "simulate",
+        "--controller",
+        "centralized",
+        "--layers",
+        "0",
+        "--prune",
+        "weight:0.3",
+        "--t-prune",
+        "0.5",
+        "--duration",
+        "1",
+        "--record",
+        str(rec),
+    )
     events = Recording.load(rec).events
     assert [name for _, name in events] == ["pruning"]
     assert events[0][0] == pytest.approx(0.5)
@@ -111,13 +221,38 @@ def test_recording_marks_the_pruning(capsys: pytest.CaptureFixture, tmp_path) ->
         ("hetero-distributed", "spined-touch-sighted", 2, 3),
     ],
 )
-def test_info_params(capsys: pytest.CaptureFixture, controller: str, sensors: str, layers: int,
-                     nc: int) -> None:
-    info = _json(capsys, "info", "params", "--morphology", "biped-4x3", "--sensors", sensors,
-                 "--controller", controller, "--layers", str(layers), "--nc", str(nc))
+def test_info_params(
+    capsys: pytest.CaptureFixture, controller: str, sensors: str, layers: int, nc: int
+) -> None:
+    info = _json(
+        capsys,
+        "info",
+        "params",
+        "--morphology",
+        "biped-4x3",
+        "--sensors",
+        sensors,
+        "--controller",
+        controller,
+        "--layers",
+        str(layers),
+        "--nc",
+        str(nc),
+    )
     assert info["params"] == controller_params(controller, "biped-4x3", sensors, layers, nc)
-    code, out, _ = _run(capsys, "info", "params", "--sensors", sensors, "--controller",
-                        controller, "--layers", str(layers), "--nc", str(nc))
+    code, out, _ = _run(
+        capsys,
+        "info",
+        "params",
+        "--sensors",
+        sensors,
+        "--controller",
+        controller,
+        "--layers",
+        str(layers),
+        "--nc",
+        str(nc),
+    )
     assert code == 0 and f"params: {info['params']}" in out
 
 
@@ -132,10 +267,18 @@ def test_static_command(capsys: pytest.CaptureFixture, tmp_path, monkeypatch) ->
 
     real_run, real_fig5 = static.run_static, static.plot_fig5
     # A small slice of the experiment: the full one is timed in the README, not here.
-    monkeypatch.setattr(static, "run_static", lambda **kw: real_run(
-        input_sizes=(10,), layer_counts=(0, 1), rates=(0.0, 0.5), **kw))
-    monkeypatch.setattr(static, "plot_fig5", lambda path, **kw: real_fig5(
-        path, topologies=((10, 0),), rates=(0.5,), duration_s=8.0, **kw))
+    monkeypatch.setattr(
+        static,
+        "run_static",
+        lambda **kw: real_run(input_sizes=(10,), layer_counts=(0, 1), rates=(0.0, 0.5), **kw),
+    )
+    monkeypatch.setattr(
+        static,
+        "plot_fig5",
+        lambda path, **kw: real_fig5(
+            path, topologies=((10, 0),), rates=(0.5,), duration_s=8.0, **kw
+        ),
+    )
     summary = _json(capsys, "static", "--nets", "1", "--out", str(tmp_path / "s"))
     assert summary["rows"] == 2 * 1 * 3 * 5 * 2
     for key in ("csv", "fig4", "fig5"):
@@ -158,29 +301,39 @@ def _write(tmp_path, name: str, genome: Genome) -> str:
         (["--controller", "centralized", "--prune", "weight"], "'weight'"),
         (["--controller", "hetero-distributed", "--nc", "-1"], "'-1'"),
         (["--controller", "centralized", "--layers", "-1"], "'-1'"),
-        (["--controller", "homo-distributed", "--sensors", "spined-touch-sighted"],
-         "spined-touch-sighted"),
+        (
+            ["--controller", "homo-distributed", "--sensors", "spined-touch-sighted"],
+            "spined-touch-sighted",
+        ),
         (["--controller", "centralized", "--genome", "random:abc"], "random:abc"),
         (["--controller", "centralized", "--genome", "MISSING"], "missing.json"),
         (["--controller", "centralized", "--genome", "SHORT"], "needs 1620"),
         # The file would supply its morphology; a different one given explicitly is a mismatch.
         (["--morphology", "biped-4x3", "--genome", "WORM"], "worm-5x2"),
         (["--controller", "centralized", "--genome", "BROKEN"], "invalid JSON"),
-        (["--controller", "centralized", "--prune", "signal-mean:0.5", "--t-prune", "0"],
-         "t_p = 0 s"),
+        (
+            ["--controller", "centralized", "--prune", "signal-mean:0.5", "--t-prune", "0"],
+            "t_p = 0 s",
+        ),
         (["--controller", "sinusoid:1:0", "--genome", "random:1"], "random:1"),
     ],
 )
-def test_bad_input_is_one_line_exit_2(capsys: pytest.CaptureFixture, tmp_path,
-                                      argv: list[str], needle: str) -> None:
+def test_bad_input_is_one_line_exit_2(
+    capsys: pytest.CaptureFixture, tmp_path, argv: list[str], needle: str
+) -> None:
     central = ControllerConfig("centralized", "biped-4x3", "spined-touch-sighted", 1)
     short = random_genome(central, 0).to_dict()
     short["theta"] = short["theta"][:-1]
     files = {
         "MISSING": str(tmp_path / "missing.json"),
         "SHORT": str(tmp_path / "short.json"),
-        "WORM": _write(tmp_path, "worm.json", random_genome(
-            ControllerConfig("centralized", "worm-5x2", "spined-touch-sighted", 1), 0)),
+        "WORM": _write(
+            tmp_path,
+            "worm.json",
+            random_genome(
+                ControllerConfig("centralized", "worm-5x2", "spined-touch-sighted", 1), 0
+            ),
+        ),
         "BROKEN": str(tmp_path / "broken.json"),
     }
     (tmp_path / "short.json").write_text(json.dumps(short))

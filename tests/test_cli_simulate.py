@@ -15,8 +15,9 @@ def _run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
 
 
 def test_json_summary(capsys: pytest.CaptureFixture) -> None:
-    code, out, _ = _run(capsys, "simulate", "--controller", "constant:1", "--duration", "10",
-                        "--json")
+    code, out, _ = _run(
+        capsys, "simulate", "--controller", "constant:1", "--duration", "10", "--json"
+    )
     assert code == 0
     summary = json.loads(out)
     assert summary["steps"] == 600
@@ -28,8 +29,21 @@ def test_json_summary(capsys: pytest.CaptureFixture) -> None:
 
 
 def test_velocity_window_and_sinusoid(capsys: pytest.CaptureFixture) -> None:
-    code, out, _ = _run(capsys, "simulate", "--controller", "sinusoid:1:0.5", "--duration", "12",
-                        "--t-start", "2", "--terrain", "hilly-1-10-rnd", "--seed", "3", "--json")
+    code, out, _ = _run(
+        capsys,
+        "simulate",
+        "--controller",
+        "sinusoid:1:0.5",
+        "--duration",
+        "12",
+        "--t-start",
+        "2",
+        "--terrain",
+        "hilly-1-10-rnd",
+        "--seed",
+        "3",
+        "--json",
+    )
     summary = json.loads(out)
     assert code == 0 and summary["terrain"] == "hilly-1-10-3"
     assert summary["vx_window"][0] == 2.0
@@ -80,8 +94,9 @@ def test_record_then_reload(capsys: pytest.CaptureFixture, tmp_path) -> None:
         (["--controller", "constant:0", "--prune", "weight:0.5"], "weight:0.5"),
     ],
 )
-def test_bad_input_is_one_line_exit_2(capsys: pytest.CaptureFixture, argv: list[str],
-                                      needle: str) -> None:
+def test_bad_input_is_one_line_exit_2(
+    capsys: pytest.CaptureFixture, argv: list[str], needle: str
+) -> None:
     try:
         code = main(["simulate", "--duration", "1", *argv])
     except SystemExit as exc:  # argparse's own errors (bad numbers)
@@ -99,8 +114,10 @@ def test_render_from_recording_and_from_flags(capsys: pytest.CaptureFixture, tmp
     assert main(["simulate", "--duration", "1.5", "--record", str(rec), "--json"]) == 0
     capsys.readouterr()
     assert main(["render", str(rec), "--out", str(tmp_path / "strip.png")]) == 0
-    assert main(["render", "--duration", "0.5", "--out", str(tmp_path / "run.gif"),
-                 "--fps", "10"]) == 0
+    assert (
+        main(["render", "--duration", "0.5", "--out", str(tmp_path / "run.gif"), "--fps", "10"])
+        == 0
+    )
     assert (tmp_path / "strip.png").stat().st_size > 0
     assert (tmp_path / "run.gif").stat().st_size > 0
 
@@ -112,8 +129,9 @@ def test_render_from_recording_and_from_flags(capsys: pytest.CaptureFixture, tmp
         (["--duration", "0.2", "--out", "x.bmp"], ".bmp"),
     ],
 )
-def test_render_bad_input(capsys: pytest.CaptureFixture, tmp_path, argv: list[str],
-                          needle: str) -> None:
+def test_render_bad_input(
+    capsys: pytest.CaptureFixture, tmp_path, argv: list[str], needle: str
+) -> None:
     argv = [str(tmp_path / a) if a.endswith((".npz", ".png", ".bmp")) else a for a in argv]
     code = main(["render", *argv])
     _, err = capsys.readouterr()

@@ -1,4 +1,5 @@
-"""Neural controllers (paper §3.2, SIMULATOR.md §8): sizes, batching, communication, pruning."""
+"""Neural controllers (paper §3.2, docs/simulator.md §8): sizes, batching, communication,
+pruning."""
 
 from itertools import pairwise
 
@@ -99,15 +100,24 @@ def test_paper_sizes() -> None:
         (lambda: controller_params("homo-distributed", BIPED, STS, 1), "spined-touch-sighted"),
         (lambda: build_controller("centralized", BIPED, STS, 1, 2, np.zeros(1619)), "1620"),
         (lambda: build_controller("hetero-distributed", BIPED, STS, 1, -1, np.zeros(5)), "-1"),
-        (lambda: build_controller("homo-distributed", BIPED, STS, 1, 2, np.zeros(273)),
-         "uniform"),
+        (lambda: build_controller("homo-distributed", BIPED, STS, 1, 2, np.zeros(273)), "uniform"),
         (lambda: build_controller("ring", BIPED, STS, 1, 2, np.zeros(3)), "'ring'"),
-        (lambda: build_controller("homo-distributed", BIPED, UNIFORM, 1, 2, np.zeros(273),
-                                  signal_update="sideways"), "sideways"),
-        (lambda: build_controller("centralized", BIPED, STS, 1, 2, np.zeros(1620),
-                                  prune="weight:2"), "2"),
-        (lambda: build_controller("centralized", BIPED, STS, 1, 2, np.full(1620, np.nan)),
-         "finite"),
+        (
+            lambda: build_controller(
+                "homo-distributed", BIPED, UNIFORM, 1, 2, np.zeros(273), signal_update="sideways"
+            ),
+            "sideways",
+        ),
+        (
+            lambda: build_controller(
+                "centralized", BIPED, STS, 1, 2, np.zeros(1620), prune="weight:2"
+            ),
+            "2",
+        ),
+        (
+            lambda: build_controller("centralized", BIPED, STS, 1, 2, np.full(1620, np.nan)),
+            "finite",
+        ),
     ],
 )
 def test_bad_input_is_a_vsr_input_error(call, fragment: str) -> None:
@@ -133,11 +143,14 @@ def test_batch_and_single_robot_are_bit_identical(architecture: str, signal_upda
     seeds = [3, 5, 7, 11]
     for spec in ("abs-signal-mean:0.4:neuron", "random:0.3"):
         kw = dict(prune=spec, t_prune_s=20 / 60, signal_update=signal_update)
-        together = drive(build_controller(architecture, BIPED, sensors, 1, 2, theta, seed=seeds,
-                                          **kw), xs)
+        together = drive(
+            build_controller(architecture, BIPED, sensors, 1, 2, theta, seed=seeds, **kw), xs
+        )
         for b in range(batch):
-            alone = drive(build_controller(architecture, BIPED, sensors, 1, 2, theta[b],
-                                           seed=seeds[b], **kw), xs[:, b : b + 1])
+            alone = drive(
+                build_controller(architecture, BIPED, sensors, 1, 2, theta[b], seed=seeds[b], **kw),
+                xs[:, b : b + 1],
+            )
             np.testing.assert_array_equal(together[:, b : b + 1], alone)
 
 
@@ -163,8 +176,9 @@ def _pair(shape: str, first: dict, second: dict, signal_update: str = "delayed")
     for v, neurons in enumerate((first, second)):
         for out, (bias, weights) in neurons.items():
             _neuron(theta[v * 30 : (v + 1) * 30], OUT[out], bias, **weights)
-    return build_controller("hetero-distributed", morph, layout, 0, 1, theta,
-                            signal_update=signal_update)
+    return build_controller(
+        "hetero-distributed", morph, layout, 0, 1, theta, signal_update=signal_update
+    )
 
 
 def test_signals_are_delayed_by_exactly_one_step() -> None:
@@ -198,8 +212,7 @@ def test_vertical_neighbours_and_missing_neighbours_give_zeros() -> None:
     # Grid "1-1": voxel 0 at the bottom, voxel 1 on top (its N neighbour). Voxel 1 sends a
     # constant on every side; voxel 0 only receives it from N (i_N), the other sides are empty.
     send_all = {d: (1.0, {}) for d in DIRECTIONS}
-    c = _pair("1-1", {"a": (0.0, {"E": 1.0, "S": 1.0, "W": 1.0}), "N": (0.0, {"N": 1.0})},
-              send_all)
+    c = _pair("1-1", {"a": (0.0, {"E": 1.0, "S": 1.0, "W": 1.0}), "N": (0.0, {"N": 1.0})}, send_all)
     for k in range(1, 5):
         a = c(k / 60, np.array([[0.2, 0.7]]))
     np.testing.assert_array_equal(a[0, 0], 0.0)  # E, S, W of voxel 0: no neighbour, zeros
@@ -248,8 +261,9 @@ def test_distributed_matches_a_voxel_by_voxel_reference(architecture, signal_upd
     xs = readings_sequence(25, 1, sensors.n_readings, seed=2)[:, 0]
     c = build_controller(architecture, BIPED, sensors, 1, n_c, theta, signal_update=signal_update)
     got = drive(c, xs[:, None])[:, 0]
-    want = _reference_distributed(sizes, thetas, sensors, BIPED, xs, n_c,
-                                  signal_update == "in-place")
+    want = _reference_distributed(
+        sizes, thetas, sensors, BIPED, xs, n_c, signal_update == "in-place"
+    )
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
     other = "delayed" if signal_update == "in-place" else "in-place"
     c2 = build_controller(architecture, BIPED, sensors, 1, n_c, theta, signal_update=other)
@@ -260,16 +274,25 @@ def test_distributed_matches_a_voxel_by_voxel_reference(architecture, signal_upd
 def test_homo_clones_keep_their_own_pruning_statistics() -> None:
     theta = random_theta("homo-distributed", BIPED, UNIFORM, 1, 2, 1, seed=5)[0]
     xs = readings_sequence(30, 1, UNIFORM.n_readings, seed=6)
-    c = build_controller("homo-distributed", BIPED, UNIFORM, 1, 2, theta,
-                         prune="signal-variance:0.5", t_prune_s=15 / 60)
+    c = build_controller(
+        "homo-distributed",
+        BIPED,
+        UNIFORM,
+        1,
+        2,
+        theta,
+        prune="signal-variance:0.5",
+        t_prune_s=15 / 60,
+    )
     drive(c, xs)
     masks = c.voxel_masks()
     assert len(masks) == 10 and masks[0].shape == (1, 273)
     assert len({m.tobytes() for m in masks}) > 1  # different experiences, different pruning
     assert all(m.sum() == 273 - 136 for m in masks)  # each clone pruned ⌊273·0.5⌋ on its own
     # The weight criterion depends on θ only, so every clone is pruned the same way.
-    w = build_controller("homo-distributed", BIPED, UNIFORM, 1, 2, theta, prune="weight:0.5",
-                         t_prune_s=15 / 60)
+    w = build_controller(
+        "homo-distributed", BIPED, UNIFORM, 1, 2, theta, prune="weight:0.5", t_prune_s=15 / 60
+    )
     drive(w, xs)
     assert len({m.tobytes() for m in w.voxel_masks()}) == 1
 
@@ -281,8 +304,17 @@ def test_random_pruning_is_reproducible_from_the_seed() -> None:
         xs = readings_sequence(5, 1, sensors.n_readings)
 
         def masks(seed, architecture=architecture, sensors=sensors, theta=theta, xs=xs):
-            c = build_controller(architecture, BIPED, sensors, 1, 2, theta, prune="random:0.5",
-                                 t_prune_s=2 / 60, seed=seed)
+            c = build_controller(
+                architecture,
+                BIPED,
+                sensors,
+                1,
+                2,
+                theta,
+                prune="random:0.5",
+                t_prune_s=2 / 60,
+                seed=seed,
+            )
             drive(c, xs)
             return [n.mask for n in c.networks]
 
@@ -291,8 +323,9 @@ def test_random_pruning_is_reproducible_from_the_seed() -> None:
         assert not all(np.array_equal(x, y) for x, y in zip(a, other, strict=True))
     # Voxels draw from their own derived seeds: the homo clones are pruned differently.
     assert len({voxel_seed(3, v) for v in range(10)}) == 10
-    c = build_controller("homo-distributed", BIPED, UNIFORM, 0, 2, np.ones(117),
-                         prune="random:0.5", t_prune_s=0.0)
+    c = build_controller(
+        "homo-distributed", BIPED, UNIFORM, 0, 2, np.ones(117), prune="random:0.5", t_prune_s=0.0
+    )
     c(1 / 60, np.zeros((1, 40)))
     assert len({m.tobytes() for m in c.voxel_masks()}) == 10
 
@@ -301,8 +334,9 @@ def test_random_pruning_is_reproducible_from_the_seed() -> None:
 def test_efficiency_figures(architecture: str) -> None:
     sensors = SENSORS[architecture]
     theta = random_theta(architecture, BIPED, sensors, 1, 2, 2)
-    c = build_controller(architecture, BIPED, sensors, 1, 2, theta, prune="weight:0.25",
-                         t_prune_s=3 / 60)
+    c = build_controller(
+        architecture, BIPED, sensors, 1, 2, theta, prune="weight:0.25", t_prune_s=3 / 60
+    )
     p = c.n_params
     dense = 10 * p if architecture == "homo-distributed" else p
     assert c.total_connections == c.dense_multiply_adds == dense
@@ -320,9 +354,17 @@ def test_efficiency_figures(architecture: str) -> None:
 
 def test_pruning_timing_prune_once_and_reset() -> None:
     events = []
-    c = build_controller("centralized", BIPED, STS, 1, 2, random_theta("centralized", BIPED, STS,
-                         1, 2, 1)[0], prune="abs-signal-mean:0.5", t_prune_s=0.2,
-                         on_prune=events.append)
+    c = build_controller(
+        "centralized",
+        BIPED,
+        STS,
+        1,
+        2,
+        random_theta("centralized", BIPED, STS, 1, 2, 1)[0],
+        prune="abs-signal-mean:0.5",
+        t_prune_s=0.2,
+        on_prune=events.append,
+    )
     assert isinstance(c, CentralizedController)
     xs = readings_sequence(30, 1, 35)
     drive(c, xs)
@@ -338,8 +380,9 @@ def test_pruning_timing_prune_once_and_reset() -> None:
 
 
 def test_data_driven_pruning_before_any_step_is_a_clear_error() -> None:
-    c = build_controller("centralized", BIPED, STS, 0, 2, np.zeros(360),
-                         prune="signal-mean:0.5", t_prune_s=0.0)
+    c = build_controller(
+        "centralized", BIPED, STS, 0, 2, np.zeros(360), prune="signal-mean:0.5", t_prune_s=0.0
+    )
     with pytest.raises(VsrInputError, match="t_p = 0 s"):
         c(1 / 60, np.zeros((1, 35)))
     manual = build_controller("centralized", BIPED, STS, 0, 2, np.zeros(360))
@@ -349,8 +392,16 @@ def test_data_driven_pruning_before_any_step_is_a_clear_error() -> None:
 
 def test_manual_pruning_without_a_schedule() -> None:
     theta = random_theta("hetero-distributed", BIPED, STS, 0, 1, 1)[0]
-    c = build_controller("hetero-distributed", BIPED, STS, 0, 1, theta,
-                         prune=PruneSpec("weight", 0.5, "neuron"), t_prune_s=None)
+    c = build_controller(
+        "hetero-distributed",
+        BIPED,
+        STS,
+        0,
+        1,
+        theta,
+        prune=PruneSpec("weight", 0.5, "neuron"),
+        t_prune_s=None,
+    )
     assert isinstance(c, DistributedController)
     drive(c, readings_sequence(100, 1, 35))
     assert not c.pruned  # no t_p: only an explicit call prunes (the ROS service)
@@ -374,17 +425,28 @@ class _Log:
 @pytest.mark.parametrize("architecture", ARCHITECTURES)
 def test_pruned_controller_equals_its_unpruned_twin_before_t_p(architecture: str) -> None:
     morph = parse_morphology("worm-3x1")
-    sensors = parse_sensor_config("uniform" if architecture == "homo-distributed"
-                                  else "spined-touch-sighted", morph)
+    sensors = parse_sensor_config(
+        "uniform" if architecture == "homo-distributed" else "spined-touch-sighted", morph
+    )
     theta = random_theta(architecture, morph, sensors, 1, 2, 1, seed=9)[0]
     t_p = 0.5
     runs = {}
     for name, prune in (("pruned", "signal-variance:0.5"), ("twin", None)):
         world = BatchWorld(morph, sensors, [build_terrain("flat")])
         recorder = Recorder(world)
-        log = _Log(build_controller(architecture, morph, sensors, 1, 2, theta, prune=prune,
-                                    t_prune_s=t_p, on_prune=lambda t, r=recorder: r.event(
-                                        "pruning")))
+        log = _Log(
+            build_controller(
+                architecture,
+                morph,
+                sensors,
+                1,
+                2,
+                theta,
+                prune=prune,
+                t_prune_s=t_p,
+                on_prune=lambda t, r=recorder: r.event("pruning"),
+            )
+        )
         result = run_episode(world, log, 1.0, recorder=recorder)
         runs[name] = (np.array(log.times), np.concatenate(log.actuations), result, recorder)
     t, pruned, res_p, rec = runs["pruned"]
@@ -401,9 +463,19 @@ def test_pruned_controller_equals_its_unpruned_twin_before_t_p(architecture: str
 def test_2d_vsr_sim_pruning_switches_pass_through() -> None:
     theta = random_theta("homo-distributed", BIPED, UNIFORM, 0, 1, 1)[0]
     events = []
-    c = build_controller("homo-distributed", BIPED, UNIFORM, 0, 1, theta,
-                         prune="signal-mean:0.5", t_prune_s=2 / 60, on_prune=events.append,
-                         reprune_every_step=True, rounding="round")
+    c = build_controller(
+        "homo-distributed",
+        BIPED,
+        UNIFORM,
+        0,
+        1,
+        theta,
+        prune="signal-mean:0.5",
+        t_prune_s=2 / 60,
+        on_prune=events.append,
+        reprune_every_step=True,
+        rounding="round",
+    )
     xs = readings_sequence(30, 1, UNIFORM.n_readings)
     drive(c, xs[:2])
     once = int(c.active_connections[0])

@@ -21,9 +21,20 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
 #: Modules that come with the ROS 2 wheels (the ``ros`` extra), not as their own distributions.
-ROS_MODULES = {"rclpy", "std_msgs", "std_srvs", "geometry_msgs", "visualization_msgs",
-               "rosgraph_msgs", "rcl_interfaces", "builtin_interfaces", "ament_index_python",
-               "lifecycle_msgs", "action_msgs", "unique_identifier_msgs"}
+ROS_MODULES = {
+    "rclpy",
+    "std_msgs",
+    "std_srvs",
+    "geometry_msgs",
+    "visualization_msgs",
+    "rosgraph_msgs",
+    "rcl_interfaces",
+    "builtin_interfaces",
+    "ament_index_python",
+    "lifecycle_msgs",
+    "action_msgs",
+    "unique_identifier_msgs",
+}
 
 
 def _name(requirement: str) -> str:
@@ -57,8 +68,11 @@ def _third_party_imports(package: str) -> set[str]:
                 tops |= {alias.name.split(".")[0] for alias in node.names}
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 tops.add(node.module.split(".")[0])
-    return {t for t in tops if t not in sys.stdlib_module_names and t not in PACKAGES
-            and t != "__future__"}
+    return {
+        t
+        for t in tops
+        if t not in sys.stdlib_module_names and t not in PACKAGES and t != "__future__"
+    }
 
 
 @pytest.mark.parametrize("package", PACKAGES)

@@ -85,12 +85,15 @@ def test_seeded_resets_are_reproducible_and_terrains_differ() -> None:
             env.step(np.zeros(10))
 
 
-@pytest.mark.parametrize(("kwargs", "words"), [
-    ({"num_envs": 0}, "num_envs 0"),
-    ({"duration": 0.0}, "duration 0.0"),
-    ({"terrain": "bumpy"}, "bumpy"),
-    ({"morphology": "blob"}, "blob"),
-])
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"num_envs": 0}, "num_envs 0"),
+        ({"duration": 0.0}, "duration 0.0"),
+        ({"terrain": "bumpy"}, "bumpy"),
+        ({"morphology": "blob"}, "blob"),
+    ],
+)
 def test_bad_arguments_name_the_value(kwargs: dict, words: str) -> None:
     with pytest.raises(VsrInputError, match=words):
         VsrLocomotionVectorEnv(**kwargs)

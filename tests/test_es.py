@@ -99,8 +99,10 @@ def test_nan_ranks_last_and_ties_keep_index_order() -> None:
     assert list(rank(np.array([1.0, np.nan, 3.0, 3.0, -1.0]))) == [2, 3, 0, 4, 1]
 
 
-@pytest.mark.parametrize("kwargs", [{"n_pop": 3}, {"sigma": 0.0}, {"sigma": -1.0},
-                                    {"sigma": float("nan")}, {"n_pop": 1.5}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"n_pop": 3}, {"sigma": 0.0}, {"sigma": -1.0}, {"sigma": float("nan")}, {"n_pop": 1.5}],
+)
 def test_bad_parameters(kwargs: dict) -> None:
     with pytest.raises(VsrInputError):
         ESParams(**kwargs)

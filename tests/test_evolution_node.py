@@ -20,10 +20,29 @@ from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
 RUN = ["--pop", "4", "--duration", "2", "--t-start", "1", "--t-prune", "1.5", "--prune",
        "weight:0.5", "--terrain", "hilly-1-10-rnd", "--seed", "4", "--quiet"]  # fmt: skip
 #: The node's run as its parameters, and the same run as ``vsr evolve`` flags.
-NODE_RUN = {"pop": 4, "duration": 2.0, "t_start": 1, "terrain": "hilly-1-10-rnd", "seed": 2,
-            "gens": 40}
-NODE_RUN_FLAGS = ["--pop", "4", "--duration", "2", "--t-start", "1", "--terrain",
-                  "hilly-1-10-rnd", "--seed", "2", "--gens", "40", "--quiet"]
+NODE_RUN = {
+    "pop": 4,
+    "duration": 2.0,
+    "t_start": 1,
+    "terrain": "hilly-1-10-rnd",
+    "seed": 2,
+    "gens": 40,
+}
+NODE_RUN_FLAGS = [
+    "--pop",
+    "4",
+    "--duration",
+    "2",
+    "--t-start",
+    "1",
+    "--terrain",
+    "hilly-1-10-rnd",
+    "--seed",
+    "2",
+    "--gens",
+    "40",
+    "--quiet",
+]
 
 
 def _evolve(args: list[str], env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
@@ -100,6 +119,7 @@ def test_node_refuses_bad_configuration_and_keeps_running(ros, tmp_path: Path) -
               prune="weight:0.5")  # fmt: skip
     answer = ros.call("evolution/start")
     assert answer.success is False, answer.message
-    assert ("bad pop 0 in the node's parameters (population size n_pop): allowed is an "
-            "integer >= 4") in answer.message
+    assert (
+        "bad pop 0 in the node's parameters (population size n_pop): allowed is an integer >= 4"
+    ) in answer.message
     assert _status(ros)["state"] == "failed"

@@ -15,8 +15,19 @@ from vsr_evolution_pkg.cli import main
 from vsr_evolution_pkg.evolution.runs import HISTORY_COLUMNS
 
 #: A short episode with pruning inside it: tests measure the protocol, not the robots.
-TINY = ["--pop", "8", "--duration", "3", "--t-start", "1", "--t-prune", "1.5",
-        "--prune", "weight:0.5", "--quiet"]
+TINY = [
+    "--pop",
+    "8",
+    "--duration",
+    "3",
+    "--t-start",
+    "1",
+    "--t-prune",
+    "1.5",
+    "--prune",
+    "weight:0.5",
+    "--quiet",
+]
 
 
 def _run(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
@@ -52,7 +63,14 @@ def test_run_directory(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     summary = json.loads(stdout)
     assert summary["generations"] == 2 and summary["evaluations"] == 24
     assert sorted(p.name for p in out.iterdir()) == [
-        "best.json", "checkpoint.npz", "config.yaml", "history.csv"]
+        "best.json",
+        "checkpoint.npz",
+        "config.yaml",
+        "fitness.png",
+        "history.csv",
+    ]
+    assert summary["fitness_plot"] == str(out / "fitness.png")
+    assert (out / "fitness.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = _history(out, with_wall=True)
     assert list(rows[0]) == list(HISTORY_COLUMNS)
     assert [int(r["evaluations"]) for r in rows] == [8, 16, 24]
@@ -63,16 +81,27 @@ def test_run_directory(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     # and random pruning; batch of 8 vs batch of 1 gives the same robot)
     meta = json.loads((out / "best.json").read_text())["metadata"]
     assert meta["fitness"] == pytest.approx(float(rows[-1]["best"]), abs=0)
-    code, stdout, _ = main_json(capsys, "simulate", "--genome", str(out / "best.json"),
-                                "--terrain", "hilly-1-10-rnd", "--seed",
-                                str(meta["evaluation_seed"]), "--duration", "3",
-                                "--t-start", "1")
+    code, stdout, _ = main_json(
+        capsys,
+        "simulate",
+        "--genome",
+        str(out / "best.json"),
+        "--terrain",
+        "hilly-1-10-rnd",
+        "--seed",
+        str(meta["evaluation_seed"]),
+        "--duration",
+        "3",
+        "--t-start",
+        "1",
+    )
     assert code == 0
     assert stdout["vx"] == meta["fitness"] and stdout["vx_post"] == meta["vx_post"]
     assert stdout["prune"].startswith("weight:0.5")
     # config.yaml is a valid --config: resuming from it is a no-op on a finished run
-    code, _, _ = _run(capsys, "--config", str(out / "config.yaml"), "--out", str(out),
-                      "--resume", "--quiet")
+    code, _, _ = _run(
+        capsys, "--config", str(out / "config.yaml"), "--out", str(out), "--resume", "--quiet"
+    )
     assert code == 0 and len(_history(out)) == 3
 
 
@@ -85,15 +114,27 @@ def main_json(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, dict, str
 def test_evals_budget_and_yaml_config(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     cfg = tmp_path / "run.yaml"
     cfg.write_text("pop: 8\nevals: 20\nduration: 3\nt_start: 1\nprune: none\nsigma: 0.5\n")
-    code, stdout, _ = _run(capsys, "--config", str(cfg), "--out", str(tmp_path / "a"),
-                           "--quiet", "--json")
+    code, stdout, _ = _run(
+        capsys, "--config", str(cfg), "--out", str(tmp_path / "a"), "--quiet", "--json"
+    )
     assert code == 0 and json.loads(stdout)["evaluations"] == 24  # ⌈20/8⌉ generations of 8
     written = (tmp_path / "a" / "config.yaml").read_text()
     assert "sigma: 0.5" in written and "evals: 20" in written and "prune: none" in written
     assert _history(tmp_path / "a")[0]["best_vx_pre"] == ""  # no pruning: nothing to report
     # a flag overrides the file (the file's budget as a whole)
-    code, stdout, _ = _run(capsys, "--config", str(cfg), "--gens", "0", "--pop", "4",
-                           "--out", str(tmp_path / "b"), "--quiet", "--json")
+    code, stdout, _ = _run(
+        capsys,
+        "--config",
+        str(cfg),
+        "--gens",
+        "0",
+        "--pop",
+        "4",
+        "--out",
+        str(tmp_path / "b"),
+        "--quiet",
+        "--json",
+    )
     assert code == 0 and json.loads(stdout)["evaluations"] == 4
 
 
@@ -101,8 +142,24 @@ def test_evals_budget_and_yaml_config(capsys: pytest.CaptureFixture, tmp_path: P
 def test_short_evolution_learns_to_walk(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     """Centralized MLP without hidden layers on the flat: 15 generations beat random controllers."""
     out = tmp_path / "walk"
-    code, _, _ = _run(capsys, "--pop", "16", "--gens", "15", "--duration", "10", "--t-start", "2",
-                      "--layers", "0", "--terrain", "flat", "--out", str(out), "--quiet")
+    code, _, _ = _run(
+        capsys,
+        "--pop",
+        "16",
+        "--gens",
+        "15",
+        "--duration",
+        "10",
+        "--t-start",
+        "2",
+        "--layers",
+        "0",
+        "--terrain",
+        "flat",
+        "--out",
+        str(out),
+        "--quiet",
+    )
     assert code == 0
     rows = _history(out)
     random_median = float(rows[0]["median"])  # generation 0: 16 random controllers
@@ -112,8 +169,20 @@ def test_short_evolution_learns_to_walk(capsys: pytest.CaptureFixture, tmp_path:
 
 
 def _evolve_cmd(out: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "vsr_evolution_pkg.cli", "evolve", *TINY, "--duration", "4",
-            "--gens", "25", "--out", str(out), *extra]
+    return [
+        sys.executable,
+        "-m",
+        "vsr_evolution_pkg.cli",
+        "evolve",
+        *TINY,
+        "--duration",
+        "4",
+        "--gens",
+        "25",
+        "--out",
+        str(out),
+        *extra,
+    ]
 
 
 @pytest.mark.e2e
@@ -122,8 +191,9 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     ref, killed = tmp_path / "ref", tmp_path / "killed"
     subprocess.run(_evolve_cmd(ref), check=True, env=env, capture_output=True, timeout=300)
-    proc = subprocess.Popen(_evolve_cmd(killed), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        _evolve_cmd(killed), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     deadline = time.monotonic() + 120
     while not (killed / "checkpoint.npz").exists() and time.monotonic() < deadline:
         time.sleep(0.005)
@@ -135,8 +205,9 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     assert proc.returncode == -signal.SIGKILL
     done = len(_history(killed))
     assert done < 26, "the run finished before it was killed: nothing was tested"
-    subprocess.run(_evolve_cmd(killed, "--resume"), check=True, env=env, capture_output=True,
-                   timeout=300)
+    subprocess.run(
+        _evolve_cmd(killed, "--resume"), check=True, env=env, capture_output=True, timeout=300
+    )
     assert (killed / "best.json").read_bytes() == (ref / "best.json").read_bytes()
     assert _history(killed) == _history(ref)  # every column but the wall time
     assert not list(killed.glob("*.tmp"))
@@ -145,8 +216,9 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
 def test_resume_refuses_another_config(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert _run(capsys, *TINY, "--gens", "0", "--out", str(out))[0] == 0
-    code, _, err = _run(capsys, *TINY, "--gens", "0", "--sigma", "0.2", "--out", str(out),
-                        "--resume")
+    code, _, err = _run(
+        capsys, *TINY, "--gens", "0", "--sigma", "0.2", "--out", str(out), "--resume"
+    )
     _one_line_error(code, err, "another configuration")
     # a larger budget is not another configuration: it extends the run
     assert _run(capsys, *TINY, "--gens", "1", "--out", str(out), "--resume")[0] == 0
@@ -188,8 +260,9 @@ def test_existing_out_dir_needs_resume(capsys: pytest.CaptureFixture, tmp_path: 
         (["--prune", "bogus:0.5"], ["bogus"]),
     ],
 )
-def test_bad_input(capsys: pytest.CaptureFixture, tmp_path: Path, argv: list[str],
-                   words: list[str]) -> None:
+def test_bad_input(
+    capsys: pytest.CaptureFixture, tmp_path: Path, argv: list[str], words: list[str]
+) -> None:
     code, _, err = _run(capsys, *TINY, "--gens", "0", "--out", str(tmp_path / "r"), *argv)
     _one_line_error(code, err, *words)
 
@@ -205,12 +278,14 @@ def test_bad_input(capsys: pytest.CaptureFixture, tmp_path: Path, argv: list[str
         ("resume: true\n", ["unknown key 'resume'"]),
     ],
 )
-def test_bad_config_file(capsys: pytest.CaptureFixture, tmp_path: Path, text: str,
-                         words: list[str]) -> None:
+def test_bad_config_file(
+    capsys: pytest.CaptureFixture, tmp_path: Path, text: str, words: list[str]
+) -> None:
     cfg = tmp_path / "c.yaml"
     cfg.write_text(text)
-    code, _, err = _run(capsys, *TINY, "--gens", "0", "--config", str(cfg),
-                        "--out", str(tmp_path / "r"))
+    code, _, err = _run(
+        capsys, *TINY, "--gens", "0", "--config", str(cfg), "--out", str(tmp_path / "r")
+    )
     _one_line_error(code, err, *words)
 
 
@@ -226,23 +301,45 @@ def test_unwritable_out(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
 def test_bench_evolve_projects_the_run() -> None:
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
-    result = evolution_throughput(n_pop=4, generations=2, duration_s=2, t_start_s=1,
-                                  t_prune_s=1)
+    result = evolution_throughput(n_pop=4, generations=2, duration_s=2, t_start_s=1, t_prune_s=1)
     assert result.generation_s > 0
     assert result.projected_run_s == pytest.approx(417 * result.generation_s, rel=0.01)
 
 
-def test_random_pruning_of_a_distributed_controller_replays(capsys: pytest.CaptureFixture,
-                                                            tmp_path: Path) -> None:
+def test_random_pruning_of_a_distributed_controller_replays(
+    capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
     """Each evaluation's seed fixes its terrain and its random pruning: simulate reproduces it."""
     out = tmp_path / "run"
-    code, _, _ = _run(capsys, *TINY, "--pop", "4", "--gens", "1", "--prune", "random:0.5",
-                      "--controller", "hetero-distributed", "--out", str(out))
+    code, _, _ = _run(
+        capsys,
+        *TINY,
+        "--pop",
+        "4",
+        "--gens",
+        "1",
+        "--prune",
+        "random:0.5",
+        "--controller",
+        "hetero-distributed",
+        "--out",
+        str(out),
+    )
     assert code == 0
     meta = json.loads((out / "best.json").read_text())["metadata"]
-    code, summary, _ = main_json(capsys, "simulate", "--genome", str(out / "best.json"),
-                                 "--terrain", "hilly-1-10-rnd", "--seed",
-                                 str(meta["evaluation_seed"]), "--duration", "3",
-                                 "--t-start", "1")
+    code, summary, _ = main_json(
+        capsys,
+        "simulate",
+        "--genome",
+        str(out / "best.json"),
+        "--terrain",
+        "hilly-1-10-rnd",
+        "--seed",
+        str(meta["evaluation_seed"]),
+        "--duration",
+        "3",
+        "--t-start",
+        "1",
+    )
     assert code == 0 and summary["prune"].startswith("random")
     assert summary["vx"] == meta["fitness"]

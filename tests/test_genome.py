@@ -1,4 +1,5 @@
-"""Genome files (INTERFACES.md "Files"): round trip, random:SEED, and mismatches named clearly."""
+"""Genome files (docs/interfaces.md "Files"): round trip, random:SEED, and mismatches named
+clearly."""
 
 import json
 
@@ -18,8 +19,14 @@ from vsr_controller_pkg.pruning import PruneSpec
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 
-CENTRAL = ControllerConfig("centralized", parse_morphology("biped-4x3"), "spined-touch-sighted",
-                           1, prune=PruneSpec("weight", 0.5), t_prune_s=20.0)
+CENTRAL = ControllerConfig(
+    "centralized",
+    parse_morphology("biped-4x3"),
+    "spined-touch-sighted",
+    1,
+    prune=PruneSpec("weight", 0.5),
+    t_prune_s=20.0,
+)
 
 
 def test_round_trip_is_exact(tmp_path) -> None:
@@ -33,14 +40,20 @@ def test_round_trip_is_exact(tmp_path) -> None:
     data = json.loads(path.read_text())
     assert data["architecture"] == "centralized" and data["params"] == 1620
     assert data["morphology"] == {"name": "biped-4x3", "grid": "1111-1111-1001"}
-    assert data["pruning"] == {"criterion": "weight", "rate": 0.5, "scope": "network",
-                               "t_prune": 20.0}
+    assert data["pruning"] == {
+        "criterion": "weight",
+        "rate": 0.5,
+        "scope": "network",
+        "t_prune": 20.0,
+    }
     assert not list(tmp_path.glob("sub/*.tmp"))  # written atomically
 
 
 def test_distributed_configs_round_trip(tmp_path) -> None:
-    for arch, sensors in (("homo-distributed", "uniform"),
-                          ("hetero-distributed", "spined-touch-sighted")):
+    for arch, sensors in (
+        ("homo-distributed", "uniform"),
+        ("hetero-distributed", "spined-touch-sighted"),
+    ):
         config = ControllerConfig(arch, "worm-5x2", sensors, 2, nc=3)
         genome = random_genome(config, 1)
         back = load_genome(save_genome(genome, tmp_path / f"{arch}.json"))
@@ -50,9 +63,7 @@ def test_distributed_configs_round_trip(tmp_path) -> None:
 
 def test_random_genome_is_uniform_from_default_rng() -> None:
     genome = resolve_genome("random:42", CENTRAL)
-    np.testing.assert_array_equal(
-        genome.theta, np.random.default_rng(42).uniform(-1, 1, 1620)
-    )
+    np.testing.assert_array_equal(genome.theta, np.random.default_rng(42).uniform(-1, 1, 1620))
     assert not genome.theta.flags.writeable
     assert parse_random_seed("random:0") == 0
     for bad in ("random:", "random:x", "random:-1", "random:1.5"):
@@ -66,15 +77,21 @@ def test_resolve_checks_the_file_against_the_controller(tmp_path) -> None:
     other_pruning = ControllerConfig("centralized", "biped-4x3", "spined-touch-sighted", 1)
     assert resolve_genome(str(path), other_pruning).config.prune is None
     # A renamed but identical grid is the same robot.
-    same_grid = ControllerConfig("centralized", Morphology("mine", parse_morphology(
-        "1111-1111-1001").grid), "spined-touch-sighted", 1)
+    same_grid = ControllerConfig(
+        "centralized",
+        Morphology("mine", parse_morphology("1111-1111-1001").grid),
+        "spined-touch-sighted",
+        1,
+    )
     resolve_genome(str(path), same_grid)
     cases = [
         (ControllerConfig("centralized", "worm-5x2", "spined-touch-sighted", 1), "worm-5x2"),
         (ControllerConfig("centralized", "biped-4x3", "uniform", 1), "sensors"),
         (ControllerConfig("centralized", "biped-4x3", "spined-touch-sighted", 2), "layers"),
-        (ControllerConfig("hetero-distributed", "biped-4x3", "spined-touch-sighted", 1),
-         "architecture"),
+        (
+            ControllerConfig("hetero-distributed", "biped-4x3", "spined-touch-sighted", 1),
+            "architecture",
+        ),
     ]
     for config, fragment in cases:
         with pytest.raises(VsrInputError) as info:
@@ -110,8 +127,12 @@ def test_not_a_genome(tmp_path, content: str, fragment: str) -> None:
 
 def test_bad_fields_and_files(tmp_path) -> None:
     data = random_genome(CENTRAL, 1).to_dict()
-    for key, value, fragment in (("theta", ["a"], "numbers"), ("layers", -1, "-1"),
-                                 ("architecture", "ring", "ring"), ("sensors", "eyes", "eyes")):
+    for key, value, fragment in (
+        ("theta", ["a"], "numbers"),
+        ("layers", -1, "-1"),
+        ("architecture", "ring", "ring"),
+        ("sensors", "eyes", "eyes"),
+    ):
         path = tmp_path / f"{key}.json"
         path.write_text(json.dumps({**data, key: value}))
         with pytest.raises(VsrInputError, match=fragment):

@@ -85,8 +85,9 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
     bag = tmp_path / "live"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--until-done", "--json"])
-    echo = _spawn(ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json",
-                        "--timeout", "40"])
+    echo = _spawn(
+        ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json", "--timeout", "40"]
+    )
     # both subscribe to the centre once they have seen its publisher; the recorder to the rest
     assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2)
     recorded = ["/vsr/events", "/vsr/snapshot", "/vsr/area_ratio", "/vsr/touch", "/clock",
@@ -137,8 +138,9 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
 def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=600.0)
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
-    hz = _spawn(ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--timeout", "40",
-                      "--json"])
+    hz = _spawn(
+        ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--timeout", "40", "--json"]
+    )
     assert ros.spin_until(lambda: ros.node.count_subscribers("/clock") >= 1)
     _start_episode(ros)
     out, err = hz.communicate(timeout=2 * WAIT_S)

@@ -36,7 +36,8 @@ def _env(**extra: str) -> dict[str, str]:
 def test_package_subpath_ignores_where_the_package_lies(tmp_path: Path) -> None:
     a = jit_cache.package_subpath("/src/ws/vsr_sim_pkg/vsr_sim_pkg/physics.py")
     b = jit_cache.package_subpath(
-        "/x/install/vsr_sim_pkg/lib/python3.11/site-packages/vsr_sim_pkg/physics.py")
+        "/x/install/vsr_sim_pkg/lib/python3.11/site-packages/vsr_sim_pkg/physics.py"
+    )
     assert a == b == "vsr_sim_pkg"
     assert jit_cache.package_subpath("/usr/lib/python3/numpy/core.py") is None
 

@@ -17,8 +17,15 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
 #: vsr_evolution_pkg's layers, bottom up (the first dotted part after the package name).
-EVOLUTION_LAYERS = ("output_dirs", "analysis", "evolution", "experiments", "graph", "workflows",
-                    "cli")
+EVOLUTION_LAYERS = (
+    "output_dirs",
+    "analysis",
+    "evolution",
+    "experiments",
+    "graph",
+    "workflows",
+    "cli",
+)
 
 
 def _modules() -> dict[str, Path]:
@@ -85,8 +92,11 @@ def test_every_subpackage_of_vsr_evolution_pkg_has_a_layer() -> None:
 
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_module_imports_from_a_higher_layer(module: str) -> None:
-    upward = [target for target in GRAPH[module]
-              if _rank(target) > _rank(module) and target != module.rsplit(".", 1)[0]]
+    upward = [
+        target
+        for target in GRAPH[module]
+        if _rank(target) > _rank(module) and target != module.rsplit(".", 1)[0]
+    ]
     assert not upward, f"{module} imports from a higher layer: {upward}"
 
 
@@ -99,7 +109,7 @@ def test_no_import_circle() -> None:
         path.append(module)
         for target in GRAPH[module]:
             if state.get(target) == 1:
-                circle = [*path[path.index(target):], target]
+                circle = [*path[path.index(target) :], target]
                 pytest.fail("import circle: " + " -> ".join(circle))
             if target not in state:
                 visit(target)
@@ -122,8 +132,13 @@ def test_the_checker_sees_lazy_relative_and_package_imports() -> None:
         "def f():\n    from vsr_evolution_pkg.cli.common import print_json\n"
     )
     found = set(_imports(module, source))
-    assert found == {"vsr_sim_pkg.world", "vsr_evolution_pkg.evolution.es",
-                     "vsr_evolution_pkg.evolution.settings",
-                     "vsr_evolution_pkg.experiments.specs", "vsr_evolution_pkg.cli.common",
-                     "vsr_evolution_pkg.evolution", "vsr_evolution_pkg.experiments"}
+    assert found == {
+        "vsr_sim_pkg.world",
+        "vsr_evolution_pkg.evolution.es",
+        "vsr_evolution_pkg.evolution.settings",
+        "vsr_evolution_pkg.experiments.specs",
+        "vsr_evolution_pkg.cli.common",
+        "vsr_evolution_pkg.evolution",
+        "vsr_evolution_pkg.experiments",
+    }
     assert _rank("vsr_evolution_pkg.cli.common") > _rank(module) > _rank("vsr_sim_pkg.world")

@@ -1,5 +1,5 @@
-"""The MLP of the paper's controllers (§3.2, SIMULATOR.md §8): layout of θ, tanh everywhere, and
-bit-identical results whatever the batch a robot is evaluated in."""
+"""The MLP of the paper's controllers (§3.2, docs/simulator.md §8): layout of θ, tanh everywhere,
+and bit-identical results whatever the batch a robot is evaluated in."""
 
 import math
 from itertools import pairwise

@@ -1,4 +1,4 @@
-"""Shapes, voxel order and neighbours (SIMULATOR.md §4): all layouts rest on them."""
+"""Shapes, voxel order and neighbours (docs/simulator.md §4): all layouts rest on them."""
 
 import numpy as np
 import pytest

@@ -29,7 +29,7 @@ def test_every_config_file_belongs_to_a_node() -> None:
 @pytest.mark.parametrize("name", sorted(NODES))
 def test_node_starts_from_its_parameter_file(ros, name: str) -> None:
     data = yaml.safe_load((CONFIG / name).read_text())
-    (node_name, body), = data.items()
+    ((node_name, body),) = data.items()
     expected = body["ros__parameters"]
     package, exe = NODES[name]
     proc = subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", "--params-file",

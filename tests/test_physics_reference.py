@@ -1,4 +1,4 @@
-"""The simulator against 2D-VSR-Sim's measured reference values (SIMULATOR.md §9).
+"""The simulator against 2D-VSR-Sim's measured reference values (docs/simulator.md §9).
 
 biped-4x3, spined-touch-sighted, flat, the same constant actuation on every voxel. Heights are
 matched tightly (y within 0.15); x is chaotic in 2D-VSR-Sim (a 1e-12 m shift of the start moves

@@ -1,4 +1,4 @@
-"""Pruning (paper §4, Algorithm 1; SIMULATOR.md §8): partitions, counts, criteria, statistics,
+"""Pruning (paper §4, Algorithm 1; docs/simulator.md §8): partitions, counts, criteria, statistics,
 signal-variance compensation, seeding, timing and the 2D-VSR-Sim switches."""
 
 from fractions import Fraction
@@ -32,8 +32,10 @@ def sinusoids(n_in: int, n_steps: int, batch: int, seed: int = 0) -> np.ndarray:
     freq = rng.uniform(0.2, 3.0, (batch, n_in))
     phase = rng.uniform(0, 2 * np.pi, (batch, n_in))
     t = np.arange(n_steps)[:, None, None] / 60.0
-    return 0.5 + 0.4 * np.sin(2 * np.pi * freq * t + phase) + 0.05 * rng.standard_normal(
-        (n_steps, batch, n_in)
+    return (
+        0.5
+        + 0.4 * np.sin(2 * np.pi * freq * t + phase)
+        + 0.05 * rng.standard_normal((n_steps, batch, n_in))
     )
 
 
@@ -133,7 +135,10 @@ def test_pruned_per_partition(n_in, n_out, n_layers, num, den, scope, criterion,
         if rounding == "round":
             expected = (exact + Fraction(1, 2)).__floor__()
             net2 = PrunableMLP(
-                sizes, net.theta, PruneSpec(criterion, float(rate), scope), seeds=seed,
+                sizes,
+                net.theta,
+                PruneSpec(criterion, float(rate), scope),
+                seeds=seed,
                 rounding="round",
             )
             for x in rng.uniform(0, 1, (5, 3, n_in)):

@@ -26,11 +26,14 @@ SHORT = ["--genome", "random:1", "--duration", "2", "--t-start", "0.5", "--t-pru
 
 
 # --------------------------------------------------------------------------- core, no ROS
-@pytest.mark.parametrize("arch,sensors", [("homo-distributed", "uniform"),
-                                          ("hetero-distributed", "spined-touch-sighted")])
+@pytest.mark.parametrize(
+    "arch,sensors",
+    [("homo-distributed", "uniform"), ("hetero-distributed", "spined-touch-sighted")],
+)
 @pytest.mark.parametrize("prune", ["signal-variance:0.3:neuron", "random:0.5", "weight:0.4:layer"])
-def test_voxel_networks_give_the_floats_of_the_in_process_controller(arch: str, sensors: str,
-                                                                    prune: str) -> None:
+def test_voxel_networks_give_the_floats_of_the_in_process_controller(
+    arch: str, sensors: str, prune: str
+) -> None:
     """One VoxelNetworkController per voxel, signals passed with the one-step delay, equals the
     batched DistributedController bit for bit, pruning (per voxel, own seed) included."""
     m = parse_morphology("biped-4x3")
@@ -69,8 +72,21 @@ from vsr_evolution_pkg.graph.episode import ros_environment  # noqa: E402
 
 _domain, _vsr = reserve_domain, run_vsr
 
-KEYS = ("vx", "vx_pre", "vx_post", "centre", "centres", "steps", "vx_window", "prune",
-        "pruned_at", "active_connections", "total_connections", "multiply_adds", "params")
+KEYS = (
+    "vx",
+    "vx_pre",
+    "vx_post",
+    "centre",
+    "centres",
+    "steps",
+    "vx_window",
+    "prune",
+    "pruned_at",
+    "active_connections",
+    "total_connections",
+    "multiply_adds",
+    "params",
+)
 
 
 def _episode(tmp_path: Path, flags: list[str]) -> dict:
@@ -84,12 +100,18 @@ def _episode(tmp_path: Path, flags: list[str]) -> dict:
 pytestmark = pytest.mark.ros
 
 
-@pytest.mark.parametrize("controller,hosting", [("homo-distributed", "host"),
-                                                ("hetero-distributed", "host"),
-                                                ("hetero-distributed", "same-process"),
-                                                ("hetero-distributed", "process")])
+@pytest.mark.parametrize(
+    "controller,hosting",
+    [
+        ("homo-distributed", "host"),
+        ("hetero-distributed", "host"),
+        ("hetero-distributed", "same-process"),
+        ("hetero-distributed", "process"),
+    ],
+)
 def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
-        tmp_path: Path, controller: str, hosting: str) -> None:
+    tmp_path: Path, controller: str, hosting: str
+) -> None:
     flags = ["--controller", controller, *SHORT, "--prune", "abs-signal-mean:0.5:neuron",
              "--terrain", "hilly-1-10-0"]  # fmt: skip
     sim = _vsr(["simulate", *flags, "--json"])
@@ -135,8 +157,12 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     replies: list[tuple[float, int]] = []
     pub = ros.node.create_publisher(Float64MultiArray, "/vsr/voxel_0_0/sensors", qos)
-    sub = ros.node.create_subscription(Float64MultiArray, "/vsr/voxel_0_0/actuation",
-                                       lambda m: replies.append((m.data[0], len(m.data))), qos)
+    sub = ros.node.create_subscription(
+        Float64MultiArray,
+        "/vsr/voxel_0_0/actuation",
+        lambda m: replies.append((m.data[0], len(m.data))),
+        qos,
+    )
     # both directions matched: the node's answer to a reply-less writer would be lost
     assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
                           and sub.get_publisher_count() >= 1)  # fmt: skip
@@ -170,7 +196,8 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_signal(
-        ros, tmp_path: Path, sig: signal.Signals) -> None:
+    ros, tmp_path: Path, sig: signal.Signals
+) -> None:
     """Realtime mode steps with no controller at all (zero actuation); a viewer gets markers
     (terrain and voxels), snapshots and the latched metadata; SIGTERM or SIGINT (which rclpy
     turns into a KeyboardInterrupt inside a callback) leaves a readable bag."""
@@ -190,8 +217,9 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     markers: list[str] = []
     meta: list[str] = []
     ros.node.create_subscription(Float64MultiArray, "/vsr/snapshot", snapshots.append, qos)
-    ros.node.create_subscription(MarkerArray, "/vsr/markers",
-                                 lambda m: markers.extend(x.ns for x in m.markers), qos)
+    ros.node.create_subscription(
+        MarkerArray, "/vsr/markers", lambda m: markers.extend(x.ns for x in m.markers), qos
+    )
     ros.node.create_subscription(String, "/vsr/metadata", lambda m: meta.append(m.data), latched)
     assert ros.spin_until(lambda: meta)
     assert json.loads(meta[0])["morphology_name"] == "biped-4x3"
@@ -208,8 +236,9 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     assert np.all(rec.actuation[0] == 0.0)  # (later rows: whatever valid actuation came in)
 
 
-def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(ros,
-                                                                           tmp_path: Path) -> None:
+def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(
+    ros, tmp_path: Path
+) -> None:
     from vsr_evolution_pkg.analysis.bags import read_bag
 
     bag = tmp_path / "ep"

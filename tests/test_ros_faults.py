@@ -75,11 +75,28 @@ def test_a_killed_orchestrator_takes_its_nodes_with_it(sig: int, tmp_path: Path,
             proc.kill()
             proc.wait()
 
+
 def _long_episode(env: dict[str, str], logs: Path) -> subprocess.Popen:
     """A ``vsr episode`` that runs until something stops it (600 s)."""
-    return subprocess.Popen([*VSR, "episode", "--backend", "ros", "--controller", "centralized",
-                             "--duration", "600", "--log-dir", str(logs)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [
+            *VSR,
+            "episode",
+            "--backend",
+            "ros",
+            "--controller",
+            "centralized",
+            "--duration",
+            "600",
+            "--log-dir",
+            str(logs),
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _node_children(proc: subprocess.Popen, n: int) -> list:

@@ -32,12 +32,17 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
 
 
 # --------------------------------------------------------------------------- equivalence
-@pytest.mark.parametrize("prune,hosting", [("weight:0.5", []),
-                                           ("signal-variance:0.3:neuron", []),
-                                           ("signal-variance:0.3:neuron", ["--same-process"])])
-def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path, prune: str,
-                                                                 hosting: list[str],
-                                                                 ros_domain: int) -> None:
+@pytest.mark.parametrize(
+    "prune,hosting",
+    [
+        ("weight:0.5", []),
+        ("signal-variance:0.3:neuron", []),
+        ("signal-variance:0.3:neuron", ["--same-process"]),
+    ],
+)
+def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
+    tmp_path: Path, prune: str, hosting: list[str], ros_domain: int
+) -> None:
     """Data-driven criteria also match: the controller node sees exactly the same steps.
 
     ``--same-process`` (the sim node inside the controller's process) changes nothing either.
@@ -50,8 +55,20 @@ def test_episode_through_the_graph_gives_the_same_vx_as_simulate(tmp_path: Path,
                 env["ROS_DOMAIN_ID"], "--log-dir", str(tmp_path / "log")], env=env)  # fmt: skip
     assert ros.returncode == 0, ros.stderr
     a, b = json.loads(sim.stdout), json.loads(ros.stdout)
-    for key in ("vx", "vx_pre", "vx_post", "centre", "centres", "steps", "vx_window", "prune",
-                "pruned_at", "active_connections", "total_connections", "params"):
+    for key in (
+        "vx",
+        "vx_pre",
+        "vx_post",
+        "centre",
+        "centres",
+        "steps",
+        "vx_window",
+        "prune",
+        "pruned_at",
+        "active_connections",
+        "total_connections",
+        "params",
+    ):
         assert b[key] == a[key], key  # identical floats: the same code on the same inputs
     assert b["backend"] == "ros" and b["wall_s"] > 0
 
@@ -183,11 +200,14 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     assert "rejected actuation" in log
 
 
-@pytest.mark.parametrize("package,exe,service", [
-    ("vsr_sim_pkg", "sim_node", "status"),
-    ("vsr_controller_pkg", "central_controller_node", "controller_status"),
-    ("vsr_controller_pkg", "voxel_controller_host", "voxel_0_0/controller_status"),
-])
+@pytest.mark.parametrize(
+    "package,exe,service",
+    [
+        ("vsr_sim_pkg", "sim_node", "status"),
+        ("vsr_controller_pkg", "central_controller_node", "controller_status"),
+        ("vsr_controller_pkg", "voxel_controller_host", "voxel_0_0/controller_status"),
+    ],
+)
 def test_sigterm_stops_a_node_within_5_s(ros, package: str, exe: str, service: str) -> None:
     proc = ros.start(package, exe)
     assert ros.call(service).success  # up and spinning

@@ -1,4 +1,4 @@
-"""Sensor layouts fix the input vector's length and order (SIMULATOR.md §5)."""
+"""Sensor layouts fix the input vector's length and order (docs/simulator.md §5)."""
 
 import itertools
 

@@ -76,8 +76,12 @@ def test_shallow_networks_do_not_depend_on_the_scope(rows) -> None:
     for n_input in (10, 25, 50):
         for criterion in CRITERIA:
             by_scope = [
-                [r.e for r in rows if (r.n_input, r.n_layers, r.scope, r.criterion)
-                 == (n_input, 0, scope, criterion)]
+                [
+                    r.e
+                    for r in rows
+                    if (r.n_input, r.n_layers, r.scope, r.criterion)
+                    == (n_input, 0, scope, criterion)
+                ]
                 for scope in SCOPES
             ]
             assert by_scope[0] == by_scope[1] == by_scope[2]
@@ -98,7 +102,8 @@ def test_error_matches_a_direct_single_network_computation(rows) -> None:
             diffs.append(abs(y[0, 0] - dense.forward(x[k : k + 1])[0, 0]))
     expected = sum(diffs) / 50
     (row,) = [
-        r for r in rows
+        r
+        for r in rows
         if (r.n_input, r.n_layers, r.net, r.scope, r.criterion, r.rate)
         == (n_input, n_layers, net, spec.scope, spec.criterion, spec.rate)
     ]

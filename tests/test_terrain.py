@@ -1,4 +1,4 @@
-"""Terrains must be the very polylines of 2D-VSR-Sim (SIMULATOR.md §6 test vectors)."""
+"""Terrains must be the very polylines of 2D-VSR-Sim (docs/simulator.md §6 test vectors)."""
 
 import numpy as np
 import pytest

@@ -28,8 +28,9 @@ def _trajectory(shape: str, sensors: str, terrains: list[str], act: np.ndarray) 
     return np.array(readings), np.array(centres), world.state.copy()
 
 
-@pytest.mark.parametrize(("shape", "sensors"), [("biped-4x3", "spined-touch-sighted"),
-                                                ("worm-5x2", "uniform")])
+@pytest.mark.parametrize(
+    ("shape", "sensors"), [("biped-4x3", "spined-touch-sighted"), ("worm-5x2", "uniform")]
+)
 def test_batch_is_bit_identical_to_one_robot_at_a_time(shape: str, sensors: str) -> None:
     n_vox = parse_morphology(shape).n_voxels
     act = _actuation(len(TERRAINS), n_vox, 400)
@@ -50,8 +51,9 @@ def test_same_inputs_give_the_same_trajectory() -> None:
 
 def test_reset_rebuilds_the_initial_state() -> None:
     morphology = parse_morphology("biped-4x3")
-    world = BatchWorld(morphology, parse_sensor_config("spined-touch-sighted", morphology),
-                       [build_terrain("flat")])
+    world = BatchWorld(
+        morphology, parse_sensor_config("spined-touch-sighted", morphology), [build_terrain("flat")]
+    )
     first = world.reset()
     state = world.state.copy()
     for _ in range(50):
@@ -70,16 +72,19 @@ def test_placement() -> None:
         corners = world.corners[0]
         assert corners[..., 0].min() == pytest.approx(11.0)
         # the smallest gap between a voxel's bottom and the terrain under its centre is 1.0
-        gaps = [corners[v, :2, 1].mean() - terrain.height_at(world.voxel_centre[0, v, 0])
-                for v in range(morphology.n_voxels)]
+        gaps = [
+            corners[v, :2, 1].mean() - terrain.height_at(world.voxel_centre[0, v, 0])
+            for v in range(morphology.n_voxels)
+        ]
         assert min(gaps) == pytest.approx(1.0, abs=1e-9), name
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
 def test_non_finite_actuation_is_rejected(bad: float) -> None:
     morphology = parse_morphology("worm-5x2")
-    world = BatchWorld(morphology, parse_sensor_config("uniform", morphology),
-                       [build_terrain("flat")])
+    world = BatchWorld(
+        morphology, parse_sensor_config("uniform", morphology), [build_terrain("flat")]
+    )
     act = np.zeros((1, 10))
     act[0, 3] = bad
     with pytest.raises(VsrInputError, match="actuation value"):
@@ -88,8 +93,9 @@ def test_non_finite_actuation_is_rejected(bad: float) -> None:
 
 def test_wrong_actuation_shape_is_rejected() -> None:
     morphology = parse_morphology("worm-5x2")
-    world = BatchWorld(morphology, parse_sensor_config("uniform", morphology),
-                       [build_terrain("flat")] * 2)
+    world = BatchWorld(
+        morphology, parse_sensor_config("uniform", morphology), [build_terrain("flat")] * 2
+    )
     with pytest.raises(VsrInputError, match=r"\(2, 10\)"):
         world.step(np.zeros((1, 10)))
 
@@ -116,8 +122,9 @@ def test_bad_options_are_rejected() -> None:
 def test_touch_window_switch_averages_touch() -> None:
     morphology = parse_morphology("box-1x1")
     sensors = parse_sensor_config("uniform-touch", morphology)
-    world = BatchWorld(morphology, sensors, [build_terrain("flat")],
-                       SimOptions(touch_window_s=0.25))
+    world = BatchWorld(
+        morphology, sensors, [build_terrain("flat")], SimOptions(touch_window_s=0.25)
+    )
     readings = [world.step(np.zeros((1, 1)))[0, 0] for _ in range(120)]
     # the box falls 1 m (about 27 steps), then rests: the averaged touch ramps up over 15 steps
     ramp = [r for r in readings if 0.0 < r < 1.0]

@@ -6,8 +6,11 @@ what ``ros2 run`` / ``vsr ros run`` resolve against.
 
 from setuptools import find_packages, setup
 
-ROS = ["ros-jazzy-rclpy[fastrtps]>=7.1", "ros-jazzy-common-interfaces>=5.3",
-       "ros-jazzy-std-srvs>=5.3"]
+ROS = [
+    "ros-jazzy-rclpy[fastrtps]>=7.1",
+    "ros-jazzy-common-interfaces>=5.3",
+    "ros-jazzy-std-srvs>=5.3",
+]
 PACKAGE = "vsr_controller_pkg"
 
 setup(

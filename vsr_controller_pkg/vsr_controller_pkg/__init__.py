@@ -13,11 +13,28 @@ The researcher's API (imported lazily; nothing here imports ROS)::
 
 from vsr_sim_pkg.lazy import lazy_exports
 
-__all__ = ["ControllerConfig", "Genome", "NeuralController", "PruneSpec", "build_controller",
-           "controller_params", "load_genome", "parse_prune_spec", "save_genome"]
-__getattr__, __dir__ = lazy_exports(__name__, {
-    "NeuralController": "controllers", "build_controller": "controllers",
-    "controller_params": "controllers", "PruneSpec": "pruning", "parse_prune_spec": "pruning",
-    "ControllerConfig": "genome", "Genome": "genome", "load_genome": "genome",
-    "save_genome": "genome",
-})
+__all__ = [
+    "ControllerConfig",
+    "Genome",
+    "NeuralController",
+    "PruneSpec",
+    "build_controller",
+    "controller_params",
+    "load_genome",
+    "parse_prune_spec",
+    "save_genome",
+]
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "NeuralController": "controllers",
+        "build_controller": "controllers",
+        "controller_params": "controllers",
+        "PruneSpec": "pruning",
+        "parse_prune_spec": "pruning",
+        "ControllerConfig": "genome",
+        "Genome": "genome",
+        "load_genome": "genome",
+        "save_genome": "genome",
+    },
+)

@@ -45,13 +45,25 @@ class CentralControllerNode(ControllerNode):
 
     def _status_extra(self) -> dict:
         # Both ends of both lockstep topics, as seen from here: the sim checks its own ends.
-        return {"matched": (self.pub.get_subscription_count() >= 1
-                            and self.sub.get_publisher_count() >= 1)}
+        return {
+            "matched": (
+                self.pub.get_subscription_count() >= 1 and self.sub.get_publisher_count() >= 1
+            )
+        }
 
     def _build(self, spec):
         # No pruning schedule (t_prune_s=None): here pruning happens on the service call only.
-        return build_controller("centralized", self.morphology, self.sensors, self.layers, 0,
-                                self.genome.theta, prune=spec, t_prune_s=None, seed=self.seed)
+        return build_controller(
+            "centralized",
+            self.morphology,
+            self.sensors,
+            self.layers,
+            0,
+            self.genome.theta,
+            prune=spec,
+            t_prune_s=None,
+            seed=self.seed,
+        )
 
     def _on_readings(self, raw: bytes) -> None:
         got = self._stamped_values(raw, self.n_readings, "readings")

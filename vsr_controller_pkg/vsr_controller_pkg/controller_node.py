@@ -50,8 +50,11 @@ class ControllerNode(Node):
         self.declare_parameter("prune_criterion", "", dyn)
         self.declare_parameter("prune_rate", 0.0, dyn)
         self.declare_parameter("prune_scope", "network", dyn)
-        self.declare_parameter("run_id", "", ParameterDescriptor(
-            description="an orchestrator's run id, echoed in status answers"))
+        self.declare_parameter(
+            "run_id",
+            "",
+            ParameterDescriptor(description="an orchestrator's run id, echoed in status answers"),
+        )
         p = self.get_parameter
         self.run_id = str(p("run_id").value)
         self.morphology = parse_morphology(p("morphology").value)
@@ -73,8 +76,12 @@ class ControllerNode(Node):
             self.get_logger().warning(f"invalid pruning parameters: {exc}")
             spec = None
         config = ControllerConfig(
-            architecture=architecture, morphology=self.morphology, sensors=self.sensors.name,
-            layers=self.layers, nc=0 if architecture == "centralized" else self.nc, prune=spec,
+            architecture=architecture,
+            morphology=self.morphology,
+            sensors=self.sensors.name,
+            layers=self.layers,
+            nc=0 if architecture == "centralized" else self.nc,
+            prune=spec,
         )
         self.genome = resolve_genome(str(self.get_parameter("genome").value), config)
         self.controller = self._build(spec)
@@ -94,7 +101,8 @@ class ControllerNode(Node):
             rate = float(p("prune_rate").value)
         except (TypeError, ValueError):
             raise VsrInputError(
-                f"prune_rate must be a number: got {p('prune_rate').value!r}") from None
+                f"prune_rate must be a number: got {p('prune_rate').value!r}"
+            ) from None
         return parse_prune_spec(f"{criterion}:{rate!r}:{p('prune_scope').value}")
 
     def _stamped_values(self, raw: bytes, expected: int, what: str) -> tuple[float, Any] | None:
@@ -105,10 +113,11 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.get_logger().warning(f"ignored malformed {what} message: {exc}")
             return None
-        values = data[max(offset, 1):]
+        values = data[max(offset, 1) :]
         if data.size < 1 or values.size != expected:
             self.get_logger().warning(
-                f"ignored {what} with {values.size} values (allowed: {expected})")
+                f"ignored {what} with {values.size} values (allowed: {expected})"
+            )
             return None
         return float(data[0]), values
 
@@ -135,7 +144,8 @@ class ControllerNode(Node):
             if spec.data_driven:
                 response.message = (
                     f"criterion {spec.criterion!r} needs signal statistics from the start of the "
-                    f"episode, but it ran with {self.controller.prune_spec}")
+                    f"episode, but it ran with {self.controller.prune_spec}"
+                )
                 return response
             self.controller = self._build(spec)  # weight/random need no history
         try:
@@ -151,10 +161,17 @@ class ControllerNode(Node):
 
     def _on_status(self, request: Any, response: Any) -> Any:
         response.success = True
-        response.message = json.dumps({
-            "steps": self.steps, "last_t": self.last_t, "params": self.controller.n_params,
-            "pruned": self.controller.pruned, "run_id": self.run_id, **self._status_extra(),
-            **self._efficiency()})
+        response.message = json.dumps(
+            {
+                "steps": self.steps,
+                "last_t": self.last_t,
+                "params": self.controller.n_params,
+                "pruned": self.controller.pruned,
+                "run_id": self.run_id,
+                **self._status_extra(),
+                **self._efficiency(),
+            }
+        )
         return response
 
     def _status_extra(self) -> dict[str, Any]:

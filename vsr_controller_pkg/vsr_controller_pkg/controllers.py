@@ -6,7 +6,7 @@ object drives a whole ES population in lockstep or one robot alone (bit-identica
 row is computed by the same per-row kernel, see :mod:`vsr_controller_pkg.mlp`).
 
 * **Centralized** (§3.2.1): one MLP per robot, input = all readings in the centralized order
-  (SIMULATOR.md §5), one output per voxel (voxel order).
+  (docs/simulator.md §5), one output per voxel (voxel order).
 * **Distributed** (§3.2.2): one MLP per voxel. Its input is ``[own readings, i_N, i_E, i_S, i_W]``
   and its output ``[a, o_N, o_E, o_S, o_W]``, each block n_c values. A voxel reads, from its
   neighbour in direction D, that neighbour's output block for the opposite direction (the
@@ -166,11 +166,14 @@ def voxel_seed(robot_seed: int, voxel: int) -> int:
     return int(np.random.SeedSequence([int(robot_seed), int(voxel), 0x5EED]).generate_state(1)[0])
 
 
-def _describe(architecture: str, morph: Morphology, layout: SensorLayout, n_layers: int,
-              n_c: int) -> str:
+def _describe(
+    architecture: str, morph: Morphology, layout: SensorLayout, n_layers: int, n_c: int
+) -> str:
     comm = "" if architecture == "centralized" else f", n_c = {n_c}"
-    return (f"a {architecture} controller of {morph.name} with {layout.name} sensors, "
-            f"{n_layers} hidden layer(s){comm}")
+    return (
+        f"a {architecture} controller of {morph.name} with {layout.name} sensors, "
+        f"{n_layers} hidden layer(s){comm}"
+    )
 
 
 # ----------------------------------------------------------------------------- controllers
@@ -323,8 +326,10 @@ class NeuralController:
     @property
     def total_connections(self) -> int:
         """Connections per robot of the dense controller, biases included (= p, or V·p homo)."""
-        return sum(net.total_connections * rows
-                   for net, rows in zip(self._nets, self._rows_per_robot, strict=True))
+        return sum(
+            net.total_connections * rows
+            for net, rows in zip(self._nets, self._rows_per_robot, strict=True)
+        )
 
     @property
     def active_connections(self) -> np.ndarray:
@@ -334,8 +339,10 @@ class NeuralController:
     @property
     def dense_multiply_adds(self) -> int:
         """Multiply-adds per control step per robot of the dense controller."""
-        return sum(net.dense_multiply_adds * rows
-                   for net, rows in zip(self._nets, self._rows_per_robot, strict=True))
+        return sum(
+            net.dense_multiply_adds * rows
+            for net, rows in zip(self._nets, self._rows_per_robot, strict=True)
+        )
 
     @property
     def multiply_adds(self) -> np.ndarray:
@@ -380,7 +387,10 @@ class CentralizedController(NeuralController):
     ) -> None:
         super().__init__(morphology, sensors, n_layers, 0, theta, prune, t_prune_s, seed, on_prune)
         self.net = PrunableMLP(
-            self.topologies[0], self.theta, self.prune_spec, seeds=self.robot_seeds,
+            self.topologies[0],
+            self.theta,
+            self.prune_spec,
+            seeds=self.robot_seeds,
             **self._net_kwargs(switches),
         )
         self._nets, self._rows_per_robot = [self.net], [1]
@@ -412,8 +422,9 @@ class DistributedController(NeuralController):
         signal_update: str = "delayed",
         **switches: Any,
     ) -> None:
-        super().__init__(morphology, sensors, n_layers, n_c, theta, prune, t_prune_s, seed,
-                         on_prune)
+        super().__init__(
+            morphology, sensors, n_layers, n_c, theta, prune, t_prune_s, seed, on_prune
+        )
         if signal_update not in SIGNAL_UPDATES:
             raise VsrInputError(
                 f"unknown signal update {signal_update!r}: allowed {', '.join(SIGNAL_UPDATES)}"
@@ -424,13 +435,20 @@ class DistributedController(NeuralController):
         for voxels, thetas in self._voxel_thetas():
             seeds = [voxel_seed(s, int(i)) for s in self.robot_seeds for i in voxels]
             readings = np.array(
-                [np.arange(r0, r0 + self.sensors.readings_per_voxel[i])
-                 for i, r0 in ((int(i), self.sensors.offsets[int(i)]) for i in voxels)],
+                [
+                    np.arange(r0, r0 + self.sensors.readings_per_voxel[i])
+                    for i, r0 in ((int(i), self.sensors.offsets[int(i)]) for i in voxels)
+                ],
                 dtype=np.int64,
             ).reshape(len(voxels), -1)
             sizes = voxel_topology(readings.shape[1], nc, self.n_layers)
-            net = PrunableMLP(sizes, thetas.reshape(b * len(voxels), -1), self.prune_spec,
-                              seeds=seeds, **self._net_kwargs(switches))
+            net = PrunableMLP(
+                sizes,
+                thetas.reshape(b * len(voxels), -1),
+                self.prune_spec,
+                seeds=seeds,
+                **self._net_kwargs(switches),
+            )
             self._groups.append(_Group(np.asarray(voxels, dtype=np.int64), readings, net))
         self._nets = [g.net for g in self._groups]
         self._rows_per_robot = [len(g.voxels) for g in self._groups]
@@ -490,8 +508,9 @@ class DistributedController(NeuralController):
             out.append(x.reshape(b * len(g.voxels), -1))
         return out
 
-    def _scatter(self, outputs: Sequence[np.ndarray], actuation: np.ndarray,
-                 signals: np.ndarray) -> None:
+    def _scatter(
+        self, outputs: Sequence[np.ndarray], actuation: np.ndarray, signals: np.ndarray
+    ) -> None:
         """Write every group's outputs into actuation ``[B, V]`` and the signals."""
         b = self.batch_size
         for g, y in zip(self._groups, outputs, strict=True):
@@ -524,8 +543,7 @@ class DistributedController(NeuralController):
                 if sel.size:
                     y = g.net.forward(x.reshape(b * len(g.voxels), -1))
                     work[:, g.voxels[sel]] = y.reshape(b, len(g.voxels), -1)[:, sel, 1:]
-        return [x.reshape(b * len(g.voxels), -1)
-                for g, x in zip(self._groups, final, strict=True)]
+        return [x.reshape(b * len(g.voxels), -1) for g, x in zip(self._groups, final, strict=True)]
 
     def _compute(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         if len(self._level_rows) > 1:
@@ -597,12 +615,17 @@ def build_controller(
     _check_count("n_c", n_c)
     if architecture == "centralized":
         options.pop("signal_update", None)
-        return CentralizedController(morphology, sensors, n_layers, theta, prune,
-                                     t_prune_s=t_prune_s, seed=seed, **options)
-    cls = (HomoDistributedController if architecture == "homo-distributed"
-           else HeteroDistributedController)
-    return cls(morphology, sensors, n_layers, n_c, theta, prune, t_prune_s=t_prune_s, seed=seed,
-               **options)
+        return CentralizedController(
+            morphology, sensors, n_layers, theta, prune, t_prune_s=t_prune_s, seed=seed, **options
+        )
+    cls = (
+        HomoDistributedController
+        if architecture == "homo-distributed"
+        else HeteroDistributedController
+    )
+    return cls(
+        morphology, sensors, n_layers, n_c, theta, prune, t_prune_s=t_prune_s, seed=seed, **options
+    )
 
 
 class VoxelNetworkController:
@@ -632,8 +655,10 @@ class VoxelNetworkController:
         **switches: Any,
     ) -> None:
         if _check_architecture(architecture) == "centralized":
-            raise VsrInputError("a voxel network belongs to a distributed controller: allowed "
-                                "homo-distributed, hetero-distributed")
+            raise VsrInputError(
+                "a voxel network belongs to a distributed controller: allowed "
+                "homo-distributed, hetero-distributed"
+            )
         self.architecture = architecture
         self.morphology, self.sensors = _resolve(morphology, sensors)
         self.n_c = _check_count("n_c", n_c)
@@ -641,7 +666,8 @@ class VoxelNetworkController:
         if not 0 <= int(voxel) < self.morphology.n_voxels:
             raise VsrInputError(
                 f"voxel {voxel} is not in {self.morphology.name}: allowed 0 .. "
-                f"{self.morphology.n_voxels - 1}")
+                f"{self.morphology.n_voxels - 1}"
+            )
         self.voxel = int(voxel)
         topologies = controller_topologies(architecture, self.morphology, self.sensors,
                                            self.n_layers, self.n_c)  # fmt: skip
@@ -651,12 +677,13 @@ class VoxelNetworkController:
         if full.size != self.n_params:
             raise VsrInputError(
                 f"theta for {_describe(architecture, self.morphology, self.sensors, n_layers, n_c)}"
-                f" must have {self.n_params} parameters: got {full.size}")
+                f" must have {self.n_params} parameters: got {full.size}"
+            )
         if architecture == "homo-distributed":
             sizes, own = topologies[0], full
         else:
             starts = np.cumsum([0, *(n_params(s) for s in topologies)])
-            sizes, own = topologies[self.voxel], full[starts[self.voxel]:starts[self.voxel + 1]]
+            sizes, own = topologies[self.voxel], full[starts[self.voxel] : starts[self.voxel + 1]]
         self.prune_spec = parse_prune_spec(prune) if isinstance(prune, str) else prune
         self.net = PrunableMLP(sizes, own[None, :], self.prune_spec,
                                seeds=[voxel_seed(int(seed), self.voxel)], t_prune_s=None,
@@ -698,14 +725,14 @@ class VoxelNetworkController:
             out = outputs.get(direction)
             if out is not None:
                 block = DIRECTIONS.index(_OPPOSITE[direction])
-                x[d * nc:(d + 1) * nc] = out[block * nc:(block + 1) * nc]
+                x[d * nc : (d + 1) * nc] = out[block * nc : (block + 1) * nc]
         return x
 
     def step(self, t_s: float, own_readings: np.ndarray, comm: np.ndarray) -> np.ndarray:
         """The network's output ``[a, o_N, o_E, o_S, o_W]`` (statistics gathered while due)."""
         x = np.empty((1, self.n_readings + 4 * self.n_c))
         x[0, : self.n_readings] = own_readings
-        x[0, self.n_readings:] = comm
+        x[0, self.n_readings :] = comm
         return self.net.step(x, float(t_s))[0]
 
     def step_from(self, t_s: float, own_readings: np.ndarray,
@@ -737,7 +764,8 @@ class VoxelNetworkController:
         if self.prune_spec.data_driven and self.net.n_observed == 0:
             raise PruningStateError(
                 f"pruning criterion {self.prune_spec.criterion!r} ranks connections by their "
-                "signals, but no control step was observed yet")
+                "signals, but no control step was observed yet"
+            )
         self.net.prune()
         if self.pruned_at_s is None:
             self.pruned_at_s = float(t_s) if t_s is not None else float("nan")

@@ -2,8 +2,8 @@
 
 A θ vector is meaningless without the network it parametrises: the same 1 620 numbers drive a
 centralized 35-35-10 MLP for biped-4x3 with spined-touch-sighted sensors and nothing else. So a
-genome file (INTERFACES.md, "Files") stores the controller configuration beside θ, and loading it
-for another morphology, sensor configuration or architecture is an error that names the mismatch,
+genome file (docs/interfaces.md, "Files") stores the controller configuration beside θ, and loading
+it for another morphology, sensor configuration or architecture is an error that names the mismatch,
 never a silently different robot.
 
 File format (JSON, one object)::
@@ -87,8 +87,9 @@ class ControllerConfig:
     @property
     def n_params(self) -> int:
         """Length of θ for this configuration."""
-        return controller_params(self.architecture, self.morphology, self.sensors, self.layers,
-                                 self.nc)
+        return controller_params(
+            self.architecture, self.morphology, self.sensors, self.layers, self.nc
+        )
 
     @property
     def sensor_layout(self) -> SensorLayout:
@@ -98,8 +99,10 @@ class ControllerConfig:
     def describe(self) -> str:
         """A short human description, used in mismatch messages."""
         comm = "" if self.architecture == "centralized" else f", nc {self.nc}"
-        return (f"{self.architecture}, {self.morphology.name}, {self.sensors} sensors, "
-                f"{self.layers} hidden layer(s){comm}")
+        return (
+            f"{self.architecture}, {self.morphology.name}, {self.sensors} sensors, "
+            f"{self.layers} hidden layer(s){comm}"
+        )
 
     def mismatches(self, other: ControllerConfig) -> list[str]:
         """What differs from ``other`` in what θ depends on (pruning is not part of it)."""
@@ -123,12 +126,15 @@ class ControllerConfig:
         """The configuration part of the genome JSON."""
         pruning = None
         if self.prune is not None:
-            pruning = {"criterion": self.prune.criterion, "rate": self.prune.rate,
-                       "scope": self.prune.scope, "t_prune": self.t_prune_s}
+            pruning = {
+                "criterion": self.prune.criterion,
+                "rate": self.prune.rate,
+                "scope": self.prune.scope,
+                "t_prune": self.t_prune_s,
+            }
         return {
             "architecture": self.architecture,
-            "morphology": {"name": self.morphology.name,
-                           "grid": self.morphology.to_grid_string()},
+            "morphology": {"name": self.morphology.name, "grid": self.morphology.to_grid_string()},
             "sensors": self.sensors,
             "layers": self.layers,
             "nc": self.nc,
@@ -145,13 +151,18 @@ class ControllerConfig:
             pruning = data.get("pruning")
             prune, t_prune = None, 20.0
             if pruning is not None:
-                prune = PruneSpec(pruning["criterion"], pruning["rate"],
-                                  pruning.get("scope", "network"))
+                prune = PruneSpec(
+                    pruning["criterion"], pruning["rate"], pruning.get("scope", "network")
+                )
                 t_prune = float(pruning.get("t_prune", 20.0))
             return cls(
-                architecture=data["architecture"], morphology=morphology,
-                sensors=data["sensors"], layers=_int(data["layers"], "layers", source),
-                nc=_int(data.get("nc", 2), "nc", source), prune=prune, t_prune_s=t_prune,
+                architecture=data["architecture"],
+                morphology=morphology,
+                sensors=data["sensors"],
+                layers=_int(data["layers"], "layers", source),
+                nc=_int(data.get("nc", 2), "nc", source),
+                prune=prune,
+                t_prune_s=t_prune,
             )
         except KeyError as exc:
             raise VsrInputError(f"{source} is not a vsr genome: missing field {exc}") from None

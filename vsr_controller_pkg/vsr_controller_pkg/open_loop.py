@@ -1,6 +1,6 @@
 """Open-loop controllers: constant actuation and a travelling sine wave.
 
-They ignore the sensors, so they are the baseline for the physics checks (SIMULATOR.md §9 uses
+They ignore the sensors, so they are the baseline for the physics checks (docs/simulator.md §9 uses
 constant f on every voxel) and for timing the simulator without a neural network. Both follow
 the controller protocol of :mod:`vsr_sim_pkg.episode`: called with the time and the readings
 ``[B, n_readings]``, they return the actuation ``[B, n_voxels]`` for the next step.
@@ -47,11 +47,13 @@ def _number(text: str, spec: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise VsrInputError(f"bad controller {spec!r}: {text!r} is not a number; allowed are "
-                            f"{_ALLOWED}") from None
+        raise VsrInputError(
+            f"bad controller {spec!r}: {text!r} is not a number; allowed are {_ALLOWED}"
+        ) from None
     if not math.isfinite(value):
-        raise VsrInputError(f"bad controller {spec!r}: {text!r} is not finite; allowed are "
-                            f"{_ALLOWED}")
+        raise VsrInputError(
+            f"bad controller {spec!r}: {text!r} is not finite; allowed are {_ALLOWED}"
+        )
     return value
 
 

@@ -10,7 +10,7 @@ data-driven criteria need from t = 0 until the pruning time t_p, prunes at t_p a
 runs with the effective parameters ``θ·mask`` (plus, for signal-variance, the bias compensation).
 θ itself is never modified: evolution is Darwinian with respect to pruning (§5.2).
 
-Decisions where the paper is silent, or where 2D-VSR-Sim (SIMULATOR.md §8) differs:
+Decisions where the paper is silent, or where 2D-VSR-Sim (docs/simulator.md §8) differs:
 
 * Signal of a connection = source activation × current weight; a bias's source is 1, so its signal
   statistics are (w, |w|, 0) before pruning — the same values 2D-VSR-Sim keeps frozen for biases.
@@ -78,7 +78,11 @@ __all__ = [
 ]
 
 CRITERIA: tuple[str, ...] = (
-    "weight", "signal-mean", "abs-signal-mean", "signal-variance", "random"
+    "weight",
+    "signal-mean",
+    "abs-signal-mean",
+    "signal-variance",
+    "random",
 )
 DATA_DRIVEN_CRITERIA: frozenset[str] = frozenset(
     {"signal-mean", "abs-signal-mean", "signal-variance"}

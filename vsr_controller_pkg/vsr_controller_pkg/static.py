@@ -1,6 +1,6 @@
 """§5.1 of the paper: pruning variants characterised on static, disembodied networks (Figs. 4, 5).
 
-Protocol (paper §5.1, EXPERIMENTS.md): topologies n_input ∈ {10, 25, 50} × n_layers ∈ {0, 1, 2}
+Protocol (paper §5.1, docs/experiments.md): topologies n_input ∈ {10, 25, 50} × n_layers ∈ {0, 1, 2}
 (hidden layers as wide as the input, one output), ``n_nets`` networks per topology with
 θ ~ U(−1, 1)^p; input ``x_i(k) = sin(k·Δt/(i+1))``, Δt = 0.1 s, for 10 s; pruning at t_p = 5 s;
 3 scopes × 5 criteria × 20 rates ``np.linspace(0, 0.75, 20)``; for every pruned network
@@ -188,7 +188,8 @@ def run_static(
     rows: list[StaticRow] = []
     total = n_nets * sum(
         n_params(topology(n_input, 1, n_layers))
-        for n_input in input_sizes for n_layers in layer_counts
+        for n_input in input_sizes
+        for n_layers in layer_counts
     )
     done = 0
     for n_input in input_sizes:
@@ -202,8 +203,15 @@ def run_static(
             for j0 in range(0, n_nets, per_batch):
                 j1 = min(n_nets, j0 + per_batch)
                 y_ref, y = pruned_outputs(
-                    thetas[j0:j1], sizes, specs, x, dt_s=dt_s, t_prune_s=t_prune_s,
-                    seeds=seeds[j0:j1], tanh_inputs=tanh_inputs, rounding=rounding,
+                    thetas[j0:j1],
+                    sizes,
+                    specs,
+                    x,
+                    dt_s=dt_s,
+                    t_prune_s=t_prune_s,
+                    seeds=seeds[j0:j1],
+                    tanh_inputs=tanh_inputs,
+                    rounding=rounding,
                     compensate_variance=compensate_variance,
                 )
                 diff = np.abs(y[:, :, k_prune:] - y_ref[:, None, k_prune:])
@@ -216,7 +224,12 @@ def run_static(
                 for j in range(n_nets):
                     rows.append(
                         StaticRow(
-                            n_input, n_layers, spec.scope, spec.criterion, spec.rate, j,
+                            n_input,
+                            n_layers,
+                            spec.scope,
+                            spec.criterion,
+                            spec.rate,
+                            j,
                             float(errors[j, v]),
                         )
                     )
@@ -232,8 +245,15 @@ def write_static_csv(rows: Iterable[StaticRow], path: str | Path) -> Path:
         writer.writerow(COLUMNS)
         for r in rows:
             writer.writerow(
-                [r.n_input, r.n_layers, r.scope, r.criterion, repr(float(r.rate)), r.net,
-                 repr(float(r.e))]
+                [
+                    r.n_input,
+                    r.n_layers,
+                    r.scope,
+                    r.criterion,
+                    repr(float(r.rate)),
+                    r.net,
+                    repr(float(r.e)),
+                ]
             )
     return out
 
@@ -253,8 +273,13 @@ def _row(r: StaticRow | Mapping[str, object]) -> StaticRow:
     if isinstance(r, StaticRow):
         return r
     return StaticRow(
-        int(r["n_input"]), int(r["n_layers"]), str(r["scope"]), str(r["criterion"]),  # type: ignore[arg-type]
-        float(r["rate"]), int(r["net"]), float(r["e"]),  # type: ignore[arg-type]
+        int(r["n_input"]),
+        int(r["n_layers"]),
+        str(r["scope"]),
+        str(r["criterion"]),  # type: ignore[arg-type]
+        float(r["rate"]),
+        int(r["net"]),
+        float(r["e"]),  # type: ignore[arg-type]
     )
 
 
@@ -310,8 +335,12 @@ def plot_fig4(
                         continue
                     rho = np.array(sorted(by_rate))
                     ax.plot(
-                        rho, [reduce(by_rate[x]) for x in rho], color=colours[cr],
-                        linestyle=_LINESTYLES[sc], linewidth=1.2, label=f"{cr} / {sc}",
+                        rho,
+                        [reduce(by_rate[x]) for x in rho],
+                        color=colours[cr],
+                        linestyle=_LINESTYLES[sc],
+                        linewidth=1.2,
+                        label=f"{cr} / {sc}",
                     )
             ax.set_title(f"n_input = {ni}, n_layers = {nl}", fontsize=9)
             ax.grid(alpha=0.3)
@@ -353,9 +382,14 @@ def plot_fig5(
     for a, (n_input, n_layers) in enumerate(topologies):
         theta = random_networks(n_input, n_layers, net + 1, seed)[net : net + 1]
         y_ref, y = pruned_outputs(
-            theta, topology(n_input, 1, n_layers), specs, static_inputs(n_input, n_steps, dt_s),
-            dt_s=dt_s, t_prune_s=t_prune_s,
-            seeds=[random_pruning_seed(seed, n_input, n_layers, net)], tanh_inputs=tanh_inputs,
+            theta,
+            topology(n_input, 1, n_layers),
+            specs,
+            static_inputs(n_input, n_steps, dt_s),
+            dt_s=dt_s,
+            t_prune_s=t_prune_s,
+            seeds=[random_pruning_seed(seed, n_input, n_layers, net)],
+            tanh_inputs=tanh_inputs,
         )
         for b, cr in enumerate(criteria):
             ax = axes[a][b]
@@ -365,7 +399,10 @@ def plot_fig5(
             k0 = max(0, round(t_prune_s / dt_s) - 1)
             for i, r in enumerate(rates):
                 ax.plot(
-                    t[k0:], y[0, b * len(rates) + i, k0:], color=f"C{i}", linewidth=1.0,
+                    t[k0:],
+                    y[0, b * len(rates) + i, k0:],
+                    color=f"C{i}",
+                    linewidth=1.0,
                     label=f"ρ = {r:g}",
                 )
             ax.axvline(t_prune_s, color="k", linestyle="--", linewidth=0.8)

@@ -89,19 +89,28 @@ class VoxelControllerNode(ControllerNode):
             raise VsrInputError(f"no voxel at x={self.x}, y={self.y} in {self.morphology.name}: "
                                 f"allowed {list(self.morphology.voxels)}")  # fmt: skip
         ns = self.get_namespace()
-        self._setup_controller(self.architecture, rm.voxel_service(self.x, self.y, "prune", ns),
-                               rm.voxel_service(self.x, self.y, "controller_status", ns))
+        self._setup_controller(
+            self.architecture,
+            rm.voxel_service(self.x, self.y, "prune", ns),
+            rm.voxel_service(self.x, self.y, "controller_status", ns),
+        )
         ctrl = self.controller
         self.n_readings = ctrl.n_readings
         self.n_out = 4 * self.nc
         qos = lockstep_qos()
         self.pub_channels = self.create_publisher(
-            Float64MultiArray, rm.voxel_channels_topic(self.x, self.y, ns), qos)
+            Float64MultiArray, rm.voxel_channels_topic(self.x, self.y, ns), qos
+        )
         self.pub_actuation = self.create_publisher(
-            Float64MultiArray, rm.voxel_actuation_topic(self.x, self.y, ns), qos)
+            Float64MultiArray, rm.voxel_actuation_topic(self.x, self.y, ns), qos
+        )
         self.sub_sensors = self.create_subscription(
-            Float64MultiArray, rm.voxel_sensor_topic(self.x, self.y, ns), self._on_sensors, qos,
-            raw=True)
+            Float64MultiArray,
+            rm.voxel_sensor_topic(self.x, self.y, ns),
+            self._on_sensors,
+            qos,
+            raw=True,
+        )
         #: Per existing neighbour direction: its channel outputs by sim time.
         self._inbox: dict[str, dict[float, np.ndarray]] = {}
         self._channel_subs = []
@@ -114,9 +123,15 @@ class VoxelControllerNode(ControllerNode):
             self._inbox[direction] = {}
             if (nx, ny) in cohosted:
                 continue  # linked in-process by the host
-            self._channel_subs.append(self.create_subscription(
-                Float64MultiArray, rm.voxel_channels_topic(nx, ny, ns),
-                lambda raw, d=direction: self._on_channels(d, raw), qos, raw=True))
+            self._channel_subs.append(
+                self.create_subscription(
+                    Float64MultiArray,
+                    rm.voxel_channels_topic(nx, ny, ns),
+                    lambda raw, d=direction: self._on_channels(d, raw),
+                    qos,
+                    raw=True,
+                )
+            )
         self._pending: tuple[float, np.ndarray] | None = None
         self._prev_t: float | None = None
         self._n_remote_peers = len(self._channel_subs)
@@ -137,20 +152,27 @@ class VoxelControllerNode(ControllerNode):
         self._local_peers.append((peer, direction))
 
     def _refresh_channel_subscribers(self) -> None:
-        self._publish_channels = (not self._local_peers
-                                  or self.pub_channels.get_subscription_count() > 0)
+        self._publish_channels = (
+            not self._local_peers or self.pub_channels.get_subscription_count() > 0
+        )
 
     def channels_matched(self) -> bool:
         """Whether every neighbour's channels reach this node and this node's reach them."""
-        return (self.pub_channels.get_subscription_count() >= self._n_remote_peers
-                and all(s.get_publisher_count() >= 1 for s in self._channel_subs))
+        return self.pub_channels.get_subscription_count() >= self._n_remote_peers and all(
+            s.get_publisher_count() >= 1 for s in self._channel_subs
+        )
 
     def _status_extra(self) -> dict[str, Any]:
         channels = self.channels_matched()
-        sim = (self.pub_actuation.get_subscription_count() >= 1
-               and self.sub_sensors.get_publisher_count() >= 1)
-        return {"voxel": [self.x, self.y], "channels_matched": channels,
-                "matched": channels and sim}
+        sim = (
+            self.pub_actuation.get_subscription_count() >= 1
+            and self.sub_sensors.get_publisher_count() >= 1
+        )
+        return {
+            "voxel": [self.x, self.y],
+            "channels_matched": channels,
+            "matched": channels and sim,
+        }
 
     # ------------------------------------------------------------------ lockstep
     def _on_sensors(self, raw: bytes) -> None:

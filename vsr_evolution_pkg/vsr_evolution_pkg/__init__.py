@@ -24,11 +24,24 @@ or run the paper's ES (:class:`ESParams`, :class:`EvolutionConfig`, :func:`run_e
 
 from vsr_sim_pkg.lazy import lazy_exports
 
-__all__ = ["ESParams", "EpisodeSpec", "EvolutionConfig", "EvolutionStrategy",
-           "PopulationEvaluation", "PopulationEvaluator", "run_evolution"]
-__getattr__, __dir__ = lazy_exports(__name__, {
-    "EpisodeSpec": "evolution.episodes", "PopulationEvaluator": "evolution.evaluation",
-    "PopulationEvaluation": "evolution.evaluation", "ESParams": "evolution.es",
-    "EvolutionStrategy": "evolution.es", "EvolutionConfig": "evolution.runs",
-    "run_evolution": "evolution.runs",
-})
+__all__ = [
+    "ESParams",
+    "EpisodeSpec",
+    "EvolutionConfig",
+    "EvolutionStrategy",
+    "PopulationEvaluation",
+    "PopulationEvaluator",
+    "run_evolution",
+]
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "EpisodeSpec": "evolution.episodes",
+        "PopulationEvaluator": "evolution.evaluation",
+        "PopulationEvaluation": "evolution.evaluation",
+        "ESParams": "evolution.es",
+        "EvolutionStrategy": "evolution.es",
+        "EvolutionConfig": "evolution.runs",
+        "run_evolution": "evolution.runs",
+    },
+)

@@ -16,10 +16,26 @@ The researcher's API (imported lazily, on first use; nothing here imports ROS)::
 
 from vsr_sim_pkg.lazy import lazy_exports
 
-__all__ = ["BatchWorld", "EpisodeResult", "SimOptions", "VsrInputError", "build_terrain",
-           "parse_morphology", "parse_sensor_config", "run_episode"]
-__getattr__, __dir__ = lazy_exports(__name__, {
-    "BatchWorld": "world", "SimOptions": "world", "EpisodeResult": "episode",
-    "run_episode": "episode", "VsrInputError": "errors", "build_terrain": "terrain",
-    "parse_morphology": "morphology", "parse_sensor_config": "sensors",
-})
+__all__ = [
+    "BatchWorld",
+    "EpisodeResult",
+    "SimOptions",
+    "VsrInputError",
+    "build_terrain",
+    "parse_morphology",
+    "parse_sensor_config",
+    "run_episode",
+]
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "BatchWorld": "world",
+        "SimOptions": "world",
+        "EpisodeResult": "episode",
+        "run_episode": "episode",
+        "VsrInputError": "errors",
+        "build_terrain": "terrain",
+        "parse_morphology": "morphology",
+        "parse_sensor_config": "sensors",
+    },
+)

@@ -47,7 +47,6 @@ BAG_FORMAT = "1"
 CUSTOM_PREFIX = "vsr."
 
 
-
 class BagWriter:
     """A rosbag2 MCAP+zstd bag being written; use as a context manager (closes on any exit).
 
@@ -225,8 +224,9 @@ class StepWriter:
 
     def finish(self, recording_metadata: dict[str, Any] | None = None) -> None:
         """Mark the bag complete and store the Recording's metadata (e.g. the run summary)."""
-        self.bag.set_custom_data({"complete": "true",
-                                  "recording_metadata": recording_metadata or {}})
+        self.bag.set_custom_data(
+            {"complete": "true", "recording_metadata": recording_metadata or {}}
+        )
 
 
 class BagRecorder(Recorder):

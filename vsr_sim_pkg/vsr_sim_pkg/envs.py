@@ -48,12 +48,21 @@ class VsrLocomotionVectorEnv(VectorEnv):
     first observation is returned with zero reward).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP,
-                                          "render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+    }
 
-    def __init__(self, num_envs: int = 1, *, morphology: str = "biped-4x3",
-                 sensors: str = "spined-touch-sighted", terrain: str = "flat",
-                 duration: float = 60.0, options: SimOptions | None = None) -> None:
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        morphology: str = "biped-4x3",
+        sensors: str = "spined-touch-sighted",
+        terrain: str = "flat",
+        duration: float = 60.0,
+        options: SimOptions | None = None,
+    ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise VsrInputError(f"bad num_envs {num_envs!r}: allowed is an integer >= 1")
         if not (isinstance(duration, int | float) and np.isfinite(duration) and duration > 0):
@@ -77,12 +86,15 @@ class VsrLocomotionVectorEnv(VectorEnv):
 
     def _build_world(self, rng: np.random.Generator) -> BatchWorld:
         seeds = rng.integers(0, 2**31, size=self.num_envs)
-        terrains = [build_terrain(self.terrain, seed=int(s) if self._random_terrain else None)
-                    for s in seeds]
+        terrains = [
+            build_terrain(self.terrain, seed=int(s) if self._random_terrain else None)
+            for s in seeds
+        ]
         return BatchWorld(self.morphology, self.sensors, terrains, self.options)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         """New episodes for every robot (new random terrains when the terrain is ``…-rnd``)."""
         super().reset(seed=seed)
         if self._random_terrain:
@@ -96,16 +108,16 @@ class VsrLocomotionVectorEnv(VectorEnv):
         names = np.array([t.name for t in self.world.terrains], dtype=object)
         return {"terrain": names, "_terrain": np.ones(self.num_envs, dtype=np.bool_)}
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                 np.ndarray, dict[str, Any]]:
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One 1/60 s step of every robot under ``actions [num_envs, n_voxels]``."""
         if self._needs_reset:  # next-step autoreset: the step after the last one starts anew
             obs, info = self.reset()
             zeros = np.zeros(self.num_envs)
             false = np.zeros(self.num_envs, dtype=np.bool_)
             return obs, zeros, false, false, info
-        actions = np.ascontiguousarray(actions, dtype=np.float64).reshape(
-            self.num_envs, -1)
+        actions = np.ascontiguousarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
         x0 = self.world.centre[:, 0].copy()
         obs = self.world.step(actions)
         reward = self.world.centre[:, 0] - x0
@@ -130,8 +142,9 @@ class VsrLocomotionEnv(gym.Env):
         """The one-robot world (for inspection: centre, corners, time)."""
         return self._vec.world
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
-              ) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         obs, info = self._vec.reset(seed=int(self.np_random.integers(2**31)))
         return obs[0], {"terrain": str(info["terrain"][0])}
@@ -144,5 +157,8 @@ class VsrLocomotionEnv(gym.Env):
 
 
 if ENV_ID not in gym.registry:
-    gym.register(ENV_ID, entry_point=f"{__name__}:VsrLocomotionEnv",
-                 vector_entry_point=f"{__name__}:VsrLocomotionVectorEnv")
+    gym.register(
+        ENV_ID,
+        entry_point=f"{__name__}:VsrLocomotionEnv",
+        vector_entry_point=f"{__name__}:VsrLocomotionVectorEnv",
+    )

@@ -1,6 +1,6 @@
 """Running an episode: the 2D-VSR-Sim loop of step, sense, act, and what it measures.
 
-The loop (SIMULATOR.md §1): the robot is placed at t = 0; while t < duration the world advances
+The loop (docs/simulator.md §1): the robot is placed at t = 0; while t < duration the world advances
 1/60 s under the current actuation (zero for the first, passive step), t accumulates 1/60 in
 floating point (so 60 s has 3601 steps and 10 s has 600), the sensors read and the controller
 computes the actuation for the next step. The first controller call is at t = 1/60.

@@ -1,8 +1,8 @@
 """Robot shapes: a boolean voxel grid and the voxel order everything else is laid out in.
 
-Conventions (SIMULATOR.md §4): x to the right (the walking direction), ``y = 0`` the bottom row;
-``grid[y, x]``. Voxel order, shared by sensor inputs, actuation outputs and the hetero-distributed
-genome, is y outer from 0, x inner from 0, empty cells skipped.
+Conventions (docs/simulator.md §4): x to the right (the walking direction), ``y = 0`` the bottom
+row; ``grid[y, x]``. Voxel order, shared by sensor inputs, actuation outputs and the
+hetero-distributed genome, is y outer from 0, x inner from 0, empty cells skipped.
 """
 
 from __future__ import annotations

@@ -36,7 +36,14 @@ N_RAYS = 5
 # Indices into the packed float64 parameter vector ``phys`` (one array keeps signatures short).
 P_H, P_GRAVITY, P_LIN_DAMP, P_ANG_DAMP, P_MU, P_RESTITUTION, P_REST_THRESHOLD = 0, 1, 2, 3, 4, 5, 6
 P_RADIUS, P_MARGIN, P_BAUMGARTE, P_MAX_PUSH, P_ROPE_MIN, P_K, P_C, P_VISION_RANGE = (
-    7, 8, 9, 10, 11, 12, 13, 14,
+    7,
+    8,
+    9,
+    10,
+    11,
+    12,
+    13,
+    14,
 )
 P_SIDE, P_MASS_HALF = 15, 16
 N_PHYS = 17

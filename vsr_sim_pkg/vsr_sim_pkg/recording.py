@@ -1,8 +1,8 @@
 """Per-step recording of one robot's episode: what behaviour analysis, rendering and bags read.
 
-A :class:`Recording` holds, for every control step (SIMULATOR.md §7): the time, the robot centre,
-every voxel's four outer corners (a "snapshot"), area ratios, touch, the sensor readings and the
-actuation applied during the step. It is filled from a :class:`~vsr_sim_pkg.world.BatchWorld`
+A :class:`Recording` holds, for every control step (docs/simulator.md §7): the time, the robot
+centre, every voxel's four outer corners (a "snapshot"), area ratios, touch, the sensor readings and
+the actuation applied during the step. It is filled from a :class:`~vsr_sim_pkg.world.BatchWorld`
 (one robot of the batch) by :class:`Recorder`, and saved/loaded as a compressed ``.npz``.
 """
 

@@ -198,8 +198,9 @@ def array_msg(
     dims, stride = [], 1
     for size, label in reversed(list(zip(v.shape, names))):
         stride *= int(size)
-        dims.append(types["std_msgs/msg/MultiArrayDimension"](label=label, size=int(size),
-                                                              stride=stride))
+        dims.append(
+            types["std_msgs/msg/MultiArrayDimension"](label=label, size=int(size), stride=stride)
+        )
     layout = types["std_msgs/msg/MultiArrayLayout"](dim=dims[::-1], data_offset=1)
     data = np.concatenate([[float(t)], v.ravel()])
     return types[FLOAT64_ARRAY](layout=layout, data=data)

@@ -4,7 +4,7 @@ rclpy is imported only inside the functions (at call time), so this module stays
 :func:`parse_array_cdr` testable) without ROS.
 
 ``rclpy.experimental.EventsExecutor`` hangs (99 % CPU, deaf to signals) when spun without a
-timeout (ROS2-NOTES.md), so every spin has one; SIGINT/SIGTERM end the loop cleanly and each
+timeout (docs/ros2-wheels.md), so every spin has one; SIGINT/SIGTERM end the loop cleanly and each
 node's ``close()`` (if it has one: the sim node closes its bag there) runs before shutdown.
 """
 
@@ -89,7 +89,7 @@ def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
         pos = (pos + 3) & ~3
         if pos + 4 > len(body):
             raise ValueError("truncated")
-        value = int.from_bytes(body[pos:pos + 4], "little")
+        value = int.from_bytes(body[pos : pos + 4], "little")
         pos += 4
         return value
 
@@ -104,8 +104,8 @@ def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
     if pos + 8 * n > len(body):
         raise ValueError("truncated data")
     if 4 + pos + 8 * n == len(raw) and len(_LAYOUTS) < 1024:
-        _LAYOUTS[len(raw)] = (bytes(raw[:4 + pos]), 4 + pos, n, offset)
-    return np.frombuffer(body[pos:pos + 8 * n], dtype="<f8"), offset
+        _LAYOUTS[len(raw)] = (bytes(raw[: 4 + pos]), 4 + pos, n, offset)
+    return np.frombuffer(body[pos : pos + 8 * n], dtype="<f8"), offset
 
 
 def spin_node(make_node: Callable[[], Any], args: list[str] | None = None) -> None:

@@ -1,8 +1,8 @@
 """Which sensors each voxel carries, and where their readings sit in the input vector.
 
 A :class:`SensorLayout` is the single source of truth for the centralized input vector
-(SIMULATOR.md §5): voxels in voxel order, within a voxel its sensors in configuration order, each
-sensor's values in order. The simulator writes readings at :attr:`SensorLayout.offsets`, the
+(docs/simulator.md §5): voxels in voxel order, within a voxel its sensors in configuration order,
+each sensor's values in order. The simulator writes readings at :attr:`SensorLayout.offsets`, the
 controllers size their networks by :attr:`SensorLayout.n_readings`, and the ROS topics describe
 themselves with :meth:`SensorLayout.voxel_labels`.
 """

@@ -91,6 +91,7 @@ ACTUATION_INPUTS = ("array", "voxels")
 #: Seconds between checks of which observer topics have subscribers.
 OBSERVER_REFRESH_S = 0.1
 
+
 def _stamp(t: float):
     from builtin_interfaces.msg import Time
 
@@ -126,8 +127,13 @@ class SimNode(Node):
         self.declare_parameter("marker_every", 1, dyn)
         self.declare_parameter("record", "")
         self.declare_parameter("metadata_file", "")
-        self.declare_parameter("run_id", "", ParameterDescriptor(
-            description="an orchestrator's run id, echoed in status and trajectory answers"))
+        self.declare_parameter(
+            "run_id",
+            "",
+            ParameterDescriptor(
+                description="an orchestrator's run id, echoed in status and trajectory answers"
+            ),
+        )
         p = self.get_parameter
         self.run_id = str(p("run_id").value)
         self.mode = _choice("mode", p("mode").value, MODES)
@@ -176,13 +182,22 @@ class SimNode(Node):
                 self.voxel_pubs.append((pub, slice(o, o + n), labels))
         self.actuation_subs = []
         if self.actuation_input == "array":
-            self.actuation_subs.append(self.create_subscription(
-                Float64MultiArray, rm.topic("actuation", ns), self._on_actuation, qos, raw=True))
+            self.actuation_subs.append(
+                self.create_subscription(
+                    Float64MultiArray, rm.topic("actuation", ns), self._on_actuation, qos, raw=True
+                )
+            )
         else:
             for i, (x, y) in enumerate(self.layout.voxels):
-                self.actuation_subs.append(self.create_subscription(
-                    Float64MultiArray, rm.voxel_actuation_topic(x, y, ns),
-                    lambda raw, i=i: self._on_voxel_actuation(i, raw), qos, raw=True))
+                self.actuation_subs.append(
+                    self.create_subscription(
+                        Float64MultiArray,
+                        rm.voxel_actuation_topic(x, y, ns),
+                        lambda raw, i=i: self._on_voxel_actuation(i, raw),
+                        qos,
+                        raw=True,
+                    )
+                )
         self.create_service(Trigger, rm.topic("start", ns), self._on_start)
         self.create_service(Trigger, rm.topic("reset", ns), self._on_reset)
         self.create_service(Trigger, rm.topic("resume", ns), self._on_resume)
@@ -244,8 +259,9 @@ class SimNode(Node):
         """Which observer topics have subscribers (checked every 0.1 s, not every step)."""
         self._clock_on = self.pub_clock.get_subscription_count() > 0
         self._centre_on = self.pub_centre.get_subscription_count() > 0
-        self._readings_on = (self.actuation_input == "array"
-                             or self.pub_readings.get_subscription_count() > 0)
+        self._readings_on = (
+            self.actuation_input == "array" or self.pub_readings.get_subscription_count() > 0
+        )
         self._arrays_on = [(name, pub) for name, pub in self.pub_arrays.items()
                            if pub.get_subscription_count() > 0]  # fmt: skip
         markers = self.pub_markers.get_subscription_count()
@@ -264,8 +280,9 @@ class SimNode(Node):
         if self._clock_on:
             self.pub_clock.publish(Clock(clock=_stamp(t)))
         if self._centre_on:
-            self.pub_centre.publish(PointStamped(
-                header=rm_header(t), point=Point(x=float(c[0]), y=float(c[1]), z=0.0)))
+            self.pub_centre.publish(
+                PointStamped(header=rm_header(t), point=Point(x=float(c[0]), y=float(c[1]), z=0.0))
+            )
         need_views = self._arrays_on or self._marker_subs or self._steps_writer is not None
         if need_views:
             views = {"snapshot": w.corners[0], "area_ratio": w.area_ratios()[0],
@@ -275,10 +292,18 @@ class SimNode(Node):
                 pub.publish(rm.array_cdr(t, views[name], dims[name]))
             if self._marker_subs and w.steps % self.marker_every == 0:
                 self.pub_markers.publish(
-                    rm.voxel_markers_cdr(t, views["snapshot"], views["area_ratio"]))
+                    rm.voxel_markers_cdr(t, views["snapshot"], views["area_ratio"])
+                )
             if self._steps_writer is not None:
-                self._steps_writer.step(t, c, views["snapshot"], views["area_ratio"],
-                                        views["touch"], self.readings[0], w.actuation[0])
+                self._steps_writer.step(
+                    t,
+                    c,
+                    views["snapshot"],
+                    views["area_ratio"],
+                    views["touch"],
+                    self.readings[0],
+                    w.actuation[0],
+                )
         if not readings:
             return
         r = self.readings[0]
@@ -349,8 +374,7 @@ class SimNode(Node):
             self.wall_s = time.perf_counter() - self.wall_start
             self._finish_bag()
             self._event("done")
-            self.get_logger().info(
-                f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
+            self.get_logger().info(f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
 
     def _fail(self, reason: str) -> None:
         self.state, self.reason, self.waiting_t = "failed", reason, None
@@ -366,7 +390,8 @@ class SimNode(Node):
         self.rejected += 1
         when = f"t={self.waiting_t:.4f} s" if self.waiting_t is not None else "realtime"
         self.get_logger().warning(
-            f"rejected actuation for {when}: {what}; still waiting for a valid one")
+            f"rejected actuation for {when}: {what}; still waiting for a valid one"
+        )
 
     def _actuation_values(self, raw: bytes, expected: int) -> tuple[float, np.ndarray] | None:
         """``(t, values)`` of a valid actuation message for the current step, else None."""
@@ -379,7 +404,7 @@ class SimNode(Node):
             return None
         if self.mode == "lockstep" and (self.waiting_t is None or data[0] != self.waiting_t):
             return None  # a late answer to an earlier step (or a future one)
-        values = data[max(offset, 1):]
+        values = data[max(offset, 1) :]
         if values.size != expected:
             self._reject(f"{values.size} values (allowed: {expected})")
             return None
@@ -426,10 +451,13 @@ class SimNode(Node):
 
     def _matched(self) -> bool:
         if self.actuation_input == "array":
-            return (self.pub_readings.get_subscription_count() >= 1
-                    and self.actuation_subs[0].get_publisher_count() >= 1)
-        return (all(pub.get_subscription_count() >= 1 for pub, _, _ in self.voxel_pubs)
-                and all(sub.get_publisher_count() >= 1 for sub in self.actuation_subs))
+            return (
+                self.pub_readings.get_subscription_count() >= 1
+                and self.actuation_subs[0].get_publisher_count() >= 1
+            )
+        return all(pub.get_subscription_count() >= 1 for pub, _, _ in self.voxel_pubs) and all(
+            sub.get_publisher_count() >= 1 for sub in self.actuation_subs
+        )
 
     def _on_start(self, request, response):
         if self.state != "idle":

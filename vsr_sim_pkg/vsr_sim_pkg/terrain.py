@@ -1,4 +1,4 @@
-"""Terrains: the ground polylines of SIMULATOR.md §6, built from their names.
+"""Terrains: the ground polylines of docs/simulator.md §6, built from their names.
 
 The names and the generation algorithm are those of 2D-VSR-Sim, including its use of
 ``java.util.Random`` (see :mod:`vsr_sim_pkg.java_random`), so that a name here denotes the same

@@ -13,7 +13,7 @@ facing corners of its two corner squares (like 2D-VSR-Sim's inner and outer side
 also keep the squares from spinning freely, which would leave a four-bar shear mechanism between
 rows of voxels), plus the two central diagonals between mass centres; all at dyn4j's nominal
 stiffness for two 0.36 kg bodies (k = m_eff·(2π·8 Hz)², ζ = 0.3). With this calibration the
-passive and actuated biped sag as in 2D-VSR-Sim (SIMULATOR.md §9; see
+passive and actuated biped sag as in 2D-VSR-Sim (docs/simulator.md §9; see
 ``tests/test_physics_reference.py``). Actuation moves every spring's rest length linearly
 between the lengths that give area ratios 1 ∓ 0.225, exactly as 2D-VSR-Sim does.
 """
@@ -35,7 +35,7 @@ BL, BR, TR, TL = 0, 1, 2, 3
 
 @dataclass(frozen=True)
 class VoxelParams:
-    """Physical constants of 2D-VSR-Sim's default voxel (SIMULATOR.md §2-3)."""
+    """Physical constants of 2D-VSR-Sim's default voxel (docs/simulator.md §2-3)."""
 
     side_m: float = 3.0
     mass_side_m: float = 1.2  # side of a corner mass square

@@ -157,7 +157,7 @@ class BatchWorld:
 
     # ----------------------------------------------------------------------------- episode
     def reset(self) -> np.ndarray:
-        """Place every robot (SIMULATOR.md §4), at rest, t = 0; return the readings."""
+        """Place every robot (docs/simulator.md §4), at rest, t = 0; return the readings."""
         m = self.model
         B, nb, nm, nv = self.n_robots, m.n_bodies, m.n_members, m.n_voxels
         side = m.params.side_m
@@ -249,9 +249,7 @@ class BatchWorld:
 
     def observations(self) -> np.ndarray:
         """Sensor readings ``[B, n_readings]`` in the centralized input-vector order."""
-        obs = np.ascontiguousarray(
-            self._table.reshape(-1, self.n_robots)[self._obs_index].T
-        )
+        obs = np.ascontiguousarray(self._table.reshape(-1, self.n_robots)[self._obs_index].T)
         sigma = self.options.sensor_noise_sigma
         if sigma > 0.0:
             obs = obs + self._noise.normal(0.0, sigma, size=obs.shape)

@@ -1,12 +1,11 @@
 """rosbag2 bags of runs: reading back into a Recording, summarising (writing: bag_writer).
 
-A bag is a rosbag2 directory (``metadata.yaml`` + ``<name>.mcap``, ROS2-NOTES.md "Bags") holding
-the topics of :mod:`vsr_sim_pkg.ros_messages`, written by :mod:`vsr_sim_pkg.bag_writer` (MCAP
-storage, zstd chunk compression: ~4× smaller than the raw CDR of these float64 messages) from
+A bag is a rosbag2 directory (``metadata.yaml`` + ``<name>.mcap``, docs/ros2-wheels.md "Bags")
+holding the topics of :mod:`vsr_sim_pkg.ros_messages`, written by :mod:`vsr_sim_pkg.bag_writer`
+(MCAP storage, zstd chunk compression: ~4× smaller than the raw CDR of these float64 messages) from
 in-process runs, from the simulator node, or by ``vsr bag record`` from the live graph. Why bags
-rather than only ``.npz``: any ROS 2 tool (Foxglove, ``ros2 bag``, ``mcap`` +
-``mcap-ros2-support``) can open them, and the same layout comes from in-process runs and from the
-live graph.
+rather than only ``.npz``: any ROS 2 tool (Foxglove, ``ros2 bag``, ``mcap`` + ``mcap-ros2-support``)
+can open them, and the same layout comes from in-process runs and from the live graph.
 
 * :func:`read_bag` rebuilds the :class:`~vsr_sim_pkg.recording.Recording` exactly (float64 values
   and the float sim times travel in the messages), so analysis and rendering read bags and
@@ -62,7 +61,6 @@ __all__ = [
 def is_npz(path: str | Path) -> bool:
     """Whether ``path`` names a ``.npz`` Recording file (anything else is a bag directory)."""
     return Path(path).suffix.lower() == ".npz"
-
 
 
 # ------------------------------------------------------------------------------------------------
@@ -236,11 +234,15 @@ def _recording_from_messages(
         terrain = Terrain(meta["terrain"], terrain_points)
     sensor_steps = [sensors_by_pos.get(pos, {}) for pos in sensors.voxels]
     # A live graph sends no readings before the first controlled step: there they are NaN.
-    times = [t for t in sorted(per_step["snapshot"])
-             if all(t in per_step[k] for k in per_step)
-             and rm.time_ns(t) in centres
-             and (live or all(t in s or n == 0
-                              for s, n in zip(sensor_steps, sensors.readings_per_voxel)))]
+    times = [
+        t
+        for t in sorted(per_step["snapshot"])
+        if all(t in per_step[k] for k in per_step)
+        and rm.time_ns(t) in centres
+        and (
+            live or all(t in s or n == 0 for s, n in zip(sensor_steps, sensors.readings_per_voxel))
+        )
+    ]
     if not times:
         raise ValueError("it holds no complete step")
     n_v = morphology.n_voxels
@@ -309,7 +311,7 @@ def _typed_custom(custom: dict[str, str], known: dict[str, Any]) -> dict[str, An
     for key, value in custom.items():
         if not key.startswith(CUSTOM_PREFIX):
             continue
-        k = key[len(CUSTOM_PREFIX):]
+        k = key[len(CUSTOM_PREFIX) :]
         if k == "complete":
             out[k] = value == "true"
         elif k == "steps" and value.isdigit():

@@ -528,6 +528,7 @@ def analyze(
 
 def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> None:
     """Floats with repr precision (``features.csv`` reproduces the PCA exactly)."""
+
     def write(f: IO[str]) -> None:
         writer = csv.writer(f)
         writer.writerow(columns)

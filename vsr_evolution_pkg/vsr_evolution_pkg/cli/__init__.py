@@ -100,8 +100,8 @@ def _fail(message: str) -> int:
 def _default_ament_prefix() -> None:
     """Let the ament index find this environment's packages when nobody set it up.
 
-    The ROS wheels do not set ``AMENT_PREFIX_PATH`` (ROS2-NOTES.md) while the venv holds a full
-    ament index under ``share/``: default to it, so ``vsr ros run``, ``vsr episode --backend
+    The ROS wheels do not set ``AMENT_PREFIX_PATH`` (docs/ros2-wheels.md) while the venv holds a
+    full ament index under ``share/``: default to it, so ``vsr ros run``, ``vsr episode --backend
     ros`` and ``vsr demo`` work from a bare ``.venv/bin/vsr`` (a sourced workspace still wins).
     """
     import os

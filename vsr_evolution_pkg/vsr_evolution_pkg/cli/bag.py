@@ -39,14 +39,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "time, when the episode ends (--until-done: `done`/`failed` on /vsr/events), or on "
         "Ctrl-C / SIGTERM; the bag is closed and readable in every case.",
     )
-    rec.add_argument("topics", nargs="*", metavar="TOPIC",
-                     help="topics or fnmatch patterns (default: '/vsr/*' '/clock')")
-    rec.add_argument("-o", "--output", required=True, metavar="BAGDIR",
-                     help="the new bag directory (must not exist)")
-    rec.add_argument("--duration", type=positive_float, metavar="SECONDS",
-                     help="stop after this much wall time")
-    rec.add_argument("--until-done", action="store_true",
-                     help="stop when the episode ends (/vsr/events says done or failed)")
+    rec.add_argument(
+        "topics",
+        nargs="*",
+        metavar="TOPIC",
+        help="topics or fnmatch patterns (default: '/vsr/*' '/clock')",
+    )
+    rec.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="BAGDIR",
+        help="the new bag directory (must not exist)",
+    )
+    rec.add_argument(
+        "--duration", type=positive_float, metavar="SECONDS", help="stop after this much wall time"
+    )
+    rec.add_argument(
+        "--until-done",
+        action="store_true",
+        help="stop when the episode ends (/vsr/events says done or failed)",
+    )
     add_json_argument(rec)
     rec.set_defaults(func=run)
     parser.set_defaults(func=run)

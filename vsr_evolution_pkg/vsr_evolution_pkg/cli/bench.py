@@ -38,8 +38,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "checkpoints written), one core: generation_s (median over --generations, generation 0 "
         "untimed) and projected_run_s for the 416-generation run (417 generations of 48).",
     )  # fmt: skip
-    evolve.add_argument("--generations", type=positive_int, default=3,
-                        help="generations timed (default: 3)")
+    evolve.add_argument(
+        "--generations", type=positive_int, default=3, help="generations timed (default: 3)"
+    )
     add_json_argument(evolve)
     evolve.set_defaults(func=run)
     ros = targets.add_parser(
@@ -111,7 +112,13 @@ def run_ros(args: argparse.Namespace) -> int:
         print_json(result)
     else:
         for name, r in result.items():
-            print(f"{name:24s} " + ("not available" if r is None else
-                                    f"{r['steps_per_s']:9,.0f} steps/s ({r['steps']} steps in "
-                                    f"{r['wall_s']:.2f} s)"))
+            print(
+                f"{name:24s} "
+                + (
+                    "not available"
+                    if r is None
+                    else f"{r['steps_per_s']:9,.0f} steps/s ({r['steps']} steps in "
+                    f"{r['wall_s']:.2f} s)"
+                )
+            )
     return 0

@@ -111,32 +111,70 @@ SCALE_NAMES = ("smoke", "paper", "smoke-fig8", "test")
 def register(subparsers: argparse._SubParsersAction) -> None:
     doc = __doc__ or ""
     parser = subparsers.add_parser(
-        "campaign", help="run one of the paper's experiments (runs, statistics, figures)",
-        description=doc.split("Campaigns\n")[0].strip() + "\n\n" + "Campaigns\n" +
-        doc.split("Campaigns\n")[1],
+        "campaign",
+        help="run one of the paper's experiments (runs, statistics, figures)",
+        description=doc.split("Campaigns\n")[0].strip()
+        + "\n\n"
+        + "Campaigns\n"
+        + doc.split("Campaigns\n")[1],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("name", metavar="NAME", choices=CAMPAIGN_NAMES,
-                        help="campaign: " + ", ".join(CAMPAIGN_NAMES))
-    parser.add_argument("--scale", choices=SCALE_NAMES, default="smoke",
-                        help="budgets: smoke (minutes), paper (the paper's; a cluster), "
-                        "smoke-fig8 (post-pruning's Figure 8 effect in 7 CPU-minutes), test "
-                        "(seconds); default: %(default)s")
-    parser.add_argument("--out", required=True, metavar="DIR",
-                        help="campaign directory (created; an existing one is resumed)")
-    parser.add_argument("--executor", choices=("local", "dask"), default="local",
-                        help="local process pool (default) or Dask distributed")
-    parser.add_argument("--address", default=None, metavar="ADDR",
-                        help="Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)")
-    parser.add_argument("--workers", type=positive_int, default=1, metavar="N",
-                        help="runs at a time: local processes, or LocalCluster workers; "
-                        "default: 1 (local: inside this process)")
-    parser.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
-                        help="how long to try reaching --address; default: %(default)s s")
-    parser.add_argument("--runs-from", action="append", default=[], metavar="DIR",
-                        help="another campaign directory whose finished evolutions of the same "
-                        "runs (same identity and configuration) are copied instead of evolved "
-                        "again; repeatable, the first that has a run wins")
+    parser.add_argument(
+        "name",
+        metavar="NAME",
+        choices=CAMPAIGN_NAMES,
+        help="campaign: " + ", ".join(CAMPAIGN_NAMES),
+    )
+    parser.add_argument(
+        "--scale",
+        choices=SCALE_NAMES,
+        default="smoke",
+        help="budgets: smoke (minutes), paper (the paper's; a cluster), "
+        "smoke-fig8 (post-pruning's Figure 8 effect in 7 CPU-minutes), test "
+        "(seconds); default: %(default)s",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="campaign directory (created; an existing one is resumed)",
+    )
+    parser.add_argument(
+        "--executor",
+        choices=("local", "dask"),
+        default="local",
+        help="local process pool (default) or Dask distributed",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="runs at a time: local processes, or LocalCluster workers; "
+        "default: 1 (local: inside this process)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=positive_float,
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to try reaching --address; default: %(default)s s",
+    )
+    parser.add_argument(
+        "--runs-from",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="another campaign directory whose finished evolutions of the same "
+        "runs (same identity and configuration) are copied instead of evolved "
+        "again; repeatable, the first that has a run wins",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     add_json_argument(parser)
     parser.set_defaults(func=run)
@@ -148,14 +186,24 @@ def run(args: argparse.Namespace) -> int:
 
     if args.address is not None and args.executor != "dask":
         raise VsrInputError("--address needs --executor dask")
-    summary = run_campaign(args.name, args.scale, args.out, executor=args.executor,
-                           workers=args.workers, address=args.address, timeout_s=args.timeout,
-                           progress=not args.quiet, runs_from=args.runs_from)
+    summary = run_campaign(
+        args.name,
+        args.scale,
+        args.out,
+        executor=args.executor,
+        workers=args.workers,
+        address=args.address,
+        timeout_s=args.timeout,
+        progress=not args.quiet,
+        runs_from=args.runs_from,
+    )
     if args.json:
         print_json(summary)
     else:
         reused = f", {summary['reused']} reused from --runs-from" if args.runs_from else ""
-        print(f"campaign {summary['campaign']} ({summary['scale']}): {summary['runs']} runs "
-              f"({summary['skipped']} already done{reused}) in {summary['out']}; "
-              f"{summary['stats_summary']}; figures: {', '.join(summary['figures'])}")
+        print(
+            f"campaign {summary['campaign']} ({summary['scale']}): {summary['runs']} runs "
+            f"({summary['skipped']} already done{reused}) in {summary['out']}; "
+            f"{summary['stats_summary']}; figures: {', '.join(summary['figures'])}"
+        )
     return 0

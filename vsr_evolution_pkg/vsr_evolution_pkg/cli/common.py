@@ -104,7 +104,7 @@ def non_negative_int(text: str) -> int:
 
 
 # ---------------------------------------------------------------------------------------------
-# Episode flags (INTERFACES.md, "vsr simulate flags"; shared by simulate / evolve / episode)
+# Episode flags (docs/interfaces.md, "vsr simulate flags"; shared by simulate / evolve / episode)
 
 #: Attribute of the parsed namespace holding the episode flags given on the command line.
 EXPLICIT_ATTR = "explicit_flags"
@@ -147,12 +147,10 @@ def episode_from_args(args: argparse.Namespace) -> Any:
     return episode_spec(vars(args), explicit_flags(args))
 
 
-
-
 def add_episode_arguments(
     parser: argparse.ArgumentParser, *, title: str | None = "episode"
 ) -> argparse._ArgumentGroup:
-    """Add the episode flags of INTERFACES.md to ``parser`` (definitions only).
+    """Add the episode flags of docs/interfaces.md to ``parser`` (definitions only).
 
     Destinations: ``morphology sensors terrain duration controller layers nc signal_update genome
     prune t_prune t_start record seed``; ``explicit_flags`` holds those given on the command line

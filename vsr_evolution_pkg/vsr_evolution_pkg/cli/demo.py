@@ -28,20 +28,39 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "after pruning against an unpruned run, render a GIF and a film strip, and write "
         "OUT/summary.json and OUT/README.md. Prints the report folder.",
     )
-    parser.add_argument("--out", default="out/demo", metavar="DIR",
-                        help="report folder, new or empty (default: %(default)s)")
+    parser.add_argument(
+        "--out",
+        default="out/demo",
+        metavar="DIR",
+        help="report folder, new or empty (default: %(default)s)",
+    )
     parser.add_argument("--pop", type=positive_int, default=d.pop, help="default: %(default)s")
-    parser.add_argument("--gens", type=non_negative_int, default=d.gens,
-                        help="generations after the first (default: %(default)s)")
-    parser.add_argument("--duration", type=positive_float, default=d.duration_s, metavar="S",
-                        help="episode length t_f (default: %(default)s s)")
-    parser.add_argument("--t-prune", type=positive_float, default=d.t_prune_s, metavar="S",
-                        help="pruning time t_p, also the fitness start t_i (default: "
-                        "%(default)s s)")
-    parser.add_argument("--prune", default=d.prune, metavar="CRITERION:RATE[:SCOPE]",
-                        help="default: %(default)s")
-    parser.add_argument("--seed", type=non_negative_int, default=d.seed,
-                        help="default: %(default)s")
+    parser.add_argument(
+        "--gens",
+        type=non_negative_int,
+        default=d.gens,
+        help="generations after the first (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=positive_float,
+        default=d.duration_s,
+        metavar="S",
+        help="episode length t_f (default: %(default)s s)",
+    )
+    parser.add_argument(
+        "--t-prune",
+        type=positive_float,
+        default=d.t_prune_s,
+        metavar="S",
+        help="pruning time t_p, also the fitness start t_i (default: %(default)s s)",
+    )
+    parser.add_argument(
+        "--prune", default=d.prune, metavar="CRITERION:RATE[:SCOPE]", help="default: %(default)s"
+    )
+    parser.add_argument(
+        "--seed", type=non_negative_int, default=d.seed, help="default: %(default)s"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress output")
     add_json_argument(parser)
     parser.set_defaults(func=run)

@@ -26,35 +26,73 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--backend inprocess is vsr simulate.",
     )
     add_episode_arguments(parser)
-    parser.add_argument("--backend", choices=("ros", "inprocess"), default="ros",
-                        help="where the episode runs; default: %(default)s")
-    parser.add_argument("--substeps", type=int, default=None, metavar="N",
-                        help="physics substeps per 1/60 s control step (default: the simulator's)")
-    parser.add_argument("--actuation-timeout", type=positive_float, default=None,
-                        metavar="SECONDS",
-                        help="the episode fails when no actuation arrives within this wall "
-                        "time; default: half of --graph-timeout (at least 5 s)")
-    parser.add_argument("--graph-timeout", type=positive_float, default=None, metavar="SECONDS",
-                        help="the longest wait for the graph: nodes appearing and matching, "
-                        "answers, the start; default: $VSR_ROS_WAIT_S, else 60 s")
-    parser.add_argument("--namespace", default=None, metavar="NS",
-                        help="where the nodes live, e.g. /vsr to watch them with vsr ros topic "
-                        "echo (then no other graph may use it); default: the run's own "
-                        "/vsr/run_<id>, so concurrent runs never meet")
-    parser.add_argument("--domain-id", type=int, default=None, metavar="N",
-                        help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
-                        "derived from the process id)")
+    parser.add_argument(
+        "--backend",
+        choices=("ros", "inprocess"),
+        default="ros",
+        help="where the episode runs; default: %(default)s",
+    )
+    parser.add_argument(
+        "--substeps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="physics substeps per 1/60 s control step (default: the simulator's)",
+    )
+    parser.add_argument(
+        "--actuation-timeout",
+        type=positive_float,
+        default=None,
+        metavar="SECONDS",
+        help="the episode fails when no actuation arrives within this wall "
+        "time; default: half of --graph-timeout (at least 5 s)",
+    )
+    parser.add_argument(
+        "--graph-timeout",
+        type=positive_float,
+        default=None,
+        metavar="SECONDS",
+        help="the longest wait for the graph: nodes appearing and matching, "
+        "answers, the start; default: $VSR_ROS_WAIT_S, else 60 s",
+    )
+    parser.add_argument(
+        "--namespace",
+        default=None,
+        metavar="NS",
+        help="where the nodes live, e.g. /vsr to watch them with vsr ros topic "
+        "echo (then no other graph may use it); default: the run's own "
+        "/vsr/run_<id>, so concurrent runs never meet",
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        metavar="N",
+        help="ROS_DOMAIN_ID of the run (default: $ROS_DOMAIN_ID, else one "
+        "derived from the process id)",
+    )
     # ros_episode.VOXEL_HOSTING (spelled out: importing ros_episode costs 1.3 s; a test compares)
-    parser.add_argument("--voxel-nodes", choices=("host", "process"), default="host",
-                        help="distributed controllers: host = all voxel nodes in one process on "
-                        "one executor (faster), process = one process per voxel; default: "
-                        "%(default)s")
-    parser.add_argument("--same-process", action="store_true",
-                        help="run the sim node inside the controller process (its with_sim "
-                        "parameter): the same topics and services, the fastest lockstep; not "
-                        "with --voxel-nodes process")
-    parser.add_argument("--log-dir", default=None, metavar="DIR",
-                        help="ROS_LOG_DIR and node output of the run (default: a temporary dir)")
+    parser.add_argument(
+        "--voxel-nodes",
+        choices=("host", "process"),
+        default="host",
+        help="distributed controllers: host = all voxel nodes in one process on "
+        "one executor (faster), process = one process per voxel; default: "
+        "%(default)s",
+    )
+    parser.add_argument(
+        "--same-process",
+        action="store_true",
+        help="run the sim node inside the controller process (its with_sim "
+        "parameter): the same topics and services, the fastest lockstep; not "
+        "with --voxel-nodes process",
+    )
+    parser.add_argument(
+        "--log-dir",
+        default=None,
+        metavar="DIR",
+        help="ROS_LOG_DIR and node output of the run (default: a temporary dir)",
+    )
     add_json_argument(parser)
     parser.set_defaults(func=run)
 
@@ -82,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"v_x = {summary['vx']:.6f} m/s over [{summary['vx_window'][0]:g}, "
-              f"{summary['vx_window'][1]:g}] s; {summary['steps']} steps in "
-              f"{summary['wall_s']:.2f} s ({args.backend})")
+        print(
+            f"v_x = {summary['vx']:.6f} m/s over [{summary['vx_window'][0]:g}, "
+            f"{summary['vx_window'][1]:g}] s; {summary['steps']} steps in "
+            f"{summary['wall_s']:.2f} s ({args.backend})"
+        )
     return 0

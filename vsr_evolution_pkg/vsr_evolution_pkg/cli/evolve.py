@@ -48,35 +48,69 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         if action.dest in _NOT_FOR_EVOLVE:
             action.help = argparse.SUPPRESS
         elif action.dest == "seed":
-            action.help = ("seed of the run (>= 0): the initial genotypes, the mutations and "
-                           "each evaluation's terrain and random pruning; default: 0")
+            action.help = (
+                "seed of the run (>= 0): the initial genotypes, the mutations and "
+                "each evaluation's terrain and random pruning; default: 0"
+            )
     group = parser.add_argument_group("evolution")
-    group.add_argument("--pop", type=positive_int, default=None, metavar="N",
-                       help=f"population size n_pop (>= 4); default: {RUN_SETTINGS['pop'].default}")
+    group.add_argument(
+        "--pop",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help=f"population size n_pop (>= 4); default: {RUN_SETTINGS['pop'].default}",
+    )
     budget = group.add_mutually_exclusive_group()
-    budget.add_argument("--gens", type=non_negative_int, default=None, metavar="N",
-                        help="generations after the initial one (n_gen); default: 416")
-    budget.add_argument("--evals", type=positive_int, default=None, metavar="N",
-                        help="evaluation budget instead of --gens (re-evaluations count): stop "
-                        "at the first generation with at least N evaluations (20000 -> 416 "
-                        "generations for n_pop 48)")
-    group.add_argument("--sigma", type=positive_float, default=None, metavar="S",
-                       help="standard deviation of the mutation; default: "
-                       f"{RUN_SETTINGS['sigma'].default}")
-    group.add_argument("--out", default=None, metavar="DIR",
-                       help="run directory (must not exist or be empty, unless --resume)")
-    group.add_argument("--resume", action="store_true",
-                       help="continue the run in --out from its checkpoint (bit-identical to an "
-                       "uninterrupted run); starts afresh when there is no checkpoint yet")
-    group.add_argument("--config", default=None, metavar="FILE.yaml",
-                       help="read flags from a YAML mapping (keys = flag names); command-line "
-                       "flags override it")
-    group.add_argument("--quiet", action="store_true",
-                       help="no progress bar on stderr")
-    group.add_argument("--backend", choices=("in-process", "ros"), default="in-process",
-                       help="where episodes run: in-process, the whole population as one batch "
-                       "(default, fast), or ros: each robot an episode through the ROS 2 graph "
-                       "(sim and controller nodes as processes; the same result, ~100x slower)")
+    budget.add_argument(
+        "--gens",
+        type=non_negative_int,
+        default=None,
+        metavar="N",
+        help="generations after the initial one (n_gen); default: 416",
+    )
+    budget.add_argument(
+        "--evals",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="evaluation budget instead of --gens (re-evaluations count): stop "
+        "at the first generation with at least N evaluations (20000 -> 416 "
+        "generations for n_pop 48)",
+    )
+    group.add_argument(
+        "--sigma",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help=f"standard deviation of the mutation; default: {RUN_SETTINGS['sigma'].default}",
+    )
+    group.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="run directory (must not exist or be empty, unless --resume)",
+    )
+    group.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its checkpoint (bit-identical to an "
+        "uninterrupted run); starts afresh when there is no checkpoint yet",
+    )
+    group.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE.yaml",
+        help="read flags from a YAML mapping (keys = flag names); command-line flags override it",
+    )
+    group.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    group.add_argument(
+        "--backend",
+        choices=("in-process", "ros"),
+        default="in-process",
+        help="where episodes run: in-process, the whole population as one batch "
+        "(default, fast), or ros: each robot an episode through the ROS 2 graph "
+        "(sim and controller nodes as processes; the same result, ~100x slower)",
+    )
     add_json_argument(parser)
     parser.set_defaults(func=run)
 

@@ -82,21 +82,38 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "as their network's input; distributed voxel networks read their sensors plus 4*nc "
         "communication values and output 1 + 4*nc values.",
     )
-    params.add_argument("--morphology", metavar="SHAPE", default=EPISODE_DEFAULTS["morphology"],
-                        help="robot shape (see: vsr info morphology); default: %(default)s")
-    params.add_argument("--sensors", metavar="CONF", default=None,
-                        help="sensor configuration; default: spined-touch-sighted, or uniform "
-                        "for homo-distributed")
-    params.add_argument("--controller", metavar="ARCH", default="centralized",
-                        help="centralized | homo-distributed | hetero-distributed; "
-                        "default: %(default)s")
-    params.add_argument("--layers", metavar="N", type=non_negative_int,
-                        default=EPISODE_DEFAULTS["layers"],
-                        help="hidden layers per network; default: %(default)s")
-    params.add_argument("--nc", metavar="N", type=non_negative_int,
-                        default=EPISODE_DEFAULTS["nc"],
-                        help="communication channels per side (distributed only); "
-                        "default: %(default)s")
+    params.add_argument(
+        "--morphology",
+        metavar="SHAPE",
+        default=EPISODE_DEFAULTS["morphology"],
+        help="robot shape (see: vsr info morphology); default: %(default)s",
+    )
+    params.add_argument(
+        "--sensors",
+        metavar="CONF",
+        default=None,
+        help="sensor configuration; default: spined-touch-sighted, or uniform for homo-distributed",
+    )
+    params.add_argument(
+        "--controller",
+        metavar="ARCH",
+        default="centralized",
+        help="centralized | homo-distributed | hetero-distributed; default: %(default)s",
+    )
+    params.add_argument(
+        "--layers",
+        metavar="N",
+        type=non_negative_int,
+        default=EPISODE_DEFAULTS["layers"],
+        help="hidden layers per network; default: %(default)s",
+    )
+    params.add_argument(
+        "--nc",
+        metavar="N",
+        type=non_negative_int,
+        default=EPISODE_DEFAULTS["nc"],
+        help="communication channels per side (distributed only); default: %(default)s",
+    )
     add_json_argument(params)
     params.set_defaults(func=run_params)
 
@@ -214,8 +231,10 @@ def run_params(args: argparse.Namespace) -> int:
     if args.json:
         print_json(info)
         return 0
-    head = (f"{info['controller']} controller of {info['morphology']} with {info['sensors']} "
-            f"sensors, {info['layers']} hidden layer(s)")
+    head = (
+        f"{info['controller']} controller of {info['morphology']} with {info['sensors']} "
+        f"sensors, {info['layers']} hidden layer(s)"
+    )
     if "nc" in info:
         head += f", nc = {info['nc']}"
     lines = [head, f"params: {info['params']}"]

@@ -17,15 +17,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "truncated bag is drawn from its readable part, with a warning) or, without SOURCE, an "
         "in-process episode described by the episode flags. Headless.",
     )
-    parser.add_argument("source", nargs="?", metavar="SOURCE",
-                        help="a bag directory (BAGDIR) or a recording (FILE.npz); default: "
-                        "simulate the episode flags")
-    parser.add_argument("--out", required=True, metavar="FILE.png|gif|mp4",
-                        help="output file; the suffix picks the format")
-    parser.add_argument("--fps", type=float, default=20.0, help="animation frames per second of "
-                        "video (default: %(default)s)")
-    parser.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second "
-                        "of video (default: %(default)s)")
+    parser.add_argument(
+        "source",
+        nargs="?",
+        metavar="SOURCE",
+        help="a bag directory (BAGDIR) or a recording (FILE.npz); default: "
+        "simulate the episode flags",
+    )
+    parser.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE.png|gif|mp4",
+        help="output file; the suffix picks the format",
+    )
+    parser.add_argument(
+        "--fps",
+        type=float,
+        default=20.0,
+        help="animation frames per second of video (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="simulated seconds per second of video (default: %(default)s)",
+    )
     add_episode_arguments(parser)
     parser.set_defaults(controller="sinusoid:1.0:0.5", duration=10.0)
     add_json_argument(parser)

@@ -46,45 +46,80 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                                  "QoS). One YAML-ish block per message, or one JSON object per "
                                  "line with --json.")  # fmt: skip
             echo.add_argument("topic", metavar="TOPIC")
-            echo.add_argument("--count", type=positive_int, default=1,
-                              help="messages to print (default: %(default)s)")
-            echo.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
-                              help="give up after this long (default: %(default)s s)")
+            echo.add_argument(
+                "--count",
+                type=positive_int,
+                default=1,
+                help="messages to print (default: %(default)s)",
+            )
+            echo.add_argument(
+                "--timeout",
+                type=positive_float,
+                default=10.0,
+                metavar="SECONDS",
+                help="give up after this long (default: %(default)s s)",
+            )
             add_json_argument(echo)
             echo.set_defaults(func=_echo)
-            hz = gs.add_parser("hz", help="message rate of a topic",
-                               description="Count the messages of TOPIC over a wall-clock "
-                               "window from the first one received and print the rate and the "
-                               "spread of the intervals.")
+            hz = gs.add_parser(
+                "hz",
+                help="message rate of a topic",
+                description="Count the messages of TOPIC over a wall-clock "
+                "window from the first one received and print the rate and the "
+                "spread of the intervals.",
+            )
             hz.add_argument("topic", metavar="TOPIC")
-            hz.add_argument("--window", type=positive_float, default=2.0, metavar="SECONDS",
-                            help="measuring window (default: %(default)s s)")
-            hz.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS",
-                            help="wait this long for a publisher and its first message "
-                            "(default: %(default)s s)")
+            hz.add_argument(
+                "--window",
+                type=positive_float,
+                default=2.0,
+                metavar="SECONDS",
+                help="measuring window (default: %(default)s s)",
+            )
+            hz.add_argument(
+                "--timeout",
+                type=positive_float,
+                default=10.0,
+                metavar="SECONDS",
+                help="wait this long for a publisher and its first message "
+                "(default: %(default)s s)",
+            )
             add_json_argument(hz)
             hz.set_defaults(func=_hz)
         if group == "param":
-            for verb, text in (("list", "the parameters of a node and their values"),
-                               ("get", "parameter values of a node"),
-                               ("set", "set a parameter of a node (the value is YAML)")):
+            for verb, text in (
+                ("list", "the parameters of a node and their values"),
+                ("get", "parameter values of a node"),
+                ("set", "set a parameter of a node (the value is YAML)"),
+            ):
                 q = gs.add_parser(verb, help=text)
                 q.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
                 if verb == "get":
                     q.add_argument("names", nargs="+", metavar="NAME")
                 elif verb == "set":
                     q.add_argument("name", metavar="NAME")
-                    q.add_argument("value", metavar="VALUE",
-                                   help="YAML, as ros2 param set: 0.5, true, weight, '[1, 2]'")
-                q.add_argument("--timeout", type=positive_float, default=10.0,
-                               metavar="SECONDS", help="default: %(default)s s")
+                    q.add_argument(
+                        "value",
+                        metavar="VALUE",
+                        help="YAML, as ros2 param set: 0.5, true, weight, '[1, 2]'",
+                    )
+                q.add_argument(
+                    "--timeout",
+                    type=positive_float,
+                    default=10.0,
+                    metavar="SECONDS",
+                    help="default: %(default)s s",
+                )
                 add_json_argument(q)
                 q.set_defaults(func=_param, verb=verb)
         if group == "service":
             call = gs.add_parser("call", help="call a service with an empty request (Trigger)")
             call.add_argument("name", metavar="NAME")
-            call.add_argument("--type", default="std_srvs/srv/Trigger",
-                              help="std_srvs/srv/Trigger (default) or std_srvs/srv/Empty")
+            call.add_argument(
+                "--type",
+                default="std_srvs/srv/Trigger",
+                help="std_srvs/srv/Trigger (default) or std_srvs/srv/Empty",
+            )
             _common(call)
             call.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS")
             call.set_defaults(func=_call)
@@ -93,8 +128,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--wait", type=positive_float, default=1.0, metavar="SECONDS",
-                   help="discovery window before answering; default: %(default)s s")
+    p.add_argument(
+        "--wait",
+        type=positive_float,
+        default=1.0,
+        metavar="SECONDS",
+        help="discovery window before answering; default: %(default)s s",
+    )
     add_json_argument(p)
 
 
@@ -231,9 +271,11 @@ def _hz(args: argparse.Namespace) -> int:
     elif result["messages"] < 2:
         print(f"{args.topic}: {result['messages']} message(s) in {args.window:g} s")
     else:
-        print(f"{args.topic}: average rate {result['rate_hz']:.1f} Hz over "
-              f"{result['messages']} messages; intervals min {result['min_s'] * 1e3:.2f} ms, "
-              f"max {result['max_s'] * 1e3:.2f} ms, std {result['std_s'] * 1e3:.2f} ms")
+        print(
+            f"{args.topic}: average rate {result['rate_hz']:.1f} Hz over "
+            f"{result['messages']} messages; intervals min {result['min_s'] * 1e3:.2f} ms, "
+            f"max {result['max_s'] * 1e3:.2f} ms, std {result['std_s'] * 1e3:.2f} ms"
+        )
     return 0
 
 

@@ -25,12 +25,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(e vs rate per topology) and DIR/fig5.png (outputs of two networks over time). "
         "A progress bar goes to stderr when it is a terminal.",
     )
-    parser.add_argument("--nets", type=positive_int, default=10, metavar="N",
-                        help="random networks per topology; default: %(default)s (the paper)")
+    parser.add_argument(
+        "--nets",
+        type=positive_int,
+        default=10,
+        metavar="N",
+        help="random networks per topology; default: %(default)s (the paper)",
+    )
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    parser.add_argument("--seed", type=int, default=0, metavar="N",
-                        help="seed of the random networks and of the random criterion; "
-                        "default: %(default)s")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        metavar="N",
+        help="seed of the random networks and of the random criterion; default: %(default)s",
+    )
     add_json_argument(parser)
     parser.set_defaults(func=run)
 
@@ -45,15 +54,22 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise VsrInputError(f"--seed must be >= 0: got {args.seed}")
     # tqdm's own rule for "a few seconds": nothing is drawn before `delay`, or off a terminal.
-    with tqdm(total=1, desc="vsr static", unit="param", unit_scale=True, delay=2.0,
-              file=sys.stderr, disable=None, leave=False) as bar:
+    with tqdm(
+        total=1,
+        desc="vsr static",
+        unit="param",
+        unit_scale=True,
+        delay=2.0,
+        file=sys.stderr,
+        disable=None,
+        leave=False,
+    ) as bar:
 
         def progress(done: int, total: int) -> None:
             bar.total = total
             bar.update(done - bar.n)
 
-        summary = static_experiment(args.out, n_nets=args.nets, seed=args.seed,
-                                    progress=progress)
+        summary = static_experiment(args.out, n_nets=args.nets, seed=args.seed, progress=progress)
     if args.json:
         print_json(summary)
     else:

@@ -35,8 +35,8 @@ from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 NEURAL = ("centralized", "homo-distributed", "hetero-distributed")
-#: Start of the pre-pruning velocity window (EXPERIMENTS.md RQ3: pre-pruning is 5–20 s of life);
-#: 0 when pruning comes earlier.
+#:  Start of the pre-pruning velocity window (docs/experiments.md RQ3: pre-pruning is 5–20 s of
+#: life); 0 when pruning comes earlier.
 PRE_PRUNING_START_S = 5.0
 
 
@@ -84,11 +84,14 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
     to the others: a genome file supplies its architecture, morphology, sensors, layers, nc and
     pruning; homo-distributed uses the ``uniform`` sensors.
     """
+
     def setting(name: str) -> Any:
         return settings.get(name, EPISODE_DEFAULTS[name])
 
-    values = {name: setting(name) for name in
-              ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune")}
+    values = {
+        name: setting(name)
+        for name in ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune")
+    }
     genome = setting("genome")
     if genome is not None and not is_random_genome(genome):
         if "controller" in given and values["controller"] not in NEURAL:
@@ -104,8 +107,11 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
                 f"{config.architecture!r} (not {values['controller']!r})"
             )
         from_file = {
-            "controller": config.architecture, "morphology": config.morphology.to_grid_string(),
-            "sensors": config.sensors, "layers": config.layers, "nc": config.nc,
+            "controller": config.architecture,
+            "morphology": config.morphology.to_grid_string(),
+            "sensors": config.sensors,
+            "layers": config.layers,
+            "nc": config.nc,
         }
         if config.prune is not None:
             from_file |= {"prune": str(config.prune), "t_prune": config.t_prune_s}
@@ -116,8 +122,10 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
                 values[key] = value
     controller = values["controller"]
     if controller in NEURAL:
-        if controller == "homo-distributed" and "sensors" not in given and (
-            genome is None or is_random_genome(genome)
+        if (
+            controller == "homo-distributed"
+            and "sensors" not in given
+            and (genome is None or is_random_genome(genome))
         ):
             values["sensors"] = "uniform"
     else:
@@ -183,13 +191,19 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
 def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
     """The episode flags worth storing in a bag (with the genome's θ inline: reproducible)."""
     meta: dict = {
-        "controller": spec.controller, "duration": spec.duration_s, "t_start": spec.t_start_s,
-        "seed": spec.seed, "substeps": spec.substeps,
+        "controller": spec.controller,
+        "duration": spec.duration_s,
+        "t_start": spec.t_start_s,
+        "seed": spec.seed,
+        "substeps": spec.substeps,
     }
     if spec.neural:
         meta |= {
-            "layers": spec.layers, "nc": spec.nc, "signal_update": spec.signal_update,
-            "genome": spec.genome or f"random:{spec.seed}", "prune": spec.prune,
+            "layers": spec.layers,
+            "nc": spec.nc,
+            "signal_update": spec.signal_update,
+            "genome": spec.genome or f"random:{spec.seed}",
+            "prune": spec.prune,
             "t_prune": spec.t_prune_s if spec.prune else None,
             "theta": None if genome is None else [float(v) for v in genome.theta],
         }
@@ -208,8 +222,11 @@ def controller_config(
 ) -> ControllerConfig:
     """What θ parametrises in ``spec``'s neural controller (the configuration a genome stores)."""
     return ControllerConfig(
-        architecture=spec.controller, morphology=morphology, sensors=sensors.name,
-        layers=spec.layers, nc=spec.nc,
+        architecture=spec.controller,
+        morphology=morphology,
+        sensors=sensors.name,
+        layers=spec.layers,
+        nc=spec.nc,
         prune=None if spec.prune is None else parse_prune_spec(spec.prune),
         t_prune_s=spec.t_prune_s,
     )
@@ -231,8 +248,16 @@ def build_neural_controller(
     config = controller_config(spec, morphology, sensors)
     genome = resolve_genome(spec.genome or f"random:{spec.seed}", config)
     controller = build_controller(
-        spec.controller, morphology, sensors, spec.layers, spec.nc, genome.theta,
-        prune=config.prune, t_prune_s=spec.t_prune_s, seed=spec.seed, on_prune=on_prune,
+        spec.controller,
+        morphology,
+        sensors,
+        spec.layers,
+        spec.nc,
+        genome.theta,
+        prune=config.prune,
+        t_prune_s=spec.t_prune_s,
+        seed=spec.seed,
+        on_prune=on_prune,
         signal_update=spec.signal_update,
     )
     return controller, genome

@@ -108,15 +108,23 @@ class ESState:
     def to_arrays(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         """Arrays and JSON-able scalars, for a checkpoint (float64 arrays round-trip exactly)."""
         arrays = {"population": self.population, "fitness": self.fitness}
-        meta = {"rng_state": self.rng_state, "generation": self.generation,
-                "evaluations": self.evaluations}
+        meta = {
+            "rng_state": self.rng_state,
+            "generation": self.generation,
+            "evaluations": self.evaluations,
+        }
         return arrays, meta
 
     @classmethod
     def from_arrays(cls, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> ESState:
         """Inverse of :meth:`to_arrays`."""
-        return cls(_frozen(arrays["population"]), _frozen(arrays["fitness"]),
-                   meta["rng_state"], int(meta["generation"]), int(meta["evaluations"]))
+        return cls(
+            _frozen(arrays["population"]),
+            _frozen(arrays["fitness"]),
+            meta["rng_state"],
+            int(meta["generation"]),
+            int(meta["evaluations"]),
+        )
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -143,8 +151,7 @@ class EvolutionStrategy:
         """The state before generation 0: an empty population and the seeded RNG."""
         rng = np.random.default_rng(seed)
         empty = _frozen(np.full((self.params.n_pop, self.n_params), np.nan))
-        return ESState(empty, _frozen(np.full(self.params.n_pop, np.nan)),
-                       rng.bit_generator.state)
+        return ESState(empty, _frozen(np.full(self.params.n_pop, np.nan)), rng.bit_generator.state)
 
     def ask(self, state: ESState) -> tuple[np.ndarray, ESState]:
         """The next population to evaluate (all ``n_pop`` rows cost one evaluation each), and the
@@ -170,10 +177,15 @@ class EvolutionStrategy:
         population = _frozen(population)
         fitness = _frozen(np.asarray(fitness, dtype=np.float64).reshape(-1))
         if population.shape != (self.params.n_pop, self.n_params):
-            raise ValueError(f"population must be {(self.params.n_pop, self.n_params)}: got "
-                             f"{population.shape}")
+            raise ValueError(
+                f"population must be {(self.params.n_pop, self.n_params)}: got {population.shape}"
+            )
         if fitness.shape != (self.params.n_pop,):
             raise ValueError(f"need {self.params.n_pop} fitness values: got {fitness.shape}")
-        return replace(state, population=population, fitness=fitness,
-                       generation=state.generation + 1,
-                       evaluations=state.evaluations + self.params.n_pop)
+        return replace(
+            state,
+            population=population,
+            fitness=fitness,
+            generation=state.generation + 1,
+            evaluations=state.evaluations + self.params.n_pop,
+        )

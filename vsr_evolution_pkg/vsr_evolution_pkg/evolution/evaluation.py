@@ -96,8 +96,15 @@ class PopulationEvaluator:
         spec = self.spec
         terrains = [build_terrain(spec.terrain, seed=s) for s in seeds]
         controller = build_controller(
-            spec.controller, self.morphology, self.sensors, spec.layers, spec.nc, thetas,
-            prune=self.config.prune, t_prune_s=spec.t_prune_s, seed=seeds,
+            spec.controller,
+            self.morphology,
+            self.sensors,
+            spec.layers,
+            spec.nc,
+            thetas,
+            prune=self.config.prune,
+            t_prune_s=spec.t_prune_s,
+            seed=seeds,
             signal_update=spec.signal_update,
         )
         world = BatchWorld(self.morphology, self.sensors, terrains, self.options)
@@ -109,8 +116,11 @@ class PopulationEvaluator:
             pre, post = pruning_windows(spec.t_prune_s, float(result.t[-1]))
             vx_pre, vx_post = _window_velocity(result, pre), _window_velocity(result, post)
         return PopulationEvaluation(
-            fitness=fitness, vx_pre=vx_pre, vx_post=vx_post,
-            terrains=tuple(t.name for t in terrains), seeds=tuple(seeds),
+            fitness=fitness,
+            vx_pre=vx_pre,
+            vx_post=vx_post,
+            terrains=tuple(t.name for t in terrains),
+            seeds=tuple(seeds),
             wall_s=result.wall_s,
         )
 

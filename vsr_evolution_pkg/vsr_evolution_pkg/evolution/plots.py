@@ -18,8 +18,13 @@ def plot_history(history_csv: Path, out: Path, title: str = "") -> Path:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     for key, style in (("best", "-"), ("median", "--"), ("worst", ":")):
-        ax.plot(gens, [float(r[key]) for r in rows], style, label=key, marker="." if len(
-            gens) < 30 else None)
+        ax.plot(
+            gens,
+            [float(r[key]) for r in rows],
+            style,
+            label=key,
+            marker="." if len(gens) < 30 else None,
+        )
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness v_x (m/s)")
     ax.set_title(title or f"{Path(history_csv).parent.name}: fitness per generation")

@@ -1,7 +1,7 @@
 """One evolutionary run (``vsr evolve``): the ES of :mod:`.es` on the fitness of :mod:`.evaluation`,
 with its run directory, a checkpoint every generation and a bit-identical ``--resume``.
 
-Run directory (INTERFACES.md, "Files")::
+Run directory (docs/interfaces.md, "Files")::
 
     config.yaml      the resolved configuration (keys = ``vsr evolve`` flag names; --config-able)
     history.csv      one row per generation: generation, evaluations, best, median, mean, worst,
@@ -64,17 +64,35 @@ __all__ = [
 CHECKPOINT = "checkpoint.npz"
 CHECKPOINT_FORMAT = "vsr-es-checkpoint"
 CHECKPOINT_VERSION = 1
-HISTORY_COLUMNS = ("generation", "evaluations", "best", "median", "mean", "worst",
-                   "best_vx_pre", "best_vx_post", "best_terrain", "wall_s")
+HISTORY_COLUMNS = (
+    "generation",
+    "evaluations",
+    "best",
+    "median",
+    "mean",
+    "worst",
+    "best_vx_pre",
+    "best_vx_post",
+    "best_terrain",
+    "wall_s",
+)
 #: Mixed into the per-generation evaluation-seed generator, apart from the ES's own stream.
 _EVAL_STREAM = 0x5EEDE7A1
 
 #: EpisodeSpec field -> ``vsr evolve`` flag name, for config.yaml (the result-determining ones).
 _EPISODE_KEYS = {
-    "morphology": "morphology", "sensors": "sensors", "terrain": "terrain",
-    "duration_s": "duration", "controller": "controller", "layers": "layers", "nc": "nc",
-    "signal_update": "signal-update", "prune": "prune", "t_prune_s": "t-prune",
-    "t_start_s": "t-start", "seed": "seed",
+    "morphology": "morphology",
+    "sensors": "sensors",
+    "terrain": "terrain",
+    "duration_s": "duration",
+    "controller": "controller",
+    "layers": "layers",
+    "nc": "nc",
+    "signal_update": "signal-update",
+    "prune": "prune",
+    "t_prune_s": "t-prune",
+    "t_start_s": "t-start",
+    "seed": "seed",
 }
 
 
@@ -110,8 +128,9 @@ class EvolutionConfig:
             )
 
     @classmethod
-    def from_budget(cls, episode: EpisodeSpec, es: ESParams, gens: int | None,
-                    evals: int | None) -> EvolutionConfig:
+    def from_budget(
+        cls, episode: EpisodeSpec, es: ESParams, gens: int | None, evals: int | None
+    ) -> EvolutionConfig:
         """The run for ``--gens`` or ``--evals`` (at most one; neither: the paper's 416)."""
         if gens is not None and evals is not None:
             raise VsrInputError("give either --gens or --evals, not both")
@@ -122,16 +141,18 @@ class EvolutionConfig:
         return cls(episode, es, 416 if gens is None else gens)
 
     @classmethod
-    def from_settings(cls, settings: Mapping[str, Any], where: str = "",
-                      spell: Callable[[str], str] = str) -> EvolutionConfig:
+    def from_settings(
+        cls, settings: Mapping[str, Any], where: str = "", spell: Callable[[str], str] = str
+    ) -> EvolutionConfig:
         """The run of ``settings`` (:data:`~.settings.RUN_SETTINGS`, checked, errors naming
         them as ``spell`` spells them; a missing one takes its default; ``out`` is not part of
         the run)."""
         given = {k: v for k, v in check_settings(settings, where, spell).items() if v is not None}
         values = {k: s.default for k, s in RUN_SETTINGS.items() if s.default is not None} | given
         es = ESParams(n_pop=values["pop"], sigma=values["sigma"])
-        return cls.from_budget(episode_spec(values, given=set(given)), es, values.get("gens"),
-                               values.get("evals"))
+        return cls.from_budget(
+            episode_spec(values, given=set(given)), es, values.get("gens"), values.get("evals")
+        )
 
     @property
     def total_evaluations(self) -> int:
@@ -171,12 +192,23 @@ def _save_checkpoint(path: Path, ckpt: _Checkpoint, config_hash: str) -> None:
     arrays, es_meta = ckpt.state.to_arrays()
     ev = ckpt.evaluation
     meta = {
-        "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "config_hash": config_hash,
-        "es": es_meta, "terrains": list(ev.terrains), "seeds": list(ev.seeds),
-        "eval_wall_s": ev.wall_s, "history": ckpt.history, "wall_s": ckpt.wall_s,
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "config_hash": config_hash,
+        "es": es_meta,
+        "terrains": list(ev.terrains),
+        "seeds": list(ev.seeds),
+        "eval_wall_s": ev.wall_s,
+        "history": ckpt.history,
+        "wall_s": ckpt.wall_s,
     }
-    payload = {**arrays, "fitness_eval": ev.fitness, "vx_pre": ev.vx_pre,
-               "vx_post": ev.vx_post, "meta": np.array(json.dumps(meta))}
+    payload = {
+        **arrays,
+        "fitness_eval": ev.fitness,
+        "vx_pre": ev.vx_pre,
+        "vx_post": ev.vx_post,
+        "meta": np.array(json.dumps(meta)),
+    }
     atomic_write(path, lambda fh: np.savez(fh, **payload), mode="wb")
 
 
@@ -204,8 +236,11 @@ def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
     try:
         state = ESState.from_arrays(arrays, meta["es"])
         evaluation = PopulationEvaluation(
-            fitness=arrays["fitness_eval"], vx_pre=arrays["vx_pre"], vx_post=arrays["vx_post"],
-            terrains=tuple(meta["terrains"]), seeds=tuple(int(s) for s in meta["seeds"]),
+            fitness=arrays["fitness_eval"],
+            vx_pre=arrays["vx_pre"],
+            vx_post=arrays["vx_post"],
+            terrains=tuple(meta["terrains"]),
+            seeds=tuple(int(s) for s in meta["seeds"]),
             wall_s=float(meta["eval_wall_s"]),
         )
         return _Checkpoint(state, evaluation, list(meta["history"]), float(meta["wall_s"]))
@@ -216,12 +251,25 @@ def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
 def _history_row(state: ESState, ev: PopulationEvaluation, wall_s: float) -> dict[str, Any]:
     f = state.fitness[np.isfinite(state.fitness)]
     b = state.best_index
-    stats = (float(np.max(f)), float(np.median(f)), float(np.mean(f)), float(np.min(f))) \
-        if f.size else (math.nan,) * 4
-    return dict(zip(HISTORY_COLUMNS, (
-        state.generation, state.evaluations, *stats, float(ev.vx_pre[b]), float(ev.vx_post[b]),
-        ev.terrains[b], round(wall_s, 3),
-    )))
+    stats = (
+        (float(np.max(f)), float(np.median(f)), float(np.mean(f)), float(np.min(f)))
+        if f.size
+        else (math.nan,) * 4
+    )
+    return dict(
+        zip(
+            HISTORY_COLUMNS,
+            (
+                state.generation,
+                state.evaluations,
+                *stats,
+                float(ev.vx_pre[b]),
+                float(ev.vx_post[b]),
+                ev.terrains[b],
+                round(wall_s, 3),
+            ),
+        )
+    )
 
 
 def _write_history(path: Path, rows: list[dict[str, Any]]) -> None:
@@ -229,24 +277,40 @@ def _write_history(path: Path, rows: list[dict[str, Any]]) -> None:
         writer = csv.DictWriter(fh, fieldnames=HISTORY_COLUMNS, lineterminator="\n")
         writer.writeheader()
         for row in rows:
-            writer.writerow({k: ("" if isinstance(v, float) and math.isnan(v) else
-                                 repr(v) if isinstance(v, float) else v)
-                             for k, v in row.items()})
+            writer.writerow(
+                {
+                    k: (
+                        ""
+                        if isinstance(v, float) and math.isnan(v)
+                        else repr(v)
+                        if isinstance(v, float)
+                        else v
+                    )
+                    for k, v in row.items()
+                }
+            )
+
     atomic_write(path, write)
 
 
-def _best_genome(evaluator: Evaluator, config: EvolutionConfig, ckpt: _Checkpoint
-                 ) -> Genome:
+def _best_genome(evaluator: Evaluator, config: EvolutionConfig, ckpt: _Checkpoint) -> Genome:
     state, ev = ckpt.state, ckpt.evaluation
     b = state.best_index
+
     def number(x: float) -> float | None:
         return float(x) if math.isfinite(x) else None
+
     metadata = {
-        "fitness": number(state.best_fitness), "vx_pre": number(ev.vx_pre[b]),
-        "vx_post": number(ev.vx_post[b]), "generation": state.generation,
-        "evaluations": state.evaluations, "evaluation_seed": ev.seeds[b],
-        "terrain": ev.terrains[b], "t_start": config.episode.t_start_s,
-        "duration": config.episode.duration_s, "run_seed": config.episode.seed,
+        "fitness": number(state.best_fitness),
+        "vx_pre": number(ev.vx_pre[b]),
+        "vx_post": number(ev.vx_post[b]),
+        "generation": state.generation,
+        "evaluations": state.evaluations,
+        "evaluation_seed": ev.seeds[b],
+        "terrain": ev.terrains[b],
+        "t_start": config.episode.t_start_s,
+        "duration": config.episode.duration_s,
+        "run_seed": config.episode.seed,
     }
     return Genome(evaluator.config, state.best_theta, metadata)
 
@@ -329,23 +393,39 @@ def run_evolution(
             if on_generation is not None:
                 on_generation(history[-1] | {"total_generations": config.generations})
             if bar is not None:
-                bar.set_postfix(evals=state.evaluations, best=f"{state.best_fitness:.4f}",
-                                refresh=False)
+                bar.set_postfix(
+                    evals=state.evaluations, best=f"{state.best_fitness:.4f}", refresh=False
+                )
                 bar.update(1)
     finally:
         if bar is not None:
             bar.close()
     if ckpt is None:  # stopped before generation 0 ended: nothing to report yet
-        return {"out": str(out), "generations": -1, "evaluations": 0, "best": None,
-                "best_vx_pre": None, "best_vx_post": None, "params": evaluator.n_params,
-                "wall_s": 0.0, "best_genome": None, "stopped": stopped, "backend": backend}
+        return {
+            "out": str(out),
+            "generations": -1,
+            "evaluations": 0,
+            "best": None,
+            "best_vx_pre": None,
+            "best_vx_post": None,
+            "params": evaluator.n_params,
+            "wall_s": 0.0,
+            "best_genome": None,
+            "stopped": stopped,
+            "backend": backend,
+        }
     return {
-        "out": str(out), "generations": state.generation, "evaluations": state.evaluations,
+        "out": str(out),
+        "generations": state.generation,
+        "evaluations": state.evaluations,
         "best": ckpt.history[-1]["best"] if ckpt.history else None,
         "best_vx_pre": ckpt.history[-1]["best_vx_pre"] if ckpt.history else None,
         "best_vx_post": ckpt.history[-1]["best_vx_post"] if ckpt.history else None,
-        "params": evaluator.n_params, "wall_s": ckpt.wall_s,
-        "best_genome": str(out / "best.json"), "stopped": stopped, "backend": backend,
+        "params": evaluator.n_params,
+        "wall_s": ckpt.wall_s,
+        "best_genome": str(out / "best.json"),
+        "stopped": stopped,
+        "backend": backend,
     }
 
 
@@ -355,10 +435,15 @@ def _progress_bar(config: EvolutionConfig, state: ESState, *, enabled: bool) -> 
         return None
     from tqdm import tqdm
 
-    bar = tqdm(total=config.generations + 1, initial=state.generation + 1, unit="gen",
-               desc="evolve", file=sys.stderr, dynamic_ncols=True)
+    bar = tqdm(
+        total=config.generations + 1,
+        initial=state.generation + 1,
+        unit="gen",
+        desc="evolve",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
     if state.generation >= 0:
         with contextlib.suppress(Exception):
             bar.set_postfix(evals=state.evaluations, best=f"{state.best_fitness:.4f}")
     return bar
-

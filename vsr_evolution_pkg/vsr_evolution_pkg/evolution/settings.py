@@ -65,16 +65,25 @@ _E = EPISODE_DEFAULTS
 #: Every setting of an evolutionary run (``vsr evolve``; the evolution node's parameters).
 RUN_SETTINGS: dict[str, Setting] = {
     "morphology": Setting(str, _E["morphology"], "robot shape, e.g. biped-4x3, worm-5x2"),
-    "sensors": Setting(str, None, "sensor configuration of the voxels; default: "
-                       f"{_E['sensors']}, uniform for homo-distributed"),
+    "sensors": Setting(
+        str,
+        None,
+        "sensor configuration of the voxels; default: "
+        f"{_E['sensors']}, uniform for homo-distributed",
+    ),
     "terrain": Setting(str, "hilly-1-10-rnd", "terrain of the fitness episodes"),
     "duration": Setting(float, _E["duration"], "episode length t_f, s", 0.0, open=True),
-    "controller": Setting(str, _E["controller"], "architecture: centralized, homo-distributed "
-                          "or hetero-distributed"),
+    "controller": Setting(
+        str, _E["controller"], "architecture: centralized, homo-distributed or hetero-distributed"
+    ),
     "layers": Setting(int, _E["layers"], "hidden layers of the MLP(s)", 0),
     "nc": Setting(int, _E["nc"], "communication channels per side (distributed)", 0),
-    "signal_update": Setting(str, _E["signal_update"], "distributed controllers' channel update",
-                             choices=("delayed", "in-place")),
+    "signal_update": Setting(
+        str,
+        _E["signal_update"],
+        "distributed controllers' channel update",
+        choices=("delayed", "in-place"),
+    ),
     "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
     "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),
     "t_start": Setting(float, _E["t_start"], "start of the fitness window t_i, s", 0.0),
@@ -97,21 +106,23 @@ def as_flag(name: str) -> str:
     return "--" + name.replace("_", "-")
 
 
-def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str], str] = str
-                  ) -> Any:
+def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str], str] = str) -> Any:
     """``value`` as setting ``name`` takes it, or a :class:`VsrInputError` naming the setting
     (spelled by ``spell``, e.g. :func:`as_flag`) and ``where`` it was given."""
     at = f" in {where}" if where else ""
     if name not in RUN_SETTINGS:
-        raise VsrInputError(f"unknown key {spell(name)!r}{at}: allowed are "
-                            + ", ".join(spell(n) for n in RUN_SETTINGS))
+        raise VsrInputError(
+            f"unknown key {spell(name)!r}{at}: allowed are "
+            + ", ".join(spell(n) for n in RUN_SETTINGS)
+        )
     setting = RUN_SETTINGS[name]
     if value is None:
         return None
     if isinstance(value, dict | list | tuple):
         raise VsrInputError(f"{spell(name)}{at} must be a single value: got {value!r}")
-    bad = VsrInputError(f"bad {spell(name)} {value!r}{at} ({setting.help}): allowed is "
-                        f"{setting.allowed()}")
+    bad = VsrInputError(
+        f"bad {spell(name)} {value!r}{at} ({setting.help}): allowed is {setting.allowed()}"
+    )
     if setting.kind is str:
         if not isinstance(value, str) or (setting.choices and value not in setting.choices):
             raise bad
@@ -121,17 +132,22 @@ def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str],
     if setting.kind is int and not float(value).is_integer():
         raise bad
     number = setting.kind(value)
-    if not math.isfinite(number) or (setting.minimum is not None and (
-            number < setting.minimum or (setting.open and number == setting.minimum))):
+    if not math.isfinite(number) or (
+        setting.minimum is not None
+        and (number < setting.minimum or (setting.open and number == setting.minimum))
+    ):
         raise bad
     return number
 
 
-def check_settings(settings: Mapping[Any, Any], where: str = "",
-                   spell: Callable[[str], str] = str) -> dict[str, Any]:
+def check_settings(
+    settings: Mapping[Any, Any], where: str = "", spell: Callable[[str], str] = str
+) -> dict[str, Any]:
     """Every key and value of ``settings`` checked; keys in setting spelling."""
-    return {setting_name(k): check_setting(setting_name(k), v, where, spell)
-            for k, v in settings.items()}
+    return {
+        setting_name(k): check_setting(setting_name(k), v, where, spell)
+        for k, v in settings.items()
+    }
 
 
 def read_settings(path: str | Path, where: str | None = None) -> dict[str, Any]:

@@ -23,7 +23,7 @@ Figures 14–15: rq3's bests recorded on flat terrain and analysed by
 :func:`vsr_evolution_pkg.analysis.behaviour.analyze`). The re-assessments live in
 :mod:`.reassess`, the tables and figures in :mod:`.reports`.
 
-Scales change budgets only, never the protocol: ``paper`` is EXPERIMENTS.md's (n_pop 48, 416
+Scales change budgets only, never the protocol: ``paper`` is docs/experiments.md's (n_pop 48, 416
 generations, 10 seeds, 60 s, t_i = t_p = 20 s; life-long t_i = 5 s), ``smoke`` is minutes on a
 laptop, ``test`` seconds (for the test suite); every time keeps the paper's ratios to t_f.
 
@@ -68,6 +68,7 @@ __all__ = [
     "run_campaign",
 ]
 
+
 # ------------------------------------------------------------------------------------ one run
 @dataclass(frozen=True)
 class RunTask:
@@ -80,9 +81,15 @@ class RunTask:
 
 
 def _result_hash(task: RunTask) -> str:
-    text = json.dumps({"config": task.run.config(task.scale).result_hash(),
-                       "generations": task.scale.generations, "reassess": list(task.reassess),
-                       "scale": asdict(task.scale)}, sort_keys=True)
+    text = json.dumps(
+        {
+            "config": task.run.config(task.scale).result_hash(),
+            "generations": task.scale.generations,
+            "reassess": list(task.reassess),
+            "scale": asdict(task.scale),
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -109,12 +116,17 @@ def execute_run(task: RunTask) -> dict[str, Any]:
     run_dir = Path(task.run_dir)
     summary = run_evolution(task.run.config(task.scale), run_dir, resume=True, progress=False)
     result: dict[str, Any] = {
-        "hash": _result_hash(task), **task.run.identity(),
-        "best": summary["best"], "vx_pre": summary["best_vx_pre"],
-        "vx_post": summary["best_vx_post"], "generations": summary["generations"],
-        "evaluations": summary["evaluations"], "wall_s": summary["wall_s"],
-        "reassess": {kind: REASSESSMENTS[kind](task.run, task.scale, run_dir)
-                     for kind in task.reassess},
+        "hash": _result_hash(task),
+        **task.run.identity(),
+        "best": summary["best"],
+        "vx_pre": summary["best_vx_pre"],
+        "vx_post": summary["best_vx_post"],
+        "generations": summary["generations"],
+        "evaluations": summary["evaluations"],
+        "wall_s": summary["wall_s"],
+        "reassess": {
+            kind: REASSESSMENTS[kind](task.run, task.scale, run_dir) for kind in task.reassess
+        },
     }
     write_json(run_dir / RESULT, result)
     return json.loads((run_dir / RESULT).read_text())
@@ -144,50 +156,76 @@ class Campaign:
         return getattr(reports, f"aggregate_{self.aggregate}")
 
 
-
-
 def _rq3_runs(scale: Scale) -> list[RunSpec]:
     """§5.4: centralized, one hidden layer, biped; t_i = t_p (rq1's runs) and life-long."""
-    return [run for fitness in FITNESS
-            for run in grid_runs(scale, ("centralized",), layers=(1,), fitness=fitness)]
+    return [
+        run
+        for fitness in FITNESS
+        for run in grid_runs(scale, ("centralized",), layers=(1,), fitness=fitness)
+    ]
 
 
 CAMPAIGNS: dict[str, Campaign] = {
     "static": Campaign(
-        "static", "§5.1 (Figures 4 and 5): pruning on static, disembodied random networks: "
+        "static",
+        "§5.1 (Figures 4 and 5): pruning on static, disembodied random networks: "
         "9 topologies x nets x 3 scopes x 5 criteria x rates; e vs rho; Mann-Whitney U of each "
-        "criterion vs random", lambda scale: [], aggregate="static", evolves=False),
+        "criterion vs random",
+        lambda scale: [],
+        aggregate="static",
+        evolves=False,
+    ),
     "rq1": Campaign(
-        "rq1", "§5.2 RQ1 (Figure 6): 3 architectures x 3 topologies x (3 criteria x 4 rates + "
+        "rq1",
+        "§5.2 RQ1 (Figure 6): 3 architectures x 3 topologies x (3 criteria x 4 rates + "
         "baseline) x seeds, biped; best fitness vs rho, Mann-Whitney U vs the baseline",
-        lambda scale: grid_runs(scale, scale.architectures), aggregate="rq1"),
+        lambda scale: grid_runs(scale, scale.architectures),
+        aggregate="rq1",
+    ),
     "rq1-worm": Campaign(
-        "rq1-worm", f"§5.2.2 (Figure 7): centralized, 3 topologies x 13 variants x seeds on the "
+        "rq1-worm",
+        f"§5.2.2 (Figure 7): centralized, 3 topologies x 13 variants x seeds on the "
         f"worm ({WORM}), beside rq1's centralized biped runs (reused with --runs-from); best "
         "fitness vs rho per morphology, Mann-Whitney U vs the baseline",
-        lambda scale: (grid_runs(scale, ("centralized",))
-                       + grid_runs(scale, ("centralized",), morphology=WORM)),
-        aggregate="rq1_worm"),
+        lambda scale: (
+            grid_runs(scale, ("centralized",)) + grid_runs(scale, ("centralized",), morphology=WORM)
+        ),
+        aggregate="rq1_worm",
+    ),
     "post-pruning": Campaign(
-        "post-pruning", "§5.2.3 (Figure 8): the centralized biped bests re-assessed on a new "
+        "post-pruning",
+        "§5.2.3 (Figure 8): the centralized biped bests re-assessed on a new "
         "random hilly terrain; those evolved without pruning also pruned at t_p with every "
         "variant; evolved-with vs evolved-without pruning per rho",
-        lambda scale: grid_runs(scale, ("centralized",)), reassess=("post-pruning",),
-        aggregate="post_pruning"),
+        lambda scale: grid_runs(scale, ("centralized",)),
+        reassess=("post-pruning",),
+        aggregate="post_pruning",
+    ),
     "rq2": Campaign(
-        "rq2", "§5.3 RQ2 (Figure 10): the RQ1 bests re-assessed, with their own pruning, on the "
+        "rq2",
+        "§5.3 RQ2 (Figure 10): the RQ1 bests re-assessed, with their own pruning, on the "
         "17 terrains; mean v_x vs rho, Mann-Whitney U vs the baseline",
-        lambda scale: grid_runs(scale, scale.architectures), reassess=("terrains",),
-        aggregate="rq2"),
+        lambda scale: grid_runs(scale, scale.architectures),
+        reassess=("terrains",),
+        aggregate="rq2",
+    ),
     "rq3": Campaign(
-        "rq3", "§5.4 RQ3 (Figures 11-13): centralized, 1 hidden layer, biped, evolved with "
+        "rq3",
+        "§5.4 RQ3 (Figures 11-13): centralized, 1 hidden layer, biped, evolved with "
         "t_i = t_p (rq1's runs) and with the life-long fitness t_i = t_p / 4 (5 s of 60); "
         "fitness, pre/post-pruning v_x, 17-terrain re-assessment vs rho",
-        _rq3_runs, reassess=("terrains", "phases"), aggregate="rq3"),
+        _rq3_runs,
+        reassess=("terrains", "phases"),
+        aggregate="rq3",
+    ),
     "behaviour": Campaign(
-        "behaviour", "§5.5 (Figures 14 and 15): rq3's runs re-assessed on flat terrain into a "
+        "behaviour",
+        "§5.5 (Figures 14 and 15): rq3's runs re-assessed on flat terrain into a "
         "bag each; behaviour features before/after pruning, PCA, scatter per criterion x rho",
-        _rq3_runs, reassess=("behaviour",), aggregate="behaviour"),
+        _rq3_runs,
+        reassess=("behaviour",),
+        aggregate="behaviour",
+    ),
 }
 
 
@@ -202,9 +240,11 @@ def check_runs_from(sources: Sequence[str | Path], out: Path) -> list[Path]:
     for src in sources:
         path = Path(src).absolute()
         if not ((path / "campaign.json").is_file() and (path / "runs").is_dir()):
-            raise VsrInputError(f"--runs-from {str(src)!r} is not a campaign directory (no "
-                                "campaign.json and runs/ in it): allowed are --out directories "
-                                "of vsr campaign")
+            raise VsrInputError(
+                f"--runs-from {str(src)!r} is not a campaign directory (no "
+                "campaign.json and runs/ in it): allowed are --out directories "
+                "of vsr campaign"
+            )
         if path == out:
             raise VsrInputError(f"--runs-from {str(src)!r} is the --out directory itself")
         dirs.append(path)
@@ -223,11 +263,14 @@ def _same_evolution(task: RunTask, src: Path) -> bool:
     except (OSError, ValueError, yaml.YAMLError):
         return False
     want = task.run.config(task.scale)
-    return (isinstance(done, dict) and done.get("run_id") == task.run.run_id
-            and done.get("seed") == task.run.seed
-            and done.get("generations") == want.generations
-            and config == json.loads(json.dumps(want.to_dict()))
-            and (src / CHECKPOINT).is_file())
+    return (
+        isinstance(done, dict)
+        and done.get("run_id") == task.run.run_id
+        and done.get("seed") == task.run.seed
+        and done.get("generations") == want.generations
+        and config == json.loads(json.dumps(want.to_dict()))
+        and (src / CHECKPOINT).is_file()
+    )
 
 
 def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> int:
@@ -243,8 +286,14 @@ def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> int:
         dest = Path(task.run_dir)
         if (dest / CHECKPOINT).exists() or load_finished(task) is not None:
             continue  # started or done here: its own checkpoint wins
-        src = next((s / "runs" / task.run.run_id for s in sources
-                    if _same_evolution(task, s / "runs" / task.run.run_id)), None)
+        src = next(
+            (
+                s / "runs" / task.run.run_id
+                for s in sources
+                if _same_evolution(task, s / "runs" / task.run.run_id)
+            ),
+            None,
+        )
         if src is None:
             continue
         dest.mkdir(parents=True, exist_ok=True)
@@ -354,8 +403,9 @@ def _stop_workers(procs: list[Any], grace_s: float) -> None:
 
 
 @contextlib.contextmanager
-def _dask_client(workers: int, address: str | None, timeout_s: float, processes: bool
-                 ) -> Iterator[Any]:
+def _dask_client(
+    workers: int, address: str | None, timeout_s: float, processes: bool
+) -> Iterator[Any]:
     """A Dask client of the scheduler at ``address`` (or of a new LocalCluster); an unreachable
     scheduler is a one-line :class:`VsrInputError` after ``timeout_s``."""
     import logging
@@ -364,8 +414,12 @@ def _dask_client(workers: int, address: str | None, timeout_s: float, processes:
 
     cluster = None
     if address is None:
-        cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1,
-                               processes=processes, dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=max(1, workers),
+            threads_per_worker=1,
+            processes=processes,
+            dashboard_address=None,
+        )
     quiet = logging.getLogger("distributed")
     level = quiet.level
     quiet.setLevel(logging.CRITICAL)  # a failed connect logs tracebacks; the error says it all
@@ -375,9 +429,11 @@ def _dask_client(workers: int, address: str | None, timeout_s: float, processes:
         if cluster is not None:
             cluster.close()
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise VsrInputError(f"cannot reach the Dask scheduler at {address!r} within "
-                            f"{timeout_s:g} s ({first}); start one with `dask scheduler` or "
-                            "leave out --address for a local cluster") from None
+        raise VsrInputError(
+            f"cannot reach the Dask scheduler at {address!r} within "
+            f"{timeout_s:g} s ({first}); start one with `dask scheduler` or "
+            "leave out --address for a local cluster"
+        ) from None
     finally:
         quiet.setLevel(level)
     try:
@@ -394,8 +450,10 @@ def _dask(client: Any, tasks: list[RunTask], done: Callable[[dict[str, Any]], No
 
     # retries: a task whose worker died runs again and resumes from the run's checkpoint.
     # The key names the run directory too: two campaigns on one scheduler never share a task.
-    futures = [client.submit(execute_run, task, key=_task_key(task), pure=False, retries=3)
-               for task in tasks]
+    futures = [
+        client.submit(execute_run, task, key=_task_key(task), pure=False, retries=3)
+        for task in tasks
+    ]
     for future in as_completed(futures):
         done(future.result())
 
@@ -416,18 +474,31 @@ def _check_campaign_file(out: Path, name: str, scale: Scale) -> None:
         except ValueError:
             old = None
         if old != json.loads(json.dumps(record)):
-            what = "unreadable" if old is None else (
-                f"campaign {old.get('campaign')!r} at scale {old.get('scale', {}).get('name')!r}")
-            raise VsrInputError(f"--out {str(out)!r} holds another campaign ({what}); choose "
-                                "another --out (nothing was changed)")
+            what = "unreadable"
+            if old is not None:
+                scale_name = old.get("scale", {}).get("name")
+                what = f"campaign {old.get('campaign')!r} at scale {scale_name!r}"
+            raise VsrInputError(
+                f"--out {str(out)!r} holds another campaign ({what}); choose "
+                "another --out (nothing was changed)"
+            )
         return
     path.write_text(json.dumps(record, indent=1) + "\n")
 
 
-def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: str = "local",
-                 workers: int = 1, address: str | None = None, timeout_s: float = 10.0,
-                 dask_processes: bool = True, progress: bool = True,
-                 runs_from: Sequence[str | Path] = ()) -> dict[str, Any]:
+def run_campaign(
+    name: str,
+    scale: Scale | str,
+    out: str | Path,
+    *,
+    executor: str = "local",
+    workers: int = 1,
+    address: str | None = None,
+    timeout_s: float = 10.0,
+    dask_processes: bool = True,
+    progress: bool = True,
+    runs_from: Sequence[str | Path] = (),
+) -> dict[str, Any]:
     """Run (or resume) campaign ``name`` at ``scale`` into ``out``; aggregate; return a summary.
 
     ``executor``: "local" (``workers`` processes; 1 = in this process) or "dask" (``address``
@@ -453,10 +524,18 @@ def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: st
     _check_campaign_file(out, name, scale)
     if not campaign.evolves:
         summary = campaign.aggregator()(out, scale, [])
-        return {"campaign": name, "scale": scale.name, "out": str(out), "reused": 0,
-                "evolved": 0, **summary}
-    tasks = [RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess)
-             for run in campaign.runs(scale)]
+        return {
+            "campaign": name,
+            "scale": scale.name,
+            "out": str(out),
+            "reused": 0,
+            "evolved": 0,
+            **summary,
+        }
+    tasks = [
+        RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess)
+        for run in campaign.runs(scale)
+    ]
     reused = reuse_runs(tasks, sources)
     results: dict[str, dict[str, Any]] = {}
     todo = []
@@ -469,8 +548,7 @@ def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: st
     with contextlib.ExitStack() as stack:
         client = None
         if todo and executor == "dask":  # connect first: an unreachable scheduler fails fast
-            client = stack.enter_context(_dask_client(workers, address, timeout_s,
-                                                      dask_processes))
+            client = stack.enter_context(_dask_client(workers, address, timeout_s, dask_processes))
         bar = _bar(len(tasks), len(results), name, progress)
         if bar is not None:
             stack.callback(bar.close)
@@ -487,9 +565,17 @@ def run_campaign(name: str, scale: Scale | str, out: str | Path, *, executor: st
 
     ordered = [results[t.run.run_id] for t in tasks]
     summary = campaign.aggregator()(out, scale, ordered)
-    return {"campaign": name, "scale": scale.name, "out": str(out), "runs": len(tasks),
-            "skipped": len(tasks) - len(todo), "ran": len(todo), "reused": reused,
-            "evolved": len(todo) - reused, **summary}
+    return {
+        "campaign": name,
+        "scale": scale.name,
+        "out": str(out),
+        "runs": len(tasks),
+        "skipped": len(tasks) - len(todo),
+        "ran": len(todo),
+        "reused": reused,
+        "evolved": len(todo) - reused,
+        **summary,
+    }
 
 
 def _bar(total: int, initial: int, name: str, enabled: bool) -> Any:
@@ -499,8 +585,14 @@ def _bar(total: int, initial: int, name: str, enabled: bool) -> Any:
 
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="run", desc=f"campaign {name}",
-                file=sys.stderr, dynamic_ncols=True)
+    return tqdm(
+        total=total,
+        initial=initial,
+        unit="run",
+        desc=f"campaign {name}",
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
 
 
 def campaign_help() -> Iterable[str]:

@@ -15,8 +15,13 @@ import numpy as np
 
 __all__ = ["plot_grid", "plot_phases", "plot_post_pruning"]
 
-_COLOURS = {"weight": "tab:blue", "abs-signal-mean": "tab:orange", "random": "tab:green",
-            "signal-mean": "tab:red", "signal-variance": "tab:purple"}
+_COLOURS = {
+    "weight": "tab:blue",
+    "abs-signal-mean": "tab:orange",
+    "random": "tab:green",
+    "signal-mean": "tab:red",
+    "signal-variance": "tab:purple",
+}
 
 
 def _quartiles(values: Sequence[float]) -> tuple[float, float, float]:
@@ -41,8 +46,14 @@ def _figure(n_rows: int, n_cols: int) -> tuple[Any, Any]:
     return fig, axes
 
 
-def _line(ax: Any, xs: Sequence[float], groups: Sequence[Sequence[float]], label: str,
-          colour: str, style: str = "-") -> None:
+def _line(
+    ax: Any,
+    xs: Sequence[float],
+    groups: Sequence[Sequence[float]],
+    label: str,
+    colour: str,
+    style: str = "-",
+) -> None:
     q = np.array([_quartiles(g) for g in groups]).reshape(-1, 3)
     ax.plot(xs, q[:, 1], style, color=colour, marker="o", ms=3, label=label)
     ax.fill_between(xs, q[:, 0], q[:, 2], color=colour, alpha=0.2, lw=0)
@@ -61,9 +72,17 @@ def _panel_label(key: str | None, value: Any, scale: Any) -> str:
     return str(value)
 
 
-def plot_grid(rows: Sequence[dict[str, Any]], key: str, path: Path, scale: Any, *,
-              title: str, ylabel: str, row: str | None = "architecture", col: str = "layers"
-              ) -> None:
+def plot_grid(
+    rows: Sequence[dict[str, Any]],
+    key: str,
+    path: Path,
+    scale: Any,
+    *,
+    title: str,
+    ylabel: str,
+    row: str | None = "architecture",
+    col: str = "layers",
+) -> None:
     """Figures 6, 7, 10, 11, 13: ``key`` vs ρ, one panel row per value of column ``row``
     (architecture; morphology for Figure 7; None: one row), one panel column per value of
     ``col`` (topology; fitness definition for Figures 11 and 13), one line per criterion, the
@@ -83,8 +102,10 @@ def plot_grid(rows: Sequence[dict[str, Any]], key: str, path: Path, scale: Any, 
                 ax.axhline(med, color="black", lw=1, label="no pruning")
                 ax.axhspan(q1, q3, color="grey", alpha=0.2, lw=0)
             for c in criteria:
-                groups = [[_num(r[key]) for r in cell
-                           if r["criterion"] == c and float(r["rate"]) == rate] for rate in rates]
+                groups = [
+                    [_num(r[key]) for r in cell if r["criterion"] == c and float(r["rate"]) == rate]
+                    for rate in rates
+                ]
                 _line(ax, rates, groups, c, _COLOURS.get(c, "tab:gray"))
             parts = [_panel_label(row, rv, scale), _panel_label(col, cv, scale)]
             ax.set_title(", ".join(p for p in parts if p), fontsize=9)
@@ -118,17 +139,34 @@ def plot_phases(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
     fig.set_size_inches(8.0, 5.0)
     ax = axes[0][0]
     for c in criteria:
-        for key, style, when in (("reassess_vx_pre", "-", f"before ({a0:g}–{a1:g} s)"),
-                                 ("reassess_vx_post", "--", f"after ({b0:g}–{b1:g} s)")):
-            groups = [[_num(r[key]) for r in rows
-                       if (r["criterion"] == "none" if rate == 0 else
-                           r["criterion"] == c and float(r["rate"]) == rate)] for rate in rates]
+        for key, style, when in (
+            ("reassess_vx_pre", "-", f"before ({a0:g}–{a1:g} s)"),
+            ("reassess_vx_post", "--", f"after ({b0:g}–{b1:g} s)"),
+        ):
+            groups = [
+                [
+                    _num(r[key])
+                    for r in rows
+                    if (
+                        r["criterion"] == "none"
+                        if rate == 0
+                        else r["criterion"] == c and float(r["rate"]) == rate
+                    )
+                ]
+                for rate in rates
+            ]
             _line(ax, rates, groups, f"{c}, {when}", _COLOURS.get(c, "tab:gray"), style)
     ax.set_xlabel("pruning rate ρ")
     ax.set_ylabel("re-assessed v_x [m/s]")
     ax.grid(alpha=0.3)
-    _finish(fig, axes, path, "RQ3 (Figure 12): v_x before and after pruning, life-long fitness "
-            f"(t_i = {scale.t_life_start_s:g} s)\n{scale.describe()}", ncol=2)
+    _finish(
+        fig,
+        axes,
+        path,
+        "RQ3 (Figure 12): v_x before and after pruning, life-long fitness "
+        f"(t_i = {scale.t_life_start_s:g} s)\n{scale.describe()}",
+        ncol=2,
+    )
 
 
 def plot_post_pruning(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
@@ -136,25 +174,39 @@ def plot_post_pruning(rows: Sequence[dict[str, Any]], path: Path, scale: Any) ->
     evolved with pruning vs evolved without and pruned only at re-assessment (the unpruned
     re-assessment of the latter as a horizontal line)."""
     layers = sorted({int(r["layers"]) for r in rows})
-    criteria = list(dict.fromkeys(str(r["reassess_criterion"]) for r in rows
-                                  if r["reassess_criterion"] != "none"))
+    criteria = list(
+        dict.fromkeys(
+            str(r["reassess_criterion"]) for r in rows if r["reassess_criterion"] != "none"
+        )
+    )
     rates = sorted({float(r["reassess_rate"]) for r in rows if r["reassess_criterion"] != "none"})
     fig, axes = _figure(max(1, len(criteria)), len(layers))
     for i, c in enumerate(criteria):
         for j, n in enumerate(layers):
             ax = axes[i][j]
             cell = [r for r in rows if int(r["layers"]) == n]
-            unpruned = [_num(r["vx"]) for r in cell
-                        if r["criterion"] == "none" and r["reassess_criterion"] == "none"]
+            unpruned = [
+                _num(r["vx"])
+                for r in cell
+                if r["criterion"] == "none" and r["reassess_criterion"] == "none"
+            ]
             _, med, _ = _quartiles(unpruned)
             if math.isfinite(med):
                 ax.axhline(med, color="black", lw=1, label="evolved and assessed unpruned")
-            for evolved, label, colour in (("with", "evolved with pruning", "tab:blue"),
-                                           ("without", "evolved without pruning", "tab:red")):
-                groups = [[_num(r["vx"]) for r in cell
-                           if r["reassess_criterion"] == c and float(r["reassess_rate"]) == rate
-                           and (r["criterion"] == "none") == (evolved == "without")]
-                          for rate in rates]
+            for evolved, label, colour in (
+                ("with", "evolved with pruning", "tab:blue"),
+                ("without", "evolved without pruning", "tab:red"),
+            ):
+                groups = [
+                    [
+                        _num(r["vx"])
+                        for r in cell
+                        if r["reassess_criterion"] == c
+                        and float(r["reassess_rate"]) == rate
+                        and (r["criterion"] == "none") == (evolved == "without")
+                    ]
+                    for rate in rates
+                ]
                 _line(ax, rates, groups, label, colour)
             ax.set_title(f"{c}, n_layers = {n}", fontsize=9)
             if i == len(criteria) - 1:

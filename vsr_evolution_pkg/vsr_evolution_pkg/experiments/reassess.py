@@ -42,11 +42,20 @@ def _episode(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> Any:
 
     ev = PopulationEvaluator(spec)
     controller = build_controller(
-        spec.controller, ev.morphology, ev.sensors, spec.layers, spec.nc, theta[None, :],
-        prune=ev.config.prune, t_prune_s=spec.t_prune_s, seed=[seed],
-        signal_update=spec.signal_update)
-    world = BatchWorld(ev.morphology, ev.sensors, [build_terrain(spec.terrain, seed=seed)],
-                       ev.options)
+        spec.controller,
+        ev.morphology,
+        ev.sensors,
+        spec.layers,
+        spec.nc,
+        theta[None, :],
+        prune=ev.config.prune,
+        t_prune_s=spec.t_prune_s,
+        seed=[seed],
+        signal_update=spec.signal_update,
+    )
+    world = BatchWorld(
+        ev.morphology, ev.sensors, [build_terrain(spec.terrain, seed=seed)], ev.options
+    )
     return run_episode(world, controller, spec.duration_s)
 
 
@@ -98,8 +107,10 @@ def reassess_phases(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, floa
     new random hilly terrain, with its own pruning (none for the baseline)."""
     result = _episode(run.episode(scale), _best_theta(run_dir), _seed_of(run.run_id, "phases"))
     (a0, a1), (b0, b1) = phase_windows(scale)
-    return {"vx_pre": float(result.velocity_x(a0, a1)[0]),
-            "vx_post": float(result.velocity_x(b0, b1)[0])}
+    return {
+        "vx_pre": float(result.velocity_x(a0, a1)[0]),
+        "vx_post": float(result.velocity_x(b0, b1)[0]),
+    }
 
 
 def reassess_behaviour(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, Any]:
@@ -113,13 +124,20 @@ def reassess_behaviour(run: RunSpec, scale: Scale, run_dir: Path) -> dict[str, A
     bag = run_dir / BEHAVIOUR_BAG
     if bag.exists():
         shutil.rmtree(bag)
-    spec = replace(run.episode(scale), terrain="flat", genome=str(run_dir / "best.json"),
-                   seed=_seed_of(run.run_id, "behaviour"), record=str(bag))
+    spec = replace(
+        run.episode(scale),
+        terrain="flat",
+        genome=str(run_dir / "best.json"),
+        seed=_seed_of(run.run_id, "behaviour"),
+        record=str(bag),
+    )
     summary = run_single_episode(spec)
     return {"bag": BEHAVIOUR_BAG, "vx_flat": summary["vx"]}
 
 
 REASSESSMENTS: dict[str, Callable[[RunSpec, Scale, Path], Any]] = {
-    "post-pruning": reassess_post_pruning, "terrains": reassess_terrains,
-    "phases": reassess_phases, "behaviour": reassess_behaviour,
+    "post-pruning": reassess_post_pruning,
+    "terrains": reassess_terrains,
+    "phases": reassess_phases,
+    "behaviour": reassess_behaviour,
 }

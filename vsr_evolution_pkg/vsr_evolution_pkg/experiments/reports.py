@@ -25,8 +25,15 @@ from vsr_evolution_pkg.experiments.stats import (
     write_stats,
 )
 
-__all__ = ["aggregate_behaviour", "aggregate_post_pruning", "aggregate_rq1", "aggregate_rq1_worm",
-           "aggregate_rq2", "aggregate_rq3", "aggregate_static"]
+__all__ = [
+    "aggregate_behaviour",
+    "aggregate_post_pruning",
+    "aggregate_rq1",
+    "aggregate_rq1_worm",
+    "aggregate_rq2",
+    "aggregate_rq3",
+    "aggregate_static",
+]
 
 Results = list[dict[str, Any]]
 
@@ -42,8 +49,9 @@ def _terrain_columns(result: dict[str, Any]) -> dict[str, Any]:
     """rq2's columns: v_x averaged over the re-assessment terrains, and per terrain."""
     per_terrain = result["reassess"]["terrains"]
     values = [v for v in per_terrain.values() if v is not None]
-    return ({"vx_terrains": float(np.mean(values)) if values else None}
-            | {f"vx_{t}": v for t, v in per_terrain.items()})
+    return {"vx_terrains": float(np.mean(values)) if values else None} | {
+        f"vx_{t}": v for t, v in per_terrain.items()
+    }
 
 
 def aggregate_rq1(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
@@ -51,8 +59,14 @@ def aggregate_rq1(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
     rows = [_result_row(r) for r in results]
     write_rows(out / "results.csv", rows)
     summary = write_stats(out, baseline_tests(rows, "best"))
-    plot_grid(rows, "best", out / "rq1.png", scale,
-              title="RQ1 (Figure 6): best fitness vs pruning rate", ylabel="best v_x [m/s]")
+    plot_grid(
+        rows,
+        "best",
+        out / "rq1.png",
+        scale,
+        title="RQ1 (Figure 6): best fitness vs pruning rate",
+        ylabel="best v_x [m/s]",
+    )
     return summary | {"figures": ["rq1.png"]}
 
 
@@ -62,9 +76,15 @@ def aggregate_rq1_worm(out: Path, scale: Scale, results: Results) -> dict[str, A
     rows = [_result_row(r) for r in results]
     write_rows(out / "results.csv", rows)
     summary = write_stats(out, baseline_tests(rows, "best"))
-    plot_grid(rows, "best", out / "rq1-worm.png", scale, row="morphology",
-              title="RQ1, morphologies (Figure 7): best fitness vs pruning rate, centralized",
-              ylabel="best v_x [m/s]")
+    plot_grid(
+        rows,
+        "best",
+        out / "rq1-worm.png",
+        scale,
+        row="morphology",
+        title="RQ1, morphologies (Figure 7): best fitness vs pruning rate, centralized",
+        ylabel="best v_x [m/s]",
+    )
     return summary | {"figures": ["rq1-worm.png"]}
 
 
@@ -82,9 +102,14 @@ def aggregate_rq2(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
     rows = [_result_row(r) | _terrain_columns(r) for r in results]
     write_rows(out / "results.csv", rows)
     summary = write_stats(out, baseline_tests(rows, "vx_terrains"))
-    plot_grid(rows, "vx_terrains", out / "rq2.png", scale,
-              title="RQ2 (Figure 10): v_x averaged over the re-assessment terrains",
-              ylabel="mean v_x [m/s]")
+    plot_grid(
+        rows,
+        "vx_terrains",
+        out / "rq2.png",
+        scale,
+        title="RQ2 (Figure 10): v_x averaged over the re-assessment terrains",
+        ylabel="mean v_x [m/s]",
+    )
     return summary | {"figures": ["rq2.png"]}
 
 
@@ -95,18 +120,34 @@ def aggregate_rq3(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
     rows = []
     for r in results:
         phases = r["reassess"]["phases"]
-        rows.append(_result_row(r) | {"reassess_vx_pre": phases["vx_pre"],
-                                      "reassess_vx_post": phases["vx_post"]}
-                    | _terrain_columns(r))
+        rows.append(
+            _result_row(r)
+            | {"reassess_vx_pre": phases["vx_pre"], "reassess_vx_post": phases["vx_post"]}
+            | _terrain_columns(r)
+        )
     write_rows(out / "results.csv", rows)
     summary = write_stats(out, baseline_tests(rows, "best") + baseline_tests(rows, "vx_terrains"))
-    plot_grid(rows, "best", out / "fig11.png", scale, row=None, col="fitness",
-              title="RQ3 (Figure 11): fitness vs pruning rate, centralized, n_layers = 1",
-              ylabel="best v_x [m/s]")
+    plot_grid(
+        rows,
+        "best",
+        out / "fig11.png",
+        scale,
+        row=None,
+        col="fitness",
+        title="RQ3 (Figure 11): fitness vs pruning rate, centralized, n_layers = 1",
+        ylabel="best v_x [m/s]",
+    )
     plot_phases([r for r in rows if r["fitness"] == "life-long"], out / "fig12.png", scale)
-    plot_grid(rows, "vx_terrains", out / "fig13.png", scale, row=None, col="fitness",
-              title="RQ3 (Figure 13): v_x averaged over the re-assessment terrains",
-              ylabel="mean v_x [m/s]")
+    plot_grid(
+        rows,
+        "vx_terrains",
+        out / "fig13.png",
+        scale,
+        row=None,
+        col="fitness",
+        title="RQ3 (Figure 13): v_x averaged over the re-assessment terrains",
+        ylabel="mean v_x [m/s]",
+    )
     return summary | {"figures": ["fig11.png", "fig12.png", "fig13.png"]}
 
 
@@ -116,8 +157,11 @@ def _pca_shifts(pca_csv: Path) -> dict[str, float]:
     points: dict[str, list[tuple[float, float]]] = {}
     for row in read_rows(pca_csv):
         points.setdefault(row["source"], []).append((float(row["pc1"]), float(row["pc2"])))
-    return {src: float(np.hypot(p[1][0] - p[0][0], p[1][1] - p[0][1]))
-            for src, p in points.items() if len(p) >= 2}
+    return {
+        src: float(np.hypot(p[1][0] - p[0][0], p[1][1] - p[0][1]))
+        for src, p in points.items()
+        if len(p) >= 2
+    }
 
 
 def aggregate_behaviour(out: Path, scale: Scale, results: Results) -> dict[str, Any]:
@@ -134,16 +178,23 @@ def aggregate_behaviour(out: Path, scale: Scale, results: Results) -> dict[str, 
     rows = []
     for r in results:
         beh = r["reassess"]["behaviour"]
-        rows.append(_result_row(r) | {"vx_flat": beh["vx_flat"],
-                                      "bag": f"runs/{r['run_id']}/{beh['bag']}"})
+        rows.append(
+            _result_row(r) | {"vx_flat": beh["vx_flat"], "bag": f"runs/{r['run_id']}/{beh['bag']}"}
+        )
     figures = []
     for figure, fitness in (("fig14", "post-pruning"), ("fig15", "life-long")):
         arm = [r for r in rows if r["fitness"] == fitness]
         if not arm:
             continue
-        labels = {str(out / r["bag"]): {"criterion": r["criterion"], "rate": r["rate"],
-                                         "seed": r["seed_index"], "run_id": r["run_id"]}
-                  for r in arm}
+        labels = {
+            str(out / r["bag"]): {
+                "criterion": r["criterion"],
+                "rate": r["rate"],
+                "seed": r["seed_index"],
+                "run_id": r["run_id"],
+            }
+            for r in arm
+        }
         analysis = analyze(list(labels), out / figure, behaviour_windows(scale), labels)
         shifts = _pca_shifts(out / figure / "pca.csv")
         for r in arm:

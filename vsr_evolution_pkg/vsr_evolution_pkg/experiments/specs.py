@@ -33,17 +33,29 @@ __all__ = [
     "variants",
 ]
 
-WORM = "worm-5x2"  # SIMULATOR.md: the paper's worm, 10 voxels like the biped
+WORM = "worm-5x2"  # docs/simulator.md: the paper's worm, 10 voxels like the biped
 
-#: The sensor configuration of each architecture (EXPERIMENTS.md, "Controllers").
-SENSORS = {"centralized": "spined-touch-sighted", "homo-distributed": "uniform",
-           "hetero-distributed": "spined-touch-sighted"}
+#: The sensor configuration of each architecture (docs/experiments.md, "Controllers").
+SENSORS = {
+    "centralized": "spined-touch-sighted",
+    "homo-distributed": "uniform",
+    "hetero-distributed": "spined-touch-sighted",
+}
 ARCHITECTURES = tuple(SENSORS)
 CRITERIA = ("weight", "abs-signal-mean", "random")
 RATES = (0.125, 0.25, 0.5, 0.75)
 #: Columns that say which run a row is (results.csv).
-IDENTITY_COLUMNS = ("run_id", "morphology", "architecture", "layers", "criterion", "rate",
-                    "seed_index", "fitness", "seed")
+IDENTITY_COLUMNS = (
+    "run_id",
+    "morphology",
+    "architecture",
+    "layers",
+    "criterion",
+    "rate",
+    "seed_index",
+    "fitness",
+    "seed",
+)
 #: The two fitness definitions: §5.2's v_x after pruning only (t_i = t_p) and §5.4's v_x over
 #: both phases of life (t_i < t_p).
 FITNESS = ("post-pruning", "life-long")
@@ -81,27 +93,51 @@ class Scale:
 
     def describe(self) -> str:
         """One line for --help and the campaign's log."""
-        return (f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
-                f"seeds, {self.duration_s:g} s episodes (t_i = t_p = {self.t_start_s:g} s)")
+        return (
+            f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
+            f"seeds, {self.duration_s:g} s episodes (t_i = t_p = {self.t_start_s:g} s)"
+        )
 
 
 SCALES: dict[str, Scale] = {
-    "paper": Scale("paper", pop=48, generations=416, seeds=10, duration_s=60.0,
-                   t_start_s=20.0, t_prune_s=20.0),
+    "paper": Scale(
+        "paper", pop=48, generations=416, seeds=10, duration_s=60.0, t_start_s=20.0, t_prune_s=20.0
+    ),
     # 4 seeds: the fewest with which a two-sided Mann-Whitney U of 4 vs 4 can reach p <= 0.05.
-    "smoke": Scale("smoke", pop=12, generations=15, seeds=4, duration_s=15.0,
-                   t_start_s=5.0, t_prune_s=5.0),
+    "smoke": Scale(
+        "smoke", pop=12, generations=15, seeds=4, duration_s=15.0, t_start_s=5.0, t_prune_s=5.0
+    ),
     # Figure 8 at a laptop's budget: smoke's 15 generations do not show that controllers
     # evolved with pruning are the more robust to it (p > 0.05 in 35 of 36); 60 generations and
     # 10 seeds on the variants where the paper's effect is largest do (weight at rho = 0.75:
     # p = 0.014; 50 runs, 7 CPU-minutes). For post-pruning only (its runs are no rq1 runs).
-    "smoke-fig8": Scale("smoke-fig8", pop=12, generations=60, seeds=10, duration_s=15.0,
-                        t_start_s=5.0, t_prune_s=5.0, architectures=("centralized",),
-                        layers=(1,), criteria=("weight", "random"), rates=(0.5, 0.75)),
-    "test": Scale("test", pop=6, generations=1, seeds=2, duration_s=3.0, t_start_s=1.0,
-                  t_prune_s=1.0, architectures=("centralized",), layers=(0,),
-                  criteria=("weight", "random"), rates=(0.5,),
-                  terrains=("flat", "hilly-1-10-0")),
+    "smoke-fig8": Scale(
+        "smoke-fig8",
+        pop=12,
+        generations=60,
+        seeds=10,
+        duration_s=15.0,
+        t_start_s=5.0,
+        t_prune_s=5.0,
+        architectures=("centralized",),
+        layers=(1,),
+        criteria=("weight", "random"),
+        rates=(0.5, 0.75),
+    ),
+    "test": Scale(
+        "test",
+        pop=6,
+        generations=1,
+        seeds=2,
+        duration_s=3.0,
+        t_start_s=1.0,
+        t_prune_s=1.0,
+        architectures=("centralized",),
+        layers=(0,),
+        criteria=("weight", "random"),
+        rates=(0.5,),
+        terrains=("flat", "hilly-1-10-0"),
+    ),
 }
 
 
@@ -137,8 +173,10 @@ class RunSpec:
         """A readable, unique directory name, e.g. ``biped-4x3.centralized.l1.weight-0.5.s3``."""
         variant = "none" if self.baseline else f"{self.criterion}-{self.rate:g}"
         life = ".life" if self.fitness == "life-long" else ""
-        return (f"{self.morphology}.{self.architecture}.l{self.layers}.{variant}{life}"
-                f".s{self.seed_index}")
+        return (
+            f"{self.morphology}.{self.architecture}.l{self.layers}.{variant}{life}"
+            f".s{self.seed_index}"
+        )
 
     @property
     def seed(self) -> int:
@@ -157,16 +195,23 @@ class RunSpec:
     def episode(self, scale: Scale) -> EpisodeSpec:
         """The fitness episode of the run at ``scale`` (evolution on hilly-1-10-rnd)."""
         return EpisodeSpec(
-            morphology=self.morphology, sensors=SENSORS[self.architecture],
-            terrain="hilly-1-10-rnd", duration_s=scale.duration_s, controller=self.architecture,
-            t_start_s=self.t_start_s(scale), seed=self.seed, layers=self.layers, prune=self.prune,
+            morphology=self.morphology,
+            sensors=SENSORS[self.architecture],
+            terrain="hilly-1-10-rnd",
+            duration_s=scale.duration_s,
+            controller=self.architecture,
+            t_start_s=self.t_start_s(scale),
+            seed=self.seed,
+            layers=self.layers,
+            prune=self.prune,
             t_prune_s=scale.t_prune_s,
         )
 
     def config(self, scale: Scale) -> EvolutionConfig:
         """The evolution of the run at ``scale``."""
-        return EvolutionConfig(self.episode(scale), ESParams(n_pop=scale.pop, sigma=scale.sigma),
-                               scale.generations)
+        return EvolutionConfig(
+            self.episode(scale), ESParams(n_pop=scale.pop, sigma=scale.sigma), scale.generations
+        )
 
 
 def variants(scale: Scale) -> list[tuple[str, float]]:
@@ -174,14 +219,23 @@ def variants(scale: Scale) -> list[tuple[str, float]]:
     return [("none", 0.0)] + [(c, r) for c in scale.criteria for r in scale.rates]
 
 
-def grid_runs(scale: Scale, architectures: Sequence[str], morphology: str = "biped-4x3", *,
-              layers: Sequence[int] | None = None, fitness: str = "post-pruning"
-              ) -> list[RunSpec]:
+def grid_runs(
+    scale: Scale,
+    architectures: Sequence[str],
+    morphology: str = "biped-4x3",
+    *,
+    layers: Sequence[int] | None = None,
+    fitness: str = "post-pruning",
+) -> list[RunSpec]:
     """architectures × topologies (``layers``, default the scale's) × variants × seeds, in a
     fixed order."""
-    return [RunSpec(morphology, a, n, c, r, s, fitness)
-            for a in architectures for n in (scale.layers if layers is None else layers)
-            for c, r in variants(scale) for s in range(scale.seeds)]
+    return [
+        RunSpec(morphology, a, n, c, r, s, fitness)
+        for a in architectures
+        for n in (scale.layers if layers is None else layers)
+        for c, r in variants(scale)
+        for s in range(scale.seeds)
+    ]
 
 
 def phase_windows(scale: Scale) -> tuple[tuple[float, float], tuple[float, float]]:

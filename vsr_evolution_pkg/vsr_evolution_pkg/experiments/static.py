@@ -62,8 +62,13 @@ def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale) -> tuple[
     except (OSError, ValueError):
         pass
     unit.mkdir(parents=True, exist_ok=True)
-    rows = run_static(budget.nets, budget.seed, input_sizes=(n_input,), layer_counts=(n_layers,),
-                      rates=np.linspace(0.0, 0.75, budget.rates))
+    rows = run_static(
+        budget.nets,
+        budget.seed,
+        input_sizes=(n_input,),
+        layer_counts=(n_layers,),
+        rates=np.linspace(0.0, 0.75, budget.rates),
+    )
     write_static_csv(rows, unit / "rows.csv")
     tmp = unit / "done.json.tmp"
     tmp.write_text(json.dumps(record))
@@ -92,5 +97,9 @@ def aggregate_static(out: Path, scale: Scale, results: list[dict[str, Any]]) -> 
     plot_fig4(rows, out / "fig4.png")
     plot_fig5(out / "fig5.png", seed=budget.seed)
     units = len(budget.input_sizes) * len(budget.layer_counts)
-    return summary | {"runs": units, "skipped": skipped, "ran": units - skipped,
-                      "figures": ["fig4.png", "fig5.png"]}
+    return summary | {
+        "runs": units,
+        "skipped": skipped,
+        "ran": units - skipped,
+        "figures": ["fig4.png", "fig5.png"],
+    }

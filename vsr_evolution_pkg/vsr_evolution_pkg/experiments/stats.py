@@ -16,12 +16,31 @@ from typing import IO, Any
 
 from vsr_evolution_pkg.output_dirs import atomic_write
 
-__all__ = ["ALPHA", "STATS_COLUMNS", "baseline_tests", "criterion_vs_random_tests",
-           "mann_whitney", "post_pruning_tests", "read_rows", "write_rows", "write_stats"]
+__all__ = [
+    "ALPHA",
+    "STATS_COLUMNS",
+    "baseline_tests",
+    "criterion_vs_random_tests",
+    "mann_whitney",
+    "post_pruning_tests",
+    "read_rows",
+    "write_rows",
+    "write_stats",
+]
 
 ALPHA = 0.05
-STATS_COLUMNS = ("metric", "group", "variant", "n_variant", "n_baseline", "median_variant",
-                 "median_baseline", "U", "p", "significant")
+STATS_COLUMNS = (
+    "metric",
+    "group",
+    "variant",
+    "n_variant",
+    "n_baseline",
+    "median_variant",
+    "median_baseline",
+    "U",
+    "p",
+    "significant",
+)
 
 
 def _cell(value: Any) -> str:
@@ -35,14 +54,16 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def write_rows(path: Path, rows: Sequence[dict[str, Any]],
-               columns: Sequence[str] | None = None) -> None:
+def write_rows(
+    path: Path, rows: Sequence[dict[str, Any]], columns: Sequence[str] | None = None
+) -> None:
     """``rows`` as CSV at ``path`` (atomically; columns: the union, in first-seen order)."""
     if columns is None:
         seen: dict[str, None] = {}
         for row in rows:
             seen.update(dict.fromkeys(row))
         columns = list(seen)
+
     def write(fh: IO[str]) -> None:
         writer = csv.writer(fh, lineterminator="\n")
         writer.writerow(columns)
@@ -84,13 +105,20 @@ def _median(values: Sequence[float]) -> float:
     return float(np.median(values)) if values else math.nan
 
 
-def _test(group: str, variant: str, a: list[float], b: list[float], metric: str
-          ) -> dict[str, Any]:
+def _test(group: str, variant: str, a: list[float], b: list[float], metric: str) -> dict[str, Any]:
     u, p = mann_whitney(a, b)
-    return {"metric": metric, "group": group, "variant": variant, "n_variant": len(a),
-            "n_baseline": len(b),
-            "median_variant": _median(a), "median_baseline": _median(b), "U": u, "p": p,
-            "significant": (p <= ALPHA) if math.isfinite(p) else None}
+    return {
+        "metric": metric,
+        "group": group,
+        "variant": variant,
+        "n_variant": len(a),
+        "n_baseline": len(b),
+        "median_variant": _median(a),
+        "median_baseline": _median(b),
+        "U": u,
+        "p": p,
+        "significant": (p <= ALPHA) if math.isfinite(p) else None,
+    }
 
 
 def baseline_tests(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, Any]]:
@@ -102,8 +130,9 @@ def baseline_tests(rows: Sequence[dict[str, Any]], key: str) -> list[dict[str, A
         g = f"{row['morphology']}/{row['architecture']}/l{row['layers']}"
         if row.get("fitness", "post-pruning") != "post-pruning":
             g += f"/{row['fitness']}"
-        variant = "none" if row["criterion"] == "none" else \
-            f"{row['criterion']}:{float(row['rate']):g}"
+        variant = (
+            "none" if row["criterion"] == "none" else f"{row['criterion']}:{float(row['rate']):g}"
+        )
         groups.setdefault(g, {}).setdefault(variant, []).append(row)
     tests = []
     for g, by_variant in groups.items():
@@ -128,12 +157,15 @@ def post_pruning_tests(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         target = without if row["criterion"] == "none" else with_p
         if row["vx"] is not None and math.isfinite(float(row["vx"])):
             target.setdefault(key, []).append(float(row["vx"]))
-    return [_test(g, v, with_p.get((g, v), []), without.get((g, v), []), "vx")
-            for g, v in sorted(set(with_p) | set(without))]
+    return [
+        _test(g, v, with_p.get((g, v), []), without.get((g, v), []), "vx")
+        for g, v in sorted(set(with_p) | set(without))
+    ]
 
 
-def criterion_vs_random_tests(rows: Sequence[dict[str, Any]], key: str = "e"
-                              ) -> list[dict[str, Any]]:
+def criterion_vs_random_tests(
+    rows: Sequence[dict[str, Any]], key: str = "e"
+) -> list[dict[str, Any]]:
     """§5.1 (static campaign): per topology × scope × ρ > 0, each criterion's ``key`` over the
     networks vs that of the random criterion ("baseline"), the paper's reference for a criterion
     that uses no information; ρ = 0 prunes nothing and is left out."""
@@ -144,7 +176,8 @@ def criterion_vs_random_tests(rows: Sequence[dict[str, Any]], key: str = "e"
             continue
         g = f"n{row['n_input']}/l{row['n_layers']}/{row['scope']}"
         cells.setdefault((g, rate), {}).setdefault(str(row["criterion"]), []).extend(
-            _values([row], key))
+            _values([row], key)
+        )
     tests = []
     for (g, rate), by_criterion in cells.items():
         base = by_criterion.get("random", [])
@@ -157,8 +190,10 @@ def criterion_vs_random_tests(rows: Sequence[dict[str, Any]], key: str = "e"
 def _summary_line(tests: Sequence[dict[str, Any]], prefix: str = "") -> tuple[int, int, str]:
     valid = [t for t in tests if math.isfinite(t["p"])]
     k = sum(1 for t in valid if t["p"] > ALPHA)
-    line = (f"{prefix}p > {ALPHA:g} (no significant difference from the baseline) in {k} of "
-            f"{len(valid)} comparisons")
+    line = (
+        f"{prefix}p > {ALPHA:g} (no significant difference from the baseline) in {k} of "
+        f"{len(valid)} comparisons"
+    )
     if len(valid) < len(tests):
         line += f" ({len(tests) - len(valid)} not testable: no values or all tied)"
     return k, len(valid), line
@@ -172,7 +207,8 @@ def write_stats(out: Path, tests: Sequence[dict[str, Any]]) -> dict[str, Any]:
     metrics = list(dict.fromkeys(t["metric"] for t in tests))
     lines = [line]
     if len(metrics) > 1:
-        lines += [_summary_line([t for t in tests if t["metric"] == m], f"{m}: ")[2]
-                  for m in metrics]
+        lines += [
+            _summary_line([t for t in tests if t["metric"] == m], f"{m}: ")[2] for m in metrics
+        ]
     (out / "stats-summary.txt").write_text("\n".join(lines) + "\n")
     return {"not_significant": k, "comparisons": n, "stats_summary": line}

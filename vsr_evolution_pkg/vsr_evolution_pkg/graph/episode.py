@@ -80,6 +80,7 @@ def check_namespace(namespace: str) -> str:
                             "not starting with a digit)")  # fmt: skip
     return namespace
 
+
 #: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
 #: cross-process discovery went from ~3 s to ~0.6 s).
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
@@ -103,8 +104,10 @@ NODE_MODULES = {
     ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",
     ("vsr_controller_pkg", "central_controller_node"): "vsr_controller_pkg.central_controller_node",
     ("vsr_controller_pkg", "voxel_controller_node"): "vsr_controller_pkg.voxel_controller_node",
-    ("vsr_controller_pkg", "voxel_controller_host"):
-        "vsr_controller_pkg.voxel_controller_node:host_main",
+    (
+        "vsr_controller_pkg",
+        "voxel_controller_host",
+    ): "vsr_controller_pkg.voxel_controller_node:host_main",
 }
 
 
@@ -264,8 +267,10 @@ def run_ros_episode(
     if voxel_hosting not in VOXEL_HOSTING:
         raise VsrInputError(f"voxel hosting {voxel_hosting!r}: allowed {', '.join(VOXEL_HOSTING)}")
     if same_process and spec.controller in DISTRIBUTED and voxel_hosting == "process":
-        raise VsrInputError("the sim node can share a process with the controllers only when "
-                            "they are in one process: not with one process per voxel")
+        raise VsrInputError(
+            "the sim node can share a process with the controllers only when "
+            "they are in one process: not with one process per voxel"
+        )
     if spec.controller in DISTRIBUTED and spec.signal_update != "delayed":
         raise VsrInputError("--backend ros supports the delayed signal update only")
     if namespace is not None:
@@ -306,20 +311,29 @@ def run_ros_episode(
         profile.write_text(FASTDDS_PROFILE)
         env = ros_environment(domain, logs, profile)
         sim_params: dict[str, object] = {
-            "morphology": spec.morphology, "sensors": spec.sensors, "terrain": spec.terrain,
-            "duration": float(spec.duration_s), "seed": spec.seed,
-            "substeps": spec.substeps or 0, "actuation_timeout_s": float(actuation_timeout_s),
+            "morphology": spec.morphology,
+            "sensors": spec.sensors,
+            "terrain": spec.terrain,
+            "duration": float(spec.duration_s),
+            "seed": spec.seed,
+            "substeps": spec.substeps or 0,
+            "actuation_timeout_s": float(actuation_timeout_s),
             "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
             "actuation_input": "voxels" if distributed else "array",
-            "publish_voxel_topics": distributed, "run_id": run_id,
+            "publish_voxel_topics": distributed,
+            "run_id": run_id,
         }
         if spec.record is not None:
             meta = run_dir / "metadata.json"
             meta.write_text(json.dumps(bag_run_metadata(spec, genome)))
             sim_params |= {"record": str(Path(spec.record).resolve()), "metadata_file": str(meta)}
         ctrl_params: dict[str, object] = {
-            "morphology": spec.morphology, "sensors": spec.sensors, "layers": spec.layers,
-            "genome": spec.genome or f"random:{spec.seed}", "seed": spec.seed, "run_id": run_id,
+            "morphology": spec.morphology,
+            "sensors": spec.sensors,
+            "layers": spec.layers,
+            "genome": spec.genome or f"random:{spec.seed}",
+            "seed": spec.seed,
+            "run_id": run_id,
         }
         if distributed:
             ctrl_params |= {"architecture": spec.controller, "nc": spec.nc}
@@ -342,10 +356,17 @@ def run_ros_episode(
                                         ctrl_params, env, logs, namespace=ns))  # fmt: skip
             else:
                 for x, y in voxels:
-                    nodes.append(start_node(
-                        "vsr_controller_pkg", "voxel_controller_node",
-                        ctrl_params | {"x": x, "y": y}, env, logs,
-                        remap={"__node": f"voxel_controller_{x}_{y}"}, namespace=ns))
+                    nodes.append(
+                        start_node(
+                            "vsr_controller_pkg",
+                            "voxel_controller_node",
+                            ctrl_params | {"x": x, "y": y},
+                            env,
+                            logs,
+                            remap={"__node": f"voxel_controller_{x}_{y}"},
+                            namespace=ns,
+                        )
+                    )
             run = _Orchestrator(domain, profile, nodes, namespace=ns, run_id=run_id,
                                 wait_s=wait_s, stall_s=float(actuation_timeout_s) + 5.0,
                                 voxels=voxels)  # fmt: skip
@@ -375,8 +396,13 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     centres = np.array(raw["centres"], dtype=np.float64)[:, None, :]
     result = EpisodeResult(np.array(times), centres, raw["wall_s"])
     summary, _ = _summarize(spec, result, None, None, None, morphology, sensors_name, terrain_name)
-    summary |= {"backend": "ros", "layers": spec.layers, "nc": spec.nc, "genome": spec.genome
-                or f"random:{spec.seed}", "steps_per_s": result.steps / max(raw["wall_s"], 1e-9)}
+    summary |= {
+        "backend": "ros",
+        "layers": spec.layers,
+        "nc": spec.nc,
+        "genome": spec.genome or f"random:{spec.seed}",
+        "steps_per_s": result.steps / max(raw["wall_s"], 1e-9),
+    }
     if spec.controller != "centralized":
         summary["signal_update"] = spec.signal_update
     summary |= raw.get("controller", {})
@@ -386,14 +412,15 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
         t_end = float(result.t[-1])
         pre, post = pruning_windows(spec.t_prune_s, t_end)
         summary |= {
-            "prune": str(parse_prune_spec(spec.prune)), "t_prune": spec.t_prune_s,
+            "prune": str(parse_prune_spec(spec.prune)),
+            "t_prune": spec.t_prune_s,
             "pruned_at": raw.get("pruned_at"),
-            "vx_pre": _velocity(result, *pre), "vx_pre_window": pre,
+            "vx_pre": _velocity(result, *pre),
+            "vx_pre_window": pre,
             "vx_post": _velocity(result, *post) if spec.t_prune_s < t_end else None,
             "vx_post_window": post,
         }
     return summary
-
 
 
 class _Orchestrator:
@@ -434,7 +461,8 @@ class _Orchestrator:
         qos = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         self.events: list[str] = []
         self.sub_events = self.node.create_subscription(
-            String, rm.topic("events", namespace), lambda m: self.events.append(m.data), qos)
+            String, rm.topic("events", namespace), lambda m: self.events.append(m.data), qos
+        )
         if voxels:  # one prune / status service per voxel node
             self.prune_services = [rm.voxel_service(x, y, "prune", namespace) for x, y in voxels]
             self.status_services = [rm.voxel_service(x, y, "controller_status", namespace)
@@ -454,7 +482,8 @@ class _Orchestrator:
             if code is not None:
                 raise RosEpisodeError(
                     f"{node.name} exited with code {code} during the episode"
-                    + (f": {node.tail()}" if node.tail() else ""))
+                    + (f": {node.tail()}" if node.tail() else "")
+                )
 
     def _spin_until(self, done, what: str) -> None:
         if not self.session.spin_for(self.wait_s, done, self._check_nodes):
@@ -471,8 +500,10 @@ class _Orchestrator:
         except ValueError:
             raise RosEpisodeError(f"{service} answered {answer.message!r}, not JSON") from None
         if data.get("run_id") != self.run_id:
-            raise RosEpisodeError(f"{service} answered for run {data.get('run_id')!r}, not for "
-                                  f"this run {self.run_id!r}: another graph uses these names")
+            raise RosEpisodeError(
+                f"{service} answered for run {data.get('run_id')!r}, not for "
+                f"this run {self.run_id!r}: another graph uses these names"
+            )
         return data
 
     def _read(self, services: list[str]) -> list[dict]:
@@ -524,8 +555,10 @@ class _Orchestrator:
         deadline = time.monotonic() + self.wait_s
         while not all(s.get("matched", True) for s in self._read(self.status_services)):
             if time.monotonic() > deadline:
-                raise RosEpisodeError("the controller nodes did not match the sim (and their "
-                                      f"neighbours' channels) within {self.wait_s:g} s")
+                raise RosEpisodeError(
+                    "the controller nodes did not match the sim (and their "
+                    f"neighbours' channels) within {self.wait_s:g} s"
+                )
             self._pause(0.05)
 
     def _prune_and_resume(self, prune: bool) -> None:
@@ -585,9 +618,14 @@ class _Orchestrator:
             for key in ("active_connections", "total_connections", "multiply_adds",
                         "dense_multiply_adds"):  # fmt: skip
                 controller[key] = sum(int(s[key]) for s in statuses)
-        return {"times": trajectory["t"], "centres": trajectory["centre"], "wall_s": wall_s,
-                "sim_wall_s": status.get("wall_s"), "pruned_at": pruned_at,
-                "controller": controller}
+        return {
+            "times": trajectory["t"],
+            "centres": trajectory["centre"],
+            "wall_s": wall_s,
+            "sim_wall_s": status.get("wall_s"),
+            "pruned_at": pruned_at,
+            "controller": controller,
+        }
 
     def close(self) -> None:
         self.session.close()

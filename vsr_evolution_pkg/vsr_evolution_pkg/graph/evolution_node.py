@@ -73,9 +73,14 @@ class EvolutionNode(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         for name, setting in RUN_SETTINGS.items():  # unset unless given: file or default wins
             default = "" if setting.default is None else f"; default: {setting.default}"
-            self.declare_parameter(name, None, ParameterDescriptor(
-                description=f"{setting.help} ({setting.allowed()}{default})",
-                dynamic_typing=True))
+            self.declare_parameter(
+                name,
+                None,
+                ParameterDescriptor(
+                    description=f"{setting.help} ({setting.allowed()}{default})",
+                    dynamic_typing=True,
+                ),
+            )
         self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", 100)
         self.create_service(Trigger, "/vsr/evolution/start", self._on_start)
         self.create_service(Trigger, "/vsr/evolution/stop", self._on_stop)
@@ -115,8 +120,12 @@ class EvolutionNode(Node):
             self._status = {"state": "running", "out": str(out), "backend": backend,
                             "resumed": resume, "generation": None,
                             "total_generations": config.generations}  # fmt: skip
-            self._thread = threading.Thread(target=self._work, name="evolution", daemon=True,
-                                            args=(config, out, resume, evaluator))
+            self._thread = threading.Thread(
+                target=self._work,
+                name="evolution",
+                daemon=True,
+                args=(config, out, resume, evaluator),
+            )
             self._thread.start()
         return True, f"{'resumed' if resume else 'started'} the run in {out}"
 

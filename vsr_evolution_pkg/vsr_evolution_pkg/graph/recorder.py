@@ -1,10 +1,10 @@
 """``vsr bag record``: record the live ROS 2 graph into a rosbag2 MCAP bag (PyPI has no rosbag2).
 
 Subscriptions take the raw CDR bytes (``raw=True``: no deserialising on the hot path, ~2,300
-messages/s measured in ROS2-NOTES.md) and :class:`~vsr_sim_pkg.bag_writer.BagWriter` stores them
-as they came, with each topic's real type. Topics are discovered while recording (a node that
-starts later is still recorded), and each subscription copies the QoS its publishers offer
-(so latched ``/vsr/metadata`` is replayed to us and best-effort publishers are heard).
+messages/s measured in docs/ros2-wheels.md) and :class:`~vsr_sim_pkg.bag_writer.BagWriter` stores
+them as they came, with each topic's real type. Topics are discovered while recording (a node that
+starts later is still recorded), and each subscription copies the QoS its publishers offer (so
+latched ``/vsr/metadata`` is replayed to us and best-effort publishers are heard).
 
 Timestamps are **sim time** (as in bags of in-process runs): the lockstep
 ``Float64MultiArray`` messages carry it in ``data[0]``, ``Clock``, ``PointStamped`` and

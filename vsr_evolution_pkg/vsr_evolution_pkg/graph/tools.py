@@ -2,7 +2,7 @@
 
 PyPI has no ros2cli, so ``ros2 topic echo|hz``, ``ros2 param get|set`` and ``ros2 bag record``
 are rebuilt here on rclpy's graph API. Everything spins an ``EventsExecutor`` with a timeout
-(ROS2-NOTES.md: without one it hangs) and waits on the graph (publisher counts, service
+(docs/ros2-wheels.md: without one it hangs) and waits on the graph (publisher counts, service
 readiness) rather than on fixed sleeps.
 
 * :class:`GraphSession`: one private context + node + executor, closed on exit; its
@@ -113,8 +113,10 @@ class GraphSession:
             return False
 
         if not self.spin_for(seconds, seen):
-            raise VsrInputError(f"no publisher of topic {topic!r} appeared within {seconds:g} s "
-                                "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)")
+            raise VsrInputError(
+                f"no publisher of topic {topic!r} appeared within {seconds:g} s "
+                "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)"
+            )
         return found["type"]
 
     def close(self) -> None:
@@ -240,8 +242,10 @@ def param_get(session: GraphSession, node_name: str, names: list[str], timeout_s
 
     client = AsyncParameterClient(session.node, _node_name(node_name))
     if not session.spin_for(timeout_s, lambda: client.services_are_ready()):
-        raise VsrInputError(f"node {node_name!r} has no parameter services within {timeout_s:g} s "
-                            "(check `vsr ros node list`)")
+        raise VsrInputError(
+            f"node {node_name!r} has no parameter services within {timeout_s:g} s "
+            "(check `vsr ros node list`)"
+        )
     listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
     known = sorted(listed.result.names)
     missing = [n for n in names if n not in known]

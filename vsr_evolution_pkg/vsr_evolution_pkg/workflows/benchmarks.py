@@ -165,8 +165,15 @@ def evolution_throughput(
     from vsr_evolution_pkg.evolution.es import ESParams
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
 
-    spec = EpisodeSpec(terrain="hilly-1-10-rnd", controller="centralized", duration_s=duration_s,
-                       layers=layers, prune=prune, t_prune_s=t_prune_s, t_start_s=t_start_s)
+    spec = EpisodeSpec(
+        terrain="hilly-1-10-rnd",
+        controller="centralized",
+        duration_s=duration_s,
+        layers=layers,
+        prune=prune,
+        t_prune_s=t_prune_s,
+        t_start_s=t_start_s,
+    )
     config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
     with tempfile.TemporaryDirectory() as tmp:
         run_evolution(config, tmp, progress=False)
@@ -176,8 +183,13 @@ def evolution_throughput(
     return EvolveBenchmark(
         generation_s=round(per_generation, 4),
         projected_run_s=round(per_generation * (n_gen + 1), 1),
-        n_pop=n_pop, n_gen=n_gen, generations_timed=generations, duration_s=duration_s,
-        prune=prune or "none", layers=layers, threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
+        n_pop=n_pop,
+        n_gen=n_gen,
+        generations_timed=generations,
+        duration_s=duration_s,
+        prune=prune or "none",
+        layers=layers,
+        threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
     )
 
 
@@ -296,8 +308,13 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
     t_start = min(20.0, duration_s / 2)
     central = EpisodeSpec(controller="centralized", duration_s=duration_s, t_start_s=t_start,
                           genome="random:0")  # fmt: skip
-    distributed = EpisodeSpec(controller="homo-distributed", sensors="uniform",
-                              duration_s=duration_s, t_start_s=t_start, genome="random:0")
+    distributed = EpisodeSpec(
+        controller="homo-distributed",
+        sensors="uniform",
+        duration_s=duration_s,
+        t_start_s=t_start,
+        genome="random:0",
+    )
 
     def best(runs: list[dict]) -> dict:
         r = max(runs, key=lambda s: s["steps"] / s["wall_s"])
@@ -314,6 +331,7 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
         "distributed": runs(distributed, False) | ten,
         "distributed_same_process": runs(distributed, True) | ten,
         "in_process": best([run_single_episode(central) for _ in range(repeats)]),
-        "transport": max((transport_baseline() for _ in range(repeats)),
-                         key=lambda r: r["steps_per_s"]),
+        "transport": max(
+            (transport_baseline() for _ in range(repeats)), key=lambda r: r["steps_per_s"]
+        ),
     }

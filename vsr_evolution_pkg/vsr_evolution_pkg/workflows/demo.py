@@ -122,8 +122,10 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     from vsr_evolution_pkg.analysis.behaviour import analyze
 
     criterion, rate = config.prune.split(":")[:2]
-    labels = {str(bag): {"criterion": criterion, "rate": float(rate), "run": "pruned"},
-              str(unpruned): {"criterion": "none", "rate": 0.0, "run": "unpruned"}}
+    labels = {
+        str(bag): {"criterion": criterion, "rate": float(rate), "run": "pruned"},
+        str(unpruned): {"criterion": "none", "rate": 0.0, "run": "unpruned"},
+    }
     windows = ((5.0, config.t_prune_s), (config.t_prune_s, config.duration_s))
     summary["behaviour"] = analyze([str(bag), str(unpruned)], out / "behaviour", windows, labels)
     done()
@@ -136,8 +138,13 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     files = {
         "gif": str(render(recording, out / "episode.gif", speed=config.gif_speed)),
         "film_strip": str(render(recording, out / "episode.png")),
-        "fitness": str(plot_history(out / "evolution" / "history.csv", out / "fitness.png",
-                                    "evolution with pruning (post-pruning fitness)")),
+        "fitness": str(
+            plot_history(
+                out / "evolution" / "history.csv",
+                out / "fitness.png",
+                "evolution with pruning (post-pruning fitness)",
+            )
+        ),
     }
     summary["files"] = files | {"bag": str(bag), "unpruned_bag": str(unpruned),
                                 "features": str(out / "behaviour" / "features.csv"),
