@@ -149,3 +149,19 @@ def test_unknown_names_are_rejected(name: str) -> None:
 def test_out_of_range_parameters_are_rejected(name: str) -> None:
     with pytest.raises(VsrInputError, match=name):
         build_terrain(name)
+
+
+def test_numpy_integer_seeds_are_seeds() -> None:
+    """Seeds drawn with numpy (a researcher's Generator) are taken as the same int seeds."""
+    import numpy as np
+
+    from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.terrain import build_terrain
+
+    a = build_terrain("hilly-1-10-rnd", seed=np.int64(1016164991))
+    b = build_terrain("hilly-1-10-rnd", seed=1016164991)
+    assert a.name == b.name == "hilly-1-10-1016164991"
+    assert np.array_equal(a.points, b.points)
+    for bad in (np.bool_(True), 2.0, np.uint64(2**63)):
+        with pytest.raises(VsrInputError, match="Java long"):
+            build_terrain("hilly-1-10-rnd", seed=bad)

@@ -12,6 +12,9 @@ any terrain or test vector resolves.
 from __future__ import annotations
 
 import math
+from numbers import Integral
+
+import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 
@@ -45,12 +48,17 @@ def check_java_long(seed: object, what: str = "seed") -> int:
     Seeds come from the user (terrain names, ``--seed``); a Java program could not have used a seed
     outside this range, so accepting one would silently alias another seed's stream.
     """
-    if isinstance(seed, bool) or not isinstance(seed, int) or not _LONG_MIN <= seed <= _LONG_MAX:
+    # numbers.Integral: numpy integers too (a researcher's seeds often come from a Generator)
+    if (
+        isinstance(seed, bool | np.bool_)
+        or not isinstance(seed, Integral)
+        or not (_LONG_MIN <= int(seed) <= _LONG_MAX)
+    ):
         raise VsrInputError(
             f"bad {what} {seed!r}: allowed are integers from {_LONG_MIN} to {_LONG_MAX} "
             "(a Java long)"
         )
-    return seed
+    return int(seed)
 
 
 class JavaRandom:

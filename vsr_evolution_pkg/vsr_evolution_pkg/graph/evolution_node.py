@@ -18,8 +18,9 @@ Interface (namespace ``/vsr``):
   semantics: the final result is the one of an uninterrupted run); a ``start`` of the running
   run succeeds and changes nothing (a client may resend it after a lost answer). ``stop`` ends
   the run after the generation in progress; its checkpoint is kept.
-* ``/vsr/evolution/progress`` (``std_msgs/String``, JSON): one message per generation with the
-  history.csv row (generation, evaluations, best, median, …), and a last one with the summary.
+* ``/vsr/evolution/progress`` (``std_msgs/String``, JSON, transient local: a late subscriber
+  gets the messages so far): one message per generation with the history.csv row (generation,
+  evaluations, best, median, …), and a last one with the summary.
 * ``autostart`` (default false) starts the run as soon as the node is up.
 
 The evolution runs in a worker thread, so the services answer while a generation is being
@@ -34,6 +35,7 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
@@ -42,6 +44,8 @@ from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.ros_runtime import spin_node
 
 NAMESPACE = "/vsr"
+#: Progress messages kept for subscribers that join late (one per generation, plus the end).
+PROGRESS_HISTORY = 1000
 
 
 def evolution_config(settings: dict[str, Any], config: str) -> tuple[Any, Path]:
@@ -81,7 +85,11 @@ class EvolutionNode(Node):
                     dynamic_typing=True,
                 ),
             )
-        self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", 100)
+        # transient local: a subscriber that joins late (vsr ros topic echo after the start
+        # call) still gets the run's progress so far, up to PROGRESS_HISTORY messages
+        latched = QoSProfile(depth=PROGRESS_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+        self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", latched)
         self.create_service(Trigger, "/vsr/evolution/start", self._on_start)
         self.create_service(Trigger, "/vsr/evolution/stop", self._on_stop)
         self.create_service(Trigger, "/vsr/evolution/status", self._on_status)
