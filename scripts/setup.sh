@@ -5,7 +5,8 @@
 #
 # Steps: check python3 >= 3.11 -> create .venv -> pip install requirements-dev.txt (runtime +
 # test tools) at the versions of requirements.lock -> pip install -e the three ament_python
-# packages -> register them in the venv's ament index -> `vsr warmup` (numba cache).
+# packages -> register them in the venv's ament index -> build vsr_interfaces (rosidl, cmake)
+# into the venv -> `vsr warmup` (numba cache).
 #
 # Environment: PYTHON=/path/to/python3.X picks the interpreter (default: python3);
 # VSR_FORCE_SETUP=1 ignores the stamp and reinstalls; VSR_UNLOCKED=1 ignores the lock (newest
@@ -124,7 +125,10 @@ for pkg in packages:
             shutil.copy2(src, os.path.join(dst_dir, ep.name))
 EOF
 
-# --- 5. warm-up (numba cache), when the CLI has it --------------------------------------------
+# --- 5. the interface package (rosidl messages, services, action), built into the venv ---------
+VENV="$VENV" bash "$ROOT/scripts/build-interfaces.sh"
+
+# --- 6. warm-up (numba cache), when the CLI has it --------------------------------------------
 if [ "${VSR_SKIP_WARMUP:-0}" != "1" ] && "$VENV/bin/vsr" warmup --help >/dev/null 2>&1; then
   log "warming up (vsr warmup)"
   AMENT_PREFIX_PATH="$VENV" "$VENV/bin/vsr" warmup >&2  # stdout stays free for callers

@@ -61,6 +61,7 @@ def test_colcon_list_sees_ament_python_packages(tmp_path: Path) -> None:
     for pkg in PACKAGES:
         # A package.xml that fails to parse makes colcon fall back to a plain Python package.
         assert found.get(pkg) == "(ros.ament_python)", proc.stdout + proc.stderr
+    assert found.get("vsr_interfaces") == "(ros.ament_cmake)", proc.stdout + proc.stderr
 
 
 @pytest.mark.slow
@@ -76,6 +77,10 @@ def test_colcon_build(tmp_path: Path) -> None:
         str(tmp_path / "install"),
         "--event-handlers",
         "console_direct-",
+        # the rosidl package takes minutes; scripts/setup.sh builds it, and the README's colcon
+        # block (tests/test_readme.py) builds the whole workspace
+        "--packages-skip",
+        "vsr_interfaces",
     )
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     install = tmp_path / "install"
