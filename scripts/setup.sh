@@ -95,13 +95,18 @@ fi
 
 # --- 4. ament index inside the venv -----------------------------------------------------------
 # `pip install -e` (PEP 660) skips setup.py's data_files, so the editable packages would have no
-# ament index marker and no share/<pkg>/package.xml in the venv: ament_index_python (and so
-# `vsr ros run`, the ROS 2 equivalent of `ros2 run`) could not find them with
-# AMENT_PREFIX_PATH=.venv. Install those two data files by hand, exactly where a non-editable
-# install (or colcon) would put them. Cheap, so done on every run (keeps package.xml current).
+# ament index marker, no share/<pkg>/package.xml and no share/<pkg>/config in the venv:
+# ament_index_python (and so `vsr ros run`, the ROS 2 equivalent of `ros2 run`) could not find
+# them with AMENT_PREFIX_PATH=.venv. Install those data files by hand, exactly where a
+# non-editable install (or colcon) would put them. Cheap, so done on every run (keeps package.xml current).
 for pkg in "${PACKAGES[@]}"; do
   install -D -m 0644 "$pkg/resource/$pkg" "$VENV/share/ament_index/resource_index/packages/$pkg"
   install -D -m 0644 "$pkg/package.xml" "$VENV/share/$pkg/package.xml"
+  for yaml in "$pkg"/config/*.yaml; do  # the node parameter files, as a normal install has them
+    if [ -e "$yaml" ]; then
+      install -D -m 0644 "$yaml" "$VENV/share/$pkg/config/$(basename "$yaml")"
+    fi
+  done
 done
 # Executables: `ros2 run PKG EXE` resolves <prefix>/lib/<PKG>/<EXE>; pip puts console scripts in
 # bin/. Copy each package's console scripts there too (the wrappers import the editable code).

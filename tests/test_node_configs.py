@@ -1,4 +1,6 @@
-"""``ros_ws/config/*.yaml``: every node starts from its parameter file and holds its values."""
+"""Node parameter files (``<pkg>/config/*.yaml``, installed into ``share/<pkg>/config``): every
+node starts from its file and holds its values; the files are keyed ``/**`` so a renamed node
+reads them too; parameters are typed, ranged and read-only where the node cannot change them."""
 
 from __future__ import annotations
 
@@ -11,35 +13,101 @@ import yaml
 pytestmark = pytest.mark.ros
 pytest.importorskip("rclpy")
 
-from rosgraph import ROOT, VSR, run_vsr  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S, run_vsr  # noqa: E402
 
-CONFIG = ROOT / "ros_ws" / "config"
-NODES = {  # file -> (package, executable)
-    "sim_node.yaml": ("vsr_sim_pkg", "sim_node"),
-    "central_controller_node.yaml": ("vsr_controller_pkg", "central_controller_node"),
-    "voxel_controller_node.yaml": ("vsr_controller_pkg", "voxel_controller_node"),
-    "evolution_node.yaml": ("vsr_evolution_pkg", "evolution_node"),
+NODES = {  # file -> (package, executable, node name)
+    "sim_node.yaml": ("vsr_sim_pkg", "sim_node", "/vsr/sim_node"),
+    "central_controller_node.yaml": (
+        "vsr_controller_pkg",
+        "central_controller_node",
+        "/vsr/central_controller_node",
+    ),
+    "voxel_controller_node.yaml": (
+        "vsr_controller_pkg",
+        "voxel_controller_node",
+        "/vsr/voxel_controller_node",
+    ),
+    "evolution_node.yaml": ("vsr_evolution_pkg", "evolution_node", "/vsr/evolution_node"),
 }
 
 
-def test_every_config_file_belongs_to_a_node() -> None:
-    assert sorted(p.name for p in CONFIG.glob("*.yaml")) == sorted(NODES)
+def _file(name: str):
+    return ROOT / NODES[name][0] / "config" / name
+
+
+def _start(ros, package: str, exe: str, *ros_args: str) -> subprocess.Popen:
+    return subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", *ros_args],
+                            env=ros.env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)  # fmt: skip
+
+
+def _param(*args: str, env: dict) -> subprocess.CompletedProcess:
+    return run_vsr(["ros", "param", *args, "--timeout", str(WAIT_S)], env=env, timeout=WAIT_S + 30)
+
+
+def test_every_package_config_belongs_to_a_node_and_is_installed() -> None:
+    found = sorted(p.name for pkg in ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
+                   for p in (ROOT / pkg / "config").glob("*.yaml"))  # fmt: skip
+    assert found == sorted(NODES)
+    for name, (package, _exe, _node) in NODES.items():
+        data = yaml.safe_load(_file(name).read_text())
+        assert list(data) == ["/**"], f"{name} is not keyed /** (a renamed node would miss it)"
+        assert "config/*.yaml" in (ROOT / package / "setup.py").read_text()
+        venv_copy = ROOT / ".venv" / "share" / package / "config" / name
+        if venv_copy.parent.is_dir():
+            assert venv_copy.read_text() == _file(name).read_text()
 
 
 @pytest.mark.parametrize("name", sorted(NODES))
 def test_node_starts_from_its_parameter_file(ros, name: str) -> None:
-    data = yaml.safe_load((CONFIG / name).read_text())
-    ((node_name, body),) = data.items()
-    expected = body["ros__parameters"]
-    package, exe = NODES[name]
-    proc = subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", "--params-file",
-                             str(CONFIG / name)], env=ros.env, cwd=ROOT,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    expected = yaml.safe_load(_file(name).read_text())["/**"]["ros__parameters"]
+    package, exe, node = NODES[name]
+    proc = _start(ros, package, exe, "--params-file", str(_file(name)))
     try:
-        got = run_vsr(["ros", "param", "get", node_name, *expected, "--json", "--timeout", "20"],
-                      env=ros.env)  # fmt: skip
+        got = _param("get", node, *expected, "--json", env=ros.env)
         assert got.returncode == 0, got.stderr
         assert json.loads(got.stdout) == expected
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_sim_node_parameters_mean_what_they_say(ros) -> None:
+    """Renamed, from the /** file; read-only and out-of-range sets refused with the reason; a
+    run-time parameter changes; a bad start-up value is one error line and exit 2."""
+    proc = _start(
+        ros,
+        "vsr_sim_pkg",
+        "sim_node",
+        "--params-file",
+        str(_file("sim_node.yaml")),
+        "-r",
+        "__node:=walker",
+        "-r",
+        "__ns:=/lab",
+        "-p",
+        "duration:=12",
+    )
+    try:
+        got = _param("get", "/lab/walker", "duration", "terrain", "--json", env=ros.env)
+        assert got.returncode == 0, got.stderr
+        assert json.loads(got.stdout) == {"duration": 12, "terrain": "flat"}
+        refused = _param("set", "/lab/walker", "morphology", "worm-5x2", env=ros.env)
+        assert refused.returncode != 0 and "read-only" in refused.stdout + refused.stderr
+        refused = _param("set", "/lab/walker", "duration", "-3", env=ros.env)
+        assert refused.returncode != 0 and "not allowed" in refused.stdout + refused.stderr
+        refused = _param("set", "/lab/walker", "marker_every", "2.5", env=ros.env)
+        assert refused.returncode != 0 and "an integer" in refused.stdout + refused.stderr
+        assert _param("set", "/lab/walker", "duration", "30", env=ros.env).returncode == 0
+        got = _param("get", "/lab/walker", "duration", "morphology", "--json", env=ros.env)
+        assert json.loads(got.stdout) == {"duration": 30, "morphology": "biped-4x3"}
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    bad = subprocess.run([*VSR, "ros", "run", "vsr_sim_pkg", "sim_node", "--ros-args", "-p",
+                          "mode:=fast"], env=ros.env, cwd=ROOT, capture_output=True, text=True,
+                         timeout=WAIT_S)  # fmt: skip
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines() == [
+        "sim_node: error: mode = 'fast' is not allowed: one of lockstep, realtime"
+    ]

@@ -4,6 +4,8 @@ The data files register the package in the ament index and install its manifest,
 what ``ros2 run`` / ``vsr ros run`` resolve against.
 """
 
+import glob
+
 from setuptools import find_packages, setup
 
 ROS = [
@@ -20,6 +22,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", sorted(glob.glob("config/*.yaml"))),
     ],
     install_requires=["numpy>=1.26", "vsr_sim_pkg"],
     extras_require={

@@ -11,11 +11,14 @@ node's ``close()`` (if it has one: the sim node closes its bag there) runs befor
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import die_with_parent
 
 #: The one setting every wait on the graph derives from (discovery, answers, starting): seconds,
@@ -144,6 +147,9 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     except _impl.RCLError:
         if rclpy.ok():  # a real error; otherwise SIGINT/SIGTERM came while the node was built
             raise
+    except VsrInputError as exc:  # a bad parameter: one line, exit 2 (as the CLI does)
+        print(f"{Path(sys.argv[0]).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     finally:
         for node in nodes:
             close = getattr(node, "close", None)

@@ -63,7 +63,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
@@ -73,6 +72,7 @@ from visualization_msgs.msg import MarkerArray
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_params import NodeParam, declare_params
 from vsr_sim_pkg.ros_runtime import (  # noqa: F401  (parse_array_cdr: re-exported for callers)
     QOS_DEPTH,
     latched_qos,
@@ -105,57 +105,104 @@ def _choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
     return value
 
 
+#: The node's parameters (``ros_ws``-independent: also in ``config/sim_node.yaml``).
+PARAMETERS = (
+    NodeParam(
+        "morphology", "biped-4x3", "robot shape: a named shape or a grid string", read_only=True
+    ),
+    NodeParam("sensors", "spined-touch-sighted", "sensor configuration", read_only=True),
+    NodeParam(
+        "terrain",
+        "flat",
+        "terrain: flat, hilly-H-W-SEED, hilly-H-W-rnd, steppy-...",
+        read_only=True,
+    ),
+    NodeParam("seed", 0, "seed of a random terrain", 0, read_only=True),
+    NodeParam(
+        "substeps",
+        0,
+        "physics substeps per control step (0: the default, 2)",
+        0,
+        64,
+        read_only=True,
+    ),
+    NodeParam(
+        "mode",
+        "lockstep",
+        "lockstep (waits for each step's actuation) or realtime",
+        choices=MODES,
+        read_only=True,
+    ),
+    NodeParam(
+        "actuation_input",
+        "array",
+        "array (/vsr/actuation) or voxels (/vsr/voxel_X_Y/actuation)",
+        choices=ACTUATION_INPUTS,
+        read_only=True,
+    ),
+    NodeParam("publish_voxel_topics", True, "publish /vsr/voxel_X_Y/sensors", read_only=True),
+    NodeParam("autostart", False, "start the episode without a start call", read_only=True),
+    NodeParam("record", "", "a bag directory: the node records the episode", read_only=True),
+    NodeParam("metadata_file", "", "JSON merged into the run description", read_only=True),
+    NodeParam(
+        "run_id", "", "an orchestrator's run id, echoed in status and trajectory", read_only=True
+    ),
+    NodeParam(
+        "duration",
+        60.0,
+        "simulated time of an episode, s (applies to the next start)",
+        1.0 / 60.0,
+        1e6,
+        idle_only=True,
+    ),
+    NodeParam(
+        "hold_at_s",
+        -1.0,
+        "stop before this sim time until resume (< 0: never; taken at start and reset)",
+        -1.0,
+        1e6,
+        idle_only=True,
+    ),
+    NodeParam("hold_event", "pruning", "event written to the bag when resumed after the hold"),
+    NodeParam(
+        "actuation_timeout_s",
+        5.0,
+        "wall time without a valid actuation before the episode fails, s",
+        0.01,
+        1e6,
+    ),
+    NodeParam("marker_every", 1, "publish /vsr/markers every N steps", 1, 1_000_000),
+)
+
+
 class SimNode(Node):
     """The simulator node; its world is rebuilt by ``reset``."""
 
     def __init__(self) -> None:
         super().__init__("sim_node", namespace="/vsr")
-        dyn = ParameterDescriptor(dynamic_typing=True)  # accept 3 as well as 3.0
-        self.declare_parameter("morphology", "biped-4x3")
-        self.declare_parameter("sensors", "spined-touch-sighted")
-        self.declare_parameter("terrain", "flat")
-        self.declare_parameter("duration", 60.0, dyn)
-        self.declare_parameter("seed", 0, dyn)
-        self.declare_parameter("substeps", 0, dyn)  # 0: the simulator's default
-        self.declare_parameter("mode", "lockstep")
-        self.declare_parameter("actuation_input", "array")
-        self.declare_parameter("actuation_timeout_s", 5.0, dyn)
-        self.declare_parameter("hold_at_s", -1.0, dyn)
-        self.declare_parameter("hold_event", "pruning")
-        self.declare_parameter("autostart", False)
-        self.declare_parameter("publish_voxel_topics", True)
-        self.declare_parameter("marker_every", 1, dyn)
-        self.declare_parameter("record", "")
-        self.declare_parameter("metadata_file", "")
-        self.declare_parameter(
-            "run_id",
-            "",
-            ParameterDescriptor(
-                description="an orchestrator's run id, echoed in status and trajectory answers"
-            ),
-        )
-        p = self.get_parameter
-        self.run_id = str(p("run_id").value)
-        self.mode = _choice("mode", p("mode").value, MODES)
-        self.actuation_input = _choice("actuation_input", p("actuation_input").value,
-                                       ACTUATION_INPUTS)  # fmt: skip
-        self.morphology = parse_morphology(p("morphology").value)
-        self.layout = parse_sensor_config(p("sensors").value, self.morphology)
-        self.terrain = build_terrain(p("terrain").value, seed=int(p("seed").value))
-        substeps = int(p("substeps").value)
+        self.state = "idle"  # until the episode starts (the parameter guard reads it)
+        v = declare_params(self, PARAMETERS, running=lambda: self.state not in ("idle", "done"))
+        self.run_id = str(v["run_id"])
+        self.mode = v["mode"]
+        self.actuation_input = v["actuation_input"]
+        self.morphology = parse_morphology(v["morphology"])
+        self.layout = parse_sensor_config(v["sensors"], self.morphology)
+        self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
+        substeps = int(v["substeps"])
         options = SimOptions() if substeps <= 0 else SimOptions(substeps=substeps)
         self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)
         self.n_voxels = self.morphology.n_voxels
-        self.duration_s = float(p("duration").value)
-        self.timeout_s = float(p("actuation_timeout_s").value)
-        self.hold_at_s = float(p("hold_at_s").value)
-        self.hold_event = str(p("hold_event").value)
-        self.marker_every = max(1, int(p("marker_every").value))
-        self.record = str(p("record").value).strip()
+        self.duration_s = float(v["duration"])
+        self.timeout_s = float(v["actuation_timeout_s"])
+        self.hold_at_s = float(v["hold_at_s"])
+        self.hold_event = str(v["hold_event"])
+        self.marker_every = int(v["marker_every"])
+        self.add_post_set_parameters_callback(self._on_parameters_set)
+        self.record = str(v["record"]).strip()
         if self.record and Path(self.record).exists():
             raise VsrInputError(f"cannot record to {self.record!r}: it exists already (a bag is "
                                 "a new directory)")  # fmt: skip
-        self.metadata = self._run_metadata(str(p("metadata_file").value).strip())
+        self.metadata = self._run_metadata(str(v["metadata_file"]).strip())
         self._episodes = 0  # recorded episodes (bag numbering)
         self._episodes_started = 0  # every start (status and trajectory say which episode)
         self._bag: Any = None
@@ -174,7 +221,7 @@ class SimNode(Node):
         self.pub_metadata.publish(String(data=json.dumps(self.metadata, sort_keys=True)))
         self._terrain_cdr = rm.serialize(rm.terrain_marker_msg(0.0, self.terrain.points))
         self.voxel_pubs = []
-        if p("publish_voxel_topics").value or self.actuation_input == "voxels":
+        if v["publish_voxel_topics"] or self.actuation_input == "voxels":
             for i, (x, y) in enumerate(self.layout.voxels):
                 o, n = self.layout.offsets[i], self.layout.readings_per_voxel[i]
                 pub = self.create_publisher(Float64MultiArray, rm.voxel_sensor_topic(x, y, ns), qos)
@@ -210,7 +257,7 @@ class SimNode(Node):
         self._warm_layouts()
         self._refresh_observers()
         self._reset_state()
-        self._autostart = bool(p("autostart").value)
+        self._autostart = bool(v["autostart"])
 
     def _warm_layouts(self) -> None:
         """Build every topic's CDR prefix now, not during the first (timed) steps."""
@@ -476,6 +523,20 @@ class SimNode(Node):
                 return response
             response.success, response.message = True, "started"
         return response
+
+    def _on_parameters_set(self, parameters: list) -> None:
+        """Run-time parameters take effect (checked before by :func:`declare_params`)."""
+        for param in parameters:
+            if param.name == "duration":
+                self.duration_s = float(param.value)
+            elif param.name == "hold_at_s":
+                self.hold_at_s = float(param.value)
+            elif param.name == "hold_event":
+                self.hold_event = str(param.value)
+            elif param.name == "actuation_timeout_s":
+                self.timeout_s = float(param.value)
+            elif param.name == "marker_every":
+                self.marker_every = int(param.value)
 
     def _on_reset(self, request, response):
         self._reset_state()

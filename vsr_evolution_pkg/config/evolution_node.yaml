@@ -1,7 +1,7 @@
 # Parameters of `vsr_evolution_pkg evolution_node` (the values are examples). The run is the
 # `vsr evolve` run of these settings (over the `config` file's, when one is given), started by a
 # call to /vsr/evolution/start. A setting left out takes the file's value or its default.
-/vsr/evolution_node:
+/**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
     config: ""                     # a YAML file of run settings, e.g. a run's config.yaml (optional)
     out: out/evolution_node        # the run directory (resumed from its checkpoint if present)

@@ -1,5 +1,5 @@
 # Parameters of `vsr_controller_pkg central_controller_node` (the values are the defaults).
-/vsr/central_controller_node:
+/**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
     morphology: biped-4x3
     sensors: spined-touch-sighted

@@ -1,7 +1,7 @@
 # Parameters of `vsr_controller_pkg voxel_controller_node`: one voxel's network (set x and y).
 # `voxel_controller_host` takes the same keys and runs one node per voxel in one process; with
 # `-p with_sim:=true` (and the keys of sim_node.yaml) it runs the simulator node there too.
-/vsr/voxel_controller_node:
+/**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
     x: 0                           # grid column of the voxel
     y: 0                           # grid row of the voxel

@@ -1,7 +1,8 @@
-# Parameters of `vsr_sim_pkg sim_node` (the values are the defaults); use with
-#   ros2 run vsr_sim_pkg sim_node --ros-args --params-file ros_ws/config/sim_node.yaml
-#   vsr ros run vsr_sim_pkg sim_node --ros-args --params-file ros_ws/config/sim_node.yaml
-/vsr/sim_node:
+# Parameters of `vsr_sim_pkg sim_node` (the values are the defaults), installed as
+# <prefix>/share/vsr_sim_pkg/config/sim_node.yaml; use with
+#   ros2 run vsr_sim_pkg sim_node --ros-args --params-file vsr_sim_pkg/config/sim_node.yaml
+#   vsr ros run vsr_sim_pkg sim_node --ros-args --params-file vsr_sim_pkg/config/sim_node.yaml
+/**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
     morphology: biped-4x3          # a named shape or a grid string (rows top first, '-' between)
     sensors: spined-touch-sighted  # or uniform, uniform-K, ...

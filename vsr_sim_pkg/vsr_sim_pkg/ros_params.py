@@ -1,0 +1,147 @@
+"""Node parameters that mean what they say: declared with a description, a range and read-only.
+
+A node lists its parameters as :class:`NodeParam` rows and calls :func:`declare_params`: each is
+declared with a ``ParameterDescriptor`` (description, ``FloatingPointRange``/``IntegerRange``,
+``read_only``), so ``vsr ros param describe``-style introspection shows them, and a set
+(``vsr ros param set``, ``ros2 param set``) is checked before it happens: a read-only parameter is
+refused by rclpy, a value of the wrong type or out of range by :func:`check_value` with the
+reason, and a parameter that may change only between episodes is refused while one runs.
+Numbers accept integers for floats (``param set duration 30``). Why here: the simulator node and
+the controller nodes share it, and ``vsr_sim_pkg`` is the bottom of the package stack.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from vsr_sim_pkg.errors import VsrInputError
+
+__all__ = ["NodeParam", "check_value", "declare_params"]
+
+
+@dataclass(frozen=True)
+class NodeParam:
+    """One parameter: name, default (its type is the parameter's), meaning and limits.
+
+    ``minimum``/``maximum`` bound numbers (inclusive); ``choices`` lists allowed strings;
+    ``read_only`` parameters fix what the node is built from (change them by restarting it);
+    ``idle_only`` ones may change between episodes, not during one.
+    """
+
+    name: str
+    default: Any
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    choices: tuple[str, ...] = ()
+    read_only: bool = False
+    idle_only: bool = False
+
+    def allowed(self) -> str:
+        kind = type(self.default)
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        what = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "text")
+        if self.minimum is not None and self.maximum is not None:
+            what += f" in [{self.minimum:g}, {self.maximum:g}]"
+        elif self.minimum is not None:
+            what += f" >= {self.minimum:g}"
+        return what
+
+
+def check_value(param: NodeParam, value: Any) -> str | None:
+    """Why ``value`` is not allowed for ``param`` (None: it is)."""
+    kind = type(param.default)
+    bad = f"{param.name} = {value!r} is not allowed: {param.allowed()}"
+    if kind is bool:
+        return None if isinstance(value, bool) else bad
+    if kind is str:
+        if not isinstance(value, str) or (param.choices and value not in param.choices):
+            return bad
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return bad
+    if kind is int and not float(value).is_integer():
+        return bad
+    if not math.isfinite(value):
+        return bad
+    if param.minimum is not None and value < param.minimum:
+        return bad
+    if param.maximum is not None and value > param.maximum:
+        return bad
+    return None
+
+
+def _descriptor(param: NodeParam) -> Any:
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+
+    text = f"{param.description} ({param.allowed()}"
+    text += (
+        "; read-only: restart the node to change it)"
+        if param.read_only
+        else ("; between episodes only)" if param.idle_only else ")")
+    )
+    descriptor = ParameterDescriptor(description=text, read_only=param.read_only)
+    kind = type(param.default)
+    lo, hi = param.minimum, param.maximum
+    if kind is float and (lo is not None or hi is not None):
+        descriptor.floating_point_range = [
+            FloatingPointRange(
+                from_value=-1e300 if lo is None else float(lo),
+                to_value=1e300 if hi is None else float(hi),
+                step=0.0,
+            )
+        ]
+    elif kind is int and (lo is not None or hi is not None):
+        descriptor.integer_range = [
+            IntegerRange(
+                from_value=-(2**63) if lo is None else int(lo),
+                to_value=2**63 - 1 if hi is None else int(hi),
+                step=1,
+            )
+        ]
+    if kind in (int, float):
+        descriptor.dynamic_typing = True  # 3 and 3.0 both; the type is checked by check_value
+    return descriptor
+
+
+def declare_params(
+    node: Any, params: Sequence[NodeParam], running: Callable[[], bool] = lambda: False
+) -> dict[str, Any]:
+    """Declare ``params`` on ``node``, refuse bad sets; return the start-up values (checked).
+
+    A value given at start-up (``-p``, a params file) that is not allowed raises
+    :class:`~vsr_sim_pkg.errors.VsrInputError` naming it; ``running()`` says whether an episode
+    runs (then ``idle_only`` sets are refused).
+    """
+    from rcl_interfaces.msg import SetParametersResult
+    from rclpy.exceptions import InvalidParameterValueException
+
+    table = {p.name: p for p in params}
+    values = {}
+    for p in params:
+        try:
+            values[p.name] = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+        except InvalidParameterValueException as exc:  # out of the descriptor's range
+            raise VsrInputError(f"{p.name} is not allowed: {p.allowed()} ({exc})") from None
+        reason = check_value(p, values[p.name])
+        if reason is not None:
+            raise VsrInputError(reason)
+
+    def on_set(changes: list[Any]) -> Any:
+        for change in changes:
+            p = table.get(change.name)
+            if p is None:
+                continue
+            reason = check_value(p, change.value)
+            if reason is None and p.idle_only and running():
+                reason = f"{p.name} cannot change while an episode runs (reset first)"
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return values
