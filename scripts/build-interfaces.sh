@@ -57,6 +57,7 @@ print(f"interfaces: {changed} CMake files rewritten", file=sys.stderr)
 PY
 
 log "building $SRC"
+mkdir -p "$(dirname "$BUILD")"
 export AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH"
 cmake -S "$SRC" -B "$BUILD" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" \
   -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release -Wno-dev >"$BUILD.log" 2>&1 \
