@@ -12,12 +12,12 @@ the controller nodes share it, and ``vsr_sim_pkg`` is the bottom of the package 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
 __all__ = ["NodeParam", "check_value", "declare_params"]
 
@@ -41,38 +41,16 @@ class NodeParam:
     idle_only: bool = False
 
     def allowed(self) -> str:
-        kind = type(self.default)
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        what = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "text")
-        if self.minimum is not None and self.maximum is not None:
-            what += f" in [{self.minimum:g}, {self.maximum:g}]"
-        elif self.minimum is not None:
-            what += f" >= {self.minimum:g}"
-        return what
+        return describe_allowed(type(self.default), self.minimum, self.maximum,
+                                choices=self.choices)  # fmt: skip
 
 
 def check_value(param: NodeParam, value: Any) -> str | None:
     """Why ``value`` is not allowed for ``param`` (None: it is)."""
-    kind = type(param.default)
-    bad = f"{param.name} = {value!r} is not allowed: {param.allowed()}"
-    if kind is bool:
-        return None if isinstance(value, bool) else bad
-    if kind is str:
-        if not isinstance(value, str) or (param.choices and value not in param.choices):
-            return bad
+    if is_allowed(type(param.default), value, param.minimum, param.maximum,
+                  choices=param.choices):  # fmt: skip
         return None
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return bad
-    if kind is int and not float(value).is_integer():
-        return bad
-    if not math.isfinite(value):
-        return bad
-    if param.minimum is not None and value < param.minimum:
-        return bad
-    if param.maximum is not None and value > param.maximum:
-        return bad
-    return None
+    return f"{param.name} = {value!r} is not allowed: {param.allowed()}"
 
 
 def _descriptor(param: NodeParam) -> Any:

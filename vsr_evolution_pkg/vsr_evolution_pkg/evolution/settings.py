@@ -8,13 +8,13 @@ purpose: importing this module imports no simulator (the CLI reads it on every s
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
 #: The episode settings and their defaults (the names of the CLI's episode flags, with ``_``).
 EPISODE_DEFAULTS: dict[str, Any] = {
@@ -53,12 +53,13 @@ class Setting:
 
     def allowed(self) -> str:
         """What is allowed, in words (for error messages)."""
-        if self.choices:
-            return "one of " + ", ".join(self.choices)
-        what = "an integer" if self.kind is int else "a number" if self.kind is float else "text"
-        if self.minimum is not None:
-            what += f" {'>' if self.open else '>='} {self.minimum:g}"
-        return what
+        return describe_allowed(self.kind, self.minimum, exclusive_min=self.open,
+                                choices=self.choices)  # fmt: skip
+
+    def accepts(self, value: Any) -> bool:
+        """Whether ``value`` (not None) is allowed."""
+        return is_allowed(self.kind, value, self.minimum, exclusive_min=self.open,
+                          choices=self.choices)  # fmt: skip
 
 
 _E = EPISODE_DEFAULTS
@@ -123,21 +124,9 @@ def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str],
     bad = VsrInputError(
         f"bad {spell(name)} {value!r}{at} ({setting.help}): allowed is {setting.allowed()}"
     )
-    if setting.kind is str:
-        if not isinstance(value, str) or (setting.choices and value not in setting.choices):
-            raise bad
-        return value
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if not setting.accepts(value):
         raise bad
-    if setting.kind is int and not float(value).is_integer():
-        raise bad
-    number = setting.kind(value)
-    if not math.isfinite(number) or (
-        setting.minimum is not None
-        and (number < setting.minimum or (setting.open and number == setting.minimum))
-    ):
-        raise bad
-    return number
+    return setting.kind(value) if setting.kind in (int, float) else value
 
 
 def check_settings(

@@ -39,7 +39,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from vsr_evolution_pkg.graph.evaluation import backend_evaluator
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.ros_runtime import spin_node
 
@@ -113,7 +112,9 @@ class EvolutionNode(Node):
                 if state == "running":
                     return True, f"already running (generation {self._status['generation']})"
                 return False, f"{state}: start it again once it has stopped"
+            # imported here, not at start-up: the evaluators load the simulator's kernels
             from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+            from vsr_evolution_pkg.graph.evaluation import backend_evaluator
 
             settings = {n: self.get_parameter(n).value for n in RUN_SETTINGS}
             backend = str(self.get_parameter("backend").value)

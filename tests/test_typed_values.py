@@ -1,0 +1,34 @@
+"""One check and one wording for every typed value a user gives (run settings, node params)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
+
+
+@pytest.mark.parametrize(("kind", "value", "bounds", "ok"), [
+    (float, 30, {}, True),                      # an int is taken for a float
+    (float, True, {}, False),                   # a bool is never a number
+    (float, math.nan, {}, False),
+    (int, 2.0, {}, True),
+    (int, 2.5, {}, False),
+    (float, 0.0, {"minimum": 0.0, "exclusive_min": True}, False),
+    (float, 0.0, {"minimum": 0.0}, True),
+    (int, 7, {"minimum": 1, "maximum": 6}, False),
+    (str, "fast", {"choices": ("lockstep", "realtime")}, False),
+    (str, 3, {}, False),
+    (bool, 1, {}, False),
+])  # fmt: skip
+def test_is_allowed(kind: type, value: object, bounds: dict, ok: bool) -> None:
+    assert is_allowed(kind, value, **bounds) is ok
+
+
+def test_describe_allowed() -> None:
+    assert describe_allowed(int, 4) == "an integer >= 4"
+    assert describe_allowed(float, 0.0, exclusive_min=True) == "a number > 0"
+    assert describe_allowed(int, 1, 64) == "an integer in [1, 64]"
+    assert describe_allowed(str, choices=("a", "b")) == "one of a, b"
+    assert describe_allowed(bool) == "true or false"

@@ -1,0 +1,59 @@
+"""Typed values with bounds, described and checked one way wherever a user gives one.
+
+The run settings (``vsr evolve`` flags, config files, the evolution node) and the nodes'
+parameters both take a bool, an int, a float or a string, with bounds or a list of choices;
+both say what is allowed in the same words. An int is taken for a float (``duration: 30``);
+a bool is never a number; numbers must be finite.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+__all__ = ["describe_allowed", "is_allowed"]
+
+
+def describe_allowed(
+    kind: type,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    exclusive_min: bool = False,
+    choices: Sequence[str] = (),
+) -> str:
+    """What is allowed, in words, e.g. ``an integer >= 4``, ``a number in [0, 1]``."""
+    if choices:
+        return "one of " + ", ".join(choices)
+    what = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "text")
+    if minimum is not None and maximum is not None:
+        what += f" in [{minimum:g}, {maximum:g}]"
+    elif minimum is not None:
+        what += f" {'>' if exclusive_min else '>='} {minimum:g}"
+    return what
+
+
+def is_allowed(
+    kind: type,
+    value: Any,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    exclusive_min: bool = False,
+    choices: Sequence[str] = (),
+) -> bool:
+    """Whether ``value`` is a ``kind`` within the bounds (or one of ``choices``)."""
+    if kind is bool:
+        return isinstance(value, bool)
+    if kind is str:
+        return isinstance(value, str) and (not choices or value in choices)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    if kind is int and not float(value).is_integer():
+        return False
+    if not math.isfinite(value):
+        return False
+    if minimum is not None and (value < minimum or (exclusive_min and value == minimum)):
+        return False
+    return maximum is None or value <= maximum
