@@ -94,14 +94,18 @@ class RosHarness:
     def spin_until(self, done: Any, timeout_s: float = WAIT_S) -> bool:
         return self.session.spin_for(timeout_s, done)
 
-    def call(self, name: str, timeout_s: float = WAIT_S) -> Any:
-        """Call the ``std_srvs/Trigger`` service ``/vsr/<name>`` and return its answer (a lost
-        answer of a read-only service is asked for again: ``GraphSession.call_triggers``)."""
-        from std_srvs.srv import Trigger
+    def call(self, name: str, timeout_s: float = WAIT_S, **request: Any) -> Any:
+        """Call the service ``/vsr/<name>`` (of the type its server offers, with the request's
+        fields from ``request``) and return its answer (a lost answer of a read-only service is
+        asked for again: ``GraphSession.call_services``)."""
+        from vsr_evolution_pkg.graph.tools import fill, service_class
 
-        client = self.node.create_client(Trigger, f"/vsr/{name}")
+        full = f"/vsr/{name}"
+        srv = service_class(self.session.service_type(full, timeout_s))
+        client = self.node.create_client(srv, full)
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
-        (answer,) = self.session.call_triggers([client], timeout_s)
+        (answer,) = self.session.call_services([client], timeout_s, requests=[
+            fill(srv.Request(), request)])  # fmt: skip
         assert answer is not None, f"no answer from {name}"
         return answer
 

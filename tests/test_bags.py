@@ -76,12 +76,14 @@ def test_read_with_rosbags_anyreader(bag: Path) -> None:
         assert topics["/clock"] == "rosgraph_msgs/msg/Clock"
         assert topics["/vsr/centre"] == "geometry_msgs/msg/PointStamped"
         assert topics["/vsr/markers"] == "visualization_msgs/msg/MarkerArray"
-        assert topics["/vsr/voxel_0_0/sensors"] == "std_msgs/msg/Float64MultiArray"
+        assert topics["/vsr/voxel_0_0/sensors"] == "vsr_interfaces/msg/VoxelSensors"
+        assert topics["/vsr/state"] == "vsr_interfaces/msg/RobotState"
         n = 0
         for conn, ts, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == "/vsr/centre":
+            if conn.topic in ("/vsr/centre", "/vsr/state", "/vsr/voxel_0_0/sensors"):
                 assert rm.stamp_to_ns(msg.header.stamp) == ts  # bag time = sim time
+                assert msg.header.frame_id == "world"
             if conn.topic == "/vsr/events":
                 assert msg.data == "pruning" and abs(ts / 1e9 - 1.0) < 0.02
             n += 1
@@ -98,13 +100,14 @@ def test_read_with_mcap_ros2(bag: Path) -> None:
         assert reader.get_header().profile == "ros2"
         for _, channel, message, decoded in reader.iter_decoded_messages():
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
-            if channel.topic == "/vsr/snapshot":
-                dims = [d.label for d in decoded.layout.dim]
-                assert dims == ["voxel", "corner", "xy"] and decoded.layout.data_offset == 1
-                assert decoded.data[0] == pytest.approx(message.log_time / 1e9, abs=1e-9)
+            if channel.topic == "/vsr/state":
+                stamp = decoded.header.stamp
+                assert stamp.sec * 10**9 + stamp.nanosec == message.log_time
+                assert len(decoded.corners) == 8 * len(decoded.area_ratios) == 80
+                assert decoded.step == round(message.log_time * 60 / 1e9)
             if channel.topic == "/vsr/voxel_3_0/sensors":
-                assert "touch" in decoded.layout.dim[0].label.split(",")
-    assert seen["/vsr/snapshot"] == seen["/clock"] == 122  # t = 0 and 121 steps
+                assert "touch" in decoded.labels and (decoded.x, decoded.y) == (3, 0)
+    assert seen["/vsr/state"] == seen["/clock"] == 122  # t = 0 and 121 steps
     assert seen["/vsr/metadata"] == 1
 
 
@@ -116,13 +119,61 @@ def test_fast_encoders_match_the_typestore(in_process) -> None:
         assert rm.voxel_markers_cdr(t, rec.corners[k], rec.area_ratio[k]) == rm.serialize(
             rm.voxel_markers_msg(t, rec.corners[k], rec.area_ratio[k])
         )
-        for values, dims in (
-            (rec.corners[k], rm.SNAPSHOT_DIMS),
-            (rec.touch[k], ("voxel",)),
-            (rec.readings[k, :0], ("",)),
-            (rec.readings[k, :3], ("a,b,c",)),
-        ):
-            assert rm.array_cdr(t, values, dims) == rm.serialize(rm.array_msg(t, values, dims))
+        state = rm.stamped_msg(
+            rm.ROBOT_STATE, t, k, centre_x=float(rec.centre[k, 0]),
+            centre_y=float(rec.centre[k, 1]), corners=rec.corners[k].reshape(-1),
+            area_ratios=rec.area_ratio[k], touch=rec.touch[k] > 0.5, actuation=rec.actuation[k],
+        )  # fmt: skip
+        assert rm.state_cdr(t, k, rec.centre[k], rec.corners[k], rec.area_ratio[k],
+                            rec.touch[k], rec.actuation[k]) == rm.serialize(state)  # fmt: skip
+        labels = ("area", "touch", "vision.0")
+        sensors = rm.stamped_msg(rm.VOXEL_SENSORS, t, k, x=3, y=0, labels=list(labels),
+                                 values=rec.readings[k, :3])  # fmt: skip
+        codec = rm.voxel_sensors_codec(3, 0, labels)
+        assert codec.encode(t, k, rec.readings[k, :3]) == rm.serialize(sensors)
+        step, (values,) = codec.decode(rm.serialize(sensors))
+        assert step == k and np.array_equal(values, rec.readings[k, :3])
+        actuation = rm.stamped_msg(rm.ACTUATION, t, k, values=rec.actuation[k])
+        assert rm.actuation_codec(10).encode(t, k, rec.actuation[k]) == rm.serialize(actuation)
+        out = rec.readings[k, :8].reshape(4, 2)
+        channels = rm.stamped_msg(rm.CHANNEL_MESSAGE, t, k, x=1, y=2,
+                                  **dict(zip(rm.CHANNEL_DIRECTIONS, out)))  # fmt: skip
+        assert rm.channels_codec(1, 2, 2).encode(t, k, *out) == rm.serialize(channels)
+
+
+def test_codecs_refuse_messages_of_another_shape_naming_the_field() -> None:
+    codec = rm.voxel_sensors_codec(1, 0, ("area", "touch"))
+    other = rm.serialize(rm.stamped_msg(rm.VOXEL_SENSORS, 0.5, 30, x=1, y=0,
+                                        labels=["area", "speed"], values=np.zeros(2)))  # fmt: skip
+    with pytest.raises(
+        ValueError, match=r"labels \['area', 'speed'\] \(allowed: \['area', 'touch'\]\)"
+    ):
+        codec.decode(other)
+    short = rm.serialize(rm.stamped_msg(rm.VOXEL_SENSORS, 0.5, 30, x=1, y=0, labels=["area"],
+                                        values=np.zeros(1)))  # fmt: skip
+    with pytest.raises(ValueError, match=r"values has 1 values \(allowed: 2\)"):
+        codec.decode(short)
+    with pytest.raises(ValueError, match="not a message of this type"):
+        codec.decode(b"\x00\x01\x00\x00abc")
+    # another frame is the same data: accepted through the generic reader
+    msg = rm.stamped_msg(rm.VOXEL_SENSORS, 0.5, 30, x=1, y=0, labels=["area", "touch"],
+                         values=np.array([0.25, 1.0]))  # fmt: skip
+    msg.header.frame_id = "map"
+    step, (values,) = codec.decode(rm.serialize(msg))
+    assert step == 30 and list(values) == [0.25, 1.0]
+
+
+def test_a_format_1_bag_still_reads_exactly() -> None:
+    """A bag written before vsr_interfaces (Float64MultiArray, time in data[0]) reads as it was
+    recorded: tests/data holds one with the Recording of the same run, both from that version."""
+    from vsr_sim_pkg.recording import Recording
+
+    data = Path(__file__).parent / "data"
+    rec, ref = read_bag(data / "format1-bag"), Recording.load(data / "format1.npz")
+    for name in ("t", "centre", "corners", "area_ratio", "touch", "readings", "actuation"):
+        np.testing.assert_array_equal(getattr(rec, name), getattr(ref, name), err_msg=name)
+    assert rec.events == ref.events and rec.events[0][1] == "pruning"
+    assert bag_info(data / "format1-bag")["metadata"]["format"] == "1"
 
 
 def test_markers_show_area_colours_and_terrain(bag: Path, in_process) -> None:
@@ -171,7 +222,7 @@ def test_bag_info_json(bag: Path, capsys: pytest.CaptureFixture) -> None:
     assert main(["bag", "info", str(bag), "--json"]) == 0
     info = json.loads(capsys.readouterr().out)
     counts = {t["name"]: t["count"] for t in info["topics"]}
-    assert counts["/vsr/snapshot"] == 122 and counts["/vsr/events"] == 1
+    assert counts["/vsr/state"] == 122 and counts["/vsr/events"] == 1
     assert counts["/vsr/markers"] == 123  # terrain once + one per step
     assert len([t for t in counts if t.endswith("/sensors")]) == 10
     assert info["message_count"] == sum(counts.values())
@@ -183,7 +234,7 @@ def test_bag_info_json(bag: Path, capsys: pytest.CaptureFixture) -> None:
     assert isinstance(meta["theta"], list) and len(meta["theta"]) > 0
     assert meta["steps"] == 122 and meta["recording_metadata"]["summary"]["steps"] == 121
     assert main(["bag", "info", str(bag)]) == 0
-    assert "/vsr/snapshot" in capsys.readouterr().out
+    assert "/vsr/state" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("keep", [0, 100, 0.5])

@@ -30,6 +30,7 @@ ROS_MODULES = {
     "rosgraph_msgs",
     "rcl_interfaces",
     "builtin_interfaces",
+    "vsr_interfaces",  # ours, built from ros_ws by the set-up (scripts/build-interfaces.sh)
     "ament_index_python",
     "lifecycle_msgs",
     "action_msgs",
@@ -133,6 +134,9 @@ def test_vsr_sim_pkg_alone_installs_and_runs_an_episode(tmp_path: Path) -> None:
         sensors = parse_sensor_config("spined-touch-sighted", body)
         world = BatchWorld(body, sensors, [build_terrain("flat")])
         result = run_episode(world, lambda t, r: r[:, :10] * 0.0, 0.5)
+        from vsr_sim_pkg import ros_messages as rm  # the vsr_interfaces types, shipped
+        raw = rm.actuation_codec(2).encode(0.5, 30, [0.25, -0.25])
+        assert rm.deserialize(raw, rm.ACTUATION).step == 30
         print(result.steps, float(result.centre[-1, 0, 0]))
         assert not any(m.startswith(("vsr_controller_pkg", "vsr_evolution_pkg", "rclpy"))
                        for m in sys.modules)

@@ -61,7 +61,7 @@ def _start_episode(ros) -> None:
 
 def test_param_list_get_set_on_a_running_node(ros) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=7.0)
-    assert ros.call("status").success  # up
+    assert ros.call("status").state == "idle"  # up
     got = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "duration", "morphology", "--json"])
     assert got.returncode == 0, got.stderr
     assert json.loads(got.stdout) == {"duration": 7.0, "morphology": "biped-4x3"}
@@ -90,8 +90,8 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     )
     # both subscribe to the centre once they have seen its publisher; the recorder to the rest
     assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2)
-    recorded = ["/vsr/events", "/vsr/snapshot", "/vsr/area_ratio", "/vsr/touch", "/clock",
-                "/vsr/voxel_0_0/sensors", "/vsr/voxel_3_2/sensors", "/vsr/metadata"]  # fmt: skip
+    recorded = ["/vsr/events", "/vsr/state", "/clock", "/vsr/voxel_0_0/sensors",
+                "/vsr/voxel_3_2/sensors", "/vsr/metadata"]  # fmt: skip
     for name in recorded:
         assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
     # /vsr/actuation: the controller is subscribed to it already, so count the recorder's too
@@ -157,7 +157,7 @@ def test_a_signal_while_recording_leaves_a_readable_bag(ros, tmp_path: Path, sig
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
     bag = tmp_path / "cut"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--json"])
-    for name in ("/vsr/snapshot", "/vsr/centre", "/vsr/touch", "/vsr/metadata"):
+    for name in ("/vsr/state", "/vsr/centre", "/vsr/metadata"):
         assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
     _start_episode(ros)
     centres = []
@@ -184,16 +184,45 @@ def test_recording_nothing_is_a_clear_error(ros, tmp_path: Path) -> None:
 
 
 def test_message_time_reads_the_sim_time_of_every_stamped_layout() -> None:
-    t = 12.345
-    assert message_time(rm.CLOCK, rm.serialize(rm.clock_msg(t))) == pytest.approx(t, abs=1e-9)
-    assert message_time(rm.POINT_STAMPED, rm.serialize(rm.centre_msg(t, [1.0, 2.0]))) == \
-        pytest.approx(t, abs=1e-9)  # fmt: skip
-    assert message_time(rm.FLOAT64_ARRAY, rm.array_cdr(t, np.array([1.0, 2.0]), ("voxel",))) == t
-    corners = np.zeros((2, 4, 2))
-    markers = rm.voxel_markers_cdr(t, corners, np.ones(2))
-    assert message_time(rm.MARKER_ARRAY, markers) == pytest.approx(t, abs=1e-9)
+    from vsr_sim_pkg.world import control_time
+
+    t, k = control_time(741), 741  # a control step's time: given back exactly
+    assert message_time(rm.CLOCK, rm.serialize(rm.clock_msg(t))) == t
+    assert message_time(rm.POINT_STAMPED, rm.serialize(rm.centre_msg(t, [1.0, 2.0]))) == t
+    state = rm.state_cdr(t, k, [1.0, 2.0], np.zeros((2, 4, 2)), np.ones(2), np.zeros(2),
+                         np.zeros(2))  # fmt: skip
+    assert message_time(rm.ROBOT_STATE, state) == t
+    assert message_time(rm.ACTUATION, rm.actuation_codec(2).encode(t, k, [0.5, -0.5])) == t
+    sensors = rm.voxel_sensors_codec(0, 0, ("area",)).encode(t, k, [0.5])
+    assert message_time(rm.VOXEL_SENSORS, sensors) == t
+    markers = rm.voxel_markers_cdr(t, np.zeros((2, 4, 2)), np.ones(2))
+    assert message_time(rm.MARKER_ARRAY, markers) == t
+    other = 12.345  # not a control step's time: the stamp's nanoseconds
+    assert message_time(rm.CLOCK, rm.serialize(rm.clock_msg(other))) == other
     assert message_time(rm.STRING, rm.serialize(rm.string_msg("done"))) is None
-    assert message_time(rm.FLOAT64_ARRAY, b"\x00\x01") is None
+    assert message_time(rm.ACTUATION, b"\x00\x01") is None
+
+
+def test_fill_sets_request_fields_and_names_what_is_wrong() -> None:
+    from vsr_evolution_pkg.graph.tools import fill, service_class
+    from vsr_sim_pkg.errors import VsrInputError
+
+    prune = service_class("vsr_interfaces/srv/Prune")
+    request = fill(prune.Request(), {"criterion": "weight", "rate": 1, "episode": 2})
+    assert (request.criterion, request.rate, request.episode) == ("weight", 1.0, 2)
+    with pytest.raises(VsrInputError, match=r"request has no field 'ratio': allowed are run_id, "
+                       r"episode, criterion, rate, scope"):  # fmt: skip
+        fill(prune.Request(), {"ratio": 0.5})
+    with pytest.raises(VsrInputError, match=r"bad request.rate 'half': the field is double"):
+        fill(prune.Request(), {"rate": "half"})
+    with pytest.raises(VsrInputError, match=r"bad request.episode -1: the field is uint32"):
+        fill(prune.Request(), {"episode": -1})
+    with pytest.raises(VsrInputError, match=r"bad request.criterion True: the field is string"):
+        fill(prune.Request(), {"criterion": True})
+    with pytest.raises(VsrInputError, match="must be a mapping"):
+        fill(prune.Request(), ["weight"])
+    with pytest.raises(VsrInputError, match="bad srv type 'vsr_interfaces/msg/Prune'"):
+        service_class("vsr_interfaces/msg/Prune")
 
 
 if __name__ == "__main__":
@@ -204,7 +233,9 @@ class _LossyClient:
     """A Trigger client whose first ``lost`` answers never come (a dropped response)."""
 
     def __init__(self, srv_name: str, lost: int) -> None:
-        self.srv_name, self.lost, self.calls = srv_name, lost, 0
+        from std_srvs.srv import Trigger
+
+        self.srv_name, self.lost, self.calls, self.srv_type = srv_name, lost, 0, Trigger
 
     def call_async(self, request):
         from rclpy.task import Future
@@ -217,7 +248,7 @@ class _LossyClient:
         return future
 
 
-def test_call_triggers_asks_a_read_only_service_again(monkeypatch) -> None:
+def test_call_services_asks_a_read_only_service_again(monkeypatch) -> None:
     """A lost status answer is asked for again; a lost start is not (it changes state)."""
     from vsr_evolution_pkg.graph import tools as graph_tools
     from vsr_evolution_pkg.graph.tools import GraphSession
@@ -227,7 +258,7 @@ def test_call_triggers_asks_a_read_only_service_again(monkeypatch) -> None:
     start = _LossyClient("/vsr/start", lost=1)
     waits: list[None] = []
     with GraphSession("resend_test", signal_handlers=False) as session:
-        answers = session.call_triggers([status, start], 1.0, lambda: waits.append(None))
+        answers = session.call_services([status, start], 1.0, lambda: waits.append(None))
     assert answers[0].success and answers[0].message == "3" and status.calls == 3
     assert answers[1] is None and start.calls == 1
     assert waits  # on_wait ran between spins

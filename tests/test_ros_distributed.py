@@ -146,9 +146,8 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
 
-    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_interfaces.msg import Actuation, VoxelSensors
 
     node = ros.start("vsr_controller_pkg", "voxel_controller_node", x=0, y=0, genome="random:2",
                      prune_criterion="signal-mean", prune_rate=0.5)  # fmt: skip
@@ -156,20 +155,27 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     assert not answer.success and "no readings" in answer.message
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     replies: list[tuple[float, int]] = []
-    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/voxel_0_0/sensors", qos)
+    pub = ros.node.create_publisher(VoxelSensors, "/vsr/voxel_0_0/sensors", qos)
     sub = ros.node.create_subscription(
-        Float64MultiArray,
+        Actuation,
         "/vsr/voxel_0_0/actuation",
-        lambda m: replies.append((m.data[0], len(m.data))),
+        lambda m: replies.append((m.step, len(m.values))),
         qos,
     )
-    # both directions matched: the node's answer to a reply-less writer would be lost
+    # Both directions matched, seen from both ends (discovery is asymmetric: an answer to a
+    # reader the node's writer has not matched yet is lost on a busy machine).
     assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
                           and sub.get_publisher_count() >= 1)  # fmt: skip
-    n = parse_sensor_config("uniform", parse_morphology("biped-4x3")).readings_per_voxel[0]
-    pub.publish(array_cdr(1 / 60, np.zeros(n), ("r",)))  # first step: signals are zeros
+    deadline = time.monotonic() + WAIT_S
+    while not ros.call("voxel_0_0/controller_status").matched:
+        assert time.monotonic() < deadline, "the voxel node never matched our endpoints"
+        ros.spin_until(lambda: False, 0.1)
+    layout = parse_sensor_config("uniform", parse_morphology("biped-4x3"))
+    labels = list(layout.voxel_labels(0))  # voxel (0, 0)
+    # first step: signals are zeros
+    pub.publish(VoxelSensors(x=0, y=0, step=1, labels=labels, values=[0.0] * len(labels)))
     assert ros.spin_until(lambda: replies)
-    assert replies == [(1 / 60, 2)]
+    assert replies == [(1, 1)]
 
     params = AsyncParameterClient(ros.node, "/vsr/voxel_controller_node")
     assert ros.spin_until(params.services_are_ready)
@@ -185,12 +191,11 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     assert ros.spin_until(fut.done)
     answer = ros.call("voxel_0_0/prune")
     assert answer.success, answer.message
-    info = json.loads(answer.message)
-    assert info["active_connections"] < info["total_connections"]
+    assert answer.pruned > 0 and answer.active_connections < answer.total_connections
     answer = ros.call("voxel_0_0/prune")
     assert not answer.success and "already pruned" in answer.message
-    status = json.loads(ros.call("voxel_0_0/controller_status").message)
-    assert status["pruned"] and status["voxel"] == [0, 0] and status["steps"] == 1
+    status = ros.call("voxel_0_0/controller_status")
+    assert status.pruned and (status.x, status.y) == (0, 0) and status.step == 1
     assert node.proc.poll() is None
 
 
@@ -199,13 +204,14 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     ros, tmp_path: Path, sig: signal.Signals
 ) -> None:
     """Realtime mode steps with no controller at all (zero actuation); a viewer gets markers
-    (terrain and voxels), snapshots and the latched metadata; SIGTERM or SIGINT (which rclpy
+    (terrain and voxels), states and the latched metadata; SIGTERM or SIGINT (which rclpy
     turns into a KeyboardInterrupt inside a callback) leaves a readable bag."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray, String
+    from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
 
     from vsr_evolution_pkg.analysis.bags import read_bag
+    from vsr_interfaces.msg import RobotState
 
     bag = tmp_path / "live"
     sim = ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=600.0,
@@ -213,10 +219,10 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
-    snapshots: list[object] = []
+    states: list[RobotState] = []
     markers: list[str] = []
     meta: list[str] = []
-    ros.node.create_subscription(Float64MultiArray, "/vsr/snapshot", snapshots.append, qos)
+    ros.node.create_subscription(RobotState, "/vsr/state", states.append, qos)
     ros.node.create_subscription(
         MarkerArray, "/vsr/markers", lambda m: markers.extend(x.ns for x in m.markers), qos
     )
@@ -224,11 +230,13 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     assert ros.spin_until(lambda: meta)
     assert json.loads(meta[0])["morphology_name"] == "biped-4x3"
     assert ros.call("start").success
-    assert ros.spin_until(lambda: len(snapshots) > 10 and "terrain" in markers
+    assert ros.spin_until(lambda: len(states) > 10 and "terrain" in markers
                           and "voxels" in markers)  # fmt: skip
-    assert snapshots[-1].layout.dim[0].label == "voxel" and snapshots[-1].layout.data_offset == 1
-    status = json.loads(ros.call("status").message)
-    assert status["mode"] == "realtime" and status["recording"]
+    last = states[-1]
+    assert len(last.corners) == 8 * len(last.area_ratios) == 80 and len(last.touch) == 10
+    assert last.header.frame_id == "world" and last.step > states[0].step
+    status = ros.call("status")
+    assert status.mode == "realtime" and status.recording
     sim.proc.send_signal(sig)
     assert sim.proc.wait(timeout=WAIT_S) == 0
     rec = read_bag(bag)
@@ -245,7 +253,7 @@ def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(
     ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, record=str(bag))
     assert ros.call("start").success
     deadline = time.monotonic() + WAIT_S
-    while json.loads(ros.call("status").message)["state"] != "done":
+    while ros.call("status").state != "done":
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
     assert ros.call("reset").success
@@ -265,8 +273,9 @@ def test_vsr_ros_run_resolves_the_voxel_controller_node(ros) -> None:
                              "sensors:=spined-touch-sighted"], env=ros.env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        status = json.loads(ros.call("voxel_3_2/controller_status").message)
-        assert status["voxel"] == [3, 2] and status["steps"] == 0 and not status["pruned"]
+        status = ros.call("voxel_3_2/controller_status")
+        assert (status.x, status.y) == (3, 2) and status.step == 0 and not status.pruned
+        assert status.state == "waiting" and status.params > 0
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=10)

@@ -149,7 +149,7 @@ class _ScriptedSession:
         self.answers = answers
         self.sent: list[str] = []
 
-    def call_triggers(self, clients, timeout_s, on_wait=None):
+    def call_services(self, clients, timeout_s, on_wait=None, requests=None):
         self.sent += clients
         return [self.answers[c].pop(0) if self.answers[c] else None for c in clients]
 
@@ -166,8 +166,10 @@ def _orchestrator(session: _ScriptedSession):
     return o
 
 
-def _status(state: str, run_id: str = "abc", **more) -> _Answer:
-    return _Answer(True, json.dumps({"state": state, "run_id": run_id, **more}))
+def _status(state: str, run_id: str = "abc", **more):
+    from vsr_interfaces.srv import GetStatus
+
+    return GetStatus.Response(state=state, run_id=run_id, **more)
 
 
 def test_a_lost_start_answer_then_a_refused_duplicate_is_a_started_episode() -> None:

@@ -78,42 +78,63 @@ def test_prune_service_answers_failures_and_the_node_keeps_running(ros) -> None:
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray
 
+    from vsr_interfaces.msg import Actuation, SensorReadings
     from vsr_sim_pkg.morphology import parse_morphology
-    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_sim_pkg.ros_messages import readings_labels
     from vsr_sim_pkg.sensors import parse_sensor_config
 
-    n = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3")).n_readings
+    layout = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3"))
     ctrl = ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1",
                      prune_criterion="signal-mean", prune_rate=0.5)  # fmt: skip
     answer = ros.call("prune")
     assert not answer.success and "no readings" in answer.message
 
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-    replies: list[float] = []
-    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/readings", qos)
-    sub = ros.node.create_subscription(Float64MultiArray, "/vsr/actuation",
-                                       lambda m: replies.append(m.data[0]), qos)  # fmt: skip
-    # both directions matched: the node's answer to a reply-less writer would be lost
+    replies: list[Actuation] = []
+    pub = ros.node.create_publisher(SensorReadings, "/vsr/readings", qos)
+    sub = ros.node.create_subscription(Actuation, "/vsr/actuation", replies.append, qos)
+    # Both directions matched, seen from both ends (discovery is asymmetric: our end can see
+    # the node's reader before the node's writer sees ours, and an answer to an unmatched
+    # reader is lost on a busy machine).
     assert ros.spin_until(lambda: pub.get_subscription_count() >= 1
                           and sub.get_publisher_count() >= 1)  # fmt: skip
-    pub.publish(array_cdr(1 / 60, np.zeros(n), ("reading",)))
+    deadline = time.monotonic() + WAIT_S
+    while not ros.call("controller_status").matched:
+        assert time.monotonic() < deadline, "the controller never matched our endpoints"
+        ros.spin_until(lambda: False, 0.1)
+    # a message built by rclpy's own generated class (what any ROS 2 tool would send)
+    reading = SensorReadings(step=1, labels=list(readings_labels(layout)),
+                             values=[0.0] * layout.n_readings)  # fmt: skip
+    reading.header.stamp.nanosec, reading.header.frame_id = 16_666_667, "world"
+    pub.publish(reading)
     assert ros.spin_until(lambda: replies)
-    assert replies == [1 / 60]  # the actuation answers the same sim time
+    (reply,) = replies  # the actuation answers the same step, stamped with its time
+    assert reply.step == 1 and len(reply.values) == 10
+    assert (reply.header.stamp.sec, reply.header.stamp.nanosec) == (0, 16_666_667)
+    assert reply.header.frame_id == "world"
 
+    # the request names the variant; a bad or stale request changes nothing
+    answer = ros.call("prune", criterion="signal-mean", rate=1.5)
+    assert not answer.success and "invalid pruning parameters" in answer.message
+    answer = ros.call("prune", criterion="signal-mean", rate=0.5, run_id="another")
+    assert not answer.success and "a request for run 'another'" in answer.message
+    answer = ros.call("prune", criterion="signal-mean", rate=0.5, episode=2)
+    assert not answer.success and "a request for episode 2" in answer.message
+    total = answer.total_connections
+    assert answer.active_connections == total > 0
+    # an empty criterion: the node parameters (set at run time) name it
     params = AsyncParameterClient(ros.node, "/vsr/central_controller_node")
     assert ros.spin_until(params.services_are_ready)
-    fut = params.set_parameters([Parameter("prune_rate", value=1.5)])
-    assert ros.spin_until(fut.done)
-    answer = ros.call("prune")
-    assert not answer.success and "invalid pruning parameters" in answer.message
     fut = params.set_parameters([Parameter("prune_rate", value=0.5)])
     assert ros.spin_until(fut.done)
-    answer = ros.call("prune")
+    answer = ros.call("prune", episode=1)
     assert answer.success, answer.message
-    assert json.loads(answer.message)["active_connections"] < json.loads(
-        answer.message)["total_connections"]  # fmt: skip
+    assert answer.pruned == total - answer.active_connections and 0 < answer.pruned < total
+    assert answer.total_connections == total
+    status = ros.call("controller_status")
+    assert status.pruned and status.episode == 1 and status.step == 1 and status.state == "running"
+    assert status.active_connections == answer.active_connections
     answer = ros.call("prune")
     assert not answer.success and "already pruned" in answer.message
     assert ctrl.proc.poll() is None
@@ -141,8 +162,8 @@ def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -
     killed = time.monotonic()
     assert ros.spin_until(lambda: any(e.startswith("failed") for e in events))
     assert time.monotonic() - killed < 1.0 + 2.0
-    status = json.loads(ros.call("status").message)
-    assert status["state"] == "failed" and "actuation_timeout_s" in status["reason"]
+    status = ros.call("status")
+    assert status.state == "failed" and "actuation_timeout_s" in status.error
     assert sim.proc.poll() is None  # the node keeps running (and can be reset)
     assert ros.call("reset").success
 
@@ -171,30 +192,30 @@ def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> N
 
 def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Float64MultiArray, String
+    from std_msgs.msg import String
 
-    from vsr_sim_pkg.ros_messages import array_cdr
+    from vsr_interfaces.msg import Actuation, SensorReadings
 
     sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0, actuation_timeout_s=3.0)
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
     events: list[str] = []
-    readings: list[float] = []
+    readings: list[int] = []
     ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
-    ros.node.create_subscription(Float64MultiArray, "/vsr/readings",
-                                 lambda m: readings.append(m.data[0]), qos)  # fmt: skip
-    pub = ros.node.create_publisher(Float64MultiArray, "/vsr/actuation", qos)
+    ros.node.create_subscription(SensorReadings, "/vsr/readings",
+                                 lambda m: readings.append(m.step), qos)  # fmt: skip
+    pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
     deadline = time.monotonic() + WAIT_S
     while not ros.call("start").success:
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
     assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
-    t = readings[-1]
-    pub.publish(array_cdr(t, np.zeros(3), ("voxel",)))  # wrong length
-    pub.publish(array_cdr(t, np.full(10, np.nan), ("voxel",)))  # NaN
-    pub.publish(array_cdr(t, np.zeros(10), ("voxel",)))  # valid: the sim steps on
+    k = readings[-1]
+    pub.publish(Actuation(step=k, values=[0.0] * 3))  # wrong length
+    pub.publish(Actuation(step=k, values=[float("nan")] * 10))  # NaN
+    pub.publish(Actuation(step=k, values=[0.0] * 10))  # valid: the sim steps on
     assert ros.spin_until(lambda: len(readings) >= 2)
-    status = json.loads(ros.call("status").message)
-    assert status["rejected_actuations"] == 2 and status["state"] == "running"
+    status = ros.call("status")
+    assert status.rejected_actuations == 2 and status.state == "running"
     assert sim.proc.poll() is None
     log = (ros.logs / "sim_node.out").read_text()
     assert "rejected actuation" in log
@@ -210,7 +231,7 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
 )
 def test_sigterm_stops_a_node_within_5_s(ros, package: str, exe: str, service: str) -> None:
     proc = ros.start(package, exe)
-    assert ros.call(service).success  # up and spinning
+    ros.call(service)  # it answers (call asserts that): up and spinning
     proc.proc.send_signal(signal.SIGTERM)
     start = time.monotonic()
     proc.proc.wait(timeout=5.0)
@@ -236,7 +257,7 @@ def test_vsr_ros_run_and_introspection(ros) -> None:
         out = _vsr(["ros", "service", "call", "/vsr/status", "--json", "--timeout", "20"], env=env)
         assert out.returncode == 0, out.stderr
         answer = json.loads(out.stdout)
-        assert answer["success"] and json.loads(answer["message"])["state"] == "idle"
+        assert answer["state"] == "idle" and answer["n_voxels"] == 10
         out = _vsr(["ros", "node", "list", "--json", "--wait", "3"], env=env)
         assert {"name": "/vsr/sim_node"} in json.loads(out.stdout)["nodes"]
         out = _vsr(["ros", "topic", "list", "--json", "--wait", "3"], env=env)
@@ -273,7 +294,7 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
             proc = subprocess.Popen([str(path)], env=dict(ros.env, NUMBA_DEBUG_CACHE="1"),
                                     stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
         try:
-            assert ros.call(service).success
+            ros.call(service)  # it answers (call asserts that)
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=5)
@@ -287,7 +308,7 @@ def test_parse_array_cdr_reads_any_float64_multiarray() -> None:
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
     from vsr_sim_pkg.ros_messages import array_cdr
-    from vsr_sim_pkg.sim_node import parse_array_cdr
+    from vsr_sim_pkg.ros_runtime import parse_array_cdr
 
     data, offset = parse_array_cdr(array_cdr(0.25, np.arange(10.0), ("voxel",)))
     assert offset == 1 and data[0] == 0.25 and list(data[1:]) == list(range(10))

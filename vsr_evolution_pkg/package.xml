@@ -9,6 +9,7 @@
   <exec_depend>vsr_sim_pkg</exec_depend>
   <exec_depend>vsr_controller_pkg</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>vsr_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/EvolutionProgress.msg"
   "srv/Prune.srv"
   "srv/GetStatus.srv"
+  "srv/GetTrajectory.srv"
   "action/Evolve.action"
   DEPENDENCIES std_msgs builtin_interfaces
 )

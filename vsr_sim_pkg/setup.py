@@ -19,6 +19,9 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "tests"]),
+    # the vsr_interfaces message definitions (vsr_sim_pkg/msg links to vsr_interfaces/msg): the
+    # bag writer registers them without ROS
+    package_data={PACKAGE: ["msg/*.msg"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -4,29 +4,35 @@ Both nodes are thin adapters over a core controller object with the same pruning
 (``prune_spec``, ``pruned``, ``pruned_at_s``, ``prune(t)``, ``efficiency(0)``, ``n_params``):
 :class:`~vsr_controller_pkg.controllers.CentralizedController` for the central node,
 :class:`~vsr_controller_pkg.controllers.VoxelNetworkController` for a voxel node. So the prune
-service (one per node, ``std_srvs/Trigger``) behaves the same everywhere: it prunes with the node
-parameters ``prune_criterion``, ``prune_rate``, ``prune_scope`` read at the call (changeable at
-run time), and answers ``success: false`` with a message (the node keeps running) when the
-parameters are invalid, when no data has been seen yet, when already pruned, or when a
-data-driven criterion is asked for after the episode ran with another one (its statistics were
-not collected). weight/random need no history: the controller is rebuilt for them.
+service (one per node, ``vsr_interfaces/srv/Prune``) behaves the same everywhere: it prunes with
+the request's ``criterion``, ``rate`` and ``scope`` (an empty criterion: the node parameters
+``prune_criterion``, ``prune_rate``, ``prune_scope``, which also say which signal statistics the
+node collects from the start of an episode), and answers ``success: false`` with a message (the
+node keeps running) when the variant is invalid, when the request names another run or episode
+than the node's (a stale request), when no data has been seen yet, when already pruned, or when
+a data-driven criterion is asked for after the episode ran with another one (its statistics
+were not collected). weight/random need no history: the controller is rebuilt for them. The
+answer counts the connections removed and those left. The status service
+(``vsr_interfaces/srv/GetStatus``) says what the node has seen and whether it is matched.
+
+An episode, for a controller node, begins with the first readings and again whenever a step
+at or before the previous one arrives (a reset sim): ``episode`` counts them.
 """
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from std_srvs.srv import Trigger
 
 from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
 from vsr_controller_pkg.pruning import PruneSpec, PruningStateError, parse_prune_spec
+from vsr_interfaces.srv import GetStatus, Prune
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
-from vsr_sim_pkg.ros_runtime import parse_array_cdr
 from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.world import control_time
 
 
 class ControllerNode(Node):
@@ -63,6 +69,8 @@ class ControllerNode(Node):
         self.nc = int(p("nc").value)
         self.seed = int(p("seed").value)
         self.last_t: float | None = None
+        self.last_step: int | None = None
+        self.episode = 0
         self.steps = 0
         self.controller: Any = None
         self.genome: Genome | None = None
@@ -85,14 +93,18 @@ class ControllerNode(Node):
         )
         self.genome = resolve_genome(str(self.get_parameter("genome").value), config)
         self.controller = self._build(spec)
-        self.create_service(Trigger, prune_service, self._on_prune)
-        self.create_service(Trigger, status_service, self._on_status)
+        self.create_service(Prune, prune_service, self._on_prune)
+        self.create_service(GetStatus, status_service, self._on_status)
 
     def _build(self, spec: PruneSpec | None) -> Any:
         raise NotImplementedError
 
-    def _prune_spec(self) -> PruneSpec | None:
-        """The PruneSpec the pruning parameters name now (None: no pruning)."""
+    def _prune_spec(self, request: Any = None) -> PruneSpec | None:
+        """The PruneSpec a Prune request names, or the pruning parameters when it names no
+        criterion (None: no pruning)."""
+        if request is not None and str(request.criterion).strip():
+            scope = str(request.scope).strip() or "network"
+            return parse_prune_spec(f"{request.criterion.strip()}:{request.rate!r}:{scope}")
         p = self.get_parameter
         criterion = str(p("prune_criterion").value).strip()
         if criterion in ("", "none"):
@@ -105,34 +117,47 @@ class ControllerNode(Node):
             ) from None
         return parse_prune_spec(f"{criterion}:{rate!r}:{p('prune_scope').value}")
 
-    def _stamped_values(self, raw: bytes, expected: int, what: str) -> tuple[float, Any] | None:
-        """``(t, values)`` of a raw stamped array with ``expected`` values; None (and a warning
-        line) for anything else: a bad message never stops the node."""
+    def _decode(self, codec: Any, raw: bytes, what: str,
+                readings: bool = True) -> tuple[int, float, list] | None:  # fmt: skip
+        """``(step, t, payload)`` of a lockstep message; None (and a warning line) for one of
+        another shape: a bad message never stops the node. ``t`` is the simulator's exact
+        float time of the step (:func:`~vsr_sim_pkg.world.control_time`). The node's own
+        ``readings`` count the episodes (a step at or before the last one begins a new one)."""
         try:
-            data, offset = parse_array_cdr(raw)
+            step, payload = codec.decode(raw)
         except ValueError as exc:
-            self.get_logger().warning(f"ignored malformed {what} message: {exc}")
+            self.get_logger().warning(f"ignored {what} message: {exc}")
             return None
-        values = data[max(offset, 1) :]
-        if data.size < 1 or values.size != expected:
-            self.get_logger().warning(
-                f"ignored {what} with {values.size} values (allowed: {expected})"
-            )
-            return None
-        return float(data[0]), values
+        if readings:
+            if self.last_step is None or step <= self.last_step:
+                self.episode += 1
+            self.last_step = step
+        return step, control_time(step), payload
 
     def _efficiency(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.controller.efficiency(0).items()}
 
     def _on_prune(self, request: Any, response: Any) -> Any:
         response.success = False
+        before = self._efficiency()
+        response.active_connections = before["active_connections"]
+        response.total_connections = before["total_connections"]
+        if request.run_id and request.run_id != self.run_id:
+            response.message = (f"a request for run {request.run_id!r}: this node serves run "
+                                f"{self.run_id!r}")  # fmt: skip
+            return response
+        if request.episode and request.episode != self.episode:
+            response.message = (f"a request for episode {request.episode}: this node is in "
+                                f"episode {self.episode}")  # fmt: skip
+            return response
         try:
-            spec = self._prune_spec()
+            spec = self._prune_spec(request)
         except VsrInputError as exc:
             response.message = f"invalid pruning parameters: {exc}"
             return response
         if spec is None:
-            response.message = "no pruning configured: set prune_criterion (and prune_rate)"
+            response.message = ("no pruning asked: give criterion (and rate, scope) in the "
+                                "request, or set the prune_criterion parameter")  # fmt: skip
             return response
         if self.last_t is None:
             response.message = "no readings seen yet: pruning needs at least one control step"
@@ -153,30 +178,31 @@ class ControllerNode(Node):
         except PruningStateError as exc:
             response.message = str(exc)
             return response
+        after = self._efficiency()
         response.success = True
-        response.message = json.dumps({"pruned": str(spec), "t": self.last_t,
-                                       **self._efficiency()})  # fmt: skip
-        self.get_logger().info(f"pruned {spec} after t={self.last_t:.4f} s")
+        response.pruned = before["active_connections"] - after["active_connections"]
+        response.active_connections = after["active_connections"]
+        response.total_connections = after["total_connections"]
+        response.message = f"pruned {spec} after t={self.last_t!r} s"
+        self.get_logger().info(response.message)
         return response
 
     def _on_status(self, request: Any, response: Any) -> Any:
-        response.success = True
-        response.message = json.dumps(
-            {
-                "steps": self.steps,
-                "last_t": self.last_t,
-                "params": self.controller.n_params,
-                "pruned": self.controller.pruned,
-                "run_id": self.run_id,
-                **self._status_extra(),
-                **self._efficiency(),
-            }
-        )
+        response.run_id = self.run_id
+        response.episode = self.episode
+        response.state = "waiting" if self.last_t is None else "running"
+        response.t = 0.0 if self.last_t is None else self.last_t
+        response.step = self.steps
+        response.pruned = bool(self.controller.pruned)
+        response.params = int(self.controller.n_params)
+        for key, value in self._efficiency().items():
+            setattr(response, key, value)
+        response.x = response.y = -1
+        self._status_extra(response)
         return response
 
-    def _status_extra(self) -> dict[str, Any]:
-        """More fields of the status JSON (e.g. whether a voxel node's channels are matched)."""
-        return {}
+    def _status_extra(self, response: Any) -> None:
+        """Fill the node's own status fields (whether its lockstep topics are matched, …)."""
 
 
 def with_sim(host: Any, nodes: list[Any]) -> list[Any]:

@@ -2,13 +2,15 @@
 
 One node per voxel, at grid position (``x``, ``y``) of ``morphology`` (namespace ``/vsr``):
 
-* subscribes ``/vsr/voxel_X_Y/sensors`` (its own readings, ``data[0]`` = sim time t) and the
-  ``/vsr/voxel_X'_Y'/channels`` of its (up to four) neighbours;
-* publishes ``/vsr/voxel_X_Y/channels`` (``data = [t, o_N, o_E, o_S, o_W]``, dims ``direction`` ×
-  ``channel``) and ``/vsr/voxel_X_Y/actuation`` (``data = [t, a]``) for each t;
-* services ``/vsr/voxel_X_Y/prune`` and ``/vsr/voxel_X_Y/controller_status`` (Trigger; the
-  rules of :class:`~vsr_controller_pkg.controller_node.ControllerNode`; status also says
-  ``channels_matched``, which an orchestrator waits for before starting the sim).
+* subscribes ``/vsr/voxel_X_Y/sensors`` (``vsr_interfaces/VoxelSensors``: its own readings at
+  control step k) and the ``/vsr/voxel_X'_Y'/channels`` of its (up to four) neighbours;
+* publishes ``/vsr/voxel_X_Y/channels`` (``vsr_interfaces/ChannelMessage``: ``north``, ``east``,
+  ``south``, ``west``, n_c values each) and ``/vsr/voxel_X_Y/actuation``
+  (``vsr_interfaces/Actuation``, one value) for each step k;
+* services ``/vsr/voxel_X_Y/prune`` (``vsr_interfaces/srv/Prune``) and
+  ``/vsr/voxel_X_Y/controller_status`` (``GetStatus``; the rules of
+  :class:`~vsr_controller_pkg.controller_node.ControllerNode`; status also says
+  ``channels_matched`` and ``x``, ``y``; an orchestrator waits for ``matched``).
 
 Parameters: ``architecture`` (``homo-distributed``: one θ cloned into every voxel;
 ``hetero-distributed``: this voxel's slice of θ), ``x``, ``y``, and those of the central node
@@ -20,9 +22,9 @@ seed and per-voxel statistics as in-process, so the graph's floats equal ``vsr s
 One-step delay (the paper, ``signal_update="delayed"``): the readings of step t_k are combined
 with the neighbours' channel outputs of the previous control step t_{k-1} (zeros at the first
 step). Topics are not ordered with respect to each other, so the node buffers: it computes step
-t_k once it holds its readings for t_k and every neighbour's channels stamped with its own
-previous step time. Readings with a time at or before the previous one start a new life for the
-signals (a reset sim): the buffers are cleared (pruning state is kept, as in the central node).
+k once it holds its readings for k and every neighbour's channels of its own previous step.
+Readings of a step at or before the previous one start a new life for the signals (a reset
+sim): the buffers are cleared (pruning state is kept, as in the central node).
 
 ``voxel_controller_host`` runs one such node per voxel of ``morphology`` in a single process on
 one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep. The
@@ -35,17 +37,16 @@ else subscribes: a DDS round trip per neighbour pair per step was a third of the
 
 from __future__ import annotations
 
-import struct
 from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64MultiArray
 
 from vsr_controller_pkg.controller_node import ControllerNode, with_sim
 from vsr_controller_pkg.controllers import VoxelNetworkController
+from vsr_interfaces.msg import Actuation, ChannelMessage, VoxelSensors
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
@@ -99,20 +100,22 @@ class VoxelControllerNode(ControllerNode):
         self.n_out = 4 * self.nc
         qos = lockstep_qos()
         self.pub_channels = self.create_publisher(
-            Float64MultiArray, rm.voxel_channels_topic(self.x, self.y, ns), qos
+            ChannelMessage, rm.voxel_channels_topic(self.x, self.y, ns), qos
         )
         self.pub_actuation = self.create_publisher(
-            Float64MultiArray, rm.voxel_actuation_topic(self.x, self.y, ns), qos
+            Actuation, rm.voxel_actuation_topic(self.x, self.y, ns), qos
         )
         self.sub_sensors = self.create_subscription(
-            Float64MultiArray,
+            VoxelSensors,
             rm.voxel_sensor_topic(self.x, self.y, ns),
             self._on_sensors,
             qos,
             raw=True,
         )
-        #: Per existing neighbour direction: its channel outputs by sim time.
-        self._inbox: dict[str, dict[float, np.ndarray]] = {}
+        #: Per existing neighbour direction: its channel outputs by step.
+        self._inbox: dict[str, dict[int, np.ndarray]] = {}
+        #: The codecs of the neighbours' channels, by direction.
+        self._peer_codecs: dict[str, Any] = {}
         self._channel_subs = []
         #: Co-hosted neighbours to hand this node's channels to: (node, direction from them).
         self._local_peers: list[tuple[VoxelControllerNode, str]] = []
@@ -121,25 +124,28 @@ class VoxelControllerNode(ControllerNode):
                 continue
             nx, ny = self.morphology.voxels[j]
             self._inbox[direction] = {}
+            self._peer_codecs[direction] = rm.channels_codec(nx, ny, self.nc)
             if (nx, ny) in cohosted:
                 continue  # linked in-process by the host
             self._channel_subs.append(
                 self.create_subscription(
-                    Float64MultiArray,
+                    ChannelMessage,
                     rm.voxel_channels_topic(nx, ny, ns),
                     lambda raw, d=direction: self._on_channels(d, raw),
                     qos,
                     raw=True,
                 )
             )
-        self._pending: tuple[float, np.ndarray] | None = None
-        self._prev_t: float | None = None
+        self._pending: tuple[int, float, np.ndarray] | None = None
+        self._prev_step: int | None = None
         self._n_remote_peers = len(self._channel_subs)
         self._publish_channels = True
         self.create_timer(0.1, self._refresh_channel_subscribers)
-        # Built now: the first layout loads the rosbags typestore (~0.3 s), not in step 1.
-        rm.array_cdr(0.0, np.zeros((4, self.nc)), ("direction", "channel"))
-        self._actuation_prefix = rm.array_cdr_prefix(("voxel",), (1,))
+        # Built now: the first codec loads the rosbags typestore (~0.3 s), not in step 1.
+        labels = self.sensors.voxel_labels(self.voxel)
+        self._sensors_codec = rm.voxel_sensors_codec(self.x, self.y, labels)
+        self._channels_codec = rm.channels_codec(self.x, self.y, self.nc)
+        self._actuation_codec = rm.actuation_codec(1)
 
     def _build(self, spec):
         return VoxelNetworkController(self.architecture, self.morphology, self.sensors,
@@ -162,38 +168,38 @@ class VoxelControllerNode(ControllerNode):
             s.get_publisher_count() >= 1 for s in self._channel_subs
         )
 
-    def _status_extra(self) -> dict[str, Any]:
-        channels = self.channels_matched()
-        sim = (
+    def sim_matched(self) -> bool:
+        """Whether this node's sensors and actuation topics are matched, seen from here."""
+        return (
             self.pub_actuation.get_subscription_count() >= 1
             and self.sub_sensors.get_publisher_count() >= 1
         )
-        return {
-            "voxel": [self.x, self.y],
-            "channels_matched": channels,
-            "matched": channels and sim,
-        }
+
+    def _status_extra(self, response) -> None:
+        response.x, response.y = self.x, self.y
+        response.channels_matched = self.channels_matched()
+        response.matched = self.sim_matched()
 
     # ------------------------------------------------------------------ lockstep
     def _on_sensors(self, raw: bytes) -> None:
-        got = self._stamped_values(raw, self.n_readings, "sensors")
+        got = self._decode(self._sensors_codec, raw, "sensors")
         if got is None:
             return
-        t, values = got
-        if self._prev_t is not None and t <= self._prev_t:  # a new episode: signals start at 0
-            self._prev_t = None
+        step, t, (values,) = got
+        if self._prev_step is not None and step <= self._prev_step:  # a new episode
+            self._prev_step = None
             for box in self._inbox.values():
                 box.clear()
-        self._pending = (t, values.copy())
+        self._pending = (step, t, values.copy())
         self._try_step()
 
     def _on_channels(self, direction: str, raw: bytes) -> None:
-        got = self._stamped_values(raw, self.n_out, "channels")
+        got = self._decode(self._peer_codecs[direction], raw, "channels", readings=False)
         if got is not None:
-            self._receive(direction, got[0], got[1].copy())
+            self._receive(direction, got[0], np.concatenate(got[2]))
 
-    def _receive(self, direction: str, t: float, values: np.ndarray) -> None:
-        self._inbox[direction][t] = values
+    def _receive(self, direction: str, step: int, values: np.ndarray) -> None:
+        self._inbox[direction][step] = values
         self._try_step()
 
     def _try_step(self) -> None:
@@ -201,30 +207,31 @@ class VoxelControllerNode(ControllerNode):
         if self._pending is None:
             return
         outputs: dict[str, np.ndarray | None] = {}
-        if self._prev_t is not None:
+        if self._prev_step is not None:
             for direction, box in self._inbox.items():
-                out = box.get(self._prev_t)
+                out = box.get(self._prev_step)
                 if out is None:
                     return  # wait for that neighbour
                 outputs[direction] = out
-        t, readings = self._pending
+        step, t, readings = self._pending
         self._pending = None
-        ctrl = self.controller
-        y = ctrl.step_from(t, readings, outputs)
-        self.pub_actuation.publish(self._actuation_prefix + struct.pack("<dd", t, y[0]))
+        y = self.controller.step_from(t, readings, outputs)
+        self.pub_actuation.publish(self._actuation_codec.encode(t, step, y[:1]))
         for box in self._inbox.values():
-            box.pop(self._prev_t, None)  # the outputs just used
-            if len(box) > 1:  # anything else older than t (e.g. after a neighbour's restart)
-                for old in [k for k in box if k < t]:
+            box.pop(self._prev_step, None)  # the outputs just used
+            if len(box) > 1:  # anything else older than this step (a neighbour's restart)
+                for old in [k for k in box if k < step]:
                     del box[old]
-        self._prev_t = self.last_t = t
+        self._prev_step = step
+        self.last_t = t
         self.steps += 1
         out = y[1:]
         if self._publish_channels:
-            self.pub_channels.publish(rm.array_cdr(t, out.reshape(4, self.nc),
-                                                   ("direction", "channel")))  # fmt: skip
+            self.pub_channels.publish(
+                self._channels_codec.encode(t, step, *out.reshape(4, self.nc))
+            )
         for peer, direction in self._local_peers:
-            peer._receive(direction, t, out)
+            peer._receive(direction, step, out)
 
 
 def _host_nodes() -> list[Node]:

@@ -4,5 +4,5 @@ std_msgs/Header header
 int32 x                 # the voxel's grid column (x to the right, the walking direction)
 int32 y                 # the voxel's grid row (y = 0 the bottom row)
 uint32 step             # control step k (t = k / 60 s)
-string[] labels         # one per value, e.g. "area", "touch", "velocity_x", "vision_0"
+string[] labels         # one per value, e.g. "area", "touch", "velocity.x", "vision.0"
 float64[] values        # readings in [0, 1]^m, in the voxel's sensor-configuration order

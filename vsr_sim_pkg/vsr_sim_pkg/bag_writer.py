@@ -41,8 +41,10 @@ from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.recording import Recorder, Recording
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.terrain import Terrain
+from vsr_sim_pkg.world import control_step
 
-BAG_FORMAT = "1"
+#: 2: the vsr_interfaces types (RobotState on /vsr/state, VoxelSensors); 1: Float64MultiArray.
+BAG_FORMAT = "2"
 #: Prefix of the custom_data keys this module writes.
 CUSTOM_PREFIX = "vsr."
 
@@ -188,30 +190,34 @@ class StepWriter:
         self.sensors = sensors
         self.terrain = terrain
         self.metadata = metadata
-        self._labels = [(",".join(sensors.voxel_labels(i)),) for i in range(sensors.n_voxels)]
-        self._topics = [rm.voxel_sensor_topic(x, y) for x, y in sensors.voxels]
-        self._slices = [
-            slice(o, o + n) for o, n in zip(sensors.offsets, sensors.readings_per_voxel)
-        ]
+        self._voxels = [
+            (rm.voxel_sensor_topic(x, y), rm.voxel_sensors_codec(x, y, sensors.voxel_labels(i)),
+             slice(o, o + n))
+            for i, ((x, y), o, n) in enumerate(
+                zip(sensors.voxels, sensors.offsets, sensors.readings_per_voxel))
+        ]  # fmt: skip
         self.steps = 0
         bag.set_custom_data(metadata | {"complete": "false"})
 
     def step(self, t: float, centre: np.ndarray, corners: np.ndarray, area_ratio: np.ndarray,
              touch: np.ndarray, readings: np.ndarray, actuation: np.ndarray) -> None:  # fmt: skip
-        """Write every topic of one step (the description and the terrain before the first)."""
+        """Write every topic of one step (the description and the terrain before the first).
+
+        The messages' ``step`` is the control step of ``t`` (:func:`control_step`), from which a
+        reader gets ``t`` back exactly.
+        """
         bag = self.bag
         if self.steps == 0:
             bag.write(rm.topic("metadata"), rm.metadata_msg(self.metadata), t)
             bag.write(rm.topic("markers"), rm.terrain_marker_msg(t, self.terrain.points), t)
+        k = control_step(t)
         bag.write(rm.topic("clock"), rm.clock_msg(t), t)
         bag.write(rm.topic("centre"), rm.centre_msg(t, centre), t)
-        arrays = (("snapshot", corners, rm.SNAPSHOT_DIMS), ("area_ratio", area_ratio, ("voxel",)),
-                  ("touch", touch, ("voxel",)), ("actuation", actuation, ("voxel",)))  # fmt: skip
-        for name, values, dims in arrays:
-            bag.write_raw(rm.topic(name), rm.FLOAT64_ARRAY, rm.array_cdr(t, values, dims), t)
+        state = rm.state_cdr(t, k, centre, corners, area_ratio, touch, actuation)
+        bag.write_raw(rm.topic("state"), rm.ROBOT_STATE, state, t)
         readings = np.asarray(readings, dtype=np.float64)
-        for name, labels, sl in zip(self._topics, self._labels, self._slices):
-            bag.write_raw(name, rm.FLOAT64_ARRAY, rm.array_cdr(t, readings[sl], labels), t)
+        for name, codec, sl in self._voxels:
+            bag.write_raw(name, rm.VOXEL_SENSORS, codec.encode(t, k, readings[sl]), t)
         if self.steps % self.marker_every == 0:
             bag.write_raw(rm.topic("markers"), rm.MARKER_ARRAY,
                           rm.voxel_markers_cdr(t, corners, area_ratio), t)  # fmt: skip

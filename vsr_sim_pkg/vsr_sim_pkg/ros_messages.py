@@ -1,19 +1,23 @@
 """Topic names and ROS 2 Jazzy messages of a robot's state: one definition for bags and nodes.
 
-Bags (``vsr simulate --record``) and the future ROS 2 nodes publish the same topics with the same
-layouts, so that one reader (``vsr_evolution_pkg.analysis.bags.read_bag``) and any ROS tool
-understand both.
-Everything here is pure Python over the rosbags typestore (``Stores.ROS2_JAZZY``): importable and
-testable without rclpy, and the CDR bytes it makes are what ``rclpy`` would publish.
+Bags (``vsr simulate --record``) and the nodes publish the same topics with the same types, so
+that one reader (``vsr_evolution_pkg.analysis.bags.read_bag``) and any ROS tool understand both.
+Everything here is pure Python over the rosbags typestore (``Stores.ROS2_JAZZY`` plus the
+``vsr_interfaces`` messages, read from their ``.msg`` files): importable and testable without
+rclpy, and the CDR bytes it makes are what ``rclpy`` would publish.
 
-Topics (namespace default ``/vsr``; only standard Jazzy message types, no custom interfaces):
+Topics (namespace default ``/vsr``):
 
 * ``/clock`` (``rosgraph_msgs/msg/Clock``): sim time of the step;
 * ``/vsr/centre`` (``geometry_msgs/msg/PointStamped``): robot centre (x, y; z = 0);
-* ``/vsr/snapshot`` (``std_msgs/msg/Float64MultiArray``): voxel corners, dims voxel × corner × xy;
-* ``/vsr/area_ratio``, ``/vsr/touch`` (0/1), ``/vsr/actuation`` (``Float64MultiArray``): one
-  value per voxel (actuation: the one acting during the step that ended at t);
-* ``/vsr/voxel_X_Y/sensors`` (``Float64MultiArray``): readings of the voxel at grid (X, Y);
+* ``/vsr/state`` (``vsr_interfaces/msg/RobotState``): centre, voxel corners, area ratios, touch
+  and the actuation that acted during the step;
+* ``/vsr/readings`` (``vsr_interfaces/msg/SensorReadings``): every reading, for a central
+  controller; ``/vsr/voxel_X_Y/sensors`` (``vsr_interfaces/msg/VoxelSensors``): one voxel's;
+* ``/vsr/actuation`` (``vsr_interfaces/msg/Actuation``): one value per voxel, from a central
+  controller; ``/vsr/voxel_X_Y/actuation`` (``Actuation``, one value) from a voxel controller;
+* ``/vsr/voxel_X_Y/channels`` (``vsr_interfaces/msg/ChannelMessage``): a voxel controller's
+  outputs towards its four neighbours;
 * ``/vsr/markers`` (``visualization_msgs/msg/MarkerArray``): voxels coloured by area ratio, and
   the terrain once;
 * ``/vsr/events`` (``std_msgs/msg/String``): moments such as ``pruning``;
@@ -21,23 +25,23 @@ Topics (namespace default ``/vsr``; only standard Jazzy message types, no custom
 
 Why these choices:
 
-* The snapshot is one ``Float64MultiArray`` per step rather than a ``PolygonStamped`` per voxel
-  (one topic per voxel, float32 points) or a ``MarkerArray`` (float64 but verbose and lossy about
-  which corner is which): its ``layout.dim`` (``voxel``, ``corner``, ``xy``) makes it
-  self-describing and it keeps the simulator's float64 values exactly.
-* ``Float64MultiArray`` has no header, but every lockstep message must carry its sim time
-  (topics are not ordered with respect to each other). The layout's ``data_offset`` (the
-  "padding elements at front of data" of ``std_msgs/MultiArrayLayout``) is used for that:
-  ``data[0]`` is the sim time t in seconds as float64 (exact: the stamp's integer nanoseconds are
-  not), ``data_offset = 1``, and the dims describe ``data[1:]``. Consumers that honour the layout
-  see only the payload.
-* Per-voxel sensor topics are named by grid position and carry their sensor labels in
-  ``dim[0].label`` (comma-separated, e.g. ``area,touch,velocity.x,velocity.y``), so a subscriber
-  needs no side channel to interpret them.
+* Every stamped message carries a ``std_msgs/Header`` (stamp = sim time, frame ``world``) and the
+  integer control ``step``. The stamp is what ROS tools read; the step is what the graph keys its
+  lockstep on and what turns back into the simulator's exact float time
+  (:func:`vsr_sim_pkg.world.control_time`; the stamp's integer nanoseconds are not exact).
+* Labels travel in every message (``labels``: ``area``, ``touch``, ``velocity.x``, …; for the
+  central readings ``voxel_X_Y/area`` …), so a subscriber needs no side channel to interpret
+  them; per-voxel topics are named by grid position and carry it (``x``, ``y``).
 * Marker voxels are ``TRIANGLE_LIST`` markers (two triangles per quadrilateral, so RViz fills
   them) coloured like :func:`vsr_sim_pkg.render.area_colour`; the terrain is one ``LINE_STRIP``
   (namespace ``terrain``), published once at t = 0 since it never changes.
 * Stamps and bag timestamps are the step's sim time in nanoseconds (:func:`time_ns`).
+* The hot topics are written and read through :class:`StampedCodec` (fixed template bytes,
+  :mod:`vsr_sim_pkg.cdr`): a hundred times cheaper than the generic serializer.
+
+Bags written before these types (format 1: ``std_msgs/Float64MultiArray`` with the sim time in
+``data[0]`` on ``/vsr/snapshot``, ``/vsr/area_ratio``, ``/vsr/touch``, ``/vsr/actuation`` and the
+voxel sensor topics) still read: :func:`array_from_msg` and :func:`sensor_labels` decode them.
 """
 
 from __future__ import annotations
@@ -45,9 +49,12 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from functools import lru_cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from vsr_sim_pkg.cdr import Field, TemplateCodec
 
 #: Default namespace of every vsr topic (``/clock`` is global, as ``use_sim_time`` expects).
 NAMESPACE = "/vsr"
@@ -59,20 +66,28 @@ POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 FLOAT64_ARRAY = "std_msgs/msg/Float64MultiArray"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
 STRING = "std_msgs/msg/String"
+ROBOT_STATE = "vsr_interfaces/msg/RobotState"
+SENSOR_READINGS = "vsr_interfaces/msg/SensorReadings"
+VOXEL_SENSORS = "vsr_interfaces/msg/VoxelSensors"
+ACTUATION = "vsr_interfaces/msg/Actuation"
+CHANNEL_MESSAGE = "vsr_interfaces/msg/ChannelMessage"
 
 #: Leaf topic names (below the namespace) and their message types; sensors are per voxel.
 TOPIC_TYPES: dict[str, str] = {
     "centre": POINT_STAMPED,
-    "snapshot": FLOAT64_ARRAY,
-    "area_ratio": FLOAT64_ARRAY,
-    "touch": FLOAT64_ARRAY,
-    "actuation": FLOAT64_ARRAY,
+    "state": ROBOT_STATE,
+    "readings": SENSOR_READINGS,
+    "actuation": ACTUATION,
     "markers": MARKER_ARRAY,
     "events": STRING,
     "metadata": STRING,
 }
-#: Dim labels of the snapshot array (``[voxel, corner, xy]``, corners BL, BR, TR, TL).
+#: Dim labels of format-1 bags' snapshot array (``[voxel, corner, xy]``, corners BL, BR, TR, TL).
 SNAPSHOT_DIMS = ("voxel", "corner", "xy")
+#: The four neighbour directions of a ChannelMessage, in the controllers' output order.
+CHANNEL_DIRECTIONS = ("north", "east", "south", "west")
+#: Where the ``vsr_interfaces`` message definitions live (a link into ``vsr_interfaces/msg``).
+MSG_DIR = Path(__file__).resolve().parent / "msg"
 #: Marker namespaces on ``/vsr/markers``.
 MARKER_NS_VOXELS = "voxels"
 MARKER_NS_TERRAIN = "terrain"
@@ -122,10 +137,21 @@ def parse_voxel_sensor_topic(name: str, namespace: str = NAMESPACE) -> tuple[int
 
 @lru_cache(maxsize=1)
 def typestore() -> Any:
-    """The ROS 2 Jazzy typestore of rosbags (cached: building it costs ~50 ms)."""
-    from rosbags.typesys import Stores, get_typestore
+    """The ROS 2 Jazzy typestore of rosbags with the ``vsr_interfaces`` messages (cached).
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    The messages are registered from the very ``.msg`` files ``vsr_interfaces`` is generated
+    from, so bags written without ROS carry the same definitions as the graph's topics.
+    """
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    found: dict[str, Any] = {}
+    for path in sorted(MSG_DIR.glob("*.msg")):
+        found |= get_types_from_msg(path.read_text(), f"vsr_interfaces/msg/{path.stem}")
+    if not found:
+        raise RuntimeError(f"no vsr_interfaces message definitions in {MSG_DIR}")
+    store.register(found)
+    return store
 
 
 def _types() -> Any:
@@ -247,6 +273,131 @@ def snapshot_msg(t: float, corners: np.ndarray) -> Any:
 def voxel_array_msg(t: float, values: np.ndarray) -> Any:
     """``/vsr/area_ratio``, ``/vsr/touch``, ``/vsr/actuation``: one value per voxel."""
     return array_msg(t, values, ("voxel",))
+
+
+# ------------------------------------------------------------------------------------------------
+# The vsr_interfaces topics
+
+
+def stamped_msg(msgtype: str, t: float, step: int, **fields: Any) -> Any:
+    """A ``vsr_interfaces`` message with ``header`` (sim time ``t``, :data:`FRAME_ID`), ``step``
+    and ``fields``; arrays as numpy arrays (what the typestore serializes)."""
+    return _types()[msgtype](header=header(t), step=int(step), **fields)
+
+
+def _stamped_from_ns(msgtype: str, fixed: dict[str, Any], values: dict[str, Any]) -> Any:
+    types = _types()
+    values = dict(values)
+    time_msg = types["builtin_interfaces/msg/Time"](
+        sec=values.pop("header.stamp.sec"), nanosec=values.pop("header.stamp.nanosec")
+    )
+    head = types["std_msgs/msg/Header"](stamp=time_msg, frame_id=FRAME_ID)
+    return types[msgtype](header=head, **fixed, **values)
+
+
+class StampedCodec:
+    """The bytes of one topic's messages: a ``vsr_interfaces`` type of fixed shape.
+
+    ``fixed`` are the fields that never change on the topic (labels, grid position), ``payload``
+    the ones that do besides the stamp and the step. ``encode(t, step, *payload)`` gives the CDR
+    bytes; ``decode(raw)`` gives ``(step, payload)`` and raises ValueError (naming the field)
+    for a message of another shape.
+    """
+
+    def __init__(self, msgtype: str, payload: Sequence[Field], **fixed: Any) -> None:
+        self.msgtype = msgtype
+        fields = (Field("header.stamp.sec", "<i4"), Field("header.stamp.nanosec", "<u4"),
+                  Field("step", "<u4"), *payload)  # fmt: skip
+        self._codec = TemplateCodec(
+            lambda values: _stamped_from_ns(msgtype, fixed, values),
+            fields,
+            serialize,
+            lambda raw: deserialize(raw, msgtype),
+        )
+
+    def encode(self, t: float, step: int, *payload: Any) -> bytes:
+        sec, nanosec = divmod(time_ns(t), 1_000_000_000)
+        return self._codec.encode(sec, nanosec, step, *payload)
+
+    def decode(self, raw: bytes) -> tuple[int, list[Any]]:
+        values = self._codec.decode(raw)
+        return int(values[2]), values[3:]
+
+
+def readings_labels(layout: Any) -> tuple[str, ...]:
+    """Labels of ``/vsr/readings`` for a SensorLayout: ``voxel_X_Y/<sensor>``, input order."""
+    return tuple(f"voxel_{x}_{y}/{label}" for i, (x, y) in enumerate(layout.voxels)
+                 for label in layout.voxel_labels(i))  # fmt: skip
+
+
+@lru_cache(maxsize=64)
+def readings_codec(labels: tuple[str, ...]) -> StampedCodec:
+    """``/vsr/readings`` (SensorReadings) with these labels, one value each."""
+    values = Field("values", "<f8", len(labels))
+    return StampedCodec(SENSOR_READINGS, [values], labels=list(labels))
+
+
+@lru_cache(maxsize=1024)
+def voxel_sensors_codec(x: int, y: int, labels: tuple[str, ...]) -> StampedCodec:
+    """``/vsr/voxel_X_Y/sensors`` (VoxelSensors) of the voxel at (x, y) with these labels."""
+    values = Field("values", "<f8", len(labels))
+    return StampedCodec(VOXEL_SENSORS, [values], x=int(x), y=int(y), labels=list(labels))
+
+
+@lru_cache(maxsize=64)
+def actuation_codec(n: int) -> StampedCodec:
+    """``/vsr/actuation`` (``n`` voxels) or ``/vsr/voxel_X_Y/actuation`` (n = 1)."""
+    return StampedCodec(ACTUATION, [Field("values", "<f8", int(n))])
+
+
+@lru_cache(maxsize=1024)
+def channels_codec(x: int, y: int, nc: int) -> StampedCodec:
+    """``/vsr/voxel_X_Y/channels`` (ChannelMessage): ``nc`` values towards each neighbour."""
+    fields = [Field(d, "<f8", int(nc)) for d in CHANNEL_DIRECTIONS]
+    return StampedCodec(CHANNEL_MESSAGE, fields, x=int(x), y=int(y))
+
+
+@lru_cache(maxsize=64)
+def state_codec(n_voxels: int) -> StampedCodec:
+    """``/vsr/state`` (RobotState) of a robot of ``n_voxels``."""
+    n = int(n_voxels)
+    fields = [Field("centre_x", "<f8"), Field("centre_y", "<f8"), Field("corners", "<f8", 8 * n),
+              Field("area_ratios", "<f8", n), Field("touch", "?", n),
+              Field("actuation", "<f8", n)]  # fmt: skip
+    return StampedCodec(ROBOT_STATE, fields)
+
+
+def state_cdr(
+    t: float,
+    step: int,
+    centre: np.ndarray,
+    corners: np.ndarray,
+    area_ratio: np.ndarray,
+    touch: np.ndarray,
+    actuation: np.ndarray,
+) -> bytes:
+    """The CDR bytes of one ``/vsr/state`` message (``corners`` ``[voxel, corner, xy]``)."""
+    c = np.asarray(corners, dtype=np.float64)
+    x, y = float(centre[0]), float(centre[1])
+    touching = np.asarray(touch) > 0.5
+    return state_codec(c.shape[0]).encode(t, step, x, y, c, area_ratio, touching, actuation)
+
+
+def state_from_msg(msg: Any) -> dict[str, Any]:
+    """The fields of a deserialized RobotState as arrays (corners ``[voxel, corner, xy]``)."""
+    n = len(msg.area_ratios)
+    return {
+        "step": int(msg.step),
+        "centre": np.array([msg.centre_x, msg.centre_y], dtype=np.float64),
+        "corners": np.asarray(msg.corners, dtype=np.float64).reshape(n, 4, 2),
+        "area_ratio": np.asarray(msg.area_ratios, dtype=np.float64),
+        "touch": np.asarray(msg.touch, dtype=np.float64),
+        "actuation": np.asarray(msg.actuation, dtype=np.float64),
+    }
+
+
+# ------------------------------------------------------------------------------------------------
+# Format-1 bags (std_msgs/Float64MultiArray with the sim time in data[0]): still read
 
 
 def sensors_msg(t: float, values: np.ndarray, labels: Sequence[str]) -> Any:

@@ -1,24 +1,27 @@
 """``sim_node``: the simulator as a ROS 2 node (a thin adapter over :class:`BatchWorld`).
 
 One robot, built from the parameters ``morphology``, ``sensors``, ``terrain`` and ``seed`` with
-the same builders as ``vsr simulate``. Topics (namespace ``/vsr``; layouts of
-:mod:`vsr_sim_pkg.ros_messages`, the same as in bags; every ``Float64MultiArray`` carries the
-exact float64 sim time in ``data[0]`` with ``layout.data_offset = 1``):
+the same builders as ``vsr simulate``. Topics (namespace ``/vsr``; the types of
+:mod:`vsr_sim_pkg.ros_messages`, the same as in bags; every ``vsr_interfaces`` message carries a
+header stamped with the sim time and the integer control ``step``):
 
-* publishes ``/clock``, ``/vsr/centre`` (``PointStamped``), ``/vsr/readings`` (all readings, for a
-  central controller), ``/vsr/voxel_X_Y/sensors`` (per voxel, ``dim[0].label`` = sensor labels),
-  ``/vsr/snapshot`` (voxel corners), ``/vsr/area_ratio``, ``/vsr/touch``, ``/vsr/markers``
-  (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps; the terrain at the
-  start and again whenever a new subscriber appears), ``/vsr/metadata`` (the JSON run
-  description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``, ``held t=…``,
-  ``done``, ``failed: …``);
-* subscribes ``/vsr/actuation`` (``actuation_input = array``, the default: one value per voxel,
-  for the central controller) or every ``/vsr/voxel_X_Y/actuation`` (``actuation_input =
-  voxels``: ``data = [t, a]`` from the voxel controller nodes);
-* services ``/vsr/start``, ``/vsr/reset``, ``/vsr/resume``, ``/vsr/status`` (JSON in
-  ``message``) and ``/vsr/trajectory`` (JSON ``{"t": [...], "centre": [[x, y], ...]}`` of every
-  published state: an orchestrator reads the episode's centres once at the end instead of
-  subscribing to ``/vsr/centre`` in the hot loop; ``repr`` floats, so exact).
+* publishes ``/clock``, ``/vsr/centre`` (``PointStamped``), ``/vsr/readings``
+  (``vsr_interfaces/SensorReadings``: all readings, for a central controller),
+  ``/vsr/voxel_X_Y/sensors`` (``vsr_interfaces/VoxelSensors``: one voxel's, labelled),
+  ``/vsr/state`` (``vsr_interfaces/RobotState``: corners, area ratios, touch, actuation),
+  ``/vsr/markers`` (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps;
+  the terrain at the start and again whenever a new subscriber appears), ``/vsr/metadata`` (the
+  JSON run description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``,
+  ``held t=…``, ``done``, ``failed: …``);
+* subscribes ``/vsr/actuation`` (``vsr_interfaces/Actuation``; ``actuation_input = array``, the
+  default: one value per voxel, for the central controller) or every
+  ``/vsr/voxel_X_Y/actuation`` (``actuation_input = voxels``: one value each, from the voxel
+  controller nodes);
+* services ``/vsr/start``, ``/vsr/reset``, ``/vsr/resume`` (``std_srvs/Trigger``),
+  ``/vsr/status`` (``vsr_interfaces/srv/GetStatus``) and ``/vsr/trajectory``
+  (``vsr_interfaces/srv/GetTrajectory``: ``t``, ``x``, ``y`` of every published state, exact
+  floats: an orchestrator reads the episode's centres once at the end instead of subscribing to
+  ``/vsr/centre`` in the hot loop).
 
 Observer topics cost nothing while nobody listens: which publishers have subscribers is checked
 every 0.1 s (not per step) and nothing is computed or serialised for the others. The lockstep
@@ -27,7 +30,8 @@ topics (``readings`` or the voxel sensors) are always published.
 Lockstep (``mode = lockstep``, the default): after ``start`` the node publishes the placement
 (t = 0: centre and clock, no readings: the in-process loop calls no controller there), steps
 once under zero actuation, then for each step k publishes its state and waits for the actuation
-stamped with t_k (with ``voxels``: one from every voxel) before stepping under it, until
+answering step k (its ``step`` field; with ``voxels``: one from every voxel) before stepping
+under it, until
 t >= ``duration``. Late or duplicated answers are ignored. A message of the wrong length or with
 NaN/inf values is dropped with a warning log line and the node keeps waiting; if no valid
 actuation comes within ``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
@@ -65,24 +69,20 @@ import numpy as np
 from geometry_msgs.msg import Point, PointStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
+from vsr_interfaces.msg import Actuation, RobotState, SensorReadings, VoxelSensors
+from vsr_interfaces.srv import GetStatus, GetTrajectory
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
-from vsr_sim_pkg.ros_runtime import (  # noqa: F401  (parse_array_cdr: re-exported for callers)
-    QOS_DEPTH,
-    latched_qos,
-    lockstep_qos,
-    parse_array_cdr,
-    spin_node,
-)
+from vsr_sim_pkg.ros_runtime import latched_qos, lockstep_qos, spin_node
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
-from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions
+from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions, control_time
 
 #: Slack on time comparisons (the controllers' pruning schedule uses the same).
 T_SLACK_S = 1e-9
@@ -212,10 +212,10 @@ class SimNode(Node):
         ns = self.get_namespace()
         self.pub_clock = self.create_publisher(Clock, "/clock", qos)
         self.pub_centre = self.create_publisher(PointStamped, rm.topic("centre", ns), qos)
-        self.pub_readings = self.create_publisher(Float64MultiArray, rm.topic("readings", ns), qos)
+        self.pub_readings = self.create_publisher(SensorReadings, rm.topic("readings", ns), qos)
+        self._readings_codec = rm.readings_codec(rm.readings_labels(self.layout))
         self.pub_events = self.create_publisher(String, rm.topic("events", ns), qos)
-        self.pub_arrays = {name: self.create_publisher(Float64MultiArray, rm.topic(name, ns), qos)
-                           for name in ("snapshot", "area_ratio", "touch")}  # fmt: skip
+        self.pub_state = self.create_publisher(RobotState, rm.topic("state", ns), qos)
         self.pub_markers = self.create_publisher(MarkerArray, rm.topic("markers", ns), qos)
         self.pub_metadata = self.create_publisher(String, rm.topic("metadata", ns), latched_qos())
         self.pub_metadata.publish(String(data=json.dumps(self.metadata, sort_keys=True)))
@@ -224,21 +224,21 @@ class SimNode(Node):
         if v["publish_voxel_topics"] or self.actuation_input == "voxels":
             for i, (x, y) in enumerate(self.layout.voxels):
                 o, n = self.layout.offsets[i], self.layout.readings_per_voxel[i]
-                pub = self.create_publisher(Float64MultiArray, rm.voxel_sensor_topic(x, y, ns), qos)
-                labels = (",".join(self.layout.voxel_labels(i)),)
-                self.voxel_pubs.append((pub, slice(o, o + n), labels))
+                pub = self.create_publisher(VoxelSensors, rm.voxel_sensor_topic(x, y, ns), qos)
+                codec = rm.voxel_sensors_codec(x, y, self.layout.voxel_labels(i))
+                self.voxel_pubs.append((pub, slice(o, o + n), codec))
         self.actuation_subs = []
         if self.actuation_input == "array":
             self.actuation_subs.append(
                 self.create_subscription(
-                    Float64MultiArray, rm.topic("actuation", ns), self._on_actuation, qos, raw=True
+                    Actuation, rm.topic("actuation", ns), self._on_actuation, qos, raw=True
                 )
             )
         else:
             for i, (x, y) in enumerate(self.layout.voxels):
                 self.actuation_subs.append(
                     self.create_subscription(
-                        Float64MultiArray,
+                        Actuation,
                         rm.voxel_actuation_topic(x, y, ns),
                         lambda raw, i=i: self._on_voxel_actuation(i, raw),
                         qos,
@@ -248,8 +248,8 @@ class SimNode(Node):
         self.create_service(Trigger, rm.topic("start", ns), self._on_start)
         self.create_service(Trigger, rm.topic("reset", ns), self._on_reset)
         self.create_service(Trigger, rm.topic("resume", ns), self._on_resume)
-        self.create_service(Trigger, rm.topic("status", ns), self._on_status)
-        self.create_service(Trigger, rm.topic("trajectory", ns), self._on_trajectory)
+        self.create_service(GetStatus, rm.topic("status", ns), self._on_status)
+        self.create_service(GetTrajectory, rm.topic("trajectory", ns), self._on_trajectory)
         self.create_timer(OBSERVER_REFRESH_S, self._watchdog)
         if self.mode == "realtime":
             self.create_timer(CONTROL_DT_S, self._realtime_tick)
@@ -260,13 +260,11 @@ class SimNode(Node):
         self._autostart = bool(v["autostart"])
 
     def _warm_layouts(self) -> None:
-        """Build every topic's CDR prefix now, not during the first (timed) steps."""
-        r, nv = np.zeros(self.layout.n_readings), self.n_voxels
-        rm.array_cdr(0.0, r, ("reading",))
-        for _, sl, labels in self.voxel_pubs:
-            rm.array_cdr(0.0, r[sl], labels)
-        rm.array_cdr(0.0, np.zeros((nv, 4, 2)), rm.SNAPSHOT_DIMS)
-        rm.array_cdr(0.0, np.zeros(nv), ("voxel",))
+        """Build every topic's CDR template now, not during the first (timed) steps."""
+        nv = self.n_voxels
+        rm.state_codec(nv)
+        rm.actuation_codec(nv)
+        rm.actuation_codec(1)
         rm.voxel_markers_cdr(0.0, np.zeros((nv, 4, 2)), np.ones(nv))
 
     def _run_metadata(self, path: str) -> dict[str, Any]:
@@ -291,7 +289,7 @@ class SimNode(Node):
         self.actuation = np.zeros((1, self.n_voxels))
         self._voxel_got = np.zeros(self.n_voxels, dtype=bool)
         self._voxel_act = np.zeros(self.n_voxels)
-        self.waiting_t: float | None = None
+        self.waiting_step: int | None = None  # the step whose actuation the node waits for
         self.last_progress = time.monotonic()
         self.rejected = 0
         self.wall_start = 0.0
@@ -309,14 +307,13 @@ class SimNode(Node):
         self._readings_on = (
             self.actuation_input == "array" or self.pub_readings.get_subscription_count() > 0
         )
-        self._arrays_on = [(name, pub) for name, pub in self.pub_arrays.items()
-                           if pub.get_subscription_count() > 0]  # fmt: skip
+        self._state_on = self.pub_state.get_subscription_count() > 0
         markers = self.pub_markers.get_subscription_count()
         if markers > self._marker_subs:  # a new viewer: it needs the terrain (sent once)
             self.pub_markers.publish(self._terrain_cdr)
         self._marker_subs = markers
         lockstep = self.actuation_input == "voxels"
-        self._voxel_on = [(pub, sl, labels) for pub, sl, labels in self.voxel_pubs
+        self._voxel_on = [(pub, sl, codec) for pub, sl, codec in self.voxel_pubs
                           if lockstep or pub.get_subscription_count() > 0]  # fmt: skip
 
     def _publish_state(self, readings: bool = True) -> None:
@@ -330,34 +327,23 @@ class SimNode(Node):
             self.pub_centre.publish(
                 PointStamped(header=rm_header(t), point=Point(x=float(c[0]), y=float(c[1]), z=0.0))
             )
-        need_views = self._arrays_on or self._marker_subs or self._steps_writer is not None
-        if need_views:
-            views = {"snapshot": w.corners[0], "area_ratio": w.area_ratios()[0],
-                     "touch": w.voxel_touch()[0]}  # fmt: skip
-            dims = {"snapshot": rm.SNAPSHOT_DIMS, "area_ratio": ("voxel",), "touch": ("voxel",)}
-            for name, pub in self._arrays_on:
-                pub.publish(rm.array_cdr(t, views[name], dims[name]))
-            if self._marker_subs and w.steps % self.marker_every == 0:
-                self.pub_markers.publish(
-                    rm.voxel_markers_cdr(t, views["snapshot"], views["area_ratio"])
-                )
+        k = w.steps
+        if self._state_on or self._marker_subs or self._steps_writer is not None:
+            corners, area, touch = w.corners[0], w.area_ratios()[0], w.voxel_touch()[0]
+            if self._state_on:
+                self.pub_state.publish(rm.state_cdr(t, k, c, corners, area, touch, w.actuation[0]))
+            if self._marker_subs and k % self.marker_every == 0:
+                self.pub_markers.publish(rm.voxel_markers_cdr(t, corners, area))
             if self._steps_writer is not None:
-                self._steps_writer.step(
-                    t,
-                    c,
-                    views["snapshot"],
-                    views["area_ratio"],
-                    views["touch"],
-                    self.readings[0],
-                    w.actuation[0],
-                )
+                self._steps_writer.step(t, c, corners, area, touch, self.readings[0],
+                                        w.actuation[0])  # fmt: skip
         if not readings:
             return
         r = self.readings[0]
-        for pub, sl, labels in self._voxel_on:
-            pub.publish(rm.array_cdr(t, r[sl], labels))
+        for pub, sl, codec in self._voxel_on:
+            pub.publish(codec.encode(t, k, r[sl]))
         if self._readings_on:
-            self.pub_readings.publish(rm.array_cdr(t, r, ("reading",)))
+            self.pub_readings.publish(self._readings_codec.encode(t, k, r))
 
     # ------------------------------------------------------------------ recording
     def _open_bag(self) -> None:
@@ -414,9 +400,9 @@ class SimNode(Node):
     def _release(self) -> None:
         self._publish_state()
         if self.world.t < self.duration_s:
-            self.waiting_t = self.world.t if self.mode == "lockstep" else None
+            self.waiting_step = self.world.steps if self.mode == "lockstep" else None
         else:
-            self.waiting_t = None
+            self.waiting_step = None
             self.state = "done"
             self.wall_s = time.perf_counter() - self.wall_start
             self._finish_bag()
@@ -424,7 +410,7 @@ class SimNode(Node):
             self.get_logger().info(f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
 
     def _fail(self, reason: str) -> None:
-        self.state, self.reason, self.waiting_t = "failed", reason, None
+        self.state, self.reason, self.waiting_step = "failed", reason, None
         self.get_logger().error(f"episode failed: {reason}")
         self._event(f"failed: {reason}")
 
@@ -435,45 +421,42 @@ class SimNode(Node):
     # ------------------------------------------------------------------ callbacks
     def _reject(self, what: str) -> None:
         self.rejected += 1
-        when = f"t={self.waiting_t:.4f} s" if self.waiting_t is not None else "realtime"
+        k = self.waiting_step
+        when = f"step {k} (t={control_time(k):.4f} s)" if k is not None else "realtime"
         self.get_logger().warning(
             f"rejected actuation for {when}: {what}; still waiting for a valid one"
         )
 
-    def _actuation_values(self, raw: bytes, expected: int) -> tuple[float, np.ndarray] | None:
-        """``(t, values)`` of a valid actuation message for the current step, else None."""
+    def _actuation_values(self, raw: bytes, expected: int) -> np.ndarray | None:
+        """The values of a valid actuation message for the current step, else None."""
+        if self.state != "running":
+            return None
         try:
-            data, offset = parse_array_cdr(raw)
+            step, (values,) = rm.actuation_codec(expected).decode(raw)
         except ValueError as exc:
-            self.get_logger().warning(f"rejected malformed actuation message: {exc}")
+            self._reject(str(exc))
             return None
-        if self.state != "running" or data.size < 1:
-            return None
-        if self.mode == "lockstep" and (self.waiting_t is None or data[0] != self.waiting_t):
+        if self.mode == "lockstep" and step != self.waiting_step:
             return None  # a late answer to an earlier step (or a future one)
-        values = data[max(offset, 1) :]
-        if values.size != expected:
-            self._reject(f"{values.size} values (allowed: {expected})")
-            return None
         if not np.all(np.isfinite(values)):
             self._reject("NaN or infinite values")
             return None
-        return float(data[0]), values
+        return values
 
     def _on_actuation(self, raw: bytes) -> None:
         got = self._actuation_values(raw, self.n_voxels)
         if got is None:
             return
-        self.actuation = got[1].reshape(1, self.n_voxels).copy()
+        self.actuation = got.reshape(1, self.n_voxels).copy()
         if self.mode == "lockstep":
-            self.waiting_t = None
+            self.waiting_step = None
             self._advance()
 
     def _on_voxel_actuation(self, voxel: int, raw: bytes) -> None:
         got = self._actuation_values(raw, 1)
         if got is None:
             return
-        self._voxel_act[voxel] = got[1][0]
+        self._voxel_act[voxel] = got[0]
         if self.mode == "realtime":
             self.actuation = self._voxel_act.reshape(1, -1).copy()
             return
@@ -481,7 +464,7 @@ class SimNode(Node):
         if self._voxel_got.all():
             self.actuation = self._voxel_act.reshape(1, -1).copy()
             self._voxel_got[:] = False
-            self.waiting_t = None
+            self.waiting_step = None
             self._advance()
 
     def _watchdog(self) -> None:
@@ -490,9 +473,9 @@ class SimNode(Node):
             self._autostart = False
             self._begin()
         stalled = time.monotonic() - self.last_progress > self.timeout_s
-        if self.state == "running" and self.waiting_t is not None and stalled:
+        if self.state == "running" and self.waiting_step is not None and stalled:
             self._fail(
-                f"no valid actuation for t={self.waiting_t:.4f} s (step {self.world.steps}) "
+                f"no valid actuation for step {self.waiting_step} (t={self.world.t:.4f} s) "
                 f"within actuation_timeout_s={self.timeout_s:g} s: is the controller alive?"
             )
 
@@ -557,22 +540,24 @@ class SimNode(Node):
         return response
 
     def _on_status(self, request, response):
-        response.success = True
-        response.message = json.dumps({
-            "state": self.state, "reason": self.reason, "t": self.world.t,
-            "steps": self.world.steps, "duration": self.duration_s, "mode": self.mode,
-            "actuation_input": self.actuation_input, "recording": self._bag is not None,
-            "rejected_actuations": self.rejected, "wall_s": self.wall_s,
-            "n_voxels": self.n_voxels, "n_readings": self.layout.n_readings,
-            "run_id": self.run_id, "episode": self._episodes_started,
-        })  # fmt: skip
+        response.run_id, response.episode = self.run_id, self._episodes_started
+        response.state, response.error = self.state, self.reason
+        response.t, response.step = self.world.t, self.world.steps
+        response.matched = self._matched()
+        response.duration, response.mode = self.duration_s, self.mode
+        response.actuation_input = self.actuation_input
+        response.recording = self._bag is not None
+        response.rejected_actuations = self.rejected
+        response.wall_s = self.wall_s
+        response.n_voxels, response.n_readings = self.n_voxels, self.layout.n_readings
+        response.x = response.y = -1
         return response
 
     def _on_trajectory(self, request, response):
-        response.success = True
-        response.message = json.dumps({"t": self.traj_t, "centre": self.traj_c,
-                                       "run_id": self.run_id,
-                                       "episode": self._episodes_started})  # fmt: skip
+        response.run_id, response.episode = self.run_id, self._episodes_started
+        response.t = self.traj_t
+        response.x = [c[0] for c in self.traj_c]
+        response.y = [c[1] for c in self.traj_c]
         return response
 
 

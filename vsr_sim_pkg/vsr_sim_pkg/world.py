@@ -24,6 +24,42 @@ from vsr_sim_pkg.terrain import Terrain
 from vsr_sim_pkg.voxel_model import RobotModel, VoxelParams, build_robot_model
 
 CONTROL_DT_S = 1.0 / 60.0
+_CONTROL_TIMES = [0.0]
+
+
+def control_time(step: int) -> float:
+    """The sim time ``BatchWorld.t`` holds after ``step`` control steps, exactly.
+
+    The world accumulates ``t += CONTROL_DT_S``, so its t_k is not ``k * CONTROL_DT_S`` in
+    floating point; messages carry the integer step, and every reader turns it back into the
+    very float the simulator had (a table, grown on demand), so controllers and bag readers
+    compute with the same t as ``vsr simulate``.
+    """
+    k = int(step)
+    if k < 0:
+        raise ValueError(f"step {k}: allowed is an integer >= 0")
+    times = _CONTROL_TIMES
+    while len(times) <= k:
+        times.append(times[-1] + CONTROL_DT_S)
+    return times[k]
+
+
+def control_step(t: float) -> int:
+    """The control step whose time is (nearest to) ``t``: the inverse of :func:`control_time`."""
+    return round(float(t) / CONTROL_DT_S)
+
+
+def step_time(step: int, stamp_ns: int) -> float:
+    """The exact sim time of a message stamped ``stamp_ns`` at ``step``.
+
+    :func:`control_time` of the step when it agrees with the stamp (every message of the
+    simulator and the graph), else the stamp itself (a message from elsewhere, e.g. a
+    hand-made recording whose times are not control steps).
+    """
+    t = control_time(step)
+    return t if round(t * 1e9) == int(stamp_ns) else int(stamp_ns) / 1e9
+
+
 #: Vision ray directions relative to the voxel's x-axis: the paper's, and 2D-VSR-Sim's ``l5``.
 VISION_ANGLES = {
     "paper": tuple(a * math.pi for a in (-0.25, -0.125, 0.0, 0.125, 0.25)),

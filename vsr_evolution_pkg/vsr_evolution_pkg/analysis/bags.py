@@ -8,8 +8,10 @@ rather than only ``.npz``: any ROS 2 tool (Foxglove, ``ros2 bag``, ``mcap`` + ``
 can open them, and the same layout comes from in-process runs and from the live graph.
 
 * :func:`read_bag` rebuilds the :class:`~vsr_sim_pkg.recording.Recording` exactly (float64 values
-  and the float sim times travel in the messages), so analysis and rendering read bags and
-  ``.npz`` alike; ``salvage=True`` recovers the complete chunks of a truncated MCAP.
+  travel in the messages, and each message's control ``step`` gives back the simulator's float
+  sim time), so analysis and rendering read bags and ``.npz`` alike; ``salvage=True`` recovers
+  the complete chunks of a truncated MCAP. Bags of format 1 (``Float64MultiArray`` topics with
+  the time in ``data[0]``, before ``vsr_interfaces``) read the same.
 * :func:`bag_info` is ``vsr bag info``.
 * The writer's names (:class:`BagWriter`, :class:`StepWriter`, :class:`BagRecorder`,
   :func:`run_metadata`, :func:`write_recording`) are re-exported here, so callers that read and
@@ -42,6 +44,7 @@ from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recording
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import Terrain, build_terrain
+from vsr_sim_pkg.world import step_time
 
 __all__ = [
     "BAG_FORMAT",
@@ -154,7 +157,8 @@ def _messages_salvage(path: Path) -> list[tuple[str, str, int, bytes]]:
 def read_bag(path: str | Path, *, salvage: bool = False) -> Recording:
     """The :class:`Recording` stored in a bag directory (or its ``.mcap``), rebuilt exactly.
 
-    Steps are the ``/vsr/snapshot`` messages; a step missing any per-step topic (the cut-off tail
+    Steps are the ``/vsr/state`` messages (format 1: ``/vsr/snapshot``); a step missing any
+    per-step topic (the cut-off tail
     of an interrupted recording) is dropped. A damaged bag raises a one-line
     :class:`VsrInputError` naming the file, unless ``salvage`` is set: then the messages of its
     complete MCAP chunks are used (with a warning on stderr) when there are any.
@@ -179,15 +183,21 @@ def read_bag(path: str | Path, *, salvage: bool = False) -> Recording:
     return rec
 
 
+def _stamped_time(msg: Any) -> float:
+    """The exact sim time of a ``vsr_interfaces`` message (its step, checked by its stamp)."""
+    return step_time(int(msg.step), rm.stamp_to_ns(msg.header.stamp))
+
+
 def _recording_from_messages(
     messages: list[tuple[str, str, int, bytes]], custom: dict[str, str]
 ) -> Recording:
     meta: dict[str, Any] = {}
     # A live recording (vsr bag record) holds the controllers' commands on the actuation topics,
     # stamped with the state they answer: they act during the *next* step (live_recorder.py).
+    # Format 2 has the applied actuation in /vsr/state; format-1 bags are rebuilt from those.
     live = custom.get(f"{CUSTOM_PREFIX}source") == "live"
     per_step: dict[str, dict[float, np.ndarray]] = {
-        k: {} for k in ("snapshot", "area_ratio", "touch") + (() if live else ("actuation",))
+        k: {} for k in ("snapshot", "area_ratio", "touch", "actuation")
     }
     commands: dict[float, np.ndarray] = {}
     voxel_commands: dict[tuple[int, int], dict[float, float]] = {}
@@ -195,11 +205,20 @@ def _recording_from_messages(
     sensors_by_pos: dict[tuple[int, int], dict[float, np.ndarray]] = {}
     terrain_points: np.ndarray | None = None
     raw_events: list[tuple[int, str]] = []
-    snap_topics = {rm.topic(k): k for k in per_step}
+    format1_topics = {rm.topic(k): k for k in ("snapshot", "area_ratio", "touch", "actuation")}
     for name, msgtype, ts, raw in messages:
-        if name in snap_topics:
+        if msgtype == rm.ROBOT_STATE and name == rm.topic("state"):
+            msg = rm.deserialize(raw, msgtype)
+            t, state = _stamped_time(msg), rm.state_from_msg(msg)
+            per_step["snapshot"][t] = state["corners"]
+            per_step["area_ratio"][t] = state["area_ratio"]
+            per_step["touch"][t] = state["touch"]
+            per_step["actuation"][t] = state["actuation"]
+        elif msgtype == rm.ACTUATION:
+            pass  # a live bag's commands: the applied actuation is in /vsr/state
+        elif name in format1_topics and not (live and format1_topics[name] == "actuation"):
             t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
-            per_step[snap_topics[name]][t] = values
+            per_step[format1_topics[name]][t] = values
         elif live and name == rm.topic("actuation"):
             t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
             commands[t] = values
@@ -210,7 +229,11 @@ def _recording_from_messages(
             msg = rm.deserialize(raw, msgtype)
             centres[rm.stamp_to_ns(msg.header.stamp)] = np.array([msg.point.x, msg.point.y])
         elif (pos := rm.parse_voxel_sensor_topic(name)) is not None:
-            t, values = rm.array_from_msg(rm.deserialize(raw, msgtype))
+            msg = rm.deserialize(raw, msgtype)
+            if msgtype == rm.VOXEL_SENSORS:
+                t, values = _stamped_time(msg), np.asarray(msg.values, dtype=np.float64)
+            else:
+                t, values = rm.array_from_msg(msg)
             sensors_by_pos.setdefault(pos, {})[t] = values
         elif name == rm.topic("metadata") and not meta:
             meta = json.loads(rm.deserialize(raw, msgtype).data)
@@ -220,6 +243,7 @@ def _recording_from_messages(
             for marker in rm.deserialize(raw, msgtype).markers:
                 if marker.ns == rm.MARKER_NS_TERRAIN:
                     terrain_points = rm.marker_points(marker)
+    applied = not live or bool(per_step["actuation"])  # else: format-1 live, from commands
     if not meta:
         meta = {k[len(CUSTOM_PREFIX):]: v for k, v in custom.items()
                 if k.startswith(CUSTOM_PREFIX)}  # fmt: skip
@@ -234,10 +258,11 @@ def _recording_from_messages(
         terrain = Terrain(meta["terrain"], terrain_points)
     sensor_steps = [sensors_by_pos.get(pos, {}) for pos in sensors.voxels]
     # A live graph sends no readings before the first controlled step: there they are NaN.
+    needed = [k for k in per_step if k != "actuation" or applied]
     times = [
         t
         for t in sorted(per_step["snapshot"])
-        if all(t in per_step[k] for k in per_step)
+        if all(t in per_step[k] for k in needed)
         and rm.time_ns(t) in centres
         and (
             live or all(t in s or n == 0 for s, n in zip(sensor_steps, sensors.readings_per_voxel))
@@ -265,9 +290,9 @@ def _recording_from_messages(
         touch=np.array([per_step["touch"][t] for t in times]).reshape(len(times), n_v),
         readings=readings,
         actuation=(
-            _applied_commands(times, commands, voxel_commands, sensors.voxels)
-            if live
-            else np.array([per_step["actuation"][t] for t in times]).reshape(len(times), n_v)
+            np.array([per_step["actuation"][t] for t in times]).reshape(len(times), n_v)
+            if applied
+            else _applied_commands(times, commands, voxel_commands, sensors.voxels)
         ),
         events=events,
         metadata=json.loads(rec_meta) if rec_meta else {},

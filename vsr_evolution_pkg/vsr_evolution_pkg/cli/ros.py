@@ -5,8 +5,9 @@
 ``vsr ros service list`` ask rclpy's graph API in the current ``ROS_DOMAIN_ID`` after a
 discovery window (``--wait``, default 1 s: without a daemon, a new participant must first hear
 the others). ``vsr ros topic echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service
-call NAME`` (an empty request: ``std_srvs/Trigger``, ``std_srvs/Empty``) work like their
-``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph.tools`).
+call NAME [REQUEST]`` (any service type, found on the graph; the request as YAML, e.g.
+``"{criterion: weight, rate: 0.5}"``) work like their ``ros2`` namesakes
+(:mod:`vsr_evolution_pkg.graph.tools`).
 """
 
 from __future__ import annotations
@@ -113,13 +114,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                 add_json_argument(q)
                 q.set_defaults(func=_param, verb=verb)
         if group == "service":
-            call = gs.add_parser("call", help="call a service with an empty request (Trigger)")
+            call = gs.add_parser(
+                "call", help="call a service (any type) with a YAML request",
+                description="Call service NAME, as ros2 service call does: its type is the "
+                "one its server offers (or --type), the request's fields come from REQUEST "
+                "(YAML or JSON, e.g. \"{criterion: weight, rate: 0.5}\"; empty: defaults).",
+            )  # fmt: skip
             call.add_argument("name", metavar="NAME")
-            call.add_argument(
-                "--type",
-                default="std_srvs/srv/Trigger",
-                help="std_srvs/srv/Trigger (default) or std_srvs/srv/Empty",
-            )
+            call.add_argument("request", metavar="REQUEST", nargs="?", default="{}",
+                              help="the request's fields (YAML; default: {})")  # fmt: skip
+            call.add_argument("--type", default=None, metavar="PKG/srv/TYPE",
+                              help="the service type (default: the one on the graph)")  # fmt: skip
             _common(call)
             call.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS")
             call.set_defaults(func=_call)
@@ -193,34 +198,34 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _call(args: argparse.Namespace) -> int:
+    import yaml
+
+    from vsr_evolution_pkg.graph.tools import GraphSession, fill, service_class, to_plain
     from vsr_sim_pkg.errors import VsrInputError
 
-    if args.type in ("std_srvs/srv/Trigger", "std_srvs/Trigger"):
-        from std_srvs.srv import Trigger as Srv
-    elif args.type in ("std_srvs/srv/Empty", "std_srvs/Empty"):
-        from std_srvs.srv import Empty as Srv
-    else:
-        raise VsrInputError(f"unsupported service type {args.type!r}: allowed are "
-                            "std_srvs/srv/Trigger, std_srvs/srv/Empty")  # fmt: skip
-    from vsr_evolution_pkg.graph.tools import GraphSession
-
+    try:
+        fields = yaml.safe_load(args.request)
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"REQUEST {args.request!r} is not YAML: {exc}") from None
     s = GraphSession()
     try:
-        client = s.node.create_client(Srv, args.name)
-        if not s.spin_for(max(args.timeout, args.wait), client.service_is_ready):
+        wait = max(args.timeout, args.wait)
+        srv = service_class(args.type or s.service_type(args.name, wait))
+        request = fill(srv.Request(), fields or {})
+        client = s.node.create_client(srv, args.name)
+        if not s.spin_for(wait, client.service_is_ready):
             raise VsrInputError(f"service {args.name!r} not available within {args.timeout:g} s")
-        future = client.call_async(Srv.Request())
+        future = client.call_async(request)
         if not s.spin_for(args.timeout, future.done):
             raise VsrInputError(f"service {args.name!r} did not answer within {args.timeout:g} s")
         answer = future.result()
     finally:
         s.close()
-    result = {k: getattr(answer, k) for k in answer.get_fields_and_field_types()}
+    result = to_plain(answer)
     if args.json:
         print_json(result)
     else:
-        for key, value in result.items():
-            print(f"{key}: {value}")
+        _print_yaml(result)
     return 0
 
 

@@ -371,7 +371,7 @@ def run_ros_episode(
                                 wait_s=wait_s, stall_s=float(actuation_timeout_s) + 5.0,
                                 voxels=voxels)  # fmt: skip
             try:
-                raw = run.run(prune is not None)
+                raw = run.run(prune)
             finally:
                 run.close()
         finally:
@@ -449,6 +449,7 @@ class _Orchestrator:
         from std_srvs.srv import Trigger
 
         from vsr_evolution_pkg.graph.tools import GraphSession
+        from vsr_interfaces.srv import GetStatus, GetTrajectory, Prune
         from vsr_sim_pkg import ros_messages as rm
 
         self.nodes = nodes
@@ -471,9 +472,13 @@ class _Orchestrator:
             self.prune_services = [rm.topic("prune", namespace)]
             self.status_services = [rm.topic("controller_status", namespace)]
         self.sim_services = {name: rm.topic(name, namespace) for name in SIM_SERVICES}
-        self.clients = {name: self.node.create_client(Trigger, name)
-                        for name in [*self.sim_services.values(), *self.prune_services,
-                                     *self.status_services]}  # fmt: skip
+        types = {"status": GetStatus, "trajectory": GetTrajectory}
+        self.clients = {full: self.node.create_client(types.get(name, Trigger), full)
+                        for name, full in self.sim_services.items()}  # fmt: skip
+        self.clients |= {name: self.node.create_client(Prune, name)
+                         for name in self.prune_services}  # fmt: skip
+        self.clients |= {name: self.node.create_client(GetStatus, name)
+                         for name in self.status_services}  # fmt: skip
 
     # ------------------------------------------------------------------ asking
     def _check_nodes(self) -> None:
@@ -494,11 +499,10 @@ class _Orchestrator:
         self.session.spin_for(seconds, on_wait=self._check_nodes)
 
     def _ours(self, service: str, answer) -> dict:
-        """The JSON of a read-only ``answer``, checked to come from this run's node."""
-        try:
-            data = json.loads(answer.message)
-        except ValueError:
-            raise RosEpisodeError(f"{service} answered {answer.message!r}, not JSON") from None
+        """The fields of a read-only ``answer``, checked to come from this run's node."""
+        from vsr_evolution_pkg.graph.tools import to_plain
+
+        data = to_plain(answer)
         if data.get("run_id") != self.run_id:
             raise RosEpisodeError(
                 f"{service} answered for run {data.get('run_id')!r}, not for "
@@ -507,8 +511,8 @@ class _Orchestrator:
         return data
 
     def _read(self, services: list[str]) -> list[dict]:
-        """The answers of read-only services (asked again while lost: ``call_triggers``)."""
-        answers = self.session.call_triggers([self.clients[s] for s in services], self.wait_s,
+        """The answers of read-only services (asked again while lost: ``call_services``)."""
+        answers = self.session.call_services([self.clients[s] for s in services], self.wait_s,
                                              self._check_nodes)  # fmt: skip
         missing = [s for s, a in zip(services, answers) if a is None]
         if missing:
@@ -519,8 +523,9 @@ class _Orchestrator:
     def status(self) -> dict:
         return self._read([self.sim_services["status"]])[0]
 
-    def _request(self, service: str, happened, *, retry_refused: bool) -> None:
-        """Ask ``service`` (a state-changing Trigger) until ``happened()`` says it took effect.
+    def _request(self, service: str, happened, *, retry_refused: bool,
+                 request=None) -> None:  # fmt: skip
+        """Ask ``service`` (a state-changing service) until ``happened()`` says it took effect.
 
         A success answer is enough. A lost or late answer, or the refusal of a resent duplicate
         (``not idle``, ``already pruned``, ``not held``), is settled by ``happened()``; a
@@ -528,9 +533,10 @@ class _Orchestrator:
         before the sim has matched its controllers) asked again until :attr:`wait_s` passes.
         """
         deadline = time.monotonic() + self.wait_s
+        requests = None if request is None else [request]
         while True:
-            (answer,) = self.session.call_triggers([self.clients[service]], REQUEST_ANSWER_S,
-                                                   self._check_nodes)  # fmt: skip
+            (answer,) = self.session.call_services([self.clients[service]], REQUEST_ANSWER_S,
+                                                   self._check_nodes, requests)  # fmt: skip
             if answer is not None and answer.success:
                 return
             if happened():
@@ -553,7 +559,11 @@ class _Orchestrator:
         # refuses until then), each controller node its own (and a voxel node its neighbours'
         # channels); a first message written before its writer matched the reader is lost.
         deadline = time.monotonic() + self.wait_s
-        while not all(s.get("matched", True) for s in self._read(self.status_services)):
+
+        def matched(s: dict) -> bool:  # a voxel node (x >= 0) also needs its neighbours
+            return s["matched"] and (s["x"] < 0 or s["channels_matched"])
+
+        while not all(matched(s) for s in self._read(self.status_services)):
             if time.monotonic() > deadline:
                 raise RosEpisodeError(
                     "the controller nodes did not match the sim (and their "
@@ -561,16 +571,21 @@ class _Orchestrator:
                 )
             self._pause(0.05)
 
-    def _prune_and_resume(self, prune: bool) -> None:
-        if prune:
+    def _prune_and_resume(self, prune) -> None:
+        if prune is not None:
+            from vsr_interfaces.srv import Prune
+
+            request = Prune.Request(run_id=self.run_id, episode=1, criterion=prune.criterion,
+                                    rate=float(prune.rate), scope=prune.scope)  # fmt: skip
             for prune_service, status_service in zip(self.prune_services, self.status_services):
                 self._request(prune_service,
                               lambda s=status_service: self._read([s])[0]["pruned"],
-                              retry_refused=False)  # fmt: skip
+                              retry_refused=False, request=request)  # fmt: skip
         self._request(self.sim_services["resume"], lambda: self.status()["state"] != "held",
                       retry_refused=False)  # fmt: skip
 
-    def run(self, prune: bool) -> dict:
+    def run(self, prune) -> dict:
+        """The episode, pruned with the PruneSpec ``prune`` at the hold (None: not pruned)."""
         self._wait_for_graph()
         self._request(self.sim_services["start"], lambda: self.status()["state"] != "idle",
                       retry_refused=True)  # fmt: skip
@@ -590,7 +605,7 @@ class _Orchestrator:
             next_poll = time.monotonic() + STATUS_POLL_S
             state = status["state"]
             if state == "failed":
-                raise RosEpisodeError(f"the sim node reports: failed: {status['reason']}")
+                raise RosEpisodeError(f"the sim node reports: failed: {status['error']}")
             if state == "idle":
                 raise RosEpisodeError("the sim node was reset during the episode")
             if status.get("episode") != 1:
@@ -602,8 +617,8 @@ class _Orchestrator:
                 pruned_at = float(status["t"])
                 self._prune_and_resume(prune)
                 continue
-            if status["steps"] != last_steps:
-                last_steps, last_progress = status["steps"], time.monotonic()
+            if status["step"] != last_steps:
+                last_steps, last_progress = status["step"], time.monotonic()
             elif time.monotonic() - last_progress > self.stall_s:
                 raise RosEpisodeError(f"no progress of the sim node for {self.stall_s:g} s")
         wall_s = time.perf_counter() - start
@@ -613,14 +628,14 @@ class _Orchestrator:
             raise RosEpisodeError(f"the trajectory is of episode {trajectory.get('episode')}")
         statuses = self._read(self.status_services)
         controller: dict = {}
-        if all(k in statuses[0] for k in ("params", "active_connections")):
+        if statuses[0]["params"]:
             controller["params"] = statuses[0]["params"]
             for key in ("active_connections", "total_connections", "multiply_adds",
                         "dense_multiply_adds"):  # fmt: skip
                 controller[key] = sum(int(s[key]) for s in statuses)
         return {
             "times": trajectory["t"],
-            "centres": trajectory["centre"],
+            "centres": [list(c) for c in zip(trajectory["x"], trajectory["y"])],
             "wall_s": wall_s,
             "sim_wall_s": status.get("wall_s"),
             "pruned_at": pruned_at,

@@ -6,14 +6,14 @@ them as they came, with each topic's real type. Topics are discovered while reco
 starts later is still recorded), and each subscription copies the QoS its publishers offer (so
 latched ``/vsr/metadata`` is replayed to us and best-effort publishers are heard).
 
-Timestamps are **sim time** (as in bags of in-process runs): the lockstep
-``Float64MultiArray`` messages carry it in ``data[0]``, ``Clock``, ``PointStamped`` and
-``MarkerArray`` in their header stamp; other messages (``/vsr/events``, ``/vsr/metadata``) get the
-latest sim time seen. The run description on ``/vsr/metadata`` also goes into the bag's
-``custom_data`` (so ``vsr bag info`` shows it), with ``vsr.source: live``, which tells
-:func:`vsr_evolution_pkg.analysis.bags.read_bag` that ``/vsr/actuation`` holds the controller's
-*command* stamped with the state it answers (it acts during the next step), not the applied
-actuation that in-process bags store.
+Timestamps are **sim time** (as in bags of in-process runs): every stamped message (the
+``vsr_interfaces`` types, ``Clock``, ``PointStamped``, ``MarkerArray``) carries it in its header
+stamp, turned into the simulator's exact float time of that control step
+(:func:`~vsr_sim_pkg.world.step_time`); other messages (``/vsr/events``, ``/vsr/metadata``) get
+the latest sim time seen. The run description on ``/vsr/metadata`` also goes into the bag's
+``custom_data`` (so ``vsr bag info`` shows it), with ``vsr.source: live``: ``/vsr/actuation``
+then holds the controller's *commands* (answering a step, acting during the next one), while
+the applied actuation is in ``/vsr/state``, as in every bag.
 
 A lockstep simulator does not wait for observers: at ~1,600-3,000 steps/s and ~20 topics per
 step it publishes far more than a Python recorder takes in, so a long live recording of a
@@ -40,7 +40,7 @@ from typing import Any
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.bag_writer import BagWriter
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.ros_runtime import parse_array_cdr
+from vsr_sim_pkg.world import control_step, step_time
 
 #: Topics recorded when none are named: everything of the vsr namespace, and /clock.
 DEFAULT_PATTERNS = ("/vsr/*", "/clock")
@@ -48,19 +48,23 @@ DEFAULT_PATTERNS = ("/vsr/*", "/clock")
 _NEVER = ("/rosout", "/parameter_events")
 
 
+#: Types whose CDR starts with a ``builtin_interfaces/Time`` (a header's or Clock's stamp).
+STAMPED_FIRST = (rm.CLOCK, rm.POINT_STAMPED, rm.ROBOT_STATE, rm.SENSOR_READINGS, rm.VOXEL_SENSORS,
+                 rm.ACTUATION, rm.CHANNEL_MESSAGE)  # fmt: skip
+
+
 def _stamp_seconds(raw: bytes, offset: int = 4) -> float:
-    """Sim time of a CDR message that starts with a ``builtin_interfaces/Time`` (after 4 B)."""
+    """Sim time of a CDR message that starts with a ``builtin_interfaces/Time`` (after 4 B): the
+    simulator's exact float time of the control step the stamp names."""
     sec, nanosec = struct.unpack_from("<iI", raw, offset)
-    return sec + nanosec * 1e-9
+    ns = sec * 1_000_000_000 + nanosec
+    return step_time(control_step(ns / 1e9), ns)
 
 
 def message_time(msgtype: str, raw: bytes) -> float | None:
     """The sim time carried by a vsr message, or None for messages without one."""
     try:
-        if msgtype == rm.FLOAT64_ARRAY:
-            data, offset = parse_array_cdr(raw)
-            return float(data[0]) if offset >= 1 and len(data) else None
-        if msgtype in (rm.CLOCK, rm.POINT_STAMPED):
+        if msgtype in STAMPED_FIRST:
             return _stamp_seconds(raw)
         if msgtype == rm.MARKER_ARRAY:  # u32 count, then the first marker's header stamp
             (count,) = struct.unpack_from("<I", raw, 4)
@@ -173,7 +177,7 @@ class LiveRecorder:
         except (KeyboardInterrupt, ExternalShutdownException):
             self.stats.stopped_by = "signal"
         finally:
-            steps = self.stats.topics.get(rm.topic("snapshot"), 0)
+            steps = self.stats.topics.get(rm.topic("state"), 0)
             complete = self._finished == "done"
             self.bag.set_custom_data({"complete": "true" if complete else "false",
                                       "steps": str(steps)})  # fmt: skip

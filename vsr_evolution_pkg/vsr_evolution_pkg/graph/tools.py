@@ -6,9 +6,10 @@ are rebuilt here on rclpy's graph API. Everything spins an ``EventsExecutor`` wi
 readiness) rather than on fixed sleeps.
 
 * :class:`GraphSession`: one private context + node + executor, closed on exit; its
-  :meth:`~GraphSession.call_triggers` calls ``std_srvs/Trigger`` services, asking a read-only
-  one again when its answer was lost.
-* :func:`message_class` turns ``pkg/msg/Type`` (or ``pkg/Type``) into the rclpy class.
+  :meth:`~GraphSession.call_services` calls services of any type at once, asking a read-only one
+  again when its answer was lost.
+* :func:`message_class` turns ``pkg/msg/Type`` (or ``pkg/Type``) into the rclpy class,
+  :func:`service_class` ``pkg/srv/Type``; :func:`fill` sets a request's fields from a dict.
 * :func:`offered_qos` makes a subscription that matches what the publishers offer (a best-effort
   publisher never reaches a reliable subscription; a transient-local one replays its latched
   message, e.g. ``/vsr/metadata``, only to a transient-local subscription).
@@ -27,7 +28,7 @@ import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 
-#: Seconds without an answer after which :meth:`GraphSession.call_triggers` asks a read-only
+#: Seconds without an answer after which :meth:`GraphSession.call_services` asks a read-only
 #: service again.
 RESEND_S = 2.0
 #: Services that only report (asking twice changes nothing), by the last part of their name.
@@ -74,9 +75,11 @@ class GraphSession:
             raise VsrInputError(f"{what} did not answer within {seconds:g} s")
         return future.result()
 
-    def call_triggers(self, clients: list[Any], timeout_s: float,
-                      on_wait: Callable[[], None] = lambda: None) -> list[Any]:  # fmt: skip
-        """Call the ``std_srvs/Trigger`` ``clients`` at once; their answers (None: none came).
+    def call_services(self, clients: list[Any], timeout_s: float,
+                      on_wait: Callable[[], None] = lambda: None,
+                      requests: list[Any] | None = None) -> list[Any]:  # fmt: skip
+        """Call ``clients`` at once (each with its request, by default an empty one of its
+        type); their answers (None: none came).
 
         A read-only service (:data:`READ_ONLY_SERVICES`) without an answer after
         :data:`RESEND_S` is asked again: ``service_is_ready`` sees only this side of discovery,
@@ -84,10 +87,9 @@ class GraphSession:
         100 ms for it; seen under CI load). The others change state (start, resume, prune), so
         they are asked once. ``on_wait`` runs between spins (e.g. to check node processes).
         """
-        from std_srvs.srv import Trigger
-
-        request = Trigger.Request()
-        futures = [c.call_async(request) for c in clients]
+        if requests is None:
+            requests = [c.srv_type.Request() for c in clients]
+        futures = [c.call_async(r) for c, r in zip(clients, requests)]
         resend_at = [time.monotonic() + RESEND_S]
 
         def resend_and_wait() -> None:
@@ -95,29 +97,43 @@ class GraphSession:
                 resend_at[0] = time.monotonic() + RESEND_S
                 for i, (c, f) in enumerate(zip(clients, futures)):
                     if not f.done() and _read_only(c.srv_name):
-                        futures[i] = c.call_async(request)
+                        futures[i] = c.call_async(requests[i])
             on_wait()
 
         self.spin_for(timeout_s, lambda: all(f.done() for f in futures), resend_and_wait)
         return [f.result() if f.done() else None for f in futures]
 
+    def service_type(self, service: str, seconds: float) -> str:
+        """The type of ``service`` once a server of it is seen (error after ``seconds``)."""
+        return self._graph_type(
+            service, seconds, self.node.get_service_names_and_types, lambda: True,
+            f"no server of service {service!r} appeared within {seconds:g} s "
+            "(see `vsr ros service list`)",
+        )  # fmt: skip
+
     def topic_type(self, topic: str, seconds: float) -> str:
         """The type of ``topic`` once a publisher of it is seen (error after ``seconds``)."""
-        found: dict[str, str] = {}
+        return self._graph_type(
+            topic, seconds, self.node.get_topic_names_and_types,
+            lambda: self.node.count_publishers(topic) > 0,
+            f"no publisher of topic {topic!r} appeared within {seconds:g} s "
+            "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)",
+        )  # fmt: skip
+
+    def _graph_type(self, name: str, seconds: float, names_and_types: Callable[[], list],
+                    present: Callable[[], bool], missing: str) -> str:  # fmt: skip
+        found: list[str] = []
 
         def seen() -> bool:
-            for name, types in self.node.get_topic_names_and_types():
-                if name == topic and types and self.node.count_publishers(topic) > 0:
-                    found["type"] = types[0]
+            for other, types in names_and_types():
+                if other == name and types and present():
+                    found.append(types[0])
                     return True
             return False
 
         if not self.spin_for(seconds, seen):
-            raise VsrInputError(
-                f"no publisher of topic {topic!r} appeared within {seconds:g} s "
-                "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)"
-            )
-        return found["type"]
+            raise VsrInputError(missing)
+        return found[0]
 
     def close(self) -> None:
         try:
@@ -137,17 +153,69 @@ def _read_only(service: str) -> bool:
     return service.rsplit("/", 1)[-1] in READ_ONLY_SERVICES
 
 
-def message_class(type_name: str) -> Any:
+def message_class(type_name: str, kind: str = "msg") -> Any:
     """The rclpy class of ``pkg/msg/Type`` (``pkg/Type`` accepted); a clear error otherwise."""
     parts = type_name.split("/")
     if len(parts) == 2:
-        parts = [parts[0], "msg", parts[1]]
-    if len(parts) != 3 or not all(parts):
-        raise VsrInputError(f"bad message type {type_name!r}: expected pkg/msg/Type")
+        parts = [parts[0], kind, parts[1]]
+    if len(parts) != 3 or not all(parts) or parts[1] != kind:
+        raise VsrInputError(f"bad {kind} type {type_name!r}: expected pkg/{kind}/Type")
     try:
         return getattr(importlib.import_module(f"{parts[0]}.{parts[1]}"), parts[2])
     except (ImportError, AttributeError) as exc:
-        raise VsrInputError(f"unknown message type {type_name!r}: {exc}") from exc
+        raise VsrInputError(f"unknown {kind} type {type_name!r}: {exc}") from exc
+
+
+def service_class(type_name: str) -> Any:
+    """The rclpy class of ``pkg/srv/Type`` (``pkg/Type`` accepted); a clear error otherwise."""
+    return message_class(type_name, "srv")
+
+
+def fill(msg: Any, values: dict[str, Any], where: str = "request") -> Any:
+    """Set ``msg``'s fields from ``values`` (nested dicts for nested messages); returns ``msg``.
+
+    An unknown field or a value of the wrong type is a VsrInputError naming the field and what
+    the message allows (what ``ros2 service call … "{yaml}"`` reports).
+    """
+    if not isinstance(values, dict):
+        raise VsrInputError(f"the {where} must be a mapping of field: value, got {values!r}")
+    fields = msg.get_fields_and_field_types()
+    for name, value in values.items():
+        if name not in fields:
+            raise VsrInputError(f"{where} has no field {name!r}: allowed are "
+                                f"{', '.join(fields) or 'none'}")  # fmt: skip
+        current = getattr(msg, name)
+        if hasattr(current, "get_fields_and_field_types"):
+            fill(current, value, f"{where}.{name}")
+            continue
+        kind = fields[name]
+        element = kind[len("sequence<") : -1] if kind.startswith("sequence<") else kind
+        items = value if element != kind else [value]
+        checked = [_primitive(element, v) for v in (items if isinstance(items, list) else [None])]
+        if not isinstance(items, list) or any(c is _BAD for c in checked):
+            raise VsrInputError(f"bad {where}.{name} {value!r}: the field is {kind}")
+        setattr(msg, name, checked if element != kind else checked[0])
+    return msg
+
+
+_BAD = object()
+_INTEGERS = ("byte", "char", "octet", "int8", "uint8", "int16", "uint16", "int32", "uint32",
+             "int64", "uint64")  # fmt: skip
+
+
+def _primitive(kind: str, value: Any) -> Any:
+    """``value`` as a ``kind`` field takes it (ints are doubles too), or :data:`_BAD`."""
+    if kind in ("double", "float"):
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+        return float(value) if ok else _BAD
+    if kind in _INTEGERS:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+        return value if ok and (value >= 0 or not kind.startswith(("u", "byte", "octet"))) else _BAD
+    if kind == "boolean":
+        return value if isinstance(value, bool) else _BAD
+    if kind.startswith("string"):
+        return value if isinstance(value, str) else _BAD
+    return value  # another kind: rclpy's own checks (if any) decide
 
 
 def offered_qos(node: Any, topic: str, depth: int = 100) -> Any:
