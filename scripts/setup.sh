@@ -95,16 +95,17 @@ fi
 
 # --- 4. ament index inside the venv -----------------------------------------------------------
 # `pip install -e` (PEP 660) skips setup.py's data_files, so the editable packages would have no
-# ament index marker, no share/<pkg>/package.xml and no share/<pkg>/config in the venv:
+# ament index marker, no share/<pkg>/package.xml and no share/<pkg>/config or launch in the venv:
 # ament_index_python (and so `vsr ros run`, the ROS 2 equivalent of `ros2 run`) could not find
 # them with AMENT_PREFIX_PATH=.venv. Install those data files by hand, exactly where a
 # non-editable install (or colcon) would put them. Cheap, so done on every run (keeps package.xml current).
 for pkg in "${PACKAGES[@]}"; do
   install -D -m 0644 "$pkg/resource/$pkg" "$VENV/share/ament_index/resource_index/packages/$pkg"
   install -D -m 0644 "$pkg/package.xml" "$VENV/share/$pkg/package.xml"
-  for yaml in "$pkg"/config/*.yaml; do  # the node parameter files, as a normal install has them
+  # the node parameter files and the launch files, as a normal install has them
+  for yaml in "$pkg"/config/*.yaml "$pkg"/launch/*.launch.yaml; do
     if [ -e "$yaml" ]; then
-      install -D -m 0644 "$yaml" "$VENV/share/$pkg/config/$(basename "$yaml")"
+      install -D -m 0644 "$yaml" "$VENV/share/$pkg/$(basename "$(dirname "$yaml")")/$(basename "$yaml")"
     fi
   done
 done

@@ -79,7 +79,7 @@ def test_colcon_build(tmp_path: Path) -> None:
         "console_direct-",
         # the rosidl package takes minutes; scripts/setup.sh builds it, and the README's colcon
         # block (tests/test_readme.py) builds the whole workspace
-        "--packages-skip",
+        "--packages-ignore",
         "vsr_interfaces",
     )
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]

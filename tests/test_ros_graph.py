@@ -113,6 +113,10 @@ def test_prune_service_answers_failures_and_the_node_keeps_running(ros) -> None:
     assert reply.step == 1 and len(reply.values) == 10
     assert (reply.header.stamp.sec, reply.header.stamp.nanosec) == (0, 16_666_667)
     assert reply.header.frame_id == "world"
+    pub.publish(reading)  # a repeat (the sim resends a step it got no answer for)
+    assert ros.spin_until(lambda: len(replies) == 2)
+    assert replies[1].step == 1 and list(replies[1].values) == list(reply.values)
+    assert ros.call("controller_status").step == 1  # answered from the cache, computed once
 
     # the request names the variant; a bad or stale request changes nothing
     answer = ros.call("prune", criterion="signal-mean", rate=1.5)
@@ -221,6 +225,38 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     assert "rejected actuation" in log
 
 
+def test_a_step_without_an_answer_is_sent_again(ros) -> None:
+    """The first answer is withheld (as if lost to discovery): the sim publishes the step again
+    after resend_after_s, the answer to the repeat lets it step on."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from vsr_interfaces.msg import Actuation, SensorReadings
+
+    ros.start("vsr_sim_pkg", "sim_node", duration=1.0, resend_after_s=0.3)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    seen: list[int] = []
+    pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
+
+    def answer(m: SensorReadings) -> None:
+        seen.append(m.step)
+        if len(seen) > 1:  # ignore the very first message of step 1
+            pub.publish(Actuation(step=m.step, values=[0.0] * 10))
+
+    ros.node.create_subscription(SensorReadings, "/vsr/readings", answer, qos)
+    deadline = time.monotonic() + WAIT_S
+    while not ros.call("start").success:
+        assert time.monotonic() < deadline
+        ros.spin_until(lambda: False, 0.1)
+    deadline = time.monotonic() + WAIT_S
+    while (status := ros.call("status")).state != "done":
+        assert time.monotonic() < deadline, status.state
+        ros.spin_until(lambda: False, 0.1)
+    assert seen[:2] == [1, 1]  # the withheld step came again
+    steps = [k for i, k in enumerate(seen) if i == 0 or seen[i - 1] != k]
+    assert steps == list(range(1, 61))  # then every step once (more repeats on a slow machine)
+    assert status.resends >= 1 and status.step == 60
+
+
 @pytest.mark.parametrize(
     "package,exe,service",
     [
@@ -277,6 +313,7 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
         [str(colcon), "--log-base", str(tmp_path / "clog"), "build", "--base-paths", "ros_ws/src",
          "--build-base", str(tmp_path / "build"), "--install-base", str(tmp_path / "install"),
          "--packages-select", "vsr_sim_pkg", "vsr_controller_pkg",
+         "--packages-ignore", "vsr_interfaces",  # built into the venv by the set-up
          "--event-handlers", "console_direct-"],
         cwd=ROOT, capture_output=True, text=True, timeout=120,
         env=dict(os.environ, COLCON_HOME=str(tmp_path / "colcon-home")),

@@ -23,6 +23,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob.glob("config/*.yaml"))),
+        (f"share/{PACKAGE}/launch", sorted(glob.glob("launch/*.launch.yaml"))),
     ],
     install_requires=[
         "vsr_sim_pkg",

@@ -71,7 +71,9 @@ class CentralControllerNode(ControllerNode):
         actuation = self.controller(t, values.reshape(1, -1))
         self.last_t = t
         self.steps += 1
-        self.pub.publish(self._actuation.encode(t, step, actuation[0]))
+        data = self._actuation.encode(t, step, actuation[0])
+        self.answered = (step, [(self.pub, data)])
+        self.pub.publish(data)
 
 
 def main(args: list[str] | None = None) -> None:

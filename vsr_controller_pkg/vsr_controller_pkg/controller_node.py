@@ -16,7 +16,11 @@ answer counts the connections removed and those left. The status service
 (``vsr_interfaces/srv/GetStatus``) says what the node has seen and whether it is matched.
 
 An episode, for a controller node, begins with the first readings and again whenever a step
-at or before the previous one arrives (a reset sim): ``episode`` counts them.
+before the previous one arrives (a reset sim): ``episode`` counts them. Readings of the step
+just answered again are a *repeat* (the sim sends a step again when no answer came in time): the
+node publishes its cached answer once more and computes nothing, so the signals and the pruning
+statistics see every step exactly once. (So two consecutive one-step episodes look like a
+repeat: an episode is at least two steps for a controller node.)
 """
 
 from __future__ import annotations
@@ -70,6 +74,9 @@ class ControllerNode(Node):
         self.seed = int(p("seed").value)
         self.last_t: float | None = None
         self.last_step: int | None = None
+        #: The last step answered and what was published for it: ``(step, [(pub, bytes), …])``.
+        self.answered: tuple[int, list[tuple[Any, bytes]]] | None = None
+        self.repeats = 0
         self.episode = 0
         self.steps = 0
         self.controller: Any = None
@@ -122,14 +129,21 @@ class ControllerNode(Node):
         """``(step, t, payload)`` of a lockstep message; None (and a warning line) for one of
         another shape: a bad message never stops the node. ``t`` is the simulator's exact
         float time of the step (:func:`~vsr_sim_pkg.world.control_time`). The node's own
-        ``readings`` count the episodes (a step at or before the last one begins a new one)."""
+        ``readings`` count the episodes (a step before the last one begins a new one); a repeat
+        of the last step is answered here from :attr:`answered` and gives None."""
         try:
             step, payload = codec.decode(raw)
         except ValueError as exc:
             self.get_logger().warning(f"ignored {what} message: {exc}")
             return None
         if readings:
-            if self.last_step is None or step <= self.last_step:
+            if step == self.last_step:
+                self.repeats += 1
+                if self.answered is not None and self.answered[0] == step:
+                    for pub, data in self.answered[1]:
+                        pub.publish(data)
+                return None
+            if self.last_step is None or step < self.last_step:
                 self.episode += 1
             self.last_step = step
         return step, control_time(step), payload

@@ -186,7 +186,7 @@ class VoxelControllerNode(ControllerNode):
         if got is None:
             return
         step, t, (values,) = got
-        if self._prev_step is not None and step <= self._prev_step:  # a new episode
+        if self._prev_step is not None and step < self._prev_step:  # a new episode
             self._prev_step = None
             for box in self._inbox.values():
                 box.clear()
@@ -216,7 +216,9 @@ class VoxelControllerNode(ControllerNode):
         step, t, readings = self._pending
         self._pending = None
         y = self.controller.step_from(t, readings, outputs)
-        self.pub_actuation.publish(self._actuation_codec.encode(t, step, y[:1]))
+        actuation = self._actuation_codec.encode(t, step, y[:1])
+        self.pub_actuation.publish(actuation)
+        answer = [(self.pub_actuation, actuation)]
         for box in self._inbox.values():
             box.pop(self._prev_step, None)  # the outputs just used
             if len(box) > 1:  # anything else older than this step (a neighbour's restart)
@@ -227,9 +229,10 @@ class VoxelControllerNode(ControllerNode):
         self.steps += 1
         out = y[1:]
         if self._publish_channels:
-            self.pub_channels.publish(
-                self._channels_codec.encode(t, step, *out.reshape(4, self.nc))
-            )
+            channels = self._channels_codec.encode(t, step, *out.reshape(4, self.nc))
+            self.pub_channels.publish(channels)
+            answer.append((self.pub_channels, channels))
+        self.answered = (step, answer)
         for peer, direction in self._local_peers:
             peer._receive(direction, step, out)
 

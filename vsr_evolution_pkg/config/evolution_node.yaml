@@ -7,6 +7,7 @@
     out: out/evolution_node        # the run directory (resumed from its checkpoint if present)
     backend: in-process            # or ros: each robot an episode through the graph
     autostart: false
+    exit_when_done: false          # end the process when the run ends (for launch files)
     gens: 50                       # generations after the initial one
     pop: 24                        # population size
     prune: weight:0.5              # CRITERION:RATE[:SCOPE] at t_prune, or none

@@ -13,9 +13,11 @@
     mode: lockstep                 # lockstep (waits for each step's actuation) or realtime
     actuation_input: array         # array (/vsr/actuation) or voxels (/vsr/voxel_X_Y/actuation)
     actuation_timeout_s: 5.0       # wall time without a valid actuation before the episode fails
+    resend_after_s: 1.0            # wall time without an answer before a step is sent again
     hold_at_s: -1.0                # >= 0: stop before this sim time until /vsr/resume (pruning)
     hold_event: pruning            # the event written to the bag when resumed after the hold
     autostart: false               # start the episode without a /vsr/start call
+    exit_when_done: false          # end the process when the episode ends (0 done, 1 failed)
     publish_voxel_topics: true     # /vsr/voxel_X_Y/sensors
     marker_every: 1                # /vsr/markers every N steps
     record: ""                     # a bag directory: the node records the episode itself

@@ -111,6 +111,13 @@ def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
     return np.frombuffer(body[pos : pos + 8 * n], dtype="<f8"), offset
 
 
+def end_process(node: Any, code: int) -> None:
+    """End the spin loop of the process running ``node``; it then exits with ``code`` (the
+    largest of its nodes' codes): an ``exit_when_done`` node in a launch file."""
+    node.exit_code = int(code)
+    node.context.try_shutdown()
+
+
 def spin_node(make_node: Callable[[], Any], args: list[str] | None = None) -> None:
     """Initialise rclpy, build the node with ``make_node``, spin until shutdown, clean up."""
     spin_nodes(lambda: [make_node()], args)
@@ -156,3 +163,6 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
             if close is not None:
                 close()
         rclpy.try_shutdown()
+    code = max((getattr(node, "exit_code", 0) for node in nodes), default=0)
+    if code:
+        raise SystemExit(code)

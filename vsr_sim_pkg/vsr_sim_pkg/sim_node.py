@@ -31,10 +31,13 @@ Lockstep (``mode = lockstep``, the default): after ``start`` the node publishes 
 (t = 0: centre and clock, no readings: the in-process loop calls no controller there), steps
 once under zero actuation, then for each step k publishes its state and waits for the actuation
 answering step k (its ``step`` field; with ``voxels``: one from every voxel) before stepping
-under it, until
-t >= ``duration``. Late or duplicated answers are ignored. A message of the wrong length or with
-NaN/inf values is dropped with a warning log line and the node keeps waiting; if no valid
-actuation comes within ``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
+under it, until t >= ``duration``. Late or duplicated answers are ignored. If no answer comes
+within ``resend_after_s`` (wall time; a first message lost to discovery, a controller
+descheduled on a busy machine), the step's readings are published again, every
+``resend_after_s``; the controllers answer a repeated step with their cached answer (nothing
+is computed twice). A message of the wrong length or with NaN/inf values is dropped with a
+warning log line and the node keeps waiting; if no valid actuation comes within
+``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
 an error log line, ``status`` says ``failed``); the node keeps running and can be reset.
 
 Realtime (``mode = realtime``): a wall-clock timer steps the world every 1/60 s under the latest
@@ -79,7 +82,7 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
-from vsr_sim_pkg.ros_runtime import latched_qos, lockstep_qos, spin_node
+from vsr_sim_pkg.ros_runtime import end_process, latched_qos, lockstep_qos, spin_node
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions, control_time
@@ -142,6 +145,12 @@ PARAMETERS = (
     ),
     NodeParam("publish_voxel_topics", True, "publish /vsr/voxel_X_Y/sensors", read_only=True),
     NodeParam("autostart", False, "start the episode without a start call", read_only=True),
+    NodeParam(
+        "exit_when_done",
+        False,
+        "end the process when the episode ends (exit code 0 done, 1 failed): for launch files",
+        read_only=True,
+    ),
     NodeParam("record", "", "a bag directory: the node records the episode", read_only=True),
     NodeParam("metadata_file", "", "JSON merged into the run description", read_only=True),
     NodeParam(
@@ -171,6 +180,13 @@ PARAMETERS = (
         0.01,
         1e6,
     ),
+    NodeParam(
+        "resend_after_s",
+        1.0,
+        "wall time without an answer after which the waited-for step's readings are sent again, s",
+        0.01,
+        1e6,
+    ),
     NodeParam("marker_every", 1, "publish /vsr/markers every N steps", 1, 1_000_000),
 )
 
@@ -194,6 +210,7 @@ class SimNode(Node):
         self.n_voxels = self.morphology.n_voxels
         self.duration_s = float(v["duration"])
         self.timeout_s = float(v["actuation_timeout_s"])
+        self.resend_s = float(v["resend_after_s"])
         self.hold_at_s = float(v["hold_at_s"])
         self.hold_event = str(v["hold_event"])
         self.marker_every = int(v["marker_every"])
@@ -258,6 +275,7 @@ class SimNode(Node):
         self._refresh_observers()
         self._reset_state()
         self._autostart = bool(v["autostart"])
+        self._exit_when_done = bool(v["exit_when_done"])
 
     def _warm_layouts(self) -> None:
         """Build every topic's CDR template now, not during the first (timed) steps."""
@@ -292,6 +310,8 @@ class SimNode(Node):
         self.waiting_step: int | None = None  # the step whose actuation the node waits for
         self.last_progress = time.monotonic()
         self.rejected = 0
+        self.resends = 0
+        self._resent_at = 0.0
         self.wall_start = 0.0
         self.wall_s = 0.0
         self.traj_t: list[float] = []
@@ -337,9 +357,12 @@ class SimNode(Node):
             if self._steps_writer is not None:
                 self._steps_writer.step(t, c, corners, area, touch, self.readings[0],
                                         w.actuation[0])  # fmt: skip
-        if not readings:
-            return
-        r = self.readings[0]
+        if readings:
+            self._publish_readings()
+
+    def _publish_readings(self) -> None:
+        """The lockstep topics of the current step: what the controllers answer."""
+        t, k, r = self.world.t, self.world.steps, self.readings[0]
         for pub, sl, codec in self._voxel_on:
             pub.publish(codec.encode(t, k, r[sl]))
         if self._readings_on:
@@ -408,11 +431,16 @@ class SimNode(Node):
             self._finish_bag()
             self._event("done")
             self.get_logger().info(f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
+            if self._exit_when_done:
+                end_process(self, 0)
 
     def _fail(self, reason: str) -> None:
         self.state, self.reason, self.waiting_step = "failed", reason, None
         self.get_logger().error(f"episode failed: {reason}")
         self._event(f"failed: {reason}")
+        if self._exit_when_done:
+            self.close()
+            end_process(self, 1)
 
     def _realtime_tick(self) -> None:
         if self.state == "running":
@@ -472,8 +500,18 @@ class SimNode(Node):
         if self._autostart and self.state == "idle" and self._matched():
             self._autostart = False
             self._begin()
-        stalled = time.monotonic() - self.last_progress > self.timeout_s
-        if self.state == "running" and self.waiting_step is not None and stalled:
+        now = time.monotonic()
+        waiting = self.state == "running" and self.waiting_step is not None
+        quiet = now - max(self.last_progress, self._resent_at)
+        if waiting and quiet > self.resend_s and now - self.last_progress <= self.timeout_s:
+            # A reading lost to discovery (a writer that had not matched its reader yet) or a
+            # slow controller: send the step again; controllers answer a repeat with their
+            # cached answer, so nothing is computed twice.
+            self._resent_at = now
+            self.resends += 1
+            self._publish_readings()
+        stalled = now - self.last_progress > self.timeout_s
+        if waiting and stalled:
             self._fail(
                 f"no valid actuation for step {self.waiting_step} (t={self.world.t:.4f} s) "
                 f"within actuation_timeout_s={self.timeout_s:g} s: is the controller alive?"
@@ -518,6 +556,8 @@ class SimNode(Node):
                 self.hold_event = str(param.value)
             elif param.name == "actuation_timeout_s":
                 self.timeout_s = float(param.value)
+            elif param.name == "resend_after_s":
+                self.resend_s = float(param.value)
             elif param.name == "marker_every":
                 self.marker_every = int(param.value)
 
@@ -548,6 +588,7 @@ class SimNode(Node):
         response.actuation_input = self.actuation_input
         response.recording = self._bag is not None
         response.rejected_actuations = self.rejected
+        response.resends = self.resends
         response.wall_s = self.wall_s
         response.n_voxels, response.n_readings = self.n_voxels, self.layout.n_readings
         response.x = response.y = -1

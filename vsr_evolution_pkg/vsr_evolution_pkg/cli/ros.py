@@ -33,6 +33,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run_p.add_argument("executable", metavar="EXE")
     run_p.add_argument("rest", nargs=argparse.REMAINDER, metavar="ARGS")
     run_p.set_defaults(func=_run)
+    launch_p = sub.add_parser(
+        "launch", help="run a YAML launch file like ros2 launch",
+        description="Run a ROS 2 YAML launch file (FILE, or PKG FILE from share/PKG/launch/) "
+        "like ros2 launch: arg, node (pkg, exec, name, namespace, param / from, remap, args, "
+        "on_exit: shutdown), group, push_ros_namespace; $(var), $(env), $(find-pkg-share). "
+        "Output lines carry the node's name; Ctrl-C stops every process within 5 s.",
+        epilog="example: vsr ros launch vsr_evolution_pkg centralized_episode.launch.yaml "
+        "duration:=10",
+    )  # fmt: skip
+    launch_p.add_argument("target", nargs="+", metavar="FILE | PKG FILE",
+                          help="the launch file, then name:=value launch arguments")  # fmt: skip
+    launch_p.add_argument("--show-args", action="store_true",
+                          help="print the arguments with their defaults and exit")  # fmt: skip
+    launch_p.set_defaults(func=_launch)
     for group in ("node", "topic", "service", "param"):
         g = sub.add_parser(group, help=f"{group} introspection")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
@@ -167,6 +181,36 @@ def _run(args: argparse.Namespace) -> int:
     argv = resolve_node(args.package, args.executable) + list(args.rest)
     os.execvpe(argv[0], argv, env)
     return 0  # not reached
+
+
+def _launch(args: argparse.Namespace) -> int:
+    import os
+    import sys
+    from pathlib import Path
+
+    from vsr_evolution_pkg.graph.launch import launch, parse_assignments, read_launch
+    from vsr_sim_pkg.errors import VsrInputError
+
+    items = list(args.target)
+    path = Path(items.pop(0))
+    if not path.is_file() and items and ":=" not in items[0]:
+        from vsr_evolution_pkg.graph.launch import _share
+
+        package, name = str(path), items.pop(0)
+        path = Path(_share(package)) / "launch" / name
+        if not path.is_file():
+            raise VsrInputError(f"no launch file {name!r} in {package}'s share/launch")
+    nodes, declared = read_launch(path, {} if args.show_args else parse_assignments(items))
+    if args.show_args:
+        for name, (default, text) in declared.items():
+            print(f"{name}:={default if default is not None else '(required)'}"
+                  + (f"  # {text}" if text else ""))  # fmt: skip
+        return 0
+    env = dict(os.environ)
+    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    if sys.prefix not in prefixes:
+        env["AMENT_PREFIX_PATH"] = os.pathsep.join([*prefixes, sys.prefix])
+    return launch(nodes, env=env)
 
 
 def _list(args: argparse.Namespace) -> int:

@@ -21,7 +21,9 @@ Interface (namespace ``/vsr``):
 * ``/vsr/evolution/progress`` (``std_msgs/String``, JSON, transient local: a late subscriber
   gets the messages so far): one message per generation with the history.csv row (generation,
   evaluations, best, median, …), and a last one with the summary.
-* ``autostart`` (default false) starts the run as soon as the node is up.
+* ``autostart`` (default false) starts the run as soon as the node is up; ``exit_when_done``
+  (default false) ends the process when the run has ended (exit code 0 finished or stopped, 1
+  failed): a launch file's ``on_exit: shutdown`` then ends the launch.
 
 The evolution runs in a worker thread, so the services answer while a generation is being
 evaluated (the physics kernels hold the GIL for about a millisecond at a time).
@@ -72,6 +74,12 @@ class EvolutionNode(Node):
             ("config", "", "YAML file of run settings (e.g. a run's config.yaml); optional"),
             ("backend", "in-process", "where episodes run: in-process or ros"),
             ("autostart", False, "start the run as soon as the node is up"),
+            (
+                "exit_when_done",
+                False,
+                "end the process when the run ends (0 finished or "
+                "stopped, 1 failed): for launch files",
+            ),
         ):
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         for name, setting in RUN_SETTINGS.items():  # unset unless given: file or default wins
@@ -96,6 +104,8 @@ class EvolutionNode(Node):
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._status: dict[str, Any] = {"state": "idle"}
+        if self.get_parameter("exit_when_done").value:
+            self.create_timer(0.2, self._exit_if_done)
         if self.get_parameter("autostart").value:
             ok, message = self._start()
             (self.get_logger().info if ok else self.get_logger().error)(message)
@@ -155,6 +165,18 @@ class EvolutionNode(Node):
                              "summary": summary}  # fmt: skip
         self._publish({"event": self._status["state"], "summary": summary})
         self.get_logger().info(f"evolution {self._status['state']}: best {summary['best']}")
+
+    def _exit_if_done(self) -> None:
+        """With ``exit_when_done``: end the process once the run thread has ended."""
+        from vsr_sim_pkg.ros_runtime import end_process
+
+        with self._lock:
+            state = self._status.get("state")
+            ended = self._thread is not None and not self._thread.is_alive()
+        if state == "failed" and self._thread is None:  # refused at start (bad settings)
+            end_process(self, 1)
+        elif ended and state in ("finished", "stopped", "failed"):
+            end_process(self, 1 if state == "failed" else 0)
 
     def _progress(self, row: dict[str, Any]) -> None:
         with self._lock:

@@ -1,0 +1,212 @@
+"""``vsr ros launch``: the YAML launch files shipped in vsr_evolution_pkg/launch, and the runner.
+
+The reader is tested without ROS (every shipped file, overrides, every refusal); the runner
+runs each shipped file to completion in a private ROS domain, ends a running launch with
+SIGINT within 5 s, and reports a process that dies.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vsr_evolution_pkg.graph.launch import parse_assignments, read_launch
+from vsr_sim_pkg.errors import VsrInputError
+
+ROOT = Path(__file__).resolve().parents[1]
+LAUNCH = ROOT / "vsr_evolution_pkg" / "launch"
+FILES = sorted(p.name for p in LAUNCH.glob("*.launch.yaml"))
+
+
+def test_every_shipped_launch_file_reads_and_is_installed() -> None:
+    assert FILES == ["centralized_episode.launch.yaml", "distributed_episode.launch.yaml",
+                     "evolution.launch.yaml"]  # fmt: skip
+    counts = {}
+    for name in FILES:
+        nodes, declared = read_launch(LAUNCH / name, {})
+        counts[name] = len(nodes)
+        assert all(n.namespace == "/vsr" for n in nodes), name  # push_ros_namespace
+        assert sum(n.shutdown_on_exit for n in nodes) == 1, name  # one node ends the launch
+        for node in nodes:
+            argv = node.command()
+            assert ["-r", f"__node:={node.name}"] == argv[argv.index("-r") :][:2]
+            assert argv[argv.index("__ns:=/vsr") - 1 :][:2] == ["-r", "__ns:=/vsr"]
+            for path in node.param_files:  # $(find-pkg-share …) resolved to the installed file
+                assert Path(path).is_file(), path
+        assert "ns" in declared
+        setup = (ROOT / "scripts" / "setup.sh").read_text() + (
+            ROOT / "vsr_evolution_pkg" / "setup.py").read_text()  # fmt: skip
+        assert "launch/*.launch.yaml" in setup
+    assert counts == {
+        "centralized_episode.launch.yaml": 2,
+        "distributed_episode.launch.yaml": 11,
+        "evolution.launch.yaml": 1,
+    }
+    nodes, _ = read_launch(LAUNCH / "distributed_episode.launch.yaml", {})
+    voxels = sorted((dict(n.params)["x"], dict(n.params)["y"]) for n in nodes[1:])
+    assert len(set(voxels)) == 10
+
+
+def test_arguments_substitute_and_override(tmp_path: Path) -> None:
+    nodes, _ = read_launch(LAUNCH / "centralized_episode.launch.yaml",
+                           parse_assignments(["duration:=3.5", "ns:=robots/r1",
+                                              "genome:=best.json"]))  # fmt: skip
+    sim, ctrl = nodes
+    assert ("duration", "3.5") in sim.params and ("autostart", "true") in sim.params
+    assert ("genome", "best.json") in ctrl.params
+    assert sim.namespace == ctrl.namespace == "/robots/r1"
+    assert ("/clock", "/clock") in sim.remaps
+    os.environ["VSR_TEST_LAUNCH_VALUE"] = "from-env"
+    f = tmp_path / "t.launch.yaml"
+    f.write_text(
+        "launch:\n"
+        "- arg: {name: a, default: x}\n"
+        "- node:\n"
+        "    pkg: vsr_sim_pkg\n"
+        "    exec: sim_node\n"
+        "    namespace: /abs\n"
+        "    param:\n"
+        "    - {name: p, value: $(env VSR_TEST_LAUNCH_VALUE)}\n"
+        "    - {name: q, value: $(env VSR_NOT_SET_ANYWHERE fallback)}\n"
+        "    - {name: r, value: [1, 2.5]}\n"
+        "    - {name: s, value: pre-$(var a)-post}\n"
+    )
+    (node,), _ = read_launch(f, {})
+    assert node.namespace == "/abs" and node.name == "sim_node"
+    assert node.params == [("p", "from-env"), ("q", "fallback"), ("r", "[1, 2.5]"),
+                           ("s", "pre-x-post")]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "text,message",
+    [
+        ("launch:\n- include: {file: x}\n", "unsupported entity 'include'"),
+        ("launch:\n- node: {pkg: a, exec: b, respawn: true}\n",
+         r"unsupported node attribute 'respawn' \(allowed: pkg, exec, name"),
+        ("launch:\n- node: {pkg: a}\n", "a node needs exec"),
+        ("launch:\n- arg: {name: a}\n- node: {pkg: a, exec: b}\n",
+         "argument 'a' is required: give a:=VALUE"),
+        ("launch:\n- node: {pkg: a, exec: $(var nope)}\n",
+         r"\$\(var nope\) names no arg declared before it"),
+        ("launch:\n- node: {pkg: a, exec: $(command ls)}\n",
+         r"unsupported substitution '\$\(command ls\)'"),
+        ("launch:\n- node: {pkg: a, exec: b, param: [{name: x}]}\n",
+         r"a param is \{name, value\} or \{from: FILE\}"),
+        ("launch:\n- node: {pkg: a, exec: b, on_exit: restart}\n",
+         "on_exit 'restart' \\(allowed: shutdown\\)"),
+        ("nodes: []\n", "one mapping 'launch:'"),
+        ("launch: [\n", "not YAML"),
+        ("launch:\n- arg: {name: a, default: x}\n", "it launches no node"),
+    ],
+)  # fmt: skip
+def test_a_bad_launch_file_is_refused_naming_what(tmp_path: Path, text: str,
+                                                  message: str) -> None:  # fmt: skip
+    f = tmp_path / "bad.launch.yaml"
+    f.write_text(text)
+    with pytest.raises(VsrInputError, match=message):
+        read_launch(f, {})
+
+
+def test_an_unknown_argument_or_assignment_is_refused() -> None:
+    with pytest.raises(VsrInputError, match=r"no arg 'durtion' in this launch file \(declared: ns"):
+        read_launch(LAUNCH / "centralized_episode.launch.yaml", {"durtion": "3"})
+    with pytest.raises(VsrInputError, match="expected name:=value"):
+        parse_assignments(["duration=3"])
+
+
+# --------------------------------------------------------------------------- through the graph
+rclpy = pytest.importorskip("rclpy")
+from rosgraph import VSR, WAIT_S  # noqa: E402
+
+TIMEOUT_S = 6 * WAIT_S  # node start-up on a loaded 2-core machine, then the episode
+
+
+def _launch(ros, args: list[str], timeout: float = TIMEOUT_S) -> subprocess.CompletedProcess:
+    return subprocess.run([*VSR, "ros", "launch", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT, env=ros.env)  # fmt: skip
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+def test_the_centralized_launch_runs_an_episode_to_completion(ros, tmp_path: Path) -> None:
+    from vsr_evolution_pkg.analysis.bags import read_bag
+
+    bag = tmp_path / "bag"
+    done = _launch(ros, ["vsr_evolution_pkg", "centralized_episode.launch.yaml", "duration:=2",
+                         f"record:={bag}", "genome:=random:3"])  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    out = done.stdout
+    assert "[sim_node]" in out and "episode done: 121 steps" in out
+    assert "[launch] ended: sim_node exited (on_exit: shutdown)" in out
+    assert read_bag(bag).n_steps == 122  # the placement and 121 steps, recorded by the sim
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+@pytest.mark.slow
+def test_the_distributed_launch_runs_an_episode_to_completion(ros) -> None:
+    done = _launch(ros, [str(LAUNCH / "distributed_episode.launch.yaml"), "duration:=1",
+                         "architecture:=hetero-distributed"])  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert done.stdout.count("[launch] started voxel_controller_") == 10
+    assert "episode done: 60 steps" in done.stdout
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+def test_the_evolution_launch_runs_a_run_to_completion(ros, tmp_path: Path) -> None:
+    out = tmp_path / "evo"
+    done = _launch(ros, ["vsr_evolution_pkg", "evolution.launch.yaml", f"out:={out}", "gens:=1",
+                         "pop:=4", "duration:=1", "t_start:=0.25"])  # fmt: skip
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
+    assert len((out / "history.csv").read_text().splitlines()) == 1 + 2  # header, gens 0 and 1
+    assert (out / "best.json").is_file()
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+def test_sigint_ends_every_process_within_5_s(ros) -> None:
+    psutil = pytest.importorskip("psutil")
+    proc = subprocess.Popen([*VSR, "ros", "launch", "vsr_evolution_pkg",
+                             "centralized_episode.launch.yaml", "duration:=100000"], cwd=ROOT,
+                            env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)  # fmt: skip
+    lines: list[str] = []
+    deadline = time.monotonic() + TIMEOUT_S
+    for line in proc.stdout:  # type: ignore[union-attr]
+        lines.append(line)
+        if "episode 1 started" in line:
+            break
+        assert time.monotonic() < deadline, "".join(lines)
+    children = psutil.Process(proc.pid).children(recursive=True)
+    assert len(children) >= 2
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    rest, _ = proc.communicate(timeout=30)
+    assert time.monotonic() - sent < 5.0, rest
+    assert proc.returncode == 128 + signal.SIGINT
+    assert "[launch] ended: SIGINT" in rest
+    _, alive = psutil.wait_procs(children, timeout=0.5)
+    assert not alive, alive
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+def test_a_process_that_dies_is_reported(ros, tmp_path: Path) -> None:
+    f = tmp_path / "dies.launch.yaml"
+    f.write_text("launch:\n- node:\n    pkg: vsr_sim_pkg\n    exec: sim_node\n    name: broken\n"
+                 "    param:\n    - {name: morphology, value: not-a-shape}\n")  # fmt: skip
+    done = _launch(ros, [str(f)])
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert "[launch] broken exited with code 2 (it died)" in done.stdout
+    assert "[broken]" in done.stdout and "morphology" in done.stdout  # its own error line
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-v"]))
