@@ -85,7 +85,22 @@ class TemplateCodec:
             pos = start + size
         fixed.append((pos, self.template[pos:]))
         self._fixed = tuple((start, start + len(chunk), chunk) for start, chunk in fixed if chunk)
-        # scalars through struct (a numpy scalar round trip costs a microsecond each)
+        # Encoding joins the fixed chunks and the packed fields in byte order (a third of the
+        # cost of patching a copy of the template); scalars through struct (a numpy scalar
+        # round trip costs a microsecond each).
+        order = sorted(range(len(self.fields)), key=lambda i: self.offsets[i])
+        chunks, pos = [], 0
+        for i in order:
+            chunks.append(self.template[pos : self.offsets[i]])
+            pos = self.offsets[i] + self.fields[i].size
+        self._chunks = tuple(chunks)
+        self._tail = self.template[pos:]
+        self._slots = tuple(
+            (i, self.fields[i],
+             struct.Struct("<" + np.dtype(self.fields[i].dtype).char)
+             if self.fields[i].count is None else None)
+            for i in order
+        )  # fmt: skip
         self._plan = tuple(
             (f, start, struct.Struct("<" + np.dtype(f.dtype).char) if f.count is None else None)
             for f, start in zip(self.fields, self.offsets)
@@ -102,16 +117,19 @@ class TemplateCodec:
 
     def encode(self, *values: Any) -> bytes:
         """The CDR bytes of the message with these field values (``fields`` order)."""
-        buf = bytearray(self.template)
-        for (f, start, scalar), value in zip(self._plan, values):
+        parts = []
+        for chunk, (i, f, scalar) in zip(self._chunks, self._slots):
+            parts.append(chunk)
             if scalar is not None:
-                scalar.pack_into(buf, start, value)
+                parts.append(scalar.pack(values[i]))
                 continue
-            v = np.asarray(value, dtype=f.dtype)
-            if v.size != f.count:
-                raise ValueError(f"{f.name}: {v.size} values, the topic carries {f.count}")
-            buf[start : start + f.size] = v.tobytes()
-        return bytes(buf)
+            data = np.asarray(values[i], dtype=f.dtype).tobytes()
+            if len(data) != f.size:
+                raise ValueError(f"{f.name}: {len(data) // np.dtype(f.dtype).itemsize} values, "
+                                 f"the topic carries {f.count}")  # fmt: skip
+            parts.append(data)
+        parts.append(self._tail)
+        return b"".join(parts)
 
     def fits(self, raw: bytes) -> bool:
         """Whether ``raw`` has this template's shape and fixed fields (the fast path)."""

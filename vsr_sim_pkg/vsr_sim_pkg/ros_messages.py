@@ -47,6 +47,7 @@ voxel sensor topics) still read: :func:`array_from_msg` and :func:`sensor_labels
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Sequence
 from functools import lru_cache
 from pathlib import Path
@@ -295,6 +296,10 @@ def _stamped_from_ns(msgtype: str, fixed: dict[str, Any], values: dict[str, Any]
     return types[msgtype](header=head, **fixed, **values)
 
 
+_STAMP = struct.Struct("<iI")
+_U32 = struct.Struct("<I")
+
+
 class StampedCodec:
     """The bytes of one topic's messages: a ``vsr_interfaces`` type of fixed shape.
 
@@ -315,11 +320,37 @@ class StampedCodec:
             lambda raw: deserialize(raw, msgtype),
         )
 
+        # The lockstep shape (stamp, step, one float64 array, in that byte order): written and
+        # read by one join / three comparisons, ~1 µs instead of ~3 (tens of messages a step).
+        c = self._codec
+        self._lockstep = None
+        if len(payload) == 1 and payload[0].count is not None and payload[0].dtype == "<f8":
+            sec, nsec, step, values = c.offsets
+            at_end = values + c.fields[3].size == len(c.template)
+            if nsec == sec + 4 and sec < step < values and at_end:
+                self._lockstep = (c.template[:sec], c.template[sec + 8 : step],
+                                  c.template[step + 4 : values], step, values,
+                                  c.fields[3].count)  # fmt: skip
+
     def encode(self, t: float, step: int, *payload: Any) -> bytes:
-        sec, nanosec = divmod(time_ns(t), 1_000_000_000)
-        return self._codec.encode(sec, nanosec, step, *payload)
+        sec, nanosec = divmod(round(t * 1e9), 1_000_000_000)  # time_ns, inlined (hot)
+        fast = self._lockstep
+        if fast is None:
+            return self._codec.encode(sec, nanosec, step, *payload)
+        data = np.asarray(payload[0], dtype="<f8").tobytes()
+        if len(data) != 8 * fast[5]:
+            raise ValueError(f"values: {len(data) // 8} values, the topic carries {fast[5]}")
+        return b"".join((fast[0], _STAMP.pack(sec, nanosec), fast[1], _U32.pack(step), fast[2],
+                         data))  # fmt: skip
 
     def decode(self, raw: bytes) -> tuple[int, list[Any]]:
+        fast = self._lockstep
+        if fast is not None and len(raw) == fast[4] + 8 * fast[5]:
+            pre, mid, mid2, step_at, values_at, n = fast
+            if (raw[: len(pre)] == pre and raw[step_at - len(mid) : step_at] == mid
+                    and raw[step_at + 4 : values_at] == mid2):  # fmt: skip
+                step = _U32.unpack_from(raw, step_at)[0]
+                return step, [np.frombuffer(raw, "<f8", n, values_at)]
         values = self._codec.decode(raw)
         return int(values[2]), values[3:]
 
