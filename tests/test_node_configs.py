@@ -111,3 +111,38 @@ def test_sim_node_parameters_mean_what_they_say(ros) -> None:
     assert bad.stderr.strip().splitlines() == [
         "sim_node: error: mode = 'fast' is not allowed: one of lockstep, realtime"
     ]
+
+
+@pytest.mark.parametrize(
+    "exe,node,extra",
+    [
+        ("central_controller_node", "/vsr/central_controller_node", []),
+        ("voxel_controller_node", "/vsr/voxel_controller_node", ["-p", "x:=0", "-p", "y:=0"]),
+    ],
+)
+def test_controller_parameters_mean_what_they_say(ros, exe: str, node: str,
+                                                  extra: list[str]) -> None:  # fmt: skip
+    """The controllers' parameters are typed and ranged too: what builds the network is
+    read-only, the pruning parameters change at run time within their range and choices."""
+    proc = _start(ros, "vsr_controller_pkg", exe, *extra)
+    try:
+        refused = _param("set", node, "genome", "random:9", env=ros.env)
+        assert refused.returncode != 0 and "read-only" in refused.stdout + refused.stderr
+        refused = _param("set", node, "prune_rate", "1.5", env=ros.env)  # rclpy's own range check
+        assert refused.returncode != 0 and "out of range Min: 0.0, Max: 1.0" in refused.stdout
+        refused = _param("set", node, "prune_scope", "everything", env=ros.env)
+        assert refused.returncode != 0 and "network, layer, neuron" in refused.stdout + (
+            refused.stderr)  # fmt: skip
+        assert _param("set", node, "prune_rate", "1", env=ros.env).returncode == 0
+        assert _param("set", node, "prune_criterion", "weight", env=ros.env).returncode == 0
+        got = _param("get", node, "prune_rate", "prune_criterion", "--json", env=ros.env)
+        assert json.loads(got.stdout) == {"prune_rate": 1, "prune_criterion": "weight"}
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    bad = subprocess.run([*VSR, "ros", "run", "vsr_controller_pkg", exe, "--ros-args", *extra,
+                          "-p", "layers:=-1"], env=ros.env, cwd=ROOT, capture_output=True,
+                         text=True, timeout=WAIT_S)  # fmt: skip
+    assert bad.returncode == 2, bad.stderr
+    line = bad.stderr.strip().splitlines()[-1]  # one line naming the value and what is allowed
+    assert line.startswith(f"{exe}: error: layers is not allowed: an integer in [0, 16]"), line

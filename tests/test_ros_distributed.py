@@ -181,7 +181,9 @@ def test_voxel_prune_service_refuses_and_the_node_keeps_running(ros) -> None:
     assert ros.spin_until(params.services_are_ready)
     fut = params.set_parameters([Parameter("prune_scope", value="everything")])
     assert ros.spin_until(fut.done)
-    answer = ros.call("voxel_0_0/prune")
+    (result,) = fut.result().results  # refused by the parameter's choices, naming them
+    assert not result.successful and "network, layer, neuron" in result.reason
+    answer = ros.call("voxel_0_0/prune", criterion="signal-mean", rate=0.5, scope="everything")
     assert not answer.success and "invalid pruning parameters" in answer.message
     fut = params.set_parameters([Parameter("prune_scope", value="neuron")])
     assert ros.spin_until(fut.done)

@@ -31,12 +31,40 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
-from vsr_controller_pkg.pruning import PruneSpec, PruningStateError, parse_prune_spec
+from vsr_controller_pkg.pruning import (
+    CRITERIA,
+    SCOPES,
+    PruneSpec,
+    PruningStateError,
+    parse_prune_spec,
+)
 from vsr_interfaces.srv import GetStatus, Prune
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_params import NodeParam, declare_params
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.world import control_time
+
+
+def controller_parameters(default_sensors: str) -> tuple[NodeParam, ...]:
+    """The parameters every controller node has (the voxel node adds its own)."""
+    return (
+        NodeParam("morphology", "biped-4x3", "robot shape: a named shape or a grid string",
+                  read_only=True),
+        NodeParam("sensors", default_sensors, "sensor configuration", read_only=True),
+        NodeParam("layers", 1, "hidden layers of the MLP", 0, 16, read_only=True),
+        NodeParam("nc", 2, "communication channels per side (distributed)", 0, 64,
+                  read_only=True),
+        NodeParam("genome", "random:0", "a genome JSON file or random:SEED", read_only=True),
+        NodeParam("seed", 0, "seed of the random pruning criterion", 0, read_only=True),
+        NodeParam("prune_criterion", "", "pruning criterion of an empty Prune request, and the "
+                  "statistics gathered from an episode's start (empty: none)",
+                  choices=("", "none", *CRITERIA)),
+        NodeParam("prune_rate", 0.0, "fraction of the connections pruned", 0.0, 1.0),
+        NodeParam("prune_scope", "network", "where the rate applies", choices=SCOPES),
+        NodeParam("run_id", "", "an orchestrator's run id, echoed in status answers",
+                  read_only=True),
+    )  # fmt: skip
 
 
 class ControllerNode(Node):
@@ -47,31 +75,17 @@ class ControllerNode(Node):
     """
 
     def __init__(self, name: str, *, default_sensors: str = "spined-touch-sighted",
-                 **node_kwargs: Any) -> None:  # fmt: skip
+                 extra_params: tuple[NodeParam, ...] = (), **node_kwargs: Any) -> None:  # fmt: skip
         node_kwargs.setdefault("namespace", "/vsr")
         super().__init__(name, **node_kwargs)
-        dyn = ParameterDescriptor(dynamic_typing=True)  # accept 3 as well as 3.0
-        self.declare_parameter("morphology", "biped-4x3")
-        self.declare_parameter("sensors", default_sensors)
-        self.declare_parameter("layers", 1, dyn)
-        self.declare_parameter("nc", 2, dyn)
-        self.declare_parameter("genome", "random:0")
-        self.declare_parameter("seed", 0, dyn)
-        self.declare_parameter("prune_criterion", "", dyn)
-        self.declare_parameter("prune_rate", 0.0, dyn)
-        self.declare_parameter("prune_scope", "network", dyn)
-        self.declare_parameter(
-            "run_id",
-            "",
-            ParameterDescriptor(description="an orchestrator's run id, echoed in status answers"),
-        )
-        p = self.get_parameter
-        self.run_id = str(p("run_id").value)
-        self.morphology = parse_morphology(p("morphology").value)
-        self.sensors = parse_sensor_config(p("sensors").value, self.morphology)
-        self.layers = int(p("layers").value)
-        self.nc = int(p("nc").value)
-        self.seed = int(p("seed").value)
+        v = declare_params(self, controller_parameters(default_sensors) + tuple(extra_params))
+        self.params = v
+        self.run_id = str(v["run_id"])
+        self.morphology = parse_morphology(v["morphology"])
+        self.sensors = parse_sensor_config(v["sensors"], self.morphology)
+        self.layers = int(v["layers"])
+        self.nc = int(v["nc"])
+        self.seed = int(v["seed"])
         self.last_t: float | None = None
         self.last_step: int | None = None
         #: The last step answered and what was published for it: ``(step, [(pub, bytes), …])``.
@@ -98,7 +112,7 @@ class ControllerNode(Node):
             nc=0 if architecture == "centralized" else self.nc,
             prune=spec,
         )
-        self.genome = resolve_genome(str(self.get_parameter("genome").value), config)
+        self.genome = resolve_genome(str(self.params["genome"]), config)
         self.controller = self._build(spec)
         self.create_service(Prune, prune_service, self._on_prune)
         self.create_service(GetStatus, status_service, self._on_status)
@@ -112,16 +126,11 @@ class ControllerNode(Node):
         if request is not None and str(request.criterion).strip():
             scope = str(request.scope).strip() or "network"
             return parse_prune_spec(f"{request.criterion.strip()}:{request.rate!r}:{scope}")
-        p = self.get_parameter
+        p = self.get_parameter  # read at the call: the pruning parameters change at run time
         criterion = str(p("prune_criterion").value).strip()
         if criterion in ("", "none"):
             return None
-        try:
-            rate = float(p("prune_rate").value)
-        except (TypeError, ValueError):
-            raise VsrInputError(
-                f"prune_rate must be a number: got {p('prune_rate').value!r}"
-            ) from None
+        rate = float(p("prune_rate").value)
         return parse_prune_spec(f"{criterion}:{rate!r}:{p('prune_scope').value}")
 
     def _decode(self, codec: Any, raw: bytes, what: str,
@@ -228,7 +237,6 @@ def with_sim(host: Any, nodes: list[Any]) -> list[Any]:
     fewer cores than processes. The sim node reads its own parameters (``sim_node.yaml``) from
     the same command line.
     """
-    from rcl_interfaces.msg import ParameterDescriptor
 
     host.declare_parameter("with_sim", False, ParameterDescriptor(
         description="also run vsr_sim_pkg's sim node in this process"))  # fmt: skip

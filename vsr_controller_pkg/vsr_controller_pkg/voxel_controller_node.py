@@ -40,7 +40,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -50,10 +49,21 @@ from vsr_interfaces.msg import Actuation, ChannelMessage, VoxelSensors
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.ros_params import NodeParam
 from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node, spin_nodes
 
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
+#: A voxel node's own parameters (besides :func:`controller_parameters`).
+VOXEL_PARAMETERS = (
+    NodeParam("architecture", "homo-distributed", "homo- (one θ cloned into every voxel) or "
+              "hetero-distributed (this voxel's slice of θ)", choices=DISTRIBUTED,
+              read_only=True),
+    NodeParam("x", -1, "the voxel's grid column", -1, 1_000_000, read_only=True),
+    NodeParam("y", -1, "the voxel's grid row", -1, 1_000_000, read_only=True),
+    NodeParam("signal_update", "delayed", "the paper's one-step delay of the channels (the "
+              "graph supports delayed only)", choices=("delayed",), read_only=True),
+)  # fmt: skip
 
 
 class VoxelControllerNode(ControllerNode):
@@ -70,20 +80,10 @@ class VoxelControllerNode(ControllerNode):
         overrides = None
         if voxel is not None:
             overrides = [Parameter("x", value=int(voxel[0])), Parameter("y", value=int(voxel[1]))]
-        super().__init__(name, default_sensors="uniform", parameter_overrides=overrides)
-        dyn = ParameterDescriptor(dynamic_typing=True)
-        self.declare_parameter("architecture", "homo-distributed")
-        self.declare_parameter("x", -1, dyn)
-        self.declare_parameter("y", -1, dyn)
-        self.declare_parameter("signal_update", "delayed")
+        super().__init__(name, default_sensors="uniform", parameter_overrides=overrides,
+                         extra_params=VOXEL_PARAMETERS)  # fmt: skip
         p = self.get_parameter
         self.architecture = str(p("architecture").value)
-        if self.architecture not in DISTRIBUTED:
-            raise VsrInputError(f"architecture {self.architecture!r}: allowed "
-                                f"{', '.join(DISTRIBUTED)}")  # fmt: skip
-        if p("signal_update").value != "delayed":
-            raise VsrInputError("signal_update: the graph supports 'delayed' only (the paper's "
-                                "one-step delay)")  # fmt: skip
         self.x, self.y = int(p("x").value), int(p("y").value)
         self.voxel = self.morphology.index_of(self.x, self.y)
         if self.voxel < 0:
