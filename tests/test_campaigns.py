@@ -16,9 +16,6 @@ from vsr_evolution_pkg.experiments.stats import baseline_tests, read_rows, write
 
 TEST = SCALES["test"]
 
-#: Seconds an interrupted campaign may take to end in the interrupt test (loaded machine).
-STOP_BOUND_S = 30.0
-
 
 def _cli(capsys: pytest.CaptureFixture, *argv: str) -> tuple[int, str, str]:
     try:
@@ -300,6 +297,12 @@ with sigterm_interrupts():  # as the vsr CLI does
 """
 
 
+def _default_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.e2e
 @pytest.mark.slow
 @pytest.mark.parametrize("how", ["ctrl-c", "sigterm"])
@@ -307,9 +310,8 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(
     how: str, tmp_path: Path
 ) -> None:
     """Ctrl-C (SIGINT to the whole process group) or SIGTERM (to the parent only) of a campaign
-    with 2 workers: it exits promptly (within STOP_BOUND_S on a loaded machine), no queued run
-    starts, no worker is left, and running it again gives the results.csv of an uninterrupted
-    campaign."""
+    with 2 workers: it exits within 10 s, no queued run starts, no worker is left, and running
+    it again gives the results.csv of an uninterrupted campaign."""
     import os
     import signal
     import subprocess
@@ -324,6 +326,10 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(
         start_new_session=True,
         stderr=subprocess.PIPE,
         text=True,
+        # A shell without job control starts background commands with SIGINT ignored, and a
+        # Python started so keeps it ignored (then Ctrl-C is never seen): give the campaign the
+        # default disposition a terminal's foreground job has, whatever ran this test.
+        preexec_fn=_default_sigint,
     )
     try:
         deadline = time.monotonic() + 120
@@ -340,11 +346,8 @@ def test_one_interrupt_stops_a_campaign_with_workers_and_a_rerun_resumes(
             os.killpg(proc.pid, signal.SIGINT)
         else:
             proc.send_signal(signal.SIGTERM)
-        # ~1-3 s on an idle machine; the bound is generous because the other test worker may be
-        # running an eleven-process graph at the same moment on a 2-core machine (what matters:
-        # it ends, nothing queued starts, no worker is left)
-        proc.wait(timeout=STOP_BOUND_S)
-        assert time.monotonic() - sent < STOP_BOUND_S
+        proc.wait(timeout=10)
+        assert time.monotonic() - sent < 10
         _, alive = psutil.wait_procs(workers, timeout=5)
         assert not alive, f"workers left running: {alive}"
         assert proc.returncode != 0
