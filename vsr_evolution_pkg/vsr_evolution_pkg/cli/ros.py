@@ -168,24 +168,30 @@ def _missing(args: argparse.Namespace) -> int:
     raise VsrInputError(f"'{args.group}' needs a subcommand (see: vsr ros --help)")
 
 
-def _run(args: argparse.Namespace) -> int:
+def _ament_environment() -> dict[str, str]:
+    """This environment with the venv on AMENT_PREFIX_PATH (where the nodes are indexed)."""
     import os
     import sys
-
-    from vsr_evolution_pkg.graph.episode import resolve_node
 
     env = dict(os.environ)
     prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     if sys.prefix not in prefixes:
         env["AMENT_PREFIX_PATH"] = os.pathsep.join([*prefixes, sys.prefix])
+    return env
+
+
+def _run(args: argparse.Namespace) -> int:
+    import os
+
+    from vsr_evolution_pkg.graph.episode import resolve_node
+
+    env = _ament_environment()
     argv = resolve_node(args.package, args.executable) + list(args.rest)
     os.execvpe(argv[0], argv, env)
     return 0  # not reached
 
 
 def _launch(args: argparse.Namespace) -> int:
-    import os
-    import sys
     from pathlib import Path
 
     from vsr_evolution_pkg.graph.launch import launch, parse_assignments, read_launch
@@ -206,11 +212,7 @@ def _launch(args: argparse.Namespace) -> int:
             print(f"{name}:={default if default is not None else '(required)'}"
                   + (f"  # {text}" if text else ""))  # fmt: skip
         return 0
-    env = dict(os.environ)
-    prefixes = [p for p in env.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
-    if sys.prefix not in prefixes:
-        env["AMENT_PREFIX_PATH"] = os.pathsep.join([*prefixes, sys.prefix])
-    return launch(nodes, env=env)
+    return launch(nodes, env=_ament_environment())
 
 
 def _list(args: argparse.Namespace) -> int:
