@@ -1,4 +1,5 @@
-"""The evolution node (start/stop/status, progress, resume) and ``vsr evolve --backend ros``.
+"""The evolution node (the Evolve action: goal, feedback, cancel, resume) and ``vsr evolve
+--backend ros``.
 
 Both must give exactly the run of an in-process ``vsr evolve`` with the same configuration.
 """
@@ -15,24 +16,27 @@ import pytest
 pytestmark = pytest.mark.ros
 rclpy = pytest.importorskip("rclpy")
 
-from rosgraph import ROOT, VSR, WAIT_S  # noqa: E402
+from rosgraph import ROOT, VSR, WAIT_S, run_vsr  # noqa: E402
 
 RUN = ["--pop", "4", "--duration", "2", "--t-start", "1", "--t-prune", "1.5", "--prune",
        "weight:0.5", "--terrain", "hilly-1-10-rnd", "--seed", "4", "--quiet"]  # fmt: skip
+#: Generations of the node's run: long enough (~10 s) for a cancel to land mid-run on a loaded
+#: machine (the cancel follows the first generation's feedback by a few round trips).
+GENS = 60
 #: The node's run as its parameters, and the same run as ``vsr evolve`` flags.
 NODE_RUN = {
     "pop": 4,
-    "duration": 2.0,
+    "duration": 6.0,
     "t_start": 1,
     "terrain": "hilly-1-10-rnd",
     "seed": 2,
-    "gens": 40,
+    "gens": GENS,
 }
 NODE_RUN_FLAGS = [
     "--pop",
     "4",
     "--duration",
-    "2",
+    "6",
     "--t-start",
     "1",
     "--terrain",
@@ -40,7 +44,7 @@ NODE_RUN_FLAGS = [
     "--seed",
     "2",
     "--gens",
-    "40",
+    str(GENS),
     "--quiet",
 ]
 
@@ -71,55 +75,90 @@ def test_evolve_through_the_graph_is_the_in_process_run(ros, tmp_path: Path) -> 
     assert _theta(b) == _theta(a)
 
 
-def _progress(ros, messages: list[dict]) -> None:
-    from std_msgs.msg import String
-
-    ros.node.create_subscription(String, "/vsr/evolution/progress",
-                                 lambda m: messages.append(json.loads(m.data)), 100)  # fmt: skip
-
-
-def _status(ros) -> dict:
-    answer = ros.call("evolution/status")
-    assert answer.success
-    return json.loads(answer.message)
+def _history_bytes(run: Path) -> bytes:
+    """history.csv without its wall_s column (the only column that is not the run's result)."""
+    lines = (run / "history.csv").read_text().splitlines()
+    return "\n".join(line.rsplit(",", 1)[0] for line in lines).encode()
 
 
-def test_node_runs_stops_and_resumes_to_the_uninterrupted_result(ros, tmp_path: Path) -> None:
+def _goal(ros, **fields):
+    from vsr_evolution_pkg.graph.tools import GoalClient
+    from vsr_interfaces.action import Evolve
+
+    return GoalClient(ros.session, "/vsr/evolve", Evolve), Evolve.Goal(**fields)
+
+
+def test_cancel_then_a_new_goal_gives_the_uninterrupted_run(ros, tmp_path: Path) -> None:
+    from vsr_interfaces.msg import EvolutionProgress
+    from vsr_sim_pkg.ros_runtime import latched_qos
+
     out = tmp_path / "run"
     ros.start("vsr_evolution_pkg", "evolution_node", out=str(out), **NODE_RUN)
-    messages: list[dict] = []
-    _progress(ros, messages)
-    assert _status(ros)["state"] == "idle"
-    assert ros.call("evolution/stop").success is False  # nothing to stop
-    answer = ros.call("evolution/start")
-    assert answer.success, answer.message
-    again = ros.call("evolution/start")  # idempotent: a resent start changes nothing
-    assert again.success and "already running" in again.message, again.message
-    assert ros.spin_until(lambda: any(m["event"] == "generation" for m in messages))
-    assert ros.call("evolution/stop").success
-    assert ros.spin_until(lambda: _status(ros)["state"] == "stopped")
-    stopped_at = _status(ros)["generation"]
-    assert 0 <= stopped_at < 40
-    answer = ros.call("evolution/start")
-    assert answer.success and "resumed" in answer.message, answer.message
-    assert ros.spin_until(lambda: _status(ros)["state"] == "finished", 2 * WAIT_S)
-    status = _status(ros)
-    assert status["generation"] == 40 and status["summary"]["generations"] == 40
-    gens = [m["generation"] for m in messages if m["event"] == "generation"]
-    assert gens[0] == 0 and gens[-1] == 40
+    topic: list = []
+    ros.node.create_subscription(EvolutionProgress, "/vsr/evolution/progress", topic.append,
+                                 latched_qos(100))  # fmt: skip
+    feedback: list = []
+    first, goal = _goal(ros)  # every field at its default: the node's parameters
+    assert first.send(goal, WAIT_S, feedback.append)
+    assert ros.spin_until(lambda: len(feedback) >= 1)
+    busy, goal = _goal(ros)  # one run at a time: a second goal is aborted, naming the run
+    assert busy.send(goal, WAIT_S)
+    state, result = busy.result(WAIT_S)
+    assert state == "ABORTED" and f"a run is executing in {out}" in result.message, result
+    first.cancel(WAIT_S)
+    state, result = first.result(2 * WAIT_S)
+    assert state == "CANCELED" and result.stopped and not result.success, result
+    stopped_at = result.last_generation
+    assert 0 <= stopped_at < GENS and feedback[-1].progress.generation == stopped_at
+    second, goal = _goal(ros, out=str(out))  # the same run directory: resumed
+    assert second.send(goal, WAIT_S, feedback.append)
+    state, result = second.result(4 * WAIT_S)
+    assert state == "SUCCEEDED" and result.success and "(resumed)" in result.message, result
+    assert result.last_generation == GENS and result.best_genome == str(out / "best.json")
+    # every generation once, in order, as feedback and on the progress topic
+    assert [m.progress.generation for m in feedback] == list(range(GENS + 1))
+    assert ros.spin_until(lambda: len(topic) == GENS + 1)
+    assert [m.generation for m in topic] == list(range(GENS + 1))
     reference = tmp_path / "reference"
     done = _evolve([*NODE_RUN_FLAGS, "--out", str(reference)])
     assert done.returncode == 0, done.stderr
-    assert _history(out) == _history(reference)
-    assert _theta(out) == _theta(reference)
+    assert _history_bytes(out) == _history_bytes(reference)
+    assert (out / "best.json").read_bytes() == (reference / "best.json").read_bytes()
+    assert result.best_fitness == float(_history(reference)[-1]["best"])
 
 
-def test_node_refuses_bad_configuration_and_keeps_running(ros, tmp_path: Path) -> None:
+def test_a_bad_goal_is_aborted_with_the_reason_and_a_good_one_overrides_parameters(
+    ros, tmp_path: Path
+) -> None:
     ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"), pop=0,
               prune="weight:0.5")  # fmt: skip
-    answer = ros.call("evolution/start")
-    assert answer.success is False, answer.message
+    client, goal = _goal(ros)
+    assert client.send(goal, WAIT_S)
+    state, result = client.result(WAIT_S)
+    assert state == "ABORTED" and not result.success
     assert (
         "bad pop 0 in the node's parameters (population size n_pop): allowed is an integer >= 4"
-    ) in answer.message
-    assert _status(ros)["state"] == "failed"
+    ) in result.message
+    assert result.last_generation == -1 and result.best_genome == ""
+    # the node keeps running; a goal's fields win over the parameters
+    client, goal = _goal(ros, pop=4, gens=1, duration=2.0, t_start=1.0, t_prune=1.5,
+                         terrain="flat")  # fmt: skip
+    assert client.send(goal, WAIT_S)
+    state, result = client.result(2 * WAIT_S)
+    assert state == "SUCCEEDED", result.message
+    assert result.last_generation == 1 and result.evaluations == 8
+
+
+def test_vsr_ros_action_send_goal(ros, tmp_path: Path) -> None:
+    ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"), pop=4,
+              duration=2.0, t_start=1.0)  # fmt: skip
+    bad = run_vsr(["ros", "action", "send_goal", "/vsr/evolve", "{gens: many}"], ros.env,
+                  timeout=2 * WAIT_S)  # fmt: skip
+    assert bad.returncode == 2 and "gens" in bad.stderr, bad.stderr
+    done = run_vsr(["ros", "action", "send_goal", "/vsr/evolve", "{gens: 1}", "--feedback",
+                    "--json", "--timeout", str(WAIT_S)], ros.env, timeout=4 * WAIT_S)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    lines = [json.loads(line) for line in done.stdout.splitlines()]
+    assert [m["feedback"]["progress"]["generation"] for m in lines[:-1]] == [0, 1]
+    assert lines[-1]["result"]["success"] is True
+    assert lines[-1]["result"]["best_genome"] == str(tmp_path / "r" / "best.json")

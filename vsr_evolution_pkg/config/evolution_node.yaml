@@ -1,6 +1,7 @@
 # Parameters of `vsr_evolution_pkg evolution_node` (the values are examples). The run is the
 # `vsr evolve` run of these settings (over the `config` file's, when one is given), started by a
-# call to /vsr/evolution/start. A setting left out takes the file's value or its default.
+# goal of the /vsr/evolve action (whose set fields win) or by autostart. A setting left out takes
+# the file's value or its default.
 /**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
     config: ""                     # a YAML file of run settings, e.g. a run's config.yaml (optional)

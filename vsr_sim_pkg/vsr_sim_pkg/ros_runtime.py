@@ -56,11 +56,11 @@ def lockstep_qos() -> Any:
     return QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
 
 
-def latched_qos() -> Any:
-    """Reliable, transient local, depth 1: a late subscriber still gets the last message."""
+def latched_qos(depth: int = 1) -> Any:
+    """Reliable, transient local: a late subscriber still gets the last ``depth`` messages."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
 
 
@@ -118,16 +118,20 @@ def end_process(node: Any, code: int) -> None:
     node.context.try_shutdown()
 
 
-def spin_node(make_node: Callable[[], Any], args: list[str] | None = None) -> None:
+def spin_node(make_node: Callable[[], Any], args: list[str] | None = None, *,
+              multi_threaded: bool = False) -> None:  # fmt: skip
     """Initialise rclpy, build the node with ``make_node``, spin until shutdown, clean up."""
-    spin_nodes(lambda: [make_node()], args)
+    spin_nodes(lambda: [make_node()], args, multi_threaded=multi_threaded)
 
 
-def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = None) -> None:
+def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = None, *,
+               multi_threaded: bool = False) -> None:  # fmt: skip
     """:func:`spin_node` for several nodes in one process, all on one EventsExecutor.
 
     One executor for many nodes is much cheaper than one process per node (ROS2-NOTES: 10 voxel
     controllers in one process ~1,030 lockstep steps/s, as 10 processes ~600-710).
+    ``multi_threaded``: a ``MultiThreadedExecutor`` instead, for a node whose callbacks block
+    (an action's execute callback waits for its run; EventsExecutor would stop answering).
     """
     import rclpy
     from rclpy.executors import ExternalShutdownException
@@ -139,7 +143,12 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     die_with_parent()  # started by an orchestrator (VSR_PARENT_PID): do not outlive it
     try:
         rclpy.init(args=args)
-        executor = EventsExecutor()
+        if multi_threaded:
+            from rclpy.executors import MultiThreadedExecutor
+
+            executor = MultiThreadedExecutor()
+        else:
+            executor = EventsExecutor()
         for node in make_nodes():
             nodes.append(node)
             executor.add_node(node)

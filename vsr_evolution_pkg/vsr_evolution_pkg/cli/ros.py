@@ -1,13 +1,14 @@
 """``vsr ros``: ROS 2 tooling for installs without ros2cli (PyPI has no ``ros2``).
 
 ``vsr ros run PKG EXE [ARGS…]`` resolves like ``ros2 run`` (ament index:
-``<prefix>/lib/<PKG>/<EXE>``) and execs it. ``vsr ros node list``, ``vsr ros topic list`` and
-``vsr ros service list`` ask rclpy's graph API in the current ``ROS_DOMAIN_ID`` after a
-discovery window (``--wait``, default 1 s: without a daemon, a new participant must first hear
-the others). ``vsr ros topic echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service
-call NAME [REQUEST]`` (any service type, found on the graph; the request as YAML, e.g.
-``"{criterion: weight, rate: 0.5}"``) work like their ``ros2`` namesakes
-(:mod:`vsr_evolution_pkg.graph.tools`).
+``<prefix>/lib/<PKG>/<EXE>``) and execs it. ``vsr ros node|topic|service|action list`` ask
+rclpy's graph API in the current ``ROS_DOMAIN_ID`` after a discovery window (``--wait``,
+default 1 s: without a daemon, a new participant must first hear the others). ``vsr ros topic
+echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service call NAME [REQUEST]`` (any
+service type, found on the graph; the request as YAML, e.g. ``"{criterion: weight, rate:
+0.5}"``) work like their ``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph.tools`); ``vsr ros
+action send_goal NAME [GOAL]`` sends a goal (any action type, the goal as YAML), prints
+feedback (``--feedback``) and the result, and cancels the goal on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     launch_p.add_argument("--show-args", action="store_true",
                           help="print the arguments with their defaults and exit")  # fmt: skip
     launch_p.set_defaults(func=_launch)
-    for group in ("node", "topic", "service", "param"):
+    for group in ("node", "topic", "service", "action", "param"):
         g = sub.add_parser(group, help=f"{group} introspection")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
         if group != "param":
@@ -127,6 +128,35 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                 )
                 add_json_argument(q)
                 q.set_defaults(func=_param, verb=verb)
+        if group == "action":
+            goal = gs.add_parser(
+                "send_goal", help="send an action goal (any type), print feedback and result",
+                description="Send a goal to action NAME, as ros2 action send_goal does: its type "
+                "is the one its server offers (or --type), the goal's fields come from GOAL (YAML "
+                "or JSON, e.g. \"{out: out/evo, gens: 5}\"; empty: defaults). Waits for the "
+                "result; Ctrl-C cancels the goal and waits for the server to confirm. Exit code "
+                "0 when the goal succeeded or was cancelled by Ctrl-C, 1 when it was rejected or "
+                "aborted.",
+                epilog="example: vsr ros action send_goal /vsr/evolve \"{out: out/evo, gens: 5}\" "
+                "--feedback",
+            )  # fmt: skip
+            goal.add_argument("name", metavar="NAME")
+            goal.add_argument("goal", metavar="GOAL", nargs="?", default="{}",
+                              help="the goal's fields (YAML; default: {})")  # fmt: skip
+            goal.add_argument("--type", default=None, metavar="PKG/action/TYPE",
+                              help="the action type (default: the one on the graph)")  # fmt: skip
+            goal.add_argument("--feedback", action="store_true",
+                              help="print every feedback message")  # fmt: skip
+            _common(goal)
+            goal.add_argument(
+                "--timeout",
+                type=positive_float,
+                default=10.0,
+                metavar="SECONDS",
+                help="for the server to appear and answer the goal (the run "
+                "itself may take as long as it takes; default: %(default)s s)",
+            )
+            goal.set_defaults(func=_send_goal)
         if group == "service":
             call = gs.add_parser(
                 "call", help="call a service (any type) with a YAML request",
@@ -228,6 +258,10 @@ def _list(args: argparse.Namespace) -> int:
             items = [{"name": n} for n in names if n != me]
         elif args.what == "topic":
             items = [{"name": n, "types": t} for n, t in sorted(s.node.get_topic_names_and_types())]
+        elif args.what == "action":
+            from rclpy.action import get_action_names_and_types
+
+            items = [{"name": n, "types": t} for n, t in sorted(get_action_names_and_types(s.node))]
         else:
             items = [{"name": n, "types": t}
                      for n, t in sorted(s.node.get_service_names_and_types())
@@ -273,6 +307,58 @@ def _call(args: argparse.Namespace) -> int:
     else:
         _print_yaml(result)
     return 0
+
+
+def _send_goal(args: argparse.Namespace) -> int:
+    import json
+    import math
+
+    import yaml
+
+    from vsr_evolution_pkg.graph.tools import GoalClient, GraphSession, action_class, fill, to_plain
+    from vsr_sim_pkg.errors import VsrInputError
+
+    try:
+        fields = yaml.safe_load(args.goal)
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"GOAL {args.goal!r} is not YAML: {exc}") from None
+
+    def show(what: str, message: object) -> None:
+        plain = to_plain(message)
+        if args.json:
+            print(json.dumps({what: plain}), flush=True)
+        else:
+            print(f"{what}:")
+            _print_yaml(plain, 1)
+            print(flush=True)
+
+    s = GraphSession(signal_handlers=False)  # Ctrl-C here cancels the goal, then waits
+    try:
+        wait = max(args.timeout, args.wait)
+        action = action_class(args.type or s.action_type(args.name, wait))
+        goal = fill(action.Goal(), fields or {}, "goal")
+        client = GoalClient(s, args.name, action)
+        on_feedback = (lambda m: show("feedback", m)) if args.feedback else (lambda _m: None)
+        if not client.send(goal, wait, on_feedback):
+            print(f"goal rejected by {args.name}", flush=True)
+            return 1
+        if not args.json:
+            print(f"goal accepted by {args.name}", flush=True)
+        try:
+            state, result = client.result(math.inf)
+        except KeyboardInterrupt:
+            print("cancelling the goal (Ctrl-C) …", flush=True)
+            client.cancel(args.timeout)
+            state, result = client.result(math.inf)
+            show("result", result)
+            print(f"goal finished: {state}", flush=True)
+            return 0 if state == "CANCELED" else 1
+    finally:
+        s.close()
+    show("result", result)
+    if not args.json:
+        print(f"goal finished: {state}", flush=True)
+    return 0 if state == "SUCCEEDED" else 1
 
 
 def _echo(args: argparse.Namespace) -> int:

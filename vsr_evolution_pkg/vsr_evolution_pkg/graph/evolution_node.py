@@ -5,52 +5,54 @@ The run is exactly ``vsr evolve``'s: the same settings
 (:data:`~vsr_evolution_pkg.evolution.settings.RUN_SETTINGS`, one parameter each, e.g. ``pop``,
 ``gens``, ``prune``, ``terrain``; ``config``: a YAML file of settings, e.g. a run's config.yaml,
 under the parameters that are set; ``out``: the run directory), the same run directory and
-checkpoints, the same result. A setting parameter left unset takes the file's value or the
-default. ``backend`` is ``in-process`` (the population as one batch, the fast default) or
-``ros`` (each robot an episode through the graph: sim and controller nodes started as processes
-in this node's domain).
+checkpoints, the same result. ``backend`` is ``in-process`` (the population as one batch, the
+fast default) or ``ros`` (each robot an episode through the graph: sim and controller nodes
+started as processes in this node's domain).
 
-Interface (namespace ``/vsr``):
+Interface (names relative to the node's namespace, ``/vsr`` by default):
 
-* services ``/vsr/evolution/start``, ``/vsr/evolution/stop``, ``/vsr/evolution/status``
-  (``std_srvs/Trigger``; status answers a JSON object in ``message``). ``start`` begins the run,
-  or continues it from its checkpoint after a ``stop`` or a restart of the node (``--resume``
-  semantics: the final result is the one of an uninterrupted run); a ``start`` of the running
-  run succeeds and changes nothing (a client may resend it after a lost answer). ``stop`` ends
-  the run after the generation in progress; its checkpoint is kept.
-* ``/vsr/evolution/progress`` (``std_msgs/String``, JSON, transient local: a late subscriber
-  gets the messages so far): one message per generation with the history.csv row (generation,
-  evaluations, best, median, …), and a last one with the summary.
-* ``autostart`` (default false) starts the run as soon as the node is up; ``exit_when_done``
-  (default false) ends the process when the run has ended (exit code 0 finished or stopped, 1
-  failed): a launch file's ``on_exit: shutdown`` then ends the launch.
+* action ``evolve`` (``vsr_interfaces/action/Evolve``): a goal runs the run. Its fields are the
+  settings; a field left at its default (empty text, -1) takes the node's parameter, then the
+  config file's value, then the default. A goal whose run directory holds a checkpoint continues
+  it (``--resume`` semantics: the result is the one of an uninterrupted run). Feedback: one
+  ``EvolutionProgress`` (the ``history.csv`` row) per generation. Cancel ends the run after the
+  generation in progress (state CANCELED, ``stopped`` in the result, checkpoint kept). One run
+  at a time: a goal sent while one executes is aborted, naming the run.
+* ``evolution/progress`` (``vsr_interfaces/msg/EvolutionProgress``, transient local: a late
+  subscriber gets the rows so far, up to :data:`PROGRESS_HISTORY`): the same rows, for tools
+  that watch a topic (``vsr ros topic echo``, a bag).
+* ``autostart`` (default false) runs the parameters' run as soon as the node is up, without a
+  goal; ``exit_when_done`` (default false) ends the process when a run has ended (exit code 0
+  finished or cancelled, 1 failed): a launch file's ``on_exit: shutdown`` then ends the launch.
 
-The evolution runs in a worker thread, so the services answer while a generation is being
-evaluated (the physics kernels hold the GIL for about a millisecond at a time).
+The run executes in a worker thread; the node spins on a multi-threaded executor, so goals,
+cancel requests and parameter services are answered while a generation is being evaluated.
 """
 
 from __future__ import annotations
 
-import json
+import math
 import threading
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String
-from std_srvs.srv import Trigger
 
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.ros_runtime import spin_node
+from vsr_sim_pkg.ros_runtime import latched_qos, spin_node
 
 NAMESPACE = "/vsr"
-#: Progress messages kept for subscribers that join late (one per generation, plus the end).
+#: Progress messages kept for subscribers that join late (one per generation).
 PROGRESS_HISTORY = 1000
+#: Goal fields that are not run settings but choose where and how the run happens.
+RUN_PLACE = ("out", "config", "backend")
 
 
-def evolution_config(settings: dict[str, Any], config: str) -> tuple[Any, Path]:
-    """The run of the node's setting parameters over the ``config`` file's settings."""
+def evolution_config(settings: dict[str, Any], config: str,
+                     where: str = "the node's parameters") -> tuple[Any, Path]:  # fmt: skip
+    """The run of ``settings`` (named ``where`` in errors) over the ``config`` file's."""
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig
     from vsr_evolution_pkg.evolution.settings import merge_settings, read_settings
 
@@ -58,29 +60,79 @@ def evolution_config(settings: dict[str, Any], config: str) -> tuple[Any, Path]:
         settings = merge_settings(read_settings(config, f"config file {config!r}"), settings)
     if settings.get("out") is None:
         raise VsrInputError("no run directory: set the out parameter (or out: in the config file)")
-    return EvolutionConfig.from_settings(settings, "the node's parameters"), Path(settings["out"])
+    return EvolutionConfig.from_settings(settings, where), Path(settings["out"])
+
+
+def goal_settings(goal: Any) -> dict[str, Any]:
+    """The fields of an ``Evolve`` goal that are set (text not empty, numbers not negative)."""
+    from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+
+    chosen: dict[str, Any] = {}
+    for name in (*RUN_SETTINGS, *RUN_PLACE):
+        value = getattr(goal, name)
+        if (isinstance(value, str) and value) or (not isinstance(value, str) and value >= 0):
+            chosen[name] = value
+    return chosen
+
+
+def progress_message(row: dict[str, Any]) -> Any:
+    """An ``EvolutionProgress`` of one ``history.csv`` row (a missing number is NaN)."""
+    from vsr_interfaces.msg import EvolutionProgress
+
+    def number(key: str) -> float:
+        value = row.get(key)
+        return math.nan if value is None or value == "" else float(value)
+
+    return EvolutionProgress(
+        generation=int(row["generation"]), total_generations=int(row["total_generations"]),
+        evaluations=int(row["evaluations"]), best=number("best"), median=number("median"),
+        mean=number("mean"), worst=number("worst"), best_vx_pre=number("best_vx_pre"),
+        best_vx_post=number("best_vx_post"), best_terrain=str(row.get("best_terrain") or ""),
+        wall_s=number("wall_s"),
+    )  # fmt: skip
+
+
+@dataclass
+class Run:
+    """One run in its worker thread: what the goal (or autostart) waits on."""
+
+    out: Path
+    backend: str
+    resumed: bool
+    stop: threading.Event = field(default_factory=threading.Event)
+    done: threading.Event = field(default_factory=threading.Event)
+    summary: dict[str, Any] | None = None
+    error: str | None = None
+
+    @property
+    def state(self) -> str:
+        if not self.done.is_set():
+            return "stopping" if self.stop.is_set() else "running"
+        if self.error is not None:
+            return "failed"
+        return "stopped" if self.summary and self.summary["stopped"] else "finished"
 
 
 class EvolutionNode(Node):
-    """Start/stop/status services over a worker thread running :func:`run_evolution`."""
+    """The ``evolve`` action over a worker thread running :func:`run_evolution`."""
 
     def __init__(self) -> None:
         super().__init__("evolution_node", namespace=NAMESPACE)
         from rcl_interfaces.msg import ParameterDescriptor
+        from rclpy.action import ActionServer, CancelResponse
+        from rclpy.callback_groups import ReentrantCallbackGroup
 
         from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+        from vsr_interfaces.action import Evolve
+        from vsr_interfaces.msg import EvolutionProgress
 
         for name, default, text in (
             ("config", "", "YAML file of run settings (e.g. a run's config.yaml); optional"),
             ("backend", "in-process", "where episodes run: in-process or ros"),
-            ("autostart", False, "start the run as soon as the node is up"),
-            (
-                "exit_when_done",
-                False,
-                "end the process when the run ends (0 finished or "
-                "stopped, 1 failed): for launch files",
-            ),
-        ):
+            ("autostart", False, "run the parameters' run as soon as the node is up"),
+            ("exit_when_done", False, "end the process when a run ends (0 finished or "
+             "cancelled, 1 failed): for launch files"),
+        ):  # fmt: skip
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         for name, setting in RUN_SETTINGS.items():  # unset unless given: file or default wins
             default = "" if setting.default is None else f"; default: {setting.default}"
@@ -92,136 +144,145 @@ class EvolutionNode(Node):
                     dynamic_typing=True,
                 ),
             )
-        # transient local: a subscriber that joins late (vsr ros topic echo after the start
-        # call) still gets the run's progress so far, up to PROGRESS_HISTORY messages
-        latched = QoSProfile(depth=PROGRESS_HISTORY, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
-        self.pub_progress = self.create_publisher(String, "/vsr/evolution/progress", latched)
-        self.create_service(Trigger, "/vsr/evolution/start", self._on_start)
-        self.create_service(Trigger, "/vsr/evolution/stop", self._on_stop)
-        self.create_service(Trigger, "/vsr/evolution/status", self._on_status)
+        self.pub_progress = self.create_publisher(
+            EvolutionProgress, "evolution/progress", latched_qos(PROGRESS_HISTORY)
+        )
+        self._evolve = Evolve
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._status: dict[str, Any] = {"state": "idle"}
+        self._closing = threading.Event()
+        self._run: Run | None = None
+        self._refused = False  # autostart with bad settings
+        self.action_server = ActionServer(
+            self, Evolve, "evolve", execute_callback=self._execute,
+            cancel_callback=lambda _goal: CancelResponse.ACCEPT,
+            callback_group=ReentrantCallbackGroup(),
+        )  # fmt: skip
         if self.get_parameter("exit_when_done").value:
             self.create_timer(0.2, self._exit_if_done)
         if self.get_parameter("autostart").value:
-            ok, message = self._start()
-            (self.get_logger().info if ok else self.get_logger().error)(message)
-
-    # -------------------------------------------------------------------------------- services
-    def _start(self) -> tuple[bool, str]:
-        ended = ("stopped", "finished", "failed")
-        if self._thread is not None and self._status.get("state") in ended:
-            self._thread.join(timeout=10.0)  # its last lines (progress, log) may still run
-        with self._lock:
-            if self._thread is not None and self._thread.is_alive():
-                # idempotent: a resent start (its first answer lost) of the running run is fine
-                state = self._status["state"]
-                if state == "running":
-                    return True, f"already running (generation {self._status['generation']})"
-                return False, f"{state}: start it again once it has stopped"
-            # imported here, not at start-up: the evaluators load the simulator's kernels
-            from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
-            from vsr_evolution_pkg.graph.evaluation import backend_evaluator
-
-            settings = {n: self.get_parameter(n).value for n in RUN_SETTINGS}
-            backend = str(self.get_parameter("backend").value)
             try:
-                config, out = evolution_config(settings, str(self.get_parameter("config").value))
-                evaluator = backend_evaluator(backend, config.episode)
+                run = self._begin({}, lambda _row: None)
+                self.get_logger().info(
+                    f"{'resumed' if run.resumed else 'started'} the run in {run.out}"
+                )
             except VsrInputError as exc:
-                self._status = {"state": "failed", "error": str(exc)}
-                return False, str(exc)
-            resume = (out / "checkpoint.npz").exists()
-            self._stop.clear()
-            self._status = {"state": "running", "out": str(out), "backend": backend,
-                            "resumed": resume, "generation": None,
-                            "total_generations": config.generations}  # fmt: skip
-            self._thread = threading.Thread(
-                target=self._work,
-                name="evolution",
-                daemon=True,
-                args=(config, out, resume, evaluator),
-            )
-            self._thread.start()
-        return True, f"{'resumed' if resume else 'started'} the run in {out}"
+                self._refused = True
+                self.get_logger().error(str(exc))
 
-    def _work(self, config: Any, out: Path, resume: bool, evaluator: Any) -> None:
+    # ------------------------------------------------------------------------------ the run
+    def _begin(self, chosen: dict[str, Any], feedback: Callable[[Any], None]) -> Run:
+        """Start the run of the parameters under ``chosen`` (a goal's fields) in a thread."""
+        # imported here, not at start-up: the evaluators load the simulator's kernels
+        from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
+        from vsr_evolution_pkg.graph.evaluation import backend_evaluator
+
+        with self._lock:
+            if self._run is not None and not self._run.done.is_set():
+                raise VsrInputError(
+                    f"a run is executing in {self._run.out} ({self._run.state}): cancel its "
+                    "goal, or wait for its result, before sending another"
+                )
+            settings = {n: self.get_parameter(n).value for n in RUN_SETTINGS}
+            settings |= {k: v for k, v in chosen.items() if k in RUN_SETTINGS}
+            backend = str(chosen.get("backend") or self.get_parameter("backend").value)
+            config_file = str(chosen.get("config") or self.get_parameter("config").value)
+            where = "the goal or the node's parameters" if chosen else "the node's parameters"
+            config, out = evolution_config(settings, config_file, where)
+            evaluator = backend_evaluator(backend, config.episode)
+            run = Run(out=out, backend=backend, resumed=(out / "checkpoint.npz").exists())
+            self._run = run
+        threading.Thread(target=self._work, name="evolution", daemon=True,
+                         args=(run, config, evaluator, feedback)).start()  # fmt: skip
+        return run
+
+    def _work(self, run: Run, config: Any, evaluator: Any,
+              feedback: Callable[[Any], None]) -> None:  # fmt: skip
         from vsr_evolution_pkg.evolution.runs import run_evolution
 
+        def on_generation(row: dict[str, Any]) -> None:
+            message = progress_message(row)
+            self._publish(message)
+            feedback(message)
+
         try:
-            summary = run_evolution(config, out, resume=resume, progress=False, evaluator=evaluator,
-                                    on_generation=self._progress,
-                                    should_stop=self._stop.is_set)  # fmt: skip
-        except Exception as exc:  # reported on status and the log, the node keeps running
-            with self._lock:
-                self._status |= {"state": "failed", "error": f"{type(exc).__name__}: {exc}"}
+            run.summary = run_evolution(config, run.out, resume=run.resumed, progress=False,
+                                        evaluator=evaluator, on_generation=on_generation,
+                                        should_stop=run.stop.is_set)  # fmt: skip
+        except Exception as exc:  # reported in the result and the log; the node keeps running
+            run.error = f"{type(exc).__name__}: {exc}"
             self.get_logger().error(f"evolution failed: {exc}")
-            return
-        with self._lock:
-            self._status |= {"state": "stopped" if summary["stopped"] else "finished",
-                             "summary": summary}  # fmt: skip
-        self._publish({"event": self._status["state"], "summary": summary})
-        self.get_logger().info(f"evolution {self._status['state']}: best {summary['best']}")
+        finally:
+            run.done.set()
+        if run.summary is not None:
+            self.get_logger().info(f"evolution {run.state}: best {run.summary['best']}")
 
-    def _exit_if_done(self) -> None:
-        """With ``exit_when_done``: end the process once the run thread has ended."""
-        from vsr_sim_pkg.ros_runtime import end_process
-
-        with self._lock:
-            state = self._status.get("state")
-            ended = self._thread is not None and not self._thread.is_alive()
-        if state == "failed" and self._thread is None:  # refused at start (bad settings)
-            end_process(self, 1)
-        elif ended and state in ("finished", "stopped", "failed"):
-            end_process(self, 1 if state == "failed" else 0)
-
-    def _progress(self, row: dict[str, Any]) -> None:
-        with self._lock:
-            self._status |= {"generation": row["generation"], "evaluations": row["evaluations"],
-                             "best": row["best"]}  # fmt: skip
-        self._publish({"event": "generation", **row})
-
-    def _publish(self, payload: dict[str, Any]) -> None:
+    def _publish(self, message: Any) -> None:
         from contextlib import suppress
 
         with suppress(Exception):  # after shutdown publishing raises; progress is best effort
-            self.pub_progress.publish(String(data=json.dumps(payload, default=str)))
+            self.pub_progress.publish(message)
 
-    def _on_start(self, request: Trigger.Request, response: Trigger.Response):
-        response.success, response.message = self._start()
-        return response
+    # ---------------------------------------------------------------------------- the action
+    def _execute(self, goal_handle: Any) -> Any:
+        """Run the goal's run; waits in an executor thread (the executor has others)."""
+        result = self._evolve.Result(best_fitness=math.nan, last_generation=-1)
+        try:
+            run = self._begin(goal_settings(goal_handle.request),
+                              lambda m: goal_handle.publish_feedback(
+                                  self._evolve.Feedback(progress=m)))  # fmt: skip
+        except VsrInputError as exc:
+            goal_handle.abort()
+            result.message = str(exc)
+            return result
+        while not run.done.wait(0.1):
+            if goal_handle.is_cancel_requested:
+                run.stop.set()
+            if self._closing.is_set():  # the node goes away: the run stops, resumable
+                run.stop.set()
+                goal_handle.abort()
+                result.message = "the evolution node was shut down; a new goal resumes the run"
+                return result
+        summary = run.summary or {}
+        if summary.get("best") is not None:
+            result.best_fitness = float(summary["best"])
+            result.best_genome = str(summary["best_genome"])
+        result.last_generation = int(summary.get("generations", -1))
+        result.evaluations = int(summary.get("evaluations", 0))
+        result.stopped = bool(summary.get("stopped", False))
+        if run.error is not None:
+            goal_handle.abort()
+            result.message = run.error
+        elif result.stopped:
+            goal_handle.canceled()
+            result.message = f"stopped after generation {result.last_generation}; resumable"
+        else:
+            goal_handle.succeed()
+            result.success = True
+            result.message = f"finished {'(resumed) ' if run.resumed else ''}in {run.out}"
+        return result
 
-    def _on_stop(self, request: Trigger.Request, response: Trigger.Response):
-        with self._lock:
-            running = self._thread is not None and self._thread.is_alive()
-            if running:
-                self._stop.set()
-                self._status["state"] = "stopping"
-        response.success = running
-        response.message = ("stopping after the generation in progress" if running
-                            else f"not running ({self._status['state']})")  # fmt: skip
-        return response
+    def _exit_if_done(self) -> None:
+        """With ``exit_when_done``: end the process once a run has ended."""
+        from vsr_sim_pkg.ros_runtime import end_process
 
-    def _on_status(self, request: Trigger.Request, response: Trigger.Response):
-        with self._lock:
-            response.message = json.dumps(self._status, default=str)
-        response.success = True
-        return response
+        run = self._run
+        if self._refused:
+            end_process(self, 1)
+        elif run is not None and run.done.is_set():
+            end_process(self, 1 if run.state == "failed" else 0)
 
-    def destroy_node(self) -> None:
-        """Ask the run to stop (its checkpoint stays resumable) before going away."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-        super().destroy_node()
+    def close(self) -> None:
+        """Ask the run to stop (its checkpoint stays resumable) before the node goes away."""
+        self._closing.set()
+        run = self._run
+        if run is not None:
+            run.stop.set()
+            run.done.wait(timeout=2.0)
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run vsr_evolution_pkg evolution_node``."""
-    spin_node(EvolutionNode, args)
+    spin_node(EvolutionNode, args, multi_threaded=True)
 
 
 if __name__ == "__main__":

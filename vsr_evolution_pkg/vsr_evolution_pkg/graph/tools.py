@@ -120,6 +120,16 @@ class GraphSession:
             "(check the name with `vsr ros topic list` and ROS_DOMAIN_ID)",
         )  # fmt: skip
 
+    def action_type(self, action: str, seconds: float) -> str:
+        """The type of ``action`` once a server of it is seen (error after ``seconds``)."""
+        from rclpy.action import get_action_names_and_types
+
+        return self._graph_type(
+            action, seconds, lambda: get_action_names_and_types(self.node), lambda: True,
+            f"no server of action {action!r} appeared within {seconds:g} s "
+            "(see `vsr ros action list`)",
+        )  # fmt: skip
+
     def _graph_type(self, name: str, seconds: float, names_and_types: Callable[[], list],
                     present: Callable[[], bool], missing: str) -> str:  # fmt: skip
         found: list[str] = []
@@ -169,6 +179,65 @@ def message_class(type_name: str, kind: str = "msg") -> Any:
 def service_class(type_name: str) -> Any:
     """The rclpy class of ``pkg/srv/Type`` (``pkg/Type`` accepted); a clear error otherwise."""
     return message_class(type_name, "srv")
+
+
+def action_class(type_name: str) -> Any:
+    """The rclpy class of ``pkg/action/Type`` (``pkg/Type`` accepted); a clear error otherwise."""
+    return message_class(type_name, "action")
+
+
+#: The names of ``action_msgs/GoalStatus`` states, by value.
+GOAL_STATES = {0: "UNKNOWN", 1: "ACCEPTED", 2: "EXECUTING", 3: "CANCELING", 4: "SUCCEEDED",
+               5: "CANCELED", 6: "ABORTED"}  # fmt: skip
+
+
+class GoalClient:
+    """One action goal from a :class:`GraphSession`: send, watch feedback, cancel, result.
+
+    Before the goal is sent, the server's node must have answered a read-only call (its
+    ``get_parameters`` service, asked again until it answers): ``server_is_ready`` sees only this
+    side of discovery, and a goal request is not repeated (a repeat would be a second goal).
+    """
+
+    def __init__(self, session: GraphSession, name: str, action_type: Any) -> None:
+        from rclpy.action import ActionClient
+
+        self.session, self.name, self.type = session, name, action_type
+        self.client = ActionClient(session.node, action_type, name)
+        self.handle: Any = None
+
+    def send(self, goal: Any, timeout_s: float,
+             on_feedback: Callable[[Any], None] = lambda _m: None) -> bool:  # fmt: skip
+        """Send ``goal``; whether the server accepted it (a clear error if it never answers)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.action import get_action_server_names_and_types_by_node
+
+        s = self.session
+        if not s.spin_for(timeout_s, self.client.server_is_ready):
+            raise VsrInputError(f"no server of action {self.name!r} within {timeout_s:g} s")
+        servers = [f"{ns.rstrip('/')}/{node}" for node, ns in s.node.get_node_names_and_namespaces()
+                   if any(a == self.name for a, _ in
+                          get_action_server_names_and_types_by_node(s.node, node, ns))]  # fmt: skip
+        for server in servers[:1]:  # the probe: a read-only call answered by the server's node
+            probe = s.node.create_client(GetParameters, f"{server}/get_parameters")
+            s.spin_for(timeout_s, probe.service_is_ready)
+            s.call_services([probe], timeout_s)
+            s.node.destroy_client(probe)
+        future = self.client.send_goal_async(goal, feedback_callback=lambda m: on_feedback(
+            m.feedback))  # fmt: skip
+        self.handle = s.wait_future(future, timeout_s, f"action {self.name!r} (goal)")
+        return bool(self.handle.accepted)
+
+    def cancel(self, timeout_s: float) -> Any:
+        """Ask the server to cancel the goal; its answer (``action_msgs/CancelGoal``)."""
+        future = self.handle.cancel_goal_async()
+        return self.session.wait_future(future, timeout_s, f"action {self.name!r} (cancel)")
+
+    def result(self, timeout_s: float) -> tuple[str, Any]:
+        """The goal's final state (``SUCCEEDED``, ``CANCELED``, ``ABORTED``) and result."""
+        future = self.handle.get_result_async()
+        answer = self.session.wait_future(future, timeout_s, f"action {self.name!r} (result)")
+        return GOAL_STATES.get(answer.status, str(answer.status)), answer.result
 
 
 def fill(msg: Any, values: dict[str, Any], where: str = "request") -> Any:
