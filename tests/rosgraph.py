@@ -109,6 +109,26 @@ class RosHarness:
         assert answer is not None, f"no answer from {name}"
         return answer
 
+    def transition(self, label: str, node: str = "sim_node") -> bool:
+        """Drive ``/vsr/<node>``'s lifecycle through ``label`` (configure, activate, …)."""
+        return self.call(f"{node}/change_state", transition={"label": label}).success
+
+    def start_episode(self, node: str = "sim_node") -> None:
+        """Configure the sim (unless it is), then activate it once it has matched its
+        controllers (activation is refused until then)."""
+        import time
+
+        if self.call(f"{node}/get_state").current_state.label == "unconfigured":
+            assert self.transition("configure", node), "configure failed (see the node's log)"
+        deadline = time.monotonic() + WAIT_S
+        while not self.transition("activate", node):
+            assert time.monotonic() < deadline, "the sim node never matched its controllers"
+            self.spin_until(lambda: False, 0.1)
+
+    def reset_episode(self, node: str = "sim_node") -> bool:
+        """End the sim's episode and reset its world: deactivate, then clean up."""
+        return self.transition("deactivate", node) and self.transition("cleanup", node)
+
     def close(self) -> None:
         for p in self.procs:
             p.stop()

@@ -11,7 +11,6 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -53,15 +52,12 @@ def _spawn(ros, args: list[str]) -> subprocess.Popen:
 
 
 def _start_episode(ros) -> None:
-    deadline = time.monotonic() + WAIT_S
-    while not ros.call("start").success:
-        assert time.monotonic() < deadline, "the sim never matched its controller"
-        ros.spin_until(lambda: False, 0.1)
+    ros.start_episode()
 
 
 def test_param_list_get_set_on_a_running_node(ros) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=7.0)
-    assert ros.call("status").state == "idle"  # up
+    assert ros.call("status").state == "unconfigured"  # up
     got = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "duration", "morphology", "--json"])
     assert got.returncode == 0, got.stderr
     assert json.loads(got.stdout) == {"duration": 7.0, "morphology": "biped-4x3"}
@@ -83,6 +79,7 @@ def test_param_list_get_set_on_a_running_node(ros) -> None:
 def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=2.0)
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert ros.transition("configure")  # the sim's topics exist from configure on
     bag = tmp_path / "live"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--until-done", "--json"])
     echo = _spawn(
@@ -138,6 +135,7 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
 def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=600.0)
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert ros.transition("configure")  # the sim's topics exist from configure on
     hz = _spawn(
         ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--timeout", "40", "--json"]
     )
@@ -155,6 +153,7 @@ def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
 def test_a_signal_while_recording_leaves_a_readable_bag(ros, tmp_path: Path, sig) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=600.0)
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert ros.transition("configure")  # the sim's topics exist from configure on
     bag = tmp_path / "cut"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--json"])
     for name in ("/vsr/state", "/vsr/centre", "/vsr/metadata"):
@@ -255,7 +254,7 @@ def test_call_services_asks_a_read_only_service_again(monkeypatch) -> None:
 
     monkeypatch.setattr(graph_tools, "RESEND_S", 0.1)
     status = _LossyClient("/vsr/voxel_0_0/controller_status", lost=2)
-    start = _LossyClient("/vsr/start", lost=1)
+    start = _LossyClient("/vsr/sim_node/change_state", lost=1)
     waits: list[None] = []
     with GraphSession("resend_test", signal_handlers=False) as session:
         answers = session.call_services([status, start], 1.0, lambda: waits.append(None))

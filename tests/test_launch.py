@@ -201,7 +201,8 @@ def test_sigint_ends_every_process_within_5_s(ros) -> None:
 def test_a_process_that_dies_is_reported(ros, tmp_path: Path) -> None:
     f = tmp_path / "dies.launch.yaml"
     f.write_text("launch:\n- node:\n    pkg: vsr_sim_pkg\n    exec: sim_node\n    name: broken\n"
-                 "    param:\n    - {name: morphology, value: not-a-shape}\n")  # fmt: skip
+                 "    param:\n    - {name: morphology, value: not-a-shape}\n"
+                 "    - {name: autostart, value: true}\n")  # fmt: skip
     done = _launch(ros, [str(f)])
     assert done.returncode == 1, done.stdout + done.stderr
     assert "[launch] broken exited with code 2 (it died)" in done.stdout

@@ -229,9 +229,10 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
         MarkerArray, "/vsr/markers", lambda m: markers.extend(x.ns for x in m.markers), qos
     )
     ros.node.create_subscription(String, "/vsr/metadata", lambda m: meta.append(m.data), latched)
+    assert ros.transition("configure")  # builds the world, opens the topics
     assert ros.spin_until(lambda: meta)
     assert json.loads(meta[0])["morphology_name"] == "biped-4x3"
-    assert ros.call("start").success
+    assert ros.transition("activate")  # realtime: no controller needed
     assert ros.spin_until(lambda: len(states) > 10 and "terrain" in markers
                           and "voxels" in markers)  # fmt: skip
     last = states[-1]
@@ -246,21 +247,21 @@ def test_realtime_sim_publishes_the_observer_topics_and_closes_its_bag_on_a_sign
     assert np.all(rec.actuation[0] == 0.0)  # (later rows: whatever valid actuation came in)
 
 
-def test_sim_reset_closes_the_bag_and_the_next_episode_records_to_a_new_one(
+def test_sim_cleanup_closes_the_bag_and_the_next_episode_records_to_a_new_one(
     ros, tmp_path: Path
 ) -> None:
     from vsr_evolution_pkg.analysis.bags import read_bag
 
     bag = tmp_path / "ep"
     ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, record=str(bag))
-    assert ros.call("start").success
+    ros.start_episode()
     deadline = time.monotonic() + WAIT_S
     while ros.call("status").state != "done":
         assert time.monotonic() < deadline
         ros.spin_until(lambda: False, 0.1)
-    assert ros.call("reset").success
-    assert ros.call("start").success
-    assert ros.call("reset").success  # mid-episode: closed, marked incomplete
+    assert ros.reset_episode()
+    ros.start_episode()
+    assert ros.reset_episode()  # mid-episode: closed, marked incomplete
     assert read_bag(bag).n_steps == 31 + 1  # the placement and the steps to 0.5 s
     assert read_bag(tmp_path / "ep-2").n_steps >= 1
 

@@ -157,10 +157,7 @@ def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -
     events: list[str] = []
     ros.node.create_subscription(PointStamped, "/vsr/centre", centres.append, qos)
     ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
-    deadline = time.monotonic() + WAIT_S
-    while not ros.call("start").success:
-        assert time.monotonic() < deadline, "the sim node never matched the controller"
-        ros.spin_until(lambda: False, 0.1)
+    ros.start_episode()
     assert ros.spin_until(lambda: len(centres) > 20)
     ctrl.proc.kill()
     killed = time.monotonic()
@@ -168,8 +165,8 @@ def test_killed_controller_fails_the_episode_within_the_actuation_timeout(ros) -
     assert time.monotonic() - killed < 1.0 + 2.0
     status = ros.call("status")
     assert status.state == "failed" and "actuation_timeout_s" in status.error
-    assert sim.proc.poll() is None  # the node keeps running (and can be reset)
-    assert ros.call("reset").success
+    assert sim.proc.poll() is None  # the node keeps running (and can be cleaned up)
+    assert ros.reset_episode()
 
 
 def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> None:
@@ -208,10 +205,7 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     ros.node.create_subscription(SensorReadings, "/vsr/readings",
                                  lambda m: readings.append(m.step), qos)  # fmt: skip
     pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
-    deadline = time.monotonic() + WAIT_S
-    while not ros.call("start").success:
-        assert time.monotonic() < deadline
-        ros.spin_until(lambda: False, 0.1)
+    ros.start_episode()
     assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
     k = readings[-1]
     pub.publish(Actuation(step=k, values=[0.0] * 3))  # wrong length
@@ -243,10 +237,7 @@ def test_a_step_without_an_answer_is_sent_again(ros) -> None:
             pub.publish(Actuation(step=m.step, values=[0.0] * 10))
 
     ros.node.create_subscription(SensorReadings, "/vsr/readings", answer, qos)
-    deadline = time.monotonic() + WAIT_S
-    while not ros.call("start").success:
-        assert time.monotonic() < deadline
-        ros.spin_until(lambda: False, 0.1)
+    ros.start_episode()
     deadline = time.monotonic() + WAIT_S
     while (status := ros.call("status")).state != "done":
         assert time.monotonic() < deadline, status.state
@@ -292,6 +283,11 @@ def test_vsr_ros_run_and_introspection(ros) -> None:
     try:
         out = _vsr(["ros", "service", "call", "/vsr/status", "--json", "--timeout", "20"], env=env)
         assert out.returncode == 0, out.stderr
+        assert json.loads(out.stdout)["state"] == "unconfigured"
+        out = _vsr(["ros", "service", "call", "/vsr/sim_node/change_state",
+                    "{transition: {label: configure}}", "--json"], env=env)  # fmt: skip
+        assert out.returncode == 0 and json.loads(out.stdout)["success"] is True, out.stderr
+        out = _vsr(["ros", "service", "call", "/vsr/status", "--json"], env=env)
         answer = json.loads(out.stdout)
         assert answer["state"] == "idle" and answer["n_voxels"] == 10
         out = _vsr(["ros", "node", "list", "--json", "--wait", "3"], env=env)
@@ -331,6 +327,8 @@ def test_colcon_built_executables_run(ros, tmp_path: Path) -> None:
             proc = subprocess.Popen([str(path)], env=dict(ros.env, NUMBA_DEBUG_CACHE="1"),
                                     stdout=fh, stderr=subprocess.STDOUT)  # fmt: skip
         try:
+            if pkg == "vsr_sim_pkg":
+                assert ros.transition("configure")  # builds the world: loads the kernels
             ros.call(service)  # it answers (call asserts that)
         finally:
             proc.send_signal(signal.SIGTERM)

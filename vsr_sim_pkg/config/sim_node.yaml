@@ -16,7 +16,7 @@
     resend_after_s: 1.0            # wall time without an answer before a step is sent again
     hold_at_s: -1.0                # >= 0: stop before this sim time until /vsr/resume (pruning)
     hold_event: pruning            # the event written to the bag when resumed after the hold
-    autostart: false               # start the episode without a /vsr/start call
+    autostart: false               # configure at once, activate once matched (no lifecycle manager)
     exit_when_done: false          # end the process when the episode ends (0 done, 1 failed)
     publish_voxel_topics: true     # /vsr/voxel_X_Y/sensors
     marker_every: 1                # /vsr/markers every N steps

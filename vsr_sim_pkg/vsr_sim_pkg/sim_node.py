@@ -12,13 +12,13 @@ header stamped with the sim time and the integer control ``step``):
   ``/vsr/markers`` (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps;
   the terrain at the start and again whenever a new subscriber appears), ``/vsr/metadata`` (the
   JSON run description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``,
-  ``held t=…``, ``done``, ``failed: …``);
+  ``held t=…``, ``paused``, ``resumed``, ``done``, ``failed: …``);
 * subscribes ``/vsr/actuation`` (``vsr_interfaces/Actuation``; ``actuation_input = array``, the
   default: one value per voxel, for the central controller) or every
   ``/vsr/voxel_X_Y/actuation`` (``actuation_input = voxels``: one value each, from the voxel
   controller nodes);
-* services ``/vsr/start``, ``/vsr/reset``, ``/vsr/resume`` (``std_srvs/Trigger``),
-  ``/vsr/status`` (``vsr_interfaces/srv/GetStatus``) and ``/vsr/trajectory``
+* services ``/vsr/resume`` (``std_srvs/Trigger``: continue after the hold), ``/vsr/status``
+  (``vsr_interfaces/srv/GetStatus``) and ``/vsr/trajectory``
   (``vsr_interfaces/srv/GetTrajectory``: ``t``, ``x``, ``y`` of every published state, exact
   floats: an orchestrator reads the episode's centres once at the end instead of subscribing to
   ``/vsr/centre`` in the hot loop).
@@ -27,7 +27,21 @@ Observer topics cost nothing while nobody listens: which publishers have subscri
 every 0.1 s (not per step) and nothing is computed or serialised for the others. The lockstep
 topics (``readings`` or the voxel sensors) are always published.
 
-Lockstep (``mode = lockstep``, the default): after ``start`` the node publishes the placement
+A lifecycle node (``rclpy.lifecycle``; ``/vsr/sim_node/change_state``, ``get_state``, …):
+
+* **configure** builds the world from the parameters and opens the topics (a bad value fails the
+  transition: an error log line, and ``status`` carries the reason in ``error``);
+* **activate** starts the episode (lockstep: only once the lockstep topics are matched, else the
+  transition fails and the caller retries), or continues a paused one;
+* **deactivate** pauses the episode (no stepping, no timeouts) until the next activate;
+* **cleanup** ends the episode (a bag being written is closed) and resets the world to t = 0;
+  the next configure and activate run a new episode.
+
+A transition the lifecycle does not allow from the current state is refused with the
+lifecycle's own error (``success`` false, logged), and the node keeps running. ``autostart``
+configures at once and activates as soon as the topics are matched (for launch files).
+
+Lockstep (``mode = lockstep``, the default): after activation the node publishes the placement
 (t = 0: centre and clock, no readings: the in-process loop calls no controller there), steps
 once under zero actuation, then for each step k publishes its state and waits for the actuation
 answering step k (its ``step`` field; with ``voxels``: one from every voxel) before stepping
@@ -38,7 +52,7 @@ descheduled on a busy machine), the step's readings are published again, every
 is computed twice). A message of the wrong length or with NaN/inf values is dropped with a
 warning log line and the node keeps waiting; if no valid actuation comes within
 ``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
-an error log line, ``status`` says ``failed``); the node keeps running and can be reset.
+an error log line, ``status`` says ``failed``); the node keeps running and can be cleaned up.
 
 Realtime (``mode = realtime``): a wall-clock timer steps the world every 1/60 s under the latest
 valid actuation received (whatever its stamp; zeros before any, per voxel with ``voxels``),
@@ -52,12 +66,9 @@ recording gets the event ``hold_event`` (default ``pruning``) at that step's tim
 ``record`` (a new bag directory; empty: off) makes the node write the episode itself with
 :class:`~vsr_sim_pkg.bag_writer.BagWriter` and :class:`~vsr_sim_pkg.bag_writer.StepWriter`,
 exactly as ``vsr simulate --record`` does (``metadata_file``: a JSON object merged into the
-run description, e.g. the controller and θ). The bag is opened at ``start`` and closed when the
-episode ends, at ``reset`` and on SIGINT/SIGTERM (then marked incomplete); after a reset the next
-episode records to ``<record>-2``, ``<record>-3``, …
-
-``start`` only succeeds once the lockstep topics are matched (``readings`` and ``actuation``, or
-every voxel's sensors and actuation), so no state is lost to discovery; callers retry.
+run description, e.g. the controller and θ). The bag is opened at activation and closed when
+the episode ends, at cleanup and on SIGINT/SIGTERM (then marked incomplete); after a cleanup the
+next episode records to ``<record>-2``, ``<record>-3``, …
 """
 
 from __future__ import annotations
@@ -70,7 +81,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, PointStamped
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -144,7 +155,12 @@ PARAMETERS = (
         read_only=True,
     ),
     NodeParam("publish_voxel_topics", True, "publish /vsr/voxel_X_Y/sensors", read_only=True),
-    NodeParam("autostart", False, "start the episode without a start call", read_only=True),
+    NodeParam(
+        "autostart",
+        False,
+        "configure at once and activate once matched (no lifecycle manager needed)",
+        read_only=True,
+    ),
     NodeParam(
         "exit_when_done",
         False,
@@ -167,7 +183,7 @@ PARAMETERS = (
     NodeParam(
         "hold_at_s",
         -1.0,
-        "stop before this sim time until resume (< 0: never; taken at start and reset)",
+        "stop before this sim time until resume (< 0: never; taken at configure)",
         -1.0,
         1e6,
         idle_only=True,
@@ -191,23 +207,19 @@ PARAMETERS = (
 )
 
 
-class SimNode(Node):
-    """The simulator node; its world is rebuilt by ``reset``."""
+class SimNode(LifecycleNode):
+    """The simulator node: a lifecycle node whose configure builds the world."""
 
     def __init__(self) -> None:
         super().__init__("sim_node", namespace="/vsr")
-        self.state = "idle"  # until the episode starts (the parameter guard reads it)
-        v = declare_params(self, PARAMETERS, running=lambda: self.state not in ("idle", "done"))
+        self.state = "unconfigured"  # until configured (the parameter guard reads it)
+        self.reason = ""
+        v = declare_params(self, PARAMETERS,
+                           running=lambda: self.state in ("running", "held", "paused"))  # fmt: skip
+        self.params = v
         self.run_id = str(v["run_id"])
         self.mode = v["mode"]
         self.actuation_input = v["actuation_input"]
-        self.morphology = parse_morphology(v["morphology"])
-        self.layout = parse_sensor_config(v["sensors"], self.morphology)
-        self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
-        substeps = int(v["substeps"])
-        options = SimOptions() if substeps <= 0 else SimOptions(substeps=substeps)
-        self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)
-        self.n_voxels = self.morphology.n_voxels
         self.duration_s = float(v["duration"])
         self.timeout_s = float(v["actuation_timeout_s"])
         self.resend_s = float(v["resend_after_s"])
@@ -219,11 +231,112 @@ class SimNode(Node):
         if self.record and Path(self.record).exists():
             raise VsrInputError(f"cannot record to {self.record!r}: it exists already (a bag is "
                                 "a new directory)")  # fmt: skip
-        self.metadata = self._run_metadata(str(v["metadata_file"]).strip())
         self._episodes = 0  # recorded episodes (bag numbering)
-        self._episodes_started = 0  # every start (status and trajectory say which episode)
+        self._episodes_started = 0  # every activation from idle (status and trajectory say which)
         self._bag: Any = None
         self._steps_writer: Any = None
+        self._paused_from = ""
+        self.world: Any = None  # built by the first configure
+        self.traj_t: list[float] = []
+        self.traj_c: list[tuple[float, float]] = []
+        self._refuse_bad_transitions()
+        ns = self.get_namespace()
+        self.create_service(Trigger, rm.topic("resume", ns), self._on_resume)
+        self.create_service(GetStatus, rm.topic("status", ns), self._on_status)
+        self.create_service(GetTrajectory, rm.topic("trajectory", ns), self._on_trajectory)
+        self._autostart = bool(v["autostart"])
+        self._exit_when_done = bool(v["exit_when_done"])
+        if self._autostart and self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+            raise VsrInputError(self.reason)
+
+    def _refuse_bad_transitions(self) -> None:
+        """A transition the state machine does not allow from the current state is answered
+        ``success: false`` with the lifecycle's error logged (rclpy would raise it out of the
+        service callback and end the node)."""
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+
+        service = self._service_change_state
+        handle = service.callback
+
+        def change_state(request, response):
+            try:
+                return handle(request, response)
+            except _impl.RCLError as exc:
+                transition = request.transition.label or f"id {request.transition.id}"
+                current = self._state_machine.current_state[1]
+                self.get_logger().error(
+                    f"refused lifecycle transition {transition!r} in state {current!r}: {exc}"
+                )
+                response.success = False
+                return response
+
+        service.callback = change_state
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Build the world and the topics (once: what they depend on is read-only), reset."""
+        try:
+            if self.world is None:
+                self._build(self.params)
+        except VsrInputError as exc:
+            self.reason = f"configure failed: {exc}"
+            self.get_logger().error(self.reason)
+            return TransitionCallbackReturn.FAILURE
+        self._reset_state()
+        self.hold_at_s = float(self.get_parameter("hold_at_s").value)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start the episode (once matched), or continue the paused one."""
+        if self.state == "paused":
+            self.state, self.last_progress = self._paused_from, time.monotonic()
+            self._event("resumed")
+            return TransitionCallbackReturn.SUCCESS
+        if self.state != "idle":
+            self.get_logger().error(f"activate: the episode is {self.state}: clean up and "
+                                    "configure for a new one")  # fmt: skip
+            return TransitionCallbackReturn.FAILURE
+        if self.mode == "lockstep" and not self._matched():
+            self.get_logger().warning(
+                f"activate: no controller matched yet "
+                f"({self.actuation_input} actuation and its readings)"
+            )
+            return TransitionCallbackReturn.FAILURE
+        try:
+            self._begin()
+        except VsrInputError as exc:  # e.g. the numbered bag directory exists
+            self.state, self.reason = "idle", str(exc)
+            self.get_logger().error(f"activate: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Pause a running (or held) episode until the next activate."""
+        if self.state in ("running", "held"):
+            self._paused_from, self.state = self.state, "paused"
+            self._event("paused")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """End the episode (its bag closed) and reset the world to t = 0."""
+        self._reset_state()
+        self.state = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self.close()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _build(self, v: dict[str, Any]) -> None:
+        """The world of the read-only parameters, and every topic of its layout."""
+        self.morphology = parse_morphology(v["morphology"])
+        self.layout = parse_sensor_config(v["sensors"], self.morphology)
+        self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
+        substeps = int(v["substeps"])
+        options = SimOptions() if substeps <= 0 else SimOptions(substeps=substeps)
+        self.n_voxels = self.morphology.n_voxels
+        self.metadata = self._run_metadata(str(v["metadata_file"]).strip())
+        self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)
 
         qos = lockstep_qos()
         ns = self.get_namespace()
@@ -262,20 +375,12 @@ class SimNode(Node):
                         raw=True,
                     )
                 )
-        self.create_service(Trigger, rm.topic("start", ns), self._on_start)
-        self.create_service(Trigger, rm.topic("reset", ns), self._on_reset)
-        self.create_service(Trigger, rm.topic("resume", ns), self._on_resume)
-        self.create_service(GetStatus, rm.topic("status", ns), self._on_status)
-        self.create_service(GetTrajectory, rm.topic("trajectory", ns), self._on_trajectory)
         self.create_timer(OBSERVER_REFRESH_S, self._watchdog)
         if self.mode == "realtime":
             self.create_timer(CONTROL_DT_S, self._realtime_tick)
         self._marker_subs = 0
         self._warm_layouts()
         self._refresh_observers()
-        self._reset_state()
-        self._autostart = bool(v["autostart"])
-        self._exit_when_done = bool(v["exit_when_done"])
 
     def _warm_layouts(self) -> None:
         """Build every topic's CDR template now, not during the first (timed) steps."""
@@ -301,7 +406,7 @@ class SimNode(Node):
     # ------------------------------------------------------------------ episode state
     def _reset_state(self) -> None:
         self.close()  # an episode being recorded ends here
-        self.state = "idle"  # idle | running | held | done | failed
+        self.state = "idle"  # idle | running | held | paused | done | failed (or unconfigured)
         self.reason = ""
         self.readings = self.world.reset()
         self.actuation = np.zeros((1, self.n_voxels))
@@ -497,9 +602,13 @@ class SimNode(Node):
 
     def _watchdog(self) -> None:
         self._refresh_observers()
-        if self._autostart and self.state == "idle" and self._matched():
+        if (
+            self._autostart
+            and self.state == "idle"
+            and (self.mode == "realtime" or self._matched())
+        ):
             self._autostart = False
-            self._begin()
+            self.trigger_activate()
         now = time.monotonic()
         waiting = self.state == "running" and self.waiting_step is not None
         quiet = now - max(self.last_progress, self._resent_at)
@@ -527,24 +636,6 @@ class SimNode(Node):
             sub.get_publisher_count() >= 1 for sub in self.actuation_subs
         )
 
-    def _on_start(self, request, response):
-        if self.state != "idle":
-            response.success = False
-            response.message = f"not idle (state {self.state}): reset first"
-        elif self.mode == "lockstep" and not self._matched():
-            response.success = False
-            response.message = (f"no controller matched yet ({self.actuation_input} actuation "
-                                "and its readings)")  # fmt: skip
-        else:
-            try:
-                self._begin()
-            except VsrInputError as exc:  # e.g. the numbered bag directory exists
-                self.state = "idle"
-                response.success, response.message = False, str(exc)
-                return response
-            response.success, response.message = True, "started"
-        return response
-
     def _on_parameters_set(self, parameters: list) -> None:
         """Run-time parameters take effect (checked before by :func:`declare_params`)."""
         for param in parameters:
@@ -561,12 +652,6 @@ class SimNode(Node):
             elif param.name == "marker_every":
                 self.marker_every = int(param.value)
 
-    def _on_reset(self, request, response):
-        self._reset_state()
-        self.hold_at_s = float(self.get_parameter("hold_at_s").value)
-        response.success, response.message = True, "reset to t = 0"
-        return response
-
     def _on_resume(self, request, response):
         if self.state != "held":
             response.success, response.message = False, f"not held (state {self.state})"
@@ -582,16 +667,18 @@ class SimNode(Node):
     def _on_status(self, request, response):
         response.run_id, response.episode = self.run_id, self._episodes_started
         response.state, response.error = self.state, self.reason
-        response.t, response.step = self.world.t, self.world.steps
-        response.matched = self._matched()
         response.duration, response.mode = self.duration_s, self.mode
         response.actuation_input = self.actuation_input
+        response.x = response.y = -1
+        if self.world is None:  # not configured yet
+            return response
+        response.t, response.step = self.world.t, self.world.steps
+        response.matched = self._matched()
         response.recording = self._bag is not None
         response.rejected_actuations = self.rejected
         response.resends = self.resends
         response.wall_s = self.wall_s
         response.n_voxels, response.n_readings = self.n_voxels, self.layout.n_readings
-        response.x = response.y = -1
         return response
 
     def _on_trajectory(self, request, response):

@@ -20,7 +20,8 @@ them SIGTERM (:func:`~vsr_sim_pkg.processes.die_with_parent`).
 
 **Decided by state.** The orchestrator waits until the graph is matched (the sim's ``events``
 has a publisher, every service is ready, the controller nodes report their lockstep topics, and
-a voxel node its neighbours' channels, matched; no fixed sleeps), starts the episode, and at t_p
+a voxel node its neighbours' channels, matched; no fixed sleeps), drives the sim's lifecycle
+(configure builds its world and topics, activate starts the episode), and at t_p
 (``--prune``) the sim holds (``hold_at_s``); the orchestrator calls every controller node's prune
 service and resumes, which is exactly when ``vsr simulate`` prunes. Each of those requests is
 confirmed by the nodes' status, so a lost, late or duplicated answer never fails an episode that
@@ -56,13 +57,14 @@ from vsr_sim_pkg.ros_runtime import WAIT_ENV, ros_wait_s
 NAMESPACE = "/vsr"
 #: Seconds to wait for a node to exit after SIGINT before killing it.
 STOP_GRACE_S = 5.0
-#: Seconds to wait for the answer of a state-changing request (start, prune, resume) before
+#: Seconds to wait for the answer of a state-changing request (a lifecycle transition, prune,
+#: resume) before
 #: asking the state whether it took effect (then, if not, the request is sent again).
 REQUEST_ANSWER_S = 2.0
 #: Seconds between two looks at the sim's status during the episode (events wake it sooner).
 STATUS_POLL_S = 1.0
-#: The sim node's services the orchestrator uses.
-SIM_SERVICES = ("start", "resume", "status", "trajectory")
+#: The sim node's services the orchestrator uses (its lifecycle's ``change_state`` too).
+SIM_SERVICES = ("sim_node/change_state", "resume", "status", "trajectory")
 
 
 def run_namespace(run_id: str) -> str:
@@ -426,10 +428,11 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
 class _Orchestrator:
     """The orchestrating node (own rclpy context) that drives one lockstep episode.
 
-    It decides from the nodes' *state*, never from one answer: ``start``, ``prune`` and
-    ``resume`` are requests whose answer may be lost, late or (after a resend) a refusal of the
-    duplicate, so each is confirmed by asking the state (:meth:`_request`): the sim's status
-    says whether it left ``idle`` or ``held``, a controller's status whether it pruned. The
+    It decides from the nodes' *state*, never from one answer: the sim's lifecycle transitions
+    (configure, activate), ``prune`` and ``resume`` are requests whose answer may be lost, late
+    or (after a resend) a refusal of the duplicate, so each is confirmed by asking the state
+    (:meth:`_request`): the sim's status says whether it left ``unconfigured``, ``idle`` or
+    ``held``, a controller's status whether it pruned. The
     nodes answer with their ``run_id`` and every answer is checked against this run's, and they
     live in this run's own namespace, so another graph on the same ``ROS_DOMAIN_ID`` can neither
     be driven nor be heard.
@@ -444,6 +447,7 @@ class _Orchestrator:
                  voxels: list[tuple[int, int]] | None = None) -> None:  # fmt: skip
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
+        from lifecycle_msgs.srv import ChangeState
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
         from std_srvs.srv import Trigger
@@ -472,7 +476,8 @@ class _Orchestrator:
             self.prune_services = [rm.topic("prune", namespace)]
             self.status_services = [rm.topic("controller_status", namespace)]
         self.sim_services = {name: rm.topic(name, namespace) for name in SIM_SERVICES}
-        types = {"status": GetStatus, "trajectory": GetTrajectory}
+        types = {"status": GetStatus, "trajectory": GetTrajectory,
+                 "sim_node/change_state": ChangeState}  # fmt: skip
         self.clients = {full: self.node.create_client(types.get(name, Trigger), full)
                         for name, full in self.sim_services.items()}  # fmt: skip
         self.clients |= {name: self.node.create_client(Prune, name)
@@ -541,7 +546,7 @@ class _Orchestrator:
                 return
             if happened():
                 return
-            message = "no answer" if answer is None else answer.message
+            message = "no answer" if answer is None else self._refusal(answer)
             if answer is not None and not retry_refused:
                 raise RosEpisodeError(f"{service} refused: {message}")
             if time.monotonic() > deadline:
@@ -549,12 +554,29 @@ class _Orchestrator:
                                       f"{message}")  # fmt: skip
             self._pause(0.05)
 
+    def _refusal(self, answer) -> str:
+        """Why ``answer`` refused: its message, or (a lifecycle transition, which has none)
+        the reason in the sim's status."""
+        message = getattr(answer, "message", "")
+        return message or self.status().get("error") or "refused (see the sim node's log)"
+
+    def _transition(self, transition: str, happened, *, retry_refused: bool) -> None:
+        """Drive the sim's lifecycle through ``transition`` (e.g. ``configure``)."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState
+
+        request = ChangeState.Request(transition=Transition(label=transition))
+        self._request(self.sim_services["sim_node/change_state"], happened,
+                      retry_refused=retry_refused, request=request)  # fmt: skip
+
     # ------------------------------------------------------------------ the episode
     def _wait_for_graph(self) -> None:
-        self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1,
-                         "the sim node's topics")  # fmt: skip
         for name, client in self.clients.items():
             self._spin_until(client.service_is_ready, f"the service {name}")
+        self._transition("configure", lambda: self.status()["state"] != "unconfigured",
+                         retry_refused=False)  # fmt: skip
+        self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1,
+                         "the sim node's topics")  # fmt: skip
         # Discovery is not symmetric: the sim checks its ends of the lockstep topics (start
         # refuses until then), each controller node its own (and a voxel node its neighbours'
         # channels); a first message written before its writer matched the reader is lost.
@@ -587,8 +609,8 @@ class _Orchestrator:
     def run(self, prune) -> dict:
         """The episode, pruned with the PruneSpec ``prune`` at the hold (None: not pruned)."""
         self._wait_for_graph()
-        self._request(self.sim_services["start"], lambda: self.status()["state"] != "idle",
-                      retry_refused=True)  # fmt: skip
+        self._transition("activate", lambda: self.status()["state"] != "idle",
+                         retry_refused=True)  # fmt: skip
         start = time.perf_counter()
         pruned_at = None
         seen = 0
@@ -606,8 +628,8 @@ class _Orchestrator:
             state = status["state"]
             if state == "failed":
                 raise RosEpisodeError(f"the sim node reports: failed: {status['error']}")
-            if state == "idle":
-                raise RosEpisodeError("the sim node was reset during the episode")
+            if state in ("idle", "unconfigured"):
+                raise RosEpisodeError("the sim node was cleaned up during the episode")
             if status.get("episode") != 1:
                 raise RosEpisodeError(f"the sim node ran episode {status.get('episode')}, not "
                                       "the one episode of this run")  # fmt: skip
