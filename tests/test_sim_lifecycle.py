@@ -70,3 +70,45 @@ def test_autostart_configures_and_activates_by_itself(ros, tmp_path: Path) -> No
     ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=0.5, autostart=True)
     assert ros.spin_until(lambda: ros.call("status").state == "done")
     assert _lifecycle_state(ros) == "active"
+
+
+def test_use_sim_time_puts_every_node_on_the_sims_clock(ros) -> None:
+    """With use_sim_time the nodes' ROS clocks follow the /clock the sim publishes (the sim's
+    own timers stay on wall time, so it does not stop when its clock waits for a controller)."""
+    ros.start("vsr_sim_pkg", "sim_node", duration=1.0, use_sim_time=True)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1",
+              use_sim_time=True)  # fmt: skip
+    ros.start_episode()
+    assert ros.spin_until(lambda: ros.call("status").state == "done")
+    t_end = ros.call("status").t
+    assert t_end >= 1.0
+    # the last /clock is the last step's time (in nanoseconds: within half a nanosecond)
+    assert ros.spin_until(lambda: abs(ros.call("controller_status").clock_s - t_end) < 1e-9)
+    assert abs(ros.call("status").clock_s - t_end) < 1e-9
+
+
+def test_without_use_sim_time_a_node_is_on_wall_time(ros) -> None:
+    import time
+
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert abs(ros.call("controller_status").clock_s - time.time()) < 60.0
+
+
+def test_realtime_factor_changes_the_pace_while_running(ros) -> None:
+    """A set of realtime_factor takes effect at once (checked from above: a timer never fires
+    sooner than its period, however loaded the machine is)."""
+
+    from rosgraph import run_vsr
+
+    ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=600.0)
+    ros.start_episode()
+    assert ros.spin_until(lambda: ros.call("status").step > 3)
+    done = run_vsr(["ros", "param", "set", "/vsr/sim_node", "realtime_factor", "0.05"], ros.env)
+    assert done.returncode == 0 and "ok" in done.stdout, done.stderr
+    bad = run_vsr(["ros", "param", "set", "/vsr/sim_node", "realtime_factor", "0"], ros.env)
+    assert bad.returncode == 1 and "set: refused" in bad.stdout, bad  # below 0.01
+    ros.spin_until(lambda: False, 0.5)  # the tick due under the old period has passed
+    before = ros.call("status").step
+    ros.spin_until(lambda: False, 2.0)
+    # 2 s at 0.05 x 60 steps/s: at most 6 steps (+1 for the tick in progress), not ~120
+    assert ros.call("status").step - before <= 7

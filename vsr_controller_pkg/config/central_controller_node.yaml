@@ -1,6 +1,8 @@
-# Parameters of `vsr_controller_pkg central_controller_node` (the values are the defaults).
+# Parameters of `vsr_controller_pkg central_controller_node` (the values are the defaults but
+# use_sim_time, false without this file).
 /**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
+    use_sim_time: true             # the node's ROS clock follows the sim's /clock
     morphology: biped-4x3
     sensors: spined-touch-sighted
     layers: 1                      # hidden layers (as wide as the input)

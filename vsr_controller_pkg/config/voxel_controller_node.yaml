@@ -3,6 +3,7 @@
 # `-p with_sim:=true` (and the keys of sim_node.yaml) it runs the simulator node there too.
 /**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
+    use_sim_time: true             # the node's ROS clock follows the sim's /clock
     x: 0                           # grid column of the voxel
     y: 0                           # grid row of the voxel
     architecture: homo-distributed # or hetero-distributed

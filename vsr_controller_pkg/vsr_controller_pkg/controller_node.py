@@ -42,6 +42,7 @@ from vsr_interfaces.srv import GetStatus, Prune
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
+from vsr_sim_pkg.ros_runtime import node_clock_s
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.world import control_time
 
@@ -221,6 +222,7 @@ class ControllerNode(Node):
         for key, value in self._efficiency().items():
             setattr(response, key, value)
         response.x = response.y = -1
+        response.clock_s = node_clock_s(self)
         self._status_extra(response)
         return response
 

@@ -50,7 +50,7 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam
-from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node, spin_nodes
+from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node, spin_nodes, steady_clock
 
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
@@ -140,7 +140,7 @@ class VoxelControllerNode(ControllerNode):
         self._prev_step: int | None = None
         self._n_remote_peers = len(self._channel_subs)
         self._publish_channels = True
-        self.create_timer(0.1, self._refresh_channel_subscribers)
+        self.create_timer(0.1, self._refresh_channel_subscribers, clock=steady_clock())
         # Built now: the first codec loads the rosbags typestore (~0.3 s), not in step 1.
         labels = self.sensors.voxel_labels(self.voxel)
         self._sensors_codec = rm.voxel_sensors_codec(self.x, self.y, labels)

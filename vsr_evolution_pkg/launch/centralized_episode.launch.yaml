@@ -13,6 +13,7 @@ launch:
 - arg: {name: genome, default: "random:0", description: a genome JSON file or random:SEED}
 - arg: {name: record, default: "", description: a new bag directory (empty - none)}
 - arg: {name: clock, default: /clock, description: "the sim's clock topic (use_sim_time nodes listen to /clock)"}
+- arg: {name: use_sim_time, default: "true", description: "every node on the sim's /clock"}
 - group:
   - push_ros_namespace: {namespace: $(var ns)}
   - node:
@@ -21,6 +22,7 @@ launch:
       name: sim_node
       on_exit: shutdown
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - from: $(find-pkg-share vsr_sim_pkg)/config/sim_node.yaml
       - {name: morphology, value: $(var morphology)}
       - {name: sensors, value: $(var sensors)}
@@ -36,6 +38,9 @@ launch:
       exec: central_controller_node
       name: central_controller_node
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: morphology, value: $(var morphology)}
       - {name: sensors, value: $(var sensors)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}

@@ -17,6 +17,7 @@ launch:
 - arg: {name: nc, default: "2", description: channels per side}
 - arg: {name: record, default: "", description: a new bag directory (empty - none)}
 - arg: {name: clock, default: /clock, description: "the sim's clock topic (use_sim_time nodes listen to /clock)"}
+- arg: {name: use_sim_time, default: "true", description: "every node on the sim's /clock"}
 - group:
   - push_ros_namespace: {namespace: $(var ns)}
   - node:
@@ -25,6 +26,7 @@ launch:
       name: sim_node
       on_exit: shutdown
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - from: $(find-pkg-share vsr_sim_pkg)/config/sim_node.yaml
       - {name: morphology, value: biped-4x3}
       - {name: sensors, value: $(var sensors)}
@@ -42,6 +44,7 @@ launch:
       exec: voxel_controller_node
       name: voxel_controller_0_0
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 0}
       - {name: y, value: 0}
       - {name: morphology, value: biped-4x3}
@@ -49,11 +52,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_3_0
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 3}
       - {name: y, value: 0}
       - {name: morphology, value: biped-4x3}
@@ -61,11 +67,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_0_1
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 0}
       - {name: y, value: 1}
       - {name: morphology, value: biped-4x3}
@@ -73,11 +82,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_1_1
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 1}
       - {name: y, value: 1}
       - {name: morphology, value: biped-4x3}
@@ -85,11 +97,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_2_1
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 2}
       - {name: y, value: 1}
       - {name: morphology, value: biped-4x3}
@@ -97,11 +112,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_3_1
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 3}
       - {name: y, value: 1}
       - {name: morphology, value: biped-4x3}
@@ -109,11 +127,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_0_2
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 0}
       - {name: y, value: 2}
       - {name: morphology, value: biped-4x3}
@@ -121,11 +142,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_1_2
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 1}
       - {name: y, value: 2}
       - {name: morphology, value: biped-4x3}
@@ -133,11 +157,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_2_2
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 2}
       - {name: y, value: 2}
       - {name: morphology, value: biped-4x3}
@@ -145,11 +172,14 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}
   - node:
       pkg: vsr_controller_pkg
       exec: voxel_controller_node
       name: voxel_controller_3_2
       param:
+      - {name: use_sim_time, value: $(var use_sim_time)}
       - {name: x, value: 3}
       - {name: y, value: 2}
       - {name: morphology, value: biped-4x3}
@@ -157,3 +187,5 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      remap:
+      - {from: /clock, to: $(var clock)}

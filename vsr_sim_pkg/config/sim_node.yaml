@@ -1,9 +1,11 @@
-# Parameters of `vsr_sim_pkg sim_node` (the values are the defaults), installed as
+# Parameters of `vsr_sim_pkg sim_node` (the values are the defaults but use_sim_time, false
+# without this file), installed as
 # <prefix>/share/vsr_sim_pkg/config/sim_node.yaml; use with
 #   ros2 run vsr_sim_pkg sim_node --ros-args --params-file vsr_sim_pkg/config/sim_node.yaml
 #   vsr ros run vsr_sim_pkg sim_node --ros-args --params-file vsr_sim_pkg/config/sim_node.yaml
 /**:  # any name and namespace: a renamed or re-namespaced node still reads this file
   ros__parameters:
+    use_sim_time: true             # the node's ROS clock follows the sim's /clock
     morphology: biped-4x3          # a named shape or a grid string (rows top first, '-' between)
     sensors: spined-touch-sighted  # or uniform, uniform-K, ...
     terrain: flat                  # flat, hilly-H-W-SEED, hilly-1-10-rnd (needs seed), steppy-...
@@ -20,5 +22,6 @@
     exit_when_done: false          # end the process when the episode ends (0 done, 1 failed)
     publish_voxel_topics: true     # /vsr/voxel_X_Y/sensors
     marker_every: 1                # /vsr/markers every N steps
+    realtime_factor: 1.0           # mode realtime: sim seconds per wall second (changeable)
     record: ""                     # a bag directory: the node records the episode itself
     metadata_file: ""              # JSON merged into the run description of the bag

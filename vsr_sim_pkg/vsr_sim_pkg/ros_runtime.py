@@ -111,6 +111,20 @@ def parse_array_cdr(raw: bytes) -> tuple[np.ndarray, int]:
     return np.frombuffer(body[pos : pos + 8 * n], dtype="<f8"), offset
 
 
+def steady_clock() -> Any:
+    """A monotonic wall clock for timers that must tick whatever ``use_sim_time`` says
+    (watchdogs, the realtime stepping, discovery checks)."""
+    from rclpy.clock import Clock, ClockType
+
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def node_clock_s(node: Any) -> float:
+    """``node``'s ROS clock in seconds: sim time (the last ``/clock``) under ``use_sim_time``,
+    else wall time (what the status services report as ``clock_s``)."""
+    return node.get_clock().now().nanoseconds / 1e9
+
+
 def end_process(node: Any, code: int) -> None:
     """End the spin loop of the process running ``node``; it then exits with ``code`` (the
     largest of its nodes' codes): an ``exit_when_done`` node in a launch file."""

@@ -54,7 +54,8 @@ warning log line and the node keeps waiting; if no valid actuation comes within
 ``actuation_timeout_s`` (wall time) the episode fails (``failed: …``,
 an error log line, ``status`` says ``failed``); the node keeps running and can be cleaned up.
 
-Realtime (``mode = realtime``): a wall-clock timer steps the world every 1/60 s under the latest
+Realtime (``mode = realtime``): a wall-clock timer steps the world every 1/60 s (divided by
+``realtime_factor``, changeable while running) under the latest
 valid actuation received (whatever its stamp; zeros before any, per voxel with ``voxels``),
 publishing each state: for viewers and live controllers, not reproducible.
 
@@ -93,7 +94,14 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
-from vsr_sim_pkg.ros_runtime import end_process, latched_qos, lockstep_qos, spin_node
+from vsr_sim_pkg.ros_runtime import (
+    end_process,
+    latched_qos,
+    lockstep_qos,
+    node_clock_s,
+    spin_node,
+    steady_clock,
+)
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions, control_time
@@ -204,6 +212,13 @@ PARAMETERS = (
         1e6,
     ),
     NodeParam("marker_every", 1, "publish /vsr/markers every N steps", 1, 1_000_000),
+    NodeParam(
+        "realtime_factor",
+        1.0,
+        "realtime mode: simulated seconds per wall-clock second (takes effect at once)",
+        0.01,
+        100.0,
+    ),
 )
 
 
@@ -226,7 +241,6 @@ class SimNode(LifecycleNode):
         self.hold_at_s = float(v["hold_at_s"])
         self.hold_event = str(v["hold_event"])
         self.marker_every = int(v["marker_every"])
-        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.record = str(v["record"]).strip()
         if self.record and Path(self.record).exists():
             raise VsrInputError(f"cannot record to {self.record!r}: it exists already (a bag is "
@@ -237,6 +251,8 @@ class SimNode(LifecycleNode):
         self._steps_writer: Any = None
         self._paused_from = ""
         self.world: Any = None  # built by the first configure
+        self._realtime_timer: Any = None  # mode realtime: its period follows realtime_factor
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self.traj_t: list[float] = []
         self.traj_c: list[tuple[float, float]] = []
         self._refuse_bad_transitions()
@@ -375,9 +391,13 @@ class SimNode(LifecycleNode):
                         raw=True,
                     )
                 )
-        self.create_timer(OBSERVER_REFRESH_S, self._watchdog)
+        # wall-clock timers even under use_sim_time: the sim is the clock's source, and a timer
+        # on its own /clock would stop whenever the clock does (waiting for an actuation)
+        steady = steady_clock()
+        self.create_timer(OBSERVER_REFRESH_S, self._watchdog, clock=steady)
         if self.mode == "realtime":
-            self.create_timer(CONTROL_DT_S, self._realtime_tick)
+            period = CONTROL_DT_S / float(self.get_parameter("realtime_factor").value)
+            self._realtime_timer = self.create_timer(period, self._realtime_tick, clock=steady)
         self._marker_subs = 0
         self._warm_layouts()
         self._refresh_observers()
@@ -651,6 +671,8 @@ class SimNode(LifecycleNode):
                 self.resend_s = float(param.value)
             elif param.name == "marker_every":
                 self.marker_every = int(param.value)
+            elif param.name == "realtime_factor" and self._realtime_timer is not None:
+                self._realtime_timer.timer_period_ns = round(CONTROL_DT_S / param.value * 1e9)
 
     def _on_resume(self, request, response):
         if self.state != "held":
@@ -670,6 +692,7 @@ class SimNode(LifecycleNode):
         response.duration, response.mode = self.duration_s, self.mode
         response.actuation_input = self.actuation_input
         response.x = response.y = -1
+        response.clock_s = node_clock_s(self)
         if self.world is None:  # not configured yet
             return response
         response.t, response.step = self.world.t, self.world.steps

@@ -140,11 +140,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                 epilog="example: vsr ros action send_goal /vsr/evolve \"{out: out/evo, gens: 5}\" "
                 "--feedback",
             )  # fmt: skip
-            goal.add_argument("name", metavar="NAME")
-            goal.add_argument("goal", metavar="GOAL", nargs="?", default="{}",
-                              help="the goal's fields (YAML; default: {})")  # fmt: skip
-            goal.add_argument("--type", default=None, metavar="PKG/action/TYPE",
-                              help="the action type (default: the one on the graph)")  # fmt: skip
+            _typed_call_arguments(goal, "goal", "action")
             goal.add_argument("--feedback", action="store_true",
                               help="print every feedback message")  # fmt: skip
             _common(goal)
@@ -164,16 +160,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                 "one its server offers (or --type), the request's fields come from REQUEST "
                 "(YAML or JSON, e.g. \"{criterion: weight, rate: 0.5}\"; empty: defaults).",
             )  # fmt: skip
-            call.add_argument("name", metavar="NAME")
-            call.add_argument("request", metavar="REQUEST", nargs="?", default="{}",
-                              help="the request's fields (YAML; default: {})")  # fmt: skip
-            call.add_argument("--type", default=None, metavar="PKG/srv/TYPE",
-                              help="the service type (default: the one on the graph)")  # fmt: skip
+            _typed_call_arguments(call, "request", "srv")
             _common(call)
             call.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS")
             call.set_defaults(func=_call)
         g.set_defaults(func=_missing, group=group)
     parser.set_defaults(func=_missing, group="ros")
+
+
+def _typed_call_arguments(p: argparse.ArgumentParser, field: str, kind: str) -> None:
+    """NAME, the optional YAML of the ``field`` (request, goal), and ``--type PKG/kind/TYPE``."""
+    p.add_argument("name", metavar="NAME")
+    p.add_argument(field, metavar=field.upper(), nargs="?", default="{}",
+                   help=f"the {field}'s fields (YAML; default: {{}})")  # fmt: skip
+    what = {"srv": "service", "action": "action"}[kind]
+    p.add_argument("--type", default=None, metavar=f"PKG/{kind}/TYPE",
+                   help=f"the {what} type (default: the one on the graph)")  # fmt: skip
+
+
+def _yaml_fields(text: str, field: str) -> dict:
+    """The fields of a request or goal given as YAML (a clear error if it is not YAML)."""
+    import yaml
+
+    from vsr_sim_pkg.errors import VsrInputError
+
+    try:
+        return yaml.safe_load(text) or {}
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"{field.upper()} {text!r} is not YAML: {exc}") from None
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -278,20 +292,16 @@ def _list(args: argparse.Namespace) -> int:
 
 
 def _call(args: argparse.Namespace) -> int:
-    import yaml
 
     from vsr_evolution_pkg.graph.tools import GraphSession, fill, service_class, to_plain
     from vsr_sim_pkg.errors import VsrInputError
 
-    try:
-        fields = yaml.safe_load(args.request)
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"REQUEST {args.request!r} is not YAML: {exc}") from None
+    fields = _yaml_fields(args.request, "request")
     s = GraphSession()
     try:
         wait = max(args.timeout, args.wait)
         srv = service_class(args.type or s.service_type(args.name, wait))
-        request = fill(srv.Request(), fields or {})
+        request = fill(srv.Request(), fields)
         client = s.node.create_client(srv, args.name)
         if not s.spin_for(wait, client.service_is_ready):
             raise VsrInputError(f"service {args.name!r} not available within {args.timeout:g} s")
@@ -313,15 +323,9 @@ def _send_goal(args: argparse.Namespace) -> int:
     import json
     import math
 
-    import yaml
-
     from vsr_evolution_pkg.graph.tools import GoalClient, GraphSession, action_class, fill, to_plain
-    from vsr_sim_pkg.errors import VsrInputError
 
-    try:
-        fields = yaml.safe_load(args.goal)
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"GOAL {args.goal!r} is not YAML: {exc}") from None
+    fields = _yaml_fields(args.goal, "goal")
 
     def show(what: str, message: object) -> None:
         plain = to_plain(message)
@@ -336,7 +340,7 @@ def _send_goal(args: argparse.Namespace) -> int:
     try:
         wait = max(args.timeout, args.wait)
         action = action_class(args.type or s.action_type(args.name, wait))
-        goal = fill(action.Goal(), fields or {}, "goal")
+        goal = fill(action.Goal(), fields, "goal")
         client = GoalClient(s, args.name, action)
         on_feedback = (lambda m: show("feedback", m)) if args.feedback else (lambda _m: None)
         if not client.send(goal, wait, on_feedback):
