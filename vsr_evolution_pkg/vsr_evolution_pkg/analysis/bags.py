@@ -53,6 +53,7 @@ __all__ = [
     "BagWriter",
     "StepWriter",
     "bag_info",
+    "bag_messages",
     "is_npz",
     "load_source",
     "read_bag",
@@ -152,6 +153,16 @@ def _messages_salvage(path: Path) -> list[tuple[str, str, int, bytes]]:
                 pass
     out.sort(key=lambda m: m[2])
     return out
+
+
+def bag_messages(path: str | Path) -> list[tuple[str, str, int, bytes]]:
+    """Every message of a bag as (topic, type, log time ns, raw CDR), in time order (what
+    ``vsr bag play`` publishes); a damaged bag is a one-line :class:`VsrInputError`."""
+    p = _bag_dir(path)
+    try:
+        return _messages_anyreader(p)[0]
+    except Exception as exc:
+        raise _damaged(p, exc) from exc
 
 
 def read_bag(path: str | Path, *, salvage: bool = False) -> Recording:

@@ -3,12 +3,15 @@
 ``vsr bag info BAG`` summarises a bag (topics, message counts, time span, size, the run
 description stored in it). ``vsr bag record -o BAGDIR`` records the live ROS 2 graph
 (:mod:`vsr_evolution_pkg.graph.recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
-like the bags of in-process runs.
+like the bags of in-process runs. ``vsr bag play BAG`` publishes a bag's messages on the live
+graph again (:mod:`vsr_evolution_pkg.graph.player`), at the recorded pace or faster.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+from collections.abc import Iterator
 
 from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
 
@@ -16,7 +19,7 @@ from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, prin
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "bag",
-        help="rosbag2 bags: record the live graph (record), summarise a bag (info)",
+        help="rosbag2 bags: record the live graph, replay a bag onto it, summarise a bag",
         description="rosbag2 tooling (MCAP bags as written by `vsr simulate --record BAGDIR`).",
     )
     sub = parser.add_subparsers(dest="bag_command", metavar="SUBCOMMAND", title="subcommands")
@@ -62,6 +65,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_json_argument(rec)
     rec.set_defaults(func=run)
+    play = sub.add_parser(
+        "play",
+        help="publish a bag's messages on the live graph again",
+        description="Publish the messages of BAG (all topics, or those matching TOPIC "
+        "patterns) on the live graph (this ROS_DOMAIN_ID), each topic with its recorded type, "
+        "reliable: at the bag's pace (its sim-time log times) times --rate, or as fast as "
+        "possible (--fast). Ctrl-C stops.",
+        epilog="example: vsr bag play out/demo/episode_bag /vsr/state /vsr/markers --rate 2",
+    )
+    play.add_argument("bag", metavar="BAG", help="a bag directory (or its .mcap file)")
+    play.add_argument("topics", nargs="*", metavar="TOPIC",
+                      help="topics or fnmatch patterns (default: every topic)")  # fmt: skip
+    pace = play.add_mutually_exclusive_group()
+    pace.add_argument("--rate", type=positive_float, default=1.0,
+                      help="pace relative to the recording (default: %(default)s)")  # fmt: skip
+    pace.add_argument("--fast", action="store_true", help="no pacing: publish at once")
+    play.add_argument("--wait-for-subscribers", type=positive_float, default=None,
+                      metavar="SECONDS", help="before the first message, wait up to this long "
+                      "until every topic has a subscriber (a message sent before its reader "
+                      "matched is lost)")  # fmt: skip
+    add_json_argument(play)
+    play.set_defaults(func=run)
     parser.set_defaults(func=run)
 
 
@@ -72,14 +97,32 @@ def run(args: argparse.Namespace) -> int:
         return run_info(args)
     if command == "record":
         return run_record(args)
+    if command == "play":
+        return run_play(args)
     from vsr_sim_pkg.errors import VsrInputError
 
-    raise VsrInputError("'bag' needs a subcommand: record, info (see: vsr bag --help)")
+    raise VsrInputError("'bag' needs a subcommand: record, play, info (see: vsr bag --help)")
+
+
+@contextlib.contextmanager
+def _stop_flag() -> Iterator[list[int]]:
+    """A list that SIGINT/SIGTERM append to while the block runs (our own handlers, not rclpy's:
+    a signal only sets the flag, which the loop sees between two spins before it closes the bag
+    or stops publishing; rclpy's handler shuts the context down mid-callback)."""
+    import signal
+
+    stopping: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, _frame: stopping.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
+    try:
+        yield stopping
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def run_record(args: argparse.Namespace) -> int:
     """``vsr bag record``: a :class:`~vsr_evolution_pkg.graph.recorder.LiveRecorder` session."""
-    import signal
     import sys
     from dataclasses import asdict
 
@@ -87,26 +130,43 @@ def run_record(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.tools import GraphSession
 
     patterns = tuple(args.topics) or DEFAULT_PATTERNS
-    stopping: list[int] = []
-    # Our own handlers, not rclpy's: a signal only sets a flag, which the loop sees between two
-    # spins before it closes the bag (rclpy's handler shuts the context down mid-callback).
-    previous = {s: signal.signal(s, lambda signum, _frame: stopping.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}  # fmt: skip
-    try:
-        with GraphSession("vsr_bag_recorder", signal_handlers=False) as session:
-            recorder = LiveRecorder(session, args.output, patterns)
-            print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
-                  file=sys.stderr)  # fmt: skip
-            stats = recorder.record(args.duration, args.until_done, stop=lambda: bool(stopping))
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+    with (
+        _stop_flag() as stopping,
+        GraphSession("vsr_bag_recorder", signal_handlers=False) as session,
+    ):
+        recorder = LiveRecorder(session, args.output, patterns)
+        print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
+              file=sys.stderr)  # fmt: skip
+        stats = recorder.record(args.duration, args.until_done, stop=lambda: bool(stopping))
     if args.json:
         print_json(asdict(stats))
     else:
         print(f"bag: {stats.path}: {stats.messages} messages on {len(stats.topics)} topics, "
               f"sim time {stats.sim_time_s:.3f} s, {stats.wall_s:.1f} s wall "
               f"(stopped by {stats.stopped_by})")  # fmt: skip
+    return 0
+
+
+def run_play(args: argparse.Namespace) -> int:
+    """``vsr bag play``: :func:`~vsr_evolution_pkg.graph.player.play` in a graph session."""
+    from dataclasses import asdict
+
+    from vsr_evolution_pkg.graph.player import play
+    from vsr_evolution_pkg.graph.tools import GraphSession
+
+    with _stop_flag() as stopping, GraphSession("vsr_bag_player", signal_handlers=False) as session:
+        stats = play(session, args.bag, tuple(args.topics) or ("*",),
+                     rate=None if args.fast else args.rate,
+                     wait_s=args.wait_for_subscribers or 0.0,
+                     stop=lambda: bool(stopping))  # fmt: skip
+    if args.json:
+        print_json(asdict(stats))
+    else:
+        print(f"played {stats.messages} messages on {len(stats.topics)} topics from "
+              f"{stats.path}: {stats.bag_time_s:.3f} s of the bag in {stats.wall_s:.1f} s "
+              f"(stopped by {stats.stopped_by})")  # fmt: skip
+        if stats.unmatched:
+            print(f"nobody subscribed to: {', '.join(stats.unmatched)}")
     return 0
 
 
