@@ -322,6 +322,7 @@ def _call(args: argparse.Namespace) -> int:
 def _send_goal(args: argparse.Namespace) -> int:
     import json
     import math
+    import sys
 
     from vsr_evolution_pkg.graph.tools import GoalClient, GraphSession, action_class, fill, to_plain
 
@@ -348,21 +349,20 @@ def _send_goal(args: argparse.Namespace) -> int:
             return 1
         if not args.json:
             print(f"goal accepted by {args.name}", flush=True)
+        wanted = "SUCCEEDED"
         try:
             state, result = client.result(math.inf)
         except KeyboardInterrupt:
-            print("cancelling the goal (Ctrl-C) …", flush=True)
+            wanted = "CANCELED"  # what the user asked for
+            print("cancelling the goal (Ctrl-C) …", file=sys.stderr, flush=True)
             client.cancel(args.timeout)
             state, result = client.result(math.inf)
-            show("result", result)
-            print(f"goal finished: {state}", flush=True)
-            return 0 if state == "CANCELED" else 1
     finally:
         s.close()
     show("result", result)
     if not args.json:
         print(f"goal finished: {state}", flush=True)
-    return 0 if state == "SUCCEEDED" else 1
+    return 0 if state == wanted else 1
 
 
 def _echo(args: argparse.Namespace) -> int:

@@ -58,8 +58,7 @@ NAMESPACE = "/vsr"
 #: Seconds to wait for a node to exit after SIGINT before killing it.
 STOP_GRACE_S = 5.0
 #: Seconds to wait for the answer of a state-changing request (a lifecycle transition, prune,
-#: resume) before
-#: asking the state whether it took effect (then, if not, the request is sent again).
+#: resume) before asking the state whether it took effect (then, if not, it is sent again).
 REQUEST_ANSWER_S = 2.0
 #: Seconds between two looks at the sim's status during the episode (events wake it sooner).
 STATUS_POLL_S = 1.0
@@ -577,7 +576,7 @@ class _Orchestrator:
                          retry_refused=False)  # fmt: skip
         self._spin_until(lambda: self.sub_events.get_publisher_count() >= 1,
                          "the sim node's topics")  # fmt: skip
-        # Discovery is not symmetric: the sim checks its ends of the lockstep topics (start
+        # Discovery is not symmetric: the sim checks its ends of the lockstep topics (activate
         # refuses until then), each controller node its own (and a voxel node its neighbours'
         # channels); a first message written before its writer matched the reader is lost.
         deadline = time.monotonic() + self.wait_s

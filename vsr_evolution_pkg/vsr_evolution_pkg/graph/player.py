@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import fnmatch
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.ros_runtime import latched_qos
 
 #: Seconds to wait, after the last message, for the subscribers to acknowledge them all.
 ACK_WAIT_S = 5.0
@@ -40,7 +42,7 @@ def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
          stop: Callable[[], bool] = lambda: False) -> PlayStats:  # fmt: skip
     """Publish the messages of ``bag`` whose topic matches one of ``patterns``."""
     from rclpy.duration import Duration
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     from vsr_evolution_pkg.analysis.bags import bag_messages
     from vsr_evolution_pkg.graph.tools import message_class
@@ -51,18 +53,15 @@ def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
                 if any(fnmatch.fnmatchcase(m[0], p) for p in patterns)]  # fmt: skip
     if not messages:
         raise VsrInputError(f"no message of {bag} is on a topic matching {' '.join(patterns)}")
-    counts: dict[str, int] = {}
-    for topic, _, _, _ in messages:
-        counts[topic] = counts.get(topic, 0) + 1
+    counts = Counter(topic for topic, _, _, _ in messages)
     publishers = {}
     for topic, msgtype, _, _ in messages:
         if topic not in publishers:
-            latched = topic.endswith("/metadata")  # the run description: for late joiners too
-            qos = QoSProfile(
-                depth=max(counts[topic], 1), reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                else DurabilityPolicy.VOLATILE,
-            )  # fmt: skip
+            depth = counts[topic]
+            if topic.endswith("/metadata"):  # the run description: for late joiners too
+                qos = latched_qos(depth)
+            else:
+                qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
             publishers[topic] = session.node.create_publisher(message_class(msgtype), topic, qos)
     stats = PlayStats(path=str(bag))
 

@@ -32,7 +32,7 @@ from vsr_sim_pkg.errors import VsrInputError
 #: service again.
 RESEND_S = 2.0
 #: Services that only report (asking twice changes nothing), by the last part of their name.
-READ_ONLY_SERVICES = ("status", "controller_status", "trajectory")
+READ_ONLY_SERVICES = ("status", "controller_status", "trajectory", "get_parameters")
 
 
 class GraphSession:
@@ -186,9 +186,13 @@ def action_class(type_name: str) -> Any:
     return message_class(type_name, "action")
 
 
-#: The names of ``action_msgs/GoalStatus`` states, by value.
-GOAL_STATES = {0: "UNKNOWN", 1: "ACCEPTED", 2: "EXECUTING", 3: "CANCELING", 4: "SUCCEEDED",
-               5: "CANCELED", 6: "ABORTED"}  # fmt: skip
+def goal_state(status: int) -> str:
+    """The name of an ``action_msgs/GoalStatus`` value (``SUCCEEDED``, ``CANCELED``, …)."""
+    from action_msgs.msg import GoalStatus
+
+    names = {getattr(GoalStatus, n): n.removeprefix("STATUS_")
+             for n in dir(GoalStatus) if n.startswith("STATUS_")}  # fmt: skip
+    return names.get(status, str(status))
 
 
 class GoalClient:
@@ -237,7 +241,7 @@ class GoalClient:
         """The goal's final state (``SUCCEEDED``, ``CANCELED``, ``ABORTED``) and result."""
         future = self.handle.get_result_async()
         answer = self.session.wait_future(future, timeout_s, f"action {self.name!r} (result)")
-        return GOAL_STATES.get(answer.status, str(answer.status)), answer.result
+        return goal_state(answer.status), answer.result
 
 
 def fill(msg: Any, values: dict[str, Any], where: str = "request") -> Any:
