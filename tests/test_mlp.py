@@ -20,6 +20,7 @@ from vsr_controller_pkg.mlp import (
     topology,
     unpack,
 )
+from vsr_sim_pkg import numerics
 from vsr_sim_pkg.errors import VsrInputError
 
 
@@ -111,7 +112,8 @@ def test_tanh_inputs_switch() -> None:
     theta = rng.uniform(-1, 1, (3, n_params(sizes)))
     x = rng.uniform(-3, 3, (3, 5))
     with_switch = MLP(sizes, theta, tanh_inputs=True).forward(x)
-    by_hand = MLP(sizes, theta).forward(np.tanh(x))
+    # the networks' tanh is vsr_sim_pkg.numerics.tanh (arithmetic only; within 2.3e-16 of libm's)
+    by_hand = MLP(sizes, theta).forward(np.vectorize(numerics.tanh)(x))
     np.testing.assert_array_equal(with_switch, by_hand)
     assert not np.array_equal(with_switch, MLP(sizes, theta).forward(x))
 

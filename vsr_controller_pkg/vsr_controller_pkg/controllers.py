@@ -50,7 +50,9 @@ import numpy as np
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
+from vsr_sim_pkg.world import CONTROL_DT_S
 
+from . import kernels
 from .mlp import n_params, topology
 from .pruning import PrunableMLP, PruneSpec, PruningStateError, parse_prune_spec, per_robot_seeds
 
@@ -77,7 +79,9 @@ DIRECTIONS: tuple[str, ...] = ("N", "E", "S", "W")
 _OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
 SIGNAL_UPDATES: tuple[str, ...] = ("delayed", "in-place")
 #: Slack on ``t ≥ t_p``: the episode accumulates 1/60 s in floating point.
-_T_SLACK_S = 1e-9
+_T_SLACK_S = kernels.T_SLACK_S
+#: Stand-in statistics arrays for a compiled loop that gathers none.
+_NO_STATS = np.zeros((1, 1))
 
 
 # --------------------------------------------------------------------------------- sizes
@@ -256,11 +260,14 @@ class NeuralController:
                 f"got {list(np.shape(readings))}"
             )
         if self._prune_due(t_s):
-            try:
-                self.prune(t_s)
-            except PruningStateError as exc:  # the schedule itself is impossible: bad input
-                raise VsrInputError(str(exc)) from None
+            self._scheduled_prune(t_s)
         return self._compute(float(t_s), r)
+
+    def _scheduled_prune(self, t_s: float) -> None:
+        try:
+            self.prune(t_s)
+        except PruningStateError as exc:  # the schedule itself is impossible: bad input
+            raise VsrInputError(str(exc)) from None
 
     def _compute(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -276,13 +283,17 @@ class NeuralController:
     def _reprune(self) -> bool:
         return bool(self._nets) and self._nets[0].reprune_every_step
 
-    def _prune_due(self, t_s: float) -> bool:
+    @property
+    def _schedule_pending(self) -> bool:
+        """Whether the schedule will still prune (at the first step with t ≥ t_p)."""
         return (
             self.prune_spec is not None
             and self.t_prune_s is not None
-            and t_s + _T_SLACK_S >= self.t_prune_s
             and (self.pruned_at_s is None or self._reprune)
         )
+
+    def _prune_due(self, t_s: float) -> bool:
+        return self._schedule_pending and t_s + _T_SLACK_S >= self.t_prune_s
 
     @property
     def pruned(self) -> bool:
@@ -397,6 +408,47 @@ class CentralizedController(NeuralController):
 
     def _compute(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         return self.net.step(readings, t_s)
+
+    def run_compiled(self, world: Any, n_steps: int, centres: np.ndarray) -> bool:
+        """Run the episode of :func:`vsr_sim_pkg.episode.run_episode` in compiled code.
+
+        ``world`` is a freshly reset :class:`~vsr_sim_pkg.world.BatchWorld` of this controller's
+        robots; the loop (:func:`.kernels.centralized_run`) steps it to ``n_steps`` with this
+        controller inside and writes the centres after every step into ``centres[k]``. Pruning
+        happens here in Python, at the same step as in the step-by-step path, between two calls.
+        Returns False, having done nothing, where the compiled loop does not apply (every
+        pruning step re-pruned, sensor noise drawn in Python).
+        """
+        net = self.net
+        if net.reprune_every_step or not world.noiseless or world.n_robots != self.batch_size:
+            return False
+        state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
+        theta, sizes, tanh_inputs, sources, acc = net.mlp.kernel_arguments
+        actuation = np.zeros((self.batch_size, self.n_voxels))
+        applied = world.actuation.copy()
+        step, t, compute_first = int(world.steps), float(world.t), False
+        while True:
+            stats = net.source_statistics
+            arrays = (stats.mean, stats.abs_mean, stats.m2) if stats else (_NO_STATS,) * 3
+            t_prune = self.t_prune_s if self._schedule_pending else -1.0
+            outcome, step, t, observed = kernels.centralized_run(
+                state, seg, touched, model, sensing, obs_index, obs,
+                step, n_steps, t, CONTROL_DT_S, t_prune, compute_first, actuation, applied, centres,
+                theta, sizes, tanh_inputs, sources, acc, stats is not None,
+                stats.n if stats else 0, *arrays,
+            )  # fmt: skip
+            if stats is not None:
+                stats.n = int(observed)
+            world.kernel_stepped(step, applied)
+            if outcome == kernels.RUN_DONE:
+                return True
+            if outcome >= 0:
+                raise VsrInputError(
+                    f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite "
+                    "numbers in [-1, 1]"
+                )
+            self._scheduled_prune(t)
+            compute_first = True
 
     @property
     def masks(self) -> np.ndarray:

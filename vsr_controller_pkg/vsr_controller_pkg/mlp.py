@@ -6,19 +6,15 @@ neuron, each neuron ``[bias, w from source 0, w from source 1, …]``, so a netw
 applies tanh.
 
 Everything takes a leading batch axis ``B``: controllers evaluate a whole ES population (B = 48) in
-lockstep at 60 Hz, so the per-step path is a fixed handful of whole-array numpy calls per layer,
-with no Python loop over robots or connections.
+lockstep at 60 Hz, so the per-step path is one compiled call (:func:`.kernels.mlp_forward`), with
+no Python loop over robots or connections. The compiled episode loop runs the same function, so a
+controller stepped from Python and one run inside the loop give the same bits.
 
-Why ``einsum(optimize=False)`` and not ``matmul``: a robot's actions must not depend on the batch it
-is simulated in, or re-evaluating the best individual alone would not reproduce its fitness. BLAS
-chooses its blocking, hence the order of the floating-point additions, from the matrix shapes, so
-``np.matmul`` over 48 robots and over one can differ in the last bit. ``np.einsum`` without
-optimisation never calls BLAS: it iterates over (robot, neuron) and, for each, runs one fixed dot
-kernel over that neuron's contiguous row of weights and the robot's contiguous row of source
-activations. The order of its additions depends only on the row length, never on B or on where the
-robot sits in the batch. To keep that argument valid, the weights (bias split off) and the source
-activations are always stored with a contiguous last axis, in the class and in :func:`forward`
-alike; the tests check batch-versus-single bit-identity directly.
+A robot's actions must not depend on the batch it is simulated in, or re-evaluating the best
+individual alone would not reproduce its fitness. BLAS (``np.matmul``) chooses its blocking, hence
+the order of the floating-point additions, from the matrix shapes, so it is not used: the kernel
+computes each robot's row alone, summing each neuron's products in source order, and the tests
+check batch-versus-single bit-identity directly.
 """
 
 from __future__ import annotations
@@ -29,6 +25,8 @@ from itertools import pairwise
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+
+from .kernels import mlp_forward
 
 __all__ = [
     "MLP",
@@ -141,8 +139,9 @@ class MLP:
     """A batch of ``B`` same-topology MLPs with preallocated buffers for a fast per-step forward.
 
     The source activations of every layer (the possibly tanh-squashed inputs, then each hidden
-    layer) live side by side in one ``[B, Σ_l n_{l−1}]`` array, :attr:`sources`, so pruning can
-    update its running statistics of all layers with one set of whole-array operations.
+    layer) live side by side in one ``[Σ_l n_{l−1}, B]`` array, :attr:`source_table` (robot
+    innermost, as the kernel computes them; :attr:`sources` is its ``[B, Σ_l n_{l−1}]`` view),
+    so pruning can update its running statistics of all layers with one elementwise update.
     """
 
     def __init__(
@@ -162,11 +161,18 @@ class MLP:
         self.source_slices: tuple[slice, ...] = tuple(
             slice(int(a), int(b)) for a, b in pairwise(starts)
         )
-        self.sources: np.ndarray = np.zeros((self.batch_size, int(starts[-1])))
+        #: ``[Σ_l n_{l−1}, B]`` source activations of the last forward pass (robot innermost).
+        self.source_table: np.ndarray = np.zeros((int(starts[-1]), self.batch_size))
         self._out = np.zeros((self.batch_size, self.sizes[-1]))
-        self._bias: list[np.ndarray] = []
-        self._w: list[np.ndarray] = []
+        self._acc = np.zeros(self.batch_size)
+        self._sizes = np.array(self.sizes, dtype=np.int64)
+        self._theta = np.zeros((self.n_params, self.batch_size))  # robot innermost
         self.set_theta(th)
+
+    @property
+    def sources(self) -> np.ndarray:
+        """``[B, Σ_l n_{l−1}]`` view of :attr:`source_table`: each robot's source activations."""
+        return self.source_table.T
 
     def set_theta(self, theta: np.ndarray | Sequence[float]) -> None:
         """Install new parameters ``[B, p]`` (same B); pruning uses it for the effective θ."""
@@ -175,12 +181,14 @@ class MLP:
             raise VsrInputError(
                 f"theta must keep the batch size {self.batch_size}: got {th.shape[0]} rows"
             )
-        self._bias, self._w = [], []
-        for sl, (m, n) in zip(layer_slices(self.sizes), pairwise(self.sizes)):
-            layer = th[:, sl].reshape(self.batch_size, n, m + 1)
-            self._bias.append(np.ascontiguousarray(layer[:, :, 0]))
-            # Contiguous last axis: the einsum kernel (and so the summation order) is fixed.
-            self._w.append(np.ascontiguousarray(layer[:, :, 1:]))
+        self._theta[...] = th.T
+
+    @property
+    def kernel_arguments(self) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray]:
+        """``(theta, sizes, tanh_inputs, sources, acc)`` as :func:`.kernels.mlp_forward` takes
+        them (the network's own arrays: a compiled loop that runs it updates
+        :attr:`source_table`, and sees a new θ installed by :meth:`set_theta`)."""
+        return self._theta, self._sizes, self.tanh_inputs, self.source_table, self._acc
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Outputs ``[B, n_out]`` in (−1, 1) for inputs ``[B, n_in]``; fills :attr:`sources`."""
@@ -190,19 +198,10 @@ class MLP:
                 f"inputs must have shape [{self.batch_size}, {self.sizes[0]}]: "
                 f"got {list(np.shape(x))}"
             )
-        src = self.sources
-        first = src[:, self.source_slices[0]]
-        if self.tanh_inputs:
-            np.tanh(xa, out=first)
-        else:
-            np.copyto(first, xa)
-        n_layers = len(self._w)
-        for li in range(n_layers):
-            a = src[:, self.source_slices[li]]
-            out = self._out if li == n_layers - 1 else src[:, self.source_slices[li + 1]]
-            np.einsum("bij,bj->bi", self._w[li], a, out=out, optimize=False)
-            np.add(out, self._bias[li], out=out)
-            np.tanh(out, out=out)
+        if not (xa.flags.c_contiguous and xa.flags.writeable):
+            xa = np.array(xa, order="C")  # one kernel signature: C-contiguous, writeable
+        mlp_forward(self._theta, self._sizes, self.tanh_inputs, xa, self.source_table, self._out,
+                    self._acc)  # fmt: skip
         return self._out.copy()
 
     __call__ = forward

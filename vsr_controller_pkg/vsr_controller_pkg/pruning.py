@@ -58,6 +58,7 @@ import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 
+from .kernels import welford_update
 from .mlp import MLP, check_sizes, layer_slices, theta_batch
 
 __all__ = [
@@ -319,24 +320,12 @@ class RunningStats:
         self.mean = np.zeros(shape)
         self.abs_mean = np.zeros(shape)
         self.m2 = np.zeros(shape)
-        self._d = np.zeros(shape)
-        self._t = np.zeros(shape)
 
     def update(self, x: np.ndarray) -> None:
-        """Add one sample ``x`` (same shape)."""
+        """Add one sample ``x`` (same shape, 2-D) with the compiled update the episode loop uses."""
         self.n += 1
-        n = float(self.n)
-        d, t = self._d, self._t
-        np.subtract(x, self.mean, out=d)
-        np.divide(d, n, out=t)
-        self.mean += t
-        np.subtract(x, self.mean, out=t)
-        t *= d
-        self.m2 += t
-        np.abs(x, out=t)
-        t -= self.abs_mean
-        t /= n
-        self.abs_mean += t
+        welford_update(self.n, np.ascontiguousarray(x, dtype=np.float64), self.mean,
+                       self.abs_mean, self.m2)  # fmt: skip
 
     @property
     def variance(self) -> np.ndarray:
@@ -450,7 +439,7 @@ class PrunableMLP:
         self._mask = np.ones((b, p), dtype=bool)
         self._eff = self._theta.copy()
         self.mlp.set_theta(self._eff)
-        self._src_stats = RunningStats(self.mlp.sources.shape) if self._needs_stats else None
+        self._src_stats = RunningStats(self.mlp.source_table.shape) if self._needs_stats else None
         self._conn_stats: RunningStats | None = None
         self._random_scores: np.ndarray | None = None
         self._pruned = False
@@ -464,6 +453,14 @@ class PrunableMLP:
     def collecting(self) -> bool:
         """Whether the next step will update the signal statistics."""
         return self._needs_stats and (self.reprune_every_step or not self._pruned)
+
+    @property
+    def source_statistics(self) -> RunningStats | None:
+        """The per-source statistics the next step updates (None: it updates none, or it updates
+        per-connection ones), for a compiled loop that runs this network's steps."""
+        if not self.collecting or self._conn_stats is not None:
+            return None
+        return self._src_stats
 
     @property
     def n_observed(self) -> int:
@@ -532,7 +529,7 @@ class PrunableMLP:
             if self._conn_stats is not None:
                 self._conn_stats.update(self._connection_signals())
             elif self._src_stats is not None:
-                self._src_stats.update(self.mlp.sources)
+                self._src_stats.update(self.mlp.source_table)
         return y
 
     def forward(self, x: np.ndarray) -> np.ndarray:
@@ -555,10 +552,10 @@ class PrunableMLP:
         # The statistics describe the steps before the first pruning, when the weights were θ
         # throughout, so each statistic factors (module docs).
         w = self._theta
-        return (
-            self._times_source(w, st.mean, 1.0),
-            self._times_source(np.abs(w), st.abs_mean, 1.0),
-            self._times_source(np.square(w), st.variance, 0.0),
+        return (  # the statistics are [source, robot], as MLP.source_table
+            self._times_source(w, st.mean.T, 1.0),
+            self._times_source(np.abs(w), st.abs_mean.T, 1.0),
+            self._times_source(np.square(w), st.variance.T, 0.0),
         )
 
     def _times_source(self, w: np.ndarray, per_source: np.ndarray, bias_value: float) -> np.ndarray:

@@ -8,6 +8,11 @@ about 50 s on its first start. :class:`PackageCacheLocator` keys the cache by th
 content hash (not its mtime), so every copy of the same source shares one cache, compiled once
 by ``vsr warmup`` (``scripts/setup.sh`` runs it).
 
+A cached kernel that calls kernels of another module (the compiled episode loop calls the
+physics) has that code compiled into it, and numba checks only the caller's own source. So the
+stamp of every cached kernel also covers the simulator's kernel modules (:data:`SHARED_KERNELS`):
+an edit to the physics invalidates every cache that may contain it.
+
 The root is the first writable of ``$VSR_NUMBA_CACHE_DIR``, ``$NUMBA_CACHE_DIR``,
 ``<sys.prefix>/var/cache/vsr-numba`` (inside the virtual environment: the nodes run with its
 interpreter whether they come from the venv or from a colcon build against it) and
@@ -27,6 +32,8 @@ from pathlib import Path
 
 #: The packages whose kernels this locator caches (any other code keeps numba's locators).
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
+#: The kernel modules any cached kernel of the project may call (next to this file).
+SHARED_KERNELS = ("physics.py", "numerics.py", "stepping.py")
 
 
 def cache_roots() -> list[Path]:
@@ -73,6 +80,13 @@ def _content_hash(path: str) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def source_stamp(py_file: str) -> str:
+    """The cache stamp of a kernel in ``py_file``: its content and the shared kernels' content."""
+    here = Path(__file__).resolve().parent
+    parts = [_content_hash(py_file)] + [_content_hash(str(here / name)) for name in SHARED_KERNELS]
+    return hashlib.sha256("".join(parts).encode()).hexdigest()
+
+
 def _locator_class() -> type:
     from numba.core import caching
 
@@ -88,7 +102,7 @@ def _locator_class() -> type:
 
         def get_source_stamp(self):
             # the content, not the mtime: a copied source (colcon install) is the same source
-            return _content_hash(self._py_file)
+            return source_stamp(self._py_file)
 
         @classmethod
         def from_function(cls, py_func, py_file):

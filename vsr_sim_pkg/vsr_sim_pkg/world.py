@@ -11,12 +11,13 @@ takes effect in the next physics step). Controllers, pruning and evolution never
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from vsr_sim_pkg import physics
+from vsr_sim_pkg import physics, stepping
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.sensors import SensorLayout
@@ -25,6 +26,7 @@ from vsr_sim_pkg.voxel_model import RobotModel, VoxelParams, build_robot_model
 
 CONTROL_DT_S = 1.0 / 60.0
 _CONTROL_TIMES = [0.0]
+_CONTROL_TIMES_LOCK = threading.Lock()  # threads evaluating slices of a batch grow it at once
 
 
 def control_time(step: int) -> float:
@@ -39,9 +41,20 @@ def control_time(step: int) -> float:
     if k < 0:
         raise ValueError(f"step {k}: allowed is an integer >= 0")
     times = _CONTROL_TIMES
-    while len(times) <= k:
-        times.append(times[-1] + CONTROL_DT_S)
+    if len(times) <= k:
+        with _CONTROL_TIMES_LOCK:
+            while len(times) <= k:
+                times.append(times[-1] + CONTROL_DT_S)
     return times[k]
+
+
+def control_steps(duration_s: float) -> int:
+    """How many control steps an episode of ``duration_s`` has: the first k with t_k ≥ duration
+    (3601 for 60 s: t_3600 falls just short of 60 in floating point)."""
+    k = max(0, int(duration_s / CONTROL_DT_S) - 2)
+    while control_time(k) < duration_s:
+        k += 1
+    return k
 
 
 def control_step(t: float) -> int:
@@ -134,6 +147,14 @@ class BatchWorld:
         self.n_robots = len(self.terrains)
         self._build_terrain_arrays()
         self._phys = self._pack_params()
+        m = self.model
+        #: physics.advance's arguments after the actuation: tables, terrain, parameters, substeps
+        self._model = (
+            m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
+            m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
+            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
+            self._tx, self._ty, self._t_lo, self._t_hi, self._phys, self.options.substeps,
+        )  # fmt: skip
         self._obs_index = self._observation_index()
         self._voxel_sensors = np.array(
             [[kind in kinds for kind in _SLOTS] for kinds in sensors.sensors], dtype=np.bool_
@@ -218,13 +239,17 @@ class BatchWorld:
         self._vel_hist = np.zeros((nv, _window_steps(self.options.velocity_window_s), 2, B))
         n_touch = _window_steps(self.options.touch_window_s) if self.options.touch_window_s else 1
         self._touch_hist = np.zeros((nv, n_touch, B))
-        self._hist_step = 0
         # sensing outputs, batch-innermost as the kernel writes them (public views below)
         self._table = np.zeros((nv, physics.N_SLOTS, B))
         self._corners = np.zeros((2, nm, B))
         self._voxel_centre = np.zeros((2, nv, B))
         self._centre = np.zeros((2, B))
         self._actuation = np.zeros((B, nv))
+        self._obs = np.zeros((B, self.sensors.n_readings))
+        self._sensing = (
+            self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist, self._table,
+            self._corners, self._voxel_centre, self._centre,
+        )  # fmt: skip
         self.t = 0.0
         self.steps = 0
         self._sense()
@@ -247,22 +272,13 @@ class BatchWorld:
                 f"actuation of shape {act.shape}: allowed is "
                 f"({self.n_robots}, {self.model.n_voxels}) (robots, voxels)"
             )
-        m = self.model
-        bad = physics.advance(
-            self.state, self.seg, self.touched, act,
-            m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
-            m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
-            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
-            self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
-            self.options.substeps,
-        )  # fmt: skip
+        bad = physics.advance(self.state, self.seg, self.touched, act, *self._model)
         if bad >= 0:
             value = act.reshape(-1)[bad]
             raise VsrInputError(f"actuation value {value}: allowed are finite numbers in [-1, 1]")
         self._actuation = act
         self.t += CONTROL_DT_S
         self.steps += 1
-        self._hist_step += 1
 
     def sense(self) -> np.ndarray:
         """The sensing half of :meth:`step`: read the sensors, return the readings."""
@@ -270,22 +286,35 @@ class BatchWorld:
         return self.observations()
 
     def _sense(self) -> None:
-        m = self.model
-        n_vel = self._vel_hist.shape[1]
-        n_touch = self._touch_hist.shape[1]
-        k = self._hist_step
-        physics.sense(
-            self.state, self.seg, self.touched, m.member_body, m.member_offset,
-            self._voxel_sensors, self._ray_dirs,
-            self._vel_hist, k % n_vel, min(k + 1, n_vel),
-            self._touch_hist, k % n_touch, min(k + 1, n_touch),
-            self._tx, self._ty, self._t_lo, self._t_hi, self._phys,
-            self._table, self._corners, self._voxel_centre, self._centre,
+        stepping.sense_observe(
+            self.state, self.seg, self.touched, self._model, self._sensing, self.steps,
+            self._obs_index, self._obs,
         )  # fmt: skip
+
+    # ----------------------------------------------------------------- compiled episode loops
+    @property
+    def noiseless(self) -> bool:
+        """Whether readings are the sensors' values (no noise drawn in Python), so that a
+        compiled loop (which draws no noise) may step this world."""
+        return self.options.sensor_noise_sigma == 0.0
+
+    def kernel_arguments(self) -> tuple:
+        """What a compiled loop steps, as ``physics.advance`` and ``stepping.sense_observe``
+        take it: ``(state, seg, touched, model, sensing, obs_index, obs)``, every array the
+        world's own (updated in place); ``obs`` holds the last readings."""
+        return (self.state, self.seg, self.touched, self._model, self._sensing, self._obs_index,
+                self._obs)  # fmt: skip
+
+    def kernel_stepped(self, steps: int, actuation: np.ndarray) -> None:
+        """Account for a compiled loop that has stepped the world to control step ``steps``,
+        the last step under ``actuation`` (t is the same float :meth:`advance` accumulates)."""
+        self.steps = int(steps)
+        self.t = control_time(self.steps)
+        self._actuation = np.array(actuation, dtype=np.float64)
 
     def observations(self) -> np.ndarray:
         """Sensor readings ``[B, n_readings]`` in the centralized input-vector order."""
-        obs = np.ascontiguousarray(self._table.reshape(-1, self.n_robots)[self._obs_index].T)
+        obs = self._obs.copy()
         sigma = self.options.sensor_noise_sigma
         if sigma > 0.0:
             obs = obs + self._noise.normal(0.0, sigma, size=obs.shape)

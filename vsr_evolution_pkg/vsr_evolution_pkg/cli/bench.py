@@ -11,16 +11,22 @@ from vsr_evolution_pkg.cli.common import add_json_argument, positive_int, print_
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "bench", help="measure throughput (sim, ros, evolve)",
-        description="Measure throughput on one core. sim: robot-steps per second of a batch of "
-        "robots stepped together for a 60 s episode, sensing and controller included, and the "
-        "wall time of one robot's episode alone. evolve: the wall time of one ES generation at "
-        "the paper's settings and the projected wall time of a whole run.",
+        description="Measure throughput (one core unless --threads). sim: robot-steps per "
+        "second of a batch of robots stepped together for a 60 s episode, sensing and "
+        "controller included, and the wall time of one robot's episode alone. evolve: the wall "
+        "time of one ES generation at the paper's settings and the projected wall time of a "
+        "whole run. ros: lockstep steps/s through the ROS 2 graph.",
     )  # fmt: skip
     targets = parser.add_subparsers(dest="target", metavar="TARGET", required=True)
     sim = targets.add_parser(
         "sim", help="simulator throughput (biped-4x3, hilly-1-10-0, 60 s)",
         description="Batch of robots (the ES population) on hilly-1-10-0 for 60 s with a random "
-        "centralized 35-35-10 MLP (or the sinusoid controller), one core.",
+        "centralized 35-35-10 MLP (or the sinusoid controller), by the loop vsr evolve runs "
+        "(compiled, the controller inside, where the controller allows), on --threads threads; "
+        "one robot alone as vsr simulate runs it; and the profile of the step-by-step loop "
+        "(physics, sensing, controller, Python loop) for the batch and for one robot. With "
+        "--baseline DIR the same benchmark runs in another checkout (after its set-up) and "
+        "here, alternately, --repeats rounds each, and the ratios are printed.",
     )  # fmt: skip
     sim.add_argument("--batch", type=positive_int, default=48, help="robots (default: 48)")
     sim.add_argument(
@@ -29,6 +35,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     sim.add_argument("--repeats", type=positive_int, default=3, help="best of N (default: 3)")
     sim.add_argument("--terrain", default="hilly-1-10-0", help="default: %(default)s")
+    sim.add_argument(
+        "--threads", type=positive_int, default=1,
+        help="threads stepping slices of the batch (default: 1, one core)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--baseline", default=None, metavar="DIR",
+        help="another checkout of the project (set up): run both alternately, print ratios",
+    )  # fmt: skip
     add_json_argument(sim)
     sim.set_defaults(func=run)
     evolve = targets.add_parser(
@@ -41,6 +55,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evolve.add_argument(
         "--generations", type=positive_int, default=3, help="generations timed (default: 3)"
     )
+    evolve.add_argument(
+        "--threads", type=positive_int, default=1,
+        help="threads stepping slices of the population (default: 1, one core)",
+    )  # fmt: skip
     add_json_argument(evolve)
     evolve.set_defaults(func=run)
     ros = targets.add_parser(
@@ -64,35 +82,64 @@ def run(args: argparse.Namespace) -> int:
     return {"sim": run_sim, "evolve": run_evolve, "ros": run_ros}[args.target](args)
 
 
-def run_sim(args: argparse.Namespace) -> int:
-    # one core, as the contract says (must be set before numba/numpy start their pools)
+def _one_thread_each() -> None:
+    # numba/numpy pools of one thread: the benchmark's own --threads are all there is (must be
+    # set before numba/numpy start their pools)
     for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    _one_thread_each()
+    if args.baseline is not None:
+        return _run_baseline(args)
     from vsr_evolution_pkg.workflows.benchmarks import simulator_throughput
 
-    result = simulator_throughput(
-        batch=args.batch, controller=args.controller, terrain=args.terrain, repeats=args.repeats
-    )
+    result = simulator_throughput(batch=args.batch, controller=args.controller,
+                                  terrain=args.terrain, repeats=args.repeats,
+                                  threads=args.threads)  # fmt: skip
     if args.json:
         print_json(result.as_dict())
-    else:
-        total = result.episode_wall_s
-        print(
-            f"{result.robot_steps_per_s:,.0f} robot-steps/s ({result.batch} robots x "
-            f"{result.steps} steps in {total:.2f} s, {result.controller} controller, "
-            f"{result.substeps} substeps); one robot alone: {result.single_episode_s:.3f} s"
-        )
-        for part, seconds in result.profile_s.items():
-            print(f"  {part:10s} {seconds:7.3f} s  {100 * seconds / total:5.1f} %")
+        return 0
+    print(
+        f"{result.robot_steps_per_s:,.0f} robot-steps/s ({result.batch} robots x "
+        f"{result.steps} steps in {result.episode_wall_s:.2f} s on {result.threads} "
+        f"thread(s), {result.controller} controller, {result.substeps} substeps); one robot "
+        f"alone: {result.single_episode_s:.3f} s"
+    )
+    print(f"step-by-step loop: {result.stepped_robot_steps_per_s:,.0f} robot-steps/s; profile:")
+    for label, parts in ((f"batch {result.batch}", result.profile_s),
+                         ("one robot", result.profile_single_s)):  # fmt: skip
+        total = sum(parts.values())
+        cells = ", ".join(f"{k} {v:.3f} s ({100 * v / total:.0f} %)" for k, v in parts.items())
+        print(f"  {label:10s} {cells}")
+    return 0
+
+
+def _run_baseline(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
+
+    common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
+              args.terrain, "--repeats", "1"]  # fmt: skip
+    ours = ["--threads", str(args.threads)] if args.threads != 1 else []
+    result = compare_with_baseline(args.baseline, args.repeats, common, ours)
+    if args.json:
+        print_json(result)
+        return 0
+    steps, single = result["robot_steps_per_s"], result["single_episode_s"]
+    print(f"medians of {result['rounds']} alternated rounds; baseline {result['baseline']}")
+    print(f"  batch {args.batch}: {steps['this']:,.0f} vs {steps['baseline']:,.0f} robot-steps/s "
+          f"= {result['batch_speedup']:.2f}x")  # fmt: skip
+    print(f"  one robot: {single['this']:.3f} s vs {single['baseline']:.3f} s per episode "
+          f"= {result['single_speedup']:.2f}x")  # fmt: skip
     return 0
 
 
 def run_evolve(args: argparse.Namespace) -> int:
-    for var in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+    _one_thread_each()
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
-    result = evolution_throughput(generations=args.generations)
+    result = evolution_throughput(generations=args.generations, threads=args.threads)
     if args.json:
         print_json(result.as_dict())
     else:

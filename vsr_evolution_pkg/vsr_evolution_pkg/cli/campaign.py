@@ -160,6 +160,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "default: 1 (local: inside this process)",
     )
     parser.add_argument(
+        "--threads",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="threads per run, each stepping a slice of the population (results do not "
+        "depend on it); default: the available cores divided among the local workers, "
+        "1 with --executor dask",
+    )
+    parser.add_argument(
         "--timeout",
         type=positive_float,
         default=10.0,
@@ -196,6 +205,7 @@ def run(args: argparse.Namespace) -> int:
         timeout_s=args.timeout,
         progress=not args.quiet,
         runs_from=args.runs_from,
+        threads=args.threads,
     )
     if args.json:
         print_json(summary)

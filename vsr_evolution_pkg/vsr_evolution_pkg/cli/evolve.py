@@ -111,6 +111,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "(default, fast), or ros: each robot an episode through the ROS 2 graph "
         "(sim and controller nodes as processes; the same result, ~100x slower)",
     )
+    group.add_argument(
+        "--threads",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="in-process: threads stepping slices of the population at once (results do "
+        "not depend on it); default: every available core",
+    )
     add_json_argument(parser)
     parser.set_defaults(func=run)
 
@@ -143,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.evaluation import backend_evaluator
 
     config = config_from_args(args)
-    evaluator = backend_evaluator(args.backend, config.episode)
+    evaluator = backend_evaluator(args.backend, config.episode, threads=args.threads)
     summary = run_evolution(config, Path(args.out), resume=args.resume,
                             progress=not args.quiet, evaluator=evaluator)  # fmt: skip
     history = Path(args.out) / "history.csv"

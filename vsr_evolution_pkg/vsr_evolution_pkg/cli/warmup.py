@@ -18,6 +18,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from vsr_controller_pkg.controllers import build_controller, controller_params
+    from vsr_sim_pkg.episode import run_episode
     from vsr_sim_pkg.morphology import parse_morphology
     from vsr_sim_pkg.sensors import parse_sensor_config
     from vsr_sim_pkg.terrain import build_terrain
@@ -25,11 +27,17 @@ def run(args: argparse.Namespace) -> int:
 
     start = time.perf_counter()
     morphology = parse_morphology("biped-4x3")
-    world = BatchWorld(
-        morphology, parse_sensor_config("spined-touch-sighted", morphology), [build_terrain("flat")]
-    )
+    sensors = parse_sensor_config("spined-touch-sighted", morphology)
+    world = BatchWorld(morphology, sensors, [build_terrain("flat")])
     for _ in range(3):
         world.step(np.zeros((1, morphology.n_voxels)))
     world.penetration_depth()
+    # the neural controllers' kernels, stepped from Python and inside the compiled loop, with
+    # signal statistics and a pruning between two calls
+    theta = np.zeros((1, controller_params("centralized", morphology, sensors, 1)))
+    for compiled in (False, True):
+        controller = build_controller("centralized", morphology, sensors, 1, 2, theta,
+                                      prune="abs-signal-mean:0.5", t_prune_s=0.05)  # fmt: skip
+        run_episode(world, controller, 0.1, compiled=compiled)
     print(f"vsr: kernels ready in {time.perf_counter() - start:.1f} s")
     return 0

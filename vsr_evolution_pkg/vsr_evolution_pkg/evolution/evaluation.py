@@ -10,10 +10,15 @@ seeds both the random terrain and the random pruning criterion: so an evaluation
 
 Fitness is v_x over [t_i, t_f] (§5.2); with pruning, v_x before ([5 s, t_p]) and after
 ([t_p, t_f]) pruning are recorded too (NaN without pruning), as ``vsr simulate`` reports them.
+
+Both cores: ``threads`` splits the batch into that many contiguous slices, each its own world
+and controller, run at once on threads (:func:`vsr_sim_pkg.episode.run_sliced`). A robot's
+episode does not depend on the batch it runs in, so any number of threads gives the same bits.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -22,14 +27,22 @@ import numpy as np
 from vsr_controller_pkg.controllers import build_controller
 from vsr_controller_pkg.genome import ControllerConfig
 from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, controller_config, pruning_windows
-from vsr_sim_pkg.episode import EpisodeResult, run_episode
+from vsr_sim_pkg.episode import EpisodeResult, run_episode, run_sliced
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain, is_random_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
-__all__ = ["SEED_BOUND", "Evaluator", "PopulationEvaluation", "PopulationEvaluator", "draw_seeds"]
+__all__ = [
+    "SEED_BOUND",
+    "Evaluator",
+    "PopulationEvaluation",
+    "PopulationEvaluator",
+    "available_cores",
+    "check_threads",
+    "draw_seeds",
+]
 
 #: Evaluation seeds are drawn from [0, SEED_BOUND): valid Java longs and SeedSequence entropy.
 SEED_BOUND = 2**31
@@ -45,6 +58,27 @@ class PopulationEvaluation:
     terrains: tuple[str, ...]  # resolved names, e.g. hilly-1-10-12345
     seeds: tuple[int, ...]  # the evaluation seed of each robot (terrain and random pruning)
     wall_s: float
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def check_threads(threads: int | None) -> int:
+    """``threads`` as a count of threads (None: every available core); bad values refused."""
+    if threads is None:
+        return available_cores()
+    if (
+        isinstance(threads, bool)
+        or not isinstance(threads, int | np.integer)
+        or not (1 <= threads <= 256)
+    ):
+        raise VsrInputError(f"bad threads {threads!r}: allowed is an integer 1..256")
+    return int(threads)
 
 
 def draw_seeds(rng: np.random.Generator, n: int) -> list[int]:
@@ -71,11 +105,14 @@ class PopulationEvaluator:
     """Evaluates θ batches under one episode configuration (parsed once, reused every generation).
 
     ``spec`` must name a neural controller; its ``genome``/``record`` fields are not used.
+    ``threads``: how many slices of the batch run at once (None: one per available core).
     """
 
     backend = "in-process"
 
-    def __init__(self, spec: EpisodeSpec, options: SimOptions | None = None) -> None:
+    def __init__(
+        self, spec: EpisodeSpec, options: SimOptions | None = None, threads: int | None = None
+    ) -> None:
         if not spec.neural:
             raise VsrInputError(
                 f"evolution needs a neural controller (centralized, homo-distributed, "
@@ -89,12 +126,11 @@ class PopulationEvaluator:
         self.n_params = self.config.n_params
         self.random_terrain = is_random_terrain(spec.terrain)
         build_terrain(spec.terrain, seed=0)  # a bad name fails now, not after a generation
+        self.threads = check_threads(threads)
 
-    def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
-        """Run every row of ``thetas`` [B, p] in one batch episode; robot b with evaluation seed
-        ``seeds[b]`` (its random terrain, ignored by a fixed one, and its random pruning)."""
+    def _episode(self, thetas: np.ndarray, seeds: list[int], terrains: list) -> EpisodeResult:
+        """One batch episode of the rows ``thetas`` (robot b: ``seeds[b]``, ``terrains[b]``)."""
         spec = self.spec
-        terrains = [build_terrain(spec.terrain, seed=s) for s in seeds]
         controller = build_controller(
             spec.controller,
             self.morphology,
@@ -108,7 +144,26 @@ class PopulationEvaluator:
             signal_update=spec.signal_update,
         )
         world = BatchWorld(self.morphology, self.sensors, terrains, self.options)
-        result = run_episode(world, controller, spec.duration_s)
+        return run_episode(world, controller, spec.duration_s)
+
+    def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
+        """Run every row of ``thetas`` [B, p] in one batch episode; robot b with evaluation seed
+        ``seeds[b]`` (its random terrain, ignored by a fixed one, and its random pruning)."""
+        thetas = np.asarray(thetas, dtype=np.float64)
+        if thetas.ndim != 2 or thetas.shape[0] != len(seeds):
+            raise VsrInputError(
+                f"need one seed per θ row: got {len(seeds)} seeds for θ of shape "
+                f"{list(thetas.shape)}"
+            )
+        spec = self.spec
+        terrains = [build_terrain(spec.terrain, seed=s) for s in seeds]
+        result = run_sliced(
+            len(seeds),
+            self.threads,
+            lambda rows: self._episode(
+                thetas[rows], [seeds[i] for i in rows], [terrains[i] for i in rows]
+            ),
+        )
         fitness = result.velocity_x(spec.t_start_s)
         nan = np.full(len(terrains), np.nan)
         vx_pre, vx_post = nan, nan.copy()

@@ -47,6 +47,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from vsr_evolution_pkg.evolution.evaluation import (
+    PopulationEvaluator,
+    available_cores,
+    check_threads,
+)
 from vsr_evolution_pkg.evolution.runs import CHECKPOINT, run_evolution
 from vsr_evolution_pkg.experiments.specs import (
     FITNESS,
@@ -78,6 +83,7 @@ class RunTask:
     scale: Scale
     run_dir: str
     reassess: tuple[str, ...] = ()
+    threads: int = 1  # threads per run's evaluations (results do not depend on it)
 
 
 def _result_hash(task: RunTask) -> str:
@@ -114,7 +120,9 @@ def execute_run(task: RunTask) -> dict[str, Any]:
     if done is not None:
         return done
     run_dir = Path(task.run_dir)
-    summary = run_evolution(task.run.config(task.scale), run_dir, resume=True, progress=False)
+    config = task.run.config(task.scale)
+    evaluator = PopulationEvaluator(config.episode, threads=task.threads)
+    summary = run_evolution(config, run_dir, resume=True, progress=False, evaluator=evaluator)
     result: dict[str, Any] = {
         "hash": _result_hash(task),
         **task.run.identity(),
@@ -498,6 +506,7 @@ def run_campaign(
     dask_processes: bool = True,
     progress: bool = True,
     runs_from: Sequence[str | Path] = (),
+    threads: int | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) campaign ``name`` at ``scale`` into ``out``; aggregate; return a summary.
 
@@ -506,6 +515,8 @@ def run_campaign(
     ``runs_from``: other campaign directories whose finished evolutions of the same runs (same
     identity and configuration) are copied instead of evolved again (:func:`reuse_runs`); the
     summary's ``reused`` counts them, ``evolved`` the runs that did evolve here.
+    ``threads``: threads per run (default: the available cores shared by the local workers,
+    1 on Dask, whose workers are single-threaded); results do not depend on it.
     """
     if name not in CAMPAIGNS:
         raise VsrInputError(f"unknown campaign {name!r}: allowed are {', '.join(CAMPAIGNS)}")
@@ -517,6 +528,9 @@ def run_campaign(
         raise VsrInputError(f"unknown executor {executor!r}: allowed are local, dask")
     if workers < 1:
         raise VsrInputError(f"bad --workers {workers}: allowed is an integer >= 1")
+    if threads is None:
+        threads = 1 if executor == "dask" else max(1, available_cores() // workers)
+    threads = check_threads(threads)
     campaign = CAMPAIGNS[name]
     out = Path(out).absolute()
     sources = check_runs_from(runs_from, out)
@@ -533,7 +547,7 @@ def run_campaign(
             **summary,
         }
     tasks = [
-        RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess)
+        RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess, threads)
         for run in campaign.runs(scale)
     ]
     reused = reuse_runs(tasks, sources)

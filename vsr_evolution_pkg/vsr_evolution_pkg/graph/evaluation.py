@@ -74,8 +74,14 @@ def _number(value: object) -> float:
 BACKENDS = ("in-process", "ros")
 
 
-def backend_evaluator(backend: str, spec: EpisodeSpec) -> GraphEvaluator | None:
-    """The evaluator ``run_evolution`` gets for ``backend`` (None: its in-process default)."""
+def backend_evaluator(
+    backend: str, spec: EpisodeSpec, threads: int | None = None
+) -> GraphEvaluator | PopulationEvaluator:
+    """The evaluator ``run_evolution`` gets for ``backend`` (``threads``: in-process only)."""
     if backend not in BACKENDS:
         raise VsrInputError(f"bad backend {backend!r}: allowed are {', '.join(BACKENDS)}")
-    return GraphEvaluator(spec) if backend == "ros" else None
+    if backend == "ros":
+        if threads is not None:
+            raise VsrInputError("--threads applies to --backend in-process only")
+        return GraphEvaluator(spec)
+    return PopulationEvaluator(spec, threads=threads)

@@ -1,20 +1,30 @@
 """Throughput measurements behind ``vsr bench`` (never run as timed tests).
 
 ``simulator_throughput`` times the hot path of evolution: B robots stepped together for a full
-episode, sensing and controller included, on one core. It also splits the wall time into its
-parts (physics, sensing, controller, the Python loop), which is the profile the README reports.
+episode, sensing and controller included, by the very loop ``vsr evolve`` runs
+(:func:`vsr_sim_pkg.episode.run_episode`, compiled where the controller allows it), on
+``threads`` threads. It also times the step-by-step loop (one Python round trip per step) and
+splits that into its parts (physics, sensing, controller, the Python loop): the profile, for the
+batch and for one robot. ``compare_with_baseline`` runs the same benchmark in another checkout of
+the project, alternately with this one, and gives the ratios.
 """
 
 from __future__ import annotations
 
+import json
 import os
+import subprocess
+import sys
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
 from vsr_controller_pkg.controllers import build_controller, controller_params
 from vsr_controller_pkg.open_loop import parse_open_loop
+from vsr_sim_pkg.episode import run_episode, run_sliced
+from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
@@ -27,8 +37,8 @@ CONTROLLERS = ("mlp", "sinusoid")
 class SimBenchmark:
     """What ``vsr bench sim --json`` prints."""
 
-    robot_steps_per_s: float
-    single_episode_s: float
+    robot_steps_per_s: float  # the batch episode as vsr evolve runs it
+    single_episode_s: float  # one robot's episode alone, as vsr simulate runs it
     batch: int
     steps: int
     episode_wall_s: float
@@ -36,8 +46,10 @@ class SimBenchmark:
     morphology: str
     terrain: str
     substeps: int
-    profile_s: dict[str, float]  # wall time of the batch episode by part
-    threads: str
+    threads: int
+    stepped_robot_steps_per_s: float  # the batch, one Python round trip per step
+    profile_s: dict[str, float]  # the stepped batch episode's wall time by part
+    profile_single_s: dict[str, float]  # the same for one robot
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -52,15 +64,13 @@ def _controller(name: str, morphology, sensors, batch: int, seed: int):
     return parse_open_loop("sinusoid:1.0:0.5", morphology)
 
 
-def _episode(world: BatchWorld, controller, duration_s: float) -> tuple[int, dict[str, float]]:
-    """One episode with the parts timed separately (same loop as ``run_episode``)."""
+def _stepped_profile(world: BatchWorld, controller, duration_s: float) -> dict[str, float]:
+    """One step-by-step episode with its parts timed (the loop of ``run_episode``)."""
     parts = {"physics": 0.0, "sensing": 0.0, "controller": 0.0}
     clock = time.perf_counter
+    start = clock()
     world.reset()
-    if hasattr(controller, "reset"):
-        controller.reset()
     actuation = np.zeros((world.n_robots, world.model.n_voxels))
-    steps = 0
     while world.t < duration_s:
         t0 = clock()
         world.advance(actuation)
@@ -72,8 +82,8 @@ def _episode(world: BatchWorld, controller, duration_s: float) -> tuple[int, dic
         parts["physics"] += t1 - t0
         parts["sensing"] += t2 - t1
         parts["controller"] += t3 - t2
-        steps += 1
-    return steps, parts
+    parts["loop"] = clock() - start - sum(parts.values())
+    return {k: round(v, 4) for k, v in parts.items()}
 
 
 def simulator_throughput(
@@ -85,29 +95,35 @@ def simulator_throughput(
     duration_s: float = 60.0,
     repeats: int = 3,
     seed: int = 0,
+    threads: int = 1,
 ) -> SimBenchmark:
-    """Best of ``repeats`` batch episodes, plus one robot alone (after a warm-up run)."""
+    """Best of ``repeats`` batch episodes, one robot alone, and the stepped profiles (each after
+    a warm-up run)."""
     shape = parse_morphology(morphology)
     sensors = parse_sensor_config("spined-touch-sighted", shape)
     ground = build_terrain(terrain)
     options = SimOptions()
 
-    def measure(n: int) -> tuple[float, int, dict[str, float]]:
-        world = BatchWorld(shape, sensors, [ground] * n, options)
-        ctrl = _controller(controller, shape, sensors, n, seed)
-        best = (np.inf, 0, {})
-        for _ in range(repeats):
-            start = time.perf_counter()
-            steps, parts = _episode(world, ctrl, duration_s)
-            wall = time.perf_counter() - start
-            if wall < best[0]:
-                best = (wall, steps, parts)
-        return best
+    def episode(rows: np.ndarray):
+        world = BatchWorld(shape, sensors, [ground] * rows.size, options)
+        return run_episode(world, _controller(controller, shape, sensors, rows.size, seed),
+                           duration_s)  # fmt: skip
 
-    measure(1)  # compile / warm caches
-    single_wall, _, _ = measure(1)
-    wall, steps, parts = measure(batch)
-    parts["loop"] = wall - sum(parts.values())
+    def best(n: int, k: int) -> tuple[float, int]:
+        # the episodes' own wall time (from placement to the end; threads: the slowest slice),
+        # not the construction of worlds and controllers
+        results = [run_sliced(n, k, episode) for _ in range(repeats)]
+        return min(r.wall_s for r in results), results[0].steps
+
+    def profile(n: int) -> dict[str, float]:
+        world = BatchWorld(shape, sensors, [ground] * n, options)
+        return _stepped_profile(world, _controller(controller, shape, sensors, n, seed), duration_s)
+
+    best(1, 1)  # compile / warm caches
+    single_wall, _ = best(1, 1)
+    wall, steps = best(batch, threads)
+    profile(1)
+    stepped = profile(batch)
     return SimBenchmark(
         robot_steps_per_s=batch * steps / wall,
         single_episode_s=single_wall,
@@ -118,9 +134,53 @@ def simulator_throughput(
         morphology=morphology,
         terrain=terrain,
         substeps=options.substeps,
-        profile_s={k: round(v, 4) for k, v in parts.items()},
-        threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
+        threads=threads,
+        stepped_robot_steps_per_s=batch * steps / sum(stepped.values()),
+        profile_s=stepped,
+        profile_single_s=profile(1),
     )
+
+
+def compare_with_baseline(
+    baseline: str | Path, rounds: int, arguments: list[str], ours: list[str]
+) -> dict:
+    """``vsr bench sim --json ARGUMENTS`` in the checkout ``baseline`` (its own set-up's
+    ``.venv/bin/vsr``) and here (``ours``: extra flags only this version has), alternately,
+    ``rounds`` times each, so that both see the same load; medians and the ratios here/there."""
+    vsr = Path(baseline) / ".venv" / "bin" / "vsr"
+    if not vsr.is_file():
+        raise VsrInputError(
+            f"--baseline {str(baseline)!r} has no set-up ({vsr} is missing): allowed is a "
+            "checkout of the project where bash scripts/setup.sh has run"
+        )
+    here = [
+        sys.executable,
+        "-c",
+        "from vsr_evolution_pkg.cli import main; raise SystemExit(main())",
+    ]
+    commands = {"baseline": [str(vsr)], "this": here}
+    runs: dict[str, list[dict]] = {"baseline": [], "this": []}
+    for _ in range(rounds):
+        for name, command in commands.items():
+            extra = ours if name == "this" else []
+            done = subprocess.run([*command, "bench", "sim", "--json", *arguments, *extra],
+                                  capture_output=True, text=True, check=False)  # fmt: skip
+            if done.returncode != 0:
+                raise VsrInputError(
+                    f"the {name} benchmark failed (exit {done.returncode}): "
+                    f"{done.stderr.strip().splitlines()[-1:] or ['no message']}"
+                )
+            runs[name].append(json.loads(done.stdout))
+
+    def median(name: str, key: str) -> float:
+        return float(np.median([r[key] for r in runs[name]]))
+
+    out: dict = {"rounds": rounds, "baseline": str(baseline)}
+    for key in ("robot_steps_per_s", "single_episode_s"):
+        out[key] = {"baseline": median("baseline", key), "this": median("this", key)}
+    out["batch_speedup"] = out["robot_steps_per_s"]["this"] / out["robot_steps_per_s"]["baseline"]
+    out["single_speedup"] = out["single_episode_s"]["baseline"] / out["single_episode_s"]["this"]
+    return out
 
 
 @dataclass(frozen=True)
@@ -135,7 +195,7 @@ class EvolveBenchmark:
     duration_s: float
     prune: str  # "none" without pruning
     layers: int
-    threads: str
+    threads: int
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -151,6 +211,7 @@ def evolution_throughput(
     prune: str | None = "weight:0.5",
     t_start_s: float = 20.0,
     t_prune_s: float = 20.0,
+    threads: int = 1,
 ) -> EvolveBenchmark:
     """Time real ``vsr evolve`` generations at paper settings (centralized, hilly-1-10-rnd).
 
@@ -163,6 +224,7 @@ def evolution_throughput(
 
     from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
     from vsr_evolution_pkg.evolution.es import ESParams
+    from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
 
     spec = EpisodeSpec(
@@ -176,7 +238,8 @@ def evolution_throughput(
     )
     config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
     with tempfile.TemporaryDirectory() as tmp:
-        run_evolution(config, tmp, progress=False)
+        evaluator = PopulationEvaluator(spec, threads=threads)
+        run_evolution(config, tmp, progress=False, evaluator=evaluator)
         with open(os.path.join(tmp, "history.csv")) as fh:
             walls = [float(row["wall_s"]) for row in csv.DictReader(fh)]
     per_generation = float(np.median(np.diff(walls)))
@@ -189,7 +252,7 @@ def evolution_throughput(
         duration_s=duration_s,
         prune=prune or "none",
         layers=layers,
-        threads=os.environ.get("NUMBA_NUM_THREADS", "unset"),
+        threads=threads,
     )
 
 

@@ -1,0 +1,169 @@
+"""The compiled in-process episode loop against the step-by-step loop, bit for bit.
+
+``run_episode`` runs a centralized controller's whole episode in compiled code (the controller
+inside, pruning in Python between two calls); ``compiled=False`` is the reference loop, one
+Python round trip per step. Everything a run reports must be the same floats: the centres at
+every step, the final state of every body, the readings, the actuation, the effective θ and
+masks after pruning, the signal statistics and the pruning time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vsr_controller_pkg.controllers import build_controller, controller_params
+from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
+from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator
+from vsr_sim_pkg.episode import CompiledController, run_episode
+from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.morphology import parse_morphology
+from vsr_sim_pkg.sensors import parse_sensor_config
+from vsr_sim_pkg.terrain import build_terrain
+from vsr_sim_pkg.world import BatchWorld, SimOptions
+
+MORPHOLOGY = parse_morphology("biped-4x3")
+SENSORS = parse_sensor_config("spined-touch-sighted", MORPHOLOGY)
+SEEDS = [3, 11, 29]
+
+
+def _theta(batch: int, layers: int = 1, seed: int = 0) -> np.ndarray:
+    p = controller_params("centralized", MORPHOLOGY, SENSORS, layers)
+    return np.random.default_rng(seed).uniform(-1, 1, (batch, p))
+
+
+def _episode(compiled: bool, prune: str | None, *, duration: float = 3.0, t_prune: float = 1.0,
+             seeds: list[int] = SEEDS, options: SimOptions | None = None, layers: int = 1,
+             theta: np.ndarray | None = None, **switches):  # fmt: skip
+    theta = _theta(len(seeds), layers) if theta is None else theta
+    events: list[float] = []
+    controller = build_controller(
+        "centralized", MORPHOLOGY, SENSORS, layers, 2, theta, prune=prune, t_prune_s=t_prune,
+        seed=seeds, on_prune=events.append, **switches,
+    )  # fmt: skip
+    terrains = [build_terrain("hilly-1-10-rnd", seed=s) for s in seeds]
+    world = BatchWorld(MORPHOLOGY, SENSORS, terrains, options)
+    result = run_episode(world, controller, duration, compiled=compiled)
+    return result, controller, world, events
+
+
+def _assert_same_run(a, b) -> None:
+    (ra, ca, wa, ea), (rb, cb, wb, eb) = a, b
+    np.testing.assert_array_equal(ra.t, rb.t)
+    np.testing.assert_array_equal(ra.centre, rb.centre)
+    np.testing.assert_array_equal(wa.state, wb.state)
+    np.testing.assert_array_equal(wa.observations(), wb.observations())
+    np.testing.assert_array_equal(wa.actuation, wb.actuation)
+    assert (wa.t, wa.steps) == (wb.t, wb.steps)
+    assert ca.pruned_at_s == cb.pruned_at_s and ea == eb
+    np.testing.assert_array_equal(ca.net.effective_theta, cb.net.effective_theta)
+    np.testing.assert_array_equal(ca.masks, cb.masks)
+    np.testing.assert_array_equal(ca.net.mlp.source_table, cb.net.mlp.source_table)
+    assert ca.net.n_observed == cb.net.n_observed
+    if ca.prune_spec is not None and ca.prune_spec.data_driven:
+        for x, y in zip(ca.net.signal_statistics(), cb.net.signal_statistics(), strict=True):
+            np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(
+    "prune",
+    [
+        None,
+        "weight:0.5",
+        "signal-mean:0.3:layer",
+        "abs-signal-mean:0.5:neuron",
+        "signal-variance:0.4",
+        "signal-variance:0.6:neuron",
+        "random:0.7:layer",
+    ],
+)
+def test_compiled_and_stepped_episodes_are_the_same_floats(prune: str | None) -> None:
+    compiled = _episode(True, prune)
+    _assert_same_run(_episode(False, prune), compiled)
+    if prune is not None:
+        assert compiled[1].pruned_at_s == pytest.approx(1.0)
+        assert compiled[1].net.active_connections.max() < compiled[1].net.total_connections
+
+
+@pytest.mark.parametrize(
+    ("prune", "t_prune", "layers", "switches"),
+    [
+        ("weight:0.5", 0.0, 1, {}),  # pruned at the first controller call
+        ("abs-signal-mean:0.5", 2.99, 2, {"tanh_inputs": True}),  # two hidden layers
+        ("signal-variance:0.5:neuron", 1.5, 0, {"rounding": "round"}),
+        ("signal-variance:0.5", 1.0, 1, {"compensate_variance": False}),
+        ("random:0.5", 10.0, 1, {}),  # after the end: never pruned
+    ],
+)
+def test_the_same_floats_with_every_switch(prune, t_prune, layers, switches) -> None:
+    runs = [_episode(c, prune, t_prune=t_prune, layers=layers, **switches) for c in (False, True)]
+    _assert_same_run(*runs)
+
+
+def test_a_robot_alone_is_its_row_of_the_batch() -> None:
+    theta = _theta(len(SEEDS))
+    batch = _episode(True, "abs-signal-mean:0.5", theta=theta)
+    for b, seed in enumerate(SEEDS):
+        alone = _episode(True, "abs-signal-mean:0.5", seeds=[seed], theta=theta[b : b + 1])
+        np.testing.assert_array_equal(alone[0].centre[:, 0], batch[0].centre[:, b])
+        np.testing.assert_array_equal(alone[1].masks[0], batch[1].masks[b])
+
+
+def test_an_impossible_schedule_is_the_same_error_on_both_paths() -> None:
+    messages = []
+    for compiled in (False, True):
+        with pytest.raises(VsrInputError) as err:
+            _episode(compiled, "signal-mean:0.5", t_prune=0.0)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "before any control step" in messages[0]
+
+
+@pytest.mark.parametrize(
+    ("options", "switches"),
+    [(SimOptions(sensor_noise_sigma=0.01), {}), (None, {"reprune_every_step": True})],
+)
+def test_what_the_compiled_loop_cannot_do_runs_step_by_step(options, switches) -> None:
+    theta = _theta(1)
+    controller = build_controller("centralized", MORPHOLOGY, SENSORS, 1, 2, theta,
+                                  prune="abs-signal-mean:0.5", **switches)  # fmt: skip
+    assert isinstance(controller, CompiledController)
+    world = BatchWorld(MORPHOLOGY, SENSORS, [build_terrain("flat")], options)
+    world.reset()
+    centres = np.zeros((10, 1, 2))
+    assert controller.run_compiled(world, 9, centres) is False
+    assert world.steps == 0 and not centres.any()  # declined before doing anything
+    runs = [
+        _episode(c, "abs-signal-mean:0.5", seeds=[5], theta=theta, options=options, **switches)
+        for c in (False, True)
+    ]
+    _assert_same_run(*runs)
+
+
+def test_distributed_controllers_step_by_step() -> None:
+    """Not yet compiled: they must not claim the protocol (run_episode would call it)."""
+    m = parse_morphology("worm-5x1")
+    for arch in ("homo-distributed", "hetero-distributed"):
+        p = controller_params(arch, m, "uniform", 1, 2)
+        controller = build_controller(arch, m, "uniform", 1, 2, np.zeros(p))
+        assert not isinstance(controller, CompiledController)
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_give_the_same_evaluation_as_one(threads: int) -> None:
+    spec = EpisodeSpec(controller="centralized", terrain="hilly-1-10-rnd", duration_s=3.0,
+                       t_start_s=1.0, prune="abs-signal-mean:0.5", t_prune_s=1.5)  # fmt: skip
+    one = PopulationEvaluator(spec, threads=1)
+    thetas = np.random.default_rng(7).uniform(-1, 1, (7, one.n_params))
+    seeds = [101, 7, 13, 999, 4, 58, 2]
+    expected = one.evaluate(thetas, seeds)
+    got = PopulationEvaluator(spec, threads=threads).evaluate(thetas, seeds)
+    for field in ("fitness", "vx_pre", "vx_post"):
+        np.testing.assert_array_equal(getattr(got, field), getattr(expected, field))
+    assert got.terrains == expected.terrains and got.seeds == expected.seeds
+
+
+@pytest.mark.parametrize("threads", [0, -1, 1.5, True, 1000])
+def test_bad_thread_counts_are_refused(threads) -> None:
+    spec = EpisodeSpec(controller="centralized")
+    with pytest.raises(VsrInputError, match="bad threads"):
+        PopulationEvaluator(spec, threads=threads)

@@ -1,0 +1,143 @@
+"""The controllers' compiled code: the network forward pass, the signal statistics, and the
+in-process episode loop with the controller inside.
+
+One forward pass and one statistics update exist, here, and every path runs them: the Python
+step-by-step controllers (:class:`~vsr_controller_pkg.mlp.MLP`,
+:class:`~vsr_controller_pkg.pruning.RunningStats`, hence the ROS controller nodes) call them once
+per step, and :func:`centralized_run` calls them inside its loop, many steps per call. The floats
+of both paths are therefore the same by construction; ``tests/test_compiled_episode.py`` checks
+it bit for bit on whole episodes anyway.
+
+Why the hand-written loops give the same bits whatever the batch: every row (a robot's network)
+is computed alone, neuron by neuron, summing its products in source order and adding the bias
+last; no BLAS, no ``fastmath`` (LLVM may not reorder the additions), and tanh is
+:func:`vsr_sim_pkg.numerics.tanh`, arithmetic only.
+
+Layout, robot innermost as in the physics: ``theta[p, R]`` holds the effective parameters of
+each row (a robot's network) in θ order (per neuron ``[bias, w from source 0, …]``), ``sources[S,
+R]`` the source activations of every layer (inputs, possibly tanh-squashed, then each hidden
+layer), the array the pruning statistics read; inputs ``x[R, n_in]`` and outputs ``out[R, n_out]``
+are per robot. With the robot innermost a batch's inner loop runs over robots, so it vectorizes
+(3.5× faster than row by row at R = 48) while every robot's sum keeps its own order; a single
+robot takes the row-by-row loop, the same operations in the same order.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from vsr_sim_pkg import (
+    jit_cache,  # noqa: F401  (first: where the kernels are cached)
+    physics,
+)
+from vsr_sim_pkg.numerics import tanh
+from vsr_sim_pkg.stepping import sense_observe
+
+#: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
+T_SLACK_S = 1e-9
+#: :func:`centralized_run`'s outcomes (a value >= 0 is the flat index of a bad actuation).
+RUN_DONE = -1
+RUN_PRUNE_DUE = -2
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
+    """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
+
+    ``acc[R]`` is scratch. Each robot's neuron sums ``Σ_j w_j·s_j`` in source order from 0,
+    adds the bias, then tanh: the same floats for R = 1 (row loop) and any R (robot loop).
+    """
+    n_rows = theta.shape[1]
+    n_layers = sizes.shape[0] - 1
+    for j in range(sizes[0]):
+        for r in range(n_rows):
+            v = x[r, j]
+            sources[j, r] = tanh(v) if tanh_inputs else v
+    p0 = 0
+    s0 = 0
+    for li in range(n_layers):
+        m = sizes[li]
+        n = sizes[li + 1]
+        last = li == n_layers - 1
+        for i in range(n):
+            base = p0 + i * (m + 1)
+            if n_rows == 1:
+                total = 0.0
+                for j in range(m):
+                    total += theta[base + 1 + j, 0] * sources[s0 + j, 0]
+                acc[0] = total
+            else:
+                for r in range(n_rows):
+                    acc[r] = 0.0
+                for j in range(m):
+                    for r in range(n_rows):
+                        acc[r] += theta[base + 1 + j, r] * sources[s0 + j, r]
+            for r in range(n_rows):
+                y = tanh(acc[r] + theta[base, r])
+                if last:
+                    out[r, i] = y
+                else:
+                    sources[s0 + m + i, r] = y
+        p0 += n * (m + 1)
+        s0 += m
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def welford_update(n, x, mean, abs_mean, m2):
+    """Add sample number ``n`` (1-based) ``x`` to the running mean, mean of |x| and M2, in place.
+
+    Welford's update, element by element: d = x − mean; mean += d/n; M2 += (x − mean)·d;
+    abs_mean += (|x| − abs_mean)/n.
+    """
+    fn = float(n)
+    for r in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            v = x[r, j]
+            d = v - mean[r, j]
+            mean[r, j] += d / fn
+            m2[r, j] += (v - mean[r, j]) * d
+            abs_mean[r, j] += (abs(v) - abs_mean[r, j]) / fn
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def centralized_run(
+    state, seg, touched, model, sensing, obs_index, obs,
+    step, n_steps, t, dt, t_prune, compute_first, actuation, applied, centres,
+    theta, sizes, tanh_inputs, sources, acc, collect, stats, mean, abs_mean, m2,
+):  # fmt: skip
+    """Run centralized-MLP robots from control step ``step`` (time ``t``) to ``n_steps``.
+
+    The loop of :func:`vsr_sim_pkg.episode.run_episode`: advance under ``actuation`` (copied into
+    ``applied``, what acted during the last step), sense into
+    ``obs``, record the centres (``centres[k, B, 2]`` after step k), then compute the next
+    actuation; while ``collect``, each forward pass adds its sources to the statistics
+    (``stats`` samples so far). It returns before computing an actuation at the first step with
+    t ≥ ``t_prune`` − slack (``t_prune < 0``: never) so that the caller can prune in Python;
+    ``compute_first`` starts with that computation. Returns ``(outcome, step, t, stats)``:
+    outcome :data:`RUN_DONE`, :data:`RUN_PRUNE_DUE`, or the flat index of a non-finite
+    actuation value (nothing was stepped).
+    """
+    centre = sensing[7]
+    if compute_first:
+        mlp_forward(theta, sizes, tanh_inputs, obs, sources, actuation, acc)
+        if collect:
+            stats += 1
+            welford_update(stats, sources, mean, abs_mean, m2)
+    while step < n_steps:
+        applied[:, :] = actuation
+        bad = physics.advance(state, seg, touched, applied, *model)
+        if bad >= 0:
+            return bad, step, t, stats
+        step += 1
+        t += dt
+        sense_observe(state, seg, touched, model, sensing, step, obs_index, obs)
+        for b in range(centre.shape[1]):
+            centres[step, b, 0] = centre[0, b]
+            centres[step, b, 1] = centre[1, b]
+        if t_prune >= 0.0 and t + T_SLACK_S >= t_prune:
+            return RUN_PRUNE_DUE, step, t, stats
+        mlp_forward(theta, sizes, tanh_inputs, obs, sources, actuation, acc)
+        if collect:
+            stats += 1
+            welford_update(stats, sources, mean, abs_mean, m2)
+    return RUN_DONE, step, t, stats

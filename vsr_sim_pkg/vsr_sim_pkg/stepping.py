@@ -1,0 +1,50 @@
+"""The sensing half of a control step in compiled code, shared by every episode loop.
+
+:class:`~vsr_sim_pkg.world.BatchWorld` steps its robots from Python one control step per call;
+a compiled episode loop (:mod:`vsr_controller_pkg.kernels`) steps them many steps per call, with
+the controller inside. Both call :func:`sense_observe` after ``physics.advance``, so both read
+the sensors, fill their ring buffers and gather the readings in exactly the same order: the
+two loops give the same bits by construction, not by keeping two copies in step.
+
+``model`` is the tuple of static arguments of ``physics.advance`` after the actuation (body and
+spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of sensing arrays
+(see :meth:`BatchWorld.kernel_arguments`).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from vsr_sim_pkg import (
+    jit_cache,  # noqa: F401  (first: where the kernels are cached)
+    physics,
+)
+
+#: Positions in the ``model`` tuple (the arguments of ``physics.advance`` after the actuation).
+M_MEMBER_BODY, M_MEMBER_OFFSET = 0, 1
+M_TX, M_TY, M_T_LO, M_T_HI, M_PHYS = 15, 16, 17, 18, 19
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
+    """Read the sensors after control step ``step`` and gather the readings into ``obs[B, n]``.
+
+    ``obs_index`` holds flat indices into the ``[voxel, slot]`` sensor table, in the centralized
+    input order; the moving-average ring buffers advance with ``step``.
+    """
+    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre = sensing
+    n_vel = vel_hist.shape[1]
+    n_touch = touch_hist.shape[1]
+    physics.sense(
+        state, seg, touched, model[M_MEMBER_BODY], model[M_MEMBER_OFFSET], voxel_sensors,
+        ray_dirs, vel_hist, step % n_vel, min(step + 1, n_vel),
+        touch_hist, step % n_touch, min(step + 1, n_touch),
+        model[M_TX], model[M_TY], model[M_T_LO], model[M_T_HI], model[M_PHYS],
+        table, corners, vcentre, centre,
+    )  # fmt: skip
+    n_slots = table.shape[1]
+    for i in range(obs_index.shape[0]):
+        v = obs_index[i] // n_slots
+        s = obs_index[i] % n_slots
+        for b in range(obs.shape[0]):
+            obs[b, i] = table[v, s, b]
