@@ -139,13 +139,47 @@ def test_what_the_compiled_loop_cannot_do_runs_step_by_step(options, switches) -
     _assert_same_run(*runs)
 
 
-def test_distributed_controllers_step_by_step() -> None:
-    """Not yet compiled: they must not claim the protocol (run_episode would call it)."""
-    m = parse_morphology("worm-5x1")
-    for arch in ("homo-distributed", "hetero-distributed"):
-        p = controller_params(arch, m, "uniform", 1, 2)
-        controller = build_controller(arch, m, "uniform", 1, 2, np.zeros(p))
-        assert not isinstance(controller, CompiledController)
+@pytest.mark.parametrize(
+    ("architecture", "sensors", "prune", "nc"),
+    [
+        ("homo-distributed", "uniform", "abs-signal-mean:0.5", 2),
+        ("homo-distributed", "uniform", None, 1),
+        ("hetero-distributed", "spined-touch-sighted", "signal-variance:0.4:neuron", 2),
+        ("hetero-distributed", "uniform", "random:0.5:layer", 0),
+    ],
+)
+def test_distributed_controllers_give_the_same_floats(architecture, sensors, prune, nc) -> None:
+    """Voxel networks in groups of one topology, the channels delayed one step."""
+    layout = parse_sensor_config(sensors, MORPHOLOGY)
+    p = controller_params(architecture, MORPHOLOGY, layout, 1, nc)
+    theta = np.random.default_rng(5).uniform(-1, 1, (len(SEEDS), p))
+    runs = []
+    for compiled in (False, True):
+        controller = build_controller(architecture, MORPHOLOGY, layout, 1, nc, theta,
+                                      prune=prune, t_prune_s=1.0, seed=SEEDS)  # fmt: skip
+        terrains = [build_terrain("hilly-1-10-rnd", seed=s) for s in SEEDS]
+        world = BatchWorld(MORPHOLOGY, layout, terrains)
+        runs.append((run_episode(world, controller, 3.0, compiled=compiled), controller, world))
+    (ra, ca, wa), (rb, cb, wb) = runs
+    np.testing.assert_array_equal(ra.centre, rb.centre)
+    np.testing.assert_array_equal(wa.state, wb.state)
+    np.testing.assert_array_equal(wa.actuation, wb.actuation)
+    np.testing.assert_array_equal(ca.signals, cb.signals)
+    for x, y in zip(ca.voxel_masks(), cb.voxel_masks(), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert ca.pruned_at_s == cb.pruned_at_s
+    if nc:
+        assert np.any(ca.signals != 0.0)
+
+
+def test_the_in_place_signal_update_runs_step_by_step() -> None:
+    layout = parse_sensor_config("uniform", MORPHOLOGY)
+    p = controller_params("homo-distributed", MORPHOLOGY, layout, 1, 2)
+    controller = build_controller("homo-distributed", MORPHOLOGY, layout, 1, 2, np.zeros(p),
+                                  signal_update="in-place")  # fmt: skip
+    world = BatchWorld(MORPHOLOGY, layout, [build_terrain("flat")])
+    world.reset()
+    assert controller.run_compiled(world, 5, np.zeros((6, 1, 2))) is False
 
 
 @pytest.mark.parametrize("threads", [2, 3])

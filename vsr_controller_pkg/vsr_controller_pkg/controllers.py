@@ -377,6 +377,69 @@ class NeuralController:
     def _net_kwargs(self, switches: dict[str, Any]) -> dict[str, Any]:
         return {"t_prune_s": None, **switches}
 
+    # ----------------------------------------------------------------- compiled episode
+    def _kernel_plan(self) -> tuple[np.ndarray, np.ndarray, tuple] | None:
+        """``(signals, comm_index, groups)`` as :func:`.kernels.control` takes them (one group
+        per network of :attr:`networks`), or None where the compiled loop does not apply."""
+        raise NotImplementedError
+
+    def run_compiled(self, world: Any, n_steps: int, centres: np.ndarray) -> bool:
+        """Run the episode of :func:`vsr_sim_pkg.episode.run_episode` in compiled code.
+
+        ``world`` is a freshly reset :class:`~vsr_sim_pkg.world.BatchWorld` of this controller's
+        robots; the loop (:func:`.kernels.episode_run`) steps it to ``n_steps`` with this
+        controller inside and writes the centres after every step into ``centres[k]``. Pruning
+        happens here in Python, at the same step as in the step-by-step path, between two calls.
+        Returns False, having done nothing, where the compiled loop does not apply (every step
+        re-pruned, sensor noise drawn in Python, the in-place signal update).
+        """
+        plan = self._kernel_plan()
+        if (
+            plan is None
+            or self._reprune
+            or not world.noiseless
+            or world.n_robots != self.batch_size
+        ):
+            return False
+        signals, comm_index, groups = plan
+        state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
+        scratch = [
+            (np.zeros((net.batch_size, net.sizes[0])), np.zeros((net.batch_size, net.sizes[-1])))
+            for net in self._nets
+        ]
+        tanh_inputs = self._nets[0].mlp.tanh_inputs
+        actuation = np.zeros((self.batch_size, self.n_voxels))
+        applied = world.actuation.copy()
+        step, t, compute_first = int(world.steps), float(world.t), False
+        while True:
+            stats = [net.source_statistics for net in self._nets]
+            collect = all(st is not None for st in stats)
+            nets = tuple(
+                (*net.mlp.kernel_arguments, x, out,
+                 *((st.mean, st.abs_mean, st.m2) if collect else (_NO_STATS,) * 3))
+                for net, (x, out), st in zip(self._nets, scratch, stats, strict=True)
+            )  # fmt: skip
+            outcome, step, t, observed = kernels.episode_run(
+                state, seg, touched, model, sensing, obs_index, obs,
+                step, n_steps, t, CONTROL_DT_S, self.t_prune_s if self._schedule_pending else -1.0,
+                compute_first, actuation, applied, centres,
+                signals, comm_index, groups, nets, tanh_inputs, collect,
+                stats[0].n if collect else 0,
+            )  # fmt: skip
+            if collect:
+                for st in stats:
+                    st.n = int(observed)
+            world.kernel_stepped(step, applied)
+            if outcome == kernels.RUN_DONE:
+                return True
+            if outcome >= 0:
+                raise VsrInputError(
+                    f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite "
+                    "numbers in [-1, 1]"
+                )
+            self._scheduled_prune(t)
+            compute_first = True
+
 
 class CentralizedController(NeuralController):
     """One MLP per robot from all readings to all actuations (paper §3.2.1, Figure 2)."""
@@ -409,46 +472,14 @@ class CentralizedController(NeuralController):
     def _compute(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         return self.net.step(readings, t_s)
 
-    def run_compiled(self, world: Any, n_steps: int, centres: np.ndarray) -> bool:
-        """Run the episode of :func:`vsr_sim_pkg.episode.run_episode` in compiled code.
-
-        ``world`` is a freshly reset :class:`~vsr_sim_pkg.world.BatchWorld` of this controller's
-        robots; the loop (:func:`.kernels.centralized_run`) steps it to ``n_steps`` with this
-        controller inside and writes the centres after every step into ``centres[k]``. Pruning
-        happens here in Python, at the same step as in the step-by-step path, between two calls.
-        Returns False, having done nothing, where the compiled loop does not apply (every
-        pruning step re-pruned, sensor noise drawn in Python).
-        """
-        net = self.net
-        if net.reprune_every_step or not world.noiseless or world.n_robots != self.batch_size:
-            return False
-        state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
-        theta, sizes, tanh_inputs, sources, acc = net.mlp.kernel_arguments
-        actuation = np.zeros((self.batch_size, self.n_voxels))
-        applied = world.actuation.copy()
-        step, t, compute_first = int(world.steps), float(world.t), False
-        while True:
-            stats = net.source_statistics
-            arrays = (stats.mean, stats.abs_mean, stats.m2) if stats else (_NO_STATS,) * 3
-            t_prune = self.t_prune_s if self._schedule_pending else -1.0
-            outcome, step, t, observed = kernels.centralized_run(
-                state, seg, touched, model, sensing, obs_index, obs,
-                step, n_steps, t, CONTROL_DT_S, t_prune, compute_first, actuation, applied, centres,
-                theta, sizes, tanh_inputs, sources, acc, stats is not None,
-                stats.n if stats else 0, *arrays,
-            )  # fmt: skip
-            if stats is not None:
-                stats.n = int(observed)
-            world.kernel_stepped(step, applied)
-            if outcome == kernels.RUN_DONE:
-                return True
-            if outcome >= 0:
-                raise VsrInputError(
-                    f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite "
-                    "numbers in [-1, 1]"
-                )
-            self._scheduled_prune(t)
-            compute_first = True
+    def _kernel_plan(self) -> tuple[np.ndarray, np.ndarray, tuple] | None:
+        n = self.sensors.n_readings
+        group = (
+            np.arange(n, dtype=np.int64)[None, :],
+            np.arange(self.n_voxels, dtype=np.int64)[None, :],
+            np.zeros(1, dtype=np.int64),
+        )
+        return np.zeros((self.batch_size, 0)), np.zeros((1, 0), dtype=np.int64), (group,)
 
     @property
     def masks(self) -> np.ndarray:
@@ -596,6 +627,12 @@ class DistributedController(NeuralController):
                     y = g.net.forward(x.reshape(b * len(g.voxels), -1))
                     work[:, g.voxels[sel]] = y.reshape(b, len(g.voxels), -1)[:, sel, 1:]
         return [x.reshape(b * len(g.voxels), -1) for g, x in zip(self._groups, final, strict=True)]
+
+    def _kernel_plan(self) -> tuple[np.ndarray, np.ndarray, tuple] | None:
+        if len(self._level_rows) > 1:  # the in-place update runs step by step
+            return None
+        groups = tuple((g.readings, g.voxels[:, None].copy(), g.voxels) for g in self._groups)
+        return self._signals.reshape(self.batch_size, -1), self._comm_index, groups
 
     def _compute(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         if len(self._level_rows) > 1:

@@ -4,7 +4,7 @@ in-process episode loop with the controller inside.
 One forward pass and one statistics update exist, here, and every path runs them: the Python
 step-by-step controllers (:class:`~vsr_controller_pkg.mlp.MLP`,
 :class:`~vsr_controller_pkg.pruning.RunningStats`, hence the ROS controller nodes) call them once
-per step, and :func:`centralized_run` calls them inside its loop, many steps per call. The floats
+per step, and :func:`episode_run` calls them inside its loop, many steps per call. The floats
 of both paths are therefore the same by construction; ``tests/test_compiled_episode.py`` checks
 it bit for bit on whole episodes anyway.
 
@@ -35,7 +35,7 @@ from vsr_sim_pkg.stepping import sense_observe
 
 #: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
 T_SLACK_S = 1e-9
-#: :func:`centralized_run`'s outcomes (a value >= 0 is the flat index of a bad actuation).
+#: :func:`episode_run`'s outcomes (a value >= 0 is the flat index of a bad actuation).
 RUN_DONE = -1
 RUN_PRUNE_DUE = -2
 
@@ -100,29 +100,73 @@ def welford_update(n, x, mean, abs_mean, m2):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def centralized_run(
+def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect, stats):
+    """One control step of any of the paper's controllers, as groups of same-topology networks.
+
+    Group g (``groups[g]`` = ``(readings, act_map, comm_voxel)``, ``nets[g]`` = ``(theta,
+    sizes, sources, acc, x, out, mean, abs_mean, m2)``) has ``V_g`` networks per robot, rows
+    ``b·V_g + j``. Network j reads the readings ``obs[b, readings[j]]`` and then, from the flat
+    signals ``signals[b, (V+1)·w]`` (w = 4·n_c values per voxel), ``comm_index[comm_voxel[j]]``;
+    its outputs are ``len(act_map[j])`` actuations (to voxels ``act_map[j]``) and then w signals
+    of voxel ``comm_voxel[j]``. Centralized: one group, one network per robot reading everything
+    and actuating every voxel, w = 0. Distributed: a network per voxel. Every input is gathered
+    before any signal is written (the one-step delay). Returns the statistics' sample count.
+    """
+    n_robots = obs.shape[0]
+    width = comm_index.shape[1]
+    for g in range(len(nets)):
+        readings, act_map, comm_voxel = groups[g]
+        theta, sizes, sources, acc, x, out, mean, abs_mean, m2 = nets[g]
+        n_v = readings.shape[0]
+        n_r = readings.shape[1]
+        for b in range(n_robots):
+            for j in range(n_v):
+                row = b * n_v + j
+                for k in range(n_r):
+                    x[row, k] = obs[b, readings[j, k]]
+                v = comm_voxel[j]
+                for k in range(width):
+                    x[row, n_r + k] = signals[b, comm_index[v, k]]
+        mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc)
+        if collect:
+            welford_update(stats + 1, sources, mean, abs_mean, m2)
+    for g in range(len(nets)):
+        readings, act_map, comm_voxel = groups[g]
+        out = nets[g][5]
+        n_v = act_map.shape[0]
+        n_a = act_map.shape[1]
+        for b in range(n_robots):
+            for j in range(n_v):
+                row = b * n_v + j
+                for k in range(n_a):
+                    actuation[b, act_map[j, k]] = out[row, k]
+                base = comm_voxel[j] * width
+                for k in range(width):
+                    signals[b, base + k] = out[row, n_a + k]
+    return stats + 1 if collect else stats
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def episode_run(
     state, seg, touched, model, sensing, obs_index, obs,
     step, n_steps, t, dt, t_prune, compute_first, actuation, applied, centres,
-    theta, sizes, tanh_inputs, sources, acc, collect, stats, mean, abs_mean, m2,
+    signals, comm_index, groups, nets, tanh_inputs, collect, stats,
 ):  # fmt: skip
-    """Run centralized-MLP robots from control step ``step`` (time ``t``) to ``n_steps``.
+    """Run robots from control step ``step`` (time ``t``) to ``n_steps`` under a controller.
 
     The loop of :func:`vsr_sim_pkg.episode.run_episode`: advance under ``actuation`` (copied into
-    ``applied``, what acted during the last step), sense into
-    ``obs``, record the centres (``centres[k, B, 2]`` after step k), then compute the next
-    actuation; while ``collect``, each forward pass adds its sources to the statistics
-    (``stats`` samples so far). It returns before computing an actuation at the first step with
-    t ≥ ``t_prune`` − slack (``t_prune < 0``: never) so that the caller can prune in Python;
-    ``compute_first`` starts with that computation. Returns ``(outcome, step, t, stats)``:
-    outcome :data:`RUN_DONE`, :data:`RUN_PRUNE_DUE`, or the flat index of a non-finite
-    actuation value (nothing was stepped).
+    ``applied``, what acted during the last step), sense into ``obs``, record the centres
+    (``centres[k, B, 2]`` after step k), then compute the next actuation with :func:`control`
+    (while ``collect``, adding each step's sources to the statistics, ``stats`` samples so far).
+    It returns before computing an actuation at the first step with t ≥ ``t_prune`` − slack
+    (``t_prune < 0``: never) so that the caller can prune in Python; ``compute_first`` starts
+    with that computation. Returns ``(outcome, step, t, stats)``: outcome :data:`RUN_DONE`,
+    :data:`RUN_PRUNE_DUE`, or the flat index of a non-finite actuation value (not stepped).
     """
     centre = sensing[7]
     if compute_first:
-        mlp_forward(theta, sizes, tanh_inputs, obs, sources, actuation, acc)
-        if collect:
-            stats += 1
-            welford_update(stats, sources, mean, abs_mean, m2)
+        stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
+                        stats)  # fmt: skip
     while step < n_steps:
         applied[:, :] = actuation
         bad = physics.advance(state, seg, touched, applied, *model)
@@ -136,8 +180,6 @@ def centralized_run(
             centres[step, b, 1] = centre[1, b]
         if t_prune >= 0.0 and t + T_SLACK_S >= t_prune:
             return RUN_PRUNE_DUE, step, t, stats
-        mlp_forward(theta, sizes, tanh_inputs, obs, sources, actuation, acc)
-        if collect:
-            stats += 1
-            welford_update(stats, sources, mean, abs_mean, m2)
+        stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
+                        stats)  # fmt: skip
     return RUN_DONE, step, t, stats

@@ -184,11 +184,11 @@ class MLP:
         self._theta[...] = th.T
 
     @property
-    def kernel_arguments(self) -> tuple[np.ndarray, np.ndarray, bool, np.ndarray, np.ndarray]:
-        """``(theta, sizes, tanh_inputs, sources, acc)`` as :func:`.kernels.mlp_forward` takes
-        them (the network's own arrays: a compiled loop that runs it updates
+    def kernel_arguments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(theta, sizes, sources, acc)`` as :func:`.kernels.mlp_forward` takes them, with
+        :attr:`tanh_inputs` (the network's own arrays: a compiled loop that runs it updates
         :attr:`source_table`, and sees a new θ installed by :meth:`set_theta`)."""
-        return self._theta, self._sizes, self.tanh_inputs, self.source_table, self._acc
+        return self._theta, self._sizes, self.source_table, self._acc
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Outputs ``[B, n_out]`` in (−1, 1) for inputs ``[B, n_in]``; fills :attr:`sources`."""
