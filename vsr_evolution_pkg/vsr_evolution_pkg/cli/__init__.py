@@ -112,8 +112,38 @@ def _default_ament_prefix() -> None:
         os.environ["AMENT_PREFIX_PATH"] = sys.prefix
 
 
+def _start_up_quickly() -> None:
+    """Process settings that make a short command start (and the machine stay) fast.
+
+    * Garbage collection: importing numba creates some 10⁵ container objects, and the default
+      thresholds run a full collection over them again and again while they load (a fifth of a
+      cold ``vsr simulate``, measured with perf). The generation-0 threshold is raised; nothing
+      in the hot loops makes reference cycles.
+    * BLAS threads: numpy's and scipy's OpenBLAS each start a spinning thread pool, yet nothing
+      here does large linear algebra; the episodes have their own threads (``--threads``). One
+      BLAS thread unless the user chose otherwise (must happen before numpy loads).
+    """
+    import gc
+    import os
+
+    gc.set_threshold(50_000, 20, 100)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def _exit_quickly() -> None:
+    """Spare the interpreter's last garbage collection over numba's objects (0.3 s of a 1.7 s
+    cold ``vsr simulate``, measured): everything alive when the command has returned is frozen
+    out of it. The command has closed what it wrote by then (every writer is a context
+    manager), and objects are still deallocated when the modules are torn down; only garbage in
+    reference cycles is left to the process's end."""
+    import gc
+
+    gc.freeze()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vsr`` console script; returns the exit code."""
+    _start_up_quickly()
     from vsr_sim_pkg.errors import VsrInputError
     from vsr_sim_pkg.processes import sigterm_interrupts
 
@@ -127,6 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         with sigterm_interrupts():  # SIGTERM unwinds like Ctrl-C: what was started is stopped
             code = func(args)
         sys.stdout.flush()
+        _exit_quickly()
         return int(code or 0)
     except VsrInputError as exc:
         return _fail(str(exc))
