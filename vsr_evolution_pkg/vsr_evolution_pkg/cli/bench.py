@@ -59,6 +59,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--threads", type=positive_int, default=1,
         help="threads stepping slices of the population (default: 1, one core)",
     )  # fmt: skip
+    evolve.add_argument(
+        "--no-campaigns", action="store_true",
+        help="skip the projected CPU-hours of the paper-scale campaigns (rq1, rq1-worm, rq2, "
+        "rq3: one timed generation per distinct run configuration, on 10 s episodes)",
+    )  # fmt: skip
     add_json_argument(evolve)
     evolve.set_defaults(func=run)
     ros = targets.add_parser(
@@ -140,14 +145,25 @@ def run_evolve(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
     result = evolution_throughput(generations=args.generations, threads=args.threads)
+    projection = None
+    if not args.no_campaigns:
+        from vsr_evolution_pkg.workflows.benchmarks import campaign_projection
+
+        projection = campaign_projection(threads=args.threads)
     if args.json:
-        print_json(result.as_dict())
+        print_json(result.as_dict() | ({"campaigns": projection} if projection else {}))
     else:
         print(
             f"one generation ({result.n_pop} robots x {result.duration_s:g} s, centralized "
             f"{result.layers} hidden layer, {result.prune}): {result.generation_s:.2f} s; "
             f"projected {result.n_gen}-generation run: {result.projected_run_s / 60:.1f} min"
         )
+        if projection is not None:
+            print(f"paper-scale campaigns ({projection['configurations']} run configurations "
+                  f"timed; wall on {projection['cores']} cores):")  # fmt: skip
+            for name, c in projection["campaigns"].items():
+                print(f"  {name:9s} {c['runs']:5d} runs  {c['cpu_h']:8.1f} CPU-hours  "
+                      f"{c['wall_h']:7.1f} h wall")  # fmt: skip
     return 0
 
 

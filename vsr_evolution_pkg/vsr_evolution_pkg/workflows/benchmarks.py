@@ -11,6 +11,7 @@ the project, alternately with this one, and gives the ratios.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -254,6 +255,60 @@ def evolution_throughput(
         layers=layers,
         threads=threads,
     )
+
+
+#: The paper-scale campaigns whose cost ``vsr bench evolve`` projects.
+PROJECTED_CAMPAIGNS = ("rq1", "rq1-worm", "rq2", "rq3")
+
+
+def campaign_projection(
+    *, threads: int = 1, probe_s: float = 10.0, campaigns: tuple[str, ...] = PROJECTED_CAMPAIGNS
+) -> dict:
+    """Projected CPU-hours of each paper-scale campaign, from measured generations.
+
+    Every distinct run configuration of the campaigns (architecture, morphology, sensors,
+    layers) is timed once: one generation of its population (random θ, the run's pruning at
+    t_p) on episodes of ``probe_s`` s, in CPU seconds of this process (all threads), scaled to
+    the run's episode by the number of control steps. A run costs ``(generations + 1)`` such
+    generations; a campaign the sum of its runs. ``wall_h``: on this machine's cores, all busy.
+    """
+    from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator, available_cores
+    from vsr_evolution_pkg.experiments.campaigns import CAMPAIGNS
+    from vsr_evolution_pkg.experiments.specs import SCALES
+    from vsr_sim_pkg.world import control_steps
+
+    scale = SCALES["paper"]
+    cpu_s: dict[tuple, float] = {}
+    out: dict = {"probe_episode_s": probe_s, "cores": available_cores(), "campaigns": {}}
+    for name in campaigns:
+        total = 0.0
+        runs = CAMPAIGNS[name].runs(scale)
+        for run in runs:
+            config = run.config(scale)
+            spec = config.episode
+            # pruning or not (the criterion and rate barely change the cost of a step)
+            key = (spec.controller, spec.morphology, spec.sensors, spec.layers, spec.prune is None)
+            if key not in cpu_s:
+                probe = dataclasses.replace(spec, duration_s=probe_s,
+                                            t_start_s=min(spec.t_start_s, probe_s / 2),
+                                            t_prune_s=min(spec.t_prune_s, probe_s / 2))  # fmt: skip
+                evaluator = PopulationEvaluator(probe, threads=threads)
+                thetas = np.random.default_rng(0).uniform(
+                    -1, 1, (config.es.n_pop, evaluator.n_params)
+                )
+                evaluator.evaluate(thetas[:1], [0])  # kernels loaded, not timed
+                start = time.process_time()
+                evaluator.evaluate(thetas, list(range(config.es.n_pop)))
+                scale_up = control_steps(spec.duration_s) / control_steps(probe_s)
+                cpu_s[key] = (time.process_time() - start) * scale_up
+            total += (config.generations + 1) * cpu_s[key]
+        out["campaigns"][name] = {
+            "runs": len(runs),
+            "cpu_h": round(total / 3600, 2),
+            "wall_h": round(total / 3600 / out["cores"], 2),
+        }
+    out["configurations"] = len(cpu_s)
+    return out
 
 
 # ------------------------------------------------------------------------------ ROS graph
