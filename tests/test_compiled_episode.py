@@ -201,3 +201,22 @@ def test_bad_thread_counts_are_refused(threads) -> None:
     spec = EpisodeSpec(controller="centralized")
     with pytest.raises(VsrInputError, match="bad threads"):
         PopulationEvaluator(spec, threads=threads)
+
+
+@pytest.mark.parametrize("controller", ["constant:0.5", "sinusoid:1.5:0.7"])
+def test_open_loop_controllers_give_the_same_floats(controller: str) -> None:
+    """Their actuation is computed before the episode, by the same calls, then stepped."""
+    from vsr_controller_pkg.open_loop import parse_open_loop
+
+    runs = []
+    for compiled in (False, True):
+        terrains = [build_terrain("hilly-1-10-rnd", seed=s) for s in SEEDS]
+        world = BatchWorld(MORPHOLOGY, SENSORS, terrains)
+        ctrl = parse_open_loop(controller, MORPHOLOGY)
+        assert isinstance(ctrl, CompiledController)
+        runs.append((run_episode(world, ctrl, 3.0, compiled=compiled), world))
+    (ra, wa), (rb, wb) = runs
+    np.testing.assert_array_equal(ra.centre, rb.centre)
+    np.testing.assert_array_equal(wa.state, wb.state)
+    np.testing.assert_array_equal(wa.actuation, wb.actuation)
+    np.testing.assert_array_equal(wa.observations(), wb.observations())

@@ -61,6 +61,10 @@ def test_kernels_are_cached_under_the_environment_root() -> None:
     ["simulate", "--controller", "hetero-distributed", "--duration", "1", "--record",
      "{tmp}/rec.npz"],
     ["simulate", "--controller", "homo-distributed", "--layers", "0", "--duration", "1"],
+    ["simulate", "--controller", "hetero-distributed", "--prune", "random:0.5", "--t-prune",
+     "0.5", "--duration", "1"],
+    ["simulate", "--controller", "centralized", "--duration", "1", "--ensemble", "3",
+     "--threads", "2"],
     ["evolve", "--controller", "centralized", "--pop", "4", "--gens", "1", "--duration", "1",
      "--t-start", "0.5", "--prune", "weight:0.5", "--t-prune", "0.5", "--out", "{tmp}/run"],
 ])  # fmt: skip

@@ -57,7 +57,7 @@ setup(
     python_requires=">=3.11",
     entry_points={
         "console_scripts": [
-            "vsr = vsr_evolution_pkg.cli:main",
+            "vsr = vsr_evolution_pkg.cli:console_main",
             "evolution_node = vsr_evolution_pkg.graph.evolution_node:main",
         ]
     },

@@ -26,12 +26,9 @@ from __future__ import annotations
 
 from numba import njit
 
-from vsr_sim_pkg import (
-    jit_cache,  # noqa: F401  (first: where the kernels are cached)
-    physics,
-)
+from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
 from vsr_sim_pkg.numerics import tanh
-from vsr_sim_pkg.stepping import sense_observe
+from vsr_sim_pkg.stepping import advance_and_sense
 
 #: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
 T_SLACK_S = 1e-9
@@ -163,21 +160,17 @@ def episode_run(
     with that computation. Returns ``(outcome, step, t, stats)``: outcome :data:`RUN_DONE`,
     :data:`RUN_PRUNE_DUE`, or the flat index of a non-finite actuation value (not stepped).
     """
-    centre = sensing[7]
     if compute_first:
         stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
                         stats)  # fmt: skip
     while step < n_steps:
         applied[:, :] = actuation
-        bad = physics.advance(state, seg, touched, applied, *model)
+        bad = advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step,
+                                applied, centres)  # fmt: skip
         if bad >= 0:
             return bad, step, t, stats
         step += 1
         t += dt
-        sense_observe(state, seg, touched, model, sensing, step, obs_index, obs)
-        for b in range(centre.shape[1]):
-            centres[step, b, 0] = centre[0, b]
-            centres[step, b, 1] = centre[1, b]
         if t_prune >= 0.0 and t + T_SLACK_S >= t_prune:
             return RUN_PRUNE_DUE, step, t, stats
         stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,

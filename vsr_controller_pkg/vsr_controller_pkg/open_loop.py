@@ -3,7 +3,9 @@
 They ignore the sensors, so they are the baseline for the physics checks (docs/simulator.md §9 uses
 constant f on every voxel) and for timing the simulator without a neural network. Both follow
 the controller protocol of :mod:`vsr_sim_pkg.episode`: called with the time and the readings
-``[B, n_readings]``, they return the actuation ``[B, n_voxels]`` for the next step.
+``[B, n_readings]``, they return the actuation ``[B, n_voxels]`` for the next step. Since they
+never read the sensors, a whole episode's actuation can be computed before it starts, by the very
+same calls, and the episode then runs in one compiled call (:meth:`OpenLoop.run_compiled`).
 """
 
 from __future__ import annotations
@@ -15,12 +17,47 @@ import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology
+from vsr_sim_pkg.stepping import scheduled_run
+from vsr_sim_pkg.world import BatchWorld, control_time
 
 _ALLOWED = "constant:F (F in [-1, 1]) or sinusoid:FREQ:PHASE_PER_COLUMN"
 
 
+class OpenLoop:
+    """What the open-loop controllers share: the compiled episode of :mod:`vsr_sim_pkg.episode`.
+
+    The actuation the controller returns after every step k = 1 … n − 1 (at t_k, with no
+    readings) is computed first, then :func:`vsr_sim_pkg.stepping.scheduled_run` steps the
+    world under it: the same floats as the step-by-step loop, without a Python call per step.
+    """
+
+    def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def run_compiled(self, world: BatchWorld, n_steps: int, centres: np.ndarray) -> bool:
+        """Step the freshly reset ``world`` to ``n_steps``, the centres into ``centres[k]``."""
+        if not world.noiseless:  # the step-by-step loop draws the noise (unused but drawn)
+            return False
+        shape = (world.n_robots, world.model.n_voxels)
+        schedule = np.zeros((n_steps, *shape))
+        no_readings = np.empty((world.n_robots, 0))
+        for k in range(1, n_steps):
+            schedule[k] = self(control_time(k), no_readings)
+        applied = np.zeros(shape)
+        state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
+        outcome, step = scheduled_run(state, seg, touched, model, sensing, obs_index, obs,
+                                      world.steps, n_steps, schedule, applied, centres)  # fmt: skip
+        world.kernel_stepped(step, applied)
+        if outcome >= 0:
+            raise VsrInputError(
+                f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite numbers "
+                "in [-1, 1]"
+            )
+        return True
+
+
 @dataclass(frozen=True)
-class ConstantController:
+class ConstantController(OpenLoop):
     """The same actuation ``f`` on every voxel (+1 contracts, -1 expands)."""
 
     value: float
@@ -31,7 +68,7 @@ class ConstantController:
 
 
 @dataclass(frozen=True)
-class SinusoidController:
+class SinusoidController(OpenLoop):
     """Voxel in grid column x gets sin(2π·freq·t − phase·x): a wave travelling along the body."""
 
     freq_hz: float

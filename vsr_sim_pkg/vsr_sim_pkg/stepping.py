@@ -1,4 +1,4 @@
-"""The sensing half of a control step in compiled code, shared by every episode loop.
+"""A control step's compiled parts, shared by every episode loop; the open-loop episode loop.
 
 :class:`~vsr_sim_pkg.world.BatchWorld` steps its robots from Python one control step per call;
 a compiled episode loop (:mod:`vsr_controller_pkg.kernels`) steps them many steps per call, with
@@ -8,7 +8,9 @@ two loops give the same bits by construction, not by keeping two copies in step.
 
 ``model`` is the tuple of static arguments of ``physics.advance`` after the actuation (body and
 spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of sensing arrays
-(see :meth:`BatchWorld.kernel_arguments`).
+(see :meth:`BatchWorld.kernel_arguments`). :func:`advance_and_sense` is one whole step as every
+compiled loop takes it; :func:`scheduled_run` runs an episode under an actuation schedule fixed in
+advance (the open-loop controllers, which never read the sensors).
 """
 
 from __future__ import annotations
@@ -48,3 +50,36 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
         s = obs_index[i] % n_slots
         for b in range(obs.shape[0]):
             obs[b, i] = table[v, s, b]
+
+
+@njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step, applied, centres):
+    """Control step ``step + 1`` under ``applied``: physics, sensing, the robots' centres into
+    ``centres[step + 1]``. Returns -1, or the flat index of a non-finite actuation (not stepped)."""
+    bad = physics.advance(state, seg, touched, applied, *model)
+    if bad >= 0:
+        return bad
+    sense_observe(state, seg, touched, model, sensing, step + 1, obs_index, obs)
+    centre = sensing[7]
+    for b in range(centre.shape[1]):
+        centres[step + 1, b, 0] = centre[0, b]
+        centres[step + 1, b, 1] = centre[1, b]
+    return -1
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_steps, schedule,
+                  applied, centres):  # fmt: skip
+    """Step from control step ``step`` to ``n_steps``, ``schedule[k]`` acting during step k + 1.
+
+    Returns ``(outcome, step)``: -1 when done, else the flat index of a non-finite actuation in
+    ``applied`` (that step not taken).
+    """
+    while step < n_steps:
+        applied[:, :] = schedule[step]
+        bad = advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step,
+                                applied, centres)  # fmt: skip
+        if bad >= 0:
+            return bad, step
+        step += 1
+    return -1, step

@@ -131,6 +131,7 @@ class BatchWorld:
         terrains: Sequence[Terrain],
         options: SimOptions | None = None,
         params: VoxelParams | None = None,
+        start_shifts_m: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         if len(terrains) < 1:
             raise VsrInputError("a world needs at least one terrain (one per robot)")
@@ -145,6 +146,18 @@ class BatchWorld:
         self.options = options or SimOptions()
         self.model: RobotModel = build_robot_model(morphology, params)
         self.n_robots = len(self.terrains)
+        shifts = (
+            np.zeros(self.n_robots)
+            if start_shifts_m is None
+            else np.array(start_shifts_m, dtype=np.float64)
+        )
+        if shifts.shape != (self.n_robots,) or not np.all(np.isfinite(shifts)):
+            raise VsrInputError(
+                f"start shifts must be {self.n_robots} finite numbers of metres (one per robot): "
+                f"got shape {list(shifts.shape)}"
+            )
+        #: Per robot, metres added to the placement x (ensembles of perturbed starts).
+        self.start_shifts_m = shifts
         self._build_terrain_arrays()
         self._phys = self._pack_params()
         m = self.model
@@ -222,12 +235,12 @@ class BatchWorld:
         self.state = np.zeros((physics.N_STATE, nb, B))
         self.state[physics.S_COS] = 1.0
         vox = np.array(self.morphology.voxels, dtype=np.float64)
-        cx = (vox[:, 0] + 0.5) * side + self.options.placement_x_m
         for b, terrain in enumerate(self.terrains):
-            ground = terrain.height_at(cx)
+            x0 = self.options.placement_x_m + self.start_shifts_m[b]
+            ground = terrain.height_at((vox[:, 0] + 0.5) * side + x0)
             # lift so that the smallest (voxel bottom - ground under its centre) is the gap
             dy = self.options.placement_gap_m - np.min(vox[:, 1] * side - ground)
-            self.state[physics.S_PX, :, b] = m.body_rest_pos[:, 0] + self.options.placement_x_m
+            self.state[physics.S_PX, :, b] = m.body_rest_pos[:, 0] + x0
             self.state[physics.S_PY, :, b] = m.body_rest_pos[:, 1] + dy
         self.seg = np.empty((nm, B), dtype=np.int64)
         member_x = self.state[physics.S_PX][m.member_body] + m.member_offset[:, 0, None]

@@ -141,9 +141,17 @@ def _exit_quickly() -> None:
     gc.freeze()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``vsr`` console script; returns the exit code."""
+def console_main() -> int:
+    """The ``vsr`` console script: :func:`main` in a process of its own, started and ended
+    quickly (process-wide settings, so not in :func:`main`, which tests and tools call)."""
     _start_up_quickly()
+    code = main()
+    _exit_quickly()
+    return code
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``vsr`` command line ``argv`` (default: ``sys.argv[1:]``); the exit code."""
     from vsr_sim_pkg.errors import VsrInputError
     from vsr_sim_pkg.processes import sigterm_interrupts
 
@@ -157,7 +165,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         with sigterm_interrupts():  # SIGTERM unwinds like Ctrl-C: what was started is stopped
             code = func(args)
         sys.stdout.flush()
-        _exit_quickly()
         return int(code or 0)
     except VsrInputError as exc:
         return _fail(str(exc))
@@ -180,4 +187,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
-__all__ = ["PROG", "SUBCOMMANDS", "build_parser", "main"]
+__all__ = ["PROG", "SUBCOMMANDS", "build_parser", "console_main", "main"]

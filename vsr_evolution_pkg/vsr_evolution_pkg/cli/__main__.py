@@ -2,7 +2,7 @@
 
 import sys
 
-from vsr_evolution_pkg.cli import main
+from vsr_evolution_pkg.cli import console_main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

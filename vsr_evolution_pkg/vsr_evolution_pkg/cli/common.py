@@ -89,6 +89,15 @@ def non_negative_float(text: str) -> float:
     return float(value)
 
 
+def times_list(text: str) -> tuple[float, ...]:
+    """Comma-separated times in seconds, e.g. ``5,10,20``."""
+    parts = [p.strip() for p in text.split(",")]
+    if not parts or any(not p for p in parts):
+        raise argparse.ArgumentTypeError(f"expected times such as 5,10,20, got {text!r}")
+    values = tuple(non_negative_float(p) for p in parts)
+    return values
+
+
 def positive_int(text: str) -> int:
     value = _number(text, int)
     if value <= 0:

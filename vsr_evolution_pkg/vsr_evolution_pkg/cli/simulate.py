@@ -4,7 +4,14 @@ from __future__ import annotations
 
 import argparse
 
-from vsr_evolution_pkg.cli.common import add_episode_arguments, add_json_argument, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_episode_arguments,
+    add_json_argument,
+    non_negative_float,
+    positive_int,
+    print_json,
+    times_list,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,13 +24,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "homo-distributed, hetero-distributed) also report their parameters and their active "
         "connections and multiply-adds per step against the dense network; with --prune, "
         "v_x before pruning (over [5 s, t_p], or [0, t_p] when t_p <= 5 s) and after (over "
-        "[t_p, t_f]).",
+        "[t_p, t_f]). With --ensemble N the episode runs N times, the start shifted by "
+        "k*--perturb (k = 1..N), as one batch, and the distribution (mean, sample sd, min, max) "
+        "of v_x and of the centre at --at times is reported: trajectories are chaotic, so this "
+        "is how runs and simulators compare.",
     )
     add_episode_arguments(parser)
     parser.set_defaults(controller="sinusoid:1.0:0.5")
     parser.add_argument(
         "--substeps", type=int, default=None, metavar="N",
         help="physics substeps per 1/60 s control step (default: the simulator's, 2)",
+    )  # fmt: skip
+    ensemble = parser.add_argument_group("ensemble")
+    ensemble.add_argument(
+        "--ensemble", type=positive_int, default=None, metavar="N",
+        help="run N perturbed starts as one batch and report their distribution",
+    )  # fmt: skip
+    ensemble.add_argument(
+        "--perturb", type=non_negative_float, default=1e-7, metavar="METRES",
+        help="start shift between two runs of the ensemble (default: %(default)g m)",
+    )  # fmt: skip
+    ensemble.add_argument(
+        "--at", type=times_list, default=None, metavar="T[,T...]",
+        help="times (s) of the reported centres (default: those of 1, 2, 5, 10 within the "
+        "episode, else its end)",
+    )  # fmt: skip
+    ensemble.add_argument(
+        "--threads", type=positive_int, default=None, metavar="N",
+        help="threads stepping slices of the ensemble (default: every available core)",
     )  # fmt: skip
     add_json_argument(parser)
     parser.set_defaults(func=run)
@@ -32,8 +60,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.cli.common import episode_from_args
     from vsr_evolution_pkg.evolution.episodes import run_single_episode
+    from vsr_sim_pkg.errors import VsrInputError
 
     spec = episode_from_args(args)
+    if args.ensemble is not None:
+        return _run_ensemble(args, spec)
+    if args.threads is not None:
+        raise VsrInputError("--threads goes with --ensemble (one run is one robot)")
     summary = run_single_episode(spec)
     if args.json:
         print_json(summary)
@@ -59,4 +92,33 @@ def run(args: argparse.Namespace) -> int:
                 f"[{summary['vx_pre_window'][0]:g}, {summary['vx_pre_window'][1]:g}] s, after = "
                 f"{'n/a' if post is None else f'{post:.4f}'} m/s"
             )
+    return 0
+
+
+def _stat(d: dict, unit: str = "") -> str:
+    if d["mean"] is None:
+        return "n/a"
+    sd = "n/a" if d["sd"] is None else f"{d['sd']:.4f}"
+    return f"{d['mean']:.4f} ± {sd}{unit} [{d['min']:.4f}, {d['max']:.4f}]"
+
+
+def _run_ensemble(args: argparse.Namespace, spec) -> int:
+    from vsr_evolution_pkg.evolution.ensembles import run_ensemble
+
+    out = run_ensemble(spec, args.ensemble, perturb_m=args.perturb, at_s=args.at,
+                       threads=args.threads)  # fmt: skip
+    if args.json:
+        print_json(out)
+        return 0
+    print(f"{out['n']} runs of {out['morphology']} on {out['terrain']} with {out['controller']}, "
+          f"starts shifted by k x {out['perturb']:g} m, in {out['wall_s']:.2f} s "
+          f"({out['threads']} thread(s)); mean ± sd [min, max]:")  # fmt: skip
+    w = out["vx_window"]
+    print(f"  v_x over [{w[0]:g}, {w[1]:g}] s: {_stat(out['vx'], ' m/s')}")
+    for key in ("vx_pre", "vx_post"):
+        if key in out:
+            w = out[f"{key}_window"]
+            print(f"  {key} over [{w[0]:g}, {w[1]:g}] s: {_stat(out[key], ' m/s')}")
+    for t, c in out["centre_at"].items():
+        print(f"  centre at {t} s: x {_stat(c['x'], ' m')}, y {_stat(c['y'], ' m')}")
     return 0

@@ -32,12 +32,21 @@ def run(args: argparse.Namespace) -> int:
     for _ in range(3):
         world.step(np.zeros((1, morphology.n_voxels)))
     world.penetration_depth()
-    # the neural controllers' kernels, stepped from Python and inside the compiled loop, with
-    # signal statistics and a pruning between two calls
-    theta = np.zeros((1, controller_params("centralized", morphology, sensors, 1)))
-    for compiled in (False, True):
-        controller = build_controller("centralized", morphology, sensors, 1, 2, theta,
-                                      prune="abs-signal-mean:0.5", t_prune_s=0.05)  # fmt: skip
-        run_episode(world, controller, 0.1, compiled=compiled)
+    # the controllers' kernels, stepped from Python and inside the compiled loops: open loop,
+    # centralized with signal statistics and a pruning between two calls, and the voxel
+    # networks of the distributed controllers (one group of networks: homo, or hetero with
+    # uniform sensors; several: hetero with the default sensors)
+    from vsr_controller_pkg.open_loop import parse_open_loop
+
+    run_episode(world, parse_open_loop("sinusoid:1:0.5", morphology), 0.1)
+    uniform = parse_sensor_config("uniform", morphology)
+    for architecture, layout in (("centralized", sensors), ("homo-distributed", uniform),
+                                 ("hetero-distributed", sensors)):  # fmt: skip
+        theta = np.zeros((1, controller_params(architecture, morphology, layout, 1)))
+        net_world = BatchWorld(morphology, layout, [build_terrain("flat")])
+        for compiled in (False, True):
+            controller = build_controller(architecture, morphology, layout, 1, 2, theta,
+                                          prune="abs-signal-mean:0.5", t_prune_s=0.05)  # fmt: skip
+            run_episode(net_world, controller, 0.1, compiled=compiled)
     print(f"vsr: kernels ready in {time.perf_counter() - start:.1f} s")
     return 0

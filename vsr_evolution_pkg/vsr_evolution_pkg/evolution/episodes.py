@@ -315,6 +315,14 @@ def simulate_recorded(
     return summary, recording if keep else None
 
 
+def summary_window(spec: EpisodeSpec, result: EpisodeResult) -> float:
+    """Start of the reported v_x window: t_i, or 0 when t_i leaves no window before the end."""
+    t_end = float(result.t[-1])
+    # t_i at (or within half a step of) the end leaves no window: v_x over the whole episode
+    starts_before_end = spec.t_start_s < t_end and result.index_at(spec.t_start_s) < result.steps
+    return spec.t_start_s if starts_before_end else 0.0
+
+
 def _summarize(
     spec: EpisodeSpec,
     result: EpisodeResult,
@@ -327,9 +335,7 @@ def _summarize(
 ) -> tuple[dict, Recording | None]:
     """The JSON summary of a finished episode, and the recording when one was kept."""
     t_end = float(result.t[-1])
-    # t_i at (or within half a step of) the end leaves no window: v_x over the whole episode
-    starts_before_end = spec.t_start_s < t_end and result.index_at(spec.t_start_s) < result.steps
-    t0 = spec.t_start_s if starts_before_end else 0.0
+    t0 = summary_window(spec, result)
     summary = {
         "morphology": morphology.name,
         "sensors": sensors_name,

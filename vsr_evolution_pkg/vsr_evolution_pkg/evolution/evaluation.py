@@ -42,6 +42,7 @@ __all__ = [
     "available_cores",
     "check_threads",
     "draw_seeds",
+    "window_velocity",
 ]
 
 #: Evaluation seeds are drawn from [0, SEED_BOUND): valid Java longs and SeedSequence entropy.
@@ -169,7 +170,7 @@ class PopulationEvaluator:
         vx_pre, vx_post = nan, nan.copy()
         if self.config.prune is not None:
             pre, post = pruning_windows(spec.t_prune_s, float(result.t[-1]))
-            vx_pre, vx_post = _window_velocity(result, pre), _window_velocity(result, post)
+            vx_pre, vx_post = window_velocity(result, pre), window_velocity(result, post)
         return PopulationEvaluation(
             fitness=fitness,
             vx_pre=vx_pre,
@@ -180,7 +181,7 @@ class PopulationEvaluator:
         )
 
 
-def _window_velocity(result: EpisodeResult, window: list[float]) -> np.ndarray:
+def window_velocity(result: EpisodeResult, window: list[float]) -> np.ndarray:
     """v_x per robot over ``window``, NaN where it is empty (pruning at or after the end)."""
     t0, t1 = window
     if t1 - t0 < 1e-9:

@@ -154,11 +154,7 @@ def compare_with_baseline(
             f"--baseline {str(baseline)!r} has no set-up ({vsr} is missing): allowed is a "
             "checkout of the project where bash scripts/setup.sh has run"
         )
-    here = [
-        sys.executable,
-        "-c",
-        "from vsr_evolution_pkg.cli import main; raise SystemExit(main())",
-    ]
+    here = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
     commands = {"baseline": [str(vsr)], "this": here}
     runs: dict[str, list[dict]] = {"baseline": [], "this": []}
     for _ in range(rounds):
