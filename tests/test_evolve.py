@@ -343,3 +343,13 @@ def test_random_pruning_of_a_distributed_controller_replays(
     )
     assert code == 0 and summary["prune"].startswith("random")
     assert summary["vx"] == meta["fitness"]
+
+
+def test_bench_evolve_projects_the_campaigns() -> None:
+    from vsr_evolution_pkg.workflows.benchmarks import campaign_projection
+
+    out = campaign_projection(probe_s=1.0, campaigns=("rq3",))
+    rq3 = out["campaigns"]["rq3"]
+    assert out["configurations"] == 2 and rq3["runs"] == 260  # with and without pruning
+    assert rq3["cpu_h"] > 0
+    assert rq3["wall_h"] == pytest.approx(rq3["cpu_h"] / out["cores"], abs=0.01)
