@@ -80,3 +80,33 @@ def test_random_actuation_is_stable_on_all_terrains(shape: str) -> None:
     assert min_area > 0.3, f"a voxel's area ratio fell to {min_area:.3f} (inside out or crushed)"
     assert sink[constant].max() < 0.05, f"constant actuation: sank {sink[constant].max():.3f} m"
     assert sink.max() < 0.45, f"a corner mass sank {sink.max():.3f} m into the terrain"
+
+
+@pytest.mark.parametrize("shape", ["biped-4x3", "worm-5x2"])
+def test_a_resting_robot_comes_to_rest(shape: str) -> None:
+    """No phantom velocity: a passive robot on flat ground settles to zero velocity.
+
+    A foot corner carries a quarter of the robot, so within one substep the explicit spring
+    forces make it approach the ground at more than the 1 m/s restitution threshold; taken for an
+    impact, that made it bounce every other substep forever (stored vy ±0.14 m/s, 0.0066 J of
+    kinetic energy at 60 s, velocity readings off by 0.03) while nothing moved.
+    """
+    from vsr_sim_pkg import physics
+
+    m = parse_morphology(shape)
+    layout = parse_sensor_config("uniform", m)
+    world = BatchWorld(m, layout, [build_terrain("flat")])
+    world.reset()
+    rest = np.zeros((1, m.n_voxels))
+    while world.t < 60.0:
+        world.step(rest)
+    st = world.state[:, :, 0]
+    params = world.model.params
+    inertia = world.model.body_inv_inertia
+    mass = 1.0 / world.model.body_inv_mass
+    kinetic = 0.5 * (mass * (st[physics.S_VX] ** 2 + st[physics.S_VY] ** 2)).sum()
+    kinetic += 0.5 * ((1.0 / inertia) * st[physics.S_OMEGA] ** 2).sum()
+    assert kinetic < 1e-9, (kinetic, params)
+    velocity = [i for i, label in enumerate(layout.labels) if "velocity" in label]
+    assert velocity, layout.labels
+    np.testing.assert_allclose(world.observations()[0, velocity], 0.5, atol=1e-6)

@@ -251,6 +251,9 @@ def advance(
     rx = np.empty((n_mem, n_batch))
     ry = np.empty((n_mem, n_batch))
     fx = np.empty((n_bodies, n_batch))
+    v0x = np.empty((n_bodies, n_batch))
+    v0y = np.empty((n_bodies, n_batch))
+    om0 = np.empty((n_bodies, n_batch))
     fy = np.empty((n_bodies, n_batch))
     tq = np.empty((n_bodies, n_batch))
     n_pairs = n_mem * n_batch
@@ -344,6 +347,13 @@ def advance(
             for b in range(n_batch):
                 rx[m, b] = rc[i, b] * ox - rs[i, b] * oy
                 ry[m, b] = rs[i, b] * ox + rc[i, b] * oy
+        # the velocities the substep starts with: an impact's approach speed, for restitution.
+        # After the explicit forces below a resting foot corner approaches the ground at more
+        # than the 1 m/s threshold (it carries a quarter of the robot); judged on that, it
+        # bounced every other substep and kept a phantom ±0.14 m/s in its stored velocity
+        v0x[:, :] = vx
+        v0y[:, :] = vy
+        om0[:, :] = om
         # (2) explicit spring-damper forces between anchor points on the bodies
         fx[:, :] = 0.0
         fy[:, :] = 0.0
@@ -428,13 +438,13 @@ def advance(
             if phi < margin:
                 qx = rx[m, b] - radius * nx
                 qy = ry[m, b] - radius * ny
-                vn = (vx[i, b] - om[i, b] * qy) * nx + (vy[i, b] + om[i, b] * qx) * ny
+                vn0 = (v0x[i, b] - om0[i, b] * qy) * nx + (v0y[i, b] + om0[i, b] * qx) * ny
                 if phi > 0.0:
                     target = -phi / h
                 else:
                     target = min(beta * (-phi) / h, max_push)
-                    if vn < -e_thr:
-                        target = max(target, -e_rest * vn)
+                    if vn0 < -e_thr:  # an impact: bounce back a fraction of its approach speed
+                        target = max(target, -e_rest * vn0)
                 rn = qx * ny - qy * nx
                 rt = qx * nx + qy * ny  # lever arm across the tangent t = (-ny, nx)
                 c_mem[n_c] = m
