@@ -276,29 +276,30 @@ def test_signal_variance_compensation_adds_the_mean_to_the_bias() -> None:
     for n, bias in enumerate(layout.bias_index):
         into = layout.neuron == n
         carried = (mean * (pruned & into[None, :] & ~layout.is_bias[None, :])).sum(axis=1)
-        # The bias keeps its own value whether pruned or not (its signal is its mean).
-        np.testing.assert_allclose(eff[:, bias], theta[:, bias] + carried, rtol=1e-12, atol=1e-14)
+        # A pruned bias is zeroed (the k != 0 guard); the others' means go into it.
+        kept = np.where(pruned[:, bias], 0.0, theta[:, bias])
+        np.testing.assert_allclose(eff[:, bias], kept + carried, rtol=1e-12, atol=1e-14)
     non_bias = ~layout.is_bias
     assert np.all(eff[:, non_bias][pruned[:, non_bias]] == 0.0)
     assert np.all(pruned[:, layout.bias_index])  # variance 0: biases are ranked first
-    # Compensation moves the constant part back: the output stays closer than without it.
-    other, _ = _pruned_net("signal-variance", 0.5)
-    other.mlp.set_theta(net.theta * net.mask)
-    x = sinusoids(5, 20, 4, seed=3)
-    y_dense = MLP(net.sizes, net.theta).forward(x[0])
-    err_comp = np.abs(net.forward(x[0]) - y_dense).mean()
-    err_plain = np.abs(other.forward(x[0]) - y_dense).mean()
-    assert err_comp < err_plain
+    # Without the compensation the same connections are simply zeroed.
+    plain, plain_pruned = _pruned_net("signal-variance", 0.5, compensate_variance=False)
+    assert np.array_equal(plain_pruned, pruned)
+    np.testing.assert_array_equal(plain.effective_theta, theta * net.mask)
 
 
-def test_pruning_only_the_biases_under_signal_variance_is_a_no_op() -> None:
+def test_a_pruned_bias_is_zeroed_and_counted_once() -> None:
+    """The k != 0 guard: pruning only the biases under signal-variance zeroes them (before, each
+    was compensated by its own mean, i.e. kept, while counted as pruned)."""
     sizes = topology(5, 3, 1)
     # One connection per neuron (6 in each hidden partition, 6 in each output one): the bias.
     net, pruned = _pruned_net("signal-variance", 1 / 6 + 1e-6, "neuron")
-    assert np.array_equal(pruned, np.broadcast_to(net.layout.is_bias, pruned.shape))
-    np.testing.assert_array_equal(net.effective_theta, net.theta)
-    assert np.all(net.active_connections == n_params(sizes) - 8)
-    assert np.all(net.multiply_adds == n_params(sizes))  # the constant terms remain
+    bias = net.layout.is_bias
+    assert np.array_equal(pruned, np.broadcast_to(bias, pruned.shape))
+    assert np.all(net.effective_theta[:, bias] == 0.0)
+    np.testing.assert_array_equal(net.effective_theta[:, ~bias], net.theta[:, ~bias])
+    assert np.all(net.active_connections == n_params(sizes) - 8)  # 8 biases, each once
+    assert np.all(net.multiply_adds == n_params(sizes) - 8)
 
 
 def test_random_pruning_is_reproducible_from_its_seed() -> None:

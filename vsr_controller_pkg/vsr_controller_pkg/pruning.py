@@ -24,14 +24,12 @@ Decisions where the paper is silent, or where 2D-VSR-Sim (docs/simulator.md §8)
   effective value as signal, where 2D-VSR-Sim keeps their statistics frozen).
 * Signal-variance compensation (paper: "add the signal mean of the pruned connection to the bias
   of the neuron it goes to", i.e. the connection carries its mean as a constant). A bias is itself
-  a connection of constant signal, variance 0, so signal-variance ranks the biases first; pruning
-  a bias replaces its signal by its mean, which is the bias itself: the bias counts as pruned (it
-  uses up the partition's budget, as in Algorithm 1) and leaves the network's function unchanged.
-  In formulas, the effective bias of neuron i is ``w_bias·mask_bias + Σ_{j pruned} mean(s_ij)``,
-  with the bias's own mean included when it is pruned. (2D-VSR-Sim's compensation is a no-op bug
-  and it zeroes the bias: ``compensate_variance=False``.) This matters: with the compensation,
-  signal-variance is the criterion that changes the static networks' output least (Figure 4);
-  without it, it behaves like the paper's Figure 4, between weight and random.
+  a connection of constant signal, variance 0, so signal-variance ranks the biases first. A pruned
+  bias is zeroed and carries nothing (2D-VSR-Sim's ``PruningMultiLayerPerceptron.prune`` guards
+  the compensation with ``k != 0``; compensating a bias by its own mean would leave it unchanged
+  while counting it as pruned). In formulas, the effective bias of neuron i is
+  ``w_bias·mask_bias + Σ_{j pruned, j not the bias} mean(s_ij)``. ``compensate_variance=False``
+  drops the compensation altogether (every pruned connection simply zeroed).
 * Number pruned per partition: ⌊|h|·ρ + 1e-9⌋ (``rounding="floor"``, the paper), so that a count
   that is an integer in exact arithmetic (100·0.29 = 29, 38·(14·0.75/19) = 21) is not lost to the
   rounding error of the product; ``rounding="round"`` is 2D-VSR-Sim's ``Math.round``,
@@ -650,7 +648,8 @@ class PrunableMLP:
         compensation = None
         if self.compensate_variance and mean is not None and "signal-variance" in used:
             rows = (crit == CRITERIA.index("signal-variance"))[:, None]
-            carried = np.where(new & rows, mean, 0.0)
+            # the k != 0 guard: a pruned bias is zeroed, it carries nothing into itself
+            carried = np.where(new & rows & ~self.layout.is_bias[None, :], mean, 0.0)
             compensation = np.zeros((self.batch_size, self.layout.bias_index.size))
             n0 = 0
             for sl, n in zip(layer_slices(self.sizes), self.sizes[1:]):
