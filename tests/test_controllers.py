@@ -484,3 +484,21 @@ def test_2d_vsr_sim_pruning_switches_pass_through() -> None:
     # connections (cumulatively); the pruning event is reported once.
     assert int(c.active_connections[0]) < once and len(events) == 1
     assert all(n.rounding == "round" and n.reprune_every_step for n in c.networks)
+
+
+def test_non_finite_readings_are_refused() -> None:
+    """Statistics and pruning are never computed on NaN: the controller refuses the step."""
+    from vsr_controller_pkg.controllers import build_controller, controller_params
+    from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    m = parse_morphology("biped-4x3")
+    s = parse_sensor_config("spined-touch-sighted", m)
+    theta = np.zeros(controller_params("centralized", m, s, 1))
+    c = build_controller("centralized", m, s, 1, 2, theta, prune="abs-signal-mean:0.5")
+    readings = np.full((1, s.n_readings), 0.5)
+    readings[0, 3] = np.nan
+    with pytest.raises(VsrInputError, match="must be finite"):
+        c(1 / 60, readings)
+    assert c.networks[0].n_observed == 0

@@ -354,3 +354,40 @@ def test_parse_array_cdr_reads_any_float64_multiarray() -> None:
     assert offset == 1 and list(data) == [3.0, 4.0, 5.0]
     with pytest.raises(ValueError):
         parse_array_cdr(serialize_message(msg)[:-8])
+
+
+def test_non_finite_readings_are_refused_by_the_controller(ros) -> None:
+    """A NaN reading is never computed on (it would poison the signal statistics and so the
+    pruning): the controller refuses the message, warns once, counts it, and answers the next
+    valid one; pruning after it succeeds."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from vsr_interfaces.msg import Actuation, SensorReadings
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.ros_messages import readings_labels
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    ctrl = ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1",
+                     prune_criterion="abs-signal-mean", prune_rate=0.5)  # fmt: skip
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    answers: list[Actuation] = []
+    ros.node.create_subscription(Actuation, "/vsr/actuation", answers.append, qos)
+    pub = ros.node.create_publisher(SensorReadings, "/vsr/readings", qos)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    layout = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3"))
+    labels, n = list(readings_labels(layout)), layout.n_readings
+    for bad in (float("nan"), float("inf")):
+        pub.publish(SensorReadings(step=1, labels=labels, values=[0.5] * (n - 1) + [bad]))
+    ros.spin_until(lambda: bool(answers), 1.0)
+    assert not answers  # refused, not answered
+    for step in (1, 2, 3):
+        pub.publish(SensorReadings(step=step, labels=labels, values=[0.5] * n))
+    assert ros.spin_until(lambda: len(answers) >= 3)
+    assert all(np.all(np.isfinite(a.values)) for a in answers)
+    status = ros.call("controller_status")
+    assert status.rejected_messages == 2 and status.step == 3
+    result = ros.call("prune")
+    assert result.success, result.message
+    log = (ros.logs / "central_controller_node.out").read_text()
+    assert log.count("NaN or infinite") == 1  # warned once, then only counted
+    assert ctrl.proc.poll() is None

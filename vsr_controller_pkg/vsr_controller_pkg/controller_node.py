@@ -27,6 +27,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
@@ -92,6 +93,9 @@ class ControllerNode(Node):
         #: The last step answered and what was published for it: ``(step, [(pub, bytes), …])``.
         self.answered: tuple[int, list[tuple[Any, bytes]]] | None = None
         self.repeats = 0
+        #: Lockstep messages refused (malformed, or non-finite values), and the kinds warned of.
+        self.rejected = 0
+        self._warned: set[str] = set()
         self.episode = 0
         self.steps = 0
         self.controller: Any = None
@@ -144,7 +148,14 @@ class ControllerNode(Node):
         try:
             step, payload = codec.decode(raw)
         except ValueError as exc:
-            self.get_logger().warning(f"ignored {what} message: {exc}")
+            self._refuse(f"{what}, malformed", f"ignored {what} message: {exc}")
+            return None
+        if _non_finite(payload):
+            # never computed on: one NaN would poison the signal statistics, hence the pruning
+            self._refuse(
+                f"{what}, non-finite",
+                f"refused {what} message of step {step}: NaN or infinite values",
+            )
             return None
         if readings:
             if step == self.last_step:
@@ -157,6 +168,14 @@ class ControllerNode(Node):
                 self.episode += 1
             self.last_step = step
         return step, control_time(step), payload
+
+    def _refuse(self, kind: str, message: str) -> None:
+        """Count a refused message; warn once per kind (a flood stays one line)."""
+        self.rejected += 1
+        if kind not in self._warned:
+            self._warned.add(kind)
+            self.get_logger().warning(f"{message} (further ones only counted: "
+                                      "status.rejected_messages)")  # fmt: skip
 
     def _efficiency(self) -> dict[str, int]:
         return {k: int(v) for k, v in self.controller.efficiency(0).items()}
@@ -222,12 +241,22 @@ class ControllerNode(Node):
         for key, value in self._efficiency().items():
             setattr(response, key, value)
         response.x = response.y = -1
+        response.rejected_messages = self.rejected
         response.clock_s = node_clock_s(self)
         self._status_extra(response)
         return response
 
     def _status_extra(self, response: Any) -> None:
         """Fill the node's own status fields (whether its lockstep topics are matched, …)."""
+
+
+def _non_finite(payload: list) -> bool:
+    """Whether any numeric field of a decoded message holds NaN or an infinity."""
+    for field in payload:
+        values = np.asarray(field)
+        if values.dtype.kind == "f" and not np.all(np.isfinite(values)):
+            return True
+    return False
 
 
 def with_sim(host: Any, nodes: list[Any]) -> list[Any]:

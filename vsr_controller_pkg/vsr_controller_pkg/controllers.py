@@ -259,6 +259,8 @@ class NeuralController:
                 f"readings must have shape [{self.batch_size}, {self.sensors.n_readings}]: "
                 f"got {list(np.shape(readings))}"
             )
+        if not np.all(np.isfinite(r)):  # statistics and pruning are never computed on NaN
+            raise VsrInputError(f"readings at t={t_s!r} s must be finite: got NaN or infinity")
         if self._prune_due(t_s):
             self._scheduled_prune(t_s)
         return self._compute(float(t_s), r)
