@@ -28,9 +28,11 @@ TEXTS = _tracked_texts()
 
 
 def test_no_document_outside_the_repository_is_cited() -> None:
-    pattern = re.compile(r"(?<![\w/.-])(" + "|".join(OUTSIDE) + r")\.md")
+    # NAME.md, and the names that cannot be anything else even without ".md"
+    names = "|".join(OUTSIDE)
+    pattern = re.compile(rf"(?<![\w/.-])(({names})\.md|ROS2-NOTES|REFERENCE-ENSEMBLES)")
     cited = {f"{name}: {m.group(0)}" for name, text in TEXTS.items()
-             for m in pattern.finditer(text)}  # fmt: skip
+             if name != "tests/test_docs.py" for m in pattern.finditer(text)}  # fmt: skip
     assert not cited, sorted(cited)
 
 

@@ -142,8 +142,8 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
                multi_threaded: bool = False) -> None:  # fmt: skip
     """:func:`spin_node` for several nodes in one process, all on one EventsExecutor.
 
-    One executor for many nodes is much cheaper than one process per node (ROS2-NOTES: 10 voxel
-    controllers in one process ~1,030 lockstep steps/s, as 10 processes ~600-710).
+    One executor for many nodes is much cheaper than one process per node (docs/ros2-wheels.md:
+    10 voxel controllers in one process ~1,030 lockstep steps/s, as 10 processes ~600-710).
     ``multi_threaded``: a ``MultiThreadedExecutor`` instead, for a node whose callbacks block
     (an action's execute callback waits for its run; EventsExecutor would stop answering).
     """

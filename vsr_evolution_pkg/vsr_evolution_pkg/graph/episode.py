@@ -82,8 +82,8 @@ def check_namespace(namespace: str) -> str:
     return namespace
 
 
-#: Fast DDS profile: frequent initial announcements and short leases (ROS2-NOTES: the worst
-#: cross-process discovery went from ~3 s to ~0.6 s).
+#: Fast DDS profile: frequent initial announcements and short leases (docs/ros2-wheels.md: the
+#: worst cross-process discovery went from ~3 s to ~0.6 s).
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="vsr_fast_discovery" is_default_profile="true">
@@ -233,7 +233,7 @@ def start_node(package: str, executable: str, params: dict[str, object], env: di
 
 #: How ``vsr episode --backend ros`` runs the voxel controllers of a distributed controller:
 #: ``host``: all voxel nodes in one process on one EventsExecutor (``voxel_controller_host``,
-#: the default: faster, ROS2-NOTES ~1,030 lockstep steps/s), ``process``: one
+#: the default: faster, ~1,030 lockstep steps/s measured, docs/ros2-wheels.md), ``process``: one
 #: ``voxel_controller_node`` process per voxel (~600-710 steps/s, closest to a robot's layout).
 VOXEL_HOSTING = ("host", "process")
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
