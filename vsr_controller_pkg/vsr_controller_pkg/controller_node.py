@@ -32,6 +32,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
+from vsr_controller_pkg.kernels import load_step_kernels
 from vsr_controller_pkg.pruning import (
     CRITERIA,
     SCOPES,
@@ -119,6 +120,7 @@ class ControllerNode(Node):
         )
         self.genome = resolve_genome(str(self.params["genome"]), config)
         self.controller = self._build(spec)
+        load_step_kernels()  # now, not inside the first control step's actuation timeout
         self.create_service(Prune, prune_service, self._on_prune)
         self.create_service(GetStatus, status_service, self._on_status)
 

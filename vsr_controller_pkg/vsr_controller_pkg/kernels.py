@@ -24,6 +24,7 @@ robot takes the row-by-row loop, the same operations in the same order.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
@@ -77,6 +78,19 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                     sources[s0 + m + i, r] = y
         p0 += n * (m + 1)
         s0 += m
+
+
+def load_step_kernels() -> None:
+    """Load (from the cache; compile if it is cold) the kernels a step-by-step controller calls.
+
+    A controller node calls this at start-up: loading takes a few tenths of a second (seconds
+    under load), which must not fall into the first control step's actuation timeout.
+    """
+    theta = np.zeros((2, 1))
+    sources = np.zeros((1, 1))
+    mlp_forward(theta, np.array([1, 1], dtype=np.int64), False, np.zeros((1, 1)), sources,
+                np.zeros((1, 1)), np.zeros(1))  # fmt: skip
+    welford_update(1, sources, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
