@@ -431,14 +431,9 @@ class NeuralController:
             if collect:
                 for st in stats:
                     st.n = int(observed)
-            world.kernel_stepped(step, applied)
+            world.kernel_stepped(step, applied, max(outcome, -1))  # raises on a bad actuation
             if outcome == kernels.RUN_DONE:
                 return True
-            if outcome >= 0:
-                raise VsrInputError(
-                    f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite "
-                    "numbers in [-1, 1]"
-                )
             self._scheduled_prune(t)
             compute_first = True
 

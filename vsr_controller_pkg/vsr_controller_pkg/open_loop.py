@@ -47,12 +47,7 @@ class OpenLoop:
         state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
         outcome, step = scheduled_run(state, seg, touched, model, sensing, obs_index, obs,
                                       world.steps, n_steps, schedule, applied, centres)  # fmt: skip
-        world.kernel_stepped(step, applied)
-        if outcome >= 0:
-            raise VsrInputError(
-                f"actuation value {applied.reshape(-1)[outcome]}: allowed are finite numbers "
-                "in [-1, 1]"
-            )
+        world.kernel_stepped(step, applied, outcome)
         return True
 
 

@@ -117,6 +117,14 @@ class SimOptions:
                 raise VsrInputError(f"bad {name} {value!r}: allowed is a finite number >= 0")
 
 
+def _refuse_actuation(actuation: np.ndarray, bad: int) -> None:
+    """The error for the kernels' outcome ``bad`` (-1: fine; else the flat index of the first
+    non-finite actuation value, the step not taken)."""
+    if bad >= 0:
+        value = actuation.reshape(-1)[bad]
+        raise VsrInputError(f"actuation value {value}: allowed are finite numbers in [-1, 1]")
+
+
 def _window_steps(window_s: float) -> int:
     return max(1, round(window_s / CONTROL_DT_S))
 
@@ -286,9 +294,7 @@ class BatchWorld:
                 f"({self.n_robots}, {self.model.n_voxels}) (robots, voxels)"
             )
         bad = physics.advance(self.state, self.seg, self.touched, act, *self._model)
-        if bad >= 0:
-            value = act.reshape(-1)[bad]
-            raise VsrInputError(f"actuation value {value}: allowed are finite numbers in [-1, 1]")
+        _refuse_actuation(act, bad)
         self._actuation = act
         self.t += CONTROL_DT_S
         self.steps += 1
@@ -318,12 +324,15 @@ class BatchWorld:
         return (self.state, self.seg, self.touched, self._model, self._sensing, self._obs_index,
                 self._obs)  # fmt: skip
 
-    def kernel_stepped(self, steps: int, actuation: np.ndarray) -> None:
+    def kernel_stepped(self, steps: int, actuation: np.ndarray, bad: int = -1) -> None:
         """Account for a compiled loop that has stepped the world to control step ``steps``,
-        the last step under ``actuation`` (t is the same float :meth:`advance` accumulates)."""
+        the last step under ``actuation`` (t is the same float :meth:`advance` accumulates);
+        ``bad`` >= 0, the kernel's flat index of a non-finite actuation value, is refused as
+        :meth:`advance` refuses it."""
         self.steps = int(steps)
         self.t = control_time(self.steps)
         self._actuation = np.array(actuation, dtype=np.float64)
+        _refuse_actuation(actuation, bad)
 
     def observations(self) -> np.ndarray:
         """Sensor readings ``[B, n_readings]`` in the centralized input-vector order."""
