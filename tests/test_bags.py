@@ -302,7 +302,7 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
         # as the user's terminal would have it
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    mcap = path / "interrupted.mcap"
+    mcap = tmp_path / "interrupted.partial" / "interrupted.mcap"  # until the bag is closed
     deadline = time.monotonic() + 60
     # Wait until the first chunk is on disk: the run is then well under way.
     while not (mcap.exists() and mcap.stat().st_size > 10_000) and proc.poll() is None:
@@ -312,6 +312,7 @@ def test_interrupted_recording_leaves_a_valid_bag(tmp_path: Path, sig: signal.Si
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
+    assert not mcap.parent.exists()  # closed: renamed to the bag's path
     info = bag_info(path)
     assert info["metadata"]["complete"] is False
     rec = read_bag(path)

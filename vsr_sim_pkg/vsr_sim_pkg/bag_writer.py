@@ -4,12 +4,13 @@ It lives beside the simulator (not with the readers in ``vsr_evolution_pkg.analy
 because the simulator node records bags itself (its ``record`` parameter) and ``vsr_sim_pkg``
 must not depend on the evolution package. Layout: the topics of :mod:`vsr_sim_pkg.ros_messages`.
 
-* :class:`BagWriter` streams messages; it is a context manager that *closes* the bag on every
-  exit, ``KeyboardInterrupt`` / SIGTERM included (rosbags' own ``Writer.__exit__`` aborts on an
-  exception, which leaves an MCAP without summary and no ``metadata.yaml``): an interrupted run
-  leaves a valid bag of the steps so far, marked ``vsr.complete: "false"``.
+* :class:`BagWriter` streams messages into a :class:`~vsr_sim_pkg.rosbag2_mcap.Rosbag2Writer`
+  (MCAP with every CRC, written in ``<bag>.partial`` and renamed to ``<bag>`` when whole); it is
+  a context manager that *closes* the bag on every exit, ``KeyboardInterrupt`` / SIGTERM
+  included: an interrupted run leaves a valid bag of the steps so far, marked
+  ``vsr.complete: "false"``.
 * ``BagWriter(path, hold=(signal.SIGINT, …))`` turns those signals into a ``KeyboardInterrupt``
-  raised *between* two messages, never inside rosbags' MCAP writer or its close: a signal landing
+  raised *between* two messages, never inside the MCAP writer or its close: a signal landing
   mid-record would leave a half-written record in front of the summary, i.e. a bag no reader can
   open. The CLI holds SIGINT and SIGTERM; the sim node holds SIGINT only (rclpy's own SIGINT
   handler passes it on to Python as a ``KeyboardInterrupt``, while its SIGTERM handler just shuts
@@ -28,6 +29,7 @@ from __future__ import annotations
 import json
 import signal
 import threading
+from collections.abc import Sequence
 from contextlib import suppress
 from pathlib import Path
 from types import TracebackType
@@ -39,6 +41,7 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.recording import Recorder, Recording
+from vsr_sim_pkg.rosbag2_mcap import Rosbag2Writer, TopicQos
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.terrain import Terrain
 from vsr_sim_pkg.world import control_step
@@ -57,18 +60,15 @@ class BagWriter:
     """
 
     def __init__(self, path: str | Path, *, hold: tuple[int, ...] = ()) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer
-        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
-
         self.path = Path(path)
-        if self.path.exists():
-            raise VsrInputError(
-                f"cannot record to {str(self.path)!r}: it exists already (a bag is a new "
-                "directory; remove it or choose another path)"
-            )
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-        self._connections: dict[str, Any] = {}
+        self._writer = Rosbag2Writer(self.path, rm.typestore(), library=f"vsr_sim_pkg {BAG_FORMAT}")
+        for p in (self.path, self._writer.partial):
+            if p.exists():
+                raise VsrInputError(
+                    f"cannot record to {str(self.path)!r}: {str(p)!r} exists already (a bag is "
+                    "a new directory; remove it or choose another path)"
+                )
+        self._connections: dict[str, int] = {}
         self._open = False
         self._writing = False
         self._pending: int | None = None  # a signal that arrived during a write
@@ -77,8 +77,14 @@ class BagWriter:
         self.messages = 0
 
     def open(self) -> BagWriter:
-        """Create the bag directory and its MCAP file (and hold the ``hold`` signals)."""
-        self._writer.open()
+        """Create the bag's partial directory and its MCAP file (and hold the ``hold`` signals);
+        an unwritable path is a one-line :class:`VsrInputError`."""
+        try:
+            self._writer.open()
+        except OSError as exc:
+            raise VsrInputError(
+                f"cannot record to {str(self.path)!r}: {exc.strerror or exc}"
+            ) from None
         self._open = True
         self._hold_signals()
         return self
@@ -87,13 +93,19 @@ class BagWriter:
         """Store ``msg`` on ``topic_name`` at sim time ``t``."""
         self.write_raw(topic_name, msg.__msgtype__, rm.serialize(msg), t)
 
-    def write_raw(self, topic_name: str, msgtype: str, data: bytes, t: float) -> None:
-        """Store already serialised CDR bytes (the live recorder's ``raw=True`` messages)."""
+    def write_raw(self, topic_name: str, msgtype: str, data: bytes, t: float,
+                  qos: Sequence[TopicQos] | None = None) -> None:  # fmt: skip
+        """Store already serialised CDR bytes (the live recorder's ``raw=True`` messages).
+
+        ``qos``: what the topic's publishers offered, stored with the topic on its first message
+        (default: what the simulator node offers on that topic, :func:`rm.topic_qos`).
+        """
         self._writing = True
         try:
             conn = self._connections.get(topic_name)
             if conn is None:
-                conn = self._writer.add_connection(topic_name, msgtype, typestore=rm.typestore())
+                offered = rm.topic_qos(topic_name) if qos is None else list(qos)
+                conn = self._writer.add_connection(topic_name, msgtype, offered)
                 self._connections[topic_name] = conn
             self._writer.write(conn, rm.time_ns(t), data)
             self.messages += 1
@@ -130,10 +142,11 @@ class BagWriter:
         """Put ``data`` in metadata.yaml's custom_data (non-strings as JSON), keys ``vsr.*``."""
         for key, value in data.items():
             text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
-            self._writer.set_custom_data(f"{CUSTOM_PREFIX}{key}", text)
+            self._writer.custom_data[f"{CUSTOM_PREFIX}{key}"] = text
 
     def close(self) -> None:
-        """Write the MCAP summary and metadata.yaml, give the signals back; idempotent."""
+        """Write the MCAP summary and metadata.yaml, move the bag to its path, give the signals
+        back; idempotent."""
         if self._open:
             self._open = False
             self._writing = True  # a signal now waits until the summary is written
@@ -155,8 +168,7 @@ class BagWriter:
     ) -> None:
         """Close cleanly whatever happened, so the steps so far stay readable."""
         if exc_type is not None:
-            with suppress(Exception):
-                self._writer.set_custom_data(f"{CUSTOM_PREFIX}complete", "false")
+            self._writer.custom_data[f"{CUSTOM_PREFIX}complete"] = "false"
         try:
             self.close()
         except Exception:

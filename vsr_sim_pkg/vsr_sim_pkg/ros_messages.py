@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.cdr import Field, TemplateCodec
+from vsr_sim_pkg.rosbag2_mcap import TopicQos
 
 #: Default namespace of every vsr topic (``/clock`` is global, as ``use_sim_time`` expects).
 NAMESPACE = "/vsr"
@@ -92,6 +93,18 @@ MSG_DIR = Path(__file__).resolve().parent / "msg"
 #: Marker namespaces on ``/vsr/markers``.
 MARKER_NS_VOXELS = "voxels"
 MARKER_NS_TERRAIN = "terrain"
+
+
+#: History depth of every lockstep topic (reliable, keep last): the sim node's and the bags'.
+QOS_DEPTH = 1000
+
+
+def topic_qos(name: str) -> list[TopicQos]:
+    """The QoS the simulator node offers on topic ``name``, as a bag stores it: the run
+    description is latched (transient local, the last one), everything else lockstep."""
+    if name.endswith("/metadata"):
+        return [TopicQos(durability="transient_local", depth=1)]
+    return [TopicQos(depth=QOS_DEPTH)]
 
 
 def topic(name: str, namespace: str = NAMESPACE) -> str:

@@ -20,6 +20,7 @@ import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import die_with_parent
+from vsr_sim_pkg.ros_messages import QOS_DEPTH
 
 #: The one setting every wait on the graph derives from (discovery, answers, starting): seconds,
 #: from ``$VSR_ROS_WAIT_S``. Generous, because a loaded 2-core machine can take tens of seconds to
@@ -44,13 +45,9 @@ def ros_wait_s() -> float:
     return value
 
 
-#: Depth of the lockstep topics: one message per step is in flight, the rest is headroom for
-#: slow observers.
-QOS_DEPTH = 1000
-
-
 def lockstep_qos() -> Any:
-    """The QoS of every lockstep topic: reliable, keep last :data:`QOS_DEPTH`."""
+    """The QoS of every lockstep topic: reliable, keep last :data:`QOS_DEPTH` (one message per
+    step is in flight, the rest is headroom for slow observers)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=QOS_DEPTH, reliability=ReliabilityPolicy.RELIABLE)

@@ -42,6 +42,13 @@ from vsr_sim_pkg.bag_writer import (
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recording
+from vsr_sim_pkg.rosbag2_mcap import (
+    PARTIAL_SUFFIX,
+    Integrity,
+    TopicQos,
+    check_mcap,
+    salvage_mcap,
+)
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import Terrain, build_terrain
 from vsr_sim_pkg.world import step_time
@@ -54,6 +61,7 @@ __all__ = [
     "StepWriter",
     "bag_info",
     "bag_messages",
+    "bag_topic_qos",
     "is_npz",
     "load_source",
     "read_bag",
@@ -79,6 +87,12 @@ def _bag_dir(path: str | Path) -> Path:
     """The bag directory named by ``path`` (the directory or its ``.mcap`` file)."""
     p = Path(path)
     if not p.exists():
+        partial = p.with_name(p.name + PARTIAL_SUFFIX)
+        if partial.is_dir():
+            raise VsrInputError(
+                f"bag {str(p)!r} was never closed (its run was killed); what it recorded is in "
+                f"{str(partial)!r}, which `vsr render` and `vsr analyze` salvage"
+            )
         raise FileNotFoundError(2, "No such file or directory", str(p))
     if p.is_file() and p.suffix == ".mcap" and (p.parent / "metadata.yaml").exists():
         return p.parent
@@ -93,16 +107,19 @@ def _damaged(path: Path, exc: BaseException) -> VsrInputError:
 
 
 def _custom_data(path: Path) -> dict[str, str]:
-    """The rosbag2 ``custom_data`` of a bag's metadata.yaml (empty when there is none)."""
+    """The rosbag2 ``custom_data`` of a bag's metadata.yaml (empty when there is none, or when
+    the file is not the mapping rosbag2 writes: a damaged metadata.yaml loses only this)."""
     import yaml
 
     meta = path / "metadata.yaml"
     if not meta.is_file():
         return {}
-    info = (yaml.safe_load(meta.read_text(encoding="utf-8")) or {}).get(
-        "rosbag2_bagfile_information", {}
-    )
-    return {str(k): str(v) for k, v in (info.get("custom_data") or {}).items()}
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
+        custom = info.get("rosbag2_bagfile_information", {}).get("custom_data") or {}
+        return {str(k): str(v) for k, v in custom.items()}
+    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, OSError):
+        return {}
 
 
 def _chunk_compression(files: list[Path]) -> str:
@@ -118,6 +135,17 @@ def _chunk_compression(files: list[Path]) -> str:
     return ",".join(sorted(kinds)) or "none"
 
 
+def _integrity(path: Path) -> list[Integrity]:
+    """The CRC check of every MCAP file of a bag (a sqlite3 bag has none to check)."""
+    return [check_mcap(f) for f in _mcap_files(path) if f.suffix == ".mcap" and f.is_file()]
+
+
+def _damage(checks: list[Integrity]) -> VsrInputError | None:
+    """One line naming each damaged file and where it is damaged, or None when all are intact."""
+    bad = [f"{str(c.file)!r}: {c.describe()}" for c in checks if not c.ok]
+    return VsrInputError(f"damaged bag {'; '.join(bad)}") if bad else None
+
+
 def _messages_anyreader(path: Path) -> tuple[list[tuple[str, str, int, bytes]], dict[str, str]]:
     """All (topic, msgtype, timestamp, raw) of a bag in time order, and its custom_data."""
     from rosbags.highlevel import AnyReader
@@ -130,65 +158,72 @@ def _messages_anyreader(path: Path) -> tuple[list[tuple[str, str, int, bytes]], 
     return out, custom
 
 
-def _messages_salvage(path: Path) -> list[tuple[str, str, int, bytes]]:
-    """The messages of the complete records of (possibly truncated) MCAP files, in time order."""
-    from mcap.stream_reader import StreamReader
+Messages = list[tuple[str, str, int, bytes]]
 
-    out = []
+
+def _messages(path: Path, salvage: bool) -> tuple[Messages, dict[str, str], VsrInputError | None]:
+    """A bag's messages and custom_data after checking every CRC, and the damage found.
+
+    An intact bag is read by rosbags; a damaged one raises, or with ``salvage`` gives the
+    messages of its undamaged MCAP chunks (and the damage, for the caller's warning).
+    """
+    damage = _damage(_integrity(path))
+    if damage is None:
+        try:
+            return (*_messages_anyreader(path), None)
+        except Exception as exc:  # e.g. no or a damaged metadata.yaml, an unknown storage
+            damage = _damaged(path, exc)
+    if not salvage:
+        raise damage
+    messages: list[tuple[str, str, int, bytes]] = []
     for file in _mcap_files(path):
-        schemas: dict[int, str] = {}
-        channels: dict[int, tuple[str, str]] = {}
-        with file.open("rb") as f:
-            try:
-                for record in StreamReader(f, skip_magic=False).records:
-                    kind = type(record).__name__
-                    if kind == "Schema":
-                        schemas[record.id] = record.name
-                    elif kind == "Channel":
-                        channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
-                    elif kind == "Message" and record.channel_id in channels:
-                        name, msgtype = channels[record.channel_id]
-                        out.append((name, msgtype, int(record.log_time), bytes(record.data)))
-            except Exception:  # the damaged tail: keep what came before it
-                pass
-    out.sort(key=lambda m: m[2])
+        if file.suffix == ".mcap" and file.is_file():
+            messages += salvage_mcap(file)[0]
+    messages.sort(key=lambda m: m[2])
+    return messages, _custom_data(path), damage
+
+
+def bag_topic_qos(path: str | Path) -> dict[str, list[TopicQos]]:
+    """The QoS each topic's publishers offered, as recorded in the bag (empty lists for bags
+    written before the QoS was stored)."""
+    from rosbags.highlevel import AnyReader
+
+    p = _bag_dir(path)
+    out: dict[str, list[TopicQos]] = {}
+    try:
+        with AnyReader([p], default_typestore=rm.typestore()) as reader:
+            for conn in reader.connections:
+                profiles = getattr(conn.ext, "offered_qos_profiles", None) or []
+                out.setdefault(conn.topic, []).extend(TopicQos.from_rosbag2(q) for q in profiles)
+    except Exception as exc:
+        raise _damaged(p, exc) from exc
     return out
 
 
 def bag_messages(path: str | Path) -> list[tuple[str, str, int, bytes]]:
     """Every message of a bag as (topic, type, log time ns, raw CDR), in time order (what
     ``vsr bag play`` publishes); a damaged bag is a one-line :class:`VsrInputError`."""
-    p = _bag_dir(path)
-    try:
-        return _messages_anyreader(p)[0]
-    except Exception as exc:
-        raise _damaged(p, exc) from exc
+    return _messages(_bag_dir(path), salvage=False)[0]
 
 
 def read_bag(path: str | Path, *, salvage: bool = False) -> Recording:
     """The :class:`Recording` stored in a bag directory (or its ``.mcap``), rebuilt exactly.
 
     Steps are the ``/vsr/state`` messages (format 1: ``/vsr/snapshot``); a step missing any
-    per-step topic (the cut-off tail
-    of an interrupted recording) is dropped. A damaged bag raises a one-line
-    :class:`VsrInputError` naming the file, unless ``salvage`` is set: then the messages of its
-    complete MCAP chunks are used (with a warning on stderr) when there are any.
+    per-step topic (the cut-off tail of an interrupted recording) is dropped. Every CRC of the
+    bag is checked first: a damaged bag raises a one-line :class:`VsrInputError` naming the file
+    and the damaged chunks, unless ``salvage`` is set: then the messages of its undamaged MCAP
+    chunks are used (with a warning on stderr) when there are any.
     """
     p = _bag_dir(path)
-    damage: VsrInputError | None = None
-    try:
-        messages, custom = _messages_anyreader(p)
-    except Exception as exc:
-        damage = _damaged(p, exc)
-        if not salvage:
-            raise damage from exc
-        messages, custom = _messages_salvage(p), _custom_data(p)
+    messages, custom, damage = _messages(p, salvage)
     try:
         rec = _recording_from_messages(messages, custom)
-    except (KeyError, ValueError, IndexError) as exc:
+    except Exception as exc:  # any decode error of a message or of the run description
         if damage is not None:
             raise damage from exc
-        raise VsrInputError(f"{str(p)!r} is not a complete vsr bag: {exc}") from exc
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise VsrInputError(f"{str(p)!r} is not a complete vsr bag: {detail}") from exc
     if damage is not None:
         print(f"vsr: warning: {damage}; using its {rec.n_steps} readable steps", file=sys.stderr)
     return rec
@@ -366,10 +401,13 @@ def load_source(path: str | Path, *, salvage: bool = False) -> Recording:
 
 
 def bag_info(path: str | Path) -> dict[str, Any]:
-    """``vsr bag info``: topics (type, count), totals, time span, storage, size, run metadata."""
+    """``vsr bag info``: topics (type, count), totals, time span, storage, size, run metadata,
+    and ``integrity``: ``"intact"`` or where the CRC check found damage (the summary of a bag
+    whose chunks are damaged still reads; a bag with no readable summary raises)."""
     from rosbags.highlevel import AnyReader
 
     p = _bag_dir(path)
+    damage = _damage(_integrity(p))
     try:
         with AnyReader([p], default_typestore=rm.typestore()) as reader:
             counts: dict[str, int] = {}
@@ -386,8 +424,11 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                 meta_raw = rm.deserialize(raw, conn.msgtype).data
                 break
     except Exception as exc:
-        raise _damaged(p, exc) from exc
-    metadata: dict[str, Any] = json.loads(meta_raw) if meta_raw else {}
+        raise (damage or _damaged(p, exc)) from exc
+    try:
+        metadata: dict[str, Any] = json.loads(meta_raw) if meta_raw else {}
+    except json.JSONDecodeError as exc:
+        raise (damage or _damaged(p, exc)) from exc
     metadata |= _typed_custom(custom, metadata)
     files = _mcap_files(p)
     return {
@@ -402,6 +443,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         "message_count": sum(counts.values()),
         "topics": [{"name": n, "type": types[n], "count": counts[n]} for n in sorted(counts)],
         "metadata": metadata,
+        "integrity": "intact" if damage is None else str(damage),
     }
 
 

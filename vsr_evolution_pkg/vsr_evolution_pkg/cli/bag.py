@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import sys
 from collections.abc import Iterator
 
 from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
@@ -28,7 +29,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="topics, message counts, duration and run metadata of a bag",
         description="Summarise a rosbag2 bag: its topics with types and message counts, the "
         "time span, storage, size and the run description (morphology, sensors, terrain, "
-        "controller, genome, pruning) the vsr recorder stored in it.",
+        "controller, genome, pruning) the vsr recorder stored in it. Every CRC of the bag is "
+        "checked: exit status 1 (and the damage, located, on stderr and in `integrity`) "
+        "when any fails.",
     )
     info.add_argument("bag", metavar="BAG", help="a bag directory (or its .mcap file)")
     add_json_argument(info)
@@ -175,9 +178,12 @@ def run_info(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.analysis.bags import bag_info, iter_topics
 
     info = bag_info(args.bag)
+    damaged = info["integrity"] != "intact"
+    if damaged:
+        print(f"vsr: warning: {info['integrity']}", file=sys.stderr)
     if args.json:
         print_json(info)
-        return 0
+        return 1 if damaged else 0
     meta = info["metadata"]
     print(f"bag:       {info['path']}")
     print(f"storage:   {info['storage']} ({info['compression']}), {info['size_bytes']} bytes")
@@ -186,7 +192,8 @@ def run_info(args: argparse.Namespace) -> int:
                 "t_prune", "complete", "steps"):  # fmt: skip
         if meta.get(key) is not None:
             print(f"{key + ':':<10} {meta[key]}")
+    print(f"integrity: {info['integrity']}")
     print("topics:")
     for line in iter_topics(info):
         print(line)
-    return 0
+    return 1 if damaged else 0

@@ -1,10 +1,12 @@
 """``vsr bag play``: publish a bag's messages on the live graph again (PyPI has no rosbag2).
 
 Each topic of the bag gets a publisher of its recorded type (reliable, deep enough for the whole
-topic, so a matched subscriber misses nothing); the raw CDR is published as stored, no
-deserialising. The pace is the bag's log time (sim time in every vsr bag) divided by ``rate``,
-or as fast as the middleware takes them (``rate`` None). Before the first message the player can
-wait for subscribers (``wait_s``): a message written before its reader has matched is lost.
+topic, so a matched subscriber misses nothing; transient local where the bag recorded its
+publishers so, e.g. the run description on ``/vsr/metadata``); the raw CDR is published as
+stored, no deserialising. The pace is the bag's log time (sim time in every vsr bag) divided by
+``rate``, or as fast as the middleware takes them (``rate`` None). Before the first message the
+player can wait for subscribers (``wait_s``): a message written before its reader has matched is
+lost.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
     from rclpy.duration import Duration
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    from vsr_evolution_pkg.analysis.bags import bag_messages
+    from vsr_evolution_pkg.analysis.bags import bag_messages, bag_topic_qos
     from vsr_evolution_pkg.graph.tools import message_class
 
     if rate is not None and rate <= 0:
@@ -54,11 +56,14 @@ def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
     if not messages:
         raise VsrInputError(f"no message of {bag} is on a topic matching {' '.join(patterns)}")
     counts = Counter(topic for topic, _, _, _ in messages)
+    recorded = bag_topic_qos(bag)
     publishers = {}
     for topic, msgtype, _, _ in messages:
         if topic not in publishers:
             depth = counts[topic]
-            if topic.endswith("/metadata"):  # the run description: for late joiners too
+            offered = recorded.get(topic) or []
+            # latched as recorded (bags from before QoS was stored: the run description)
+            if any(q.latched for q in offered) or (not offered and topic.endswith("/metadata")):
                 qos = latched_qos(depth)
             else:
                 qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)

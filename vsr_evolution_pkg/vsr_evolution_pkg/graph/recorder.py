@@ -106,7 +106,7 @@ class LiveRecorder:
 
     def discover(self) -> None:
         """Subscribe to every new matching topic that has a publisher."""
-        from vsr_evolution_pkg.graph.tools import message_class, offered_qos
+        from vsr_evolution_pkg.graph.tools import message_class, offered_qos, publishers_qos
 
         node = self.session.node
         for topic, types in node.get_topic_names_and_types():
@@ -116,17 +116,17 @@ class LiveRecorder:
                 continue
             msgtype = types[0]
             cls = message_class(msgtype)
-            callback = self._callback(topic, msgtype)
+            callback = self._callback(topic, msgtype, publishers_qos(node, topic) or None)
             self._subs[topic] = node.create_subscription(
                 cls, topic, callback, offered_qos(node, topic, depth=1000), raw=True
             )
 
-    def _callback(self, topic: str, msgtype: str):
+    def _callback(self, topic: str, msgtype: str, qos: list[Any] | None):
         def on_message(raw: bytes) -> None:
             t = message_time(msgtype, raw)
             if t is not None:
                 self._t = max(self._t, t)
-            self.bag.write_raw(topic, msgtype, raw, self._t if t is None else t)
+            self.bag.write_raw(topic, msgtype, raw, self._t if t is None else t, qos)
             self.stats.messages += 1
             self.stats.topics[topic] = self.stats.topics.get(topic, 0) + 1
             if msgtype == rm.STRING:

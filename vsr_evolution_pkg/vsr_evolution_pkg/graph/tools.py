@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.rosbag2_mcap import TopicQos
 
 #: Seconds without an answer after which :meth:`GraphSession.call_services` asks a read-only
 #: service again.
@@ -305,6 +306,24 @@ def offered_qos(node: Any, topic: str, depth: int = 100) -> Any:
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
+
+
+def publishers_qos(node: Any, topic: str) -> list[TopicQos]:
+    """What each publisher of ``topic`` offers, as a bag stores it (``offered_qos_profiles``)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+
+    out = []
+    for info in node.get_publishers_info_by_topic(topic):
+        q = info.qos_profile
+        out.append(TopicQos(
+            reliability="reliable" if q.reliability == ReliabilityPolicy.RELIABLE
+            else "best_effort",
+            durability="transient_local" if q.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            else "volatile",
+            history="keep_all" if q.history == HistoryPolicy.KEEP_ALL else "keep_last",
+            depth=int(q.depth),
+        ))  # fmt: skip
+    return out
 
 
 def to_plain(msg: Any) -> Any:
