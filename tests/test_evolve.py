@@ -210,7 +210,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path: Path) -> None:
     )
     assert (killed / "best.json").read_bytes() == (ref / "best.json").read_bytes()
     assert _history(killed) == _history(ref)  # every column but the wall time
-    assert not list(killed.glob("*.tmp"))
+    assert not list(killed.glob("*.tmp*"))
 
 
 def test_resume_refuses_another_config(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
@@ -234,6 +234,41 @@ def test_corrupt_checkpoint(capsys: pytest.CaptureFixture, tmp_path: Path) -> No
     code, _, err = _run(capsys, *TINY, "--gens", "1", "--out", str(out), "--resume")
     _one_line_error(code, err, "corrupt checkpoint", "left in place")
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # nothing lost
+
+
+@pytest.mark.parametrize("damage", ["cut-array", "meta-not-object", "meta-edited", "flip"])
+def test_a_tampered_checkpoint_is_refused_and_kept(
+    capsys: pytest.CaptureFixture, tmp_path: Path, damage: str
+) -> None:
+    """Arrays shortened by hand, a meta that is not an object or was edited, or one flipped byte:
+    refused in one line (the SHA-256 of the arrays, or the format check), nothing changed."""
+    import numpy as np
+
+    out = tmp_path / "run"
+    assert _run(capsys, *TINY, "--gens", "1", "--out", str(out))[0] == 0
+    ckpt = out / "checkpoint.npz"
+    if damage == "flip":
+        data = bytearray(ckpt.read_bytes())
+        data[len(data) // 2] ^= 0x10
+        ckpt.write_bytes(bytes(data))
+    else:
+        with np.load(ckpt, allow_pickle=False) as z:
+            arrays = {k: np.array(z[k]) for k in z.files}
+        if damage == "cut-array":
+            name = next(k for k in arrays if arrays[k].ndim >= 1 and arrays[k].shape[0] > 1)
+            arrays[name] = arrays[name][:-1]
+        elif damage == "meta-not-object":
+            arrays["meta"] = np.array("[1, 2]")
+        else:
+            meta = json.loads(str(arrays["meta"][()]))
+            meta["wall_s"] = 0.0
+            arrays["meta"] = np.array(json.dumps(meta))
+        with ckpt.open("wb") as fh:
+            np.savez(fh, **arrays)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    code, _, err = _run(capsys, *TINY, "--gens", "2", "--out", str(out), "--resume")
+    _one_line_error(code, err, "corrupt checkpoint", "left in place")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
 
 
 def test_existing_out_dir_needs_resume(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:

@@ -46,7 +46,7 @@ def test_round_trip_is_exact(tmp_path) -> None:
         "scope": "network",
         "t_prune": 20.0,
     }
-    assert not list(tmp_path.glob("sub/*.tmp"))  # written atomically
+    assert not list(tmp_path.glob("sub/*.tmp*"))  # written atomically
 
 
 def test_distributed_configs_round_trip(tmp_path) -> None:

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_write_text
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 
@@ -253,10 +254,7 @@ def save_genome(genome: Genome, path: str | Path) -> Path:
     """Write ``genome`` as JSON atomically (write then rename: a crash never leaves half a file)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.name + ".tmp")
-    tmp.write_text(json.dumps(genome.to_dict(), allow_nan=False) + "\n")
-    tmp.replace(out)
-    return out
+    return atomic_write_text(out, json.dumps(genome.to_dict(), allow_nan=False) + "\n")
 
 
 def load_genome(path: str | Path) -> Genome:

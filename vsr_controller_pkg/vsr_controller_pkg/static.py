@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_write, save_figure
 
 from .mlp import MLP, n_params, topology
 from .pruning import CRITERIA, SCOPES, PrunableMLP, PruneSpec
@@ -240,7 +241,8 @@ def write_static_csv(rows: Iterable[StaticRow], path: str | Path) -> Path:
     """Write ``static.csv`` (columns :data:`COLUMNS`; floats at full precision)."""
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as fh:
+
+    def write(fh) -> None:
         writer = csv.writer(fh)
         writer.writerow(COLUMNS)
         for r in rows:
@@ -255,7 +257,8 @@ def write_static_csv(rows: Iterable[StaticRow], path: str | Path) -> Path:
                     repr(float(r.e)),
                 ]
             )
-    return out
+
+    return atomic_write(out, write, newline="")
 
 
 def read_static_csv(path: str | Path) -> list[StaticRow]:
@@ -352,7 +355,7 @@ def plot_fig4(
     fig.legend(handles, labels, loc="outside right center", fontsize=7)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    save_figure(fig, out, dpi=120)
     return out
 
 
@@ -416,7 +419,7 @@ def plot_fig5(
     fig.legend(handles, labels, loc="outside right center", fontsize=8)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    save_figure(fig, out, dpi=120)
     return out
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_write
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.terrain import Terrain
 
@@ -51,13 +52,12 @@ class Recording:
             "events": self.events,
             "metadata": self.metadata,
         }
-        np.savez_compressed(
-            path,
+        arrays = dict(
             t=self.t, centre=self.centre, corners=self.corners, area_ratio=self.area_ratio,
             touch=self.touch, readings=self.readings, actuation=self.actuation,
             terrain_points=self.terrain.points, meta=np.array(json.dumps(meta)),
         )  # fmt: skip
-        return path
+        return atomic_write(path, lambda fh: np.savez_compressed(fh, **arrays), mode="wb")
 
     @classmethod
     def load(cls, path: str | Path) -> Recording:

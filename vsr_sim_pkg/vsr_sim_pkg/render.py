@@ -28,6 +28,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_path, atomic_write
 from vsr_sim_pkg.recording import Recording
 
 #: Area ratio drawn pure red (this and below: fully contracted).
@@ -147,7 +148,8 @@ def _save_canvas_png(canvas: FigureCanvasAgg, path: Path) -> None:
     from PIL import Image
 
     canvas.draw()
-    Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).save(path, format="PNG")
+    image = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
+    atomic_write(path, lambda fh: image.save(fh, format="PNG"), mode="wb")
 
 
 # ------------------------------------------------------------------------------------------------
@@ -493,9 +495,10 @@ def render_animation(
         import imageio.v2 as iio
 
         # veryfast: the default x264 preset, not the drawing, would limit the frame rate.
-        with iio.get_writer(path, format="FFMPEG", fps=fps, codec="libx264", quality=7,
-                            pixelformat="yuv420p", macro_block_size=2,
-                            ffmpeg_params=["-preset", "veryfast"]) as writer:  # fmt: skip
+        with atomic_path(path) as tmp, iio.get_writer(
+            tmp, format="FFMPEG", fps=fps, codec="libx264", quality=7, pixelformat="yuv420p",
+            macro_block_size=2, ffmpeg_params=["-preset", "veryfast"],
+        ) as writer:  # fmt: skip
             for frame in iter_frames(rec, fps=fps, speed=speed, max_frames=max_frames,
                                      size=_even(size), window=window):  # fmt: skip
                 writer.append_data(frame)
@@ -510,8 +513,9 @@ def render_animation(
         renderer.draw_image(int(k)).quantize(palette=palette, dither=Image.Dither.NONE)
         for k in frame_indices(rec, fps=fps, speed=speed, max_frames=max_frames)
     ]
-    frames[0].save(path, format="GIF", save_all=True, append_images=frames[1:],
-                   duration=max(round(1000 / fps), 10), loop=0, optimize=False)  # fmt: skip
+    atomic_write(path, lambda fh: frames[0].save(
+        fh, format="GIF", save_all=True, append_images=frames[1:],
+        duration=max(round(1000 / fps), 10), loop=0, optimize=False), mode="wb")  # fmt: skip
     return path
 
 

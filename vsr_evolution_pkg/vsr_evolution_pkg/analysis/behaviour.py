@@ -56,8 +56,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from vsr_evolution_pkg.output_dirs import atomic_write
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_write, save_figure
 from vsr_sim_pkg.recording import Recording
 
 #: Sections of the bounding square's projection on x (length of a footprint).
@@ -606,7 +606,7 @@ def _plot_pca(
     ax.set_title("Behaviour features (bubble area ∝ $v_x$)")
     ax.legend(handles=_window_handles(window_names), title="window", fontsize="small")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
 
 
 def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path: Path) -> None:
@@ -644,4 +644,4 @@ def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path:
     fig.legend(handles=handles, loc="upper right", title="window", fontsize="small")
     fig.suptitle("PCA of behaviour features (bubble area ∝ $v_x$)")
     fig.tight_layout(rect=(0, 0, 0.9, 0.96))
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)

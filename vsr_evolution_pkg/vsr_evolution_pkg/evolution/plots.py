@@ -5,6 +5,8 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
+from vsr_sim_pkg.files import save_figure
+
 
 def plot_history(history_csv: Path, out: Path, title: str = "") -> Path:
     """Best, median and worst fitness per generation (a run's learning curve) into ``out``."""
@@ -31,5 +33,5 @@ def plot_history(history_csv: Path, out: Path, title: str = "") -> Path:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out, dpi=120)
+    save_figure(fig, out, dpi=120)
     return Path(out)

@@ -49,8 +49,9 @@ from vsr_evolution_pkg.evolution.evaluation import (
     draw_seeds,
 )
 from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS, check_settings
-from vsr_evolution_pkg.output_dirs import atomic_write, ensure_writable_dir, reject_file
+from vsr_evolution_pkg.output_dirs import ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import atomic_write
 
 __all__ = [
     "CHECKPOINT",
@@ -63,7 +64,8 @@ __all__ = [
 
 CHECKPOINT = "checkpoint.npz"
 CHECKPOINT_FORMAT = "vsr-es-checkpoint"
-CHECKPOINT_VERSION = 1
+#: 2: the arrays and meta carry a SHA-256 (``checksum``), checked on load; 1: without it.
+CHECKPOINT_VERSION = 2
 HISTORY_COLUMNS = (
     "generation",
     "evaluations",
@@ -209,19 +211,33 @@ def _save_checkpoint(path: Path, ckpt: _Checkpoint, config_hash: str) -> None:
         "vx_post": ev.vx_post,
         "meta": np.array(json.dumps(meta)),
     }
+    payload["checksum"] = np.array(_checksum(payload))
     atomic_write(path, lambda fh: np.savez(fh, **payload), mode="wb")
+
+
+def _checksum(payload: dict[str, np.ndarray]) -> str:
+    """SHA-256 of every array of a checkpoint (name, dtype, shape and bytes), ``checksum`` aside:
+    a cut, edited or bit-flipped checkpoint never resumes to a different run."""
+    digest = hashlib.sha256()
+    for name in sorted(k for k in payload if k != "checksum"):
+        a = np.ascontiguousarray(payload[name])
+        digest.update(f"{name}\0{a.dtype.str}\0{a.shape}\0".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()
 
 
 def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
     advice = f"it was left in place: delete {str(path)!r} to start over, or choose another --out"
     try:
         with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"][()]))
-            if meta.get("format") != CHECKPOINT_FORMAT:
-                raise ValueError("not a vsr ES checkpoint")
-            arrays = {k: np.array(data[k]) for k in data.files if k != "meta"}
+            arrays = {k: np.array(data[k]) for k in data.files}
+        meta_text = arrays.pop("meta")
+        meta = json.loads(str(meta_text[()]))
+        if not isinstance(meta, dict) or meta.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError("not a vsr ES checkpoint")
     except Exception as exc:
-        raise VsrInputError(f"corrupt checkpoint {str(path)!r} ({exc}); {advice}") from None
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise VsrInputError(f"corrupt checkpoint {str(path)!r} ({detail}); {advice}") from None
     if meta.get("version") != CHECKPOINT_VERSION:
         raise VsrInputError(
             f"checkpoint {str(path)!r} has version {meta.get('version')!r}; this vsr reads "
@@ -232,6 +248,12 @@ def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
             f"checkpoint {str(path)!r} belongs to another configuration (its config.yaml "
             "differs from these flags in more than the budget); resume with the run's own "
             f"config (--config {str(path.with_name('config.yaml'))!r}) or choose another --out"
+        )
+    stored = str(arrays.pop("checksum", np.array(""))[()])
+    if stored != _checksum({**arrays, "meta": meta_text}):
+        raise VsrInputError(
+            f"corrupt checkpoint {str(path)!r} (its arrays do not match their SHA-256: cut, "
+            f"edited or damaged); {advice}"
         )
     try:
         state = ESState.from_arrays(arrays, meta["es"])
@@ -244,8 +266,9 @@ def _load_checkpoint(path: Path, config_hash: str) -> _Checkpoint:
             wall_s=float(meta["eval_wall_s"]),
         )
         return _Checkpoint(state, evaluation, list(meta["history"]), float(meta["wall_s"]))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise VsrInputError(f"corrupt checkpoint {str(path)!r} (missing {exc}); {advice}") from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise VsrInputError(f"corrupt checkpoint {str(path)!r} ({detail}); {advice}") from None
 
 
 def _history_row(state: ESState, ev: PopulationEvaluation, wall_s: float) -> dict[str, Any]:

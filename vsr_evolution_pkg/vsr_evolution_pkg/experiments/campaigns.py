@@ -62,8 +62,9 @@ from vsr_evolution_pkg.experiments.specs import (
     Scale,
     grid_runs,
 )
-from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
+from vsr_evolution_pkg.output_dirs import ensure_writable_dir
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import write_json
 
 __all__ = [
     "CAMPAIGNS",
@@ -491,7 +492,7 @@ def _check_campaign_file(out: Path, name: str, scale: Scale) -> None:
                 "another --out (nothing was changed)"
             )
         return
-    path.write_text(json.dumps(record, indent=1) + "\n")
+    write_json(path, record)
 
 
 def run_campaign(

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from vsr_sim_pkg.files import save_figure
+
 __all__ = ["plot_grid", "plot_phases", "plot_post_pruning"]
 
 _COLOURS = {
@@ -124,7 +126,7 @@ def _finish(fig: Any, axes: Any, path: Path, title: str, ncol: int = 4) -> None:
     fig.suptitle(title, fontsize=9)
     legend_rows = math.ceil(len(labels) / ncol) if labels else 1
     fig.tight_layout(rect=(0, 0.035 + 0.04 * legend_rows, 1, 0.93))
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
 
 
 def plot_phases(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:

@@ -20,7 +20,6 @@ where a criterion is *not* distinguishable from random.
 from __future__ import annotations
 
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from vsr_evolution_pkg.experiments.specs import Scale
+from vsr_sim_pkg.files import write_json
 
 __all__ = ["STATIC_SCALES", "StaticScale", "aggregate_static"]
 
@@ -70,9 +70,7 @@ def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale) -> tuple[
         rates=np.linspace(0.0, 0.75, budget.rates),
     )
     write_static_csv(rows, unit / "rows.csv")
-    tmp = unit / "done.json.tmp"
-    tmp.write_text(json.dumps(record))
-    os.replace(tmp, unit / "done.json")  # last: its presence means rows.csv is complete
+    write_json(unit / "done.json", record, indent=None)  # last: it means rows.csv is whole
     return rows, False
 
 

@@ -14,7 +14,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
-from vsr_evolution_pkg.output_dirs import atomic_write
+from vsr_sim_pkg.files import atomic_write, atomic_write_text
 
 __all__ = [
     "ALPHA",
@@ -210,5 +210,5 @@ def write_stats(out: Path, tests: Sequence[dict[str, Any]]) -> dict[str, Any]:
         lines += [
             _summary_line([t for t in tests if t["metric"] == m], f"{m}: ")[2] for m in metrics
         ]
-    (out / "stats-summary.txt").write_text("\n".join(lines) + "\n")
+    atomic_write_text(out / "stats-summary.txt", "\n".join(lines) + "\n")
     return {"not_significant": k, "comparisons": n, "stats_summary": line}

@@ -79,7 +79,8 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     """Run every step into ``out`` (created; must be new or empty); return the summary."""
     from vsr_evolution_pkg.evolution.es import ESParams
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
-    from vsr_evolution_pkg.output_dirs import ensure_writable_dir, write_json
+    from vsr_evolution_pkg.output_dirs import ensure_writable_dir
+    from vsr_sim_pkg.files import atomic_write_text, write_json
 
     out = Path(out)
     if out.exists() and any(out.iterdir()):
@@ -152,7 +153,7 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     done()
     summary["total_s"] = round(sum(timings.values()), 3)
     write_json(out / "summary.json", summary, indent=2)
-    (out / "README.md").write_text(_report(summary))
+    atomic_write_text(out / "README.md", _report(summary))
     return summary
 
 
