@@ -43,6 +43,7 @@ def test_rq1_cli_outputs_and_resume(capsys: pytest.CaptureFixture, tmp_path: Pat
         assert math.isfinite(float(r["best"]))
         assert (r["vx_post"] == "") == (r["criterion"] == "none")
         assert sorted(p.name for p in (out / "runs" / r["run_id"]).iterdir()) == [
+            ".vsr-output",  # the mark of a directory vsr wrote
             "best.json",
             "checkpoint.npz",
             "config.yaml",

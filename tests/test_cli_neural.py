@@ -310,7 +310,7 @@ def _write(tmp_path, name: str, genome: Genome) -> str:
         (["--controller", "centralized", "--genome", "SHORT"], "needs 1620"),
         # The file would supply its morphology; a different one given explicitly is a mismatch.
         (["--morphology", "biped-4x3", "--genome", "WORM"], "worm-5x2"),
-        (["--controller", "centralized", "--genome", "BROKEN"], "invalid JSON"),
+        (["--controller", "centralized", "--genome", "BROKEN"], "is not valid JSON"),
         (
             ["--controller", "centralized", "--prune", "signal-mean:0.5", "--t-prune", "0"],
             "t_p = 0 s",

@@ -63,6 +63,7 @@ def test_run_directory(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     summary = json.loads(stdout)
     assert summary["generations"] == 2 and summary["evaluations"] == 24
     assert sorted(p.name for p in out.iterdir()) == [
+        ".vsr-output",  # the mark of a directory vsr wrote
         "best.json",
         "checkpoint.npz",
         "config.yaml",
@@ -272,12 +273,19 @@ def test_a_tampered_checkpoint_is_refused_and_kept(
 
 
 def test_existing_out_dir_needs_resume(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
+    """Someone else's directory is refused even with --resume (never clobbered without
+    --force); a run's own directory needs --resume to be written again."""
     out = tmp_path / "run"
     out.mkdir()
     (out / "keep.txt").write_text("mine")
-    code, _, err = _run(capsys, *TINY, "--gens", "0", "--out", str(out))
+    for extra in ((), ("--resume",)):
+        code, _, err = _run(capsys, *TINY, "--gens", "0", "--out", str(out), *extra)
+        _one_line_error(code, err, "did not write", "keep.txt", "--force")
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    own = tmp_path / "own"
+    assert _run(capsys, *TINY, "--gens", "0", "--out", str(own))[0] == 0
+    code, _, err = _run(capsys, *TINY, "--gens", "0", "--out", str(own))
     _one_line_error(code, err, "already exists", "--resume")
-    assert (out / "keep.txt").read_text() == "mine"
 
 
 @pytest.mark.parametrize(

@@ -141,7 +141,21 @@ def test_bad_fields_and_files(tmp_path) -> None:
         load_genome(tmp_path / "missing.json")
     broken = tmp_path / "broken.json"
     broken.write_text("{")
-    with pytest.raises(json.JSONDecodeError):
+    with pytest.raises(VsrInputError, match=r"broken\.json' is not valid JSON \(line 1"):
         load_genome(broken)
+    for name, raw in (("binary.json", bytes(range(256))), ("deep.json", b"[" * 100_000),
+                      ("latin1.json", '{"theta": "\u00e9"}'.encode("latin-1"))):  # fmt: skip
+        (tmp_path / name).write_bytes(raw)
+        with pytest.raises(VsrInputError, match=name.replace(".", r"\.")) as err:
+            load_genome(tmp_path / name)
+        assert "\n" not in str(err.value)
+    bad_rate = {**data, "pruning": {"criterion": "weight", "rate": "half", "t_prune": 20.0}}
+    (tmp_path / "rate.json").write_text(json.dumps(bad_rate))
+    with pytest.raises(VsrInputError, match=r"rate\.json"):
+        load_genome(tmp_path / "rate.json")
+    nan_theta = json.dumps({**data, "theta": [float("nan")] * len(data["theta"])})
+    (tmp_path / "nan.json").write_text(nan_theta)
+    with pytest.raises(VsrInputError, match="finite"):
+        load_genome(tmp_path / "nan.json")
     with pytest.raises(VsrInputError, match="uniform"):
         ControllerConfig("homo-distributed", "biped-4x3", "spined-touch-sighted", 1)

@@ -101,7 +101,7 @@ def test_arguments_substitute_and_override(tmp_path: Path) -> None:
         ("launch:\n- node: {pkg: a, exec: b, on_exit: restart}\n",
          "on_exit 'restart' \\(allowed: shutdown\\)"),
         ("nodes: []\n", "one mapping 'launch:'"),
-        ("launch: [\n", "not YAML"),
+        ("launch: [\n", "not valid YAML"),
         ("launch:\n- arg: {name: a, default: x}\n", "it launches no node"),
     ],
 )  # fmt: skip

@@ -18,7 +18,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
 #: vsr_evolution_pkg's layers, bottom up (the first dotted part after the package name).
 EVOLUTION_LAYERS = (
-    "output_dirs",
     "analysis",
     "evolution",
     "experiments",

@@ -28,7 +28,14 @@ setup(
         (f"share/{PACKAGE}/config", sorted(glob.glob("config/*.yaml"))),
     ],
     # The simulator itself needs numpy and numba only; bags (--record) need rosbags.
-    install_requires=["numpy>=1.26", "numba>=0.60", "rosbags>=0.11"],
+    install_requires=[
+        "numpy>=1.26",
+        "numba>=0.60",
+        "rosbags>=0.11",
+        "mcap>=1.1",
+        "zstandard>=0.21",
+        "pyyaml>=6.0",
+    ],
     extras_require={
         # vsr_sim_pkg.render: frames (matplotlib), gif (imageio, pillow), mp4 (imageio-ffmpeg)
         "video": ["matplotlib>=3.8", "imageio>=2.31", "imageio-ffmpeg>=0.5", "pillow>=10.0"],

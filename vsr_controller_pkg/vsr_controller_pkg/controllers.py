@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import MAX_LAYERS, MAX_NC
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.world import CONTROL_DT_S
@@ -94,8 +95,11 @@ def _check_architecture(architecture: str) -> str:
 
 
 def _check_count(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-        raise VsrInputError(f"{name} must be an integer >= 0: got {value!r}")
+    """A hidden-layer or channel count: an integer in [0, its limit] (vsr_sim_pkg.limits)."""
+    maximum = MAX_LAYERS if name == "n_layers" else MAX_NC
+    if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+            or not 0 <= value <= maximum):  # fmt: skip
+        raise VsrInputError(f"{name} must be an integer in [0, {maximum}]: got {value!r}")
     return int(value)
 
 

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.files import atomic_write_text
+from vsr_sim_pkg.files import atomic_write_text, load_json
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 
@@ -167,8 +167,13 @@ class ControllerConfig:
             )
         except KeyError as exc:
             raise VsrInputError(f"{source} is not a vsr genome: missing field {exc}") from None
-        except (TypeError, AttributeError):
-            raise VsrInputError(f"{source} is not a vsr genome: malformed configuration") from None
+        except VsrInputError as exc:
+            raise VsrInputError(f"{source}: {exc}") from None
+        except (TypeError, AttributeError, ValueError) as exc:
+            detail = " ".join(str(exc).split())
+            raise VsrInputError(
+                f"{source} is not a vsr genome: malformed configuration ({detail})"
+            ) from None
 
 
 def _int(value: object, name: str, source: str) -> int:
@@ -236,9 +241,10 @@ class Genome:
         config = ControllerConfig.from_dict(data, source)
         theta = data.get("theta")
         if not isinstance(theta, list) or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) for x in theta
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in theta
         ):
-            raise VsrInputError(f"{source}: theta must be a list of numbers")
+            raise VsrInputError(f"{source}: theta must be a list of finite numbers")
         if len(theta) != config.n_params:
             raise VsrInputError(
                 f"{source} has {len(theta)} parameters: a {config.describe()} controller "
@@ -258,12 +264,10 @@ def save_genome(genome: Genome, path: str | Path) -> Path:
 
 
 def load_genome(path: str | Path) -> Genome:
-    """Read a genome file. FileNotFoundError and json.JSONDecodeError propagate (the CLI maps
-    them); anything that parses but is not a valid genome is a VsrInputError."""
+    """Read a genome file. FileNotFoundError propagates (the CLI maps it); anything else that is
+    not a valid genome (not UTF-8 JSON, nested too deeply, a bad field) is a VsrInputError."""
     p = Path(path)
-    with p.open() as fh:
-        data = json.load(fh)
-    return Genome.from_dict(data, source=f"genome {str(p)!r}")
+    return Genome.from_dict(load_json(p, "genome"), source=f"genome {str(p)!r}")
 
 
 def is_random_genome(text: str) -> bool:

@@ -32,7 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.files import atomic_write, save_figure
+from vsr_sim_pkg.files import atomic_write, claim_output_dir, save_figure
+from vsr_sim_pkg.limits import check_memory
 
 from .mlp import MLP, n_params, topology
 from .pruning import CRITERIA, SCOPES, PrunableMLP, PruneSpec
@@ -152,6 +153,10 @@ def pruned_outputs(
     return y_ref, y.reshape(n_nets, n_var, n_steps)
 
 
+#: Bytes of one result row in memory (a StaticRow and its place in the list).
+_BYTES_PER_ROW = 256
+
+
 def run_static(
     n_nets: int = 10,
     seed: int = 0,
@@ -192,6 +197,10 @@ def run_static(
         for n_input in input_sizes
         for n_layers in layer_counts
     )
+    largest = max(n_params(topology(i, 1, n)) for i in input_sizes for n in layer_counts)
+    n_rows = n_nets * len(input_sizes) * len(layer_counts) * len(specs)
+    check_memory(f"the static experiment of {n_nets} networks ({n_rows} rows)",
+                 n_nets * largest * 8 + n_rows * _BYTES_PER_ROW)  # fmt: skip
     done = 0
     for n_input in input_sizes:
         x = static_inputs(n_input, n_steps, dt_s)
@@ -429,12 +438,14 @@ def static_experiment(
     seed: int = 0,
     *,
     progress: Callable[[int, int], None] | None = None,
+    force: bool = False,
 ) -> dict[str, object]:
     """``vsr static``: ``static.csv``, ``fig4.png`` and ``fig5.png`` in ``out_dir``; a summary.
 
-    ``progress`` is passed to :func:`run_static` (the figures take a few more seconds).
+    ``progress`` is passed to :func:`run_static` (the figures take a few more seconds). A
+    directory holding files vsr did not write is refused unless ``force``.
     """
-    out = Path(out_dir)
+    out = claim_output_dir(out_dir, "static experiment", force=force)
     t0 = time.perf_counter()
     rows = run_static(n_nets=n_nets, seed=seed, progress=progress)
     run_s = time.perf_counter() - t0

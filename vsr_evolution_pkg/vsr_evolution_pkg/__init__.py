@@ -1,9 +1,8 @@
 """Evolution, experiments, analysis and the ROS 2 graph of the VSR system, by layer.
 
 From the bottom up (a module imports only from its own layer or below; ``tests/test_layers.py``
-checks it):
+checks it; every file is written through :mod:`vsr_sim_pkg.files`):
 
-* :mod:`.output_dirs` - atomic writes and output directories;
 * :mod:`.analysis` - bags, recordings, behaviour features;
 * :mod:`.evolution` - the episode description, the ES, population evaluation, resumable runs;
 * :mod:`.experiments` - the paper's campaigns, re-assessments, statistics and figures;

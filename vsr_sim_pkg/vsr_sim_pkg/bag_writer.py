@@ -27,7 +27,9 @@ tools, the same JSON once on ``/vsr/metadata`` at t = 0.
 from __future__ import annotations
 
 import json
+import os
 import signal
+import tempfile
 import threading
 from collections.abc import Sequence
 from contextlib import suppress
@@ -41,7 +43,7 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.recording import Recorder, Recording
-from vsr_sim_pkg.rosbag2_mcap import Rosbag2Writer, TopicQos
+from vsr_sim_pkg.rosbag2_mcap import PARTIAL_SUFFIX, Rosbag2Writer, TopicQos
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.terrain import Terrain
 from vsr_sim_pkg.world import control_step
@@ -50,6 +52,40 @@ from vsr_sim_pkg.world import control_step
 BAG_FORMAT = "2"
 #: Prefix of the custom_data keys this module writes.
 CUSTOM_PREFIX = "vsr."
+
+
+def check_record_path(path: str | Path) -> Path:
+    """``path`` if a new bag can be written there, else a one-line :class:`VsrInputError`: it
+    (or its ``.partial``) exists, its name is too long, or no directory on the way is writable.
+    Checked before a run starts, so a recording never fails after the work."""
+    p = Path(path)
+    partial = p.with_name(p.name + PARTIAL_SUFFIX)
+    existing = p.absolute().parent
+    while not existing.exists():
+        existing = existing.parent
+    try:
+        name_max = os.pathconf(existing, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        name_max = 255
+    if len(os.fsencode(partial.name)) > name_max:
+        raise VsrInputError(
+            f"cannot record to {str(p)!r}: the name is {len(os.fsencode(p.name))} bytes long; "
+            f"this file system allows {name_max - len(PARTIAL_SUFFIX)} for a bag's name"
+        )
+    for q in (p, partial):
+        if q.exists():
+            raise VsrInputError(
+                f"cannot record to {str(p)!r}: {str(q)!r} exists already (a bag is a new "
+                "directory; remove it or choose another path)"
+            )
+    try:  # a real probe: permissions alone do not tell (root, read-only mounts, /proc)
+        os.rmdir(tempfile.mkdtemp(prefix=".vsr-probe-", dir=existing))
+    except OSError as exc:
+        raise VsrInputError(
+            f"cannot record to {str(p)!r}: cannot create a directory in {str(existing)!r} "
+            f"({exc.strerror or exc})"
+        ) from None
+    return p
 
 
 class BagWriter:
@@ -61,13 +97,8 @@ class BagWriter:
 
     def __init__(self, path: str | Path, *, hold: tuple[int, ...] = ()) -> None:
         self.path = Path(path)
+        check_record_path(self.path)
         self._writer = Rosbag2Writer(self.path, rm.typestore(), library=f"vsr_sim_pkg {BAG_FORMAT}")
-        for p in (self.path, self._writer.partial):
-            if p.exists():
-                raise VsrInputError(
-                    f"cannot record to {str(self.path)!r}: {str(p)!r} exists already (a bag is "
-                    "a new directory; remove it or choose another path)"
-                )
         self._connections: dict[str, int] = {}
         self._open = False
         self._writing = False

@@ -93,3 +93,93 @@ def save_figure(fig: Any, path: str | Path, **kwargs: Any) -> Path:
     buffer = io.BytesIO()
     fig.savefig(buffer, format=fmt, **kwargs)
     return atomic_write_bytes(target, buffer.getvalue())
+
+
+# ------------------------------------------------------------------------------------------------
+# Reading: the file named, and what is wrong with it, in one line
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """The UTF-8 text of ``path`` (``what`` names it in errors: "genome", "config", …)."""
+    p = Path(path)
+    try:
+        return p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise VsrInputError(
+            f"{what} {str(p)!r} is not UTF-8 text (byte {exc.start}: {exc.reason})"
+        ) from None
+    except IsADirectoryError:
+        raise VsrInputError(f"{what} {str(p)!r} is a directory, not a file") from None
+
+
+def load_json(path: str | Path, what: str) -> Any:
+    """The JSON value in ``path``; a one-line error naming the file for anything unreadable."""
+    p = Path(path)
+    text = read_text(p, what)
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise VsrInputError(
+            f"{what} {str(p)!r} is not valid JSON (line {exc.lineno}, column {exc.colno}: "
+            f"{exc.msg})"
+        ) from None
+    except RecursionError:
+        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be a {what}") from None
+
+
+def load_yaml(path: str | Path, what: str) -> Any:
+    """The YAML value in ``path`` (safe loader); a one-line error naming the file otherwise."""
+    import yaml
+
+    p = Path(path)
+    text = read_text(p, what)
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise VsrInputError(f"{what} {str(p)!r} is not valid YAML{where}: {problem}") from None
+    except RecursionError:
+        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be a {what}") from None
+
+
+# ------------------------------------------------------------------------------------------------
+# Output directories: checked up front (a long run never fails at its first write), never clobbered
+
+#: The file that marks a directory as written by vsr (what command, for the error messages).
+MARKER = ".vsr-output"
+
+
+def reject_file(out: Path) -> None:
+    """A one-line error when ``out`` exists as a file."""
+    if out.exists() and not out.is_dir():
+        raise VsrInputError(f"--out {str(out)!r} is a file, not a directory")
+
+
+def claim_output_dir(out: str | Path, what: str, *, force: bool = False) -> Path:
+    """Create ``out`` (or take it again) as the ``what`` directory of a command, proven writable.
+
+    Never clobber: a non-empty directory without vsr's :data:`MARKER` holds someone else's files,
+    and is refused unless ``force``. A directory vsr made is marked, so the same command can
+    resume in it (each command then checks that the directory holds *its* run).
+    """
+    out = Path(out)
+    reject_file(out)
+    marker = out / MARKER
+    if out.is_dir() and not marker.exists() and not force:
+        foreign = sorted(p.name for p in out.iterdir())
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (", …" if len(foreign) > 3 else "")
+            raise VsrInputError(
+                f"--out {str(out)!r} holds files vsr did not write ({shown}): choose a new or "
+                "empty directory, or add --force to write into it (nothing was changed)"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if not marker.exists():
+            atomic_write_text(marker, json.dumps({"written_by": "vsr", "what": what}) + "\n")
+    except (OSError, VsrInputError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else str(exc)
+        raise VsrInputError(f"cannot write the {what} --out {str(out)!r}: {reason}") from None
+    return out

@@ -66,14 +66,23 @@ class Recording:
         try:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
-        except FileNotFoundError:
+        except (FileNotFoundError, IsADirectoryError):
             raise
-        except (OSError, ValueError) as exc:
-            raise VsrInputError(f"cannot read recording {str(path)!r}: {exc}") from exc
+        except Exception as exc:  # empty, cut, flipped: zipfile, zlib, EOF and format errors
+            detail = " ".join(str(exc).split()) or type(exc).__name__
+            raise VsrInputError(f"cannot read recording {str(path)!r}: {detail}") from None
         try:
             meta = json.loads(str(arrays["meta"]))
             morphology = parse_morphology(meta["morphology"])
             morphology = Morphology(meta["morphology_name"], morphology.grid)
+            n, v = arrays["t"].shape[0], morphology.n_voxels
+            shapes = {"centre": (n, 2), "corners": (n, v, 4, 2), "area_ratio": (n, v),
+                      "touch": (n, v), "actuation": (n, v)}  # fmt: skip
+            for name, shape in shapes.items():
+                if arrays[name].shape != shape:
+                    raise ValueError(f"{name} has shape {arrays[name].shape}, not {shape}")
+            if arrays["readings"].ndim != 2 or arrays["readings"].shape[0] != n:
+                raise ValueError(f"readings has shape {arrays['readings'].shape}")
             return cls(
                 morphology=morphology,
                 terrain=Terrain(meta["terrain"], arrays["terrain_points"]),
@@ -85,7 +94,10 @@ class Recording:
                 metadata=meta["metadata"],
             )  # fmt: skip
         except KeyError as exc:
-            raise VsrInputError(f"{str(path)!r} is not a vsr recording: missing {exc}") from exc
+            raise VsrInputError(f"{str(path)!r} is not a vsr recording: missing {exc}") from None
+        except (ValueError, TypeError, AttributeError, IndexError, RecursionError) as exc:
+            detail = " ".join(str(exc).split()) or type(exc).__name__
+            raise VsrInputError(f"{str(path)!r} is not a vsr recording: {detail}") from None
 
 
 class Recorder:

@@ -92,6 +92,7 @@ from vsr_interfaces.msg import Actuation, RobotState, SensorReadings, VoxelSenso
 from vsr_interfaces.srv import GetStatus, GetTrajectory
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import DURATION_S
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
 from vsr_sim_pkg.ros_runtime import (
@@ -184,8 +185,7 @@ PARAMETERS = (
         "duration",
         60.0,
         "simulated time of an episode, s (applies to the next start)",
-        1.0 / 60.0,
-        1e6,
+        *DURATION_S,
         idle_only=True,
     ),
     NodeParam(

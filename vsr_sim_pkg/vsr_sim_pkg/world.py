@@ -19,6 +19,7 @@ import numpy as np
 
 from vsr_sim_pkg import physics, stepping
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.sensors import SensorLayout
 from vsr_sim_pkg.terrain import Terrain
@@ -104,8 +105,9 @@ class SimOptions:
     placement_gap_m: float = 1.0  # smallest gap between a voxel's bottom and the terrain
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= 64):
-            raise VsrInputError(f"bad substeps {self.substeps!r}: allowed is an integer 1..64")
+        lo, hi = SUBSTEPS
+        if not (isinstance(self.substeps, int) and lo <= self.substeps <= hi):
+            raise VsrInputError(f"bad substeps {self.substeps!r}: allowed is an integer {lo}..{hi}")
         if self.vision_angles not in VISION_ANGLES:
             raise VsrInputError(
                 f"unknown vision angles {self.vision_angles!r}: allowed are "

@@ -435,6 +435,7 @@ def analyze(
     labels: Mapping[str, Mapping[str, Any]] | None = None,
     *,
     salvage: bool = True,
+    force: bool = False,
     progress: bool = False,
     warn: Callable[[str], None] = _warn,
 ) -> dict[str, Any]:
@@ -445,13 +446,13 @@ def analyze(
     drawn too (``criterion`` ``none`` or ρ = 0 is the baseline, the ρ = 0 column of every row).
     ``progress`` shows a bar over the sources; ``warn`` receives each warning (default: stderr).
     """
-    from vsr_evolution_pkg.output_dirs import ensure_writable_dir
+    from vsr_sim_pkg.files import claim_output_dir
 
     wins = validate_windows(windows)
     if not sources:
         raise VsrInputError("no source given: allowed are bag directories and .npz recordings")
     out = Path(out)
-    ensure_writable_dir(out, "analysis")
+    claim_output_dir(out, "analysis", force=force)
     rows: list[dict[str, Any]] = []
     warnings: list[str] = []
     truncated: list[str] = []

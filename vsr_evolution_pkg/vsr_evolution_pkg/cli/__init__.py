@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import io
 import json
 import sys
 import typing
@@ -73,6 +74,14 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument(
+        "--memory-limit",
+        metavar="SIZE",
+        type=_memory_limit,
+        default=None,
+        help="the most memory a command may plan to use, e.g. 64G (default: 80%% of the memory "
+        "available now; also $VSR_MEMORY_LIMIT): sizes estimated above it are refused up front",
+    )
     subparsers = parser.add_subparsers(
         dest="command", metavar="COMMAND", title="commands", required=True
     )
@@ -80,6 +89,21 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"{__name__}.{name}")
         module.register(subparsers)
     return parser
+
+
+def _memory_limit(text: str) -> str:
+    """``--memory-limit``: checked, then given to this process and its children."""
+    import os
+
+    from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.limits import MEMORY_ENV, parse_size
+
+    try:
+        parse_size(text)
+    except VsrInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    os.environ[MEMORY_ENV] = text
+    return text
 
 
 def _one_line(message: object) -> str:
@@ -170,8 +194,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(str(exc))
     except json.JSONDecodeError as exc:
         return _fail(f"invalid JSON: {exc}")
-    except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
+    except OSError as exc:  # missing, unwritable, a full disk, a name too long, ...
+        if isinstance(exc, io.UnsupportedOperation):  # a programming error, not the machine's
+            raise
         return _fail(_os_error_message(exc))
+    except UnicodeDecodeError as exc:  # a file that should be text is not (every reader names it)
+        return _fail(f"a file is not UTF-8 text ({exc.reason} at byte {exc.start})")
+    except RecursionError:
+        return _fail("input nested too deeply to read (a JSON or YAML file of thousands of levels)")
+    except MemoryError as exc:
+        return _fail(f"out of memory ({exc or 'an allocation failed'}): ask for a smaller size, "
+                     "see 'vsr --help' on --memory-limit")  # fmt: skip
     except KeyboardInterrupt as exc:
         code = getattr(exc, "exit_code", EXIT_INTERRUPTED)  # Terminated: 143
         print(f"{PROG}: {'terminated' if code != EXIT_INTERRUPTED else 'interrupted'}",

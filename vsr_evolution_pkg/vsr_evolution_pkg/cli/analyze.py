@@ -4,12 +4,11 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
-from vsr_evolution_pkg.cli.common import add_json_argument, print_json
+from vsr_evolution_pkg.cli.common import add_force_argument, add_json_argument, print_json
 
 #: More sources than this get a progress bar (on a terminal).
 _PROGRESS_MIN_SOURCES = 4
@@ -31,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="a bag directory (from `vsr simulate --record BAGDIR`) or a .npz "
                         "recording")  # fmt: skip
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_force_argument(parser)
     parser.add_argument("--windows", default="5:20,20:60", metavar="T0:T1[,T0:T1...]",
                         help="windows of life in seconds (default: %(default)s, before and "
                         "after pruning at 20 s)")  # fmt: skip
@@ -56,16 +56,16 @@ def _value(text: str) -> Any:
 def read_labels(path: str | Path) -> dict[str, dict[str, Any]]:
     """``--labels``: {source: {column: value}} from a CSV (``source`` column) or a JSON file."""
     from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.files import load_json, read_text
 
     path = Path(path)
-    text = path.read_text()
     if path.suffix.lower() == ".json":
-        data = json.loads(text)
+        data = load_json(path, "--labels")
         if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
             raise VsrInputError(f"--labels {str(path)!r}: expected a JSON object "
                                 "{SOURCE: {column: value}}")  # fmt: skip
         return {str(k): dict(v) for k, v in data.items()}
-    reader = csv.DictReader(text.splitlines())
+    reader = csv.DictReader(read_text(path, "--labels").splitlines())
     if reader.fieldnames is None or "source" not in reader.fieldnames:
         raise VsrInputError(f"--labels {str(path)!r}: expected a CSV with a 'source' column")
     out: dict[str, dict[str, Any]] = {}
@@ -92,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     windows = parse_windows(args.windows)
     labels = _labels_for(args.sources, read_labels(args.labels)) if args.labels else None
     progress = len(args.sources) >= _PROGRESS_MIN_SOURCES and sys.stderr.isatty()
-    summary = analyze(args.sources, args.out, windows, labels, progress=progress)
+    summary = analyze(args.sources, args.out, windows, labels, progress=progress,
+                      force=args.force)  # fmt: skip
     if args.json:
         print_json(summary)
     else:

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 import os
 
-from vsr_evolution_pkg.cli.common import add_json_argument, positive_int, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_json_argument,
+    episode_duration,
+    positive_int,
+    print_json,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -77,7 +82,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "on this machine now).",
     )  # fmt: skip
     ros.add_argument("--repeats", type=positive_int, default=2, help="best of N (default: 2)")
-    ros.add_argument("--duration", type=float, default=60.0, help="default: %(default)s s")
+    ros.add_argument("--duration", type=episode_duration, default=60.0,
+                     help="simulated seconds per episode; default: %(default)s s")  # fmt: skip
     add_json_argument(ros)
     ros.set_defaults(func=run)
 

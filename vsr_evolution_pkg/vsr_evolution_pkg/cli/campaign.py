@@ -101,7 +101,13 @@ from __future__ import annotations
 
 import argparse
 
-from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, positive_int, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_force_argument,
+    add_json_argument,
+    positive_float,
+    positive_int,
+    print_json,
+)
 
 #: = tuple(campaigns.CAMPAIGNS) (a test checks): spelled out so that --help imports no numpy.
 CAMPAIGN_NAMES = ("static", "rq1", "rq1-worm", "post-pruning", "rq2", "rq3", "behaviour")
@@ -139,6 +145,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="campaign directory (created; an existing one is resumed)",
     )
+    add_force_argument(parser)
     parser.add_argument(
         "--executor",
         choices=("local", "dask"),
@@ -206,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         runs_from=args.runs_from,
         threads=args.threads,
+        force=args.force,
     )
     if args.json:
         print_json(summary)

@@ -60,6 +60,16 @@ def add_json_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_force_argument(parser: argparse.ArgumentParser) -> None:
+    """``--force``: write into an --out directory that holds files vsr did not write."""
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an --out directory that holds files vsr did not write (without it "
+        "such a directory is refused, so nothing of yours is overwritten)",
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # Argument types (argparse turns ArgumentTypeError into a usage error, exit code 2)
 
@@ -87,6 +97,20 @@ def non_negative_float(text: str) -> float:
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
     return float(value)
+
+
+def episode_duration(text: str) -> float:
+    """An episode's simulated time, s: a number in :data:`vsr_sim_pkg.limits.DURATION_S`."""
+    from vsr_sim_pkg.limits import DURATION_S
+
+    value = float(_number(text, float))
+    lo, hi = DURATION_S
+    if not lo <= value <= hi:
+        raise argparse.ArgumentTypeError(
+            f"expected a number of seconds in [{lo:.6g}, {hi:g}] (one control step to "
+            f"{hi / 86400:.1f} days), got {text!r}"
+        )
+    return value
 
 
 def times_list(text: str) -> tuple[float, ...]:
@@ -198,7 +222,7 @@ def add_episode_arguments(
         "--duration",
         action=_ExplicitStore,
         metavar="SECONDS",
-        type=positive_float,
+        type=episode_duration,
         default=d["duration"],
         help="simulated time of the episode, t_f; default: %(default)s s",
     )
@@ -297,7 +321,9 @@ __all__ = [
     "EPISODE_DEFAULTS",
     "EXPLICIT_ATTR",
     "add_episode_arguments",
+    "add_force_argument",
     "add_json_argument",
+    "episode_duration",
     "explicit_flags",
     "non_negative_float",
     "non_negative_int",

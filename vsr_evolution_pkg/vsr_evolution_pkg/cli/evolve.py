@@ -13,6 +13,7 @@ from typing import Any
 
 from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
+    add_force_argument,
     add_json_argument,
     explicit_flags,
     non_negative_int,
@@ -96,6 +97,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="continue the run in --out from its checkpoint (bit-identical to an "
         "uninterrupted run); starts afresh when there is no checkpoint yet",
     )
+    add_force_argument(group)
     group.add_argument(
         "--config",
         default=None,
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_from_args(args)
     evaluator = backend_evaluator(args.backend, config.episode, threads=args.threads)
-    summary = run_evolution(config, Path(args.out), resume=args.resume,
+    summary = run_evolution(config, Path(args.out), resume=args.resume, force=args.force,
                             progress=not args.quiet, evaluator=evaluator)  # fmt: skip
     history = Path(args.out) / "history.csv"
     if history.exists():

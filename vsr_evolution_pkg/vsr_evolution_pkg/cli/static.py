@@ -10,7 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from vsr_evolution_pkg.cli.common import add_json_argument, positive_int, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_force_argument,
+    add_json_argument,
+    positive_int,
+    print_json,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -33,6 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="random networks per topology; default: %(default)s (the paper)",
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_force_argument(parser)
     parser.add_argument(
         "--seed",
         type=int,
@@ -69,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
             bar.total = total
             bar.update(done - bar.n)
 
-        summary = static_experiment(args.out, n_nets=args.nets, seed=args.seed, progress=progress)
+        summary = static_experiment(args.out, n_nets=args.nets, seed=args.seed, progress=progress,
+                                    force=args.force)  # fmt: skip
     if args.json:
         print_json(summary)
     else:

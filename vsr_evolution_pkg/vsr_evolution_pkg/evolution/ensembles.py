@@ -83,6 +83,7 @@ def run_ensemble(
     if spec.record is not None:
         raise VsrInputError("--ensemble records nothing: drop --record (record one run alone)")
     _check(n, perturb_m, at_s, spec.duration_s)
+    spec.check_size(robots=n)
     threads = check_threads(threads)
     morphology = parse_morphology(spec.morphology)
     sensors = parse_sensor_config(spec.sensors, morphology)

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from vsr_controller_pkg.controllers import NeuralController, build_controller
+from vsr_controller_pkg.controllers import NeuralController, build_controller, controller_params
 from vsr_controller_pkg.genome import (
     ControllerConfig,
     Genome,
@@ -28,6 +28,14 @@ from vsr_controller_pkg.pruning import parse_prune_spec
 from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
 from vsr_sim_pkg.episode import REPORT_TIMES_S, Controller, EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import (
+    BYTES_PER_PARAM,
+    BYTES_PER_RECORDED_STEP_VOXEL,
+    BYTES_PER_ROBOT,
+    DURATION_S,
+    check_memory,
+    check_range,
+)
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recorder, Recording
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
@@ -70,6 +78,23 @@ class EpisodeSpec:
     def neural(self) -> bool:
         """Whether the controller is one of the paper's neural architectures."""
         return self.controller in NEURAL
+
+    def check_size(self, robots: int = 1, *, recorded: bool = False) -> None:
+        """Refuse, before any work, an episode (of ``robots`` robots at once) whose duration is
+        out of range or whose memory would exceed the machine's (:mod:`vsr_sim_pkg.limits`)."""
+        check_range("duration", self.duration_s, DURATION_S)
+        morphology = parse_morphology(self.morphology)
+        params = 0
+        if self.neural:
+            sensors = parse_sensor_config(self.sensors, morphology)
+            params = controller_params(self.controller, morphology, sensors, self.layers, self.nc)
+        estimate = robots * (BYTES_PER_ROBOT + params * BYTES_PER_PARAM)
+        steps = self.duration_s * 60
+        if recorded:
+            estimate += steps * morphology.n_voxels * BYTES_PER_RECORDED_STEP_VOXEL
+        what = f"{robots} robot(s) of {params} parameters each" if robots > 1 else "the episode"
+        check_memory(f"{what} ({self.duration_s:g} s{', recorded' if recorded else ''})",
+                     estimate)  # fmt: skip
 
 
 def _no_prune(text: str | None) -> bool:
@@ -277,6 +302,7 @@ def simulate_recorded(
     ``t_prune``, ``pruned_at`` and ``vx_pre`` over [5 s (0 if t_p ≤ 5 s), t_p] and ``vx_post``
     over [t_p, t_f] (None when the episode ends before t_p).
     """
+    spec.check_size(recorded=keep or bag is not None)
     morphology = parse_morphology(spec.morphology)
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)

@@ -49,9 +49,8 @@ from vsr_evolution_pkg.evolution.evaluation import (
     draw_seeds,
 )
 from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS, check_settings
-from vsr_evolution_pkg.output_dirs import ensure_writable_dir, reject_file
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.files import atomic_write
+from vsr_sim_pkg.files import MARKER, atomic_write, claim_output_dir
 
 __all__ = [
     "CHECKPOINT",
@@ -344,15 +343,15 @@ def _write_config(path: Path, config: EvolutionConfig) -> None:
     atomic_write(path, lambda fh: yaml.safe_dump(config.to_dict(), fh, sort_keys=False))
 
 
-def _prepare_out(out: Path, resume: bool) -> None:
-    """Create ``out`` (or accept it with ``resume``) and check that it is writable."""
-    reject_file(out)
-    if out.is_dir() and any(out.iterdir()) and not resume:
+def _prepare_out(out: Path, resume: bool, force: bool = False) -> None:
+    """Create ``out`` (or accept it with ``resume``) and check that it is writable; a directory
+    holding files vsr did not write is refused unless ``force``."""
+    claim_output_dir(out, "run directory", force=force)  # someone else's files: refused
+    if not (resume or force) and any(p.name != MARKER for p in out.iterdir()):
         raise VsrInputError(
             f"--out {str(out)!r} already exists and is not empty: add --resume to continue that "
             "run, or choose another --out (nothing was overwritten)"
         )
-    ensure_writable_dir(out, "run directory")
 
 
 def run_evolution(
@@ -360,6 +359,7 @@ def run_evolution(
     out: str | Path,
     *,
     resume: bool = False,
+    force: bool = False,
     progress: bool = True,
     evaluator: Evaluator | None = None,
     on_generation: Callable[[dict[str, Any]], None] | None = None,
@@ -379,7 +379,8 @@ def run_evolution(
     the summary), to be continued with ``resume``.
     """
     out = Path(out)
-    _prepare_out(out, resume)
+    config.episode.check_size(robots=config.es.n_pop)
+    _prepare_out(out, resume, force)
     if evaluator is None:
         evaluator = PopulationEvaluator(config.episode)
     backend = evaluator.backend

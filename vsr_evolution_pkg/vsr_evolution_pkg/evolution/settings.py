@@ -141,16 +141,13 @@ def check_settings(
 
 def read_settings(path: str | Path, where: str | None = None) -> dict[str, Any]:
     """The checked settings of a YAML mapping file (e.g. a run's config.yaml)."""
-    import yaml
+    from vsr_sim_pkg.files import load_yaml
 
     where = where or repr(str(path))
     try:
-        with open(path) as fh:
-            data = yaml.safe_load(fh)
+        data = load_yaml(path, "config")
     except OSError as exc:
         raise VsrInputError(f"cannot read {where}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"{where} is not valid YAML: {exc}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -62,9 +62,8 @@ from vsr_evolution_pkg.experiments.specs import (
     Scale,
     grid_runs,
 )
-from vsr_evolution_pkg.output_dirs import ensure_writable_dir
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.files import write_json
+from vsr_sim_pkg.files import atomic_path, claim_output_dir, write_json
 
 __all__ = [
     "CAMPAIGNS",
@@ -305,18 +304,17 @@ def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> int:
         )
         if src is None:
             continue
-        dest.mkdir(parents=True, exist_ok=True)
+        claim_output_dir(dest, "run directory")
         for name in _EVOLUTION_FILES:
-            tmp = dest / f".{name}.tmp"
-            shutil.copy2(src / name, tmp)
-            os.replace(tmp, dest / name)
+            with atomic_path(dest / name) as tmp:
+                shutil.copy2(src / name, tmp)
         reused += 1
     return reused
 
 
 # ----------------------------------------------------------------------------------- executors
-def _prepare_campaign_dir(out: Path) -> None:
-    ensure_writable_dir(out, "campaign directory")
+def _prepare_campaign_dir(out: Path, force: bool = False) -> None:
+    claim_output_dir(out, "campaign directory", force=force)
     (out / "runs").mkdir(exist_ok=True)
 
 
@@ -508,6 +506,7 @@ def run_campaign(
     progress: bool = True,
     runs_from: Sequence[str | Path] = (),
     threads: int | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run (or resume) campaign ``name`` at ``scale`` into ``out``; aggregate; return a summary.
 
@@ -535,7 +534,7 @@ def run_campaign(
     campaign = CAMPAIGNS[name]
     out = Path(out).absolute()
     sources = check_runs_from(runs_from, out)
-    _prepare_campaign_dir(out)
+    _prepare_campaign_dir(out, force)
     _check_campaign_file(out, name, scale)
     if not campaign.evolves:
         summary = campaign.aggregator()(out, scale, [])

@@ -48,10 +48,13 @@ from pathlib import Path
 import numpy as np
 
 from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, _summarize, _velocity, pruning_windows
+from vsr_sim_pkg import limits
+from vsr_sim_pkg.bag_writer import check_record_path
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
 from vsr_sim_pkg.ros_runtime import WAIT_ENV, ros_wait_s
+from vsr_sim_pkg.world import SimOptions
 
 #: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
@@ -163,7 +166,7 @@ def default_domain_id() -> int:
     """A domain for this run: ``ROS_DOMAIN_ID`` if set, else one derived from the pid (1..200)."""
     given = os.environ.get("ROS_DOMAIN_ID")
     if given:
-        return int(given)
+        return limits.domain_id(given, "ROS_DOMAIN_ID")
     return 1 + os.getpid() % 200
 
 
@@ -295,10 +298,14 @@ def run_ros_episode(
 
         if is_npz(spec.record):
             raise VsrInputError("--backend ros records bags only (a directory, not .npz)")
-        if Path(spec.record).exists():
-            raise VsrInputError(f"cannot record to {spec.record!r}: it exists already")
+        check_record_path(spec.record)
+    if spec.substeps is not None:
+        SimOptions(substeps=spec.substeps)  # the simulator's own check, before any node starts
+    spec.check_size(recorded=spec.record is not None)
+    if log_dir is not None and Path(log_dir).exists() and not Path(log_dir).is_dir():
+        raise VsrInputError(f"--log-dir {str(log_dir)!r} is a file, not a directory")
     distributed = spec.controller in DISTRIBUTED
-    domain = default_domain_id() if domain_id is None else int(domain_id)
+    domain = default_domain_id() if domain_id is None else limits.domain_id(domain_id)
     wait_s = ros_wait_s() if graph_timeout_s is None else float(graph_timeout_s)
     if actuation_timeout_s is None:
         actuation_timeout_s = max(5.0, wait_s / 2)

@@ -227,15 +227,13 @@ def _namespace(pushed: list[str], own: Any, text: Any, where: str) -> str | None
 
 def read_launch(path: str | Path, given: dict[str, str]) -> tuple[list[LaunchNode], dict]:
     """The nodes of a YAML launch file and its declared args (``{name: (default, help)}``)."""
-    import yaml
+    from vsr_sim_pkg.files import load_yaml
 
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text())
+        data = load_yaml(p, "launch file")
     except OSError as exc:
         raise VsrInputError(f"cannot read launch file {str(p)!r}: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"{p}: not YAML: {exc}") from None
     reader = _Reader(p, given)
     if not (isinstance(data, dict) and set(data) == {"launch"}):
         raise reader.fail("a YAML launch file is one mapping 'launch:' holding a list of entities")

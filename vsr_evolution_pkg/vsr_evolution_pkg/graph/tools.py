@@ -20,12 +20,14 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from vsr_sim_pkg import limits
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.rosbag2_mcap import TopicQos
 
@@ -48,6 +50,10 @@ class GraphSession:
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
 
+        if domain_id is None and os.environ.get("ROS_DOMAIN_ID"):
+            domain_id = limits.domain_id(os.environ["ROS_DOMAIN_ID"], "ROS_DOMAIN_ID")
+        elif domain_id is not None:
+            domain_id = limits.domain_id(domain_id)
         self.rclpy = rclpy
         self.context = rclpy.Context()
         options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
@@ -133,6 +139,7 @@ class GraphSession:
 
     def _graph_type(self, name: str, seconds: float, names_and_types: Callable[[], list],
                     present: Callable[[], bool], missing: str) -> str:  # fmt: skip
+        check_graph_name(name, missing.split()[3])  # "no server of service …": its kind
         found: list[str] = []
 
         def seen() -> bool:
@@ -388,9 +395,34 @@ def hz(session: GraphSession, topic: str, window_s: float, timeout_s: float) -> 
     return result
 
 
+def check_graph_name(name: str, kind: str) -> str:
+    """``name`` if it is a valid fully qualified ROS name of a topic, service or action, else a
+    one-line error at once (rather than a wait for something that cannot exist)."""
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    if not name.startswith("/"):
+        raise VsrInputError(f"bad {kind} name {name!r}: a fully qualified name starts with '/'")
+    try:
+        validate_full_topic_name(name, is_service=kind == "service")
+    except Exception as exc:  # rclpy's InvalidTopicNameException / InvalidServiceNameException
+        detail = " ".join(str(exc).split()).split("\n")[0]
+        raise VsrInputError(f"bad {kind} name {name!r}: {detail}") from None
+    return name
+
+
 def _node_name(name: str) -> str:
     if not name.startswith("/"):
         raise VsrInputError(f"node name {name!r} must be fully qualified, e.g. /vsr/sim_node")
+    from rclpy.validate_namespace import validate_namespace
+    from rclpy.validate_node_name import validate_node_name
+
+    namespace, _, node = name.rpartition("/")
+    try:
+        validate_node_name(node)
+        validate_namespace(namespace or "/")
+    except Exception as exc:
+        detail = " ".join(str(exc).split())
+        raise VsrInputError(f"bad node name {name!r}: {detail}") from None
     return name
 
 

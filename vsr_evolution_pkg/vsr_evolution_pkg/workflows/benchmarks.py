@@ -26,6 +26,13 @@ from vsr_controller_pkg.controllers import build_controller, controller_params
 from vsr_controller_pkg.open_loop import parse_open_loop
 from vsr_sim_pkg.episode import run_episode, run_sliced
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import (
+    BYTES_PER_PARAM,
+    BYTES_PER_ROBOT,
+    DURATION_S,
+    check_memory,
+    check_range,
+)
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
@@ -104,6 +111,9 @@ def simulator_throughput(
     sensors = parse_sensor_config("spined-touch-sighted", shape)
     ground = build_terrain(terrain)
     options = SimOptions()
+    params = controller_params("centralized", shape, sensors, 1) if controller == "mlp" else 0
+    check_range("duration", duration_s, DURATION_S)
+    check_memory(f"a batch of {batch} robots", batch * (BYTES_PER_ROBOT + params * BYTES_PER_PARAM))
 
     def episode(rows: np.ndarray):
         world = BatchWorld(shape, sensors, [ground] * rows.size, options)

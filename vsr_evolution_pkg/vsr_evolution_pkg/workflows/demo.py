@@ -79,14 +79,13 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     """Run every step into ``out`` (created; must be new or empty); return the summary."""
     from vsr_evolution_pkg.evolution.es import ESParams
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
-    from vsr_evolution_pkg.output_dirs import ensure_writable_dir
-    from vsr_sim_pkg.files import atomic_write_text, write_json
+    from vsr_sim_pkg.files import MARKER, atomic_write_text, claim_output_dir, write_json
 
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(p.name != MARKER for p in out.iterdir()):
         raise VsrInputError(f"--out {str(out)!r} exists and is not empty: choose a new folder "
                             "(nothing was overwritten)")  # fmt: skip
-    ensure_writable_dir(out, "report folder")
+    claim_output_dir(out, "report folder")
     log = log or (lambda text: print(text, file=sys.stderr, flush=True))
     timings: dict[str, float] = {}
     summary: dict[str, Any] = {"config": dataclasses.asdict(config), "timings_s": timings}
