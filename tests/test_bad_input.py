@@ -311,3 +311,32 @@ def test_fuzzed_recordings_are_read_or_refused_in_one_line(
     else:  # what reads is a consistent recording (the reader checks every shape)
         assert rec.corners.shape[:2] == (rec.n_steps, rec.morphology.n_voxels)
         assert rec.readings.shape[0] == rec.actuation.shape[0] == rec.n_steps
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(
+    "ros_args, words",
+    [
+        (["-p"], "bad --ros-args"),
+        (["-p", "duration:=abc"], "duration"),
+        (["-p", "duration:=.nan"], "duration"),
+        (["-p", "mode:=fast"], "lockstep, realtime"),
+        (["-p", "morphology:=foo", "-p", "autostart:=true"], "unknown morphology 'foo'"),
+    ],
+)
+def test_a_node_refuses_bad_arguments_at_start(ros_domain: int, ros_args, words) -> None:
+    """Malformed --ros-args or a bad parameter: the node exits 2 with its reason, at once."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("rclpy")
+    vsr = Path(sys.executable).parent / "vsr"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    proc = subprocess.run([str(vsr), "ros", "run", "vsr_sim_pkg", "sim_node", "--ros-args",
+                           *ros_args], capture_output=True, text=True, env=env,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if "sim_node: error:" in line]
+    assert len(errors) == 1 and words in errors[0], proc.stderr

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import string
 import subprocess
 import sys
 import time
@@ -391,3 +392,67 @@ def test_non_finite_readings_are_refused_by_the_controller(ros) -> None:
     log = (ros.logs / "central_controller_node.out").read_text()
     assert log.count("NaN or infinite") == 1  # warned once, then only counted
     assert ctrl.proc.poll() is None
+
+
+def _random_words(rng: np.random.Generator, n: int) -> list[str]:
+    alphabet = np.array(list(string.printable))
+    return ["".join(rng.choice(alphabet, size=rng.integers(0, 12))) for _ in range(n)]
+
+
+def _random_floats(rng: np.random.Generator, n: int) -> list[float]:
+    special = np.array([np.nan, np.inf, -np.inf, 1e308, -1e308, 0.0, 1.0])
+    values = rng.normal(0, 10, size=n)
+    pick = rng.random(n) < 0.3
+    values[pick] = rng.choice(special, size=int(pick.sum()))
+    return values.tolist()
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_fuzzed_messages_and_service_calls_leave_the_controller_serving(
+    controller_under_fuzz, seed: int
+) -> None:
+    """Random SensorReadings (any step up to 2^32 - 1, any length and labels, NaN/inf/huge
+    values) and Prune requests (any criterion, rate, scope), 60 of each from a seeded generator:
+    the node answers what is valid, refuses the rest with a reason, and keeps serving (a valid
+    reading is still answered; it never dies). A step of 2^31 once built a 68 GB table."""
+    from vsr_interfaces.msg import SensorReadings
+
+    ros, pub, answers, labels, n = controller_under_fuzz
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        step = int(rng.choice([0, 1, 2**31, 2**32 - 1, int(rng.integers(0, 10**9))]))
+        length = int(rng.choice([0, n - 1, n, n + 1, int(rng.integers(0, 100))]))
+        names = labels if rng.random() < 0.5 else _random_words(rng, int(rng.integers(0, 4)))
+        pub.publish(SensorReadings(step=step, labels=names, values=_random_floats(rng, length)))
+    for _ in range(6):
+        criterion = str(rng.choice(["weight", "random", "signal-variance", *_random_words(rng, 2)]))
+        rate = _random_floats(rng, 1)[0]
+        scope = str(rng.choice(["network", "layer", "neuron", *_random_words(rng, 1)]))
+        result = ros.call("prune", criterion=criterion, rate=rate, scope=scope)
+        assert result.success or result.message, (criterion, rate, scope)
+    before = len(answers)
+    pub.publish(SensorReadings(step=10**6 + seed, labels=labels, values=[0.5] * n))
+    assert ros.spin_until(lambda: len(answers) > before)
+    assert all(np.all(np.isfinite(a.values)) for a in answers)
+    assert ros.procs[0].proc.poll() is None
+    status = ros.call("controller_status")
+    assert status.rejected_messages > 0
+
+
+@pytest.fixture
+def controller_under_fuzz(ros):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from vsr_interfaces.msg import Actuation, SensorReadings
+    from vsr_sim_pkg.morphology import parse_morphology
+    from vsr_sim_pkg.ros_messages import readings_labels
+    from vsr_sim_pkg.sensors import parse_sensor_config
+
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:2")
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    answers: list = []
+    ros.node.create_subscription(Actuation, "/vsr/actuation", answers.append, qos)
+    pub = ros.node.create_publisher(SensorReadings, "/vsr/readings", qos)
+    assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
+    layout = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3"))
+    return ros, pub, answers, list(readings_labels(layout)), layout.n_readings

@@ -149,6 +149,7 @@ class ControllerNode(Node):
         of the last step is answered here from :attr:`answered` and gives None."""
         try:
             step, payload = codec.decode(raw)
+            t = control_time(step)  # a step no episode has is refused too
         except ValueError as exc:
             self._refuse(f"{what}, malformed", f"ignored {what} message: {exc}")
             return None
@@ -169,7 +170,7 @@ class ControllerNode(Node):
             if self.last_step is None or step < self.last_step:
                 self.episode += 1
             self.last_step = step
-        return step, control_time(step), payload
+        return step, t, payload
 
     def _refuse(self, kind: str, message: str) -> None:
         """Count a refused message; warn once per kind (a flood stays one line)."""

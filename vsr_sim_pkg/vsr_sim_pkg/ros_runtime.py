@@ -154,6 +154,11 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     die_with_parent()  # started by an orchestrator (VSR_PARENT_PID): do not outlive it
     try:
         rclpy.init(args=args)
+    except _impl.RCLError as exc:  # malformed --ros-args: rcl says why (after its own log line)
+        detail = " ".join(str(exc).split()).split(", at ")[0]
+        print(f"{Path(sys.argv[0]).name}: error: bad --ros-args: {detail}", file=sys.stderr)
+        raise SystemExit(2) from None
+    try:
         if multi_threaded:
             from rclpy.executors import MultiThreadedExecutor
 

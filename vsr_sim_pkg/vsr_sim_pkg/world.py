@@ -19,15 +19,18 @@ import numpy as np
 
 from vsr_sim_pkg import physics, stepping
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.limits import SUBSTEPS
+from vsr_sim_pkg.limits import DURATION_S, SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.sensors import SensorLayout
 from vsr_sim_pkg.terrain import Terrain
 from vsr_sim_pkg.voxel_model import RobotModel, VoxelParams, build_robot_model
 
 CONTROL_DT_S = 1.0 / 60.0
-_CONTROL_TIMES = [0.0]
+_CONTROL_TIMES = np.zeros(1)
 _CONTROL_TIMES_LOCK = threading.Lock()  # threads evaluating slices of a batch grow it at once
+#: The largest control step of any episode (the longest duration, limits.DURATION_S): a larger
+#: one in a message or a bag is refused rather than a table of it built.
+MAX_CONTROL_STEP = int(DURATION_S[1] / CONTROL_DT_S) + 2
 
 
 def control_time(step: int) -> float:
@@ -35,18 +38,23 @@ def control_time(step: int) -> float:
 
     The world accumulates ``t += CONTROL_DT_S``, so its t_k is not ``k * CONTROL_DT_S`` in
     floating point; messages carry the integer step, and every reader turns it back into the
-    very float the simulator had (a table, grown on demand), so controllers and bag readers
-    compute with the same t as ``vsr simulate``.
+    very float the simulator had (a table, grown on demand by ``np.add.accumulate``, which adds
+    in sequence as the world does), so controllers and bag readers compute with the same t as
+    ``vsr simulate``.
     """
+    global _CONTROL_TIMES
     k = int(step)
-    if k < 0:
-        raise ValueError(f"step {k}: allowed is an integer >= 0")
-    times = _CONTROL_TIMES
-    if len(times) <= k:
+    if not 0 <= k <= MAX_CONTROL_STEP:
+        raise ValueError(f"step {k}: allowed is an integer in [0, {MAX_CONTROL_STEP}]")
+    if len(_CONTROL_TIMES) <= k:
         with _CONTROL_TIMES_LOCK:
-            while len(times) <= k:
-                times.append(times[-1] + CONTROL_DT_S)
-    return times[k]
+            times = _CONTROL_TIMES
+            if len(times) <= k:
+                grow = max(k + 1 - len(times), len(times))  # doubling: amortised O(1) a step
+                steps = np.full(grow + 1, CONTROL_DT_S)
+                steps[0] = times[-1]
+                _CONTROL_TIMES = np.concatenate([times, np.add.accumulate(steps)[1:]])
+    return float(_CONTROL_TIMES[k])
 
 
 def control_steps(duration_s: float) -> int:
