@@ -119,6 +119,7 @@ FILES = [
     (["episode", "--duration", "0.1", "--domain-id", "300"], "[0, 232]"),
     (["episode", "--duration", "0.1", "--substeps", "-1"], "1..64"),
     (["simulate", "--duration", "0.1", "--substeps", "-1"], "1..64"),
+    (["demo", "--prune", "none", "--out", "{tmp}/d"], "use vsr simulate"),
 ]  # fmt: skip
 
 

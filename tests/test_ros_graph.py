@@ -456,3 +456,33 @@ def controller_under_fuzz(ros):
     assert ros.spin_until(lambda: pub.get_subscription_count() >= 1)
     layout = parse_sensor_config("spined-touch-sighted", parse_morphology("biped-4x3"))
     return ros, pub, answers, list(readings_labels(layout)), layout.n_readings
+
+
+def test_fuzzed_actuation_leaves_the_simulator_stepping(ros) -> None:
+    """80 random Actuation messages (any step, length, NaN/inf/huge values) while the sim waits
+    for step k's answer: each is applied only if valid for step k, the rest are refused and
+    counted; a valid answer still steps the sim on, and the node never dies."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from vsr_interfaces.msg import Actuation, SensorReadings
+
+    sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0, actuation_timeout_s=30.0)
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    readings: list[int] = []
+    ros.node.create_subscription(SensorReadings, "/vsr/readings",
+                                 lambda m: readings.append(m.step), qos)  # fmt: skip
+    pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
+    ros.start_episode()
+    assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
+    k = readings[-1]
+    rng = np.random.default_rng(7)
+    for _ in range(80):
+        step = int(rng.choice([k + 1, k + 2, 2**32 - 1, int(rng.integers(0, 10**9))]))
+        length = int(rng.choice([0, 9, 11, int(rng.integers(0, 40))]))
+        pub.publish(Actuation(step=step, values=_random_floats(rng, length)))
+    pub.publish(Actuation(step=k, values=[float("nan")] * 10))
+    pub.publish(Actuation(step=k, values=[0.0] * 10))  # valid: the sim steps on
+    assert ros.spin_until(lambda: len(readings) >= 2 and readings[-1] > k)
+    status = ros.call("status")
+    assert status.rejected_actuations >= 1 and status.state == "running"
+    assert sim.proc.poll() is None

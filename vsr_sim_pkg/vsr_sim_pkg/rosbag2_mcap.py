@@ -346,32 +346,21 @@ def _summary_problem(file: Path) -> str | None:
 
 def check_mcap(file: str | Path) -> Integrity:
     """Verify every CRC of an MCAP file: each chunk's, the data section's and the summary's."""
-    from mcap.records import Chunk
-
-    path = Path(file)
-    integrity = Integrity(path)
-    walked_to_end = False
-    for offset, record in _records(path, integrity):
-        if isinstance(record, Chunk):
-            integrity.chunks += 1
-            problem = _chunk_ok(record)
-            if problem is not None:
-                integrity.damaged_chunks.append(integrity.chunks)
-                integrity.problems.append(f"chunk {integrity.chunks} (at byte {offset}): {problem}")
-        elif type(record).__name__ == "Footer":
-            walked_to_end = True
-    if walked_to_end and (problem := _summary_problem(path)) is not None:
-        integrity.problems.append(problem)
-    return integrity
+    return _scan(Path(file), collect=False)[1]
 
 
 def salvage_mcap(file: str | Path) -> tuple[list[tuple[str, str, int, bytes]], Integrity]:
     """(topic, msgtype, log time, CDR) of every message in the undamaged chunks of ``file``, in
     time order, and the file's :class:`Integrity` (what was left out and why)."""
-    from mcap.records import Channel, Chunk, Message, Schema
+    return _scan(Path(file), collect=True)
+
+
+def _scan(path: Path, collect: bool) -> tuple[list[tuple[str, str, int, bytes]], Integrity]:
+    """One pass over the file: every chunk decompressed and CRC-checked, the data section's and
+    the summary's CRCs checked; with ``collect``, the messages of the undamaged chunks too."""
+    from mcap.records import Channel, Chunk, Footer, Message, Schema
     from mcap.stream_reader import breakup_chunk
 
-    path = Path(file)
     integrity = Integrity(path)
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
@@ -386,23 +375,30 @@ def salvage_mcap(file: str | Path) -> tuple[list[tuple[str, str, int, bytes]], I
             topic, msgtype = channels[record.channel_id]
             out.append((topic, msgtype, int(record.log_time), bytes(record.data)))
 
+    def damaged(offset: int, problem: object) -> None:
+        integrity.damaged_chunks.append(integrity.chunks)
+        integrity.problems.append(f"chunk {integrity.chunks} (at byte {offset}): {problem}")
+
+    walked_to_end = False
     for offset, record in _records(path, integrity):
         if isinstance(record, Chunk):
             integrity.chunks += 1
             problem = _chunk_ok(record)
             if problem is not None:
-                integrity.damaged_chunks.append(integrity.chunks)
-                integrity.problems.append(f"chunk {integrity.chunks} (at byte {offset}): {problem}")
-                continue
-            try:
-                inner = breakup_chunk(record)
-            except Exception as exc:  # the CRC matched, yet the records do not parse
-                integrity.damaged_chunks.append(integrity.chunks)
-                integrity.problems.append(f"chunk {integrity.chunks} (at byte {offset}): {exc}")
-                continue
-            for r in inner:
-                take(r)
+                damaged(offset, problem)
+            elif collect:
+                try:
+                    inner = breakup_chunk(record)
+                except Exception as exc:  # the CRC matched, yet the records do not parse
+                    damaged(offset, exc)
+                    continue
+                for r in inner:
+                    take(r)
         else:
-            take(record)
+            walked_to_end = walked_to_end or isinstance(record, Footer)
+            if collect:
+                take(record)
+    if walked_to_end and (problem := _summary_problem(path)) is not None:
+        integrity.problems.append(problem)
     out.sort(key=lambda m: m[2])
     return out, integrity

@@ -71,7 +71,13 @@ def run(args: argparse.Namespace) -> int:
 
     from vsr_controller_pkg.pruning import parse_prune_spec
     from vsr_evolution_pkg.workflows.demo import DemoConfig, run_demo
+    from vsr_sim_pkg.errors import VsrInputError
 
+    if str(args.prune).strip().lower() == "none":  # simulate's "no pruning": not a demo
+        raise VsrInputError(
+            "--prune 'none': the demo compares a pruned run with an unpruned one, so it needs "
+            "CRITERION:RATE[:SCOPE], e.g. weight:0.5 (for no pruning at all, use vsr simulate)"
+        )
     parse_prune_spec(args.prune)  # a bad spec fails before the evolution, not after it
     config = DemoConfig(pop=args.pop, gens=args.gens, duration_s=args.duration,
                         t_prune_s=args.t_prune, prune=args.prune, seed=args.seed)  # fmt: skip
