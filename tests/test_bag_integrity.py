@@ -7,6 +7,7 @@ salvaged with a warning, and never ends in a traceback.
 
 from __future__ import annotations
 
+import re
 import shutil
 import struct
 from dataclasses import replace
@@ -156,7 +157,7 @@ def test_a_damaged_chunk_is_named_and_the_others_salvaged(
     # the CLI: info reports (exit 1), render and analyze salvage with the warning
     assert main(["bag", "info", str(damaged)]) == 1
     out, err = capsys.readouterr()
-    assert "integrity: damaged" in out and "chunk 2" in err
+    assert re.search(r"^Integrity: +damaged bag", out, re.MULTILINE) and "chunk 2" in err
     assert main(["render", str(damaged), "--out", str(tmp_path / "x.png")]) == 0
     assert "chunk 2" in capsys.readouterr().err
 

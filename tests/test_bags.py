@@ -369,3 +369,46 @@ def test_signal_inside_the_mcap_writer_waits_for_the_record(
     else:
         assert back.n_steps == rec.n_steps
     np.testing.assert_array_equal(back.centre, rec.centre[: back.n_steps])
+
+
+def test_bag_info_prints_ros2_bag_infos_lines_for_mcap_and_sqlite3(
+    bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """`vsr bag info` starts with the lines `ros2 bag info` prints (Files, Bag size, Storage id,
+    ROS Distro, Duration, Start, End, Messages, Topic information, Service), for the MCAP bag
+    and for the same bag converted to sqlite3 by rosbags-convert (once "mcap (none), 0 bytes")."""
+    import re
+
+    exe = BIN / "rosbags-convert"
+    if not exe.exists():
+        pytest.skip("rosbags-convert is not installed")
+    sqlite = tmp_path / "converted"
+    subprocess.run([str(exe), "--src", str(bag), "--dst", str(sqlite), "--dst-storage",
+                    "sqlite3"], check=True, capture_output=True, timeout=120)  # fmt: skip
+    shapes = [
+        r"Files: {13}\S+\.(mcap|db3)",
+        r"Bag size: {10}\d+\.\d (B|KiB|MiB|GiB)",
+        r"Storage id: {8}(mcap|sqlite3)",
+        r"ROS Distro: {8}\S+",
+        r"Duration: {10}\d+\.\d{9}s",
+        r"Start: {13}\w{3} [ \d]\d \d{4} \d\d:\d\d:\d\d\.\d{9} \(\d+\.\d{9}\)",
+        r"End: {15}\w{3} [ \d]\d \d{4} \d\d:\d\d:\d\d\.\d{9} \(\d+\.\d{9}\)",
+        r"Messages: {10}\d+",
+    ]
+    topic = re.compile(r"(Topic information: | {19})Topic: /\S+ \| Type: \w+/msg/\w+ \| "
+                       r"Count: \d+ \| Serialization Format: cdr")  # fmt: skip
+    outputs = {}
+    for path, storage in ((bag, "mcap"), (sqlite, "sqlite3")):
+        assert main(["bag", "info", str(path)]) == 0
+        lines = capsys.readouterr().out.splitlines()
+        for shape, line in zip(shapes, lines):
+            assert re.fullmatch(shape, line), (shape, line)
+        assert lines[2].endswith(storage)
+        n_topics = len(bag_info(path)["topics"])
+        assert all(topic.fullmatch(line) for line in lines[8 : 8 + n_topics]), lines
+        assert lines[8 + n_topics : 10 + n_topics] == ["Service:           0",
+                                                       "Service information: "]  # fmt: skip
+        outputs[storage] = lines
+    assert outputs["mcap"][3].endswith("jazzy")
+    assert outputs["mcap"][7] == outputs["sqlite3"][7]  # the same messages
+    assert bag_info(sqlite)["size_bytes"] > 0

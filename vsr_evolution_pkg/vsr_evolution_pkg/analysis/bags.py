@@ -40,6 +40,7 @@ from vsr_sim_pkg.bag_writer import (
     write_recording,
 )
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.limits import format_size
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recording
 from vsr_sim_pkg.rosbag2_mcap import (
@@ -412,9 +413,11 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         with AnyReader([p], default_typestore=rm.typestore()) as reader:
             counts: dict[str, int] = {}
             types: dict[str, str] = {}
+            formats: dict[str, str] = {}
             for conn in reader.connections:
                 counts[conn.topic] = counts.get(conn.topic, 0) + int(conn.msgcount)
                 types[conn.topic] = conn.msgtype
+                formats[conn.topic] = getattr(conn.ext, "serialization_format", "cdr")
             custom = _custom_data(p)
             start, end = int(reader.start_time), int(reader.end_time)
             meta_raw = None
@@ -430,25 +433,84 @@ def bag_info(path: str | Path) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise (damage or _damaged(p, exc)) from exc
     metadata |= _typed_custom(custom, metadata)
-    files = _mcap_files(p)
+    stored = _bagfile_information(p)
+    files = _bag_files(p, stored)
+    storage = str(stored.get("storage_identifier") or "")
+    if not storage:
+        storage = "mcap" if files and all(f.suffix == ".mcap" for f in files) else "sqlite3"
+    mcaps = [f for f in files if f.suffix == ".mcap"]
     return {
         "path": str(p),
         "files": [str(f) for f in files],
         "size_bytes": sum(f.stat().st_size for f in files),
-        "storage": "mcap" if all(f.suffix == ".mcap" for f in files) else "sqlite3",
-        "compression": _chunk_compression(files),
+        "storage": storage,
+        "ros_distro": str(stored.get("ros_distro") or ""),
+        "compression": _chunk_compression(mcaps) if mcaps else "none",
         "start_ns": start,
         "end_ns": end,
         "duration_s": (end - start) / 1e9 if end >= start else 0.0,
         "message_count": sum(counts.values()),
-        "topics": [{"name": n, "type": types[n], "count": counts[n]} for n in sorted(counts)],
+        "topics": [
+            {
+                "name": n,
+                "type": types[n],
+                "count": counts[n],
+                "serialization_format": formats.get(n, "cdr"),
+            }
+            for n in sorted(counts)
+        ],
         "metadata": metadata,
         "integrity": "intact" if damage is None else str(damage),
     }
 
 
-def iter_topics(info: dict[str, Any]) -> Iterator[str]:
-    """Readable lines of the topic table of a :func:`bag_info` result."""
-    width = max((len(t["name"]) for t in info["topics"]), default=0)
-    for t in info["topics"]:
-        yield f"  {t['name']:<{width}}  {t['count']:>7}  {t['type']}"
+def _bagfile_information(path: Path) -> dict[str, Any]:
+    """metadata.yaml's ``rosbag2_bagfile_information`` (empty when it is missing or damaged)."""
+    import yaml
+
+    meta = path / "metadata.yaml"
+    try:
+        info = yaml.safe_load(meta.read_text(encoding="utf-8")) if meta.is_file() else {}
+        out = info.get("rosbag2_bagfile_information") or {}
+        return out if isinstance(out, dict) else {}
+    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, OSError):
+        return {}
+
+
+def _bag_files(path: Path, stored: dict[str, Any]) -> list[Path]:
+    """The storage files of a bag: metadata.yaml's ``relative_file_paths`` where they exist, else
+    the MCAP or sqlite3 files in the directory (a bag converted by ``rosbags-convert`` holds
+    ``.db3``)."""
+    if not path.is_dir():
+        return [path]
+    listed = [path / str(name) for name in stored.get("relative_file_paths") or []]
+    if listed and all(f.is_file() for f in listed):
+        return listed
+    return sorted([*path.glob("*.mcap"), *path.glob("*.db3")])
+
+
+def ros2_bag_info_lines(info: dict[str, Any]) -> Iterator[str]:
+    """The lines ``ros2 bag info`` prints for a bag, from a :func:`bag_info` result."""
+    import datetime
+
+    def when(ns: int) -> str:
+        stamp = datetime.datetime.fromtimestamp(ns // 10**9, datetime.UTC)
+        return f"{stamp:%b} {stamp.day:2d} {stamp:%Y %H:%M:%S}.{ns % 10**9:09d} ({ns / 1e9:.9f})"
+
+    files = ", ".join(Path(f).name for f in info["files"])
+    yield f"{'Files:':<19}{files}"
+    yield f"{'Bag size:':<19}{format_size(info['size_bytes'])}"
+    yield f"{'Storage id:':<19}{info['storage']}"
+    yield f"{'ROS Distro:':<19}{info['ros_distro'] or 'unknown'}"
+    yield f"{'Duration:':<19}{info['duration_s']:.9f}s"
+    yield f"{'Start:':<19}{when(info['start_ns'])}"
+    yield f"{'End:':<19}{when(info['end_ns'])}"
+    yield f"{'Messages:':<19}{info['message_count']}"
+    for i, t in enumerate(info["topics"]):
+        head = "Topic information: " if i == 0 else " " * 19
+        yield (f"{head}Topic: {t['name']} | Type: {t['type']} | Count: {t['count']} | "
+               f"Serialization Format: {t['serialization_format']}")  # fmt: skip
+    if not info["topics"]:
+        yield "Topic information: "
+    yield f"{'Service:':<19}0"
+    yield "Service information: "

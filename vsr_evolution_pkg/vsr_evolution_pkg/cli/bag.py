@@ -175,7 +175,7 @@ def run_play(args: argparse.Namespace) -> int:
 
 def run_info(args: argparse.Namespace) -> int:
     """``vsr bag info``: print the :func:`~vsr_evolution_pkg.analysis.bags.bag_info` summary."""
-    from vsr_evolution_pkg.analysis.bags import bag_info, iter_topics
+    from vsr_evolution_pkg.analysis.bags import bag_info, ros2_bag_info_lines
 
     info = bag_info(args.bag)
     damaged = info["integrity"] != "intact"
@@ -184,16 +184,14 @@ def run_info(args: argparse.Namespace) -> int:
     if args.json:
         print_json(info)
         return 1 if damaged else 0
-    meta = info["metadata"]
-    print(f"bag:       {info['path']}")
-    print(f"storage:   {info['storage']} ({info['compression']}), {info['size_bytes']} bytes")
-    print(f"duration:  {info['duration_s']:.3f} s, {info['message_count']} messages")
-    for key in ("morphology_name", "sensors", "terrain", "controller", "genome", "prune",
-                "t_prune", "complete", "steps"):  # fmt: skip
-        if meta.get(key) is not None:
-            print(f"{key + ':':<10} {meta[key]}")
-    print(f"integrity: {info['integrity']}")
-    print("topics:")
-    for line in iter_topics(info):
+    for line in ros2_bag_info_lines(info):  # what `ros2 bag info` prints, line for line
         print(line)
+    print(f"{'Compression:':<19}{info['compression']}")
+    print(f"{'Integrity:':<19}{info['integrity']}")
+    meta = info["metadata"]
+    run = [(key, meta[key]) for key in ("morphology_name", "sensors", "terrain", "controller",
+                                        "genome", "prune", "t_prune", "complete", "steps")
+           if meta.get(key) is not None]  # fmt: skip
+    for i, (key, value) in enumerate(run):
+        print(f"{'vsr run:' if i == 0 else '':<19}{key}: {value}")
     return 1 if damaged else 0
