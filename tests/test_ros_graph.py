@@ -192,23 +192,29 @@ def test_vsr_episode_reports_a_dead_controller(tmp_path: Path, monkeypatch) -> N
     assert time.monotonic() - start < 25
 
 
-def test_bad_actuation_is_rejected_and_logged(ros) -> None:
+def _sim_awaiting_actuation(ros, actuation_timeout_s: float):
+    """A sim node in an episode, waiting for the answer to its first readings: (its process,
+    an Actuation publisher matched to it, the steps of the readings seen so far, that step)."""
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import String
 
     from vsr_interfaces.msg import Actuation, SensorReadings
 
-    sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0, actuation_timeout_s=3.0)
+    sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0,
+                    actuation_timeout_s=actuation_timeout_s)  # fmt: skip
     qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    events: list[str] = []
     readings: list[int] = []
-    ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data), qos)
     ros.node.create_subscription(SensorReadings, "/vsr/readings",
                                  lambda m: readings.append(m.step), qos)  # fmt: skip
     pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
     ros.start_episode()
     assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
-    k = readings[-1]
+    return sim, pub, readings, readings[-1]
+
+
+def test_bad_actuation_is_rejected_and_logged(ros) -> None:
+    from vsr_interfaces.msg import Actuation
+
+    sim, pub, readings, k = _sim_awaiting_actuation(ros, actuation_timeout_s=3.0)
     pub.publish(Actuation(step=k, values=[0.0] * 3))  # wrong length
     pub.publish(Actuation(step=k, values=[float("nan")] * 10))  # NaN
     pub.publish(Actuation(step=k, values=[0.0] * 10))  # valid: the sim steps on
@@ -462,19 +468,9 @@ def test_fuzzed_actuation_leaves_the_simulator_stepping(ros) -> None:
     """80 random Actuation messages (any step, length, NaN/inf/huge values) while the sim waits
     for step k's answer: each is applied only if valid for step k, the rest are refused and
     counted; a valid answer still steps the sim on, and the node never dies."""
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from vsr_interfaces.msg import Actuation
 
-    from vsr_interfaces.msg import Actuation, SensorReadings
-
-    sim = ros.start("vsr_sim_pkg", "sim_node", duration=1.0, actuation_timeout_s=30.0)
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    readings: list[int] = []
-    ros.node.create_subscription(SensorReadings, "/vsr/readings",
-                                 lambda m: readings.append(m.step), qos)  # fmt: skip
-    pub = ros.node.create_publisher(Actuation, "/vsr/actuation", qos)
-    ros.start_episode()
-    assert ros.spin_until(lambda: readings and pub.get_subscription_count() >= 1)
-    k = readings[-1]
+    sim, pub, readings, k = _sim_awaiting_actuation(ros, actuation_timeout_s=30.0)
     rng = np.random.default_rng(7)
     for _ in range(80):
         step = int(rng.choice([k + 1, k + 2, 2**32 - 1, int(rng.integers(0, 10**9))]))

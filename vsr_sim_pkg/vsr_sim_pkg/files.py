@@ -38,13 +38,11 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, target)
-    except OSError as exc:
+    except BaseException as exc:  # whatever stopped the write, no half file is left behind
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise VsrInputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
+        if isinstance(exc, OSError):
+            raise VsrInputError(f"cannot write {str(target)!r}: {exc.strerror or exc}") from None
         raise
 
 

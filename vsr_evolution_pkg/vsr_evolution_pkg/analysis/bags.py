@@ -107,20 +107,11 @@ def _damaged(path: Path, exc: BaseException) -> VsrInputError:
     return VsrInputError(f"cannot read bag {where!r}: damaged or not a rosbag2 MCAP bag ({detail})")
 
 
-def _custom_data(path: Path) -> dict[str, str]:
-    """The rosbag2 ``custom_data`` of a bag's metadata.yaml (empty when there is none, or when
-    the file is not the mapping rosbag2 writes: a damaged metadata.yaml loses only this)."""
-    import yaml
-
-    meta = path / "metadata.yaml"
-    if not meta.is_file():
-        return {}
-    try:
-        info = yaml.safe_load(meta.read_text(encoding="utf-8")) or {}
-        custom = info.get("rosbag2_bagfile_information", {}).get("custom_data") or {}
-        return {str(k): str(v) for k, v in custom.items()}
-    except (yaml.YAMLError, UnicodeDecodeError, AttributeError, OSError):
-        return {}
+def _custom_data(stored: dict[str, Any]) -> dict[str, str]:
+    """The rosbag2 ``custom_data`` of a bag's :func:`_bagfile_information` (empty when there is
+    none, or when it is not the mapping rosbag2 writes: a damaged metadata.yaml loses only this)."""
+    custom = stored.get("custom_data")
+    return {str(k): str(v) for k, v in custom.items()} if isinstance(custom, dict) else {}
 
 
 def _chunk_compression(files: list[Path]) -> str:
@@ -141,7 +132,7 @@ def _integrity(path: Path) -> list[Integrity]:
     return [check_mcap(f) for f in _mcap_files(path) if f.suffix == ".mcap" and f.is_file()]
 
 
-def _damage(checks: list[Integrity]) -> VsrInputError | None:
+def _crc_damage(checks: list[Integrity]) -> VsrInputError | None:
     """One line naming each damaged file and where it is damaged, or None when all are intact."""
     bad = [f"{str(c.file)!r}: {c.describe()}" for c in checks if not c.ok]
     return VsrInputError(f"damaged bag {'; '.join(bad)}") if bad else None
@@ -153,7 +144,7 @@ def _messages_anyreader(path: Path) -> tuple[list[tuple[str, str, int, bytes]], 
 
     out = []
     with AnyReader([path], default_typestore=rm.typestore()) as reader:
-        custom = _custom_data(path)
+        custom = _custom_data(_bagfile_information(path))
         for conn, ts, raw in reader.messages():
             out.append((conn.topic, conn.msgtype, int(ts), bytes(raw)))
     return out, custom
@@ -168,7 +159,7 @@ def _messages(path: Path, salvage: bool) -> tuple[Messages, dict[str, str], VsrI
     An intact bag is read by rosbags; a damaged one raises, or with ``salvage`` gives the
     messages of its undamaged MCAP chunks (and the damage, for the caller's warning).
     """
-    damage = _damage(_integrity(path))
+    damage = _crc_damage(_integrity(path))
     if damage is None:
         try:
             return (*_messages_anyreader(path), None)
@@ -181,7 +172,7 @@ def _messages(path: Path, salvage: bool) -> tuple[Messages, dict[str, str], VsrI
         if file.suffix == ".mcap" and file.is_file():
             messages += salvage_mcap(file)[0]
     messages.sort(key=lambda m: m[2])
-    return messages, _custom_data(path), damage
+    return messages, _custom_data(_bagfile_information(path)), damage
 
 
 def bag_topic_qos(path: str | Path) -> dict[str, list[TopicQos]]:
@@ -408,7 +399,8 @@ def bag_info(path: str | Path) -> dict[str, Any]:
     from rosbags.highlevel import AnyReader
 
     p = _bag_dir(path)
-    damage = _damage(_integrity(p))
+    damage = _crc_damage(_integrity(p))
+    stored = _bagfile_information(p)
     try:
         with AnyReader([p], default_typestore=rm.typestore()) as reader:
             counts: dict[str, int] = {}
@@ -418,7 +410,6 @@ def bag_info(path: str | Path) -> dict[str, Any]:
                 counts[conn.topic] = counts.get(conn.topic, 0) + int(conn.msgcount)
                 types[conn.topic] = conn.msgtype
                 formats[conn.topic] = getattr(conn.ext, "serialization_format", "cdr")
-            custom = _custom_data(p)
             start, end = int(reader.start_time), int(reader.end_time)
             meta_raw = None
             meta_conns = [c for c in reader.connections if c.topic == rm.topic("metadata")]
@@ -432,8 +423,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         metadata: dict[str, Any] = json.loads(meta_raw) if meta_raw else {}
     except json.JSONDecodeError as exc:
         raise (damage or _damaged(p, exc)) from exc
-    metadata |= _typed_custom(custom, metadata)
-    stored = _bagfile_information(p)
+    metadata |= _typed_custom(_custom_data(stored), metadata)
     files = _bag_files(p, stored)
     storage = str(stored.get("storage_identifier") or "")
     if not storage:

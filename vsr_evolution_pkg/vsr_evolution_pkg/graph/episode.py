@@ -284,6 +284,7 @@ def run_ros_episode(
     from vsr_sim_pkg.sensors import parse_sensor_config
     from vsr_sim_pkg.terrain import build_terrain
 
+    spec.check_size(recorded=spec.record is not None)  # before anything is built
     morphology = parse_morphology(spec.morphology)  # input errors before any process starts
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)
@@ -301,7 +302,6 @@ def run_ros_episode(
         check_record_path(spec.record)
     if spec.substeps is not None:
         SimOptions(substeps=spec.substeps)  # the simulator's own check, before any node starts
-    spec.check_size(recorded=spec.record is not None)
     if log_dir is not None and Path(log_dir).exists() and not Path(log_dir).is_dir():
         raise VsrInputError(f"--log-dir {str(log_dir)!r} is a file, not a directory")
     distributed = spec.controller in DISTRIBUTED
