@@ -65,7 +65,7 @@ def test_param_list_get_set_on_a_running_node(ros) -> None:
     assert listed.returncode == 0, listed.stderr
     assert {"duration", "terrain", "sensors", "seed"} <= set(json.loads(listed.stdout))
     done = _vsr(ros, ["ros", "param", "set", "/vsr/sim_node", "duration", "2.5"])
-    assert done.returncode == 0 and "ok" in done.stdout, done.stderr
+    assert done.returncode == 0 and done.stdout == "Set parameter successful\n", done.stderr
     got = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "duration", "--json"])
     assert json.loads(got.stdout) == {"duration": 2.5}
     missing = _vsr(ros, ["ros", "param", "get", "/vsr/sim_node", "no_such", "--timeout", "5"])
@@ -106,7 +106,7 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     assert stats["stopped_by"] == "event: done"
     steps = round(2.0 * 60)  # 60 control steps per second
     assert stats["topics"]["/vsr/centre"] >= steps
-    assert abs(stats["sim_time_s"] - 2.0) < 0.02
+    assert stats["start_s"] == 0.0 and abs(stats["duration_s"] - 2.0) < 0.02
     info = _vsr(ros, ["bag", "info", str(bag), "--json"])
     assert info.returncode == 0, info.stderr
     topics = json.loads(info.stdout)["topics"]
@@ -137,7 +137,7 @@ def test_hz_reports_a_rate_and_no_publisher_is_a_clear_error(ros) -> None:
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
     assert ros.transition("configure")  # the sim's topics exist from configure on
     hz = _spawn(
-        ros, ["ros", "topic", "hz", "/clock", "--window", "1.5", "--timeout", "40", "--json"]
+        ros, ["ros", "topic", "hz", "/clock", "--duration", "1.5", "--timeout", "40", "--json"]
     )
     assert ros.spin_until(lambda: ros.node.count_subscribers("/clock") >= 1)
     _start_episode(ros)

@@ -104,9 +104,9 @@ def test_realtime_factor_changes_the_pace_while_running(ros) -> None:
     ros.start_episode()
     assert ros.spin_until(lambda: ros.call("status").step > 3)
     done = run_vsr(["ros", "param", "set", "/vsr/sim_node", "realtime_factor", "0.05"], ros.env)
-    assert done.returncode == 0 and "ok" in done.stdout, done.stderr
+    assert done.returncode == 0 and done.stdout == "Set parameter successful\n", done.stderr
     bad = run_vsr(["ros", "param", "set", "/vsr/sim_node", "realtime_factor", "0"], ros.env)
-    assert bad.returncode == 1 and "set: refused" in bad.stdout, bad  # below 0.01
+    assert bad.returncode == 1 and "Setting parameter failed: " in bad.stdout, bad  # below 0.01
     ros.spin_until(lambda: False, 0.5)  # the tick due under the old period has passed
     before = ros.call("status").step
     ros.spin_until(lambda: False, 2.0)

@@ -194,6 +194,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(str(exc))
     except json.JSONDecodeError as exc:
         return _fail(f"invalid JSON: {exc}")
+    except BrokenPipeError:  # before OSError, which it is
+        # The reader went away (``vsr ... | head``): stop quietly, without a second error when
+        # the interpreter flushes stdout at exit.
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     except OSError as exc:  # missing, unwritable, a full disk, a name too long, ...
         if isinstance(exc, io.UnsupportedOperation):  # a programming error, not the machine's
             raise
@@ -210,14 +218,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG}: {'terminated' if code != EXIT_INTERRUPTED else 'interrupted'}",
               file=sys.stderr)  # fmt: skip
         return code
-    except BrokenPipeError:
-        # The reader went away (``vsr ... | head``): stop quietly, without a second error when
-        # the interpreter flushes stdout at exit.
-        import os
-
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 1
 
 
 __all__ = ["PROG", "SUBCOMMANDS", "build_parser", "console_main", "main"]

@@ -1,14 +1,13 @@
 """``vsr ros``: ROS 2 tooling for installs without ros2cli (PyPI has no ``ros2``).
 
 ``vsr ros run PKG EXE [ARGS…]`` resolves like ``ros2 run`` (ament index:
-``<prefix>/lib/<PKG>/<EXE>``) and execs it. ``vsr ros node|topic|service|action list`` ask
-rclpy's graph API in the current ``ROS_DOMAIN_ID`` after a discovery window (``--wait``,
-default 1 s: without a daemon, a new participant must first hear the others). ``vsr ros topic
-echo|hz``, ``vsr ros param list|get|set`` and ``vsr ros service call NAME [REQUEST]`` (any
-service type, found on the graph; the request as YAML, e.g. ``"{criterion: weight, rate:
-0.5}"``) work like their ``ros2`` namesakes (:mod:`vsr_evolution_pkg.graph.tools`); ``vsr ros
-action send_goal NAME [GOAL]`` sends a goal (any action type, the goal as YAML), prints
-feedback (``--feedback``) and the result, and cancels the goal on Ctrl-C.
+``<prefix>/lib/<PKG>/<EXE>``) and execs it; ``vsr ros launch`` runs a YAML launch file. The
+``node``, ``topic``, ``service``, ``action``, ``param`` and ``interface`` verbs take ros2cli's
+flags and print ros2cli's formats (:mod:`vsr_evolution_pkg.graph.introspection`,
+:mod:`vsr_evolution_pkg.graph.tools`), each with ``--json`` for scripts. Without ros2's daemon
+every verb waits for discovery itself: ``--spin-time`` (default 1 s), then until the graph has
+not changed for half a second. A bad name, an absent node or topic, a wrong type: one line on
+stderr (ros2cli's wording where it has one) and exit 2.
 """
 
 from __future__ import annotations
@@ -17,6 +16,7 @@ import argparse
 
 from vsr_evolution_pkg.cli.common import (
     add_json_argument,
+    non_negative_float,
     positive_float,
     positive_int,
     print_json,
@@ -48,134 +48,308 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     launch_p.add_argument("--show-args", action="store_true",
                           help="print the arguments with their defaults and exit")  # fmt: skip
     launch_p.set_defaults(func=_launch)
-    for group in ("node", "topic", "service", "action", "param"):
-        g = sub.add_parser(group, help=f"{group} introspection")
+    for group in ("node", "topic", "service", "action", "param", "interface"):
+        g = sub.add_parser(group, help=f"{group} introspection, as ros2 {group}")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
-        if group != "param":
-            lst = gs.add_parser("list", help=f"the {group}s of the graph")
-            _common(lst)
-            lst.set_defaults(func=_list, what=group)
-        if group == "topic":
-            echo = gs.add_parser("echo", help="print the messages of a topic",
-                                 description="Print the next messages of TOPIC (its type is "
-                                 "found in the graph; the subscription copies the publishers' "
-                                 "QoS). One YAML-ish block per message, or one JSON object per "
-                                 "line with --json.")  # fmt: skip
-            echo.add_argument("topic", metavar="TOPIC")
-            echo.add_argument(
-                "--count",
-                type=positive_int,
-                default=1,
-                help="messages to print (default: %(default)s)",
-            )
-            echo.add_argument(
-                "--timeout",
-                type=positive_float,
-                default=10.0,
-                metavar="SECONDS",
-                help="give up after this long (default: %(default)s s)",
-            )
-            add_json_argument(echo)
-            echo.set_defaults(func=_echo)
-            hz = gs.add_parser(
-                "hz",
-                help="message rate of a topic",
-                description="Count the messages of TOPIC over a wall-clock "
-                "window from the first one received and print the rate and the "
-                "spread of the intervals.",
-            )
-            hz.add_argument("topic", metavar="TOPIC")
-            hz.add_argument(
-                "--window",
-                type=positive_float,
-                default=2.0,
-                metavar="SECONDS",
-                help="measuring window (default: %(default)s s)",
-            )
-            hz.add_argument(
-                "--timeout",
-                type=positive_float,
-                default=10.0,
-                metavar="SECONDS",
-                help="wait this long for a publisher and its first message "
-                "(default: %(default)s s)",
-            )
-            add_json_argument(hz)
-            hz.set_defaults(func=_hz)
-        if group == "param":
-            for verb, text in (
-                ("list", "the parameters of a node and their values"),
-                ("get", "parameter values of a node"),
-                ("set", "set a parameter of a node (the value is YAML)"),
-            ):
-                q = gs.add_parser(verb, help=text)
-                q.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
-                if verb == "get":
-                    q.add_argument("names", nargs="+", metavar="NAME")
-                elif verb == "set":
-                    q.add_argument("name", metavar="NAME")
-                    q.add_argument(
-                        "value",
-                        metavar="VALUE",
-                        help="YAML, as ros2 param set: 0.5, true, weight, '[1, 2]'",
-                    )
-                q.add_argument(
-                    "--timeout",
-                    type=positive_float,
-                    default=10.0,
-                    metavar="SECONDS",
-                    help="default: %(default)s s",
-                )
-                add_json_argument(q)
-                q.set_defaults(func=_param, verb=verb)
-        if group == "action":
-            goal = gs.add_parser(
-                "send_goal", help="send an action goal (any type), print feedback and result",
-                description="Send a goal to action NAME, as ros2 action send_goal does: its type "
-                "is the one its server offers (or --type), the goal's fields come from GOAL (YAML "
-                "or JSON, e.g. \"{out: out/evo, gens: 5}\"; empty: defaults). Waits for the "
-                "result; Ctrl-C cancels the goal and waits for the server to confirm. Exit code "
-                "0 when the goal succeeded or was cancelled by Ctrl-C, 1 when it was rejected or "
-                "aborted.",
-                epilog="example: vsr ros action send_goal /vsr/evolve \"{out: out/evo, gens: 5}\" "
-                "--feedback",
-            )  # fmt: skip
-            _typed_call_arguments(goal, "goal", "action")
-            goal.add_argument("--feedback", action="store_true",
-                              help="print every feedback message")  # fmt: skip
-            _common(goal)
-            goal.add_argument(
-                "--timeout",
-                type=positive_float,
-                default=10.0,
-                metavar="SECONDS",
-                help="for the server to appear and answer the goal (the run "
-                "itself may take as long as it takes; default: %(default)s s)",
-            )
-            goal.set_defaults(func=_send_goal)
-        if group == "service":
-            call = gs.add_parser(
-                "call", help="call a service (any type) with a YAML request",
-                description="Call service NAME, as ros2 service call does: its type is the "
-                "one its server offers (or --type), the request's fields come from REQUEST "
-                "(YAML or JSON, e.g. \"{criterion: weight, rate: 0.5}\"; empty: defaults).",
-            )  # fmt: skip
-            _typed_call_arguments(call, "request", "srv")
-            _common(call)
-            call.add_argument("--timeout", type=positive_float, default=10.0, metavar="SECONDS")
-            call.set_defaults(func=_call)
+        _GROUPS[group](gs)
         g.set_defaults(func=_missing, group=group)
     parser.set_defaults(func=_missing, group="ros")
 
 
+def _verb(gs: argparse._SubParsersAction, name: str, text: str, func: object,
+          description: str = "", **defaults: object) -> argparse.ArgumentParser:  # fmt: skip
+    p = gs.add_parser(name, help=text, description=description or text[0].upper() + text[1:] + ".")
+    p.set_defaults(func=func, **defaults)
+    return p
+
+
+def _list_verb(gs: argparse._SubParsersAction, what: str) -> None:
+    p = _verb(gs, "list", f"the {what}s of the graph", _list, what=what,
+              description=f"Print the {what}s of the graph (this ROS_DOMAIN_ID), one per line, "
+              "after waiting for discovery: at least --spin-time, then until the graph has not "
+              "changed for half a second (there is no ros2 daemon to ask).")  # fmt: skip
+    if what != "node":
+        p.add_argument("-t", "--show-types", action="store_true", help="add the types")
+    p.add_argument(
+        "-c",
+        "--count-" + ("nodes" if what == "node" else f"{what}s"),
+        dest="count",
+        action="store_true",
+        help=f"print only the number of {what}s",
+    )
+    hidden = "-a" if what == "node" else f"--include-hidden-{what}s"
+    p.add_argument(
+        *([hidden, "--all"] if what == "node" else [hidden]),
+        dest="include_hidden",
+        action="store_true",
+        help=f"also the hidden {what}s (a name part with _)",
+    )
+    _spin_time(p)
+    add_json_argument(p)
+
+
+def _spin_time(p: argparse.ArgumentParser, default: float = 1.0) -> None:
+    p.add_argument("--spin-time", "--wait", dest="spin_time", type=positive_float,
+                   default=default, metavar="SECONDS",
+                   help="discovery: spin at least this long, then until the graph is unchanged "
+                   "for 0.5 s (at most 10 s more); default: %(default)s s")  # fmt: skip
+
+
+def _timeout(p: argparse.ArgumentParser, what: str, default: float = 10.0) -> None:
+    p.add_argument("--timeout", type=positive_float, default=default, metavar="SECONDS",
+                   help=f"{what} (default: %(default)s s)")  # fmt: skip
+
+
+def _node_verbs(gs: argparse._SubParsersAction) -> None:
+    _list_verb(gs, "node")
+    info = _verb(gs, "info", "a node's subscribers, publishers, services and actions", _node_info,
+                 description="Print NODE's endpoints in ros2 node info's sections: Subscribers, "
+                 "Publishers, Service Servers, Service Clients, Action Servers, Action Clients "
+                 "(name: types).")  # fmt: skip
+    info.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
+    info.add_argument("--include-hidden", action="store_true",
+                      help="also hidden topics, services and actions")  # fmt: skip
+    _spin_time(info)
+    add_json_argument(info)
+
+
+def _topic_verbs(gs: argparse._SubParsersAction) -> None:
+    _list_verb(gs, "topic")
+    info = _verb(
+        gs,
+        "info",
+        "a topic's type and publisher/subscription counts",
+        _topic_info,
+        description="Print TOPIC's type and its publisher and subscription counts; with "
+        "-v each endpoint (node, type hash, GID, QoS), as ros2 topic info does.",
+    )
+    info.add_argument("topic", metavar="TOPIC")
+    info.add_argument("-v", "--verbose", action="store_true",
+                      help="each publisher's and subscription's node and QoS")  # fmt: skip
+    _spin_time(info)
+    add_json_argument(info)
+    kind = _verb(gs, "type", "a topic's type", _topic_type)
+    kind.add_argument("topic", metavar="TOPIC")
+    _spin_time(kind)
+    echo = _verb(gs, "echo", "print the messages of a topic", _echo,
+                 description="Print the messages of TOPIC (its type is found on the graph; the "
+                 "subscription matches the publishers' QoS) as ros2 topic echo does: one YAML "
+                 "document per message, ended by ---; arrays and strings are cut at "
+                 "--truncate-length unless --full-length. Runs until Ctrl-C, --once or --count "
+                 "messages (one JSON object per line with --json).")  # fmt: skip
+    echo.add_argument("topic", metavar="TOPIC")
+    echo.add_argument("message_type", nargs="?", metavar="MESSAGE_TYPE",
+                      help="ignored when the graph has the topic; checked against it")  # fmt: skip
+    stop = echo.add_mutually_exclusive_group()
+    stop.add_argument("--once", action="store_true", help="print one message and exit")
+    stop.add_argument("--count", type=positive_int, default=None, metavar="N",
+                      help="print N messages and exit")  # fmt: skip
+    echo.add_argument("--field", metavar="FIELD", help="print only this field (a.b.c)")
+    echo.add_argument("--full-length", "-f", action="store_true", help="never cut arrays/strings")
+    echo.add_argument(
+        "--truncate-length",
+        "-l",
+        type=positive_int,
+        default=128,
+        metavar="N",
+        help="cut arrays and strings after N elements (default: %(default)s)",
+    )
+    echo.add_argument("--flow-style", action="store_true", help="YAML flow style")
+    _timeout(echo, "without --once/--count: none; with them: give up after this long",
+             default=None)  # fmt: skip
+    add_json_argument(echo)
+    for name, text, window in (("hz", "message rate of a topic", 10000),
+                               ("bw", "bandwidth of a topic", 100)):  # fmt: skip
+        m = _verb(gs, name, text, _monitor, verb=name,
+                  description=f"Print the {'receiving rate' if name == 'hz' else 'bandwidth'} "
+                  f"of TOPIC once a second, as ros2 topic {name} does, over the last WINDOW "
+                  "messages (received raw, nothing deserialised; times are the arrival's "
+                  "wall time, ros2's --wall-time). Runs until Ctrl-C or --duration; --json: one "
+                  "summary object at the end.")  # fmt: skip
+        m.add_argument("topic", metavar="TOPIC")
+        m.add_argument("-w", "--window", type=positive_int, default=window, metavar="WINDOW",
+                       help="messages to compute over (default: %(default)s)")  # fmt: skip
+        m.add_argument("--wall-time", action="store_true",
+                       help="accepted for ros2 compatibility (always wall time)")  # fmt: skip
+        m.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
+                       help="stop after this long (default: Ctrl-C)")  # fmt: skip
+        _timeout(m, "wait this long for a publisher")
+        add_json_argument(m)
+    pub = _verb(gs, "pub", "publish a message on a topic", _pub,
+                description="Publish VALUES (YAML, e.g. \"{data: 0.5}\"; {header: auto} and "
+                "{stamp: now} fill stamps) as MESSAGE_TYPE on TOPIC, as ros2 topic pub does: at "
+                "--rate Hz until Ctrl-C, or --once / --times N messages (then it first waits for "
+                "a matching subscription).",
+                epilog="example: vsr ros topic pub --once /vsr/events std_msgs/msg/String "
+                "\"{data: hello}\"")  # fmt: skip
+    pub.add_argument("topic", metavar="TOPIC")
+    pub.add_argument("message_type", metavar="MESSAGE_TYPE", help="e.g. std_msgs/msg/String")
+    pub.add_argument("values", nargs="?", default="{}", metavar="VALUES",
+                     help="the message's fields (YAML; default: {})")  # fmt: skip
+    pub.add_argument("-r", "--rate", type=positive_float, default=1.0, metavar="N",
+                     help="publishing rate in Hz (default: %(default)s)")  # fmt: skip
+    pub.add_argument("-p", "--print", dest="print_nth", type=int, default=1, metavar="N",
+                     help="print every N-th message (0: none; default: %(default)s)")  # fmt: skip
+    times = pub.add_mutually_exclusive_group()
+    times.add_argument("-1", "--once", action="store_true", help="publish one message and exit")
+    times.add_argument("-t", "--times", type=positive_int, default=None, metavar="N",
+                       help="publish N messages and exit")  # fmt: skip
+    pub.add_argument("-w", "--wait-matching-subscriptions", type=int, default=None, metavar="N",
+                     help="wait for N matching subscriptions first (default: 1 with --once or "
+                     "--times, else 0)")  # fmt: skip
+    pub.add_argument(
+        "--max-wait-time-secs",
+        type=positive_float,
+        default=None,
+        metavar="S",
+        help="give up waiting for subscriptions after S s (default: no limit)",
+    )
+    pub.add_argument(
+        "--keep-alive",
+        type=non_negative_float,
+        default=0.1,
+        metavar="S",
+        help="keep the publisher S s after the last message (default: %(default)s)",
+    )
+    pub.add_argument("--qos-depth", type=positive_int, default=10, metavar="N")
+    pub.add_argument("--qos-reliability", choices=("reliable", "best_effort"), default="reliable")
+    pub.add_argument("--qos-durability", choices=("volatile", "transient_local"),
+                     default="volatile")  # fmt: skip
+
+
+def _service_verbs(gs: argparse._SubParsersAction) -> None:
+    _list_verb(gs, "service")
+    kind = _verb(gs, "type", "a service's type", _service_type)
+    kind.add_argument("name", metavar="SERVICE")
+    _spin_time(kind)
+    call = _verb(gs, "call", "call a service (any type) with a YAML request", _call,
+                 description="Call service NAME, as ros2 service call does: its type is TYPE, "
+                 "--type or the one its server offers; the request's fields come from REQUEST "
+                 "(YAML or JSON, e.g. \"{criterion: weight, rate: 0.5}\"; empty: defaults).",
+                 epilog="example: vsr ros service call /vsr/prune vsr_interfaces/srv/Prune "
+                 "\"{criterion: weight, rate: 0.5}\"")  # fmt: skip
+    _typed_call_arguments(call, "request", "srv")
+    _spin_time(call)
+    _timeout(call, "for the server to appear and answer")
+    add_json_argument(call)
+
+
+def _action_verbs(gs: argparse._SubParsersAction) -> None:
+    _list_verb(gs, "action")
+    goal = _verb(gs, "send_goal", "send an action goal (any type), print feedback and result",
+                 _send_goal,
+                 description="Send a goal to action NAME, as ros2 action send_goal does: its "
+                 "type is TYPE, --type or the one its server offers; the goal's fields come from "
+                 "GOAL (YAML or JSON, e.g. \"{out: out/evo, gens: 5}\"; empty: defaults). Waits "
+                 "for the result; Ctrl-C cancels the goal and waits for the server to confirm. "
+                 "Exit code 0 when the goal succeeded or was cancelled by Ctrl-C, 1 when it was "
+                 "rejected or aborted.",
+                 epilog="example: vsr ros action send_goal /vsr/evolve \"{out: out/evo, gens: 5}\" "
+                 "--feedback")  # fmt: skip
+    _typed_call_arguments(goal, "goal", "action")
+    goal.add_argument("-f", "--feedback", action="store_true", help="print every feedback message")
+    _spin_time(goal)
+    _timeout(goal, "for the server to appear and answer the goal (the run itself may take as "
+             "long as it takes)")  # fmt: skip
+    add_json_argument(goal)
+
+
+def _param_verbs(gs: argparse._SubParsersAction) -> None:
+    verbs = (("list", "the parameters of a node", _param),
+             ("get", "parameter values of a node", _param),
+             ("set", "set a parameter of a node (the value is YAML)", _param),
+             ("describe", "type, description and constraints of parameters", _param_describe),
+             ("dump", "a node's parameters as a parameter file (YAML on stdout)", _param_dump),
+             ("load", "set a node's parameters from a parameter file", _param_load))  # fmt: skip
+    for verb, text, func in verbs:
+        q = _verb(gs, verb, text, func, verb=verb)
+        q.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
+        if verb in ("get", "describe"):
+            q.add_argument("names", nargs="+", metavar="NAME")
+        elif verb == "set":
+            q.add_argument("name", metavar="NAME")
+            q.add_argument("value", metavar="VALUE",
+                           help="YAML, as ros2 param set: 0.5, true, weight, '[1, 2]'")  # fmt: skip
+        elif verb == "load":
+            q.add_argument("file", metavar="FILE", help="a parameter file (ros__parameters YAML)")
+            q.add_argument("--no-use-wildcard", action="store_true",
+                           help="ignore the file's /** section")  # fmt: skip
+        elif verb == "list":
+            q.add_argument("--param-type", action="store_true", help="add each one's type")
+        _timeout(q, "for the node's parameter services")
+        if verb != "dump":
+            add_json_argument(q)
+
+
+def _interface_verbs(gs: argparse._SubParsersAction) -> None:
+    lst = _verb(
+        gs,
+        "list",
+        "the installed messages, services and actions",
+        _interface_list,
+        description="Print the interfaces installed in the ament index (this venv and "
+        "AMENT_PREFIX_PATH): Messages, Services, Actions, as ros2 interface list does.",
+    )
+    for flag, kind in (("-m", "msg"), ("-s", "srv"), ("-a", "action")):
+        long = {"msg": "--only-msgs", "srv": "--only-srvs", "action": "--only-actions"}[kind]
+        lst.add_argument(flag, long, dest="kinds", action="append_const", const=kind,
+                         help=f"only the {kind} interfaces")  # fmt: skip
+    add_json_argument(lst)
+    show = _verb(gs, "show", "the definition of an interface", _interface_show,
+                 description="Print the definition of TYPE (pkg/msg/T, pkg/srv/T, pkg/action/T "
+                 "or pkg/T) as ros2 interface show does: as written, each field of a message "
+                 "type followed by that type's fields indented by a tab.")  # fmt: skip
+    show.add_argument("type", metavar="TYPE", help="e.g. vsr_interfaces/msg/VoxelSensors")
+    comments = show.add_mutually_exclusive_group()
+    comments.add_argument("--all-comments", action="store_const", dest="comments", const="all",
+                          help="keep the nested types' comments too")  # fmt: skip
+    comments.add_argument("--no-comments", action="store_const", dest="comments", const="none",
+                          help="no comments at all")  # fmt: skip
+    packages = _verb(gs, "packages", "the packages that have interfaces", _interface_packages)
+    add_json_argument(packages)
+    package = _verb(gs, "package", "the interfaces of a package", _interface_packages)
+    package.add_argument("package", metavar="PACKAGE")
+    add_json_argument(package)
+
+
+_GROUPS = {
+    "node": _node_verbs,
+    "topic": _topic_verbs,
+    "service": _service_verbs,
+    "action": _action_verbs,
+    "param": _param_verbs,
+    "interface": _interface_verbs,
+}
+
+
 def _typed_call_arguments(p: argparse.ArgumentParser, field: str, kind: str) -> None:
-    """NAME, the optional YAML of the ``field`` (request, goal), and ``--type PKG/kind/TYPE``."""
+    """NAME, then ros2's optional TYPE and the YAML of the ``field`` (request, goal), and
+    ``--type PKG/kind/TYPE``."""
     p.add_argument("name", metavar="NAME")
-    p.add_argument(field, metavar=field.upper(), nargs="?", default="{}",
-                   help=f"the {field}'s fields (YAML; default: {{}})")  # fmt: skip
-    what = {"srv": "service", "action": "action"}[kind]
+    p.add_argument("typed", nargs="*", metavar=f"[TYPE] {field.upper()}",
+                   help=f"the {'service' if kind == 'srv' else 'action'} type as ros2 gives it "
+                   f"(pkg/{kind}/Type; default: the one on the graph), then the {field}'s "
+                   "fields (YAML; default: {})")  # fmt: skip
     p.add_argument("--type", default=None, metavar=f"PKG/{kind}/TYPE",
-                   help=f"the {what} type (default: the one on the graph)")  # fmt: skip
+                   help="the type (another way to give it)")  # fmt: skip
+    p.set_defaults(field=field, kind=kind)
+
+
+def _type_and_fields(args: argparse.Namespace) -> tuple[str | None, dict]:
+    """The TYPE (None: find it on the graph) and the fields of ``args.typed``."""
+    import re
+
+    from vsr_sim_pkg.errors import VsrInputError
+
+    rest = list(args.typed)
+    kind = args.type
+    pattern = rf"^[A-Za-z]\w*/({args.kind}/)?[A-Za-z]\w*$"
+    if rest and re.match(pattern, rest[0]) and kind is None:
+        kind = rest.pop(0)
+    if len(rest) > 1:
+        raise VsrInputError(f"expected NAME [TYPE] [{args.field.upper()}], got extra "
+                            f"{' '.join(repr(r) for r in rest[1:])}")  # fmt: skip
+    return kind, _yaml_fields(rest[0] if rest else "{}", args.field)
 
 
 def _yaml_fields(text: str, field: str) -> dict:
@@ -188,17 +362,6 @@ def _yaml_fields(text: str, field: str) -> dict:
         return yaml.safe_load(text) or {}
     except yaml.YAMLError as exc:
         raise VsrInputError(f"{field.upper()} {text!r} is not YAML: {exc}") from None
-
-
-def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--wait",
-        type=positive_float,
-        default=1.0,
-        metavar="SECONDS",
-        help="discovery window before answering; default: %(default)s s",
-    )
-    add_json_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -259,17 +422,20 @@ def _launch(args: argparse.Namespace) -> int:
     return launch(nodes, env=_ament_environment())
 
 
-def _list(args: argparse.Namespace) -> int:
+def _session(**kwargs: object) -> object:
     from vsr_evolution_pkg.graph.tools import GraphSession
 
-    s = GraphSession()
-    try:
-        s.spin_for(args.wait)
+    return GraphSession(**kwargs)
+
+
+def _list(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import hidden, node_names
+
+    with _session() as s:
+        s.discover(args.spin_time)
         me = s.node.get_fully_qualified_name()
         if args.what == "node":
-            names = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in
-                           s.node.get_node_names_and_namespaces())  # fmt: skip
-            items = [{"name": n} for n in names if n != me]
+            items = [{"name": n} for n in node_names(s)]
         elif args.what == "topic":
             items = [{"name": n, "types": t} for n, t in sorted(s.node.get_topic_names_and_types())]
         elif args.what == "action":
@@ -280,42 +446,105 @@ def _list(args: argparse.Namespace) -> int:
             items = [{"name": n, "types": t}
                      for n, t in sorted(s.node.get_service_names_and_types())
                      if not n.startswith(me + "/")]  # fmt: skip
-    finally:
-        s.close()
+    items = [i for i in items if args.include_hidden or not hidden(i["name"])]
     if args.json:
         print_json({args.what + "s": items})
+    elif args.count:
+        print(len(items))
     else:
         for item in items:
-            types = item.get("types")
-            print(item["name"] + (f" [{', '.join(types)}]" if types else ""))
+            show = getattr(args, "show_types", False)
+            print(item["name"] + (f" [{', '.join(item['types'])}]" if show else ""))
+    return 0
+
+
+def _node_info(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import find_node, format_node_info, node_info
+    from vsr_sim_pkg.errors import VsrInputError
+
+    with _session() as s:
+        if not find_node(s, args.node, args.spin_time):
+            raise VsrInputError(f"Unable to find node '{args.node}' (see: vsr ros node list)")
+        sections = node_info(s, args.node, args.include_hidden)
+    if args.json:
+        print_json({"node": args.node, **{k.lower().replace(" ", "_"): [
+            {"name": n, "types": t} for n, t in v] for k, v in sections.items()}})  # fmt: skip
+    else:
+        print(format_node_info(args.node, sections))
+    return 0
+
+
+def _present_topic(s: object, topic: str, spin_time: float) -> None:
+    """Wait for ``topic`` to be on the graph (ros2cli's "Unknown topic" when it is not)."""
+    from vsr_evolution_pkg.graph.tools import check_graph_name
+    from vsr_sim_pkg.errors import VsrInputError
+
+    check_graph_name(topic, "topic")
+    if not s.discover(spin_time, lambda: topic in dict(s.node.get_topic_names_and_types())):
+        raise VsrInputError(f"Unknown topic '{topic}' (see: vsr ros topic list)")
+
+
+def _topic_info(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import endpoint_plain, format_topic_info, topic_info
+
+    with _session() as s:
+        _present_topic(s, args.topic, args.spin_time)
+        info = topic_info(s, args.topic, args.verbose)
+    if args.json:
+        for side in ("publishers", "subscriptions"):
+            if side in info:
+                info[side] = [endpoint_plain(e) for e in info[side]]
+        print_json({"topic": args.topic, **info})
+    else:
+        print(format_topic_info(info))
+    return 0
+
+
+def _topic_type(args: argparse.Namespace) -> int:
+    with _session() as s:
+        _present_topic(s, args.topic, args.spin_time)
+        types = dict(s.node.get_topic_names_and_types())[args.topic]
+    print("\n".join(types))
+    return 0
+
+
+def _service_type(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.tools import check_graph_name
+    from vsr_sim_pkg.errors import VsrInputError
+
+    check_graph_name(args.name, "service")
+    with _session() as s:
+        if not s.discover(
+            args.spin_time, lambda: args.name in dict(s.node.get_service_names_and_types())
+        ):
+            raise VsrInputError(f"Unknown service '{args.name}' (see: vsr ros service list)")
+        types = dict(s.node.get_service_names_and_types())[args.name]
+    print("\n".join(types))
     return 0
 
 
 def _call(args: argparse.Namespace) -> int:
-
-    from vsr_evolution_pkg.graph.tools import GraphSession, fill, service_class, to_plain
+    from vsr_evolution_pkg.graph.tools import fill, service_class, to_plain
     from vsr_sim_pkg.errors import VsrInputError
 
-    fields = _yaml_fields(args.request, "request")
-    s = GraphSession()
-    try:
-        wait = max(args.timeout, args.wait)
-        srv = service_class(args.type or s.service_type(args.name, wait))
+    kind, fields = _type_and_fields(args)
+    with _session() as s:
+        wait = max(args.timeout, args.spin_time)
+        srv = service_class(kind or s.service_type(args.name, wait))
         request = fill(srv.Request(), fields)
         client = s.node.create_client(srv, args.name)
         if not s.spin_for(wait, client.service_is_ready):
             raise VsrInputError(f"service {args.name!r} not available within {args.timeout:g} s")
+        if not args.json:
+            print(f"requester: making request: {request!r}\n", flush=True)
         future = client.call_async(request)
         if not s.spin_for(args.timeout, future.done):
             raise VsrInputError(f"service {args.name!r} did not answer within {args.timeout:g} s")
         answer = future.result()
-    finally:
-        s.close()
-    result = to_plain(answer)
     if args.json:
-        print_json(result)
+        print_json(to_plain(answer))
     else:
-        _print_yaml(result)
+        print(f"response:\n{answer!r}\n")
     return 0
 
 
@@ -324,31 +553,35 @@ def _send_goal(args: argparse.Namespace) -> int:
     import math
     import sys
 
-    from vsr_evolution_pkg.graph.tools import GoalClient, GraphSession, action_class, fill, to_plain
+    from vsr_evolution_pkg.graph.introspection import message_yaml
+    from vsr_evolution_pkg.graph.tools import GoalClient, action_class, fill, to_plain
 
-    fields = _yaml_fields(args.goal, "goal")
+    kind, fields = _type_and_fields(args)
 
     def show(what: str, message: object) -> None:
         plain = to_plain(message)
         if args.json:
             print(json.dumps({what: plain}), flush=True)
         else:
-            print(f"{what}:")
-            _print_yaml(plain, 1)
-            print(flush=True)
+            print(f"{what.capitalize()}:\n" + _indented(message_yaml(plain), 4) + "\n", flush=True)
 
-    s = GraphSession(signal_handlers=False)  # Ctrl-C here cancels the goal, then waits
-    try:
-        wait = max(args.timeout, args.wait)
-        action = action_class(args.type or s.action_type(args.name, wait))
+    with _session(signal_handlers=False) as s:  # Ctrl-C here cancels the goal, then waits
+        wait = max(args.timeout, args.spin_time)
+        if not args.json:
+            print("Waiting for an action server to become available...", flush=True)
+        action = action_class(kind or s.action_type(args.name, wait))
         goal = fill(action.Goal(), fields, "goal")
+        if not args.json:
+            print("Sending goal:\n" + _indented(message_yaml(to_plain(goal)), 5) + "\n",
+                  flush=True)  # fmt: skip
         client = GoalClient(s, args.name, action)
         on_feedback = (lambda m: show("feedback", m)) if args.feedback else (lambda _m: None)
         if not client.send(goal, wait, on_feedback):
-            print(f"goal rejected by {args.name}", flush=True)
+            print("Goal was rejected.", flush=True)
             return 1
         if not args.json:
-            print(f"goal accepted by {args.name}", flush=True)
+            goal_id = bytes(client.handle.goal_id.uuid).hex()
+            print(f"Goal accepted with ID: {goal_id}\n", flush=True)
         wanted = "SUCCEEDED"
         try:
             state, result = client.result(math.inf)
@@ -357,73 +590,127 @@ def _send_goal(args: argparse.Namespace) -> int:
             print("cancelling the goal (Ctrl-C) …", file=sys.stderr, flush=True)
             client.cancel(args.timeout)
             state, result = client.result(math.inf)
-    finally:
-        s.close()
     show("result", result)
     if not args.json:
-        print(f"goal finished: {state}", flush=True)
+        print(f"Goal finished with status: {state}", flush=True)
     return 0 if state == wanted else 1
+
+
+def _indented(text: str, spaces: int) -> str:
+    return "\n".join(" " * spaces + line for line in text.splitlines())
 
 
 def _echo(args: argparse.Namespace) -> int:
     import json
+    import math
 
-    from vsr_evolution_pkg.graph.tools import GraphSession, echo
+    from vsr_evolution_pkg.graph import introspection as ins
+    from vsr_evolution_pkg.graph.tools import echo
+
+    count = 1 if args.once else args.count
+    timeout = args.timeout if args.timeout is not None else (10.0 if count else math.inf)
 
     def show(message: dict) -> None:
+        if args.field:
+            message = ins.field(message, args.field)
         if args.json:
             print(json.dumps(message), flush=True)
         else:
-            _print_yaml(message)
-            print("---", flush=True)
+            cut = None if args.full_length else args.truncate_length
+            print(ins.message_yaml(ins.truncated(message, cut), args.flow_style) + "\n---",
+                  flush=True)  # fmt: skip
 
-    with GraphSession() as s:
-        got = echo(s, args.topic, args.count, args.timeout, show)
-    if got < args.count:
+    with _session() as s:
+        got = echo(s, args.topic, count or math.inf, timeout, show, args.message_type)
+    if count and got < count:
         from vsr_sim_pkg.errors import VsrInputError
 
-        raise VsrInputError(f"got {got} of {args.count} messages on {args.topic!r} within "
-                            f"{args.timeout:g} s")  # fmt: skip
+        raise VsrInputError(f"got {got} of {count} messages on {args.topic!r} within "
+                            f"{timeout:g} s")  # fmt: skip
     return 0
 
 
-def _print_yaml(value: object, indent: int = 0) -> None:
-    pad = "  " * indent
-    for key, item in value.items():  # type: ignore[attr-defined]
-        if isinstance(item, dict):
-            print(f"{pad}{key}:")
-            _print_yaml(item, indent + 1)
-        elif isinstance(item, list) and item and isinstance(item[0], dict):
-            print(f"{pad}{key}:")
-            for element in item:
-                print(f"{pad}- ")
-                _print_yaml(element, indent + 1)
-        else:
-            print(f"{pad}{key}: {item}")
+def _monitor(args: argparse.Namespace) -> int:
+    import contextlib
+    import math
 
+    from vsr_evolution_pkg.graph.tools import TopicMonitor
 
-def _hz(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph.tools import GraphSession, hz
+    def report() -> None:
+        if args.json:
+            return
+        if args.verb == "hz" and (r := monitor.rate()):
+            print(f"average rate: {r['rate_hz']:.3f}\n\tmin: {r['min_s']:.3f}s max: "
+                  f"{r['max_s']:.3f}s std dev: {r['std_s']:.5f}s window: {r['window']}",
+                  flush=True)  # fmt: skip
+        elif args.verb == "bw" and (b := monitor.bandwidth()):
+            print(f"{_bytes(b['bytes_per_s'], b['bytes_per_s'])}/s from {b['window']} messages"
+                  f"\n\tMessage size mean: {_bytes(b['mean_bytes'], b['bytes_per_s'])} min: "
+                  f"{_bytes(b['min_bytes'], b['bytes_per_s'])} max: "
+                  f"{_bytes(b['max_bytes'], b['bytes_per_s'])}", flush=True)  # fmt: skip
 
-    with GraphSession() as s:
-        result = hz(s, args.topic, args.window, args.timeout)
+    with _session() as s:
+        monitor = TopicMonitor(s, args.topic, args.window, args.timeout)
+        if args.verb == "bw" and not args.json:
+            print(f"Subscribed to [{args.topic}]", flush=True)
+        with contextlib.suppress(KeyboardInterrupt):  # ros2 topic hz|bw end on Ctrl-C
+            monitor.run(math.inf if args.duration is None else args.duration, report)
+        summary = {
+            "topic": args.topic,
+            "messages": monitor.received,
+            **(
+                (monitor.rate() or {"rate_hz": 0.0})
+                if args.verb == "hz"
+                else (monitor.bandwidth() or {"bytes_per_s": 0.0})
+            ),
+        }
+        monitor.close()
     if args.json:
-        print_json(result)
-    elif result["messages"] < 2:
-        print(f"{args.topic}: {result['messages']} message(s) in {args.window:g} s")
-    else:
-        print(
-            f"{args.topic}: average rate {result['rate_hz']:.1f} Hz over "
-            f"{result['messages']} messages; intervals min {result['min_s'] * 1e3:.2f} ms, "
-            f"max {result['max_s'] * 1e3:.2f} ms, std {result['std_s'] * 1e3:.2f} ms"
-        )
+        print_json(summary)
+    return 0
+
+
+def _bytes(value: float, scale: float) -> str:
+    """ros2 topic bw's units: B, KB or MB, chosen by the bandwidth (``scale``) for all four."""
+    if scale < 1000:
+        return f"{value:.0f} B"
+    return f"{value / 1000:.2f} KB" if scale < 1000000 else f"{value / 1e6:.2f} MB"
+
+
+def _pub(args: argparse.Namespace) -> int:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from vsr_evolution_pkg.graph.introspection import topic_pub
+
+    values = _yaml_fields(args.values, "values")
+    times = 1 if args.once else args.times
+    wait = args.wait_matching_subscriptions
+    qos = QoSProfile(depth=args.qos_depth,
+                     reliability=ReliabilityPolicy[args.qos_reliability.upper()],
+                     durability=DurabilityPolicy[args.qos_durability.upper()])  # fmt: skip
+
+    def printed(k: int, msg: object) -> None:
+        if k == 1:
+            print("publisher: beginning loop", flush=True)
+        if args.print_nth and k % args.print_nth == 0:
+            print(f"publishing #{k}: {msg!r}\n", flush=True)
+
+    with _session() as s:
+        try:
+            topic_pub(s, args.topic, args.message_type, values, rate_hz=args.rate, times=times,
+                      wait_matching=wait if wait is not None else (1 if times else 0),
+                      max_wait_s=args.max_wait_time_secs, keep_alive_s=args.keep_alive,
+                      qos=qos, on_publish=printed)  # fmt: skip
+        except KeyboardInterrupt:
+            if times:
+                raise
     return 0
 
 
 def _param(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph.tools import GraphSession, param_get, param_set
+    from vsr_evolution_pkg.graph.introspection import format_value, param_get, param_set
 
-    with GraphSession() as s:
+    with _session() as s:
         if args.verb == "set":
             result = param_set(s, args.node, args.name, args.value, args.timeout)
         else:
@@ -432,10 +719,96 @@ def _param(args: argparse.Namespace) -> int:
     if args.json:
         print_json(result)
     elif args.verb == "set":
-        print("set: ok" if result["successful"] else f"set: refused: {result['reason']}")
+        print("Set parameter successful" if result["successful"]
+              else f"Setting parameter failed: {result['reason']}")  # fmt: skip
+    elif args.verb == "list":
+        print(f"{args.node}:")
+        for name, value in result.items():
+            kind = format_value(value).split(" ", 1)[0].lower()
+            print(f"  {name}" + (f" (type: {kind})" if args.param_type else ""))
+    elif len(result) == 1:
+        print(format_value(next(iter(result.values()))))
     else:
         for name, value in result.items():
-            print(f"{name}: {value}")
-    if args.verb == "set" and not result["successful"]:
-        return 1
+            print(f"{name}:\n  {format_value(value)}")
+    return 1 if args.verb == "set" and not result["successful"] else 0
+
+
+def _param_describe(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import format_descriptor, param_describe
+
+    with _session() as s:
+        descriptors = param_describe(s, args.node, list(args.names), args.timeout)
+    if args.json:
+        print_json({"descriptors": descriptors})
+    else:
+        print("\n".join(format_descriptor(d) for d in descriptors))
+    return 0
+
+
+def _param_dump(args: argparse.Namespace) -> int:
+    import yaml
+
+    from vsr_evolution_pkg.graph.introspection import param_dump, param_get
+
+    with _session() as s:
+        values = param_get(s, args.node, [], args.timeout)
+    print(yaml.safe_dump(param_dump(values, args.node), default_flow_style=False,
+                         sort_keys=False).rstrip("\n"))  # fmt: skip
+    return 0
+
+
+def _param_load(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import file_parameters, param_load
+    from vsr_evolution_pkg.graph.tools import check_node_name
+    from vsr_sim_pkg.files import load_yaml
+
+    check_node_name(args.node)
+    values = file_parameters(load_yaml(args.file, "parameter file"), args.node, args.file,
+                             use_wildcard=not args.no_use_wildcard)  # fmt: skip
+    with _session() as s:
+        results = param_load(s, args.node, values, args.timeout)
+    if args.json:
+        print_json({"results": results})
+    for r in results if not args.json else ():
+        print(f"Set parameter {r['name']} successful" if r["successful"]
+              else f"Set parameter {r['name']} failed: {r['reason']}")  # fmt: skip
+    return 0 if all(r["successful"] for r in results) else 1
+
+
+def _interface_list(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import format_interface_list, interface_names
+
+    names = interface_names()
+    kinds = tuple(dict.fromkeys(args.kinds or ("msg", "srv", "action")))
+    if args.json:
+        print_json({k: names[k] for k in kinds})
+    else:
+        print(format_interface_list(names, kinds))
+    return 0
+
+
+def _interface_show(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import interface_text
+
+    print(interface_text(args.type, args.comments or "nested-none"))
+    return 0
+
+
+def _interface_packages(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import interface_names
+    from vsr_sim_pkg.errors import VsrInputError
+
+    every = [n for kind in interface_names().values() for n in kind]
+    package = getattr(args, "package", None)
+    if package is None:
+        found = sorted({n.split("/")[0] for n in every})
+    else:
+        found = sorted(n for n in every if n.split("/")[0] == package)
+        if not found:
+            raise VsrInputError(f"Unknown package '{package}' (see: vsr ros interface packages)")
+    if args.json:
+        print_json({"packages" if package is None else "interfaces": found})
+    else:
+        print("\n".join(found))
     return 0

@@ -14,6 +14,10 @@ readiness) rather than on fixed sleeps.
   publisher never reaches a reliable subscription; a transient-local one replays its latched
   message, e.g. ``/vsr/metadata``, only to a transient-local subscription).
 * :func:`to_plain` turns a message into dicts/lists/numbers for printing or JSON.
+* :class:`TopicMonitor` counts a topic's arrivals and bytes (``topic hz`` and ``topic bw``).
+
+Node, topic, interface and parameter answers in ros2cli's formats are in
+:mod:`vsr_evolution_pkg.graph.introspection`.
 """
 
 from __future__ import annotations
@@ -34,6 +38,10 @@ from vsr_sim_pkg.rosbag2_mcap import TopicQos
 #: Seconds without an answer after which :meth:`GraphSession.call_services` asks a read-only
 #: service again.
 RESEND_S = 2.0
+#: Seconds the graph must stay unchanged before a discovery wait ends.
+SETTLE_S = 0.5
+#: Seconds a discovery wait may go on after its spin time, for the graph to settle.
+SETTLE_LIMIT_S = 10.0
 #: Services that only report (asking twice changes nothing), by the last part of their name.
 READ_ONLY_SERVICES = ("status", "controller_status", "trajectory", "get_parameters")
 
@@ -75,6 +83,35 @@ class GraphSession:
             on_wait()
             self.executor.spin_once(timeout_sec=min(0.05, left))
         return True
+
+    def graph_snapshot(self) -> tuple:
+        """The graph as this node sees it now: node, topic and service names with types."""
+        n = self.node
+        return (sorted(n.get_node_names_and_namespaces()),
+                sorted((t, tuple(ts)) for t, ts in n.get_topic_names_and_types()),
+                sorted((s, tuple(ts)) for s, ts in n.get_service_names_and_types()))  # fmt: skip
+
+    def discover(self, spin_time: float, present: Callable[[], bool] = lambda: True,
+                 timeout_s: float | None = None) -> bool:  # fmt: skip
+        """Wait for discovery as ros2cli's daemon would have: spin ``spin_time``, then until
+        ``present()`` (up to ``timeout_s``, default ``spin_time`` + :data:`SETTLE_LIMIT_S`), then
+        until the graph has not changed for :data:`SETTLE_S` (bounded by the same limit).
+
+        Without a daemon a new participant hears the others one by one, and on a loaded machine
+        their endpoints keep arriving for a while: a fixed window answered "no nodes" or half a
+        service list while nodes were starting. Returns whether ``present()`` became true.
+        """
+        deadline = time.monotonic() + (spin_time + SETTLE_LIMIT_S if timeout_s is None
+                                       else max(timeout_s, spin_time))  # fmt: skip
+        self.spin_for(spin_time)
+        found = self.spin_for(max(0.0, deadline - time.monotonic()), present)
+        last, since = self.graph_snapshot(), time.monotonic()
+        while time.monotonic() - since < SETTLE_S and time.monotonic() < deadline:
+            self.spin_for(0.1)
+            now = self.graph_snapshot()
+            if now != last:
+                last, since = now, time.monotonic()
+        return found or present()
 
     def wait_future(self, future: Any, seconds: float, what: str) -> Any:
         """The result of ``future``, or a clear error after ``seconds``."""
@@ -252,11 +289,14 @@ class GoalClient:
         return goal_state(answer.status), answer.result
 
 
-def fill(msg: Any, values: dict[str, Any], where: str = "request") -> Any:
-    """Set ``msg``'s fields from ``values`` (nested dicts for nested messages); returns ``msg``.
+def fill(msg: Any, values: dict[str, Any], where: str = "request", now: Any = None) -> Any:
+    """Set ``msg``'s fields from ``values`` (nested dicts for nested messages, lists of dicts
+    for sequences of them); returns ``msg``.
 
-    An unknown field or a value of the wrong type is a VsrInputError naming the field and what
-    the message allows (what ``ros2 service call … "{yaml}"`` reports).
+    As in ``ros2 topic pub``, ``now`` (a ``builtin_interfaces/Time``) fills a time field given
+    as ``now`` and the stamp of a header given as ``auto``. An unknown field or a value of the
+    wrong type is a VsrInputError naming the field and what the message allows (what ``ros2
+    service call … "{yaml}"`` reports).
     """
     if not isinstance(values, dict):
         raise VsrInputError(f"the {where} must be a mapping of field: value, got {values!r}")
@@ -265,18 +305,50 @@ def fill(msg: Any, values: dict[str, Any], where: str = "request") -> Any:
         if name not in fields:
             raise VsrInputError(f"{where} has no field {name!r}: allowed are "
                                 f"{', '.join(fields) or 'none'}")  # fmt: skip
+        kind, inner = fields[name], f"{where}.{name}"
         current = getattr(msg, name)
         if hasattr(current, "get_fields_and_field_types"):
-            fill(current, value, f"{where}.{name}")
+            if value in ("now", "auto") and now is not None:
+                value = _stamped(kind, value, now, inner)
+            fill(current, value, inner, now)
             continue
-        kind = fields[name]
-        element = kind[len("sequence<") : -1] if kind.startswith("sequence<") else kind
-        items = value if element != kind else [value]
+        element, sequence = _element(kind)
+        if "/" in element:  # a sequence of messages
+            if not isinstance(value, list):
+                raise VsrInputError(f"bad {inner} {value!r}: the field is {kind} (a list)")
+            cls = message_class(element)
+            setattr(msg, name, [fill(cls(), v, f"{inner}[{i}]", now) for i, v in enumerate(value)])
+            continue
+        items = value if sequence else [value]
         checked = [_primitive(element, v) for v in (items if isinstance(items, list) else [None])]
         if not isinstance(items, list) or any(c is _BAD for c in checked):
-            raise VsrInputError(f"bad {where}.{name} {value!r}: the field is {kind}")
-        setattr(msg, name, checked if element != kind else checked[0])
+            raise VsrInputError(f"bad {inner} {value!r}: the field is {kind}")
+        try:
+            setattr(msg, name, checked if sequence else checked[0])
+        except (AssertionError, TypeError, ValueError) as exc:  # rclpy's bounds and lengths
+            raise VsrInputError(f"bad {inner} {value!r}: the field is {kind} ({exc})") from None
     return msg
+
+
+def _element(kind: str) -> tuple[str, bool]:
+    """A field type's element type and whether the field is a sequence or an array:
+    ``sequence<double, 5>`` and ``double[3]`` hold ``double``; ``string<=8`` is one string."""
+    if kind.startswith("sequence<"):
+        return kind[len("sequence<") : -1].split(",")[0], True
+    if kind.endswith("]"):
+        return kind[: kind.index("[")], True
+    return kind, False
+
+
+def _stamped(kind: str, keyword: str, now: Any, where: str) -> dict[str, Any]:
+    """The fields ``now`` (a time field) or ``auto`` (a header) stand for."""
+    stamp = {"sec": now.sec, "nanosec": now.nanosec}
+    if keyword == "now" and kind == "builtin_interfaces/Time":
+        return stamp
+    if keyword == "auto" and kind == "std_msgs/Header":
+        return {"stamp": stamp}
+    raise VsrInputError(f"bad {where} {keyword!r}: 'now' fills a builtin_interfaces/Time, "
+                        f"'auto' a std_msgs/Header; the field is {kind}")  # fmt: skip
 
 
 _BAD = object()
@@ -348,51 +420,110 @@ def to_plain(msg: Any) -> Any:
     return msg
 
 
-def echo(session: GraphSession, topic: str, count: int, timeout_s: float,
-         on_message: Callable[[dict[str, Any]], None]) -> int:  # fmt: skip
-    """Hand the next ``count`` messages of ``topic`` to ``on_message``; the number received."""
-    cls = message_class(session.topic_type(topic, timeout_s))
+def echo(
+    session: GraphSession,
+    topic: str,
+    count: float,
+    timeout_s: float,
+    on_message: Callable[[dict[str, Any]], None],
+    type_name: str | None = None,
+) -> int:
+    """Hand the next ``count`` messages of ``topic`` (math.inf: until ``timeout_s`` or Ctrl-C)
+    to ``on_message``; the number received. ``type_name``, if given, must be the topic's."""
+    found = session.topic_type(topic, min(timeout_s, 10.0) if count == math.inf else timeout_s)
+    if type_name is not None and message_class(type_name) is not message_class(found):
+        raise VsrInputError(f"topic {topic!r} is {found}, not {type_name}")
+    cls = message_class(found)
     received = 0
+    failed: list[VsrInputError] = []  # raised here, not inside the executor's callback
 
     def callback(msg: Any) -> None:
         nonlocal received
-        if received < count:
-            received += 1
-            on_message(to_plain(msg))
+        if received < count and not failed:
+            try:
+                on_message(to_plain(msg))
+                received += 1
+            except VsrInputError as exc:
+                failed.append(exc)
 
     sub = session.node.create_subscription(cls, topic, callback,
                                            offered_qos(session.node, topic))  # fmt: skip
     try:
-        session.spin_for(timeout_s, lambda: received >= count)
+        session.spin_for(timeout_s, lambda: received >= count or bool(failed))
+        if failed:
+            raise failed[0]
+    except KeyboardInterrupt:
+        if count != math.inf:
+            raise
     finally:
         session.node.destroy_subscription(sub)
     return received
 
 
-def hz(session: GraphSession, topic: str, window_s: float, timeout_s: float) -> dict[str, Any]:
-    """Message rate of ``topic`` over ``window_s`` of wall time from its first message (waited
-    for up to ``timeout_s``), received as raw bytes (no deserialising)."""
-    cls = message_class(session.topic_type(topic, timeout_s))
-    stamps: list[float] = []
-    sub = session.node.create_subscription(
-        cls, topic, lambda _raw: stamps.append(time.monotonic()),
-        offered_qos(session.node, topic), raw=True,
-    )  # fmt: skip
-    try:
-        if session.spin_for(timeout_s, lambda: bool(stamps)):
-            session.spin_for(max(0.0, stamps[0] + window_s - time.monotonic()))
-            stamps[:] = [t for t in stamps if t <= stamps[0] + window_s]
-    finally:
-        session.node.destroy_subscription(sub)
-    result: dict[str, Any] = {"topic": topic, "messages": len(stamps), "window_s": window_s}
-    if len(stamps) >= 2:
-        gaps = np.diff(np.asarray(stamps))
+class TopicMonitor:
+    """Arrival times and sizes of a topic's messages, received raw (nothing is deserialised):
+    what ``ros2 topic hz`` and ``ros2 topic bw`` compute, over the last ``window`` messages.
+
+    Times are this process's monotonic clock at arrival (ros2cli's ``--wall-time``): the
+    receiving rate, which is what a subscriber gets, not the publisher's sim-time rate.
+    """
+
+    def __init__(self, session: GraphSession, topic: str, window: int, timeout_s: float) -> None:
+        from collections import deque
+
+        cls = message_class(session.topic_type(topic, timeout_s))
+        self.session, self.topic, self.received = session, topic, 0
+        self.times: deque[float] = deque(maxlen=window + 1)  # window intervals for hz
+        self.sizes: deque[int] = deque(maxlen=window + 1)
+        self.window = window
+        self.sub = session.node.create_subscription(
+            cls, topic, self._arrived, offered_qos(session.node, topic), raw=True
+        )
+
+    def _arrived(self, raw: bytes) -> None:
+        self.times.append(time.monotonic())
+        self.sizes.append(len(raw))
+        self.received += 1
+
+    def rate(self) -> dict[str, Any] | None:
+        """Mean rate and the intervals' min, max and standard deviation (None: < 2 messages)."""
+        if len(self.times) < 2:
+            return None
+        gaps = np.diff(np.asarray(self.times))
         mean = float(gaps.mean())
-        result.update(rate_hz=1.0 / mean if mean > 0 else math.inf, min_s=float(gaps.min()),
-                      max_s=float(gaps.max()), std_s=float(gaps.std()))  # fmt: skip
-    else:
-        result["rate_hz"] = 0.0
-    return result
+        return {
+            "rate_hz": 1.0 / mean if mean > 0 else 0.0,
+            "min_s": float(gaps.min()),
+            "max_s": float(gaps.max()),
+            "std_s": float(gaps.std()),
+            "window": len(gaps),
+        }
+
+    def bandwidth(self) -> dict[str, Any] | None:
+        """Bytes per second over the window (to now) and the messages' sizes (None: < 2)."""
+        sizes = list(self.sizes)[-self.window :]
+        times = list(self.times)[-self.window :]
+        span = time.monotonic() - times[0] if len(times) >= 2 else 0.0
+        if span <= 0:
+            return None
+        return {"bytes_per_s": sum(sizes) / span, "window": len(sizes),
+                "mean_bytes": sum(sizes) / len(sizes), "min_bytes": min(sizes),
+                "max_bytes": max(sizes)}  # fmt: skip
+
+    def run(self, duration_s: float, every: Callable[[], None], period_s: float = 1.0) -> None:
+        """Spin for ``duration_s`` (math.inf: until Ctrl-C), calling ``every`` each period once
+        messages arrive (as ros2cli prints once a second)."""
+        end = time.monotonic() + duration_s
+        due = time.monotonic() + period_s
+        while time.monotonic() < end:
+            self.session.spin_for(min(due, end) - time.monotonic())
+            if time.monotonic() >= due:
+                due += period_s
+                if self.received:
+                    every()
+
+    def close(self) -> None:
+        self.session.node.destroy_subscription(self.sub)
 
 
 def check_graph_name(name: str, kind: str) -> str:
@@ -410,7 +541,8 @@ def check_graph_name(name: str, kind: str) -> str:
     return name
 
 
-def _node_name(name: str) -> str:
+def check_node_name(name: str) -> str:
+    """``name`` if it is a valid fully qualified node name, else a one-line error at once."""
     if not name.startswith("/"):
         raise VsrInputError(f"node name {name!r} must be fully qualified, e.g. /vsr/sim_node")
     from rclpy.validate_namespace import validate_namespace
@@ -424,55 +556,3 @@ def _node_name(name: str) -> str:
         detail = " ".join(str(exc).split())
         raise VsrInputError(f"bad node name {name!r}: {detail}") from None
     return name
-
-
-def param_get(session: GraphSession, node_name: str, names: list[str], timeout_s: float
-              ) -> dict[str, Any]:  # fmt: skip
-    """Values of parameters ``names`` of ``node_name`` (all of them when ``names`` is empty)."""
-    from rclpy.parameter import parameter_value_to_python
-    from rclpy.parameter_client import AsyncParameterClient
-
-    client = AsyncParameterClient(session.node, _node_name(node_name))
-    if not session.spin_for(timeout_s, lambda: client.services_are_ready()):
-        raise VsrInputError(
-            f"node {node_name!r} has no parameter services within {timeout_s:g} s "
-            "(check `vsr ros node list`)"
-        )
-    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
-    known = sorted(listed.result.names)
-    missing = [n for n in names if n not in known]
-    if missing:
-        raise VsrInputError(f"node {node_name!r} has no parameter {missing[0]!r}; it has: "
-                            f"{', '.join(known)}")  # fmt: skip
-    names = names or known
-    answer = session.wait_future(client.get_parameters(names), timeout_s, "get_parameters")
-    values = {}
-    for name, value in zip(names, answer.values):
-        if value.type == 0:  # PARAMETER_NOT_SET
-            raise VsrInputError(f"node {node_name!r} has no parameter {name!r}")
-        values[name] = to_plain(parameter_value_to_python(value))
-    return values
-
-
-def param_set(session: GraphSession, node_name: str, name: str, text: str, timeout_s: float
-              ) -> dict[str, Any]:  # fmt: skip
-    """Set parameter ``name`` of ``node_name`` to ``text`` read as YAML (as ``ros2 param set``)."""
-    import yaml
-    from rclpy.parameter import Parameter
-    from rclpy.parameter_client import AsyncParameterClient
-
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"cannot read parameter value {text!r}: {exc}") from exc
-    try:
-        param = Parameter(name, value=value)
-    except (TypeError, ValueError) as exc:
-        raise VsrInputError(f"unsupported parameter value {text!r}: {exc}") from exc
-    client = AsyncParameterClient(session.node, _node_name(node_name))
-    if not session.spin_for(timeout_s, lambda: client.services_are_ready()):
-        raise VsrInputError(f"node {node_name!r} has no parameter services within {timeout_s:g} s")
-    answer = session.wait_future(client.set_parameters([param]), timeout_s, "set_parameters")
-    result = answer.results[0]
-    return {"node": node_name, "name": name, "value": to_plain(value),
-            "successful": bool(result.successful), "reason": result.reason}  # fmt: skip

@@ -1,0 +1,476 @@
+"""ros2cli's introspection answers, rebuilt on rclpy's graph API and the ament index.
+
+``vsr ros node info``, ``topic info``, ``interface list|show`` and ``param
+describe|dump|load`` print what their ``ros2`` namesakes print, line for line (the section
+names, the indentation, rclpy's own endpoint description), so that what users and scripts
+read from ros2cli reads the same here. The functions return data; the ``format_*`` ones
+render ros2cli's text from it, and ``vsr ros … --json`` prints the data instead.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from vsr_evolution_pkg.graph.tools import GraphSession, check_node_name, to_plain
+from vsr_sim_pkg.errors import VsrInputError
+
+#: ``node info``'s sections, in ros2cli's order.
+NODE_SECTIONS = ("Subscribers", "Publishers", "Service Servers", "Service Clients",
+                 "Action Servers", "Action Clients")  # fmt: skip
+#: The primitive field types of the ROS interface definition language.
+PRIMITIVES = frozenset(
+    (
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    )
+)
+#: ``ros2 param describe``'s name of each ``rcl_interfaces/ParameterType``.
+PARAMETER_TYPES = {0: "not set", 1: "boolean", 2: "integer", 3: "double", 4: "string",
+                   5: "byte array", 6: "boolean array", 7: "integer array", 8: "double array",
+                   9: "string array"}  # fmt: skip
+
+
+def hidden(name: str) -> bool:
+    """Whether a topic or service is hidden (a name part starts with ``_``, as ros2cli
+    decides: an action's ``_action/…`` topics and services)."""
+    return any(part.startswith("_") for part in name.split("/"))
+
+
+def find_node(session: GraphSession, name: str, spin_time: float) -> bool:
+    """Whether node ``name`` is on the graph, after a discovery wait for it."""
+    check_node_name(name)
+
+    def present() -> bool:
+        return name in node_names(session)
+
+    return session.discover(spin_time, present, timeout_s=spin_time)
+
+
+def node_names(session: GraphSession) -> list[str]:
+    """The fully qualified names of the graph's nodes (this tool's own node left out)."""
+    me = session.node.get_fully_qualified_name()
+    names = (f"{ns.rstrip('/')}/{n}" for n, ns in session.node.get_node_names_and_namespaces())
+    return sorted(n for n in names if n != me)
+
+
+def node_info(session: GraphSession, name: str, include_hidden: bool = False
+              ) -> dict[str, list[tuple[str, list[str]]]]:  # fmt: skip
+    """``name``'s endpoints by ``node info`` section: (topic/service/action, types) pairs."""
+    from rclpy.action import (
+        get_action_client_names_and_types_by_node,
+        get_action_server_names_and_types_by_node,
+    )
+
+    n = session.node
+    namespace, _, node = name.rpartition("/")
+    namespace = namespace or "/"
+    calls = (n.get_subscriber_names_and_types_by_node, n.get_publisher_names_and_types_by_node,
+             n.get_service_names_and_types_by_node, n.get_client_names_and_types_by_node,
+             lambda a, b: get_action_server_names_and_types_by_node(n, a, b),
+             lambda a, b: get_action_client_names_and_types_by_node(n, a, b))  # fmt: skip
+    sections = {}
+    for section, call in zip(NODE_SECTIONS, calls):
+        found = sorted((t, list(types)) for t, types in call(node, namespace))
+        sections[section] = [(t, types) for t, types in found if include_hidden or not hidden(t)]
+    return sections
+
+
+def format_node_info(name: str, sections: dict[str, list[tuple[str, list[str]]]]) -> str:
+    """``ros2 node info``'s text: the name, then each section's ``name: types`` lines."""
+    lines = [name]
+    for section in NODE_SECTIONS:
+        lines.append(f"  {section}:")
+        lines += [f"    {t}: {', '.join(types)}" for t, types in sections[section]]
+    return "\n".join(lines)
+
+
+def topic_info(session: GraphSession, topic: str, verbose: bool) -> dict[str, Any]:
+    """A topic's type, its publishers' and subscriptions' counts and (``verbose``) their
+    endpoints: rclpy's ``TopicEndpointInfo`` (node, type hash, GID, QoS)."""
+    types = dict(session.node.get_topic_names_and_types()).get(topic)
+    if not types:
+        raise VsrInputError(f"Unknown topic '{topic}'")
+    n = session.node
+    info: dict[str, Any] = {"type": types[0] if len(types) == 1 else list(types),
+                            "publisher_count": n.count_publishers(topic),
+                            "subscription_count": n.count_subscribers(topic)}  # fmt: skip
+    if verbose:
+        info["publishers"] = n.get_publishers_info_by_topic(topic)
+        info["subscriptions"] = n.get_subscriptions_info_by_topic(topic)
+    return info
+
+
+def format_topic_info(info: dict[str, Any]) -> str:
+    """``ros2 topic info [-v]``'s text (blank lines between the parts when verbose)."""
+    verbose = "publishers" in info
+    end = "\n\n" if verbose else "\n"
+    text = f"Type: {info['type']}{end}Publisher count: {info['publisher_count']}{end}"
+    if verbose:
+        text += "".join(f"{e}{end}" for e in info["publishers"])
+    text += f"Subscription count: {info['subscription_count']}{end}"
+    if verbose:
+        text += "".join(f"{e}{end}" for e in info["subscriptions"])
+    return text.rstrip("\n")
+
+
+def endpoint_plain(info: Any) -> dict[str, Any]:
+    """A ``TopicEndpointInfo`` as JSON-able fields (the QoS policies by name)."""
+    q = info.qos_profile
+    return {"node_name": info.node_name, "node_namespace": info.node_namespace,
+            "topic_type": info.topic_type, "topic_type_hash": str(info.topic_type_hash),
+            "endpoint_type": info.endpoint_type.name,
+            "qos": {"reliability": q.reliability.name, "history": q.history.name,
+                    "depth": q.depth, "durability": q.durability.name,
+                    "liveliness": q.liveliness.name}}  # fmt: skip
+
+
+# -- interfaces: the ament index's rosidl_interfaces resource and the share/ definitions ----------
+
+
+def interface_names() -> dict[str, list[str]]:
+    """Every installed interface by kind (``msg``, ``srv``, ``action``) as ``pkg/kind/Type``."""
+    from ament_index_python import get_resource, get_resources
+
+    found: dict[str, list[str]] = {"msg": [], "srv": [], "action": []}
+    for package in sorted(get_resources("rosidl_interfaces")):
+        content, _ = get_resource("rosidl_interfaces", package)
+        for line in content.splitlines():
+            kind, _, file = line.partition("/")
+            stem, dot, suffix = file.rpartition(".")
+            if kind in found and dot and suffix == kind:
+                found[kind].append(f"{package}/{kind}/{stem}")
+    return {k: sorted(v) for k, v in found.items()}
+
+
+def format_interface_list(names: dict[str, list[str]], kinds: tuple[str, ...]) -> str:
+    """``ros2 interface list``'s text: Messages, Services, Actions, four-space indented."""
+    titles = {"msg": "Messages", "srv": "Services", "action": "Actions"}
+    lines = []
+    for kind in kinds:
+        lines.append(f"{titles[kind]}:")
+        lines += [f"    {n}" for n in names[kind]]
+    return "\n".join(lines)
+
+
+def interface_file(type_name: str) -> Path:
+    """The installed definition of ``pkg/kind/Type`` (``pkg/Type``: a message, service or action,
+    whichever exists); a clear error naming what is installed otherwise."""
+    from ament_index_python import PackageNotFoundError, get_package_share_directory
+
+    parts = type_name.split("/")
+    if len(parts) not in (2, 3) or not all(parts) or (len(parts) == 3 and parts[1] not in
+                                                        ("msg", "srv", "action")):  # fmt: skip
+        raise VsrInputError(f"bad interface {type_name!r}: expected pkg/msg/Type, pkg/srv/Type "
+                            "or pkg/action/Type")  # fmt: skip
+    try:
+        share = Path(get_package_share_directory(parts[0]))
+    except PackageNotFoundError:
+        raise VsrInputError(f"Unknown package '{parts[0]}' (see: vsr ros interface list)") from None
+    kinds = [parts[1]] if len(parts) == 3 else ["msg", "srv", "action"]
+    for kind in kinds:
+        path = share / kind / f"{parts[-1]}.{kind}"
+        if path.is_file():
+            return path
+    raise VsrInputError(f"Unknown interface '{type_name}' (see: vsr ros interface list)")
+
+
+def interface_text(type_name: str, comments: str = "nested-none") -> str:
+    """``ros2 interface show``'s text: the definition as written, each field of a message type
+    followed by that type's definition indented one tab deeper (without its comments unless
+    ``comments == "all"``; ``"none"``: no comments anywhere)."""
+    path = interface_file(type_name)
+    package = path.parent.parent.name
+    own = comments if comments in ("all", "none") else "keep"
+    return "\n".join(_definition_lines(path.read_text(), package, 0, own, comments))
+
+
+def _definition_lines(text: str, package: str, depth: int, own: str, nested: str) -> list[str]:
+    lines = []
+    for raw in text.splitlines():
+        line = raw.rstrip()
+        bare = line.split("#", 1)[0].rstrip()
+        if own == "none" or (depth > 0 and nested != "all"):
+            if not bare:
+                continue
+            line = bare
+        lines.append("\t" * depth + line)
+        field_type = bare.split()[0] if bare and bare != "---" and "=" not in bare else ""
+        nested_path = _message_path(field_type, package)
+        if nested_path is not None:
+            lines += _definition_lines(nested_path.read_text(), nested_path.parent.parent.name,
+                                       depth + 1, own, nested)  # fmt: skip
+    return lines
+
+
+def _message_path(field_type: str, package: str) -> Path | None:
+    """The definition file of a field's message type (None: a primitive or nothing)."""
+    base = field_type.split("[")[0].split("<=")[0]
+    if not base or base in PRIMITIVES:
+        return None
+    if "/" in base:
+        pkg, _, name = base.rpartition("/")
+        pkg = pkg.split("/")[0]
+    else:
+        pkg, name = ("std_msgs", base) if base == "Header" else (package, base)
+    try:
+        return interface_file(f"{pkg}/msg/{name}")
+    except VsrInputError:
+        return None
+
+
+# -- parameters ----------------------------------------------------------------------------------
+
+
+def _parameter_client(session: GraphSession, node: str, timeout_s: float) -> Any:
+    from rclpy.parameter_client import AsyncParameterClient
+
+    client = AsyncParameterClient(session.node, check_node_name(node))
+    if not session.spin_for(timeout_s, client.services_are_ready):
+        raise VsrInputError(f"node {node!r} has no parameter services within {timeout_s:g} s "
+                            "(check `vsr ros node list`)")  # fmt: skip
+    return client
+
+
+def param_describe(session: GraphSession, node: str, names: list[str], timeout_s: float
+                   ) -> list[dict[str, Any]]:  # fmt: skip
+    """The descriptors of ``names`` (type, description, read-only, range) as plain dicts."""
+    client = _parameter_client(session, node, timeout_s)
+    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
+    known = set(listed.result.names)
+    for name in names:
+        if name not in known:
+            raise VsrInputError(f"node {node!r} has no parameter {name!r}; it has: "
+                                f"{', '.join(sorted(known))}")  # fmt: skip
+    answer = session.wait_future(client.describe_parameters(names), timeout_s,
+                                 "describe_parameters")  # fmt: skip
+    return [to_plain(d) for d in answer.descriptors]
+
+
+def format_descriptor(d: dict[str, Any]) -> str:
+    """``ros2 param describe``'s text for one parameter."""
+    lines = [f"Parameter name: {d['name']}", f"  Type: {PARAMETER_TYPES.get(d['type'], d['type'])}"]
+    if d["description"]:
+        lines.append(f"  Description: {d['description']}")
+    lines.append("  Constraints:")
+    if d["read_only"]:
+        lines.append("    Read only: true")
+    ranges = d["floating_point_range"] + d["integer_range"]
+    if ranges:
+        lines += [f"    Min value: {ranges[0]['from_value']}",
+                  f"    Max value: {ranges[0]['to_value']}"]  # fmt: skip
+        if ranges[0]["step"]:
+            lines.append(f"    Step: {ranges[0]['step']}")
+    if d["additional_constraints"]:
+        lines.append(f"    Additional constraints: {d['additional_constraints']}")
+    return "\n".join(lines)
+
+
+def param_dump(values: dict[str, Any], node: str) -> dict[str, Any]:
+    """``ros2 param dump``'s document: ``{node: {ros__parameters: …}}``, dotted names nested."""
+    nested: dict[str, Any] = {}
+    for name in sorted(values):
+        *parents, leaf = name.split(".")
+        where = nested
+        for part in parents:
+            where = where.setdefault(part, {})
+        where[leaf] = values[name]
+    return {node: {"ros__parameters": nested}}
+
+
+def file_parameters(document: Any, node: str, path: str, use_wildcard: bool = True
+                    ) -> dict[str, Any]:  # fmt: skip
+    """The parameters a YAML parameter file gives ``node`` (as ``ros2 param load`` and
+    ``--params-file`` read it): the ``/**`` section (unless ``use_wildcard`` is False), then
+    the node's own by its full name, its name with ``/**/`` or without namespace; flattened to
+    dotted names."""
+    if not isinstance(document, dict):
+        raise VsrInputError(f"{path}: a parameter file is a mapping of node names, got "
+                            f"{type(document).__name__}")  # fmt: skip
+    _, _, base = node.rpartition("/")
+    keys = (["/**"] if use_wildcard else []) + [node, node.lstrip("/"), f"/**/{base}", base]
+    found: dict[str, Any] = {}
+    matched = False
+    for key in dict.fromkeys(keys):
+        section = document.get(key)
+        if section is None:
+            continue
+        matched = True
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            raise VsrInputError(f"{path}: section {key!r} has no ros__parameters mapping")
+        found.update(_flatten(params))
+    if not matched:
+        raise VsrInputError(f"{path}: no section for node {node!r} (expected one of "
+                            f"{', '.join(repr(k) for k in dict.fromkeys(keys))})")  # fmt: skip
+    return found
+
+
+def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def param_load(session: GraphSession, node: str, values: dict[str, Any], timeout_s: float
+               ) -> list[dict[str, Any]]:  # fmt: skip
+    """Set ``values`` on ``node``, one result per parameter (its success and the node's reason),
+    as ``ros2 param load`` does (not atomically: each is accepted or refused on its own)."""
+    from rclpy.parameter import Parameter
+
+    params = []
+    for name, value in values.items():
+        try:
+            params.append(Parameter(name, value=value))
+        except (TypeError, ValueError) as exc:
+            raise VsrInputError(f"unsupported value {value!r} of parameter {name!r}: {exc}"
+                                ) from None  # fmt: skip
+    client = _parameter_client(session, node, timeout_s)
+    answer = session.wait_future(client.set_parameters(params), timeout_s, "set_parameters")
+    return [{"name": p.name, "successful": bool(r.successful), "reason": r.reason}
+            for p, r in zip(params, answer.results)]  # fmt: skip
+
+
+def param_get(session: GraphSession, node: str, names: list[str], timeout_s: float
+              ) -> dict[str, Any]:  # fmt: skip
+    """Values of parameters ``names`` of ``node`` (all of them when ``names`` is empty)."""
+    from rclpy.parameter import parameter_value_to_python
+
+    client = _parameter_client(session, node, timeout_s)
+    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
+    known = sorted(listed.result.names)
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise VsrInputError(f"node {node!r} has no parameter {missing[0]!r}; it has: "
+                            f"{', '.join(known)}")  # fmt: skip
+    names = names or known
+    answer = session.wait_future(client.get_parameters(names), timeout_s, "get_parameters")
+    values = {}
+    for name, value in zip(names, answer.values):
+        if value.type == 0:  # PARAMETER_NOT_SET
+            raise VsrInputError(f"node {node!r} has no parameter {name!r}")
+        values[name] = to_plain(parameter_value_to_python(value))
+    return values
+
+
+def format_value(value: Any) -> str:
+    """``ros2 param get``'s line for a value: ``Double value is: 0.5``, ``String values are: …``."""
+    kinds = ((bool, "Boolean"), (int, "Integer"), (float, "Double"), (str, "String"))
+    if isinstance(value, list):
+        kind = next((k for t, k in kinds if value and isinstance(value[0], t)), "Byte")
+        return f"{kind} values are: {value}"
+    return f"{next(k for t, k in kinds if isinstance(value, t))} value is: {value}"
+
+
+def param_set(session: GraphSession, node: str, name: str, text: str, timeout_s: float
+              ) -> dict[str, Any]:  # fmt: skip
+    """Set parameter ``name`` of ``node`` to ``text`` read as YAML (as ``ros2 param set``)."""
+    import yaml
+
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise VsrInputError(f"cannot read parameter value {text!r}: {exc}") from exc
+    (result,) = param_load(session, node, {name: value}, timeout_s)
+    return {"node": node, "name": name, "value": to_plain(value), **result}
+
+
+# -- messages as ros2 topic echo prints them -----------------------------------------------------
+
+#: Array elements and string characters ``topic echo`` shows before cutting (ros2cli's default).
+TRUNCATE_LENGTH = 128
+
+
+def truncated(value: Any, length: int | None = TRUNCATE_LENGTH) -> Any:
+    """``value`` (from :func:`~vsr_evolution_pkg.graph.tools.to_plain`) with arrays and strings
+    longer than ``length`` cut and marked ``...`` as ``ros2 topic echo`` does (None: whole)."""
+    if length is None:
+        return value
+    if isinstance(value, dict):
+        return {k: truncated(v, length) for k, v in value.items()}
+    if isinstance(value, list):
+        head = [truncated(v, length) for v in value[:length]]
+        return [*head, "..."] if len(value) > length else head
+    if isinstance(value, str) and len(value) > length:
+        return value[:length] + "..."
+    return value
+
+
+def message_yaml(plain: Any, flow_style: bool = False) -> str:
+    """A message (plain fields) as ``ros2 topic echo`` prints it: YAML, fields in the message's
+    order, block style unless ``flow_style``; a scalar (``--field`` of a number) as itself."""
+    import yaml
+
+    if not isinstance(plain, dict | list):
+        return str(plain)
+    return yaml.safe_dump(plain, sort_keys=False, allow_unicode=True, width=2**31 - 1,
+                          default_flow_style=flow_style).rstrip("\n")  # fmt: skip
+
+
+def field(plain: Any, path: str) -> Any:
+    """The ``--field a.b.c`` part of a message (plain fields); a clear error naming the parts."""
+    value = plain
+    for i, part in enumerate(path.split(".")):
+        if not isinstance(value, dict) or part not in value:
+            where = ".".join(path.split(".")[:i]) or "the message"
+            allowed = ", ".join(value) if isinstance(value, dict) else "none (not a message)"
+            raise VsrInputError(f"bad field {path!r}: {where} has no {part!r} (fields: {allowed})")
+        value = value[part]
+    return value
+
+
+def topic_pub(session: GraphSession, topic: str, type_name: str, values: dict[str, Any], *,
+              rate_hz: float, times: int | None, wait_matching: int, max_wait_s: float | None,
+              keep_alive_s: float, qos: Any, on_publish: Any) -> int:  # fmt: skip
+    """Publish ``values`` as a ``type_name`` on ``topic`` as ``ros2 topic pub`` does: after
+    ``wait_matching`` subscriptions matched (up to ``max_wait_s``), ``times`` messages (None:
+    until Ctrl-C) at ``rate_hz``; ``now``/``auto`` stamps are filled at each publish (this
+    node's clock). ``on_publish(k, msg)`` after each; returns the number published."""
+    import math
+    import time
+
+    from vsr_evolution_pkg.graph.tools import check_graph_name, fill, message_class
+
+    check_graph_name(topic, "topic")
+    cls = message_class(type_name)
+    fill(cls(), values, "message", session.node.get_clock().now().to_msg())  # bad fields: now
+    publisher = session.node.create_publisher(cls, topic, qos)
+    try:
+        wait = math.inf if max_wait_s is None else max_wait_s
+        if wait_matching and not session.spin_for(
+            wait, lambda: publisher.get_subscription_count() >= wait_matching
+        ):
+            raise VsrInputError(
+                f"{publisher.get_subscription_count()} of {wait_matching} "
+                f"subscription(s) of {topic!r} matched within {wait:g} s"
+            )
+        sent, due = 0, time.monotonic()
+        while times is None or sent < times:
+            session.spin_for(max(0.0, due - time.monotonic()))
+            msg = fill(cls(), values, "message", session.node.get_clock().now().to_msg())
+            publisher.publish(msg)
+            sent += 1
+            on_publish(sent, msg)
+            due += 1.0 / rate_hz
+        session.spin_for(keep_alive_s)  # let the last one be delivered before the writer goes
+    finally:
+        session.node.destroy_publisher(publisher)
+    return sent
