@@ -195,6 +195,29 @@ def test_markers_show_area_colours_and_terrain(bag: Path, in_process) -> None:
         np.testing.assert_allclose([m.color.r, m.color.g, m.color.b, m.color.a], rgba, atol=1e-6)
 
 
+def test_terrain_has_its_own_latched_topic_repeated_every_sim_second(bag: Path, in_process
+                                                                      ) -> None:  # fmt: skip
+    """A viewer that seeks keeps the latest message of each topic: /vsr/terrain is there at
+    t = 0 and at every keyframe (each sim second), latched as the sim node offers it."""
+    from rosbags.highlevel import AnyReader
+
+    from vsr_evolution_pkg.analysis.bags import bag_topic_qos
+
+    with AnyReader([bag], default_typestore=rm.typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic == "/vsr/terrain"]
+        assert [c.msgtype for c in conns] == [rm.MARKER_ARRAY]
+        got = [(t, reader.deserialize(raw, c.msgtype)) for c, t, raw in reader.messages(conns)]
+    steps = in_process.n_steps  # 122 steps: k = 0 … 121, keyframes at k = 0, 60, 120
+    times = [t for t, _ in got]
+    assert times == [rm.time_ns(in_process.t[k]) for k in range(0, steps, rm.KEYFRAME_STEPS)]
+    for _, msg in got:
+        (line,) = msg.markers
+        assert line.ns == rm.MARKER_NS_TERRAIN and line.type == line.LINE_STRIP
+        np.testing.assert_array_equal(rm.marker_points(line), in_process.terrain.points)
+    (qos,) = bag_topic_qos(bag)["/vsr/terrain"]
+    assert qos.latched and qos.depth == 1
+
+
 def test_read_back_equals_in_process_recording(bag: Path, in_process) -> None:
     rec = read_bag(bag)
     ref = in_process
@@ -224,6 +247,7 @@ def test_bag_info_json(bag: Path, capsys: pytest.CaptureFixture) -> None:
     counts = {t["name"]: t["count"] for t in info["topics"]}
     assert counts["/vsr/state"] == 122 and counts["/vsr/events"] == 1
     assert counts["/vsr/markers"] == 123  # terrain once + one per step
+    assert counts["/vsr/terrain"] == 3  # t = 0, 1 s, 2 s
     assert len([t for t in counts if t.endswith("/sensors")]) == 10
     assert info["message_count"] == sum(counts.values())
     assert info["duration_s"] == pytest.approx(121 / 60, abs=1e-6)

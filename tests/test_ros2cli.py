@@ -360,3 +360,17 @@ def test_discovery_waits_until_the_graph_settles(monkeypatch) -> None:
         started = time.monotonic()
         assert not session.discover(0.1, lambda: False, timeout_s=0.2)
         assert time.monotonic() - started < 5.0  # bounded: absent stays absent
+
+
+def test_a_late_subscriber_gets_the_latched_terrain(graph) -> None:
+    """The episode has long started: /vsr/terrain still hands its one message to a new
+    subscriber (transient local), the terrain's polyline as a LINE_STRIP."""
+    from vsr_sim_pkg.terrain import build_terrain
+
+    out = ok(vsr(graph, "topic", "echo", "/vsr/terrain", "--once", "--full-length"))
+    (marker,) = yaml.safe_load(out.removesuffix("---\n"))["markers"]
+    assert marker["ns"] == "terrain" and marker["type"] == 4  # LINE_STRIP
+    points = [[p["x"], p["y"]] for p in marker["points"]]
+    assert points == build_terrain("flat").points.tolist()
+    info = ok(vsr(graph, "topic", "info", "/vsr/terrain", "-v", *SPIN))
+    assert "  Durability: TRANSIENT_LOCAL" in info.split("Subscription count")[0]

@@ -240,6 +240,7 @@ class StepWriter:
                 zip(sensors.voxels, sensors.offsets, sensors.readings_per_voxel))
         ]  # fmt: skip
         self.steps = 0
+        self._terrain = b""  # the terrain's MarkerArray, serialized at the first step
         bag.set_custom_data(metadata | {"complete": "false"})
 
     def step(self, t: float, centre: np.ndarray, corners: np.ndarray, area_ratio: np.ndarray,
@@ -250,10 +251,13 @@ class StepWriter:
         reader gets ``t`` back exactly.
         """
         bag = self.bag
+        k = control_step(t)
         if self.steps == 0:
             bag.write(rm.topic("metadata"), rm.metadata_msg(self.metadata), t)
-            bag.write(rm.topic("markers"), rm.terrain_marker_msg(t, self.terrain.points), t)
-        k = control_step(t)
+            self._terrain = rm.serialize(rm.terrain_marker_msg(t, self.terrain.points))
+            bag.write_raw(rm.topic("markers"), rm.MARKER_ARRAY, self._terrain, t)
+        if self.steps == 0 or k % rm.KEYFRAME_STEPS == 0:  # a keyframe: the terrain again
+            bag.write_raw(rm.topic("terrain"), rm.MARKER_ARRAY, self._terrain, t)
         bag.write(rm.topic("clock"), rm.clock_msg(t), t)
         bag.write(rm.topic("centre"), rm.centre_msg(t, centre), t)
         state = rm.state_cdr(t, k, centre, corners, area_ratio, touch, actuation)

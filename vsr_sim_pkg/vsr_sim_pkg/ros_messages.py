@@ -20,6 +20,8 @@ Topics (namespace default ``/vsr``):
   outputs towards its four neighbours;
 * ``/vsr/markers`` (``visualization_msgs/msg/MarkerArray``): voxels coloured by area ratio, and
   the terrain once;
+* ``/vsr/terrain`` (``MarkerArray``, latched): the terrain alone, at t = 0 and, in bags, again
+  every :data:`KEYFRAME_STEPS` steps;
 * ``/vsr/events`` (``std_msgs/msg/String``): moments such as ``pruning``;
 * ``/vsr/metadata`` (``std_msgs/msg/String``): the JSON run description, once at t = 0.
 
@@ -34,7 +36,10 @@ Why these choices:
   them; per-voxel topics are named by grid position and carry it (``x``, ``y``).
 * Marker voxels are ``TRIANGLE_LIST`` markers (two triangles per quadrilateral, so RViz fills
   them) coloured like :func:`vsr_sim_pkg.render.area_colour`; the terrain is one ``LINE_STRIP``
-  (namespace ``terrain``), published once at t = 0 since it never changes.
+  (namespace ``terrain``), published at t = 0 since it never changes. It has its own latched
+  topic too: a viewer that seeks in a bag (Foxglove keeps the latest message of each topic)
+  or joins late gets it from there, and a bag repeats it every second of sim time, so a play
+  that starts late (``--start-offset``) or a reader of any window of the bag has it too.
 * Stamps and bag timestamps are the step's sim time in nanoseconds (:func:`time_ns`).
 * The hot topics are written and read through :class:`StampedCodec` (fixed template bytes,
   :mod:`vsr_sim_pkg.cdr`): a hundred times cheaper than the generic serializer.
@@ -81,6 +86,7 @@ TOPIC_TYPES: dict[str, str] = {
     "readings": SENSOR_READINGS,
     "actuation": ACTUATION,
     "markers": MARKER_ARRAY,
+    "terrain": MARKER_ARRAY,
     "events": STRING,
     "metadata": STRING,
 }
@@ -99,10 +105,17 @@ MARKER_NS_TERRAIN = "terrain"
 QOS_DEPTH = 1000
 
 
+#: Topics (leaf names) the sim node latches: transient local, the last message kept.
+LATCHED_TOPICS = ("metadata", "terrain")
+#: Steps between two copies of the terrain on ``/vsr/terrain`` in a bag (one sim second).
+KEYFRAME_STEPS = 60
+
+
 def topic_qos(name: str) -> list[TopicQos]:
     """The QoS the simulator node offers on topic ``name``, as a bag stores it: the run
-    description is latched (transient local, the last one), everything else lockstep."""
-    if name.endswith("/metadata"):
+    description and the terrain are latched (transient local, the last one), everything else
+    lockstep."""
+    if name.rsplit("/", 1)[-1] in LATCHED_TOPICS:
         return [TopicQos(durability="transient_local", depth=1)]
     return [TopicQos(depth=QOS_DEPTH)]
 
@@ -592,7 +605,8 @@ def voxel_markers_cdr(t: float, corners: np.ndarray, area_ratio: np.ndarray) -> 
 
 
 def terrain_marker_msg(t: float, points: np.ndarray) -> Any:
-    """``/vsr/markers`` once at the start: the terrain polyline as a grey ``LINE_STRIP``."""
+    """``/vsr/terrain`` (and ``/vsr/markers`` once at the start): the terrain polyline as a
+    grey ``LINE_STRIP``."""
     marker = _types()["visualization_msgs/msg/Marker"]
     grey = np.array([0.3, 0.3, 0.3, 1.0])
     line = _marker(t, MARKER_NS_TERRAIN, 0, marker.LINE_STRIP, np.asarray(points), grey, 0.1)
@@ -608,6 +622,8 @@ __all__ = [
     "CLOCK",
     "FLOAT64_ARRAY",
     "FRAME_ID",
+    "KEYFRAME_STEPS",
+    "LATCHED_TOPICS",
     "MARKER_ARRAY",
     "MARKER_NS_TERRAIN",
     "MARKER_NS_VOXELS",

@@ -366,6 +366,9 @@ class SimNode(LifecycleNode):
         self.pub_metadata = self.create_publisher(String, rm.topic("metadata", ns), latched_qos())
         self.pub_metadata.publish(String(data=json.dumps(self.metadata, sort_keys=True)))
         self._terrain_cdr = rm.serialize(rm.terrain_marker_msg(0.0, self.terrain.points))
+        self.pub_terrain = self.create_publisher(MarkerArray, rm.topic("terrain", ns),
+                                                 latched_qos())  # fmt: skip
+        self.pub_terrain.publish(self._terrain_cdr)
         self.voxel_pubs = []
         if v["publish_voxel_topics"] or self.actuation_input == "voxels":
             for i, (x, y) in enumerate(self.layout.voxels):

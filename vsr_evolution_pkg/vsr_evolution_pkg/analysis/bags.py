@@ -277,7 +277,7 @@ def _recording_from_messages(
             meta = json.loads(rm.deserialize(raw, msgtype).data)
         elif name == rm.topic("events"):
             raw_events.append((ts, str(rm.deserialize(raw, msgtype).data)))
-        elif name == rm.topic("markers") and terrain_points is None:
+        elif name in (rm.topic("terrain"), rm.topic("markers")) and terrain_points is None:
             for marker in rm.deserialize(raw, msgtype).markers:
                 if marker.ns == rm.MARKER_NS_TERRAIN:
                     terrain_points = rm.marker_points(marker)
