@@ -155,6 +155,16 @@ def test_vsr_ros_action_send_goal(ros, tmp_path: Path) -> None:
     bad = run_vsr(["ros", "action", "send_goal", "/vsr/evolve", "{gens: many}"], ros.env,
                   timeout=2 * WAIT_S)  # fmt: skip
     assert bad.returncode == 2 and "gens" in bad.stderr, bad.stderr
+    assert run_vsr(["ros", "action", "type", "/vsr/evolve"], ros.env).stdout == (
+        "vsr_interfaces/action/Evolve\n"
+    )
+    info = run_vsr(["ros", "action", "info", "/vsr/evolve", "-t"], ros.env)
+    assert info.stdout.splitlines() == [
+        "Action: /vsr/evolve",
+        "Action clients: 0",
+        "Action servers: 1",
+        "    /vsr/evolution_node [vsr_interfaces/action/Evolve]",
+    ]
     done = run_vsr(["ros", "action", "send_goal", "/vsr/evolve", "{gens: 1}", "--feedback",
                     "--json", "--timeout", str(WAIT_S)], ros.env, timeout=4 * WAIT_S)  # fmt: skip
     assert done.returncode == 0, done.stderr

@@ -374,3 +374,36 @@ def test_a_late_subscriber_gets_the_latched_terrain(graph) -> None:
     assert points == build_terrain("flat").points.tolist()
     info = ok(vsr(graph, "topic", "info", "/vsr/terrain", "-v", *SPIN))
     assert "  Durability: TRANSIENT_LOCAL" in info.split("Subscription count")[0]
+
+
+def test_find_and_pkg_verbs(graph) -> None:
+    assert ok(vsr(graph, "topic", "find", "vsr_interfaces/msg/RobotState", *SPIN)) == "/vsr/state\n"
+    found = ok(vsr(graph, "service", "find", "lifecycle_msgs/srv/GetState", *SPIN)).split()
+    assert found == [f"{SIM}/get_state"]
+    assert ok(vsr(graph, "topic", "find", "std_msgs/msg/Bool", "-c", *SPIN)) == "0\n"
+    refused(vsr(graph, "topic", "find", "std_msgs/msg/Nope"), "unknown msg type")
+    exes = ok(run_vsr(["ros", "pkg", "executables", "vsr_sim_pkg"])).splitlines()
+    assert "vsr_sim_pkg sim_node" in exes
+    assert "vsr_interfaces" in ok(run_vsr(["ros", "pkg", "list"])).split()
+    assert Path(ok(run_vsr(["ros", "pkg", "prefix", "vsr_interfaces"])).strip()).is_dir()
+    refused(run_vsr(["ros", "pkg", "prefix", "nopkg"]), "Package not found: 'nopkg'")
+
+
+def test_lifecycle_verbs(ros) -> None:
+    ros.start("vsr_sim_pkg", "sim_node", duration=5.0)
+    assert ros.call("status").state == "unconfigured"  # up
+    assert ok(run_vsr(["ros", "lifecycle", "nodes", *SPIN], ros.env)).split() == [SIM]
+    assert ok(run_vsr(["ros", "lifecycle", "get", SIM], ros.env)) == "unconfigured [1]\n"
+    listed = ok(run_vsr(["ros", "lifecycle", "list", SIM], ros.env))
+    assert listed.startswith("- configure [1]\n\tStart: unconfigured\n\tGoal: configuring\n")
+    done = run_vsr(["ros", "lifecycle", "set", SIM, "configure"], ros.env)
+    assert ok(done) == "Transitioning successful\n"
+    assert ok(run_vsr(["ros", "lifecycle", "get", SIM], ros.env)) == "inactive [2]\n"
+    refused(
+        run_vsr(["ros", "lifecycle", "set", SIM, "fly"], ros.env),
+        "Unknown transition requested 'fly', available ones are: cleanup, activate, shutdown",
+    )
+    refused(
+        run_vsr(["ros", "lifecycle", "get", "/vsr/nobody", "--timeout", "1"], ros.env),
+        "no lifecycle node '/vsr/nobody'",
+    )

@@ -48,7 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     launch_p.add_argument("--show-args", action="store_true",
                           help="print the arguments with their defaults and exit")  # fmt: skip
     launch_p.set_defaults(func=_launch)
-    for group in ("node", "topic", "service", "action", "param", "interface"):
+    for group in ("node", "topic", "service", "action", "param", "interface", "lifecycle", "pkg"):
         g = sub.add_parser(group, help=f"{group} introspection, as ros2 {group}")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
         _GROUPS[group](gs)
@@ -131,6 +131,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
     kind = _verb(gs, "type", "a topic's type", _topic_type)
     kind.add_argument("topic", metavar="TOPIC")
     _spin_time(kind)
+    _find_verb(gs, "topic", "msg")
     echo = _verb(gs, "echo", "print the messages of a topic", _echo,
                  description="Print the messages of TOPIC (its type is found on the graph; the "
                  "subscription matches the publishers' QoS) as ros2 topic echo does: one YAML "
@@ -222,6 +223,7 @@ def _service_verbs(gs: argparse._SubParsersAction) -> None:
     kind = _verb(gs, "type", "a service's type", _service_type)
     kind.add_argument("name", metavar="SERVICE")
     _spin_time(kind)
+    _find_verb(gs, "service", "srv")
     call = _verb(gs, "call", "call a service (any type) with a YAML request", _call,
                  description="Call service NAME, as ros2 service call does: its type is TYPE, "
                  "--type or the one its server offers; the request's fields come from REQUEST "
@@ -234,8 +236,31 @@ def _service_verbs(gs: argparse._SubParsersAction) -> None:
     add_json_argument(call)
 
 
+def _find_verb(gs: argparse._SubParsersAction, what: str, kind: str) -> None:
+    find = _verb(gs, "find", f"the {what}s of a type", _find, what=what,
+                 description=f"Print the {what}s whose type is TYPE (pkg/{kind}/Type), one per "
+                 "line, as ros2 " + what + " find does.")  # fmt: skip
+    find.add_argument("type", metavar="TYPE")
+    find.add_argument("-c", "--count", action="store_true", help="print only the number")
+    _spin_time(find)
+
+
 def _action_verbs(gs: argparse._SubParsersAction) -> None:
     _list_verb(gs, "action")
+    kind = _verb(gs, "type", "an action's type", _action_type)
+    kind.add_argument("name", metavar="ACTION")
+    _spin_time(kind)
+    info = _verb(
+        gs,
+        "info",
+        "an action's clients and servers",
+        _action_info,
+        description="Print the nodes that serve and use ACTION, as ros2 action info.",
+    )
+    info.add_argument("name", metavar="ACTION")
+    info.add_argument("-t", "--show-types", action="store_true", help="add the types")
+    _spin_time(info)
+    add_json_argument(info)
     goal = _verb(gs, "send_goal", "send an action goal (any type), print feedback and result",
                  _send_goal,
                  description="Send a goal to action NAME, as ros2 action send_goal does: its "
@@ -312,6 +337,31 @@ def _interface_verbs(gs: argparse._SubParsersAction) -> None:
     add_json_argument(package)
 
 
+def _lifecycle_verbs(gs: argparse._SubParsersAction) -> None:
+    nodes = _verb(gs, "nodes", "the nodes that have a lifecycle", _lifecycle, verb="nodes")
+    _spin_time(nodes)
+    for verb, text in (("get", "a lifecycle node's state"),
+                       ("list", "the transitions a lifecycle node can take now"),
+                       ("set", "trigger a transition of a lifecycle node")):  # fmt: skip
+        q = _verb(gs, verb, text, _lifecycle, verb=verb)
+        q.add_argument("node", metavar="NODE", help="fully qualified, e.g. /vsr/sim_node")
+        if verb == "set":
+            q.add_argument("transition", metavar="TRANSITION",
+                           help="a label (configure, activate, deactivate, cleanup, shutdown) "
+                           "or its id")  # fmt: skip
+        _timeout(q, "for the node and its answer")
+        add_json_argument(q)
+
+
+def _pkg_verbs(gs: argparse._SubParsersAction) -> None:
+    _verb(gs, "list", "the packages of the ament index", _pkg, verb="list")
+    prefix = _verb(gs, "prefix", "the install prefix of a package", _pkg, verb="prefix")
+    prefix.add_argument("package", metavar="PACKAGE")
+    exes = _verb(gs, "executables", "the executables vsr ros run can start", _pkg,
+                 verb="executables")  # fmt: skip
+    exes.add_argument("package", metavar="PACKAGE", nargs="?")
+
+
 _GROUPS = {
     "node": _node_verbs,
     "topic": _topic_verbs,
@@ -319,6 +369,8 @@ _GROUPS = {
     "action": _action_verbs,
     "param": _param_verbs,
     "interface": _interface_verbs,
+    "lifecycle": _lifecycle_verbs,
+    "pkg": _pkg_verbs,
 }
 
 
@@ -811,4 +863,111 @@ def _interface_packages(args: argparse.Namespace) -> int:
         print_json({"packages" if package is None else "interfaces": found})
     else:
         print("\n".join(found))
+    return 0
+
+
+def _find(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.tools import message_class
+
+    kind = {"topic": "msg", "service": "srv"}[args.what]
+    wanted = message_class(args.type, kind)
+    with _session() as s:
+        s.discover(args.spin_time)
+        every = (s.node.get_topic_names_and_types() if args.what == "topic"
+                 else s.node.get_service_names_and_types())  # fmt: skip
+    found = []
+    for name, types in sorted(every):
+        if any(_same_type(t, wanted, kind) for t in types):
+            found.append(name)
+    print(len(found) if args.count else "\n".join(found))
+    return 0
+
+
+def _same_type(type_name: str, wanted: object, kind: str) -> bool:
+    from vsr_evolution_pkg.graph.tools import message_class
+    from vsr_sim_pkg.errors import VsrInputError
+
+    try:
+        return message_class(type_name, kind) is wanted
+    except VsrInputError:  # a type this install does not have: not the one asked for
+        return False
+
+
+def _action_type(args: argparse.Namespace) -> int:
+    with _session() as s:
+        print(s.action_type(args.name, args.spin_time + 10.0))
+    return 0
+
+
+def _action_info(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import action_info, format_action_info
+    from vsr_evolution_pkg.graph.tools import check_graph_name
+
+    check_graph_name(args.name, "action")
+    with _session() as s:
+        s.discover(args.spin_time)
+        info = action_info(s, args.name)
+    if args.json:
+        print_json({"action": args.name, **{side: [{"node": n, "types": t} for n, t in v]
+                                            for side, v in info.items()}})  # fmt: skip
+    else:
+        print(format_action_info(args.name, info, args.show_types))
+    return 0
+
+
+def _lifecycle(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import lifecycle_call, lifecycle_nodes
+    from vsr_sim_pkg.errors import VsrInputError
+
+    with _session() as s:
+        if args.verb == "nodes":
+            s.discover(args.spin_time)
+            print("\n".join(lifecycle_nodes(s)))
+            return 0
+        if args.verb == "get":
+            state = lifecycle_call(s, args.node, "get_state", args.timeout).current_state
+            result = {"state": state.label, "id": state.id}
+            text = f"{state.label} [{state.id}]"
+        elif args.verb == "list":
+            answer = lifecycle_call(s, args.node, "get_available_transitions", args.timeout)
+            result = {"transitions": [{"label": t.transition.label, "id": t.transition.id,
+                                       "start": t.start_state.label, "goal": t.goal_state.label}
+                                      for t in answer.available_transitions]}  # fmt: skip
+            text = "\n".join(f"- {t['label']} [{t['id']}]\n\tStart: {t['start']}\n\tGoal: "
+                             f"{t['goal']}" for t in result["transitions"])  # fmt: skip
+        else:
+            available = lifecycle_call(s, args.node, "get_available_transitions", args.timeout)
+            labels = {t.transition.label: t.transition.id for t in available.available_transitions}
+            ids = {str(i): i for i in labels.values()}
+            if args.transition not in labels and args.transition not in ids:
+                raise VsrInputError(
+                    f"Unknown transition requested {args.transition!r}, "
+                    f"available ones are: {', '.join(labels) or 'none'}"
+                )
+            tid = labels.get(args.transition, ids.get(args.transition))
+            done = lifecycle_call(s, args.node, "change_state", args.timeout,
+                                  transition={"id": tid}).success  # fmt: skip
+            result = {"transition": args.transition, "successful": bool(done)}
+            text = "Transitioning successful" if done else "Transitioning failed"
+    if args.json:
+        print_json(result)
+    else:
+        print(text)
+    return 1 if args.verb == "set" and not result["successful"] else 0
+
+
+def _pkg(args: argparse.Namespace) -> int:
+    from vsr_evolution_pkg.graph.introspection import executables, packages
+    from vsr_sim_pkg.errors import VsrInputError
+
+    if args.verb == "list":
+        print("\n".join(packages()))
+    elif args.verb == "prefix":
+        prefix = packages().get(args.package)
+        if prefix is None:
+            raise VsrInputError(f"Package not found: {args.package!r} (see: vsr ros pkg list)")
+        print(prefix)
+    else:
+        for package, exe in executables(args.package):
+            print(f"{package} {exe}")
     return 0

@@ -474,3 +474,91 @@ def topic_pub(session: GraphSession, topic: str, type_name: str, values: dict[st
     finally:
         session.node.destroy_publisher(publisher)
     return sent
+
+
+# -- actions, lifecycle nodes, packages ----------------------------------------------------------
+
+
+def action_info(session: GraphSession, action: str) -> dict[str, list[tuple[str, list[str]]]]:
+    """The nodes that serve and that use ``action`` (``ros2 action info``), with its types."""
+    from rclpy.action import (
+        get_action_client_names_and_types_by_node,
+        get_action_server_names_and_types_by_node,
+    )
+
+    found: dict[str, list[tuple[str, list[str]]]] = {"clients": [], "servers": []}
+    for node, ns in session.node.get_node_names_and_namespaces():
+        full = f"{ns.rstrip('/')}/{node}"
+        for side, call in (("clients", get_action_client_names_and_types_by_node),
+                           ("servers", get_action_server_names_and_types_by_node)):  # fmt: skip
+            for name, types in call(session.node, node, ns):
+                if name == action:
+                    found[side].append((full, list(types)))
+    return {side: sorted(v) for side, v in found.items()}
+
+
+def format_action_info(action: str, info: dict[str, list[tuple[str, list[str]]]],
+                       show_types: bool) -> str:  # fmt: skip
+    """``ros2 action info [-t]``'s text."""
+    lines = [f"Action: {action}"]
+    for side, title in (("clients", "Action clients"), ("servers", "Action servers")):
+        lines.append(f"{title}: {len(info[side])}")
+        lines += [f"    {node}" + (f" [{', '.join(types)}]" if show_types else "")
+                  for node, types in info[side]]  # fmt: skip
+    return "\n".join(lines)
+
+
+def lifecycle_nodes(session: GraphSession) -> list[str]:
+    """The nodes that have a lifecycle (a ``<node>/get_state`` service of that type)."""
+    services = dict(session.node.get_service_names_and_types())
+    return [n for n in node_names(session)
+            if "lifecycle_msgs/srv/GetState" in services.get(f"{n}/get_state", [])]  # fmt: skip
+
+
+def lifecycle_call(session: GraphSession, node: str, service: str, timeout_s: float,
+                   **fields: Any) -> Any:  # fmt: skip
+    """Call a lifecycle service of ``node`` (``get_state``, ``change_state``,
+    ``get_available_transitions``); its answer, or a clear error."""
+    from vsr_evolution_pkg.graph.tools import fill, service_class
+
+    check_node_name(node)
+    full = f"{node}/{service}"
+    if not session.discover(min(timeout_s, 1.0), lambda: node in lifecycle_nodes(session),
+                            timeout_s=timeout_s):  # fmt: skip
+        raise VsrInputError(f"Node not found: no lifecycle node {node!r} within {timeout_s:g} s "
+                            "(see: vsr ros lifecycle nodes)")  # fmt: skip
+    srv = service_class(dict(session.node.get_service_names_and_types())[full][0])
+    client = session.node.create_client(srv, full)
+    if not session.spin_for(timeout_s, client.service_is_ready):
+        raise VsrInputError(f"service {full!r} not available within {timeout_s:g} s")
+    (answer,) = session.call_services([client], timeout_s,
+                                      requests=[fill(srv.Request(), fields)])  # fmt: skip
+    if answer is None:
+        raise VsrInputError(f"{full} did not answer within {timeout_s:g} s")
+    return answer
+
+
+def packages() -> dict[str, str]:
+    """Every package of the ament index, with its prefix (``ros2 pkg list|prefix``)."""
+    from ament_index_python import get_packages_with_prefixes
+
+    return dict(sorted(get_packages_with_prefixes().items()))
+
+
+def executables(package: str | None = None) -> list[tuple[str, str]]:
+    """(package, executable) pairs that ``vsr ros run`` can start (``ros2 pkg executables``):
+    the executable files in ``<prefix>/lib/<package>/``."""
+    import os
+
+    every = packages()
+    if package is not None and package not in every:
+        raise VsrInputError(f"Package not found: {package!r} (see: vsr ros pkg list)")
+    found = []
+    for name, prefix in every.items():
+        if package not in (None, name):
+            continue
+        lib = Path(prefix) / "lib" / name
+        if lib.is_dir():
+            found += [(name, f.name) for f in sorted(lib.iterdir())
+                      if f.is_file() and os.access(f, os.X_OK)]  # fmt: skip
+    return found
