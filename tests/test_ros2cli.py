@@ -407,3 +407,23 @@ def test_lifecycle_verbs(ros) -> None:
         run_vsr(["ros", "lifecycle", "get", "/vsr/nobody", "--timeout", "1"], ros.env),
         "no lifecycle node '/vsr/nobody'",
     )
+
+
+def test_echo_with_a_type_waits_for_a_publisher_that_comes_later(graph) -> None:
+    """ros2 topic echo TOPIC TYPE subscribes at once and waits (no default timeout): the
+    message of a publisher that appears afterwards is printed."""
+    from std_msgs.msg import String
+
+    echo = subprocess.Popen([*VSR, "ros", "topic", "echo", "/test/later", "std_msgs/msg/String",
+                             "--once", "--json"], cwd=ROOT, env=graph.env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        assert graph.spin_until(lambda: graph.node.count_subscribers("/test/later") == 1)
+        pub = graph.node.create_publisher(String, "/test/later", 10)
+        assert graph.spin_until(lambda: pub.get_subscription_count() == 1)
+        pub.publish(String(data="late"))
+        out, err = echo.communicate(timeout=2 * WAIT_S)
+    finally:
+        echo.kill()
+    assert echo.returncode == 0, err
+    assert json.loads(out) == {"data": "late"}

@@ -4,7 +4,8 @@
 description stored in it). ``vsr bag record -o BAGDIR`` records the live ROS 2 graph
 (:mod:`vsr_evolution_pkg.graph.recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
 like the bags of in-process runs. ``vsr bag play BAG`` publishes a bag's messages on the live
-graph again (:mod:`vsr_evolution_pkg.graph.player`), at the recorded pace or faster.
+graph again (:mod:`vsr_evolution_pkg.graph.player`), at the recorded pace or faster, with ros2
+bag play's ``--clock``, ``--topics``, ``--loop`` and ``--start-offset``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import sys
 from collections.abc import Iterator
 
 from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
+from vsr_evolution_pkg.graph.player import DEFAULT_CLOCK_HZ
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -43,7 +45,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "MCAP+zstd bag, timestamped with sim time. By default every /vsr/* topic and /clock "
         "(topics appearing later are picked up too). Stops after --duration seconds of wall "
         "time, when the episode ends (--until-done: `done`/`failed` on /vsr/events), or on "
-        "Ctrl-C / SIGTERM; the bag is closed and readable in every case.",
+        "Ctrl-C / SIGTERM; at the episode's end and on a signal what is already queued is "
+        "taken first, and the bag is closed and readable in every case. The duration reported "
+        "is the span of the recorded stamps (sim time). Messages the recorder could not take "
+        "in time (a step missing on a vsr_interfaces topic) are counted: a warning on stderr, "
+        "`lost` in --json and vsr.lost in the bag's metadata.",
+        epilog="example: vsr bag record -o out/live --until-done (a realtime episode at 60 Hz, "
+        "about 1,000 messages/s, is recorded whole)",
     )
     rec.add_argument(
         "topics",
@@ -72,18 +80,36 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "play",
         help="publish a bag's messages on the live graph again",
         description="Publish the messages of BAG (all topics, or those matching TOPIC "
-        "patterns) on the live graph (this ROS_DOMAIN_ID), each topic with its recorded type, "
-        "reliable: at the bag's pace (its sim-time log times) times --rate, or as fast as "
-        "possible (--fast). Ctrl-C stops.",
-        epilog="example: vsr bag play out/demo/episode_bag /vsr/state /vsr/markers --rate 2",
+        "patterns or --topics) on the live graph (this ROS_DOMAIN_ID) as ros2 bag play does, "
+        "each topic with its recorded type and QoS (latched topics re-latched), the raw bytes "
+        "as stored: at the bag's pace (its sim-time log times) times --rate, or as fast as "
+        "possible (--fast). --clock publishes /clock from the playback time for use_sim_time "
+        "nodes, instead of the bag's own /clock (never two clocks). Ctrl-C / SIGTERM stops.",
+        epilog="examples: vsr bag play out/demo/episode_bag /vsr/state /vsr/markers --rate 2; "
+        "vsr bag play BAG --clock --loop --start-offset 20",
     )
     play.add_argument("bag", metavar="BAG", help="a bag directory (or its .mcap file)")
     play.add_argument("topics", nargs="*", metavar="TOPIC",
                       help="topics or fnmatch patterns (default: every topic)")  # fmt: skip
+    play.add_argument("--topics", nargs="+", dest="topic_list", default=[], metavar="T",
+                      help="topics to play, as ros2 bag play's flag (with TOPIC: either "
+                      "matches)")  # fmt: skip
     pace = play.add_mutually_exclusive_group()
-    pace.add_argument("--rate", type=positive_float, default=1.0,
+    pace.add_argument("-r", "--rate", type=positive_float, default=1.0,
                       help="pace relative to the recording (default: %(default)s)")  # fmt: skip
     pace.add_argument("--fast", action="store_true", help="no pacing: publish at once")
+    play.add_argument("--clock", nargs="?", type=positive_float, const=DEFAULT_CLOCK_HZ,
+                      default=None, metavar="HZ", help="publish rosgraph_msgs/Clock on /clock "
+                      "at HZ (wall time; default %(const)g, as ros2 bag play) from the bag's "
+                      "stamps; the bag's recorded /clock is then not played")  # fmt: skip
+    play.add_argument("-l", "--loop", action="store_true", help="play again from the start (the "
+                      "start offset) until Ctrl-C / SIGTERM; latched topics are sent in the "
+                      "first pass only")  # fmt: skip
+    play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                      help="start S seconds after the bag's first message (0 to the bag's "
+                      "span); earlier messages are skipped, except the last one of each "
+                      "latched topic (the run description, the terrain), sent at once "
+                      "first")  # fmt: skip
     play.add_argument("--wait-for-subscribers", type=positive_float, default=None,
                       metavar="SECONDS", help="before the first message, wait up to this long "
                       "until every topic has a subscriber (a message sent before its reader "
@@ -126,7 +152,6 @@ def _stop_flag() -> Iterator[list[int]]:
 
 def run_record(args: argparse.Namespace) -> int:
     """``vsr bag record``: a :class:`~vsr_evolution_pkg.graph.recorder.LiveRecorder` session."""
-    import sys
     from dataclasses import asdict
 
     from vsr_evolution_pkg.graph.recorder import DEFAULT_PATTERNS, LiveRecorder
@@ -141,12 +166,18 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
               file=sys.stderr)  # fmt: skip
         stats = recorder.record(args.duration, args.until_done, stop=lambda: bool(stopping))
+    if stats.lost:
+        print(f"vsr: warning: {stats.lost_warning()}", file=sys.stderr)
     if args.json:
         print_json(asdict(stats))
     else:
+        span = (
+            "no stamps"
+            if stats.start_s is None
+            else f"sim time {stats.start_s:.3f}-{stats.end_s:.3f} s ({stats.duration_s:.3f} s)"
+        )
         print(f"bag: {stats.path}: {stats.messages} messages on {len(stats.topics)} topics, "
-              f"sim time {stats.sim_time_s:.3f} s, {stats.wall_s:.1f} s wall "
-              f"(stopped by {stats.stopped_by})")  # fmt: skip
+              f"{span}, {stats.wall_s:.1f} s wall (stopped by {stats.stopped_by})")  # fmt: skip
     return 0
 
 
@@ -157,17 +188,20 @@ def run_play(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.player import play
     from vsr_evolution_pkg.graph.tools import GraphSession
 
+    patterns = (*args.topics, *args.topic_list) or ("*",)
     with _stop_flag() as stopping, GraphSession("vsr_bag_player", signal_handlers=False) as session:
-        stats = play(session, args.bag, tuple(args.topics) or ("*",),
-                     rate=None if args.fast else args.rate,
-                     wait_s=args.wait_for_subscribers or 0.0,
+        stats = play(session, args.bag, patterns, rate=None if args.fast else args.rate,
+                     wait_s=args.wait_for_subscribers or 0.0, clock_hz=args.clock,
+                     loop=args.loop, start_offset_s=args.start_offset,
                      stop=lambda: bool(stopping))  # fmt: skip
     if args.json:
         print_json(asdict(stats))
     else:
+        loops = f", {stats.loops} loops" if args.loop else ""
+        clock = f", {stats.clock_messages} /clock messages" if args.clock else ""
         print(f"played {stats.messages} messages on {len(stats.topics)} topics from "
-              f"{stats.path}: {stats.bag_time_s:.3f} s of the bag in {stats.wall_s:.1f} s "
-              f"(stopped by {stats.stopped_by})")  # fmt: skip
+              f"{stats.path}: {stats.bag_time_s:.3f} s of the bag in {stats.wall_s:.1f} s"
+              f"{loops}{clock} (stopped by {stats.stopped_by})")  # fmt: skip
         if stats.unmatched:
             print(f"nobody subscribed to: {', '.join(stats.unmatched)}")
     return 0

@@ -156,8 +156,10 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
         help="cut arrays and strings after N elements (default: %(default)s)",
     )
     echo.add_argument("--flow-style", action="store_true", help="YAML flow style")
-    _timeout(echo, "without --once/--count: none; with them: give up after this long",
-             default=None)  # fmt: skip
+    echo.add_argument("--timeout", type=positive_float, default=None, metavar="SECONDS",
+                      help="give up after this long (default: wait for the messages as long as "
+                      "it takes, as ros2 does; a topic without publisher is an error after 10 s "
+                      "unless MESSAGE_TYPE is given)")  # fmt: skip
     add_json_argument(echo)
     for name, text, window in (("hz", "message rate of a topic", 10000),
                                ("bw", "bandwidth of a topic", 100)):  # fmt: skip
@@ -660,7 +662,7 @@ def _echo(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.tools import echo
 
     count = 1 if args.once else args.count
-    timeout = args.timeout if args.timeout is not None else (10.0 if count else math.inf)
+    timeout = math.inf if args.timeout is None else args.timeout  # ros2: wait for messages
 
     def show(message: dict) -> None:
         if args.field:

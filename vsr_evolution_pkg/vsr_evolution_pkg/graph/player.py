@@ -3,15 +3,32 @@
 Each topic of the bag gets a publisher of its recorded type (reliable, deep enough for the whole
 topic, so a matched subscriber misses nothing; transient local where the bag recorded its
 publishers so, e.g. the run description on ``/vsr/metadata``); the raw CDR is published as
-stored, no deserialising. The pace is the bag's log time (sim time in every vsr bag) divided by
-``rate``, or as fast as the middleware takes them (``rate`` None). Before the first message the
+stored, no deserialising (the middleware pads it to a multiple of 4 bytes: what a recorder then
+gets). The pace is the bag's log time (sim time in every vsr bag) from its first message,
+divided by ``rate``, against the wall clock from the start (a late message does not delay the
+next ones), or as fast as the middleware takes them (``rate`` None). Before the first message the
 player can wait for subscribers (``wait_s``): a message written before its reader has matched is
-lost.
+lost. What ``ros2 bag play`` offers besides, with its flags' meaning:
+
+* ``clock_hz`` (``--clock [HZ]``): ``rosgraph_msgs/Clock`` on ``/clock`` at HZ (wall time; best
+  effort, depth 1, as rosbag2's ``ClockQoS``) giving the playback time, so ``use_sim_time``
+  nodes follow the bag. The playback time runs with the wall clock times ``rate`` but never
+  passes the next message not yet published (a node never sees a time whose messages are still
+  to come); the clock is also sent at each pass's start and at its last message. The bag's own
+  ``/clock`` is then *not* played: two clocks would fight (every vsr bag records one).
+* ``loop`` (``--loop``): play again from the start (the start offset) until ``stop()``; the
+  latched topics are sent in the first pass only (their transient-local publishers keep them for
+  late joiners); ``loops`` counts the passes completed. The clock jumps back at each pass.
+* ``start_offset_s`` (``--start-offset``): start that many seconds after the bag's first
+  message; earlier messages are skipped, except the last one of each latched topic before the
+  offset (its state: the run description, the terrain), sent at once before the first paced
+  one, so a late joiner still gets them.
 """
 
 from __future__ import annotations
 
 import fnmatch
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -20,15 +37,24 @@ from pathlib import Path
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.ros_runtime import latched_qos
 
 #: Seconds to wait, after the last message, for the subscribers to acknowledge them all.
 ACK_WAIT_S = 5.0
+#: ``ros2 bag play --clock``'s rate when HZ is not given.
+DEFAULT_CLOCK_HZ = 40.0
+#: Where the clock goes (global, as every ROS time source reads it); the bag's own is not played.
+CLOCK_TOPIC = "/clock"
+#: Longest single spin while waiting for a message's time (signals are seen this often).
+SPIN_S = 0.05
+
+Message = tuple[str, str, int, bytes]  # topic, type, log time (ns), raw CDR
 
 
 @dataclass
 class PlayStats:
-    """What a play published: messages per topic, the bag's span and the wall time taken."""
+    """What a play published: messages per topic (all passes), the span of the bag played (in
+    the last pass), the wall time the publishing took (not the wait for acknowledgements), the
+    passes completed (``loops``) and the clock messages sent."""
 
     path: str
     messages: int = 0
@@ -37,65 +63,212 @@ class PlayStats:
     wall_s: float = 0.0
     stopped_by: str = "end"  # end | signal
     unmatched: list[str] = field(default_factory=list)  # topics nobody subscribed to in time
+    loops: int = 0
+    start_offset_s: float = 0.0
+    clock_hz: float | None = None
+    clock_messages: int = 0
+
+
+def _check_options(rate: float | None, clock_hz: float | None) -> None:
+    if rate is not None and not (rate > 0 and math.isfinite(rate)):
+        raise VsrInputError(f"bad rate {rate!r}: allowed is a number > 0")
+    if clock_hz is not None and not (clock_hz > 0 and math.isfinite(clock_hz)):
+        raise VsrInputError(f"bad clock rate {clock_hz!r} Hz: allowed is a number > 0")
+
+
+def start_time_ns(messages: list[Message], offset_s: float, bag: str | Path) -> int:
+    """The log time ``offset_s`` after the bag's first message, or a one-line error naming the
+    offset and the range allowed (0 to the bag's span)."""
+    first, last = messages[0][2], messages[-1][2]
+    span = (last - first) / 1e9
+    if not (math.isfinite(offset_s) and 0.0 <= offset_s <= span):
+        raise VsrInputError(f"bad start offset {offset_s!r} s: allowed is 0 <= S <= {span:.9g} "
+                            f"(the span of {bag}, in seconds)")  # fmt: skip
+    return min(first + round(offset_s * 1e9), last)
+
+
+def latched_topics(bag: str | Path, topics: set[str]) -> set[str]:
+    """Which of ``topics`` the bag recorded as latched (transient local): for bags from before
+    the QoS was stored, those the sim node latches (the run description, the terrain)."""
+    from vsr_evolution_pkg.analysis.bags import bag_topic_qos
+    from vsr_sim_pkg.ros_messages import LATCHED_TOPICS
+
+    recorded = bag_topic_qos(bag)
+    return {t for t in topics if any(q.latched for q in recorded.get(t) or [])
+            or (not recorded.get(t) and t.rsplit("/", 1)[-1] in LATCHED_TOPICS)}  # fmt: skip
+
+
+class _Clock:
+    """``/clock`` from the playback time, every 1/``hz`` s of wall time (``--clock``)."""
+
+    def __init__(self, session: Any, hz: float) -> None:
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp ClockQoS
+        self._msg = Clock()
+        self._pub = session.node.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self.period_s = 1.0 / hz
+        self.due = 0.0  # monotonic time of the next tick
+        self.sent = 0
+
+    def send(self, ns: int) -> None:
+        self._msg.clock.sec, self._msg.clock.nanosec = divmod(int(ns), 1_000_000_000)
+        self._pub.publish(self._msg)
+        self.sent += 1
+        self.due = time.monotonic() + self.period_s
+
+
+class _Pass:
+    """One pass through the messages: when each is due, and the playback time (for the clock)."""
+
+    def __init__(self, start_ns: int, rate: float | None) -> None:
+        self.start_ns = start_ns
+        self.rate = rate
+        self.wall0 = time.monotonic()
+        self.played_ns = start_ns  # log time of the last message published
+
+    def due(self, ns: int) -> float:
+        """Monotonic time at which the message logged at ``ns`` is due (now: ``rate`` None)."""
+        if self.rate is None:
+            return 0.0
+        return self.wall0 + (ns - self.start_ns) / 1e9 / self.rate
+
+    def now_ns(self, next_ns: int) -> int:
+        """The playback time: the wall clock's times ``rate``, never past ``next_ns`` (the next
+        message not yet published) nor behind the last one published."""
+        if self.rate is None:
+            return self.played_ns
+        ran = self.start_ns + round((time.monotonic() - self.wall0) * self.rate * 1e9)
+        return max(self.played_ns, min(ran, next_ns))
+
+
+class _Player:
+    """The publishers of a play and its loop (:func:`play`)."""
+
+    def __init__(self, session: Any, stats: PlayStats, topics: dict[str, str],
+                 counts: Counter[str], latched: set[str], clock_hz: float | None,
+                 stop: Callable[[], bool]) -> None:  # fmt: skip
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from vsr_evolution_pkg.graph.tools import message_class
+        from vsr_sim_pkg.ros_runtime import latched_qos
+
+        self.session, self.stats, self.stop = session, stats, stop
+        self.publishers = {}
+        for topic, msgtype in topics.items():
+            depth = counts[topic]
+            reliable = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+            qos = latched_qos(depth) if topic in latched else reliable
+            self.publishers[topic] = session.node.create_publisher(
+                message_class(msgtype), topic, qos
+            )
+        self.clock = _Clock(session, clock_hz) if clock_hz is not None else None
+
+    def wait_for_subscribers(self, wait_s: float) -> None:
+        """Up to ``wait_s`` until every topic has a subscriber; those without go in
+        ``unmatched``."""
+        pubs = self.publishers.values()
+        if wait_s > 0:
+            self.session.spin_for(
+                wait_s, lambda: all(p.get_subscription_count() > 0 for p in pubs) or self.stop()
+            )
+        self.stats.unmatched = sorted(
+            t for t, p in self.publishers.items() if p.get_subscription_count() == 0
+        )
+
+    def publish(self, message: Message) -> None:
+        topic = message[0]
+        self.publishers[topic].publish(message[3])
+        self.stats.messages += 1
+        self.stats.topics[topic] = self.stats.topics.get(topic, 0) + 1
+
+    def _wait(self, run: _Pass, ns: int) -> bool:
+        """Spin until the message logged at ``ns`` is due, ticking the clock meanwhile; False
+        when stopped first."""
+        due = run.due(ns)
+        while not self.stop():
+            now = time.monotonic()
+            if self.clock is not None and now >= self.clock.due:
+                self.clock.send(run.now_ns(ns))
+            if now >= due:
+                return True
+            wake = due if self.clock is None else min(due, self.clock.due)
+            self.session.executor.spin_once(timeout_sec=min(SPIN_S, max(wake - now, 0.0)))
+        return False
+
+    def play_pass(self, messages: list[Message], start_ns: int, rate: float | None) -> bool:
+        """Publish ``messages`` paced from ``start_ns``; whether all were (not stopped)."""
+        run = _Pass(start_ns, rate)
+        if self.clock is not None:
+            self.clock.send(start_ns)
+        for message in messages:
+            if not self._wait(run, message[2]):
+                return False
+            self.publish(message)
+            run.played_ns = message[2]
+            self.stats.bag_time_s = (message[2] - start_ns) / 1e9
+        if self.clock is not None:
+            self.clock.send(run.played_ns)
+        return True
+
+    def finish(self) -> None:
+        """Let the middleware hand the last reliable messages over before the publishers go."""
+        from rclpy.duration import Duration
+
+        now = Duration(seconds=0)
+        pubs = self.publishers.values()
+        self.session.spin_for(ACK_WAIT_S, lambda: all(p.wait_for_all_acked(now) for p in pubs))
+
+
+def _selected(bag: str | Path, messages: list[Message], patterns: tuple[str, ...],
+              clock: bool) -> list[Message]:  # fmt: skip
+    """The messages on topics matching ``patterns`` (the bag's ``/clock`` left out when the
+    player publishes the clock); none is a one-line error."""
+    chosen = [m for m in messages if any(fnmatch.fnmatchcase(m[0], p) for p in patterns)]
+    played = [m for m in chosen if not (clock and m[0] == CLOCK_TOPIC)]
+    if not played:
+        why = " (the recorded /clock is not played with --clock)" if chosen else ""
+        raise VsrInputError(f"no message of {bag} is on a topic matching "
+                            f"{' '.join(patterns)}{why}")  # fmt: skip
+    return played
 
 
 def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
-         rate: float | None = 1.0, wait_s: float = 0.0,
+         rate: float | None = 1.0, wait_s: float = 0.0, clock_hz: float | None = None,
+         loop: bool = False, start_offset_s: float = 0.0,
          stop: Callable[[], bool] = lambda: False) -> PlayStats:  # fmt: skip
-    """Publish the messages of ``bag`` whose topic matches one of ``patterns``."""
-    from rclpy.duration import Duration
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    """Publish the messages of ``bag`` whose topic matches one of ``patterns`` (module doc)."""
+    from vsr_evolution_pkg.analysis.bags import bag_messages
 
-    from vsr_evolution_pkg.analysis.bags import bag_messages, bag_topic_qos
-    from vsr_evolution_pkg.graph.tools import message_class
-
-    if rate is not None and rate <= 0:
-        raise VsrInputError(f"bad rate {rate!r}: allowed is a number > 0")
-    messages = [m for m in bag_messages(bag)
-                if any(fnmatch.fnmatchcase(m[0], p) for p in patterns)]  # fmt: skip
-    if not messages:
-        raise VsrInputError(f"no message of {bag} is on a topic matching {' '.join(patterns)}")
-    counts = Counter(topic for topic, _, _, _ in messages)
-    recorded = bag_topic_qos(bag)
-    publishers = {}
-    for topic, msgtype, _, _ in messages:
-        if topic not in publishers:
-            depth = counts[topic]
-            offered = recorded.get(topic) or []
-            # latched as recorded (bags from before QoS was stored: the run description)
-            if any(q.latched for q in offered) or (not offered and topic.endswith("/metadata")):
-                qos = latched_qos(depth)
-            else:
-                qos = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-            publishers[topic] = session.node.create_publisher(message_class(msgtype), topic, qos)
-    stats = PlayStats(path=str(bag))
-
-    def subscribed() -> bool:
-        return all(pub.get_subscription_count() > 0 for pub in publishers.values())
-
-    if wait_s > 0:
-        session.spin_for(wait_s, lambda: subscribed() or stop())
-    stats.unmatched = sorted(
-        t for t, pub in publishers.items() if pub.get_subscription_count() == 0
-    )
-    first = messages[0][2]
+    _check_options(rate, clock_hz)
+    everything = bag_messages(bag)
+    if not everything:
+        raise VsrInputError(f"bag {bag} holds no message")
+    start_ns = start_time_ns(everything, start_offset_s, bag)
+    messages = _selected(bag, everything, patterns, clock_hz is not None)
+    counts = Counter(m[0] for m in messages)
+    latched = latched_topics(bag, set(counts))
+    # before the offset: the last message of each latched topic (its state), at once; later
+    # passes: none of them
+    prelude = list({m[0]: m for m in messages if m[2] < start_ns and m[0] in latched}.values())
+    first_pass = [m for m in messages if m[2] >= start_ns]
+    again = [m for m in first_pass if m[0] not in latched]
+    stats = PlayStats(path=str(bag), start_offset_s=start_offset_s, clock_hz=clock_hz)
+    player = _Player(session, stats, {m[0]: m[1] for m in messages}, counts, latched, clock_hz,
+                     stop)  # fmt: skip
+    player.wait_for_subscribers(wait_s)
     started = time.monotonic()
-    for topic, _, stamp, raw in messages:
-        if stop():
-            stats.stopped_by = "signal"
+    for message in prelude:
+        player.publish(message)
+    this_pass = first_pass
+    while player.play_pass(this_pass, start_ns, rate):
+        stats.loops += 1
+        if not loop or not again or stop():
             break
-        if rate is not None:
-            due = started + (stamp - first) / 1e9 / rate
-            while time.monotonic() < due and not stop():
-                session.executor.spin_once(timeout_sec=min(0.05, max(due - time.monotonic(), 0)))
-        publishers[topic].publish(raw)
-        stats.messages += 1
-        stats.topics[topic] = stats.topics.get(topic, 0) + 1
-        stats.bag_time_s = (stamp - first) / 1e9
-    # let the middleware hand the last reliable messages over before the publishers go
-    now = Duration(seconds=0)
-    session.spin_for(
-        ACK_WAIT_S, lambda: all(p.wait_for_all_acked(now) for p in publishers.values())
-    )
+        this_pass = again
+    stats.stopped_by = "signal" if stop() else "end"
     stats.wall_s = time.monotonic() - started
+    stats.clock_messages = player.clock.sent if player.clock is not None else 0
+    player.finish()
     return stats

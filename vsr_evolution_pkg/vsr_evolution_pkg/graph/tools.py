@@ -42,6 +42,8 @@ RESEND_S = 2.0
 SETTLE_S = 0.5
 #: Seconds a discovery wait may go on after its spin time, for the graph to settle.
 SETTLE_LIMIT_S = 10.0
+#: Seconds ``echo`` waits for a publisher to learn a topic's type, unless told otherwise.
+TYPE_WAIT_S = 10.0
 #: Services that only report (asking twice changes nothing), by the last part of their name.
 READ_ONLY_SERVICES = ("status", "controller_status", "trajectory", "get_parameters")
 
@@ -429,11 +431,25 @@ def echo(
     type_name: str | None = None,
 ) -> int:
     """Hand the next ``count`` messages of ``topic`` (math.inf: until ``timeout_s`` or Ctrl-C)
-    to ``on_message``; the number received. ``type_name``, if given, must be the topic's."""
-    found = session.topic_type(topic, min(timeout_s, 10.0) if count == math.inf else timeout_s)
-    if type_name is not None and message_class(type_name) is not message_class(found):
-        raise VsrInputError(f"topic {topic!r} is {found}, not {type_name}")
-    cls = message_class(found)
+    to ``on_message``; the number received. ``type_name``, if given, must be the topic's.
+
+    As ``ros2 topic echo``: without ``type_name`` the topic's type is learnt from a publisher,
+    waited for up to :data:`TYPE_WAIT_S` (or ``timeout_s`` if shorter); with it, the
+    subscription starts at once. Then messages come for as long as ``timeout_s`` says
+    (math.inf: for ever, until Ctrl-C)."""
+    if type_name is not None:  # subscribe at once, matching whatever publishers there are
+        check_graph_name(topic, "topic")
+        cls = message_class(type_name)
+
+        def types() -> list[str]:
+            return dict(session.node.get_topic_names_and_types()).get(topic, [])
+
+        session.spin_for(min(timeout_s, 1.0), lambda: bool(types()))  # discovery, if it is up
+        found = (types() or [type_name])[0]
+        if message_class(found) is not cls:
+            raise VsrInputError(f"topic {topic!r} is {found}, not {type_name}")
+    else:
+        cls = message_class(session.topic_type(topic, min(timeout_s, TYPE_WAIT_S)))
     received = 0
     failed: list[VsrInputError] = []  # raised here, not inside the executor's callback
 

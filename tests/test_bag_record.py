@@ -1,0 +1,189 @@
+"""``vsr bag record`` keeps every message of a realtime episode, reports the span of the stamps,
+and says how many messages it lost when it falls behind (never silently)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosgraph import ROOT, VSR, WAIT_S
+
+from vsr_evolution_pkg.graph.recorder import (
+    LiveRecorder,
+    StepGaps,
+    message_step,
+    message_time,
+    resent_state,
+)
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.world import control_step, control_time
+
+# ------------------------------------------------------------------------------------------------
+# Without ROS: the step of a message, the gaps of a topic, the span and the held messages
+
+
+@pytest.mark.parametrize("frame_id", ["", "w", "wo", "wor", rm.FRAME_ID])
+def test_message_step_reads_the_step_of_every_vsr_interfaces_layout(frame_id: str) -> None:
+    """Whatever the frame_id's length (the CDR pads the string to 4 bytes before the step)."""
+    t, k = control_time(741), 741
+    layouts = {
+        rm.ROBOT_STATE: rm.state_cdr(t, k, [1.0, 2.0], np.zeros((2, 4, 2)), np.ones(2),
+                                     np.zeros(2), np.zeros(2)),
+        rm.ACTUATION: rm.actuation_codec(2).encode(t, k, [0.5, -0.5]),
+        rm.SENSOR_READINGS: rm.readings_codec(("voxel_0_0/area", "voxel_1_0/area")).encode(
+            t, k, [0.1, 0.2]),
+        rm.VOXEL_SENSORS: rm.voxel_sensors_codec(3, 2, ("area",)).encode(t, k, [0.5]),
+        rm.CHANNEL_MESSAGE: rm.channels_codec(3, 2, 1).encode(t, k, [1.0], [2.0], [3.0], [4.0]),
+    }  # fmt: skip
+    for msgtype, raw in layouts.items():
+        msg = rm.deserialize(raw, msgtype)
+        again = rm.serialize(dataclasses.replace(
+            msg, header=dataclasses.replace(msg.header, frame_id=frame_id)))  # fmt: skip
+        assert message_step(msgtype, again) == k, msgtype
+    assert message_step(rm.CLOCK, rm.serialize(rm.clock_msg(t))) is None  # no step field
+    assert message_step(rm.ROBOT_STATE, b"\0\1\0\0") is None  # cut short
+
+
+def test_the_terrains_markers_are_told_apart_from_the_voxels() -> None:
+    terrain = rm.serialize(rm.terrain_marker_msg(0.0, np.zeros((3, 2))))
+    voxels = rm.voxel_markers_cdr(1.0, np.zeros((2, 4, 2)), np.ones(2))
+    assert resent_state(rm.MARKER_ARRAY, terrain) and not resent_state(rm.MARKER_ARRAY, voxels)
+    assert not resent_state(rm.CLOCK, rm.serialize(rm.clock_msg(0.0)))
+    assert not resent_state(rm.MARKER_ARRAY, terrain[:20])  # cut short
+
+
+def test_step_gaps_count_what_is_missing_per_topic() -> None:
+    gaps = StepGaps()
+    for step in (0, 1, 2, 5, 6):  # 3 and 4 missing
+        gaps.see("/a", step)
+    for step in (0, 2, 4, 8):  # every other step (marker_every 2): 6 missing
+        gaps.see("/b", step)
+    for step in (3, 3, 4, 5):  # a lockstep resend repeats a step: nothing missing
+        gaps.see("/c", step)
+    for step in (10, 11, 0, 1):  # a new episode starts at 0 again
+        gaps.see("/d", step)
+    gaps.see("/e", 7)  # one message: nothing to compare
+    assert gaps.lost() == {"/a": 2, "/b": 1}
+
+
+def test_a_recording_that_joins_late_spans_its_stamps(tmp_path: Path) -> None:
+    """Joining a running episode at step 1300: the run description (latched, unstamped, first)
+    is dated at the first stamp, the duration is the stamps' span, a skipped step is lost."""
+    from vsr_evolution_pkg.analysis.bags import bag_info, bag_messages
+
+    rec = LiveRecorder(None, tmp_path / "late", ("/vsr/*",))
+    rec.bag.open()
+    rec.take(rm.topic("metadata"), rm.STRING, rm.serialize(rm.string_msg('{"seed": 0}')))
+    for k in (1300, 1301, 1302, 1305):
+        state = rm.state_cdr(control_time(k), k, [0.0, 0.0], np.zeros((1, 4, 2)), np.ones(1),
+                             np.zeros(1), np.zeros(1))  # fmt: skip
+        rec.take(rm.topic("state"), rm.ROBOT_STATE, state)
+    rec.close()
+    s = rec.stats
+    assert (s.start_s, s.end_s) == (control_time(1300), control_time(1305))
+    assert s.duration_s == control_time(1305) - control_time(1300)
+    assert s.lost == {"/vsr/state": 2} and s.lost_total == 2
+    assert s.lost_warning().startswith("lost 2 messages the recorder could not take in time")
+    assert s.messages == 5 and s.metadata
+    times = {topic: ts for topic, _, ts, _ in bag_messages(tmp_path / "late")}
+    assert times[rm.topic("metadata")] == rm.time_ns(control_time(1300))
+    assert json.loads(bag_info(tmp_path / "late")["metadata"]["lost"]) == {"/vsr/state": 2}
+
+
+# ------------------------------------------------------------------------------------------------
+# On a live graph
+
+
+def _steps(bag: Path) -> dict[str, list[int]]:
+    """The control step of every stamped message of ``bag``, per topic (the terrain markers,
+    stamped at the start, left out)."""
+    from vsr_evolution_pkg.analysis.bags import bag_messages
+
+    out: dict[str, list[int]] = {}
+    for topic, msgtype, _, raw in bag_messages(bag):
+        t = message_time(msgtype, raw)
+        if t is not None and not resent_state(msgtype, raw):
+            out.setdefault(topic, []).append(control_step(t))
+    return out
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_realtime_episode_is_recorded_whole(ros, tmp_path: Path) -> None:
+    """5 s at 60 Hz on every topic (~1,000 messages/s): every step of every topic, from the
+    placement on; the duration is the stamps' span."""
+    ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=5.0)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert ros.transition("configure")  # the sim's topics exist from configure on
+    bag = tmp_path / "rt"
+    recorder = subprocess.Popen([*VSR, "bag", "record", "-o", str(bag), "--until-done", "--json"],
+                                cwd=ROOT, env=ros.env, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)  # fmt: skip
+    topics = ["/vsr/events", "/vsr/state", "/clock", "/vsr/centre", "/vsr/readings",
+              "/vsr/markers", "/vsr/voxel_0_0/sensors", "/vsr/voxel_3_2/sensors",
+              "/vsr/metadata"]  # fmt: skip
+    for name in topics:
+        assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1), name
+    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/actuation") >= 2)
+    ros.start_episode()
+    out, err = recorder.communicate(timeout=4 * WAIT_S)
+    assert recorder.returncode == 0, err
+    assert "lost" not in err
+    stats = json.loads(out)
+    last = ros.call("status").step  # the sim's last step (t >= 5 s)
+    assert stats["stopped_by"] == "event: done" and stats["lost"] == {}
+    assert (stats["start_s"], stats["end_s"]) == (0.0, control_time(last))
+    assert stats["duration_s"] == control_time(last)
+    steps = _steps(bag)
+    every = list(range(last + 1))  # the placement (0) and each step
+    for topic in ("/clock", "/vsr/centre", "/vsr/state", "/vsr/markers"):
+        assert steps[topic] == every, topic
+    lockstep = [t for t in steps if t.endswith("/sensors")] + ["/vsr/readings", "/vsr/actuation"]
+    assert len(lockstep) == 12
+    for topic in lockstep:  # (no readings at the placement: nothing to answer there)
+        assert steps[topic] == every[1:], topic
+
+
+@pytest.mark.ros
+def test_a_recorder_that_falls_behind_says_how_many_it_lost(ros, tmp_path: Path) -> None:
+    """A recorder that takes nothing while 49 messages come (a slow writer, made exact: its
+    queue holds 5): 44 are lost, and counted, in the stats and in the bag."""
+    from rclpy.duration import Duration
+
+    from vsr_evolution_pkg.analysis.bags import bag_info
+    from vsr_evolution_pkg.graph.tools import GraphSession
+    from vsr_interfaces.msg import RobotState
+
+    def state(k: int) -> bytes:
+        return rm.state_cdr(control_time(k), k, [0.0, 0.0], np.zeros((1, 4, 2)), np.ones(1),
+                            np.zeros(1), np.zeros(1))  # fmt: skip
+
+    pub = ros.node.create_publisher(RobotState, "/vsr/state", rm.QOS_DEPTH)
+    phase = [0]
+
+    def script() -> bool:
+        """Runs between two spins of the recorder (its ``stop``): while it runs, the recorder
+        takes nothing."""
+        if phase[0] == 0 and pub.get_subscription_count() > 0:
+            pub.publish(state(0))
+            phase[0] = 1
+        elif phase[0] == 1 and rec.stats.messages == 1:
+            for k in range(1, 50):
+                pub.publish(state(k))
+            # acknowledged: in the recorder's queue, which keeps the last 5
+            assert ros.spin_until(lambda: pub.wait_for_all_acked(Duration(seconds=0)))
+            phase[0] = 2
+        return phase[0] == 2 and rec.stats.messages == 6
+
+    with GraphSession("slow_recorder", domain_id=ros.domain, signal_handlers=False) as session:
+        rec = LiveRecorder(session, tmp_path / "slow", ("/vsr/state",), depth=5)
+        stats = rec.record(WAIT_S, False, stop=script)
+    assert stats.stopped_by == "signal" and stats.topics == {"/vsr/state": 6}
+    assert stats.lost == {"/vsr/state": 44}
+    assert stats.lost_warning() == ("lost 44 messages the recorder could not take in time "
+                                    "(/vsr/state: 44); the bag holds the rest")  # fmt: skip
+    assert json.loads(bag_info(tmp_path / "slow")["metadata"]["lost"]) == {"/vsr/state": 44}
