@@ -128,9 +128,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
                       help="each publisher's and subscription's node and QoS")  # fmt: skip
     _spin_time(info)
     add_json_argument(info)
-    kind = _verb(gs, "type", "a topic's type", _topic_type)
-    kind.add_argument("topic", metavar="TOPIC")
-    _spin_time(kind)
+    _type_verb(gs, "topic", _topic_type)
     _find_verb(gs, "topic", "msg")
     echo = _verb(gs, "echo", "print the messages of a topic", _echo,
                  description="Print the messages of TOPIC (its type is found on the graph; the "
@@ -222,9 +220,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
 
 def _service_verbs(gs: argparse._SubParsersAction) -> None:
     _list_verb(gs, "service")
-    kind = _verb(gs, "type", "a service's type", _service_type)
-    kind.add_argument("name", metavar="SERVICE")
-    _spin_time(kind)
+    _type_verb(gs, "service", _service_type)
     _find_verb(gs, "service", "srv")
     call = _verb(gs, "call", "call a service (any type) with a YAML request", _call,
                  description="Call service NAME, as ros2 service call does: its type is TYPE, "
@@ -238,6 +234,12 @@ def _service_verbs(gs: argparse._SubParsersAction) -> None:
     add_json_argument(call)
 
 
+def _type_verb(gs: argparse._SubParsersAction, what: str, func: object) -> None:
+    kind = _verb(gs, "type", f"the {what}'s type", func)
+    kind.add_argument("name", metavar=what.upper())
+    _spin_time(kind)
+
+
 def _find_verb(gs: argparse._SubParsersAction, what: str, kind: str) -> None:
     find = _verb(gs, "find", f"the {what}s of a type", _find, what=what,
                  description=f"Print the {what}s whose type is TYPE (pkg/{kind}/Type), one per "
@@ -249,9 +251,7 @@ def _find_verb(gs: argparse._SubParsersAction, what: str, kind: str) -> None:
 
 def _action_verbs(gs: argparse._SubParsersAction) -> None:
     _list_verb(gs, "action")
-    kind = _verb(gs, "type", "an action's type", _action_type)
-    kind.add_argument("name", metavar="ACTION")
-    _spin_time(kind)
+    _type_verb(gs, "action", _action_type)
     info = _verb(
         gs,
         "info",
@@ -556,8 +556,8 @@ def _topic_info(args: argparse.Namespace) -> int:
 
 def _topic_type(args: argparse.Namespace) -> int:
     with _session() as s:
-        _present_topic(s, args.topic, args.spin_time)
-        types = dict(s.node.get_topic_names_and_types())[args.topic]
+        _present_topic(s, args.name, args.spin_time)
+        types = dict(s.node.get_topic_names_and_types())[args.name]
     print("\n".join(types))
     return 0
 
