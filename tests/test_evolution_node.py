@@ -88,6 +88,39 @@ def _goal(ros, **fields):
     return GoalClient(ros.session, "/vsr/evolve", Evolve), Evolve.Goal(**fields)
 
 
+@pytest.mark.parametrize("lost", ["request", "answer"])
+def test_a_lost_goal_request_or_answer_is_healed(ros, tmp_path: Path, lost: str) -> None:
+    """Under load the server may not have matched this client yet: a goal request that never
+    arrives is sent again with the same id; an answer that never arrives is read from the
+    server's status topic (a repeat of the id is refused as a duplicate). Either way the goal
+    runs once and its result comes."""
+    from rclpy.task import Future
+
+    ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"), pop=4,
+              duration=2.0, t_start=1.0)  # fmt: skip
+    client, goal = _goal(ros, gens=1)
+    real, calls = client.client.send_goal_async, []
+
+    def lossy(*args, **kwargs):
+        calls.append(bytes(kwargs["goal_uuid"].uuid))
+        if len(calls) > 1:
+            return real(*args, **kwargs)
+        if lost == "answer":
+            real(*args, **kwargs)  # the server gets it; its answer is dropped here
+        return Future()  # never done
+
+    client.client.send_goal_async = lossy
+    assert client.send(goal, WAIT_S)
+    if lost == "request":
+        assert len(calls) == 2  # sent again after RESEND_S, with the same goal id
+    assert len(set(calls)) == 1  # one goal id, however often it was sent
+    state, result = client.result(2 * WAIT_S)
+    assert state == "SUCCEEDED" and result.success, result.message
+    assert result.last_generation == 1
+    history = (tmp_path / "r" / "history.csv").read_text().splitlines()
+    assert len(history) == 3  # the header and generations 0 and 1: the goal ran once
+
+
 def test_cancel_then_a_new_goal_gives_the_uninterrupted_run(ros, tmp_path: Path) -> None:
     from vsr_interfaces.msg import EvolutionProgress
     from vsr_sim_pkg.ros_runtime import latched_qos

@@ -245,23 +245,41 @@ def goal_state(status: int) -> str:
 class GoalClient:
     """One action goal from a :class:`GraphSession`: send, watch feedback, cancel, result.
 
-    Before the goal is sent, the server's node must have answered a read-only call (its
-    ``get_parameters`` service, asked again until it answers): ``server_is_ready`` sees only this
-    side of discovery, and a goal request is not repeated (a repeat would be a second goal).
+    ``server_is_ready`` sees only this side of discovery: under load the server may not have
+    matched this client yet, and a goal request, or its answer, is then lost (seen in CI: no
+    answer within 60 s). So the goal goes out with an id of its own and is sent again, with the
+    same id, every :data:`RESEND_S` without an answer. The server accepts an id once: a repeat
+    of a goal it has is refused, and its status topic (``_action/status``, which this client
+    watches) then tells that the first one was accepted. Before the first send, the server's
+    node must also have answered a read-only call (its ``get_parameters`` service).
     """
 
     def __init__(self, session: GraphSession, name: str, action_type: Any) -> None:
+        from action_msgs.msg import GoalStatusArray
         from rclpy.action import ActionClient
+        from rclpy.qos import qos_profile_action_status_default
 
         self.session, self.name, self.type = session, name, action_type
         self.client = ActionClient(session.node, action_type, name)
         self.handle: Any = None
+        self._accepted: set[bytes] = set()  # goal ids the server's status lists
+        self._status = session.node.create_subscription(
+            GoalStatusArray, f"{name}/_action/status", self._on_status,
+            qos_profile_action_status_default,
+        )  # fmt: skip
+
+    def _on_status(self, msg: Any) -> None:
+        self._accepted.update(bytes(s.goal_info.goal_id.uuid) for s in msg.status_list)
 
     def send(self, goal: Any, timeout_s: float,
              on_feedback: Callable[[Any], None] = lambda _m: None) -> bool:  # fmt: skip
         """Send ``goal``; whether the server accepted it (a clear error if it never answers)."""
+        import uuid
+
         from rcl_interfaces.srv import GetParameters
         from rclpy.action import get_action_server_names_and_types_by_node
+        from rclpy.action.client import ClientGoalHandle
+        from unique_identifier_msgs.msg import UUID
 
         s = self.session
         if not s.spin_for(timeout_s, self.client.server_is_ready):
@@ -274,10 +292,37 @@ class GoalClient:
             s.spin_for(timeout_s, probe.service_is_ready)
             s.call_services([probe], timeout_s)
             s.node.destroy_client(probe)
-        future = self.client.send_goal_async(goal, feedback_callback=lambda m: on_feedback(
-            m.feedback))  # fmt: skip
-        self.handle = s.wait_future(future, timeout_s, f"action {self.name!r} (goal)")
-        return bool(self.handle.accepted)
+        goal_id = UUID(uuid=list(uuid.uuid4().bytes))
+        key = bytes(goal_id.uuid)
+
+        def feedback(m: Any) -> None:
+            on_feedback(m.feedback)
+
+        deadline = time.monotonic() + timeout_s
+
+        def accepted() -> bool:
+            if key not in self._accepted:
+                return False
+            response = self.type.Impl.SendGoalService.Response(accepted=True)
+            self.handle = ClientGoalHandle(self.client, goal_id, response)
+            return True
+
+        while True:
+            future = self.client.send_goal_async(goal, feedback, goal_uuid=goal_id)
+            left = max(deadline - time.monotonic(), 0.0)
+            s.spin_for(min(RESEND_S, left), lambda f=future: f.done() or key in self._accepted)
+            if future.done():
+                self.handle = future.result()
+                if self.handle.accepted:
+                    return True
+                # refused: by the server's goal callback, or as a repeat of a goal it accepted
+                # (whose answer was lost); its status says which
+                return s.spin_for(RESEND_S, lambda: key in self._accepted) and accepted()
+            if accepted():  # the answer was lost, the status was not
+                return True
+            if time.monotonic() >= deadline:
+                raise VsrInputError(f"action {self.name!r} (goal) did not answer within "
+                                    f"{timeout_s:g} s")  # fmt: skip
 
     def cancel(self, timeout_s: float) -> Any:
         """Ask the server to cancel the goal; its answer (``action_msgs/CancelGoal``)."""
@@ -285,10 +330,23 @@ class GoalClient:
         return self.session.wait_future(future, timeout_s, f"action {self.name!r} (cancel)")
 
     def result(self, timeout_s: float) -> tuple[str, Any]:
-        """The goal's final state (``SUCCEEDED``, ``CANCELED``, ``ABORTED``) and result."""
-        future = self.handle.get_result_async()
-        answer = self.session.wait_future(future, timeout_s, f"action {self.name!r} (result)")
-        return goal_state(answer.status), answer.result
+        """The goal's final state (``SUCCEEDED``, ``CANCELED``, ``ABORTED``) and result.
+
+        The server answers a result request when the goal ends; a request (or its answer) lost
+        to discovery would wait for ever, so it is asked again after :data:`RESEND_S`, then at
+        doubling intervals up to a minute (asking twice changes nothing)."""
+        futures: list[Any] = []
+        deadline, wait = time.monotonic() + timeout_s, RESEND_S
+        while True:
+            futures.append(self.handle.get_result_async())
+            left = max(deadline - time.monotonic(), 0.0)
+            if self.session.spin_for(min(wait, left), lambda: any(f.done() for f in futures)):
+                answer = next(f for f in futures if f.done()).result()
+                return goal_state(answer.status), answer.result
+            if time.monotonic() >= deadline:
+                raise VsrInputError(f"action {self.name!r} (result) did not answer within "
+                                    f"{timeout_s:g} s")  # fmt: skip
+            wait = min(2 * wait, 60.0)
 
 
 def fill(msg: Any, values: dict[str, Any], where: str = "request", now: Any = None) -> Any:
