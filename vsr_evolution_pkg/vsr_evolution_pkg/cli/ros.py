@@ -528,21 +528,25 @@ def _node_info(args: argparse.Namespace) -> int:
     return 0
 
 
-def _present_topic(s: object, topic: str, spin_time: float) -> None:
-    """Wait for ``topic`` to be on the graph (ros2cli's "Unknown topic" when it is not)."""
+def _present(s: object, kind: str, name: str, spin_time: float) -> list[str]:
+    """The types of topic or service ``name`` once it is on the graph (ros2cli's "Unknown
+    topic" / "Unknown service" when it is not)."""
     from vsr_evolution_pkg.graph.tools import check_graph_name
     from vsr_sim_pkg.errors import VsrInputError
 
-    check_graph_name(topic, "topic")
-    if not s.discover(spin_time, lambda: topic in dict(s.node.get_topic_names_and_types())):
-        raise VsrInputError(f"Unknown topic '{topic}' (see: vsr ros topic list)")
+    check_graph_name(name, kind)
+    every = (s.node.get_topic_names_and_types if kind == "topic"
+             else s.node.get_service_names_and_types)  # fmt: skip
+    if not s.discover(spin_time, lambda: name in dict(every())):
+        raise VsrInputError(f"Unknown {kind} '{name}' (see: vsr ros {kind} list)")
+    return list(dict(every())[name])
 
 
 def _topic_info(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.introspection import endpoint_plain, format_topic_info, topic_info
 
     with _session() as s:
-        _present_topic(s, args.topic, args.spin_time)
+        _present(s, "topic", args.topic, args.spin_time)
         info = topic_info(s, args.topic, args.verbose)
     if args.json:
         for side in ("publishers", "subscriptions"):
@@ -556,24 +560,13 @@ def _topic_info(args: argparse.Namespace) -> int:
 
 def _topic_type(args: argparse.Namespace) -> int:
     with _session() as s:
-        _present_topic(s, args.name, args.spin_time)
-        types = dict(s.node.get_topic_names_and_types())[args.name]
-    print("\n".join(types))
+        print("\n".join(_present(s, "topic", args.name, args.spin_time)))
     return 0
 
 
 def _service_type(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph.tools import check_graph_name
-    from vsr_sim_pkg.errors import VsrInputError
-
-    check_graph_name(args.name, "service")
     with _session() as s:
-        if not s.discover(
-            args.spin_time, lambda: args.name in dict(s.node.get_service_names_and_types())
-        ):
-            raise VsrInputError(f"Unknown service '{args.name}' (see: vsr ros service list)")
-        types = dict(s.node.get_service_names_and_types())[args.name]
-    print("\n".join(types))
+        print("\n".join(_present(s, "service", args.name, args.spin_time)))
     return 0
 
 
@@ -918,7 +911,11 @@ def _action_info(args: argparse.Namespace) -> int:
 
 
 def _lifecycle(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph.introspection import lifecycle_call, lifecycle_nodes
+    from vsr_evolution_pkg.graph.introspection import (
+        find_lifecycle_node,
+        lifecycle_call,
+        lifecycle_nodes,
+    )
     from vsr_sim_pkg.errors import VsrInputError
 
     with _session() as s:
@@ -926,6 +923,7 @@ def _lifecycle(args: argparse.Namespace) -> int:
             s.discover(args.spin_time)
             print("\n".join(lifecycle_nodes(s)))
             return 0
+        find_lifecycle_node(s, args.node, args.timeout)  # once, for every call below
         if args.verb == "get":
             state = lifecycle_call(s, args.node, "get_state", args.timeout).current_state
             result = {"state": state.label, "id": state.id}

@@ -515,24 +515,37 @@ def lifecycle_nodes(session: GraphSession) -> list[str]:
             if "lifecycle_msgs/srv/GetState" in services.get(f"{n}/get_state", [])]  # fmt: skip
 
 
-def lifecycle_call(session: GraphSession, node: str, service: str, timeout_s: float,
-                   **fields: Any) -> Any:  # fmt: skip
-    """Call a lifecycle service of ``node`` (``get_state``, ``change_state``,
-    ``get_available_transitions``); its answer, or a clear error."""
-    from vsr_evolution_pkg.graph.tools import fill, service_class
+#: The lifecycle services :func:`lifecycle_call` calls, with their types.
+LIFECYCLE_SERVICES = {
+    "get_state": "lifecycle_msgs/srv/GetState",
+    "change_state": "lifecycle_msgs/srv/ChangeState",
+    "get_available_transitions": "lifecycle_msgs/srv/GetAvailableTransitions",
+}
 
+
+def find_lifecycle_node(session: GraphSession, node: str, timeout_s: float) -> None:
+    """Wait for lifecycle node ``node`` on the graph; a clear error when it does not come."""
     check_node_name(node)
-    full = f"{node}/{service}"
     if not session.discover(min(timeout_s, 1.0), lambda: node in lifecycle_nodes(session),
                             timeout_s=timeout_s):  # fmt: skip
         raise VsrInputError(f"Node not found: no lifecycle node {node!r} within {timeout_s:g} s "
                             "(see: vsr ros lifecycle nodes)")  # fmt: skip
-    srv = service_class(dict(session.node.get_service_names_and_types())[full][0])
+
+
+def lifecycle_call(session: GraphSession, node: str, service: str, timeout_s: float,
+                   **fields: Any) -> Any:  # fmt: skip
+    """Call lifecycle service ``service`` (:data:`LIFECYCLE_SERVICES`) of ``node``, found with
+    :func:`find_lifecycle_node`; its answer, or a clear error."""
+    from vsr_evolution_pkg.graph.tools import fill, service_class
+
+    full = f"{node}/{service}"
+    srv = service_class(LIFECYCLE_SERVICES[service])
     client = session.node.create_client(srv, full)
     if not session.spin_for(timeout_s, client.service_is_ready):
         raise VsrInputError(f"service {full!r} not available within {timeout_s:g} s")
     (answer,) = session.call_services([client], timeout_s,
                                       requests=[fill(srv.Request(), fields)])  # fmt: skip
+    session.node.destroy_client(client)
     if answer is None:
         raise VsrInputError(f"{full} did not answer within {timeout_s:g} s")
     return answer
