@@ -247,13 +247,19 @@ class _LossyClient:
         return future
 
 
-def test_call_services_asks_a_read_only_service_again(monkeypatch) -> None:
-    """A lost status answer is asked for again; a lost start is not (it changes state)."""
+@pytest.mark.parametrize("read_only", ["/vsr/voxel_0_0/controller_status",
+                                       "/vsr/sim_node/get_state",
+                                       "/vsr/sim_node/get_available_transitions",
+                                       "/vsr/sim_node/list_parameters",
+                                       "/vsr/sim_node/describe_parameters"])  # fmt: skip
+def test_call_services_asks_a_read_only_service_again(monkeypatch, read_only: str) -> None:
+    """A lost status (or lifecycle state, or parameter list) answer is asked for again; a lost
+    start is not (it changes state)."""
     from vsr_evolution_pkg.graph import tools as graph_tools
     from vsr_evolution_pkg.graph.tools import GraphSession
 
     monkeypatch.setattr(graph_tools, "RESEND_S", 0.1)
-    status = _LossyClient("/vsr/voxel_0_0/controller_status", lost=2)
+    status = _LossyClient(read_only, lost=2)
     start = _LossyClient("/vsr/sim_node/change_state", lost=1)
     waits: list[None] = []
     with GraphSession("resend_test", signal_handlers=False) as session:
@@ -261,3 +267,36 @@ def test_call_services_asks_a_read_only_service_again(monkeypatch) -> None:
     assert answers[0].success and answers[0].message == "3" and status.calls == 3
     assert answers[1] is None and start.calls == 1
     assert waits  # on_wait ran between spins
+
+
+@pytest.mark.parametrize("read_only", [True, False])
+def test_wait_future_asks_again_only_when_read_only(monkeypatch, read_only: bool) -> None:
+    """A parameter list (read-only) whose first answer is lost is asked for again; a parameter
+    set is asked once and ends in a clear error."""
+    from vsr_evolution_pkg.graph import tools as graph_tools
+    from vsr_evolution_pkg.graph.tools import GraphSession
+    from vsr_sim_pkg.errors import VsrInputError
+
+    monkeypatch.setattr(graph_tools, "RESEND_S", 0.1)
+    client = _LossyClient("/vsr/sim_node/list_parameters", lost=1)
+    with GraphSession("wait_future_test", signal_handlers=False) as session:
+        if read_only:
+            answer = session.wait_future(lambda: client.call_async(None), 1.0, "list", True)
+            assert answer.message == "2" and client.calls == 2
+        else:
+            with pytest.raises(VsrInputError, match=r"set did not answer within 0\.5 s"):
+                session.wait_future(lambda: client.call_async(None), 0.5, "set")
+            assert client.calls == 1
+
+
+def test_a_session_keeps_its_clients() -> None:
+    """One client per service for the whole session: a new one would need matching again by
+    the server, whose answers to an unmatched reader are dropped."""
+    from std_srvs.srv import Trigger
+
+    from vsr_evolution_pkg.graph.tools import GraphSession
+
+    with GraphSession("clients_test", signal_handlers=False) as session:
+        first = session.client(Trigger, "/vsr/a/start")
+        assert session.client(Trigger, "/vsr/a/start") is first
+        assert session.client(Trigger, "/vsr/b/start") is not first

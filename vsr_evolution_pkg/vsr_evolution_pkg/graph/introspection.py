@@ -249,14 +249,15 @@ def param_describe(session: GraphSession, node: str, names: list[str], timeout_s
                    ) -> list[dict[str, Any]]:  # fmt: skip
     """The descriptors of ``names`` (type, description, read-only, range) as plain dicts."""
     client = _parameter_client(session, node, timeout_s)
-    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
+    listed = session.wait_future(lambda: client.list_parameters([], 0), timeout_s,
+                                 "list_parameters", read_only=True)  # fmt: skip
     known = set(listed.result.names)
     for name in names:
         if name not in known:
             raise VsrInputError(f"node {node!r} has no parameter {name!r}; it has: "
                                 f"{', '.join(sorted(known))}")  # fmt: skip
-    answer = session.wait_future(client.describe_parameters(names), timeout_s,
-                                 "describe_parameters")  # fmt: skip
+    answer = session.wait_future(lambda: client.describe_parameters(names), timeout_s,
+                                 "describe_parameters", read_only=True)  # fmt: skip
     return [to_plain(d) for d in answer.descriptors]
 
 
@@ -344,7 +345,8 @@ def param_load(session: GraphSession, node: str, values: dict[str, Any], timeout
             raise VsrInputError(f"unsupported value {value!r} of parameter {name!r}: {exc}"
                                 ) from None  # fmt: skip
     client = _parameter_client(session, node, timeout_s)
-    answer = session.wait_future(client.set_parameters(params), timeout_s, "set_parameters")
+    answer = session.wait_future(lambda: client.set_parameters(params), timeout_s,
+                                 "set_parameters")  # fmt: skip
     return [{"name": p.name, "successful": bool(r.successful), "reason": r.reason}
             for p, r in zip(params, answer.results)]  # fmt: skip
 
@@ -355,14 +357,16 @@ def param_get(session: GraphSession, node: str, names: list[str], timeout_s: flo
     from rclpy.parameter import parameter_value_to_python
 
     client = _parameter_client(session, node, timeout_s)
-    listed = session.wait_future(client.list_parameters([], 0), timeout_s, "list_parameters")
+    listed = session.wait_future(lambda: client.list_parameters([], 0), timeout_s,
+                                 "list_parameters", read_only=True)  # fmt: skip
     known = sorted(listed.result.names)
     missing = [n for n in names if n not in known]
     if missing:
         raise VsrInputError(f"node {node!r} has no parameter {missing[0]!r}; it has: "
                             f"{', '.join(known)}")  # fmt: skip
     names = names or known
-    answer = session.wait_future(client.get_parameters(names), timeout_s, "get_parameters")
+    answer = session.wait_future(lambda: client.get_parameters(names), timeout_s,
+                                 "get_parameters", read_only=True)  # fmt: skip
     values = {}
     for name, value in zip(names, answer.values):
         if value.type == 0:  # PARAMETER_NOT_SET
@@ -535,17 +539,24 @@ def find_lifecycle_node(session: GraphSession, node: str, timeout_s: float) -> N
 def lifecycle_call(session: GraphSession, node: str, service: str, timeout_s: float,
                    **fields: Any) -> Any:  # fmt: skip
     """Call lifecycle service ``service`` (:data:`LIFECYCLE_SERVICES`) of ``node``, found with
-    :func:`find_lifecycle_node`; its answer, or a clear error."""
+    :func:`find_lifecycle_node`; its answer, or a clear error.
+
+    The clients of all the node's lifecycle services are made at the first call and kept in
+    the session: a server drops the answer to a reader it has not matched yet (seen under CI
+    load), so ``set``'s change_state must not be the first request of a brand-new client. The
+    read-only ones are asked again (:meth:`GraphSession.call_services`); once one of them
+    answered, the server has most likely matched the change_state client made beside it.
+    """
     from vsr_evolution_pkg.graph.tools import fill, service_class
 
+    clients = {name: session.client(service_class(kind), f"{node}/{name}")
+               for name, kind in LIFECYCLE_SERVICES.items()}  # fmt: skip
+    client = clients[service]
     full = f"{node}/{service}"
-    srv = service_class(LIFECYCLE_SERVICES[service])
-    client = session.node.create_client(srv, full)
     if not session.spin_for(timeout_s, client.service_is_ready):
         raise VsrInputError(f"service {full!r} not available within {timeout_s:g} s")
-    (answer,) = session.call_services([client], timeout_s,
-                                      requests=[fill(srv.Request(), fields)])  # fmt: skip
-    session.node.destroy_client(client)
+    request = fill(client.srv_type.Request(), fields)
+    (answer,) = session.call_services([client], timeout_s, requests=[request])
     if answer is None:
         raise VsrInputError(f"{full} did not answer within {timeout_s:g} s")
     return answer

@@ -45,7 +45,10 @@ SETTLE_LIMIT_S = 10.0
 #: Seconds ``echo`` waits for a publisher to learn a topic's type, unless told otherwise.
 TYPE_WAIT_S = 10.0
 #: Services that only report (asking twice changes nothing), by the last part of their name.
-READ_ONLY_SERVICES = ("status", "controller_status", "trajectory", "get_parameters")
+READ_ONLY_SERVICES = ("status", "controller_status", "trajectory", "get_parameters",
+                      "list_parameters", "describe_parameters", "get_parameter_types",
+                      "get_state", "get_available_states", "get_available_transitions",
+                      "get_transition_graph")  # fmt: skip
 
 
 class GraphSession:
@@ -72,6 +75,14 @@ class GraphSession:
                                       start_parameter_services=False)  # fmt: skip
         self.executor = EventsExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients: dict[str, Any] = {}
+
+    def client(self, srv: Any, service: str) -> Any:
+        """This session's client of ``service`` (made at the first ask, then kept: a new client
+        must be matched by the server again before its answers arrive)."""
+        if service not in self._clients:
+            self._clients[service] = self.node.create_client(srv, service)
+        return self._clients[service]
 
     def spin_for(self, seconds: float, done: Callable[[], bool] = lambda: False,
                  on_wait: Callable[[], None] = lambda: None) -> bool:  # fmt: skip
@@ -115,11 +126,24 @@ class GraphSession:
                 last, since = now, time.monotonic()
         return found or present()
 
-    def wait_future(self, future: Any, seconds: float, what: str) -> Any:
-        """The result of ``future``, or a clear error after ``seconds``."""
-        if not self.spin_for(seconds, future.done):
+    def wait_future(self, call: Callable[[], Any], seconds: float, what: str,
+                    read_only: bool = False) -> Any:  # fmt: skip
+        """The result of the future ``call()`` returns, or a clear error after ``seconds``.
+
+        A ``read_only`` request without an answer after :data:`RESEND_S` is made again (see
+        :meth:`call_services` for why answers get lost); the others are made once.
+        """
+        futures = [call()]
+        resend_at = [time.monotonic() + RESEND_S]
+
+        def resend() -> None:
+            if read_only and time.monotonic() > resend_at[0]:
+                resend_at[0] = time.monotonic() + RESEND_S
+                futures.append(call())
+
+        if not self.spin_for(seconds, lambda: any(f.done() for f in futures), resend):
             raise VsrInputError(f"{what} did not answer within {seconds:g} s")
-        return future.result()
+        return next(f for f in futures if f.done()).result()
 
     def call_services(self, clients: list[Any], timeout_s: float,
                       on_wait: Callable[[], None] = lambda: None,
@@ -326,8 +350,8 @@ class GoalClient:
 
     def cancel(self, timeout_s: float) -> Any:
         """Ask the server to cancel the goal; its answer (``action_msgs/CancelGoal``)."""
-        future = self.handle.cancel_goal_async()
-        return self.session.wait_future(future, timeout_s, f"action {self.name!r} (cancel)")
+        return self.session.wait_future(self.handle.cancel_goal_async, timeout_s,
+                                        f"action {self.name!r} (cancel)")  # fmt: skip
 
     def result(self, timeout_s: float) -> tuple[str, Any]:
         """The goal's final state (``SUCCEEDED``, ``CANCELED``, ``ABORTED``) and result.
