@@ -61,6 +61,7 @@ class CentralControllerNode(ControllerNode):
             prune=spec,
             t_prune_s=None,
             seed=self.seed,
+            **self.network_options,
         )
 
     def _on_readings(self, raw: bytes) -> None:

@@ -42,6 +42,8 @@ from vsr_controller_pkg.pruning import (
 )
 from vsr_interfaces.srv import GetStatus, Prune
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import FIDELITIES, fidelity
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
 from vsr_sim_pkg.ros_runtime import node_clock_s
@@ -67,6 +69,9 @@ def controller_parameters(default_sensors: str) -> tuple[NodeParam, ...]:
         NodeParam("prune_scope", "network", "where the rate applies", choices=SCOPES),
         NodeParam("run_id", "", "an orchestrator's run id, echoed in status answers",
                   read_only=True),
+        NodeParam("fidelity", DEFAULT_FIDELITY, "the networks' switches: described (the "
+                  "paper's text) or 2d-vsr-sim (its code: tanh on inputs, round, re-pruning "
+                  "every step, no variance compensation)", choices=FIDELITIES, read_only=True),
     )  # fmt: skip
 
 
@@ -89,6 +94,8 @@ class ControllerNode(Node):
         self.layers = int(v["layers"])
         self.nc = int(v["nc"])
         self.seed = int(v["seed"])
+        #: The networks' switches of the ``fidelity`` profile, for :meth:`_build`.
+        self.network_options = fidelity(str(v["fidelity"])).network_options()
         self.last_t: float | None = None
         self.last_step: int | None = None
         #: The last step answered and what was published for it: ``(step, [(pub, bytes), …])``.
@@ -117,6 +124,7 @@ class ControllerNode(Node):
             layers=self.layers,
             nc=0 if architecture == "centralized" else self.nc,
             prune=spec,
+            fidelity=str(self.params["fidelity"]),
         )
         self.genome = resolve_genome(str(self.params["genome"]), config)
         self.controller = self._build(spec)

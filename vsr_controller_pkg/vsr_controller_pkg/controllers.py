@@ -328,6 +328,8 @@ class NeuralController:
         for net in self._nets:
             net.prune()
         first = self.pruned_at_s is None
+        if first and self._reprune and self.t_prune_s is None and t_s is not None:
+            self.t_prune_s = float(t_s)  # pruned on request: re-pruning goes on from the next step
         if first:
             self.pruned_at_s = float(t_s) if t_s is not None else float("nan")
             if self.on_prune is not None:

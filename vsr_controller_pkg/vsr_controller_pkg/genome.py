@@ -13,11 +13,14 @@ File format (JSON, one object)::
      "morphology": {"name": "biped-4x3", "grid": "1111-1111-1001"},
      "sensors": "spined-touch-sighted", "layers": 1, "nc": 2,
      "pruning": {"criterion": "weight", "rate": 0.5, "scope": "network", "t_prune": 20.0} | null,
+     "fidelity": "described" | "2d-vsr-sim",
      "params": 1620, "theta": [...], "metadata": {...}}
 
 θ is written with ``repr`` precision (Python's shortest round-tripping float), so a loaded genome
 reproduces the run bit for bit. ``pruning`` records the variant the genome was evolved (or is
-meant to be run) with; ``metadata`` is free (fitness, generation, seed, …).
+meant to be run) with, ``fidelity`` the profile of its evolution (:mod:`vsr_sim_pkg.fidelity`;
+files without it were made before profiles existed, under ``described``); ``metadata`` is
+free (fitness, generation, seed, …).
 
 ``random:SEED`` stands for θ ~ U(−1, 1)^p drawn with ``numpy.random.default_rng(SEED)``: the
 ES's initial distribution (Algorithm 2), reproducible from the seed alone.
@@ -34,6 +37,8 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import fidelity as check_fidelity
 from vsr_sim_pkg.files import atomic_write_text, load_json
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
@@ -60,7 +65,9 @@ VERSION = 1
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """What θ parametrises: architecture, robot, sensors, topology, and the pruning variant."""
+    """What θ parametrises: architecture, robot, sensors, topology, the pruning variant, and
+    the fidelity profile it was evolved under (θ means the same numbers, but the robot does not
+    move the same under the other profile)."""
 
     architecture: str
     morphology: Morphology
@@ -69,9 +76,11 @@ class ControllerConfig:
     nc: int = 2
     prune: PruneSpec | None = None
     t_prune_s: float = 20.0
+    fidelity: str = DEFAULT_FIDELITY
 
     def __post_init__(self) -> None:
         """Normalise names to objects and check that the configuration can be built."""
+        check_fidelity(self.fidelity)
         if isinstance(self.morphology, str):
             object.__setattr__(self, "morphology", parse_morphology(self.morphology))
         if isinstance(self.prune, str):
@@ -140,6 +149,7 @@ class ControllerConfig:
             "layers": self.layers,
             "nc": self.nc,
             "pruning": pruning,
+            "fidelity": self.fidelity,
         }
 
     @classmethod
@@ -164,6 +174,7 @@ class ControllerConfig:
                 nc=_int(data.get("nc", 2), "nc", source),
                 prune=prune,
                 t_prune_s=t_prune,
+                fidelity=data.get("fidelity", DEFAULT_FIDELITY),
             )
         except KeyError as exc:
             raise VsrInputError(f"{source} is not a vsr genome: missing field {exc}") from None

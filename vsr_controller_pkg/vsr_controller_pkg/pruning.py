@@ -418,7 +418,6 @@ class PrunableMLP:
                 raise VsrInputError(f"t_prune_s must be a finite number >= 0: got {t_prune_s!r}")
             t_prune_s = float(t_prune_s)
         self.t_prune_s = t_prune_s
-        self.reprune_every_step = bool(reprune_every_step)
         self.compensate_variance = bool(compensate_variance)
         self._seeds = per_robot_seeds(seeds, self.batch_size)
         if self.specs is not None:
@@ -428,6 +427,11 @@ class PrunableMLP:
             self._needs_stats = any(s.data_driven for s in self.specs)
         else:
             self._needs_stats = False
+        # Re-pruning moves nothing unless signal statistics move the ranking: under weight the
+        # pruned connections are the zeros, exactly as many as the count, so they are chosen
+        # again; random draws its scores once per life. So only a data-driven criterion
+        # re-prunes, and the others keep the once-pruned network (and the compiled loop).
+        self.reprune_every_step = bool(reprune_every_step) and self._needs_stats
         self.reset()
 
     # ----------------------------------------------------------------------------------- state

@@ -150,7 +150,8 @@ class VoxelControllerNode(ControllerNode):
     def _build(self, spec):
         return VoxelNetworkController(self.architecture, self.morphology, self.sensors,
                                       self.layers, self.nc, self.genome.theta, self.voxel,
-                                      spec, seed=self.seed)  # fmt: skip
+                                      spec, seed=self.seed,
+                                      **self.network_options)  # fmt: skip
 
     def link(self, peer: VoxelControllerNode, direction: str) -> None:
         """Hand this node's channels to co-hosted ``peer``, its neighbour in ``direction``

@@ -92,6 +92,8 @@ from vsr_interfaces.msg import Actuation, RobotState, SensorReadings, VoxelSenso
 from vsr_interfaces.srv import GetStatus, GetTrajectory
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import FIDELITIES, fidelity
 from vsr_sim_pkg.limits import DURATION_S
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
@@ -105,7 +107,7 @@ from vsr_sim_pkg.ros_runtime import (
 )
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
-from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, SimOptions, control_time
+from vsr_sim_pkg.world import CONTROL_DT_S, BatchWorld, control_time
 
 #: Slack on time comparisons (the controllers' pruning schedule uses the same).
 T_SLACK_S = 1e-9
@@ -147,6 +149,14 @@ PARAMETERS = (
         "physics substeps per control step (0: the default, 2)",
         0,
         64,
+        read_only=True,
+    ),
+    NodeParam(
+        "fidelity",
+        DEFAULT_FIDELITY,
+        "the sensors' switches: described (the paper's text: vision rays at ±45°/±22.5°, touch "
+        "0/1) or 2d-vsr-sim (its code: rays at ±36°/±18°, touch averaged over 0.25 s)",
+        choices=FIDELITIES,
         read_only=True,
     ),
     NodeParam(
@@ -349,7 +359,7 @@ class SimNode(LifecycleNode):
         self.layout = parse_sensor_config(v["sensors"], self.morphology)
         self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
         substeps = int(v["substeps"])
-        options = SimOptions() if substeps <= 0 else SimOptions(substeps=substeps)
+        options = fidelity(str(v["fidelity"])).sim_options(substeps if substeps > 0 else None)
         self.n_voxels = self.morphology.n_voxels
         self.metadata = self._run_metadata(str(v["metadata_file"]).strip())
         self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)

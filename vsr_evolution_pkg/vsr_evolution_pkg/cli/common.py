@@ -11,6 +11,7 @@ from pathlib import PurePath
 from typing import Any, TextIO
 
 from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
+from vsr_sim_pkg.fidelity import FIDELITIES
 
 # ---------------------------------------------------------------------------------------------
 # JSON output
@@ -185,10 +186,11 @@ def add_episode_arguments(
 ) -> argparse._ArgumentGroup:
     """Add the episode flags of docs/interfaces.md to ``parser`` (definitions only).
 
-    Destinations: ``morphology sensors terrain duration controller layers nc signal_update genome
-    prune t_prune t_start record seed``; ``explicit_flags`` holds those given on the command line
-    (read it with :func:`explicit_flags`). Override a default with ``parser.set_defaults(...)``.
-    Returns the argument group so callers can add related flags next to them.
+    Destinations: ``morphology sensors terrain duration controller layers nc signal_update
+    fidelity genome prune t_prune t_start record seed``; ``explicit_flags`` holds those given on
+    the command line (read it with :func:`explicit_flags`). Override a default with
+    ``parser.set_defaults(...)``. Returns the argument group so callers can add related flags
+    next to them.
     """
     d = EPISODE_DEFAULTS
     group = parser.add_argument_group(title) if title else parser
@@ -260,6 +262,17 @@ def add_episode_arguments(
         help="distributed controllers: delayed (the paper: a voxel reads its neighbours' outputs "
         "of the previous step) or in-place (2D-VSR-Sim: voxels updated in voxel order, reading "
         "the S and W neighbours' outputs of this step); default: %(default)s",
+    )
+    group.add_argument(
+        "--fidelity",
+        action=_ExplicitStore,
+        choices=FIDELITIES,
+        default=d["fidelity"],
+        help="which reference the model follows where the paper's code and text differ (vision "
+        "ray angles, touch window, tanh on the MLP inputs, floor or round of the pruned count, "
+        "re-pruning every step, signal-variance compensation): described (the paper's text) or "
+        "2d-vsr-sim (2D-VSR-Sim v1.9, which made the paper's figures); default: %(default)s, "
+        "or the genome file's",
     )
     group.add_argument(
         "--genome",

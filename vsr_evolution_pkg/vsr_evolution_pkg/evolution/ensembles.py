@@ -18,13 +18,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from vsr_controller_pkg.controllers import build_controller
 from vsr_controller_pkg.genome import resolve_genome
 from vsr_controller_pkg.open_loop import parse_open_loop
 from vsr_evolution_pkg.evolution.episodes import (
     EpisodeSpec,
     controller_config,
     pruning_windows,
+    spec_controller,
     summary_window,
 )
 from vsr_evolution_pkg.evolution.evaluation import check_threads, window_velocity
@@ -33,7 +33,7 @@ from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
-from vsr_sim_pkg.world import BatchWorld, SimOptions
+from vsr_sim_pkg.world import BatchWorld
 
 __all__ = ["MAX_ENSEMBLE", "describe", "run_ensemble"]
 
@@ -88,18 +88,15 @@ def run_ensemble(
     morphology = parse_morphology(spec.morphology)
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)
-    options = SimOptions() if spec.substeps is None else SimOptions(substeps=spec.substeps)
+    options = spec.sim_options()
     shifts = perturb_m * np.arange(1, n + 1, dtype=np.float64)
     config = controller_config(spec, morphology, sensors) if spec.neural else None
     genome = resolve_genome(spec.genome or f"random:{spec.seed}", config) if config else None
 
     def episode(rows: np.ndarray) -> EpisodeResult:
         if genome is not None and config is not None:
-            controller = build_controller(
-                spec.controller, morphology, sensors, spec.layers, spec.nc,
-                np.repeat(genome.theta[None, :], rows.size, axis=0), prune=config.prune,
-                t_prune_s=spec.t_prune_s, seed=spec.seed, signal_update=spec.signal_update,
-            )  # fmt: skip
+            thetas = np.repeat(genome.theta[None, :], rows.size, axis=0)
+            controller = spec_controller(spec, morphology, sensors, thetas, spec.seed)
         else:
             controller = parse_open_loop(spec.controller, morphology)
         world = BatchWorld(morphology, sensors, [terrain] * rows.size, options,

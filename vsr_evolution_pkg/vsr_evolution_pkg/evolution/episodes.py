@@ -28,6 +28,7 @@ from vsr_controller_pkg.pruning import parse_prune_spec
 from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
 from vsr_sim_pkg.episode import REPORT_TIMES_S, Controller, EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import Fidelity, fidelity
 from vsr_sim_pkg.limits import (
     BYTES_PER_PARAM,
     BYTES_PER_RECORDED_STEP_VOXEL,
@@ -55,7 +56,8 @@ class EpisodeSpec:
     ``controller`` is an open-loop spec (``constant:F``, ``sinusoid:F:P``) or a neural
     architecture; for the latter ``layers``, ``nc``, ``genome`` (a file, ``random:SEED``, or None
     for ``random:<seed>``), ``prune`` (``CRITERION:RATE[:SCOPE]`` or None) and ``t_prune_s``
-    apply. ``seed`` seeds the random terrain and the random pruning criterion.
+    apply. ``seed`` seeds the random terrain and the random pruning criterion. ``fidelity``
+    names the profile (:mod:`vsr_sim_pkg.fidelity`) of the simulator's and networks' switches.
     """
 
     morphology: str = "biped-4x3"
@@ -73,6 +75,19 @@ class EpisodeSpec:
     prune: str | None = None
     t_prune_s: float = 20.0
     signal_update: str = "delayed"
+    fidelity: str = EPISODE_DEFAULTS["fidelity"]
+
+    def __post_init__(self) -> None:
+        fidelity(self.fidelity)  # an unknown profile is refused before any work
+
+    @property
+    def profile(self) -> Fidelity:
+        """The switches of :attr:`fidelity`."""
+        return fidelity(self.fidelity)
+
+    def sim_options(self) -> SimOptions:
+        """The simulator's options of this episode (its profile and substeps)."""
+        return self.profile.sim_options(self.substeps)
 
     @property
     def neural(self) -> bool:
@@ -113,10 +128,8 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
     def setting(name: str) -> Any:
         return settings.get(name, EPISODE_DEFAULTS[name])
 
-    values = {
-        name: setting(name)
-        for name in ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune")
-    }
+    chosen = ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune", "fidelity")
+    values = {name: setting(name) for name in chosen}
     genome = setting("genome")
     if genome is not None and not is_random_genome(genome):
         if "controller" in given and values["controller"] not in NEURAL:
@@ -137,6 +150,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
             "sensors": config.sensors,
             "layers": config.layers,
             "nc": config.nc,
+            "fidelity": config.fidelity,
         }
         if config.prune is not None:
             from_file |= {"prune": str(config.prune), "t_prune": config.t_prune_s}
@@ -180,6 +194,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         prune=None if _no_prune(values["prune"]) else values["prune"],
         t_prune_s=values["t_prune"],
         signal_update=setting("signal_update"),
+        fidelity=values["fidelity"],
     )
 
 
@@ -221,6 +236,7 @@ def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
         "t_start": spec.t_start_s,
         "seed": spec.seed,
         "substeps": spec.substeps,
+        "fidelity": spec.fidelity,
     }
     if spec.neural:
         meta |= {
@@ -254,6 +270,7 @@ def controller_config(
         nc=spec.nc,
         prune=None if spec.prune is None else parse_prune_spec(spec.prune),
         t_prune_s=spec.t_prune_s,
+        fidelity=spec.fidelity,
     )
 
 
@@ -261,6 +278,33 @@ def pruning_windows(t_prune_s: float, t_end_s: float) -> tuple[list[float], list
     """The v_x windows before pruning, [5 s (0 if t_p ≤ 5 s), t_p], and after, [t_p, t_f]."""
     start = PRE_PRUNING_START_S if t_prune_s > PRE_PRUNING_START_S else 0.0
     return [start, min(t_prune_s, t_end_s)], [min(t_prune_s, t_end_s), t_end_s]
+
+
+def spec_controller(
+    spec: EpisodeSpec,
+    morphology: Morphology,
+    sensors: SensorLayout,
+    theta: Any,
+    seed: Any,
+    on_prune: Callable[[float], None] | None = None,
+) -> NeuralController:
+    """``spec``'s neural controller for the rows of ``theta`` (one robot each, seeded by
+    ``seed``: one int or one per row), with the switches of its fidelity profile. The one place
+    every front end builds a controller from settings."""
+    return build_controller(
+        spec.controller,
+        morphology,
+        sensors,
+        spec.layers,
+        spec.nc,
+        theta,
+        prune=None if spec.prune is None else parse_prune_spec(spec.prune),
+        t_prune_s=spec.t_prune_s,
+        seed=seed,
+        on_prune=on_prune,
+        signal_update=spec.signal_update,
+        **spec.profile.network_options(),
+    )
 
 
 def build_neural_controller(
@@ -272,19 +316,7 @@ def build_neural_controller(
     """The neural controller of ``spec`` for one robot, and the genome it runs."""
     config = controller_config(spec, morphology, sensors)
     genome = resolve_genome(spec.genome or f"random:{spec.seed}", config)
-    controller = build_controller(
-        spec.controller,
-        morphology,
-        sensors,
-        spec.layers,
-        spec.nc,
-        genome.theta,
-        prune=config.prune,
-        t_prune_s=spec.t_prune_s,
-        seed=spec.seed,
-        on_prune=on_prune,
-        signal_update=spec.signal_update,
-    )
+    controller = spec_controller(spec, morphology, sensors, genome.theta, spec.seed, on_prune)
     return controller, genome
 
 
@@ -311,8 +343,7 @@ def simulate_recorded(
             f"unknown controller {spec.controller!r}: allowed are constant:F, "
             "sinusoid:FREQ:PHASE_PER_COLUMN, " + ", ".join(NEURAL)
         )
-    options = SimOptions() if spec.substeps is None else SimOptions(substeps=spec.substeps)
-    world = BatchWorld(morphology, sensors, [terrain], options)
+    world = BatchWorld(morphology, sensors, [terrain], spec.sim_options())
     recorder: Recorder | None = None
     neural: NeuralController | None = None
     genome = None
@@ -384,6 +415,7 @@ def _summarize(
             "params": neural.n_params,
             "genome": spec.genome or f"random:{spec.seed}",
             **({} if spec.controller == "centralized" else {"signal_update": spec.signal_update}),
+            "fidelity": spec.fidelity,
             **neural.efficiency(0),
         }
         if neural.prune_spec is not None:

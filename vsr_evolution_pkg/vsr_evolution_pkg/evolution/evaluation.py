@@ -24,9 +24,13 @@ from typing import Protocol
 
 import numpy as np
 
-from vsr_controller_pkg.controllers import build_controller
 from vsr_controller_pkg.genome import ControllerConfig
-from vsr_evolution_pkg.evolution.episodes import EpisodeSpec, controller_config, pruning_windows
+from vsr_evolution_pkg.evolution.episodes import (
+    EpisodeSpec,
+    controller_config,
+    pruning_windows,
+    spec_controller,
+)
 from vsr_sim_pkg.episode import EpisodeResult, run_episode, run_sliced
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
@@ -120,7 +124,7 @@ class PopulationEvaluator:
                 f"hetero-distributed): got {spec.controller!r}"
             )
         self.spec = spec
-        self.options = options or SimOptions()
+        self.options = options or spec.sim_options()
         self.morphology = parse_morphology(spec.morphology)
         self.sensors = parse_sensor_config(spec.sensors, self.morphology)
         self.config: ControllerConfig = controller_config(spec, self.morphology, self.sensors)
@@ -131,21 +135,9 @@ class PopulationEvaluator:
 
     def _episode(self, thetas: np.ndarray, seeds: list[int], terrains: list) -> EpisodeResult:
         """One batch episode of the rows ``thetas`` (robot b: ``seeds[b]``, ``terrains[b]``)."""
-        spec = self.spec
-        controller = build_controller(
-            spec.controller,
-            self.morphology,
-            self.sensors,
-            spec.layers,
-            spec.nc,
-            thetas,
-            prune=self.config.prune,
-            t_prune_s=spec.t_prune_s,
-            seed=seeds,
-            signal_update=spec.signal_update,
-        )
+        controller = spec_controller(self.spec, self.morphology, self.sensors, thetas, seeds)
         world = BatchWorld(self.morphology, self.sensors, terrains, self.options)
-        return run_episode(world, controller, spec.duration_s)
+        return run_episode(world, controller, self.spec.duration_s)
 
     def evaluate(self, thetas: np.ndarray, seeds: list[int]) -> PopulationEvaluation:
         """Run every row of ``thetas`` [B, p] in one batch episode; robot b with evaluation seed

@@ -50,6 +50,7 @@ from vsr_evolution_pkg.evolution.evaluation import (
 )
 from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS, check_settings
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
 from vsr_sim_pkg.files import MARKER, atomic_write, claim_output_dir
 
 __all__ = [
@@ -165,12 +166,14 @@ class EvolutionConfig:
         ep = self.episode
         out: dict[str, Any] = {flag: getattr(ep, field) for field, flag in _EPISODE_KEYS.items()}
         out["prune"] = ep.prune or "none"
+        if ep.fidelity != DEFAULT_FIDELITY:  # so runs made before profiles keep their hashes
+            out["fidelity"] = ep.fidelity
         return out | {"pop": self.es.n_pop, "sigma": self.es.sigma}
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved configuration written to config.yaml."""
         budget = {"gens": self.generations} if self.evals is None else {"evals": self.evals}
-        return self.result_dict() | budget
+        return self.result_dict() | {"fidelity": self.episode.fidelity} | budget
 
     def result_hash(self) -> str:
         """SHA-256 of :meth:`result_dict` (canonical JSON): what a checkpoint must match."""

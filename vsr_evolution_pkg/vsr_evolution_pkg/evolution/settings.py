@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import FIDELITIES
 from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
 #: The episode settings and their defaults (the names of the CLI's episode flags, with ``_``).
@@ -26,6 +28,7 @@ EPISODE_DEFAULTS: dict[str, Any] = {
     "layers": 1,
     "nc": 2,
     "signal_update": "delayed",
+    "fidelity": DEFAULT_FIDELITY,
     "genome": None,
     "prune": None,
     "t_prune": 20.0,
@@ -84,6 +87,12 @@ RUN_SETTINGS: dict[str, Setting] = {
         _E["signal_update"],
         "distributed controllers' channel update",
         choices=("delayed", "in-place"),
+    ),
+    "fidelity": Setting(
+        str,
+        _E["fidelity"],
+        "profile of the switches where the paper's code differs from its text",
+        choices=FIDELITIES,
     ),
     "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
     "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),

@@ -34,25 +34,14 @@ def _seed_of(*parts: object) -> int:
 def _episode(spec: EpisodeSpec, theta: np.ndarray, seed: int) -> Any:
     """The :class:`~vsr_sim_pkg.episode.EpisodeResult` of one robot (θ, seed) under ``spec``:
     the same controller and world a fitness evaluation builds, kept whole for custom windows."""
-    from vsr_controller_pkg.controllers import build_controller
+    from vsr_evolution_pkg.evolution.episodes import spec_controller
     from vsr_evolution_pkg.evolution.evaluation import PopulationEvaluator
     from vsr_sim_pkg.episode import run_episode
     from vsr_sim_pkg.terrain import build_terrain
     from vsr_sim_pkg.world import BatchWorld
 
     ev = PopulationEvaluator(spec)
-    controller = build_controller(
-        spec.controller,
-        ev.morphology,
-        ev.sensors,
-        spec.layers,
-        spec.nc,
-        theta[None, :],
-        prune=ev.config.prune,
-        t_prune_s=spec.t_prune_s,
-        seed=[seed],
-        signal_update=spec.signal_update,
-    )
+    controller = spec_controller(spec, ev.morphology, ev.sensors, theta[None, :], [seed])
     world = BatchWorld(
         ev.morphology, ev.sensors, [build_terrain(spec.terrain, seed=seed)], ev.options
     )

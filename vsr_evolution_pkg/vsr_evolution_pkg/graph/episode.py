@@ -325,6 +325,7 @@ def run_ros_episode(
             "duration": float(spec.duration_s),
             "seed": spec.seed,
             "substeps": spec.substeps or 0,
+            "fidelity": spec.fidelity,
             "actuation_timeout_s": float(actuation_timeout_s),
             "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
             "actuation_input": "voxels" if distributed else "array",
@@ -342,6 +343,7 @@ def run_ros_episode(
             "genome": spec.genome or f"random:{spec.seed}",
             "seed": spec.seed,
             "run_id": run_id,
+            "fidelity": spec.fidelity,
         }
         if distributed:
             ctrl_params |= {"architecture": spec.controller, "nc": spec.nc}
@@ -413,6 +415,7 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     }
     if spec.controller != "centralized":
         summary["signal_update"] = spec.signal_update
+    summary["fidelity"] = spec.fidelity
     summary |= raw.get("controller", {})
     if spec.prune is not None:
         from vsr_controller_pkg.pruning import parse_prune_spec
