@@ -8,7 +8,8 @@ from pathlib import Path
 import pytest
 from test_campaigns import _cli  # the `vsr campaign` runner of the rq1 tests (tests/ on path)
 
-from vsr_evolution_pkg.cli.campaign import CAMPAIGN_NAMES, SCALE_NAMES
+from vsr_evolution_pkg.cli.campaign import CAMPAIGN_FIDELITY, CAMPAIGN_NAMES, SCALE_NAMES
+from vsr_evolution_pkg.experiments import specs
 from vsr_evolution_pkg.experiments.campaigns import CAMPAIGNS, run_campaign
 from vsr_evolution_pkg.experiments.specs import SCALES
 from vsr_evolution_pkg.experiments.stats import read_rows
@@ -40,6 +41,7 @@ def rq3_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_cli_lists_every_campaign(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     assert tuple(CAMPAIGNS) == CAMPAIGN_NAMES
     assert set(SCALES) == set(SCALE_NAMES)
+    assert CAMPAIGN_FIDELITY == specs.CAMPAIGN_FIDELITY == "2d-vsr-sim"
     code, _, err = _cli(capsys, "rq9", "--out", str(tmp_path / "x"))
     assert code == 2 and "invalid choice: 'rq9'" in err
     assert all(name in err for name in CAMPAIGNS)
@@ -78,16 +80,26 @@ def test_static_campaign_outputs_and_resume(tmp_path: Path) -> None:
     rows = read_rows(out / "results.csv")
     assert list(rows[0]) == ["n_input", "n_layers", "scope", "criterion", "rate", "net", "e"]
     assert len(rows) == units * 3 * 5 * budget.rates * budget.nets
-    # The same rows as one `vsr static` run of the same budget.
+    # The same rows as one `vsr static` run of the same budget, under the campaign's profile
+    # (2D-VSR-Sim's by default), which differs from the paper's text.
     import numpy as np
 
-    ref = run_static(
-        budget.nets,
-        input_sizes=budget.input_sizes,
-        layer_counts=budget.layer_counts,
-        rates=np.linspace(0, 0.75, budget.rates),
-    )
-    assert [float(r["e"]) for r in rows] == [r.e for r in ref]
+    from vsr_sim_pkg.fidelity import fidelity
+
+    def static_rows(profile: str) -> list[float]:
+        ref = run_static(
+            budget.nets,
+            input_sizes=budget.input_sizes,
+            layer_counts=budget.layer_counts,
+            rates=np.linspace(0, 0.75, budget.rates),
+            **fidelity(profile).network_options(),
+        )
+        return [r.e for r in ref]
+
+    assert summary["fidelity"] == "2d-vsr-sim"
+    assert [float(r["e"]) for r in rows] == static_rows("2d-vsr-sim") != static_rows("described")
+    with pytest.raises(VsrInputError, match="fidelity '2d-vsr-sim'"):
+        run_campaign("static", TEST, out, progress=False, fidelity="described")
     stats = read_rows(out / "stats.csv")
     # per topology x scope x rho > 0: 4 criteria vs random
     assert len(stats) == units * 3 * (budget.rates - 1) * 4

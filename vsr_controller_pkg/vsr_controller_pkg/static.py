@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import fidelity as fidelity_profile
 from vsr_sim_pkg.files import atomic_write, claim_output_dir, save_figure
 from vsr_sim_pkg.limits import check_memory
 
@@ -117,15 +118,16 @@ def pruned_outputs(
     dt_s: float,
     t_prune_s: float,
     seeds: Sequence[int],
-    tanh_inputs: bool = False,
-    rounding: str = "floor",
-    compensate_variance: bool = True,
+    **switches: Any,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run networks unpruned and under every spec on the same input sequence.
 
     ``thetas`` ``[N, p]``, ``x`` ``[K, n_in]``, one seed per network. Returns the unpruned outputs
     ``[N, K]`` and the pruned ones ``[N, len(specs), K]`` (first output neuron), all variants of
-    all networks stepping as one batch.
+    all networks stepping as one batch. ``switches``: those of
+    :class:`~vsr_controller_pkg.pruning.PrunableMLP` (``tanh_inputs``, ``rounding``,
+    ``compensate_variance``, ``reprune_every_step``; all at once:
+    ``**fidelity(name).network_options()``).
     """
     th = np.asarray(thetas, dtype=np.float64)
     n_nets, n_var, n_steps = th.shape[0], len(specs), x.shape[0]
@@ -137,16 +139,16 @@ def pruned_outputs(
         list(specs) * n_nets,
         t_prune_s=None,
         seeds=batch_seeds,
-        tanh_inputs=tanh_inputs,
-        rounding=rounding,
-        compensate_variance=compensate_variance,
+        **switches,
     )
-    reference = MLP(sizes, th, tanh_inputs=tanh_inputs)
+    reference = MLP(sizes, th, tanh_inputs=net.mlp.tanh_inputs)
     k_prune = round(t_prune_s / dt_s)
     y_ref = np.empty((n_nets, n_steps))
     y = np.empty((n_nets * n_var, n_steps))
     for k in range(n_steps):
-        if k == k_prune:  # integer step, so t_p = 5 s is k = 50 with no float-time doubt
+        # integer step, so t_p = 5 s is k = 50 with no float-time doubt; with re-pruning, again
+        # before every later step (as the episodes' schedule does)
+        if k == k_prune or (k > k_prune and net.reprune_every_step):
             net.prune()
         y_ref[:, k] = reference.forward(np.broadcast_to(x[k], (n_nets, x.shape[1])))[:, 0]
         y[:, k] = net.step(np.broadcast_to(x[k], (n_nets * n_var, x.shape[1])), k * dt_s)[:, 0]
@@ -169,17 +171,14 @@ def run_static(
     dt_s: float = DT_S,
     duration_s: float = DURATION_S,
     t_prune_s: float = T_PRUNE_S,
-    tanh_inputs: bool = False,
-    rounding: str = "floor",
-    compensate_variance: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    **switches: Any,
 ) -> list[StaticRow]:
     """The §5.1 experiment: one :class:`StaticRow` per (topology, scope, criterion, rate, net).
 
     Rows come sorted by n_input, n_layers, scope, criterion (in the order given), rate, net.
-    ``tanh_inputs``, ``rounding`` and ``compensate_variance`` are the 2D-VSR-Sim switches of
-    :class:`~vsr_controller_pkg.pruning.PrunableMLP`. ``progress(done, total)`` is called after
-    every batch, in units of network parameters processed (the cost is about proportional).
+    ``switches`` are the networks' (:func:`pruned_outputs`). ``progress(done, total)`` is called
+    after every batch, in units of network parameters processed (the cost is about proportional).
     """
     if isinstance(n_nets, bool) or not isinstance(n_nets, (int, np.integer)) or n_nets < 1:
         raise VsrInputError(f"n_nets must be an integer >= 1: got {n_nets!r}")
@@ -220,9 +219,7 @@ def run_static(
                     dt_s=dt_s,
                     t_prune_s=t_prune_s,
                     seeds=seeds[j0:j1],
-                    tanh_inputs=tanh_inputs,
-                    rounding=rounding,
-                    compensate_variance=compensate_variance,
+                    **switches,
                 )
                 diff = np.abs(y[:, :, k_prune:] - y_ref[:, None, k_prune:])
                 # Equation (1) as printed: Σ over k = 50…100, divided by 50.
@@ -380,9 +377,10 @@ def plot_fig5(
     duration_s: float = 20.0,
     dt_s: float = DT_S,
     t_prune_s: float = T_PRUNE_S,
-    tanh_inputs: bool = False,
+    **switches: Any,
 ) -> Path:
     """Figure 5: output vs time of pruned and unpruned networks (row = topology, col = criterion).
+    ``switches``: the networks' (:func:`pruned_outputs`).
 
     The unpruned output is grey; each ρ one colour; the dashed line marks t_p. The network of a
     topology is net ``net`` of :func:`random_networks` (the static run's, for its topologies).
@@ -401,7 +399,7 @@ def plot_fig5(
             dt_s=dt_s,
             t_prune_s=t_prune_s,
             seeds=[random_pruning_seed(seed, n_input, n_layers, net)],
-            tanh_inputs=tanh_inputs,
+            **switches,
         )
         for b, cr in enumerate(criteria):
             ax = axes[a][b]
@@ -439,20 +437,25 @@ def static_experiment(
     *,
     progress: Callable[[int, int], None] | None = None,
     force: bool = False,
+    fidelity: str | None = None,
 ) -> dict[str, object]:
     """``vsr static``: ``static.csv``, ``fig4.png`` and ``fig5.png`` in ``out_dir``; a summary.
 
     ``progress`` is passed to :func:`run_static` (the figures take a few more seconds). A
-    directory holding files vsr did not write is refused unless ``force``.
+    directory holding files vsr did not write is refused unless ``force``. ``fidelity``: the
+    profile of the networks' switches (:mod:`vsr_sim_pkg.fidelity`; None: the default).
     """
+    profile = fidelity_profile(fidelity)
+    switches = profile.network_options()
     out = claim_output_dir(out_dir, "static experiment", force=force)
     t0 = time.perf_counter()
-    rows = run_static(n_nets=n_nets, seed=seed, progress=progress)
+    rows = run_static(n_nets=n_nets, seed=seed, progress=progress, **switches)
     run_s = time.perf_counter() - t0
     csv_path = write_static_csv(rows, out / "static.csv")
     fig4 = plot_fig4(rows, out / "fig4.png")
-    fig5 = plot_fig5(out / "fig5.png", seed=seed)
+    fig5 = plot_fig5(out / "fig5.png", seed=seed, **switches)
     return {
+        "fidelity": profile.name,
         "csv": str(csv_path),
         "fig4": str(fig4),
         "fig5": str(fig5),

@@ -108,10 +108,13 @@ from vsr_evolution_pkg.cli.common import (
     positive_int,
     print_json,
 )
+from vsr_sim_pkg.fidelity import FIDELITIES
 
 #: = tuple(campaigns.CAMPAIGNS) (a test checks): spelled out so that --help imports no numpy.
 CAMPAIGN_NAMES = ("static", "rq1", "rq1-worm", "post-pruning", "rq2", "rq3", "behaviour")
 SCALE_NAMES = ("smoke", "paper", "smoke-fig8", "test")
+#: = specs.CAMPAIGN_FIDELITY (a test checks), for the same reason.
+CAMPAIGN_FIDELITY = "2d-vsr-sim"
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -146,6 +149,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="campaign directory (created; an existing one is resumed)",
     )
     add_force_argument(parser)
+    parser.add_argument(
+        "--fidelity",
+        choices=FIDELITIES,
+        default=CAMPAIGN_FIDELITY,
+        help="the model's switches where the paper's code and text differ (vision rays, touch "
+        "window, tanh on inputs, round or floor of the pruned count, re-pruning every step, "
+        "signal-variance compensation): 2d-vsr-sim (default: the code that made the paper's "
+        "figures) or described (the paper's text); one campaign directory holds one profile",
+    )
     parser.add_argument(
         "--executor",
         choices=("local", "dask"),
@@ -214,6 +226,7 @@ def run(args: argparse.Namespace) -> int:
         runs_from=args.runs_from,
         threads=args.threads,
         force=args.force,
+        fidelity=args.fidelity,
     )
     if args.json:
         print_json(summary)

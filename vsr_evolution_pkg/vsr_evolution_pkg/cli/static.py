@@ -16,6 +16,8 @@ from vsr_evolution_pkg.cli.common import (
     positive_int,
     print_json,
 )
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import FIDELITIES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,6 +47,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=0,
         metavar="N",
         help="seed of the random networks and of the random criterion; default: %(default)s",
+    )
+    parser.add_argument(
+        "--fidelity",
+        choices=FIDELITIES,
+        default=DEFAULT_FIDELITY,
+        help="the networks' switches where the paper's code and text differ (tanh on inputs, "
+        "floor or round of the pruned count, re-pruning every step, signal-variance "
+        "compensation): described (the text) or 2d-vsr-sim (the code); default: %(default)s",
     )
     add_json_argument(parser)
     parser.set_defaults(func=run)
@@ -76,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
         summary = static_experiment(args.out, n_nets=args.nets, seed=args.seed, progress=progress,
-                                    force=args.force)  # fmt: skip
+                                    force=args.force, fidelity=args.fidelity)  # fmt: skip
     if args.json:
         print_json(summary)
     else:

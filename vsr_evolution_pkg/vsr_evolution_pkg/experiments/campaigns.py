@@ -43,7 +43,7 @@ import os
 import shutil
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ from vsr_evolution_pkg.evolution.evaluation import (
 )
 from vsr_evolution_pkg.evolution.runs import CHECKPOINT, run_evolution
 from vsr_evolution_pkg.experiments.specs import (
+    CAMPAIGN_FIDELITY,
     FITNESS,
     RESULT,
     SCALES,
@@ -63,6 +64,8 @@ from vsr_evolution_pkg.experiments.specs import (
     grid_runs,
 )
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import fidelity as check_fidelity
 from vsr_sim_pkg.files import atomic_path, claim_output_dir, write_json
 
 __all__ = [
@@ -470,21 +473,26 @@ def _task_key(task: RunTask) -> str:
     return f"vsr-run-{task.run.run_id}-{digest}"
 
 
-def _check_campaign_file(out: Path, name: str, scale: Scale) -> None:
-    """campaign.json records the campaign and scale of ``out``: another one there is refused
-    (its runs would not be resumable, and mixing scales would corrupt the statistics)."""
+def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str) -> None:
+    """campaign.json records the campaign, scale and fidelity profile of ``out``: another one
+    there is refused (its runs would not be resumable, and mixing scales or profiles would
+    corrupt the statistics). A record without a profile was written before profiles existed,
+    under ``described``."""
     path = out / "campaign.json"
-    record = {"campaign": name, "scale": asdict(scale)}
+    record = {"campaign": name, "scale": asdict(scale), "fidelity": fidelity}
     if path.exists():
         try:
             old = json.loads(path.read_text())
         except ValueError:
             old = None
+        if isinstance(old, dict):
+            old.setdefault("fidelity", DEFAULT_FIDELITY)
         if old != json.loads(json.dumps(record)):
             what = "unreadable"
-            if old is not None:
+            if isinstance(old, dict):
                 scale_name = old.get("scale", {}).get("name")
-                what = f"campaign {old.get('campaign')!r} at scale {scale_name!r}"
+                what = (f"campaign {old.get('campaign')!r} at scale {scale_name!r}, fidelity "
+                        f"{old.get('fidelity')!r}")  # fmt: skip
             raise VsrInputError(
                 f"--out {str(out)!r} holds another campaign ({what}); choose "
                 "another --out (nothing was changed)"
@@ -507,6 +515,7 @@ def run_campaign(
     runs_from: Sequence[str | Path] = (),
     threads: int | None = None,
     force: bool = False,
+    fidelity: str = CAMPAIGN_FIDELITY,
 ) -> dict[str, Any]:
     """Run (or resume) campaign ``name`` at ``scale`` into ``out``; aggregate; return a summary.
 
@@ -517,7 +526,10 @@ def run_campaign(
     summary's ``reused`` counts them, ``evolved`` the runs that did evolve here.
     ``threads``: threads per run (default: the available cores shared by the local workers,
     1 on Dask, whose workers are single-threaded); results do not depend on it.
+    ``fidelity``: the profile of every run (:mod:`vsr_sim_pkg.fidelity`; by default 2D-VSR-Sim's,
+    which made the paper's figures).
     """
+    fidelity = check_fidelity(fidelity).name
     if name not in CAMPAIGNS:
         raise VsrInputError(f"unknown campaign {name!r}: allowed are {', '.join(CAMPAIGNS)}")
     if isinstance(scale, str):
@@ -535,12 +547,13 @@ def run_campaign(
     out = Path(out).absolute()
     sources = check_runs_from(runs_from, out)
     _prepare_campaign_dir(out, force)
-    _check_campaign_file(out, name, scale)
-    if not campaign.evolves:
-        summary = campaign.aggregator()(out, scale, [])
+    _check_campaign_file(out, name, scale, fidelity)
+    if not campaign.evolves:  # no runs to carry the profile: the aggregator is told it
+        summary = campaign.aggregator()(out, scale, [], fidelity=fidelity)
         return {
             "campaign": name,
             "scale": scale.name,
+            "fidelity": fidelity,
             "out": str(out),
             "reused": 0,
             "evolved": 0,
@@ -548,7 +561,7 @@ def run_campaign(
         }
     tasks = [
         RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess, threads)
-        for run in campaign.runs(scale)
+        for run in (replace(r, fidelity=fidelity) for r in campaign.runs(scale))
     ]
     reused = reuse_runs(tasks, sources)
     results: dict[str, dict[str, Any]] = {}
@@ -582,6 +595,7 @@ def run_campaign(
     return {
         "campaign": name,
         "scale": scale.name,
+        "fidelity": fidelity,
         "out": str(out),
         "runs": len(tasks),
         "skipped": len(tasks) - len(todo),

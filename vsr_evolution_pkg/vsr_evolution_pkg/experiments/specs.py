@@ -18,6 +18,7 @@ from vsr_evolution_pkg.evolution.runs import EvolutionConfig
 
 __all__ = [
     "ARCHITECTURES",
+    "CAMPAIGN_FIDELITY",
     "CRITERIA",
     "FITNESS",
     "IDENTITY_COLUMNS",
@@ -33,6 +34,8 @@ __all__ = [
     "variants",
 ]
 
+#: The campaigns reproduce the paper's figures, which 2D-VSR-Sim made: its profile by default.
+CAMPAIGN_FIDELITY = "2d-vsr-sim"
 WORM = "worm-5x2"  # docs/simulator.md: the paper's worm, 10 voxels like the biped
 
 #: The sensor configuration of each architecture (docs/experiments.md, "Controllers").
@@ -54,6 +57,7 @@ IDENTITY_COLUMNS = (
     "rate",
     "seed_index",
     "fitness",
+    "fidelity",
     "seed",
 )
 #: The two fitness definitions: §5.2's v_x after pruning only (t_i = t_p) and §5.4's v_x over
@@ -147,7 +151,9 @@ class RunSpec:
 
     ``fitness`` "post-pruning" (t_i = t_p, §5.2) or "life-long" (t_i = t_p / 4, §5.4); the
     default keeps the run ids, hence the seeds, of the post-pruning runs of every campaign equal,
-    which is what lets rq3 and behaviour reuse rq1's runs.
+    which is what lets rq3 and behaviour reuse rq1's runs. ``fidelity`` (the profile,
+    :mod:`vsr_sim_pkg.fidelity`) is not in the run id either: a run under both profiles has one
+    seed, so the two are a paired comparison.
     """
 
     morphology: str
@@ -157,6 +163,7 @@ class RunSpec:
     rate: float
     seed_index: int
     fitness: str = "post-pruning"
+    fidelity: str = CAMPAIGN_FIDELITY
 
     @property
     def baseline(self) -> bool:
@@ -205,6 +212,7 @@ class RunSpec:
             layers=self.layers,
             prune=self.prune,
             t_prune_s=scale.t_prune_s,
+            fidelity=self.fidelity,
         )
 
     def config(self, scale: Scale) -> EvolutionConfig:

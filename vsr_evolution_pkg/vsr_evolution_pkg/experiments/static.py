@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from vsr_evolution_pkg.experiments.specs import Scale
+from vsr_evolution_pkg.experiments.specs import CAMPAIGN_FIDELITY, Scale
 from vsr_sim_pkg.files import write_json
 
 __all__ = ["STATIC_SCALES", "StaticScale", "aggregate_static"]
@@ -50,12 +50,16 @@ STATIC_SCALES = {
 }
 
 
-def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale) -> tuple[list[Any], bool]:
-    """The rows of one topology: read back when finished with ``budget``, else computed."""
+def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale, fidelity: str
+          ) -> tuple[list[Any], bool]:  # fmt: skip
+    """The rows of one topology: read back when finished with ``budget`` and ``fidelity``,
+    else computed."""
     from vsr_controller_pkg.static import read_static_csv, run_static, write_static_csv
+    from vsr_sim_pkg.fidelity import fidelity as profile
 
     unit = out / "runs" / f"static.n{n_input}.l{n_layers}"
-    record = {"nets": budget.nets, "rates": budget.rates, "seed": budget.seed}
+    record = {"nets": budget.nets, "rates": budget.rates, "seed": budget.seed,
+              "fidelity": fidelity}  # fmt: skip
     try:
         if json.loads((unit / "done.json").read_text()) == record:
             return read_static_csv(unit / "rows.csv"), True
@@ -68,32 +72,36 @@ def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale) -> tuple[
         input_sizes=(n_input,),
         layer_counts=(n_layers,),
         rates=np.linspace(0.0, 0.75, budget.rates),
+        **profile(fidelity).network_options(),
     )
     write_static_csv(rows, unit / "rows.csv")
     write_json(unit / "done.json", record, indent=None)  # last: it means rows.csv is whole
     return rows, False
 
 
-def aggregate_static(out: Path, scale: Scale, results: list[dict[str, Any]]) -> dict[str, Any]:
-    """Compute (or resume) every topology, then results.csv, stats.csv, fig4.png, fig5.png."""
+def aggregate_static(out: Path, scale: Scale, results: list[dict[str, Any]],
+                     fidelity: str = CAMPAIGN_FIDELITY) -> dict[str, Any]:  # fmt: skip
+    """Compute (or resume) every topology, then results.csv, stats.csv, fig4.png, fig5.png,
+    under the networks' switches of profile ``fidelity`` (it has no runs to carry it)."""
     from vsr_controller_pkg.static import plot_fig4, plot_fig5
     from vsr_evolution_pkg.experiments.stats import (
         criterion_vs_random_tests,
         write_rows,
         write_stats,
     )
+    from vsr_sim_pkg.fidelity import fidelity as profile
 
     budget = STATIC_SCALES.get(scale.name, STATIC_SCALES["smoke"])
     rows, skipped = [], 0
     for n_input in budget.input_sizes:
         for n_layers in budget.layer_counts:
-            unit_rows, done = _unit(out, n_input, n_layers, budget)
+            unit_rows, done = _unit(out, n_input, n_layers, budget, fidelity)
             rows += [r._asdict() for r in unit_rows]
             skipped += done
     write_rows(out / "results.csv", rows)
     summary = write_stats(out, criterion_vs_random_tests(rows))
     plot_fig4(rows, out / "fig4.png")
-    plot_fig5(out / "fig5.png", seed=budget.seed)
+    plot_fig5(out / "fig5.png", seed=budget.seed, **profile(fidelity).network_options())
     units = len(budget.input_sizes) * len(budget.layer_counts)
     return summary | {
         "runs": units,
