@@ -101,19 +101,20 @@ pytestmark = pytest.mark.ros
 
 
 @pytest.mark.parametrize(
-    "controller,hosting",
+    "controller,hosting,fidelity",
     [
-        ("homo-distributed", "host"),
-        ("hetero-distributed", "host"),
-        ("hetero-distributed", "same-process"),
-        ("hetero-distributed", "process"),
+        ("homo-distributed", "host", "described"),
+        ("hetero-distributed", "host", "described"),
+        ("hetero-distributed", "same-process", "described"),
+        ("hetero-distributed", "process", "described"),
+        ("hetero-distributed", "host", "2d-vsr-sim"),  # re-pruned every step after the call
     ],
 )
 def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
-    tmp_path: Path, controller: str, hosting: str
+    tmp_path: Path, controller: str, hosting: str, fidelity: str
 ) -> None:
     flags = ["--controller", controller, *SHORT, "--prune", "abs-signal-mean:0.5:neuron",
-             "--terrain", "hilly-1-10-0"]  # fmt: skip
+             "--terrain", "hilly-1-10-0", "--fidelity", fidelity]  # fmt: skip
     sim = _vsr(["simulate", *flags, "--json"])
     assert sim.returncode == 0, sim.stderr
     a = json.loads(sim.stdout)
@@ -122,6 +123,7 @@ def test_distributed_episode_through_the_graph_gives_the_floats_of_simulate(
     for key in KEYS:
         assert b[key] == a[key], key
     assert b["signal_update"] == "delayed" and b["backend"] == "ros"
+    assert a["fidelity"] == b["fidelity"] == fidelity
 
 
 def test_the_sim_node_records_the_bag_of_simulate(tmp_path: Path) -> None:

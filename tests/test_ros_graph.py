@@ -36,20 +36,23 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
 @pytest.mark.parametrize(
     "prune,hosting",
     [
-        ("weight:0.5", []),
-        ("signal-variance:0.3:neuron", []),
-        ("signal-variance:0.3:neuron", ["--same-process"]),
+        (["weight:0.5"], []),
+        (["signal-variance:0.3:neuron"], []),
+        (["signal-variance:0.3:neuron"], ["--same-process"]),
+        (["signal-mean:0.5", "--fidelity", "2d-vsr-sim"], []),  # 810 pruned at t_p, 879 at t_f
     ],
 )
 def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
-    tmp_path: Path, prune: str, hosting: list[str], ros_domain: int
+    tmp_path: Path, prune: list[str], hosting: list[str], ros_domain: int
 ) -> None:
     """Data-driven criteria also match: the controller node sees exactly the same steps.
 
-    ``--same-process`` (the sim node inside the controller's process) changes nothing either.
+    ``--same-process`` (the sim node inside the controller's process) changes nothing either,
+    nor 2D-VSR-Sim's profile (its sensors in the sim node; tanh, round and re-pruning before
+    every step after the prune call in the controller node).
     """
     env = ros_environment(ros_domain, tmp_path, None)
-    flags = [*EPISODE, "--prune", prune, "--terrain", "hilly-1-10-0"]
+    flags = [*EPISODE, "--prune", *prune, "--terrain", "hilly-1-10-0"]
     sim = _vsr(["simulate", *flags, "--json"])
     assert sim.returncode == 0, sim.stderr
     ros = _vsr(["episode", "--backend", "ros", *flags, *hosting, "--json", "--domain-id",
@@ -71,7 +74,9 @@ def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
         "params",
     ):
         assert b[key] == a[key], key  # identical floats: the same code on the same inputs
-    assert b["backend"] == "ros" and b["wall_s"] > 0
+    assert b["backend"] == "ros" and b["wall_s"] > 0 and b["fidelity"] == a["fidelity"]
+    if a["fidelity"] == "2d-vsr-sim":  # re-pruning went on after t_p: more than rho pruned
+        assert a["active_connections"] < a["total_connections"] // 2
 
 
 # --------------------------------------------------------------------------- controller node

@@ -861,6 +861,8 @@ class VoxelNetworkController:
         self.net.prune()
         if self.pruned_at_s is None:
             self.pruned_at_s = float(t_s) if t_s is not None else float("nan")
+            if self.net.reprune_every_step and t_s is not None:
+                self.net.t_prune_s = float(t_s)  # pruned on request: re-pruned before each step on
 
     def efficiency(self, robot: int = 0) -> dict[str, int]:
         """Connections and operations per step of this voxel's network (sum over voxels: the
