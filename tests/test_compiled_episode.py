@@ -118,10 +118,48 @@ def test_an_impossible_schedule_is_the_same_error_on_both_paths() -> None:
     assert messages[0] == messages[1] and "before any control step" in messages[0]
 
 
+REPRUNING = {
+    "tanh_inputs": True,
+    "rounding": "round",
+    "reprune_every_step": True,
+    "compensate_variance": False,
+}  # fmt: skip  (the 2d-vsr-sim profile's)
+
+
 @pytest.mark.parametrize(
-    ("options", "switches"),
-    [(SimOptions(sensor_noise_sigma=0.01), {}), (None, {"reprune_every_step": True})],
+    "prune", ["signal-mean:0.5", "signal-variance:0.3:neuron", "signal-mean:0.4:layer"]
 )
+def test_re_pruning_every_step_is_the_same_floats(prune: str) -> None:
+    """2D-VSR-Sim's re-pruning before every step after t_p: the compiled loop returns at each
+    step to re-prune, and its run is the stepped one's, statistics included."""
+    runs = [_episode(c, prune, **REPRUNING) for c in (False, True)]
+    _assert_same_run(*runs)
+    net = runs[1][1].net
+    once = _episode(True, prune, **(REPRUNING | {"reprune_every_step": False}))[1].net
+    assert net.reprune_every_step
+    assert (net.active_connections <= once.active_connections).all()
+    assert (net.active_connections < once.active_connections).any()  # it did prune again
+
+
+def test_distributed_re_pruning_is_the_same_floats() -> None:
+    layout = parse_sensor_config("spined-touch-sighted", MORPHOLOGY)
+    p = controller_params("hetero-distributed", MORPHOLOGY, layout, 1, 2)
+    theta = np.random.default_rng(5).uniform(-1, 1, (len(SEEDS), p))
+    runs = []
+    for compiled in (False, True):
+        controller = build_controller("hetero-distributed", MORPHOLOGY, layout, 1, 2, theta,
+                                      prune="signal-mean:0.5:neuron", t_prune_s=1.0, seed=SEEDS,
+                                      **REPRUNING)  # fmt: skip
+        terrains = [build_terrain("hilly-1-10-rnd", seed=s) for s in SEEDS]
+        world = BatchWorld(MORPHOLOGY, layout, terrains)
+        runs.append((run_episode(world, controller, 3.0, compiled=compiled), controller))
+    (ra, ca), (rb, cb) = runs
+    np.testing.assert_array_equal(ra.centre, rb.centre)
+    for x, y in zip(ca.voxel_masks(), cb.voxel_masks(), strict=True):
+        np.testing.assert_array_equal(x, y)
+
+
+@pytest.mark.parametrize(("options", "switches"), [(SimOptions(sensor_noise_sigma=0.01), {})])
 def test_what_the_compiled_loop_cannot_do_runs_step_by_step(options, switches) -> None:
     theta = _theta(1)
     controller = build_controller("centralized", MORPHOLOGY, SENSORS, 1, 2, theta,

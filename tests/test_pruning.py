@@ -451,3 +451,42 @@ def test_no_compensation_switch_zeroes_like_2d_vsr_sim() -> None:
     np.testing.assert_array_equal(net.effective_theta, net.theta * ~pruned)
     assert np.all(net.effective_theta[:, net.layout.bias_index] == 0.0)  # biases ranked first
     assert np.all(net.multiply_adds == net.active_connections)
+
+
+def test_re_pruning_selection_equals_the_full_selection_of_active_connections() -> None:
+    """select_newly_pruned (two passes where nothing changes) is select_pruned & active, ties,
+    NaN and infinite scores included, for every scope and rounding."""
+    from vsr_controller_pkg.pruning import select_newly_pruned
+
+    rng = np.random.default_rng(0)
+    sizes, p = (4, 3, 2), 4 * 3 + 3 + 3 * 2 + 2
+    for trial in range(200):
+        x = rng.integers(0, 4, (3, p)).astype(float) if trial % 2 else rng.normal(size=(3, p))
+        if trial % 7 == 0:
+            x[0, rng.integers(0, p, 3)] = np.nan
+        if trial % 11 == 0:
+            x[1, :] = np.inf
+        active = rng.random((3, p)) > 0.4
+        rates = rng.uniform(0, 1, 3)
+        for scope in SCOPES:
+            for rounding in ("floor", "round"):
+                want = select_pruned(x, sizes, scope, rates, rounding) & active
+                got = select_newly_pruned(x, sizes, scope, rates, rounding, active)
+                assert np.array_equal(got, want), (trial, scope, rounding)
+
+
+def test_select_pruned_equals_the_ranks_below_the_count() -> None:
+    """The linear-time selection is the stable sort's first n_pruned (ties in θ order, NaN
+    last), on the real topology's sizes."""
+    rng = np.random.default_rng(1)
+    sizes = (35, 35, 10)
+    for trial in range(12):
+        x = rng.integers(0, 5, (4, 1620)).astype(float) if trial % 2 else rng.normal(size=(4, 1620))
+        if trial % 3 == 0:
+            x[0, rng.integers(0, 1620, 20)] = np.nan
+        rates = rng.uniform(0, 1, 4)
+        for scope in SCOPES:
+            rank, size = partition_ranks(x, sizes, scope)
+            for rounding in ("floor", "round"):
+                want = rank < n_pruned(size[None, :], rates[:, None], rounding)
+                assert np.array_equal(select_pruned(x, sizes, scope, rates, rounding), want)

@@ -398,16 +398,13 @@ class NeuralController:
         robots; the loop (:func:`.kernels.episode_run`) steps it to ``n_steps`` with this
         controller inside and writes the centres after every step into ``centres[k]``. Pruning
         happens here in Python, at the same step as in the step-by-step path, between two calls.
-        Returns False, having done nothing, where the compiled loop does not apply (every step
-        re-pruned, sensor noise drawn in Python, the in-place signal update).
+        Returns False, having done nothing, where the compiled loop does not apply (sensor
+        noise drawn in Python, the in-place signal update). Under re-pruning the loop returns
+        before every step after t_p: the statistics take the last step's signals, the networks
+        re-prune (usually choosing nothing new), and the loop goes on.
         """
         plan = self._kernel_plan()
-        if (
-            plan is None
-            or self._reprune
-            or not world.noiseless
-            or world.n_robots != self.batch_size
-        ):
+        if plan is None or not world.noiseless or world.n_robots != self.batch_size:
             return False
         signals, comm_index, groups = plan
         state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
@@ -437,6 +434,9 @@ class NeuralController:
             if collect:
                 for st in stats:
                     st.n = int(observed)
+            if compute_first and self._reprune:  # one forward pass ran since the last return
+                for net in self._nets:
+                    net.observe_last_step()
             world.kernel_stepped(step, applied, max(outcome, -1))  # raises on a bad actuation
             if outcome == kernels.RUN_DONE:
                 return True

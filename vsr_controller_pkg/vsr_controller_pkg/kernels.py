@@ -93,6 +93,138 @@ def load_step_kernels() -> None:
     welford_update(1, sources, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
 
 
+@njit(cache=True, nogil=True)
+def _kth_lowest(a, n, k):
+    """The ``k``-th lowest (0-based) of ``a[:n]`` (no NaN), reordering ``a`` in place:
+    Hoare's selection with a median-of-three pivot (numba's ``np.partition`` was 4× slower)."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        x, y, z = a[lo], a[mid], a[hi]
+        pivot = max(min(x, y), min(max(x, y), z))
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return a[k]
+    return a[k]
+
+
+@njit(cache=True, nogil=True)
+def _mark_lowest(seg, k, work, row, lo):
+    """``row[lo + j] = True`` for the ``k`` lowest of ``seg`` (0 < k < len), equal values in
+    index order, NaN last: the first ``k`` of a stable sort, in linear time (the k-th lowest
+    value by selection, then every value below it and the first ones equal to it)."""
+    n = seg.size
+    if np.isnan(seg).any():
+        order = np.argsort(seg, kind="mergesort")
+        for i in range(k):
+            row[lo + order[i]] = True
+        return
+    work[:n] = seg
+    v = _kth_lowest(work, n, k - 1)
+    left = k
+    for j in range(n):
+        if seg[j] < v:
+            row[lo + j] = True
+            left -= 1
+    for j in range(n):
+        if left == 0:
+            break
+        if seg[j] == v:
+            row[lo + j] = True
+            left -= 1
+
+
+@njit(cache=True, nogil=True)
+def select_lowest(scores, bounds, budget, chosen):
+    """Algorithm 1's choice: in every partition ``[bounds[s], bounds[s + 1])`` of every row
+    ``b`` of ``scores`` ``[B, p]``, mark in ``chosen`` the ``budget[b, s]`` lowest scores, equal
+    scores in index order (the first ``k`` of a stable sort; NaN last)."""
+    work = np.empty(scores.shape[1])
+    for b in range(scores.shape[0]):
+        for s in range(bounds.size - 1):
+            lo, hi = bounds[s], bounds[s + 1]
+            k = budget[b, s]
+            for j in range(lo, hi):
+                chosen[b, j] = k >= hi - lo
+            if 0 < k < hi - lo:
+                _mark_lowest(scores[b, lo:hi], k, work, chosen[b], lo)
+
+
+@njit(cache=True, nogil=True)
+def select_newly_lowest(scores, bounds, budget, active, new):
+    """Re-pruning: mark in ``new`` the ``active`` connections that :func:`select_lowest` would
+    choose now (``new`` all False where none would).
+
+    2D-VSR-Sim ranks every connection again before every step after t_p, but the choice rarely
+    changes: the lowest active connection (lowest score, then lowest index) is chosen iff fewer
+    than k connections rank before it, and if it is not, no other active one is. So each
+    partition costs two passes, and a selection only where something does change.
+    """
+    work = np.empty(scores.shape[1])
+    chosen = np.zeros(scores.shape[1], dtype=np.bool_)
+    for b in range(scores.shape[0]):
+        for j in range(scores.shape[1]):
+            new[b, j] = False
+        for s in range(bounds.size - 1):
+            lo, hi = bounds[s], bounds[s + 1]
+            k = budget[b, s]
+            if k <= 0:
+                continue
+            first, u, has_nan = -1, np.inf, False
+            for j in range(lo, hi):  # the lowest active (first of equals); branches that predict
+                x = scores[b, j]
+                if x != x:
+                    has_nan = True
+                elif active[b, j] and x < u:
+                    first, u = j, x
+            if first >= 0 and not has_nan:  # (else: the whole selection decides)
+                before = 0
+                for j in range(lo, hi):
+                    if scores[b, j] < u or (scores[b, j] == u and j < first):
+                        before += 1
+                if before >= k:
+                    continue  # not even the lowest active one is chosen
+            for j in range(lo, hi):
+                chosen[j] = k >= hi - lo
+            if k < hi - lo:
+                _mark_lowest(scores[b, lo:hi], k, work, chosen, lo)
+            for j in range(lo, hi):
+                new[b, j] = chosen[j] and active[b, j]
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
+    """Add sample number ``n`` of every connection's signal to its running statistics (as
+    :func:`welford_update`): the signal of connection j of row b is ``eff[b, j]`` times its
+    source's activation ``source_table[source[j], b]``, or times 1 for a bias (``source[j]``
+    past the table's end). After a first pruning under re-pruning, the weights change, so the
+    statistics are kept per connection; this is the one update of both the Python steps and
+    the compiled loop."""
+    fn = float(n)
+    n_src = source_table.shape[0]
+    for b in range(eff.shape[0]):
+        for j in range(eff.shape[1]):
+            sj = source[j]
+            v = eff[b, j] if sj >= n_src else eff[b, j] * source_table[sj, b]
+            d = v - mean[b, j]
+            mean[b, j] += d / fn
+            m2[b, j] += (v - mean[b, j]) * d
+            abs_mean[b, j] += (abs(v) - abs_mean[b, j]) / fn
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def welford_update(n, x, mean, abs_mean, m2):
     """Add sample number ``n`` (1-based) ``x`` to the running mean, mean of |x| and M2, in place.

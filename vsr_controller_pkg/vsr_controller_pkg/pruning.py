@@ -50,13 +50,14 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import pairwise
 
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 
-from .kernels import welford_update
+from .kernels import connection_welford, select_lowest, select_newly_lowest, welford_update
 from .mlp import MLP, check_sizes, layer_slices, theta_batch
 
 __all__ = [
@@ -294,16 +295,55 @@ def select_pruned(
     """Algorithm 1 for a batch: ``[B, p]`` True for the connections the variant prunes.
 
     ``scores`` ``[B, p]`` (θ order), ``rates`` a scalar or ``[B]``: in every partition h of robot
-    b, the ``n_pruned(|h|, ρ_b)`` connections of lowest score; equal scores in θ order.
+    b, the ``n_pruned(|h|, ρ_b)`` connections of lowest score; equal scores in θ order (the
+    connections :func:`partition_ranks` ranks below the count, found without sorting).
     """
-    sc = np.asarray(scores, dtype=np.float64)
-    b = sc.shape[0] if sc.ndim == 2 else 0
-    rate = np.broadcast_to(np.asarray(rates, dtype=np.float64), (b,))
+    sc, bounds, budget = _selection(scores, sizes, scope, rates, rounding)
     chosen = np.empty(sc.shape, dtype=bool)
-    for sl, rank in _segment_ranks(sc, sizes, scope):
-        budget = n_pruned(rank.shape[-1], rate, rounding)
-        chosen[:, sl] = (rank < budget[:, None, None]).reshape(b, -1)
+    select_lowest(sc, bounds, budget, chosen)
     return chosen
+
+
+def select_newly_pruned(
+    scores: np.ndarray,
+    sizes: Sequence[int],
+    scope: str,
+    rates: float | np.ndarray,
+    rounding: str,
+    active: np.ndarray,
+) -> np.ndarray:
+    """``select_pruned(...) & active``, for re-pruning: the still ``active`` connections that
+    the variant chooses now, in two passes per partition where nothing changes (the usual case;
+    :func:`.kernels.select_newly_lowest`)."""
+    sc, bounds, budget = _selection(scores, sizes, scope, rates, rounding)
+    new = np.empty(sc.shape, dtype=bool)
+    select_newly_lowest(sc, bounds, budget, np.ascontiguousarray(active, dtype=bool), new)
+    return new
+
+
+def _selection(scores: np.ndarray, sizes: Sequence[int], scope: str, rates: float | np.ndarray,
+               rounding: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """Checked scores ``[B, p]``, the partitions' bounds in θ and each row's count per
+    partition."""
+    s = check_sizes(sizes)
+    sc = np.ascontiguousarray(scores, dtype=np.float64)
+    p = layer_slices(s)[-1].stop
+    if sc.ndim != 2 or sc.shape[1] != p:
+        raise VsrInputError(f"scores must have shape [B, {p}]: got {list(sc.shape)}")
+    bounds = _partition_bounds(s, scope)
+    rate = np.broadcast_to(np.asarray(rates, dtype=np.float64), (sc.shape[0],))
+    budget = np.ascontiguousarray(n_pruned(np.diff(bounds)[None, :], rate[:, None], rounding))
+    return sc, bounds, budget
+
+
+@lru_cache(maxsize=64)
+def _partition_bounds(sizes: tuple[int, ...], scope: str) -> np.ndarray:
+    """Where each partition of ``scope`` starts in θ, and θ's end (they are contiguous)."""
+    starts = [sl.start + i * size for sl, n_parts, size in _segments(sizes, scope)
+              for i in range(n_parts)]  # fmt: skip
+    bounds = np.array([*starts, layer_slices(sizes)[-1].stop], dtype=np.int64)
+    bounds.setflags(write=False)
+    return bounds
 
 
 class RunningStats:
@@ -529,10 +569,21 @@ class PrunableMLP:
         y = self.mlp.forward(x)
         if self.collecting:
             if self._conn_stats is not None:
-                self._conn_stats.update(self._connection_signals())
+                self.observe_last_step()
             elif self._src_stats is not None:
                 self._src_stats.update(self.mlp.source_table)
         return y
+
+    def observe_last_step(self) -> None:
+        """Add the last forward pass's connection signals to the per-connection statistics
+        (kept after a first pruning under ``reprune_every_step``; a compiled loop that runs this
+        network's steps calls it after each of them)."""
+        st = self._conn_stats
+        if st is None:
+            raise PruningStateError("no per-connection statistics: not re-pruning")
+        st.n += 1
+        connection_welford(st.n, self.mlp.source_table, self.layout.source, self._eff,
+                           st.mean, st.abs_mean, st.m2)  # fmt: skip
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Outputs with the current (possibly pruned) parameters, touching no statistics."""
@@ -575,10 +626,6 @@ class PrunableMLP:
             ext[:, 0, 1:] = per_source[:, src]
             out[:, sl] = (w[:, sl].reshape(b, n, m + 1) * ext).reshape(b, -1)
         return out
-
-    def _connection_signals(self) -> np.ndarray:
-        """Signals of the last step, ``[B, p]``: source activation × current weight (bias: ×1)."""
-        return self._times_source(self._eff, self.mlp.sources, 1.0)
 
     def _random(self) -> np.ndarray:
         if self._random_scores is None:
@@ -630,16 +677,17 @@ class PrunableMLP:
                 rows = crit == CRITERIA.index(name)
                 scores[rows] = by_criterion[name]()[rows]
 
-        chosen = np.zeros_like(self._mask)
+        repruning = self._pruned  # then only still active connections can be new
+        new = np.zeros_like(self._mask)
         for si in np.unique(self._scope):  # at most three groups of robots
-            rows = self._scope == si
-            if rows.all():
-                chosen = select_pruned(scores, self.sizes, SCOPES[si], self._rates, self.rounding)
+            rows = slice(None) if (self._scope == si).all() else self._scope == si
+            args = (scores[rows], self.sizes, SCOPES[si], self._rates[rows], self.rounding)
+            if repruning:
+                new[rows] = select_newly_pruned(*args, self._mask[rows])
             else:
-                chosen[rows] = select_pruned(
-                    scores[rows], self.sizes, SCOPES[si], self._rates[rows], self.rounding
-                )
-        new = chosen & self._mask
+                new[rows] = select_pruned(*args) & self._mask[rows]
+        if repruning and not new.any():
+            return new  # the usual re-pruning: nothing moved, nothing to install
         if self.reprune_every_step and mean is not None and self._conn_stats is None:
             # From now on weights change, so per-connection statistics take over from here.
             conn = RunningStats(self._eff.shape)
