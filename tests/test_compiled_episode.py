@@ -127,15 +127,23 @@ REPRUNING = {
 
 
 @pytest.mark.parametrize(
-    "prune", ["signal-mean:0.5", "signal-variance:0.3:neuron", "signal-mean:0.4:layer"]
+    ("prune", "compensate"),
+    [
+        ("signal-mean:0.5", False),
+        ("signal-variance:0.3:neuron", False),
+        ("signal-mean:0.4:layer", False),
+        ("signal-variance:0.3:neuron", True),  # compensated: re-pruned in Python at each step
+    ],
 )
-def test_re_pruning_every_step_is_the_same_floats(prune: str) -> None:
-    """2D-VSR-Sim's re-pruning before every step after t_p: the compiled loop returns at each
-    step to re-prune, and its run is the stepped one's, statistics included."""
-    runs = [_episode(c, prune, **REPRUNING) for c in (False, True)]
+def test_re_pruning_every_step_is_the_same_floats(prune: str, compensate: bool) -> None:
+    """2D-VSR-Sim's re-pruning before every step after t_p: the compiled loop re-prunes by
+    itself (or returns at each step where the pruning compensates), and its run is the stepped
+    one's, statistics included."""
+    switches = REPRUNING | {"compensate_variance": compensate}
+    runs = [_episode(c, prune, **switches) for c in (False, True)]
     _assert_same_run(*runs)
     net = runs[1][1].net
-    once = _episode(True, prune, **(REPRUNING | {"reprune_every_step": False}))[1].net
+    once = _episode(True, prune, **(switches | {"reprune_every_step": False}))[1].net
     assert net.reprune_every_step
     assert (net.active_connections <= once.active_connections).all()
     assert (net.active_connections < once.active_connections).any()  # it did prune again

@@ -55,7 +55,14 @@ from vsr_sim_pkg.world import CONTROL_DT_S
 
 from . import kernels
 from .mlp import n_params, topology
-from .pruning import PrunableMLP, PruneSpec, PruningStateError, parse_prune_spec, per_robot_seeds
+from .pruning import (
+    PrunableMLP,
+    PruneSpec,
+    PruningStateError,
+    parse_prune_spec,
+    partition_bounds,
+    per_robot_seeds,
+)
 
 __all__ = [
     "ARCHITECTURES",
@@ -83,6 +90,13 @@ SIGNAL_UPDATES: tuple[str, ...] = ("delayed", "in-place")
 _T_SLACK_S = kernels.T_SLACK_S
 #: Stand-in statistics arrays for a compiled loop that gathers none.
 _NO_STATS = np.zeros((1, 1))
+#: Stand-in re-pruning arrays for a compiled loop that does not re-prune by itself (one per
+#: network, the types of :meth:`PrunableMLP.kernel_repruning`'s).
+_NO_REPRUNE = ((np.zeros((0, 0)), np.zeros(0, dtype=np.int64), np.zeros((0, 0)),
+                np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(1, dtype=np.int64),
+                np.zeros(0, dtype=np.int64), partition_bounds((1, 1), "network"),
+                np.zeros((0, 0), dtype=np.int64), np.zeros((0, 0), dtype=bool),
+                np.zeros((0, 0), dtype=bool), np.zeros((0, 0))),)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------- sizes
@@ -424,17 +438,27 @@ class NeuralController:
                  *((st.mean, st.abs_mean, st.m2) if collect else (_NO_STATS,) * 3))
                 for net, (x, out), st in zip(self._nets, scratch, stats, strict=True)
             )  # fmt: skip
+            # After the first pruning under re-pruning, the loop re-prunes by itself where it
+            # can (data-driven criteria, one scope), else it returns at every step for Python.
+            in_loop = [net.kernel_repruning() for net in self._nets] if self.pruned else []
+            reprune_now = bool(in_loop) and all(r is not None for r in in_loop)
+            reprune = tuple(in_loop) if reprune_now else _NO_REPRUNE * len(self._nets)
             outcome, step, t, observed = kernels.episode_run(
                 state, seg, touched, model, sensing, obs_index, obs,
                 step, n_steps, t, CONTROL_DT_S, self.t_prune_s if self._schedule_pending else -1.0,
                 compute_first, actuation, applied, centres,
                 signals, comm_index, groups, nets, tanh_inputs, collect,
-                stats[0].n if collect else 0,
+                stats[0].n if collect else 0, reprune_now, reprune,
             )  # fmt: skip
             if collect:
                 for st in stats:
                     st.n = int(observed)
-            if compute_first and self._reprune:  # one forward pass ran since the last return
+            if reprune_now:
+                for net, arrays in zip(self._nets, reprune, strict=True):
+                    net.kernel_repruned(arrays)
+            # Under re-pruning the statistics take the signals of the forward pass run since
+            # the last return; a loop that re-prunes by itself took all but the last one's.
+            if compute_first and self._reprune and (not reprune_now or outcome == kernels.RUN_DONE):
                 for net in self._nets:
                     net.observe_last_step()
             world.kernel_stepped(step, applied, max(outcome, -1))  # raises on a bad actuation

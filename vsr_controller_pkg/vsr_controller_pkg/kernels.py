@@ -206,6 +206,45 @@ def select_newly_lowest(scores, bounds, budget, active, new):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
+def reprune_step(nets, reprune):
+    """2D-VSR-Sim's re-pruning before a step, inside the loop: each network's statistics take
+    the last step's connection signals (:func:`connection_welford`), :func:`select_newly_lowest`
+    says which active connections its criterion now chooses, and those are zeroed in the
+    effective θ (the caller's ``[B, p]`` and the forward pass's ``[p, B]``) and the mask.
+
+    ``reprune[g]`` = ``(eff, source, mean, abs_mean, m2, count, criterion, bounds, budget,
+    active, new, scores)`` for the network of ``nets[g]``: ``count[0]`` the statistics' sample
+    count, ``criterion[b]`` 1 signal-mean, 2 abs-signal-mean or 3 signal-variance (indices of
+    ``pruning.CRITERIA``; the variance is M2/n, as :attr:`RunningStats.variance`). Nothing is
+    compensated: a network whose pruning compensates re-prunes in Python.
+    """
+    for g in range(len(reprune)):
+        eff, source, mean, abs_mean, m2, count, criterion, bounds, budget, active, new, scores = (
+            reprune[g]
+        )
+        theta = nets[g][0]
+        count[0] += 1
+        connection_welford(count[0], nets[g][2], source, eff, mean, abs_mean, m2)
+        fn = float(count[0])
+        for b in range(eff.shape[0]):
+            c = criterion[b]
+            for j in range(eff.shape[1]):
+                if c == 1:
+                    scores[b, j] = mean[b, j]
+                elif c == 2:
+                    scores[b, j] = abs_mean[b, j]
+                else:
+                    scores[b, j] = m2[b, j] / fn
+        select_newly_lowest(scores, bounds, budget, active, new)
+        for b in range(eff.shape[0]):
+            for j in range(eff.shape[1]):
+                if new[b, j]:
+                    eff[b, j] = 0.0
+                    theta[j, b] = 0.0
+                    active[b, j] = False
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
 def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
     """Add sample number ``n`` of every connection's signal to its running statistics (as
     :func:`welford_update`): the signal of connection j of row b is ``eff[b, j]`` times its
@@ -293,7 +332,7 @@ def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, coll
 def episode_run(
     state, seg, touched, model, sensing, obs_index, obs,
     step, n_steps, t, dt, t_prune, compute_first, actuation, applied, centres,
-    signals, comm_index, groups, nets, tanh_inputs, collect, stats,
+    signals, comm_index, groups, nets, tanh_inputs, collect, stats, reprune_now, reprune,
 ):  # fmt: skip
     """Run robots from control step ``step`` (time ``t``) to ``n_steps`` under a controller.
 
@@ -303,8 +342,10 @@ def episode_run(
     (while ``collect``, adding each step's sources to the statistics, ``stats`` samples so far).
     It returns before computing an actuation at the first step with t ≥ ``t_prune`` − slack
     (``t_prune < 0``: never) so that the caller can prune in Python; ``compute_first`` starts
-    with that computation. Returns ``(outcome, step, t, stats)``: outcome :data:`RUN_DONE`,
-    :data:`RUN_PRUNE_DUE`, or the flat index of a non-finite actuation value (not stepped).
+    with that computation. With ``reprune_now`` (after the first pruning, under re-pruning) it
+    re-prunes at every such step itself instead (:func:`reprune_step`). Returns ``(outcome,
+    step, t, stats)``: outcome :data:`RUN_DONE`, :data:`RUN_PRUNE_DUE`, or the flat index of a
+    non-finite actuation value (not stepped).
     """
     if compute_first:
         stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
@@ -318,7 +359,9 @@ def episode_run(
         step += 1
         t += dt
         if t_prune >= 0.0 and t + T_SLACK_S >= t_prune:
-            return RUN_PRUNE_DUE, step, t, stats
+            if not reprune_now:
+                return RUN_PRUNE_DUE, step, t, stats
+            reprune_step(nets, reprune)
         stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
                         stats)  # fmt: skip
     return RUN_DONE, step, t, stats

@@ -73,6 +73,7 @@ __all__ = [
     "connection_layout",
     "n_pruned",
     "parse_prune_spec",
+    "partition_bounds",
     "partition_ranks",
     "select_pruned",
 ]
@@ -330,14 +331,14 @@ def _selection(scores: np.ndarray, sizes: Sequence[int], scope: str, rates: floa
     p = layer_slices(s)[-1].stop
     if sc.ndim != 2 or sc.shape[1] != p:
         raise VsrInputError(f"scores must have shape [B, {p}]: got {list(sc.shape)}")
-    bounds = _partition_bounds(s, scope)
+    bounds = partition_bounds(s, scope)
     rate = np.broadcast_to(np.asarray(rates, dtype=np.float64), (sc.shape[0],))
     budget = np.ascontiguousarray(n_pruned(np.diff(bounds)[None, :], rate[:, None], rounding))
     return sc, bounds, budget
 
 
 @lru_cache(maxsize=64)
-def _partition_bounds(sizes: tuple[int, ...], scope: str) -> np.ndarray:
+def partition_bounds(sizes: tuple[int, ...], scope: str) -> np.ndarray:
     """Where each partition of ``scope`` starts in θ, and θ's end (they are contiguous)."""
     starts = [sl.start + i * size for sl, n_parts, size in _segments(sizes, scope)
               for i in range(n_parts)]  # fmt: skip
@@ -573,6 +574,35 @@ class PrunableMLP:
             elif self._src_stats is not None:
                 self._src_stats.update(self.mlp.source_table)
         return y
+
+    def kernel_repruning(self) -> tuple[np.ndarray, ...] | None:
+        """The arrays :func:`.kernels.reprune_step` re-prunes this network with inside a
+        compiled loop (the statistics' count in a 1-element array: read it back with
+        :meth:`kernel_repruned`), or None where that does not apply: not re-pruning, before
+        the first pruning, a batch whose criteria are not all data-driven or whose scopes
+        differ, or signal-variance with compensation (those re-prune in Python)."""
+        st = self._conn_stats
+        names = {CRITERIA[c] for c in self._criterion}
+        if (
+            st is None
+            or not self.reprune_every_step
+            or not names <= DATA_DRIVEN_CRITERIA
+            or (self.compensate_variance and "signal-variance" in names)
+            or len(np.unique(self._scope)) != 1
+        ):
+            return None
+        bounds = partition_bounds(self.sizes, SCOPES[int(self._scope[0])])
+        budget = n_pruned(np.diff(bounds)[None, :], self._rates[:, None], self.rounding)
+        return (self._eff, self.layout.source, st.mean, st.abs_mean, st.m2,
+                np.array([st.n], dtype=np.int64), self._criterion.astype(np.int64), bounds,
+                np.ascontiguousarray(budget), self._mask, np.zeros_like(self._mask),
+                np.empty_like(self._eff))  # fmt: skip
+
+    def kernel_repruned(self, arrays: tuple[np.ndarray, ...]) -> None:
+        """Take back the statistics' count after a compiled loop re-pruned with ``arrays``
+        (:meth:`kernel_repruning`); the statistics themselves were updated in place."""
+        assert self._conn_stats is not None
+        self._conn_stats.n = int(arrays[5][0])
 
     def observe_last_step(self) -> None:
         """Add the last forward pass's connection signals to the per-connection statistics

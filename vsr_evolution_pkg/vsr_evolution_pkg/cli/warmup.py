@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from itertools import product
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,6 +21,7 @@ def run(args: argparse.Namespace) -> int:
 
     from vsr_controller_pkg.controllers import build_controller, controller_params
     from vsr_sim_pkg.episode import run_episode
+    from vsr_sim_pkg.fidelity import FIDELITIES, fidelity
     from vsr_sim_pkg.morphology import parse_morphology
     from vsr_sim_pkg.sensors import parse_sensor_config
     from vsr_sim_pkg.terrain import build_terrain
@@ -44,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
                                  ("hetero-distributed", sensors)):  # fmt: skip
         theta = np.zeros((1, controller_params(architecture, morphology, layout, 1)))
         net_world = BatchWorld(morphology, layout, [build_terrain("flat")])
-        for compiled in (False, True):
+        for compiled, profile in product((False, True), FIDELITIES):  # 2d-vsr-sim: re-pruning
             controller = build_controller(architecture, morphology, layout, 1, 2, theta,
-                                          prune="abs-signal-mean:0.5", t_prune_s=0.05)  # fmt: skip
+                                          prune="abs-signal-mean:0.5", t_prune_s=0.05,
+                                          **fidelity(profile).network_options())  # fmt: skip
             run_episode(net_world, controller, 0.1, compiled=compiled)
     print(f"vsr: kernels ready in {time.perf_counter() - start:.1f} s")
     return 0
