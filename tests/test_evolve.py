@@ -393,6 +393,8 @@ def test_bench_evolve_projects_the_campaigns() -> None:
 
     out = campaign_projection(probe_s=1.0, campaigns=("rq3",))
     rq3 = out["campaigns"]["rq3"]
-    assert out["configurations"] == 2 and rq3["runs"] == 260  # with and without pruning
+    # without pruning, pruned once (weight, random) and re-pruned every step (abs-signal-mean
+    # under the campaigns' 2d-vsr-sim profile)
+    assert out["configurations"] == 3 and rq3["runs"] == 260
     assert rq3["cpu_h"] > 0
     assert rq3["wall_h"] == pytest.approx(rq3["cpu_h"] / out["cores"], abs=0.01)

@@ -151,3 +151,17 @@ def test_run_configs_and_bags_record_the_profile() -> None:
     with pytest.raises(VsrInputError, match=r"bad fidelity 'java'.*described, 2d-vsr-sim"):
         EvolutionConfig.from_settings({"controller": "centralized", "fidelity": "java"})
     assert bag_run_metadata(EpisodeSpec(fidelity="2d-vsr-sim"), None)["fidelity"] == "2d-vsr-sim"
+
+
+def test_the_campaign_projection_times_re_pruning_apart() -> None:
+    """vsr bench evolve's projection keys a run's cost by how it prunes: under 2D-VSR-Sim's
+    profile a data-driven criterion re-prunes every step (about 3x), weight and random once."""
+    from vsr_evolution_pkg.workflows.benchmarks import _pruning_cost
+
+    def cost(prune: str | None, name: str) -> str:
+        return _pruning_cost(EpisodeSpec(controller="centralized", prune=prune, fidelity=name))
+
+    assert cost(None, "2d-vsr-sim") == "none"
+    assert cost("weight:0.5", "2d-vsr-sim") == cost("random:0.5", "2d-vsr-sim") == "once"
+    assert cost("abs-signal-mean:0.5", "2d-vsr-sim") == "re-pruned"
+    assert cost("abs-signal-mean:0.5", "described") == "once"

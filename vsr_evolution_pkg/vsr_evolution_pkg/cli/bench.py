@@ -11,6 +11,8 @@ from vsr_evolution_pkg.cli.common import (
     positive_int,
     print_json,
 )
+from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.fidelity import FIDELITIES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -63,6 +65,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evolve.add_argument(
         "--threads", type=positive_int, default=1,
         help="threads stepping slices of the population (default: 1, one core)",
+    )  # fmt: skip
+    evolve.add_argument(
+        "--prune", default="weight:0.5", metavar="CRITERION:RATE[:SCOPE]",
+        help="the runs' pruning at 20 s, or none (default: %(default)s)",
+    )  # fmt: skip
+    evolve.add_argument(
+        "--fidelity", choices=FIDELITIES, default=DEFAULT_FIDELITY,
+        help="profile of the timed generations (default: %(default)s; the campaigns' "
+        "projection uses theirs, 2d-vsr-sim)",
     )  # fmt: skip
     evolve.add_argument(
         "--no-campaigns", action="store_true",
@@ -150,7 +161,9 @@ def run_evolve(args: argparse.Namespace) -> int:
     _one_thread_each()
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
-    result = evolution_throughput(generations=args.generations, threads=args.threads)
+    prune = None if args.prune.strip().lower() == "none" else args.prune
+    result = evolution_throughput(generations=args.generations, threads=args.threads,
+                                  prune=prune, fidelity=args.fidelity)  # fmt: skip
     projection = None
     if not args.no_campaigns:
         from vsr_evolution_pkg.workflows.benchmarks import campaign_projection
@@ -161,7 +174,8 @@ def run_evolve(args: argparse.Namespace) -> int:
     else:
         print(
             f"one generation ({result.n_pop} robots x {result.duration_s:g} s, centralized "
-            f"{result.layers} hidden layer, {result.prune}): {result.generation_s:.2f} s; "
+            f"{result.layers} hidden layer, {result.prune}, {result.fidelity}): "
+            f"{result.generation_s:.2f} s; "
             f"projected {result.n_gen}-generation run: {result.projected_run_s / 60:.1f} min"
         )
         if projection is not None:

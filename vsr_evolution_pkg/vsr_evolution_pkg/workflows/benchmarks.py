@@ -19,6 +19,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -203,6 +204,7 @@ class EvolveBenchmark:
     prune: str  # "none" without pruning
     layers: int
     threads: int
+    fidelity: str
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -219,8 +221,10 @@ def evolution_throughput(
     t_start_s: float = 20.0,
     t_prune_s: float = 20.0,
     threads: int = 1,
+    fidelity: str = "described",
 ) -> EvolveBenchmark:
-    """Time real ``vsr evolve`` generations at paper settings (centralized, hilly-1-10-rnd).
+    """Time real ``vsr evolve`` generations at paper settings (centralized, hilly-1-10-rnd)
+    under fidelity profile ``fidelity``.
 
     It runs :func:`~vsr_evolution_pkg.evolution.runs.run_evolution` itself into a temporary
     directory, so the figure includes terrain generation, checkpointing and the history: what a
@@ -242,6 +246,7 @@ def evolution_throughput(
         prune=prune,
         t_prune_s=t_prune_s,
         t_start_s=t_start_s,
+        fidelity=fidelity,
     )
     config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
     with tempfile.TemporaryDirectory() as tmp:
@@ -260,6 +265,7 @@ def evolution_throughput(
         prune=prune or "none",
         layers=layers,
         threads=threads,
+        fidelity=fidelity,
     )
 
 
@@ -292,8 +298,9 @@ def campaign_projection(
         for run in runs:
             config = run.config(scale)
             spec = config.episode
-            # pruning or not (the criterion and rate barely change the cost of a step)
-            key = (spec.controller, spec.morphology, spec.sensors, spec.layers, spec.prune is None)
+            # no pruning, pruned once, or re-pruned before every step after t_p (2D-VSR-Sim's
+            # profile, data-driven criteria: ~3x); criterion and rate barely change the rest
+            key = (spec.controller, spec.morphology, spec.sensors, spec.layers, _pruning_cost(spec))
             if key not in cpu_s:
                 probe = dataclasses.replace(spec, duration_s=probe_s,
                                             t_start_s=min(spec.t_start_s, probe_s / 2),
@@ -315,6 +322,16 @@ def campaign_projection(
         }
     out["configurations"] = len(cpu_s)
     return out
+
+
+def _pruning_cost(spec: Any) -> str:
+    """What the pruning of ``spec`` costs per step: ``none``, ``once`` or ``re-pruned``."""
+    from vsr_controller_pkg.pruning import parse_prune_spec
+
+    if spec.prune is None:
+        return "none"
+    repruned = spec.profile.reprune_every_step and parse_prune_spec(spec.prune).data_driven
+    return "re-pruned" if repruned else "once"
 
 
 # ------------------------------------------------------------------------------ ROS graph
