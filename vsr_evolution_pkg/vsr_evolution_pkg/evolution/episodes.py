@@ -399,6 +399,7 @@ def _summarize(
         "terrain": terrain_name,
         "controller": spec.controller,
         "duration": spec.duration_s,
+        "fidelity": spec.fidelity,
         "vx": float(result.velocity_x(t0)[0]),
         "vx_window": [t0, t_end],
         "centre": result.centre[-1, 0].tolist(),
@@ -415,7 +416,6 @@ def _summarize(
             "params": neural.n_params,
             "genome": spec.genome or f"random:{spec.seed}",
             **({} if spec.controller == "centralized" else {"signal_update": spec.signal_update}),
-            "fidelity": spec.fidelity,
             **neural.efficiency(0),
         }
         if neural.prune_spec is not None:

@@ -415,7 +415,6 @@ def _summary(spec: EpisodeSpec, morphology, sensors_name: str, terrain_name: str
     }
     if spec.controller != "centralized":
         summary["signal_update"] = spec.signal_update
-    summary["fidelity"] = spec.fidelity
     summary |= raw.get("controller", {})
     if spec.prune is not None:
         from vsr_controller_pkg.pruning import parse_prune_spec
