@@ -117,8 +117,8 @@ FILES = [
     (["episode", "--duration", "0.1", "--record", "/proc/vsr-bag"], "cannot create"),
     (["episode", "--duration", "0.1", "--domain-id", "-1"], "[0, 232]"),
     (["episode", "--duration", "0.1", "--domain-id", "300"], "[0, 232]"),
-    (["episode", "--duration", "0.1", "--substeps", "-1"], "1..64"),
-    (["simulate", "--duration", "0.1", "--substeps", "-1"], "1..64"),
+    (["episode", "--duration", "0.1", "--substeps", "-1"], "2..64"),
+    (["simulate", "--duration", "0.1", "--substeps", "1"], "2..64 (1 diverges"),
     (["demo", "--prune", "none", "--out", "{tmp}/d"], "use vsr simulate"),
 ]  # fmt: skip
 

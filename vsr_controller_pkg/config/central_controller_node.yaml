@@ -12,4 +12,5 @@
     prune_criterion: ""            # weight, signal-mean, abs-signal-mean, signal-variance, random
     prune_rate: 0.0                # in [0, 1)
     prune_scope: network           # network, layer, neuron
+    fidelity: described            # or 2d-vsr-sim: tanh on inputs, round, re-pruning, no compensation
     with_sim: false                # also run the sim node in this process (keys of sim_node.yaml)

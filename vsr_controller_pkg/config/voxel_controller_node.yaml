@@ -17,3 +17,4 @@
     prune_criterion: ""
     prune_rate: 0.0
     prune_scope: network
+    fidelity: described            # or 2d-vsr-sim (the networks' switches)

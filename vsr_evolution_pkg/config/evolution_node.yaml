@@ -12,3 +12,4 @@
     gens: 50                       # generations after the initial one
     pop: 24                        # population size
     prune: weight:0.5              # CRITERION:RATE[:SCOPE] at t_prune, or none
+    fidelity: described            # or 2d-vsr-sim (the paper's code where it differs from its text)

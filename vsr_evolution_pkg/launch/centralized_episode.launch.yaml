@@ -11,6 +11,7 @@ launch:
 - arg: {name: terrain, default: flat}
 - arg: {name: duration, default: "20.0", description: simulated seconds}
 - arg: {name: genome, default: "random:0", description: a genome JSON file or random:SEED}
+- arg: {name: fidelity, default: described, description: "described (the paper's text) or 2d-vsr-sim (its code)"}
 - arg: {name: record, default: "", description: a new bag directory (empty - none)}
 - arg: {name: clock, default: /clock, description: "the sim's clock topic (use_sim_time nodes listen to /clock)"}
 - arg: {name: use_sim_time, default: "true", description: "every node on the sim's /clock"}
@@ -27,6 +28,7 @@ launch:
       - {name: morphology, value: $(var morphology)}
       - {name: sensors, value: $(var sensors)}
       - {name: terrain, value: $(var terrain)}
+      - {name: fidelity, value: $(var fidelity)}
       - {name: duration, value: $(var duration)}
       - {name: record, value: "'$(var record)'"}
       - {name: autostart, value: true}
@@ -42,5 +44,6 @@ launch:
       - {name: morphology, value: $(var morphology)}
       - {name: sensors, value: $(var sensors)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}

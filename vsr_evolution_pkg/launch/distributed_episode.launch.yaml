@@ -14,6 +14,7 @@ launch:
 - arg: {name: terrain, default: flat}
 - arg: {name: duration, default: "20.0", description: simulated seconds}
 - arg: {name: genome, default: "random:0", description: a genome JSON file or random:SEED}
+- arg: {name: fidelity, default: described, description: "described (the paper's text) or 2d-vsr-sim (its code)"}
 - arg: {name: nc, default: "2", description: channels per side}
 - arg: {name: record, default: "", description: a new bag directory (empty - none)}
 - arg: {name: clock, default: /clock, description: "the sim's clock topic (use_sim_time nodes listen to /clock)"}
@@ -31,6 +32,7 @@ launch:
       - {name: morphology, value: biped-4x3}
       - {name: sensors, value: $(var sensors)}
       - {name: terrain, value: $(var terrain)}
+      - {name: fidelity, value: $(var fidelity)}
       - {name: duration, value: $(var duration)}
       - {name: actuation_input, value: voxels}
       - {name: actuation_timeout_s, value: 30.0}
@@ -52,6 +54,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -67,6 +70,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -82,6 +86,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -97,6 +102,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -112,6 +118,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -127,6 +134,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -142,6 +150,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -157,6 +166,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -172,6 +182,7 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}
   - node:
@@ -187,5 +198,6 @@ launch:
       - {name: sensors, value: $(var sensors)}
       - {name: nc, value: $(var nc)}
       - {name: genome, value: $(var genome)}
+      - {name: fidelity, value: $(var fidelity)}
       remap:
       - {from: /clock, to: $(var clock)}

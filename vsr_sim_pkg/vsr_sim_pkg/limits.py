@@ -25,8 +25,9 @@ from vsr_sim_pkg.errors import VsrInputError
 
 #: Simulated time of one episode, s: one control step to about 11.6 days.
 DURATION_S = (1.0 / 60.0, 1e6)
-#: Physics substeps per control step.
-SUBSTEPS = (1, 64)
+#: Physics substeps per control step. One diverges: at h = 1/60 s the explicit voxel springs
+#: are unstable (the biped and the worm reach NaN within 2 s), so it is refused up front.
+SUBSTEPS = (2, 64)
 #: ROS 2 domain ids (the range Fast DDS maps to ports on Linux).
 DOMAIN_ID = (0, 232)
 #: Hidden layers per network (the paper uses 0-2); beyond this a network is a typo.

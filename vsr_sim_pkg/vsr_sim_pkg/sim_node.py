@@ -146,7 +146,7 @@ PARAMETERS = (
     NodeParam(
         "substeps",
         0,
-        "physics substeps per control step (0: the default, 2)",
+        "physics substeps per control step (0: the default, 2; 1 diverges and is refused)",
         0,
         64,
         read_only=True,

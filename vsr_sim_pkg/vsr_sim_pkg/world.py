@@ -115,7 +115,10 @@ class SimOptions:
     def __post_init__(self) -> None:
         lo, hi = SUBSTEPS
         if not (isinstance(self.substeps, int) and lo <= self.substeps <= hi):
-            raise VsrInputError(f"bad substeps {self.substeps!r}: allowed is an integer {lo}..{hi}")
+            raise VsrInputError(
+                f"bad substeps {self.substeps!r}: allowed is an integer {lo}..{hi} (1 diverges: "
+                "the explicit springs are unstable at h = 1/60 s)"
+            )
         if self.vision_angles not in VISION_ANGLES:
             raise VsrInputError(
                 f"unknown vision angles {self.vision_angles!r}: allowed are "
