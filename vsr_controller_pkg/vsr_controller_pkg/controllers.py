@@ -341,10 +341,9 @@ class NeuralController:
             )
         for net in self._nets:
             net.prune()
-        first = self.pruned_at_s is None
-        if first and self._reprune and self.t_prune_s is None and t_s is not None:
-            self.t_prune_s = float(t_s)  # pruned on request: re-pruning goes on from the next step
-        if first:
+        if self.pruned_at_s is None:  # the first pruning of this life
+            if self._reprune and self.t_prune_s is None and t_s is not None:
+                self.t_prune_s = float(t_s)  # pruned on request: re-pruning goes on from here
             self.pruned_at_s = float(t_s) if t_s is not None else float("nan")
             if self.on_prune is not None:
                 self.on_prune(self.pruned_at_s)
@@ -413,9 +412,10 @@ class NeuralController:
         controller inside and writes the centres after every step into ``centres[k]``. Pruning
         happens here in Python, at the same step as in the step-by-step path, between two calls.
         Returns False, having done nothing, where the compiled loop does not apply (sensor
-        noise drawn in Python, the in-place signal update). Under re-pruning the loop returns
-        before every step after t_p: the statistics take the last step's signals, the networks
-        re-prune (usually choosing nothing new), and the loop goes on.
+        noise drawn in Python, the in-place signal update). Under re-pruning the loop re-prunes
+        before every step after the first pruning by itself (:func:`.kernels.reprune_step`);
+        where it cannot (mixed criteria or scopes, compensation), it returns at each such step
+        and the networks re-prune here.
         """
         plan = self._kernel_plan()
         if plan is None or not world.noiseless or world.n_robots != self.batch_size:

@@ -54,7 +54,6 @@ from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
 from vsr_sim_pkg.ros_runtime import WAIT_ENV, ros_wait_s
-from vsr_sim_pkg.world import SimOptions
 
 #: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
@@ -300,8 +299,7 @@ def run_ros_episode(
         if is_npz(spec.record):
             raise VsrInputError("--backend ros records bags only (a directory, not .npz)")
         check_record_path(spec.record)
-    if spec.substeps is not None:
-        SimOptions(substeps=spec.substeps)  # the simulator's own check, before any node starts
+    spec.sim_options()  # the simulator's own checks (substeps), before any node starts
     if log_dir is not None and Path(log_dir).exists() and not Path(log_dir).is_dir():
         raise VsrInputError(f"--log-dir {str(log_dir)!r} is a file, not a directory")
     distributed = spec.controller in DISTRIBUTED
