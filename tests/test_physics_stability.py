@@ -16,7 +16,7 @@ import pytest
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import REASSESSMENT_TERRAINS, build_terrain
-from vsr_sim_pkg.world import BatchWorld
+from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 PER_TERRAIN = 30  # random sequences per terrain (17 x 30 = 510), plus constant +1 and -1
 DURATION_S = 60.0
@@ -40,13 +40,14 @@ def _actuation_program(n_robots: int, n_voxels: int, rng: np.random.Generator):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("springs", ["explicit", "soft"])
 @pytest.mark.parametrize("shape", ["biped-4x3"])
-def test_random_actuation_is_stable_on_all_terrains(shape: str) -> None:
+def test_random_actuation_is_stable_on_all_terrains(shape: str, springs: str) -> None:
     morphology = parse_morphology(shape)
     sensors = parse_sensor_config("spined-touch-sighted", morphology)
     terrains = [build_terrain(name) for name in REASSESSMENT_TERRAINS]
     robot_terrains = [t for t in terrains for _ in range(PER_TERRAIN + 2)]
-    world = BatchWorld(morphology, sensors, robot_terrains)
+    world = BatchWorld(morphology, sensors, robot_terrains, SimOptions(springs=springs))
     n, nv = world.n_robots, morphology.n_voxels
     program = _actuation_program(n, nv, np.random.default_rng(0))
     constant = np.zeros(n, dtype=bool)
@@ -82,8 +83,9 @@ def test_random_actuation_is_stable_on_all_terrains(shape: str) -> None:
     assert sink.max() < 0.45, f"a corner mass sank {sink.max():.3f} m into the terrain"
 
 
+@pytest.mark.parametrize("springs", ["explicit", "soft"])
 @pytest.mark.parametrize("shape", ["biped-4x3", "worm-5x2"])
-def test_a_resting_robot_comes_to_rest(shape: str) -> None:
+def test_a_resting_robot_comes_to_rest(shape: str, springs: str) -> None:
     """No phantom velocity: a passive robot on flat ground settles to zero velocity.
 
     A foot corner carries a quarter of the robot, so within one substep the explicit spring
@@ -95,7 +97,7 @@ def test_a_resting_robot_comes_to_rest(shape: str) -> None:
 
     m = parse_morphology(shape)
     layout = parse_sensor_config("uniform", m)
-    world = BatchWorld(m, layout, [build_terrain("flat")])
+    world = BatchWorld(m, layout, [build_terrain("flat")], SimOptions(springs=springs))
     world.reset()
     rest = np.zeros((1, m.n_voxels))
     while world.t < 60.0:

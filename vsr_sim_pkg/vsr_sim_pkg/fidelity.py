@@ -23,7 +23,7 @@ is: genome files, run configurations, bag metadata and the nodes' ``fidelity`` p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from vsr_sim_pkg.errors import VsrInputError
@@ -46,13 +46,17 @@ class Fidelity:
     reprune_every_step: bool
     compensate_variance: bool
 
-    def sim_options(self, substeps: int | None = None, **numerical: Any) -> SimOptions:
-        """The simulator's options under this profile (``substeps`` None: the default step)."""
+    def sim_options(
+        self, substeps: int | None = None, springs: str | None = None, **numerical: Any
+    ) -> SimOptions:
+        """The simulator's options under this profile (``substeps`` None: the springs' default
+        step; ``springs`` None: explicit)."""
         from vsr_sim_pkg.world import SimOptions
 
-        options = SimOptions(vision_angles=self.vision_angles, touch_window_s=self.touch_window_s,
-                             **numerical)  # fmt: skip
-        return options if substeps is None else replace(options, substeps=substeps)
+        if springs is not None:
+            numerical["springs"] = springs
+        return SimOptions(vision_angles=self.vision_angles, touch_window_s=self.touch_window_s,
+                          substeps=substeps, **numerical)  # fmt: skip
 
     def network_options(self) -> dict[str, Any]:
         """The keyword switches of the controllers' networks

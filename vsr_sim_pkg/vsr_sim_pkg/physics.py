@@ -46,7 +46,11 @@ P_RADIUS, P_MARGIN, P_BAUMGARTE, P_MAX_PUSH, P_ROPE_MIN, P_K, P_C, P_VISION_RANG
     14,
 )
 P_SIDE, P_MASS_HALF = 15, 16
-N_PHYS = 17
+# the spring model (SPRINGS_*) and the Gauss-Seidel passes per substep
+P_SPRINGS, P_ITERATIONS = 17, 18
+N_PHYS = 19
+#: Explicit spring-damper forces, or dyn4j's soft distance joints solved among the impulses.
+SPRINGS_EXPLICIT, SPRINGS_SOFT = 0.0, 1.0
 # Body state fields: state[S_*, body, robot] (one array keeps the kernels' signatures short).
 S_PX, S_PY, S_VX, S_VY, S_OMEGA, S_COS, S_SIN = 0, 1, 2, 3, 4, 5, 6
 N_STATE = 7
@@ -60,8 +64,10 @@ STEP_MARGIN_M = 0.3
 # the fully contracted rest length (1.44 m), so an actuated voxel does not make all its ropes
 # candidates.
 ROPE_SLACK_M = 0.15
-# Gauss-Seidel passes over ropes and contacts per substep.
+# Gauss-Seidel passes over ropes and contacts per substep with explicit springs; with soft
+# springs, dyn4j's default of 10 velocity iterations (Settings.velocityConstraintSolverIterations).
 N_ITERATIONS = 2
+N_ITERATIONS_SOFT = 10
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -200,12 +206,100 @@ def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
         tq[ib, b] -= buf_tb[b]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _soft_joints_begin(
+    px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a, spring_body_b,
+    spring_off_b, spring_k, spring_c, rest, h, impulse,
+    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+):  # fmt: skip
+    """Each soft joint's geometry for the substep, and its warm start.
+
+    As dyn4j's ``DistanceJoint.initializeConstraints`` with a frequency: the direction n from
+    anchor a to anchor b, the constraint-force mixing γ = 1/(h(c + hk)), the bias
+    (length − rest)·h·k·γ and the soft effective mass 1/(J M⁻¹ Jᵀ + γ); then the accumulated
+    impulse of the last substep is applied again. k and c are the springs' own (as the explicit
+    forces use), so the statics are the same in both models.
+    """
+    n_batch = px.shape[1]
+    for sp in range(spring_k.shape[0]):
+        ia = spring_body_a[sp]
+        ib = spring_body_b[sp]
+        oax = spring_off_a[sp, 0]
+        oay = spring_off_a[sp, 1]
+        obx = spring_off_b[sp, 0]
+        oby = spring_off_b[sp, 1]
+        k = spring_k[sp]
+        gamma = 1.0 / (h * (spring_c[sp] + h * k))
+        for b in range(n_batch):
+            rax = rc[ia, b] * oax - rs[ia, b] * oay
+            ray = rs[ia, b] * oax + rc[ia, b] * oay
+            rbx = rc[ib, b] * obx - rs[ib, b] * oby
+            rby = rs[ib, b] * obx + rc[ib, b] * oby
+            dx = px[ib, b] + rbx - px[ia, b] - rax
+            dy = py[ib, b] + rby - py[ia, b] - ray
+            length = math.sqrt(dx * dx + dy * dy)
+            nx = dx / length
+            ny = dy / length
+            can = rax * ny - ray * nx
+            cbn = rbx * ny - rby * nx
+            inv_k = inv_mass[ia] + inv_inertia[ia] * can * can
+            inv_k += inv_mass[ib] + inv_inertia[ib] * cbn * cbn
+            j_nx[sp, b] = nx
+            j_ny[sp, b] = ny
+            j_rax[sp, b] = rax
+            j_ray[sp, b] = ray
+            j_rbx[sp, b] = rbx
+            j_rby[sp, b] = rby
+            j_can[sp, b] = can
+            j_cbn[sp, b] = cbn
+            j_gamma[sp, b] = gamma
+            j_bias[sp, b] = (length - rest[sp, b]) * h * k * gamma
+            j_mass[sp, b] = 1.0 / (inv_k + gamma)
+            j = impulse[sp, b]
+            vx[ia, b] -= nx * j * inv_mass[ia]
+            vy[ia, b] -= ny * j * inv_mass[ia]
+            om[ia, b] -= can * j * inv_inertia[ia]
+            vx[ib, b] += nx * j * inv_mass[ib]
+            vy[ib, b] += ny * j * inv_mass[ib]
+            om[ib, b] += cbn * j * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _soft_joints_pass(
+    vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+):  # fmt: skip
+    """One Gauss-Seidel pass over the soft joints (dyn4j's ``solveVelocityConstraints``):
+    λ = −m_soft·(J v + bias + γ·Σλ), accumulated into ``impulse``."""
+    n_batch = vx.shape[1]
+    for sp in range(spring_body_a.shape[0]):
+        ia = spring_body_a[sp]
+        ib = spring_body_b[sp]
+        for b in range(n_batch):
+            nx = j_nx[sp, b]
+            ny = j_ny[sp, b]
+            dvx = vx[ib, b] - om[ib, b] * j_rby[sp, b] - vx[ia, b] + om[ia, b] * j_ray[sp, b]
+            dvy = vy[ib, b] + om[ib, b] * j_rbx[sp, b] - vy[ia, b] - om[ia, b] * j_rax[sp, b]
+            j = -j_mass[sp, b] * (
+                dvx * nx + dvy * ny + j_bias[sp, b] + j_gamma[sp, b] * impulse[sp, b]
+            )
+            impulse[sp, b] += j
+            can = j_can[sp, b]
+            cbn = j_cbn[sp, b]
+            vx[ia, b] -= nx * j * inv_mass[ia]
+            vy[ia, b] -= ny * j * inv_mass[ia]
+            om[ia, b] -= can * j * inv_inertia[ia]
+            vx[ib, b] += nx * j * inv_mass[ib]
+            vy[ib, b] += ny * j * inv_mass[ib]
+            om[ib, b] += cbn * j * inv_inertia[ib]
+
+
 @njit(cache=True, error_model="numpy")
 def advance(
     state, seg, touched, actuation,
     member_body, member_offset, inv_mass, inv_inertia,
     spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
-    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub,
+    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse,
 ):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
@@ -213,6 +307,14 @@ def advance(
     [-1, 1] (+1 contracts); ``touched[member, robot]`` becomes 1 for members that received a
     contact impulse during the step. Returns -1, or the flat index of the first non-finite
     actuation value (then nothing was changed).
+
+    ``phys[P_SPRINGS]`` chooses the springs: explicit forces (the default), or dyn4j's soft
+    distance joints (2D-VSR-Sim's ``DistanceJoint`` with a frequency): velocity constraints with
+    constraint-force mixing, solved with the ropes and contacts in ``phys[P_ITERATIONS]``
+    Gauss-Seidel passes and warm-started from ``impulse[spring, robot]`` (each spring's
+    accumulated impulse of the last substep, kept by the world). Solved to convergence that is
+    implicit Euler for the spring-damper, whose numerical damping at h = 1/60 s 2D-VSR-Sim's
+    gaits have.
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_bodies, n_batch = px.shape
@@ -231,8 +333,22 @@ def advance(
     beta = phys[P_BAUMGARTE]
     max_push = phys[P_MAX_PUSH]
     rope_min = phys[P_ROPE_MIN]
+    soft = phys[P_SPRINGS] == SPRINGS_SOFT
+    n_iter = int(phys[P_ITERATIONS])
 
     rest = np.empty((n_spr, n_batch))
+    n_soft = n_spr if soft else 0  # the soft joints' per-substep geometry
+    j_nx = np.empty((n_soft, n_batch))
+    j_ny = np.empty((n_soft, n_batch))
+    j_rax = np.empty((n_soft, n_batch))
+    j_ray = np.empty((n_soft, n_batch))
+    j_rbx = np.empty((n_soft, n_batch))
+    j_rby = np.empty((n_soft, n_batch))
+    j_can = np.empty((n_soft, n_batch))
+    j_cbn = np.empty((n_soft, n_batch))
+    j_gamma = np.empty((n_soft, n_batch))
+    j_bias = np.empty((n_soft, n_batch))
+    j_mass = np.empty((n_soft, n_batch))
     buf_fx = np.empty(n_batch)
     buf_fy = np.empty(n_batch)
     buf_ta = np.empty(n_batch)
@@ -359,8 +475,8 @@ def advance(
         fy[:, :] = 0.0
         tq[:, :] = 0.0
         # side springs two at a time: a pair shares its bodies and rest length, so the body
-        # state is loaded and the forces accumulated once for both
-        for q in range(n_paired // 2):
+        # state is loaded and the forces accumulated once for both (soft springs: none here)
+        for q in range(0 if soft else n_paired // 2):
             s = 2 * q
             ia = spring_body_a[s]
             ib = spring_body_b[s]
@@ -397,7 +513,7 @@ def advance(
                 buf_ta[b] = t1a + t2a
                 buf_tb[b] = t1b + t2b
             _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
-        for s in range(n_paired, n_spr):
+        for s in range(n_spr if soft else n_paired, n_spr):
             ia = spring_body_a[s]
             ib = spring_body_b[s]
             oax = spring_off_a[s, 0]
@@ -489,9 +605,20 @@ def advance(
                 r_k[n_r] = 1.0 / kk
                 r_target[n_r] = min(beta * (rope_min - length) / h, max_push)
                 n_r += 1
+        if soft:
+            _soft_joints_begin(
+                px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a,
+                spring_body_b, spring_off_b, spring_k, spring_c, rest, h, impulse,
+                j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+            )  # fmt: skip
         # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push apart;
         # normal impulse >= 0, then Coulomb friction |j_t| <= mu j_n (accumulated per contact)
-        for _it in range(N_ITERATIONS):
+        for _it in range(n_iter):
+            if soft:  # dyn4j's order: joints (springs, then ropes), then contacts
+                _soft_joints_pass(
+                    vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+                    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+                )  # fmt: skip
             # ropes first, so that the terrain (next) has the last word in each pass
             for q in range(n_r):
                 ma = r_a[q]

@@ -95,6 +95,13 @@ _SLOTS = {
 }
 
 
+#: The spring models: name -> (default substeps, Gauss-Seidel passes per substep).
+SPRINGS = {
+    "explicit": (2, physics.N_ITERATIONS),
+    "soft": (1, physics.N_ITERATIONS_SOFT),
+}
+
+
 @dataclass(frozen=True)
 class SimOptions:
     """Numerical settings and the named switches where 2D-VSR-Sim differs from the paper.
@@ -102,7 +109,11 @@ class SimOptions:
     Defaults follow the paper; each switch names the 2D-VSR-Sim behaviour it turns on.
     """
 
-    substeps: int = 2
+    #: physics substeps per 1/60 s control step; None: the springs' own (2 explicit, 1 soft)
+    substeps: int | None = None  # type: ignore[assignment]  (an int after __post_init__)
+    #: "explicit" spring-damper forces, or "soft": dyn4j's soft distance joints among the
+    #: impulses, as 2D-VSR-Sim solves its voxels (docs/simulator.md §2)
+    springs: str = "explicit"
     vision_angles: str = "paper"  # or "2d-vsr-sim" (±36°, ±18°, 0°)
     touch_window_s: float = 0.0  # 2D-VSR-Sim averages touch over 0.25 s; the paper reads 0/1
     velocity_window_s: float = 0.5
@@ -113,12 +124,22 @@ class SimOptions:
     placement_gap_m: float = 1.0  # smallest gap between a voxel's bottom and the terrain
 
     def __post_init__(self) -> None:
+        if self.springs not in SPRINGS:
+            raise VsrInputError(
+                f"unknown springs {self.springs!r}: allowed are {', '.join(SPRINGS)} (explicit: "
+                "spring forces over substeps; soft: dyn4j's soft joints, as 2D-VSR-Sim)"
+            )
+        if self.substeps is None:
+            object.__setattr__(self, "substeps", SPRINGS[self.springs][0])
         lo, hi = SUBSTEPS
+        if self.springs == "soft":
+            lo = 1  # soft joints are implicit: stable at h = 1/60 s (2D-VSR-Sim's step)
         if not (isinstance(self.substeps, int) and lo <= self.substeps <= hi):
             raise VsrInputError(
-                f"bad substeps {self.substeps!r}: allowed is an integer {lo}..{hi} (1 diverges: "
-                "the explicit springs are unstable at h = 1/60 s)"
-            )
+                f"bad substeps {self.substeps!r}: allowed is an integer {lo}..{hi}"
+                + (" (1 diverges: the explicit springs are unstable at h = 1/60 s; soft springs "
+                   "allow 1)" if lo > 1 else "")
+            )  # fmt: skip
         if self.vision_angles not in VISION_ANGLES:
             raise VsrInputError(
                 f"unknown vision angles {self.vision_angles!r}: allowed are "
@@ -182,12 +203,16 @@ class BatchWorld:
         self._build_terrain_arrays()
         self._phys = self._pack_params()
         m = self.model
-        #: physics.advance's arguments after the actuation: tables, terrain, parameters, substeps
+        #: each soft joint's accumulated impulse, the next substep's warm start (zeroed on reset)
+        self._impulse = np.zeros((m.spring_k.shape[0], self.n_robots))
+        #: physics.advance's arguments after the actuation: tables, terrain, parameters,
+        #: substeps, the soft joints' impulses
         self._model = (
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
             m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys, self.options.substeps,
+            self._impulse,
         )  # fmt: skip
         self._obs_index = self._observation_index()
         self._voxel_sensors = np.array(
@@ -233,6 +258,10 @@ class BatchWorld:
         phys[physics.P_VISION_RANGE] = self.options.vision_range_m
         phys[physics.P_SIDE] = p.side_m
         phys[physics.P_MASS_HALF] = p.mass_side_m / 2.0
+        phys[physics.P_SPRINGS] = (
+            physics.SPRINGS_SOFT if self.options.springs == "soft" else physics.SPRINGS_EXPLICIT
+        )
+        phys[physics.P_ITERATIONS] = SPRINGS[self.options.springs][1]
         return phys
 
     def _observation_index(self) -> np.ndarray:
@@ -270,6 +299,7 @@ class BatchWorld:
             idx = np.searchsorted(self._tx[lo : hi + 1], member_x[:, b], side="right") - 1
             self.seg[:, b] = lo + np.clip(idx, 0, hi - lo - 1)
         self.touched = np.zeros((nm, B))
+        self._impulse[:] = 0.0
         self._vel_hist = np.zeros((nv, _window_steps(self.options.velocity_window_s), 2, B))
         n_touch = _window_steps(self.options.touch_window_s) if self.options.touch_window_s else 1
         self._touch_hist = np.zeros((nv, n_touch, B))

@@ -13,6 +13,10 @@ from vsr_evolution_pkg.cli.common import (
     times_list,
 )
 
+#: The spring models of :data:`vsr_sim_pkg.world.SPRINGS` (named here: the CLI starts without
+#: loading the simulator).
+SPRINGS_NAMES = ("explicit", "soft")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -33,7 +37,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(controller="sinusoid:1.0:0.5")
     parser.add_argument(
         "--substeps", type=int, default=None, metavar="N",
-        help="physics substeps per 1/60 s control step (default: the simulator's, 2)",
+        help="physics substeps per 1/60 s control step (default: the springs', 2 explicit, "
+        "1 soft)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--springs", choices=SPRINGS_NAMES, default=None,
+        help="the voxels' springs: explicit (spring forces over substeps; the default) or soft "
+        "(dyn4j's soft distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim; "
+        "its gaits, about 2.6x the physics' cost: docs/simulator.md §2)",
     )  # fmt: skip
     ensemble = parser.add_argument_group("ensemble")
     ensemble.add_argument(

@@ -114,6 +114,8 @@ def run_ensemble(
         "terrain": terrain.name,
         "controller": spec.controller,
         "duration": spec.duration_s,
+        "springs": options.springs,
+        "substeps": options.substeps,
         "vx_window": [t0, t_end],
         "vx": describe(result.velocity_x(t0)),
     }

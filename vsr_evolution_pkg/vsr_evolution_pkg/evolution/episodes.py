@@ -68,6 +68,7 @@ class EpisodeSpec:
     t_start_s: float = 20.0
     seed: int = 0
     substeps: int | None = None
+    springs: str | None = None
     record: str | None = None
     layers: int = 1
     nc: int = 2
@@ -86,8 +87,8 @@ class EpisodeSpec:
         return fidelity(self.fidelity)
 
     def sim_options(self) -> SimOptions:
-        """The simulator's options of this episode (its profile and substeps)."""
-        return self.profile.sim_options(self.substeps)
+        """The simulator's options of this episode (its profile, substeps and springs)."""
+        return self.profile.sim_options(self.substeps, self.springs)
 
     @property
     def neural(self) -> bool:
@@ -117,8 +118,8 @@ def _no_prune(text: str | None) -> bool:
 
 
 def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> EpisodeSpec:
-    """The episode of ``settings`` (names of :data:`EPISODE_DEFAULTS`, plus ``substeps``; a
-    missing one takes its default; validated later, on build).
+    """The episode of ``settings`` (names of :data:`EPISODE_DEFAULTS`, plus ``substeps`` and
+    ``springs``; a missing one takes its default; validated later, on build).
 
     ``given`` names the settings the user chose. Defaults that depend on other choices apply only
     to the others: a genome file supplies its architecture, morphology, sensors, layers, nc and
@@ -187,6 +188,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         t_start_s=setting("t_start"),
         seed=setting("seed"),
         substeps=settings.get("substeps"),
+        springs=settings.get("springs"),
         record=setting("record"),
         layers=values["layers"],
         nc=values["nc"],
@@ -236,6 +238,7 @@ def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
         "t_start": spec.t_start_s,
         "seed": spec.seed,
         "substeps": spec.substeps,
+        "springs": spec.springs,
         "fidelity": spec.fidelity,
     }
     if spec.neural:
@@ -400,6 +403,7 @@ def _summarize(
         "controller": spec.controller,
         "duration": spec.duration_s,
         "fidelity": spec.fidelity,
+        "springs": spec.sim_options().springs,
         "vx": float(result.velocity_x(t0)[0]),
         "vx_window": [t0, t_end],
         "centre": result.centre[-1, 0].tolist(),
