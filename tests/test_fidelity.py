@@ -35,7 +35,10 @@ def test_each_profile_sets_every_switch() -> None:
     assert FIDELITIES == ("described", "2d-vsr-sim") and fidelity() is described
     assert described.sim_options() == SimOptions()  # the text is the library's default
     assert code.sim_options(4) == SimOptions(substeps=4, vision_angles="2d-vsr-sim",
-                                             touch_window_s=0.25)  # fmt: skip
+                                             touch_window_s=0.25, springs="soft")  # fmt: skip
+    assert code.sim_options().substeps == 1  # dyn4j's step, as 2D-VSR-Sim
+    assert code.sim_options(springs="explicit") == SimOptions(
+        vision_angles="2d-vsr-sim", touch_window_s=0.25)  # one switch overridden  # fmt: skip
     assert described.network_options() == {"tanh_inputs": False, "rounding": "floor",
                                             "reprune_every_step": False,
                                             "compensate_variance": True}  # fmt: skip
@@ -148,6 +151,12 @@ def test_run_configs_and_bags_record_the_profile() -> None:
     again = EvolutionConfig.from_settings(runs["2d-vsr-sim"].to_dict() | {"out": None})
     assert again.episode.fidelity == "2d-vsr-sim"
     assert again.result_hash() == runs["2d-vsr-sim"].result_hash()
+    # 2d-vsr-sim runs on soft springs: a checkpoint of its explicit-springs days never matches
+    explicit = EvolutionConfig(EpisodeSpec(controller="centralized", fidelity="2d-vsr-sim",
+                                           springs="explicit"), es, 1)  # fmt: skip
+    assert explicit.result_dict() == runs["2d-vsr-sim"].result_dict()
+    assert explicit.result_hash() != runs["2d-vsr-sim"].result_hash()
+    assert bag_run_metadata(EpisodeSpec(fidelity="2d-vsr-sim"), None)["springs"] == "soft"
     with pytest.raises(VsrInputError, match=r"bad fidelity 'java'.*described, 2d-vsr-sim"):
         EvolutionConfig.from_settings({"controller": "centralized", "fidelity": "java"})
     assert bag_run_metadata(EpisodeSpec(fidelity="2d-vsr-sim"), None)["fidelity"] == "2d-vsr-sim"

@@ -39,7 +39,7 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
         (["weight:0.5"], []),
         (["signal-variance:0.3:neuron"], []),
         (["signal-variance:0.3:neuron"], ["--same-process"]),
-        (["signal-mean:0.5", "--fidelity", "2d-vsr-sim"], []),  # 810 pruned at t_p, 879 at t_f
+        (["signal-mean:0.5", "--fidelity", "2d-vsr-sim"], []),  # soft springs, re-pruned after t_p
     ],
 )
 def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
@@ -75,6 +75,7 @@ def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
     ):
         assert b[key] == a[key], key  # identical floats: the same code on the same inputs
     assert b["backend"] == "ros" and b["wall_s"] > 0 and b["fidelity"] == a["fidelity"]
+    assert b["springs"] == a["springs"] == ("soft" if a["fidelity"] == "2d-vsr-sim" else "explicit")
     if a["fidelity"] == "2d-vsr-sim":  # re-pruning went on after t_p: more than rho pruned
         assert a["active_connections"] < a["total_connections"] // 2
 

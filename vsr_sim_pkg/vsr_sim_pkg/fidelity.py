@@ -1,7 +1,9 @@
 """Fidelity profiles: the paper's text or the paper's code (2D-VSR-Sim v1.9.x), in one name.
 
 The paper describes its method in words; its figures were made with 2D-VSR-Sim, whose code
-differs from the words in six places (docs/simulator.md §8). Each difference is a switch of the
+differs from the words in six places (docs/simulator.md §8), and it solves the voxels' springs
+as dyn4j's soft joints at 1/60 s, whose numerical damping shapes its gaits (docs/simulator.md
+§2; the text names no solver). Each difference is a switch of the
 simulator (:class:`~vsr_sim_pkg.world.SimOptions`) or of the pruned networks
 (:class:`vsr_controller_pkg.pruning.PrunableMLP`); a profile sets all of them at once, so that a
 run is "as described" or "as 2D-VSR-Sim ran it" and never a mix nobody meant:
@@ -15,6 +17,7 @@ MLP inputs                    as read                   through tanh first
 pruned per partition          ⌊|h|·ρ⌋                   round(|h|·ρ)
 re-pruning after t_p          none (once, at t_p)       before every step, cumulatively
 signal-variance compensation  mean signal into bias     none (2D-VSR-Sim's adds 0)
+voxel springs                 explicit, 2 substeps      dyn4j's soft joints, h = 1/60 s
 ============================  ========================  ===================================
 
 Both zero a pruned bias (2D-VSR-Sim's ``k != 0`` guard). The profile is recorded wherever a run
@@ -45,16 +48,16 @@ class Fidelity:
     rounding: str
     reprune_every_step: bool
     compensate_variance: bool
+    springs: str
 
     def sim_options(
         self, substeps: int | None = None, springs: str | None = None, **numerical: Any
     ) -> SimOptions:
         """The simulator's options under this profile (``substeps`` None: the springs' default
-        step; ``springs`` None: explicit)."""
+        step; ``springs`` None: the profile's)."""
         from vsr_sim_pkg.world import SimOptions
 
-        if springs is not None:
-            numerical["springs"] = springs
+        numerical["springs"] = self.springs if springs is None else springs
         return SimOptions(vision_angles=self.vision_angles, touch_window_s=self.touch_window_s,
                           substeps=substeps, **numerical)  # fmt: skip
 
@@ -70,8 +73,8 @@ class Fidelity:
 
 
 PROFILES: dict[str, Fidelity] = {
-    "described": Fidelity("described", "paper", 0.0, False, "floor", False, True),
-    "2d-vsr-sim": Fidelity("2d-vsr-sim", "2d-vsr-sim", 0.25, True, "round", True, False),
+    "described": Fidelity("described", "paper", 0.0, False, "floor", False, True, "explicit"),
+    "2d-vsr-sim": Fidelity("2d-vsr-sim", "2d-vsr-sim", 0.25, True, "round", True, False, "soft"),
 }
 #: The profile names, in the order ``--help`` lists them.
 FIDELITIES = tuple(PROFILES)

@@ -42,9 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )  # fmt: skip
     parser.add_argument(
         "--springs", choices=SPRINGS_NAMES, default=None,
-        help="the voxels' springs: explicit (spring forces over substeps; the default) or soft "
-        "(dyn4j's soft distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim; "
-        "its gaits, about 2.6x the physics' cost: docs/simulator.md §2)",
+        help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
+        "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
+        "about 2.3x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
+        "(described: explicit, 2d-vsr-sim: soft)",
     )  # fmt: skip
     ensemble = parser.add_argument_group("ensemble")
     ensemble.add_argument(

@@ -238,7 +238,7 @@ def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
         "t_start": spec.t_start_s,
         "seed": spec.seed,
         "substeps": spec.substeps,
-        "springs": spec.springs,
+        "springs": spec.sim_options().springs,
         "fidelity": spec.fidelity,
     }
     if spec.neural:

@@ -177,7 +177,11 @@ class EvolutionConfig:
 
     def result_hash(self) -> str:
         """SHA-256 of :meth:`result_dict` (canonical JSON): what a checkpoint must match."""
-        text = json.dumps(self.result_dict(), sort_keys=True, allow_nan=False)
+        result = self.result_dict()
+        springs = self.episode.sim_options().springs
+        if springs != "explicit":  # the profile's springs (a checkpoint made on the explicit
+            result["springs"] = springs  # springs under 2d-vsr-sim never resumes on soft ones)
+        text = json.dumps(result, sort_keys=True, allow_nan=False)
         return hashlib.sha256(text.encode()).hexdigest()
 
 
