@@ -48,34 +48,46 @@ def test_each_model_has_its_step_and_bad_values_are_refused() -> None:
     assert tuple(SPRINGS) == SPRINGS_NAMES  # the CLI names them without loading the simulator
 
 
-def _ensemble(shape: str, controller: str, terrain: str, duration: float, at: list) -> dict:
+N_RUNS = 30
+
+
+def _ensemble(shape: str, controller: str, terrain: str, duration: float, at: list,
+              springs: str = "soft") -> dict:  # fmt: skip
     spec = EpisodeSpec(morphology=shape, terrain=terrain, duration_s=duration,
-                       controller=controller, t_start_s=5.0, springs="soft")  # fmt: skip
-    return run_ensemble(spec, 30, perturb_m=1e-7, at_s=at, threads=1)
+                       controller=controller, t_start_s=5.0, springs=springs)  # fmt: skip
+    return run_ensemble(spec, N_RUNS, perturb_m=1e-7, at_s=at, threads=1)
 
 
-def _within_one_sd(value: float, reference: tuple[float, float]) -> bool:
-    return abs(value - reference[0]) <= reference[1]
+def _matches(stat: dict, reference: tuple[float, float]) -> bool:
+    """The ensemble mean within one 2D-VSR-Sim sd of its mean, give or take the sampling error
+    of the two means of 30 (two standard errors): a chaotic gait's mean moves by about one
+    standard error with any change in the last bits of the arithmetic."""
+    mean, sd = reference
+    error = 2.0 * math.sqrt((sd**2 + stat["sd"] ** 2) / N_RUNS)
+    return abs(stat["mean"] - mean) <= sd + error
 
 
 @pytest.mark.slow
-def test_the_worms_travelling_waves_go_as_in_2d_vsr_sim() -> None:
-    """The ensemble means within one 2D-VSR-Sim sd (the explicit springs are 1.6 and 2.7 sd
-    off: 1.41 and 0.71 m/s)."""
-    fast = _ensemble("worm-5x2", f"sinusoid:2:{math.pi / 2}", "flat", 20.0, [10.0])
-    assert fast["springs"] == "soft" and fast["substeps"] == 1
-    assert _within_one_sd(fast["vx"]["mean"], WORM_2HZ_VX), fast["vx"]
-    assert _within_one_sd(fast["centre_at"]["10"]["x"]["mean"], WORM_2HZ_X10), fast["centre_at"]
-    assert fast["vx"]["sd"] > WORM_2HZ_VX[1] / 3  # a spread of the same order
-    slow = _ensemble("worm-5x2", f"sinusoid:1:{math.pi / 4}", "flat", 20.0, [10.0])
-    assert _within_one_sd(slow["vx"]["mean"], WORM_1HZ_VX), slow["vx"]
+@pytest.mark.parametrize("springs", ["soft", "explicit"])
+def test_the_worms_travelling_waves_go_as_in_2d_vsr_sim_on_soft_springs(springs: str) -> None:
+    """Soft springs match both gaits (v_x 1.30 and -0.03 against 1.113 ± 0.188 and
+    0.122 ± 0.220); the explicit springs match neither (1.41 and 0.71): the test tells them
+    apart."""
+    fast = _ensemble("worm-5x2", f"sinusoid:2:{math.pi / 2}", "flat", 20.0, [10.0], springs)
+    slow = _ensemble("worm-5x2", f"sinusoid:1:{math.pi / 4}", "flat", 20.0, [10.0], springs)
+    assert fast["springs"] == springs and fast["substeps"] == (1 if springs == "soft" else 2)
+    matched = _matches(fast["vx"], WORM_2HZ_VX), _matches(slow["vx"], WORM_1HZ_VX)
+    assert matched == ((True, True) if springs == "soft" else (False, False)), (fast, slow)
+    if springs == "soft":
+        assert _matches(fast["centre_at"]["10"]["x"], WORM_2HZ_X10), fast["centre_at"]
+        assert fast["vx"]["sd"] > WORM_2HZ_VX[1] / 3  # a spread of the same order
 
 
 @pytest.mark.slow
 def test_the_passive_biped_settles_on_the_steps_as_in_2d_vsr_sim() -> None:
-    """y at 10 s within one 2D-VSR-Sim sd (0.008 m; the explicit springs settle 0.094 m lower)."""
+    """y at 10 s 4.987 against 4.993 ± 0.008 (the explicit springs settle at 4.899)."""
     out = _ensemble("biped-4x3", "constant:0", "steppy-1-10-0", 10.0, [10.0])
-    assert _within_one_sd(out["centre_at"]["10"]["y"]["mean"], STEPPY_Y10), out["centre_at"]
+    assert _matches(out["centre_at"]["10"]["y"], STEPPY_Y10), out["centre_at"]
 
 
 def _worlds(terrains: list[str]) -> tuple:

@@ -207,18 +207,33 @@ def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam):
+    """Body ``i`` takes ``sign``·λ along each robot's joint direction (and its torque).
+
+    One body per loop, so the loop over robots reads and writes one row of each array and
+    vectorizes; the two bodies of a joint are updated in two such loops.
+    """
+    for b in range(lam.shape[0]):
+        j = sign * lam[b]
+        vx[i, b] += j_nx[sp, b] * j * im
+        vy[i, b] += j_ny[sp, b] * j * im
+        om[i, b] += j_cr[sp, b] * j * ii
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_begin(
     px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a, spring_body_b,
     spring_off_b, spring_k, spring_c, rest, h, impulse,
-    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
 ):  # fmt: skip
     """Each soft joint's geometry for the substep, and its warm start.
 
     As dyn4j's ``DistanceJoint.initializeConstraints`` with a frequency: the direction n from
-    anchor a to anchor b, the constraint-force mixing γ = 1/(h(c + hk)), the bias
-    (length − rest)·h·k·γ and the soft effective mass 1/(J M⁻¹ Jᵀ + γ); then the accumulated
-    impulse of the last substep is applied again. k and c are the springs' own (as the explicit
-    forces use), so the statics are the same in both models.
+    anchor a to anchor b, the lever arms' cross products r×n, the constraint-force mixing
+    γ = 1/(h(c + hk)), the bias (length − rest)·h·k·γ and the soft effective mass
+    1/(J M⁻¹ Jᵀ + γ); then the accumulated impulse of the last substep is applied again. k and c
+    are the springs' own (as the explicit forces use), so the statics are the same in both
+    models.
     """
     n_batch = px.shape[1]
     for sp in range(spring_k.shape[0]):
@@ -230,6 +245,11 @@ def _soft_joints_begin(
         oby = spring_off_b[sp, 1]
         k = spring_k[sp]
         gamma = 1.0 / (h * (spring_c[sp] + h * k))
+        j_gamma[sp] = gamma
+        ima = inv_mass[ia]
+        iia = inv_inertia[ia]
+        imb = inv_mass[ib]
+        iib = inv_inertia[ib]
         for b in range(n_batch):
             rax = rc[ia, b] * oax - rs[ia, b] * oay
             ray = rs[ia, b] * oax + rc[ia, b] * oay
@@ -242,56 +262,41 @@ def _soft_joints_begin(
             ny = dy / length
             can = rax * ny - ray * nx
             cbn = rbx * ny - rby * nx
-            inv_k = inv_mass[ia] + inv_inertia[ia] * can * can
-            inv_k += inv_mass[ib] + inv_inertia[ib] * cbn * cbn
             j_nx[sp, b] = nx
             j_ny[sp, b] = ny
-            j_rax[sp, b] = rax
-            j_ray[sp, b] = ray
-            j_rbx[sp, b] = rbx
-            j_rby[sp, b] = rby
             j_can[sp, b] = can
             j_cbn[sp, b] = cbn
-            j_gamma[sp, b] = gamma
             j_bias[sp, b] = (length - rest[sp, b]) * h * k * gamma
-            j_mass[sp, b] = 1.0 / (inv_k + gamma)
-            j = impulse[sp, b]
-            vx[ia, b] -= nx * j * inv_mass[ia]
-            vy[ia, b] -= ny * j * inv_mass[ia]
-            om[ia, b] -= can * j * inv_inertia[ia]
-            vx[ib, b] += nx * j * inv_mass[ib]
-            vy[ib, b] += ny * j * inv_mass[ib]
-            om[ib, b] += cbn * j * inv_inertia[ib]
+            j_mass[sp, b] = 1.0 / (ima + iia * can * can + imb + iib * cbn * cbn + gamma)
+            lam[b] = impulse[sp, b]
+        _apply_joint_impulse(vx, vy, om, ia, -1.0, ima, iia, j_nx, j_ny, j_can, sp, lam)
+        _apply_joint_impulse(vx, vy, om, ib, 1.0, imb, iib, j_nx, j_ny, j_cbn, sp, lam)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_pass(
     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
-    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
 ):  # fmt: skip
     """One Gauss-Seidel pass over the soft joints (dyn4j's ``solveVelocityConstraints``):
-    λ = −m_soft·(J v + bias + γ·Σλ), accumulated into ``impulse``."""
+    λ = −m_soft·(J v + bias + γ·Σλ), accumulated into ``impulse``, with
+    J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n)."""
     n_batch = vx.shape[1]
     for sp in range(spring_body_a.shape[0]):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
+        gamma = j_gamma[sp]
         for b in range(n_batch):
-            nx = j_nx[sp, b]
-            ny = j_ny[sp, b]
-            dvx = vx[ib, b] - om[ib, b] * j_rby[sp, b] - vx[ia, b] + om[ia, b] * j_ray[sp, b]
-            dvy = vy[ib, b] + om[ib, b] * j_rbx[sp, b] - vy[ia, b] - om[ia, b] * j_rax[sp, b]
-            j = -j_mass[sp, b] * (
-                dvx * nx + dvy * ny + j_bias[sp, b] + j_gamma[sp, b] * impulse[sp, b]
-            )
-            impulse[sp, b] += j
-            can = j_can[sp, b]
-            cbn = j_cbn[sp, b]
-            vx[ia, b] -= nx * j * inv_mass[ia]
-            vy[ia, b] -= ny * j * inv_mass[ia]
-            om[ia, b] -= can * j * inv_inertia[ia]
-            vx[ib, b] += nx * j * inv_mass[ib]
-            vy[ib, b] += ny * j * inv_mass[ib]
-            om[ib, b] += cbn * j * inv_inertia[ib]
+            jv = (vx[ib, b] - vx[ia, b]) * j_nx[sp, b] + (vy[ib, b] - vy[ia, b]) * j_ny[sp, b]
+            jv += om[ib, b] * j_cbn[sp, b] - om[ia, b] * j_can[sp, b]
+            lam[b] = -j_mass[sp, b] * (jv + j_bias[sp, b] + gamma * impulse[sp, b])
+            impulse[sp, b] += lam[b]
+        _apply_joint_impulse(
+            vx, vy, om, ia, -1.0, inv_mass[ia], inv_inertia[ia], j_nx, j_ny, j_can, sp, lam
+        )
+        _apply_joint_impulse(
+            vx, vy, om, ib, 1.0, inv_mass[ib], inv_inertia[ib], j_nx, j_ny, j_cbn, sp, lam
+        )
 
 
 @njit(cache=True, error_model="numpy")
@@ -340,15 +345,12 @@ def advance(
     n_soft = n_spr if soft else 0  # the soft joints' per-substep geometry
     j_nx = np.empty((n_soft, n_batch))
     j_ny = np.empty((n_soft, n_batch))
-    j_rax = np.empty((n_soft, n_batch))
-    j_ray = np.empty((n_soft, n_batch))
-    j_rbx = np.empty((n_soft, n_batch))
-    j_rby = np.empty((n_soft, n_batch))
     j_can = np.empty((n_soft, n_batch))
     j_cbn = np.empty((n_soft, n_batch))
-    j_gamma = np.empty((n_soft, n_batch))
+    j_gamma = np.empty(n_soft)
     j_bias = np.empty((n_soft, n_batch))
     j_mass = np.empty((n_soft, n_batch))
+    lam = np.empty(n_batch)
     buf_fx = np.empty(n_batch)
     buf_fy = np.empty(n_batch)
     buf_ta = np.empty(n_batch)
@@ -609,7 +611,7 @@ def advance(
             _soft_joints_begin(
                 px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a,
                 spring_body_b, spring_off_b, spring_k, spring_c, rest, h, impulse,
-                j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+                j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
             )  # fmt: skip
         # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push apart;
         # normal impulse >= 0, then Coulomb friction |j_t| <= mu j_n (accumulated per contact)
@@ -617,7 +619,7 @@ def advance(
             if soft:  # dyn4j's order: joints (springs, then ropes), then contacts
                 _soft_joints_pass(
                     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
-                    j_nx, j_ny, j_rax, j_ray, j_rbx, j_rby, j_can, j_cbn, j_gamma, j_bias, j_mass,
+                    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
                 )  # fmt: skip
             # ropes first, so that the terrain (next) has the last word in each pass
             for q in range(n_r):
