@@ -207,6 +207,15 @@ def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _spring_row(s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c):
+    """Spring ``s``'s bodies, anchors in their frames, stiffness and damping."""
+    return (
+        spring_body_a[s], spring_body_b[s], spring_off_a[s, 0], spring_off_a[s, 1],
+        spring_off_b[s, 0], spring_off_b[s, 1], spring_k[s], spring_c[s],
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam):
     """Body ``i`` takes ``sign``·λ along each robot's joint direction (and its torque).
 
@@ -237,14 +246,10 @@ def _soft_joints_begin(
     """
     n_batch = px.shape[1]
     for sp in range(spring_k.shape[0]):
-        ia = spring_body_a[sp]
-        ib = spring_body_b[sp]
-        oax = spring_off_a[sp, 0]
-        oay = spring_off_a[sp, 1]
-        obx = spring_off_b[sp, 0]
-        oby = spring_off_b[sp, 1]
-        k = spring_k[sp]
-        gamma = 1.0 / (h * (spring_c[sp] + h * k))
+        ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+            sp, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+        )
+        gamma = 1.0 / (h * (c + h * k))
         j_gamma[sp] = gamma
         ima = inv_mass[ia]
         iia = inv_inertia[ia]
@@ -516,14 +521,9 @@ def advance(
                 buf_tb[b] = t1b + t2b
             _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
         for s in range(n_spr if soft else n_paired, n_spr):
-            ia = spring_body_a[s]
-            ib = spring_body_b[s]
-            oax = spring_off_a[s, 0]
-            oay = spring_off_a[s, 1]
-            obx = spring_off_b[s, 0]
-            oby = spring_off_b[s, 1]
-            k = spring_k[s]
-            c = spring_c[s]
+            ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+                s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+            )
             for b in range(n_batch):
                 buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _spring_force(
                     rc[ia, b], rs[ia, b], rc[ib, b], rs[ib, b], om[ia, b], om[ib, b],
