@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from vsr_controller_pkg.open_loop import parse_open_loop
-from vsr_evolution_pkg.cli.simulate import SPRINGS_NAMES
 from vsr_evolution_pkg.evolution.ensembles import run_ensemble
 from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
 from vsr_sim_pkg.episode import run_episode
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import SPRING_MODELS
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
@@ -45,7 +45,7 @@ def test_each_model_has_its_step_and_bad_values_are_refused() -> None:
         SimOptions(springs="implicit")
     with pytest.raises(VsrInputError, match=r"bad substeps 0: allowed is an integer 1\.\.64"):
         SimOptions(springs="soft", substeps=0)
-    assert tuple(SPRINGS) == SPRINGS_NAMES  # the CLI names them without loading the simulator
+    assert tuple(SPRINGS) == SPRING_MODELS  # the CLI names them without loading the simulator
 
 
 N_RUNS = 30
@@ -132,3 +132,12 @@ def test_the_cli_runs_soft_springs_and_says_so(capsys) -> None:
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["springs"] == "soft"
+
+
+def test_the_simulator_benchmark_measures_either_model() -> None:
+    from vsr_evolution_pkg.workflows.benchmarks import simulator_throughput
+
+    for springs, substeps in (("explicit", 2), ("soft", 1)):
+        result = simulator_throughput(batch=2, repeats=1, duration_s=1.0, springs=springs)
+        assert (result.springs, result.substeps) == (springs, substeps)
+        assert result.as_dict()["springs"] == springs and result.robot_steps_per_s > 0

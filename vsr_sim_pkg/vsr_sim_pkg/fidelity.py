@@ -34,7 +34,11 @@ from vsr_sim_pkg.errors import VsrInputError
 if TYPE_CHECKING:  # the simulator is imported on use: the CLI reads the profile names at start
     from vsr_sim_pkg.world import SimOptions
 
-__all__ = ["DEFAULT", "FIDELITIES", "PROFILES", "Fidelity", "fidelity"]
+__all__ = ["DEFAULT", "FIDELITIES", "PROFILES", "SPRING_MODELS", "Fidelity", "fidelity"]
+
+#: How the voxels' springs can be solved (:data:`vsr_sim_pkg.world.SPRINGS`; named here, where
+#: the CLI reads them without loading the simulator).
+SPRING_MODELS = ("explicit", "soft")
 
 
 @dataclass(frozen=True)

@@ -95,7 +95,8 @@ _SLOTS = {
 }
 
 
-#: The spring models: name -> (default substeps, Gauss-Seidel passes per substep).
+#: The spring models (:data:`~vsr_sim_pkg.fidelity.SPRING_MODELS`): name -> (default substeps,
+#: Gauss-Seidel passes per substep).
 SPRINGS = {
     "explicit": (2, physics.N_ITERATIONS),
     "soft": (1, physics.N_ITERATIONS_SOFT),

@@ -12,7 +12,7 @@ from vsr_evolution_pkg.cli.common import (
     print_json,
 )
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
-from vsr_sim_pkg.fidelity import FIDELITIES
+from vsr_sim_pkg.fidelity import FIDELITIES, SPRING_MODELS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -45,6 +45,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument(
         "--threads", type=positive_int, default=1,
         help="threads stepping slices of the batch (default: 1, one core)",
+    )  # fmt: skip
+    sim.add_argument(
+        "--springs", choices=SPRING_MODELS, default="explicit",
+        help="the voxels' springs: explicit (default; described) or soft (dyn4j's soft joints, "
+        "as the 2d-vsr-sim profile and the campaigns run them)",
     )  # fmt: skip
     sim.add_argument(
         "--baseline", default=None, metavar="DIR",
@@ -119,14 +124,15 @@ def run_sim(args: argparse.Namespace) -> int:
 
     result = simulator_throughput(batch=args.batch, controller=args.controller,
                                   terrain=args.terrain, repeats=args.repeats,
-                                  threads=args.threads)  # fmt: skip
+                                  threads=args.threads, springs=args.springs)  # fmt: skip
     if args.json:
         print_json(result.as_dict())
         return 0
     print(
         f"{result.robot_steps_per_s:,.0f} robot-steps/s ({result.batch} robots x "
         f"{result.steps} steps in {result.episode_wall_s:.2f} s on {result.threads} "
-        f"thread(s), {result.controller} controller, {result.substeps} substeps); one robot "
+        f"thread(s), {result.controller} controller, {result.springs} springs, "
+        f"{result.substeps} substeps); one robot "
         f"alone: {result.single_episode_s:.3f} s"
     )
     print(f"step-by-step loop: {result.stepped_robot_steps_per_s:,.0f} robot-steps/s; profile:")
@@ -143,6 +149,8 @@ def _run_baseline(args: argparse.Namespace) -> int:
 
     common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
               args.terrain, "--repeats", "1"]  # fmt: skip
+    if args.springs != "explicit":  # both sides on soft springs (a baseline must have them)
+        common += ["--springs", args.springs]
     ours = ["--threads", str(args.threads)] if args.threads != 1 else []
     result = compare_with_baseline(args.baseline, args.repeats, common, ours)
     if args.json:

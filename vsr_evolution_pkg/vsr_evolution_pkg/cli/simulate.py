@@ -12,10 +12,7 @@ from vsr_evolution_pkg.cli.common import (
     print_json,
     times_list,
 )
-
-#: The spring models of :data:`vsr_sim_pkg.world.SPRINGS` (named here: the CLI starts without
-#: loading the simulator).
-SPRINGS_NAMES = ("explicit", "soft")
+from vsr_sim_pkg.fidelity import SPRING_MODELS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -41,7 +38,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "1 soft)",
     )  # fmt: skip
     parser.add_argument(
-        "--springs", choices=SPRINGS_NAMES, default=None,
+        "--springs", choices=SPRING_MODELS, default=None,
         help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
         "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
         "about 2.3x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "

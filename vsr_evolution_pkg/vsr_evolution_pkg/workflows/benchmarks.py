@@ -55,6 +55,7 @@ class SimBenchmark:
     morphology: str
     terrain: str
     substeps: int
+    springs: str
     threads: int
     stepped_robot_steps_per_s: float  # the batch, one Python round trip per step
     profile_s: dict[str, float]  # the stepped batch episode's wall time by part
@@ -105,13 +106,14 @@ def simulator_throughput(
     repeats: int = 3,
     seed: int = 0,
     threads: int = 1,
+    springs: str = "explicit",
 ) -> SimBenchmark:
     """Best of ``repeats`` batch episodes, one robot alone, and the stepped profiles (each after
-    a warm-up run)."""
+    a warm-up run), on ``springs`` (explicit: the library's default; soft: 2D-VSR-Sim's)."""
     shape = parse_morphology(morphology)
     sensors = parse_sensor_config("spined-touch-sighted", shape)
     ground = build_terrain(terrain)
-    options = SimOptions()
+    options = SimOptions(springs=springs)
     params = controller_params("centralized", shape, sensors, 1) if controller == "mlp" else 0
     check_range("duration", duration_s, DURATION_S)
     check_memory(f"a batch of {batch} robots", batch * (BYTES_PER_ROBOT + params * BYTES_PER_PARAM))
@@ -146,6 +148,7 @@ def simulator_throughput(
         morphology=morphology,
         terrain=terrain,
         substeps=options.substeps,
+        springs=options.springs,
         threads=threads,
         stepped_robot_steps_per_s=batch * steps / sum(stepped.values()),
         profile_s=stepped,
