@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--springs", choices=SPRING_MODELS, default=None,
         help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
         "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
-        "about 2.3x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
+        "about 2x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
         "(described: explicit, 2d-vsr-sim: soft)",
     )  # fmt: skip
     ensemble = parser.add_argument_group("ensemble")
