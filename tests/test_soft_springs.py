@@ -132,6 +132,8 @@ def test_the_cli_runs_soft_springs_and_says_so(capsys) -> None:
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["springs"] == "soft"
+    assert main(["simulate", "--fidelity", "2d-vsr-sim", "--duration", "1", "--t-start", "0"]) == 0
+    assert capsys.readouterr().out.rstrip().endswith("(2d-vsr-sim, soft springs)")
 
 
 def test_the_simulator_benchmark_measures_either_model() -> None:

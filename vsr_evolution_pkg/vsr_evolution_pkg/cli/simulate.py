@@ -85,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
             f"v_x = {summary['vx']:.4f} m/s over [{summary['vx_window'][0]:g}, "
             f"{summary['vx_window'][1]:g}] s; final centre ({summary['centre'][0]:.4f}, "
             f"{summary['centre'][1]:.4f}); {summary['steps']} steps in {summary['wall_s']:.2f} s"
-            f" ({summary['fidelity']})"
+            f" ({summary['fidelity']}, {summary['springs']} springs)"
         )
         if "params" in summary:
             print(
