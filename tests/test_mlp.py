@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from vsr_controller_pkg import kernels
 from vsr_controller_pkg.mlp import (
     MLP,
     check_sizes,
@@ -154,6 +155,19 @@ def test_batch_of_48_paper_network_bit_identical_over_many_steps() -> None:
         y = batch.forward(x)
         for net, b in zip(singles, (0, 17, 47)):
             assert np.array_equal(net.forward(x[b : b + 1])[0], y[b])
+
+
+def test_the_kernel_refuses_scratch_smaller_than_a_layer() -> None:
+    """One robot's pass keeps a sum per neuron in ``acc``: too small a scratch is an error, not
+    a write past its end."""
+    sizes = (35, 35, 10)
+    theta = np.zeros((n_params(sizes), 1))
+    args = (theta, np.array(sizes), False, np.zeros((1, 35)), np.zeros((70, 1)), np.zeros((1, 10)))
+    with pytest.raises(ValueError, match="acc"):
+        kernels.mlp_forward(*args, np.zeros(34))
+    out = args[-1]
+    kernels.mlp_forward(*args, np.zeros(35))
+    assert np.array_equal(out, np.zeros((1, 10)))  # tanh(0): all weights and biases 0
 
 
 def test_forward_output_is_a_fresh_array() -> None:

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from vsr_sim_pkg import physics
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
@@ -16,10 +17,15 @@ def _actuation(n_robots: int, n_voxels: int, steps: int, seed: int = 1) -> np.nd
     return np.random.default_rng(seed).uniform(-1, 1, size=(steps, n_robots, n_voxels))
 
 
-def _trajectory(shape: str, sensors: str, terrains: list[str], act: np.ndarray) -> tuple:
+def _trajectory(
+    shape: str, sensors: str, terrains: list[str], act: np.ndarray, springs: str = "explicit"
+) -> tuple:
     morphology = parse_morphology(shape)
     world = BatchWorld(
-        morphology, parse_sensor_config(sensors, morphology), [build_terrain(t) for t in terrains]
+        morphology,
+        parse_sensor_config(sensors, morphology),
+        [build_terrain(t) for t in terrains],
+        SimOptions(springs=springs),
     )
     readings, centres = [world.observations()], [world.centre.copy()]
     for a in act:
@@ -28,17 +34,28 @@ def _trajectory(shape: str, sensors: str, terrains: list[str], act: np.ndarray) 
     return np.array(readings), np.array(centres), world.state.copy()
 
 
+@pytest.mark.parametrize("springs", ["explicit", "soft"])
 @pytest.mark.parametrize(
     ("shape", "sensors"), [("biped-4x3", "spined-touch-sighted"), ("worm-5x2", "uniform")]
 )
-def test_batch_is_bit_identical_to_one_robot_at_a_time(shape: str, sensors: str) -> None:
+def test_batch_is_bit_identical_to_one_robot_at_a_time(
+    shape: str, sensors: str, springs: str
+) -> None:
+    """Five robots run the kernels' robot-innermost loops (a batch of at least
+    physics.ROBOT_INNER_MIN), one robot and a batch of two their robot-by-robot loops: the same
+    floats in every case."""
+    assert len(TERRAINS) >= physics.ROBOT_INNER_MIN > 2
     n_vox = parse_morphology(shape).n_voxels
     act = _actuation(len(TERRAINS), n_vox, 400)
-    batch_readings, batch_centres, _ = _trajectory(shape, sensors, TERRAINS, act)
+    batch_readings, batch_centres, _ = _trajectory(shape, sensors, TERRAINS, act, springs)
+    pair_readings, pair_centres, _ = _trajectory(shape, sensors, TERRAINS[:2], act[:, :2], springs)
     for b, terrain in enumerate(TERRAINS):
-        readings, centres, _ = _trajectory(shape, sensors, [terrain], act[:, b : b + 1])
+        readings, centres, _ = _trajectory(shape, sensors, [terrain], act[:, b : b + 1], springs)
         assert np.array_equal(readings[:, 0], batch_readings[:, b]), terrain
         assert np.array_equal(centres[:, 0], batch_centres[:, b]), terrain
+        if b < 2:
+            assert np.array_equal(readings[:, 0], pair_readings[:, b]), terrain
+            assert np.array_equal(centres[:, 0], pair_centres[:, b]), terrain
 
 
 def test_same_inputs_give_the_same_trajectory() -> None:

@@ -19,7 +19,8 @@ R]`` the source activations of every layer (inputs, possibly tanh-squashed, then
 layer), the array the pruning statistics read; inputs ``x[R, n_in]`` and outputs ``out[R, n_out]``
 are per robot. With the robot innermost a batch's inner loop runs over robots, so it vectorizes
 (3.5× faster than row by row at R = 48) while every robot's sum keeps its own order; a single
-robot takes the row-by-row loop, the same operations in the same order.
+robot runs neuron-innermost instead (a layer's sums side by side), the same operations in the same
+order.
 """
 
 from __future__ import annotations
@@ -42,41 +43,62 @@ RUN_PRUNE_DUE = -2
 def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 
-    ``acc[R]`` is scratch. Each robot's neuron sums ``Σ_j w_j·s_j`` in source order from 0,
-    adds the bias, then tanh: the same floats for R = 1 (row loop) and any R (robot loop).
+    ``acc`` is scratch of at least max(R, the widest layer) floats. Each robot's neuron sums
+    ``Σ_j w_j·s_j`` in source order from 0, adds the bias, then tanh: the same floats for R = 1
+    and any R. R > 1 runs robot-innermost; R = 1 runs neuron-innermost (``acc[i]``: neuron i's
+    sum), so that a layer's neurons are independent chains of additions that the CPU overlaps
+    and its tanh are one loop that vectorizes (one 35-35-10 network 2.7× faster than neuron by
+    neuron, where each sum waits on the one before).
     """
     n_rows = theta.shape[1]
     n_layers = sizes.shape[0] - 1
-    for j in range(sizes[0]):
-        for r in range(n_rows):
-            v = x[r, j]
-            sources[j, r] = tanh(v) if tanh_inputs else v
+    for li in range(1, n_layers + 1):
+        if acc.shape[0] < max(n_rows, sizes[li]):
+            raise ValueError("mlp_forward: acc holds fewer floats than max(R, widest layer)")
+    if n_rows == 1:
+        for j in range(sizes[0]):
+            v = x[0, j]
+            sources[j, 0] = tanh(v) if tanh_inputs else v
+    else:
+        for j in range(sizes[0]):
+            for r in range(n_rows):
+                v = x[r, j]
+                sources[j, r] = tanh(v) if tanh_inputs else v
     p0 = 0
     s0 = 0
     for li in range(n_layers):
         m = sizes[li]
         n = sizes[li + 1]
+        stride = m + 1  # a neuron's parameters: [bias, w from source 0, ...]
         last = li == n_layers - 1
-        for i in range(n):
-            base = p0 + i * (m + 1)
-            if n_rows == 1:
-                total = 0.0
-                for j in range(m):
-                    total += theta[base + 1 + j, 0] * sources[s0 + j, 0]
-                acc[0] = total
-            else:
+        if n_rows == 1:
+            for i in range(n):
+                acc[i] = 0.0
+            for j in range(m):
+                sj = sources[s0 + j, 0]
+                for i in range(n):
+                    acc[i] += theta[p0 + i * stride + 1 + j, 0] * sj
+            for i in range(n):
+                y = tanh(acc[i] + theta[p0 + i * stride, 0])
+                if last:
+                    out[0, i] = y
+                else:
+                    sources[s0 + m + i, 0] = y
+        else:
+            for i in range(n):
+                base = p0 + i * stride
                 for r in range(n_rows):
                     acc[r] = 0.0
                 for j in range(m):
                     for r in range(n_rows):
                         acc[r] += theta[base + 1 + j, r] * sources[s0 + j, r]
-            for r in range(n_rows):
-                y = tanh(acc[r] + theta[base, r])
-                if last:
-                    out[r, i] = y
-                else:
-                    sources[s0 + m + i, r] = y
-        p0 += n * (m + 1)
+                for r in range(n_rows):
+                    y = tanh(acc[r] + theta[base, r])
+                    if last:
+                        out[r, i] = y
+                    else:
+                        sources[s0 + m + i, r] = y
+        p0 += n * stride
         s0 += m
 
 

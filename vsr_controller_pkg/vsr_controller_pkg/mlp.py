@@ -164,7 +164,8 @@ class MLP:
         #: ``[Σ_l n_{l−1}, B]`` source activations of the last forward pass (robot innermost).
         self.source_table: np.ndarray = np.zeros((int(starts[-1]), self.batch_size))
         self._out = np.zeros((self.batch_size, self.sizes[-1]))
-        self._acc = np.zeros(self.batch_size)
+        # the forward pass's scratch: a sum per robot, or per neuron for one robot
+        self._acc = np.zeros(max(self.batch_size, *self.sizes))
         self._sizes = np.array(self.sizes, dtype=np.int64)
         self._theta = np.zeros((self.n_params, self.batch_size))  # robot innermost
         self.set_theta(th)

@@ -68,6 +68,9 @@ ROPE_SLACK_M = 0.15
 # springs, dyn4j's default of 10 velocity iterations (Settings.velocityConstraintSolverIterations).
 N_ITERATIONS = 2
 N_ITERATIONS_SOFT = 10
+#: Batches of this many robots or more run the springs robot-innermost (the loop over robots
+#: vectorizes, four float64 lanes); smaller ones robot by robot.
+ROBOT_INNER_MIN = 4
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -194,6 +197,108 @@ def _spring_force(ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, oax, oay, obx, o
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _spring_force_at(px, py, vx, vy, om, rc, rs, ia, ib, b, oax, oay, obx, oby, rest, k, c):
+    """:func:`_spring_force` of robot ``b``'s spring from body ``ia`` to body ``ib``."""
+    return _spring_force(
+        rc[ia, b], rs[ia, b], rc[ib, b], rs[ib, b], om[ia, b], om[ib, b],
+        px[ib, b] - px[ia, b], py[ib, b] - py[ia, b], vx[ib, b] - vx[ia, b], vy[ib, b] - vy[ia, b],
+        oax, oay, obx, oby, rest, k, c,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pair_force_at(px, py, vx, vy, om, rc, rs, ia, ib, b, o1, o2, rest, k, c):
+    """The summed forces and torques of a side's two springs (anchors ``o1``, ``o2``: (ax, ay,
+    bx, by)), which share their bodies and rest length, for robot ``b``."""
+    f1x, f1y, t1a, t1b = _spring_force_at(
+        px, py, vx, vy, om, rc, rs, ia, ib, b, o1[0], o1[1], o1[2], o1[3], rest, k, c
+    )
+    f2x, f2y, t2a, t2b = _spring_force_at(
+        px, py, vx, vy, om, rc, rs, ia, ib, b, o2[0], o2[1], o2[2], o2[3], rest, k, c
+    )
+    return f1x + f2x, f1y + f2y, t1a + t2a, t1b + t2b
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _anchors(s, spring_off_a, spring_off_b):
+    """Spring ``s``'s anchors in its bodies' frames, (ax, ay, bx, by)."""
+    return spring_off_a[s, 0], spring_off_a[s, 1], spring_off_b[s, 0], spring_off_b[s, 1]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb):
+    """Robot ``b``'s spring force on body ``ia`` (and its opposite on ``ib``), with the torques."""
+    fx[ia, b] += gx
+    fy[ia, b] += gy
+    tq[ia, b] += ta
+    fx[ib, b] -= gx
+    fy[ib, b] -= gy
+    tq[ib, b] -= tb
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _explicit_springs(
+    px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a, spring_body_b,
+    spring_off_b, spring_k, spring_c, n_paired, buf_fx, buf_fy, buf_ta, buf_tb,
+):  # fmt: skip
+    """Add every explicit spring-damper's forces and torques to ``fx``, ``fy``, ``tq``.
+
+    The side springs go two at a time (a pair shares its bodies and rest length), then the
+    others one by one; each robot's body receives its springs' contributions in spring order.
+    A batch of at least :data:`ROBOT_INNER_MIN` robots runs robot-innermost, so that the loop
+    over robots vectorizes (through the force buffers ``buf_*[robot]``); fewer robots run
+    robot by robot, where that loop's set-up per spring would cost more than the forces (one
+    robot's springs 2.6× faster). The arithmetic and the order are the same, so are the bits.
+    """
+    n_batch = px.shape[1]
+    n_spr = spring_body_a.shape[0]
+    if n_batch < ROBOT_INNER_MIN:
+        for b in range(n_batch):
+            for q in range(n_paired // 2):
+                s = 2 * q
+                ia = spring_body_a[s]
+                ib = spring_body_b[s]
+                gx, gy, ta, tb = _pair_force_at(
+                    px, py, vx, vy, om, rc, rs, ia, ib, b, _anchors(s, spring_off_a, spring_off_b),
+                    _anchors(s + 1, spring_off_a, spring_off_b), rest[s, b], spring_k[s],
+                    spring_c[s],
+                )  # fmt: skip
+                _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb)
+            for s in range(n_paired, n_spr):
+                ia = spring_body_a[s]
+                ib = spring_body_b[s]
+                oax, oay, obx, oby = _anchors(s, spring_off_a, spring_off_b)
+                gx, gy, ta, tb = _spring_force_at(
+                    px, py, vx, vy, om, rc, rs, ia, ib, b, oax, oay, obx, oby, rest[s, b],
+                    spring_k[s], spring_c[s],
+                )  # fmt: skip
+                _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb)
+        return
+    for q in range(n_paired // 2):
+        s = 2 * q
+        ia = spring_body_a[s]
+        ib = spring_body_b[s]
+        o1 = _anchors(s, spring_off_a, spring_off_b)
+        o2 = _anchors(s + 1, spring_off_a, spring_off_b)
+        k = spring_k[s]
+        c = spring_c[s]
+        for b in range(n_batch):
+            buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _pair_force_at(
+                px, py, vx, vy, om, rc, rs, ia, ib, b, o1, o2, rest[s, b], k, c
+            )
+        _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
+    for s in range(n_paired, n_spr):
+        ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+            s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+        )
+        for b in range(n_batch):
+            buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _spring_force_at(
+                px, py, vx, vy, om, rc, rs, ia, ib, b, oax, oay, obx, oby, rest[s, b], k, c
+            )
+        _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
     """Add a spring's force buffers to body a and subtract them from body b (two clean loops)."""
     for b in range(buf_fx.shape[0]):
@@ -216,6 +321,14 @@ def _spring_row(s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spr
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _push_body(vx, vy, om, i, b, j, im, ii, nx, ny, cr):
+    """Robot ``b``'s body ``i`` takes the impulse ``j`` along (nx, ny), with lever ``cr`` = r×n."""
+    vx[i, b] += nx * j * im
+    vy[i, b] += ny * j * im
+    om[i, b] += cr * j * ii
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam):
     """Body ``i`` takes ``sign``·λ along each robot's joint direction (and its torque).
 
@@ -223,10 +336,30 @@ def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam)
     vectorizes; the two bodies of a joint are updated in two such loops.
     """
     for b in range(lam.shape[0]):
-        j = sign * lam[b]
-        vx[i, b] += j_nx[sp, b] * j * im
-        vy[i, b] += j_ny[sp, b] * j * im
-        om[i, b] += j_cr[sp, b] * j * ii
+        _push_body(vx, vy, om, i, b, sign * lam[b], im, ii, j_nx[sp, b], j_ny[sp, b], j_cr[sp, b])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k, gamma,
+                    ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass):  # fmt: skip
+    """Robot ``b``'s joint ``sp`` for the substep: direction, r×n, bias and soft mass."""
+    rax = rc[ia, b] * oax - rs[ia, b] * oay
+    ray = rs[ia, b] * oax + rc[ia, b] * oay
+    rbx = rc[ib, b] * obx - rs[ib, b] * oby
+    rby = rs[ib, b] * obx + rc[ib, b] * oby
+    dx = px[ib, b] + rbx - px[ia, b] - rax
+    dy = py[ib, b] + rby - py[ia, b] - ray
+    length = math.sqrt(dx * dx + dy * dy)
+    nx = dx / length
+    ny = dy / length
+    can = rax * ny - ray * nx
+    cbn = rbx * ny - rby * nx
+    j_nx[sp, b] = nx
+    j_ny[sp, b] = ny
+    j_can[sp, b] = can
+    j_cbn[sp, b] = cbn
+    j_bias[sp, b] = (length - rest[sp, b]) * h * k * gamma
+    j_mass[sp, b] = 1.0 / (ima + iia * can * can + imb + iib * cbn * cbn + gamma)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -242,40 +375,58 @@ def _soft_joints_begin(
     γ = 1/(h(c + hk)), the bias (length − rest)·h·k·γ and the soft effective mass
     1/(J M⁻¹ Jᵀ + γ); then the accumulated impulse of the last substep is applied again. k and c
     are the springs' own (as the explicit forces use), so the statics are the same in both
-    models.
+    models. Robot-innermost for a batch, robot by robot below :data:`ROBOT_INNER_MIN` (as
+    :func:`_explicit_springs`; each robot sees its joints in the same order either way).
     """
     n_batch = px.shape[1]
     for sp in range(spring_k.shape[0]):
-        ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+        j_gamma[sp] = 1.0 / (h * (spring_c[sp] + h * spring_k[sp]))
+    if n_batch < ROBOT_INNER_MIN:
+        for b in range(n_batch):
+            for sp in range(spring_k.shape[0]):
+                ia, ib, oax, oay, obx, oby, k, _c = _spring_row(
+                    sp, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k,
+                    spring_c,
+                )  # fmt: skip
+                ima = inv_mass[ia]
+                iia = inv_inertia[ia]
+                imb = inv_mass[ib]
+                iib = inv_inertia[ib]
+                _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k,
+                                j_gamma[sp], ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn,
+                                j_bias, j_mass)  # fmt: skip
+                j = impulse[sp, b]
+                _push_body(vx, vy, om, ia, b, -1.0 * j, ima, iia, j_nx[sp, b], j_ny[sp, b],
+                           j_can[sp, b])  # fmt: skip
+                _push_body(vx, vy, om, ib, b, 1.0 * j, imb, iib, j_nx[sp, b], j_ny[sp, b],
+                           j_cbn[sp, b])  # fmt: skip
+        return
+    for sp in range(spring_k.shape[0]):
+        ia, ib, oax, oay, obx, oby, k, _c = _spring_row(
             sp, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
         )
-        gamma = 1.0 / (h * (c + h * k))
-        j_gamma[sp] = gamma
+        gamma = j_gamma[sp]
         ima = inv_mass[ia]
         iia = inv_inertia[ia]
         imb = inv_mass[ib]
         iib = inv_inertia[ib]
         for b in range(n_batch):
-            rax = rc[ia, b] * oax - rs[ia, b] * oay
-            ray = rs[ia, b] * oax + rc[ia, b] * oay
-            rbx = rc[ib, b] * obx - rs[ib, b] * oby
-            rby = rs[ib, b] * obx + rc[ib, b] * oby
-            dx = px[ib, b] + rbx - px[ia, b] - rax
-            dy = py[ib, b] + rby - py[ia, b] - ray
-            length = math.sqrt(dx * dx + dy * dy)
-            nx = dx / length
-            ny = dy / length
-            can = rax * ny - ray * nx
-            cbn = rbx * ny - rby * nx
-            j_nx[sp, b] = nx
-            j_ny[sp, b] = ny
-            j_can[sp, b] = can
-            j_cbn[sp, b] = cbn
-            j_bias[sp, b] = (length - rest[sp, b]) * h * k * gamma
-            j_mass[sp, b] = 1.0 / (ima + iia * can * can + imb + iib * cbn * cbn + gamma)
+            _joint_geometry(
+                px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k, gamma,
+                ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass,
+            )  # fmt: skip
             lam[b] = impulse[sp, b]
         _apply_joint_impulse(vx, vy, om, ia, -1.0, ima, iia, j_nx, j_ny, j_can, sp, lam)
         _apply_joint_impulse(vx, vy, om, ib, 1.0, imb, iib, j_nx, j_ny, j_cbn, sp, lam)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _joint_lambda(vx, vy, om, ia, ib, b, sp, gamma, impulse, j_nx, j_ny, j_can, j_cbn, j_bias,
+                  j_mass):  # fmt: skip
+    """Robot ``b``'s impulse increment λ for joint ``sp`` in this pass."""
+    jv = (vx[ib, b] - vx[ia, b]) * j_nx[sp, b] + (vy[ib, b] - vy[ia, b]) * j_ny[sp, b]
+    jv += om[ib, b] * j_cbn[sp, b] - om[ia, b] * j_can[sp, b]
+    return -j_mass[sp, b] * (jv + j_bias[sp, b] + gamma * impulse[sp, b])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -285,16 +436,31 @@ def _soft_joints_pass(
 ):  # fmt: skip
     """One Gauss-Seidel pass over the soft joints (dyn4j's ``solveVelocityConstraints``):
     λ = −m_soft·(J v + bias + γ·Σλ), accumulated into ``impulse``, with
-    J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n)."""
+    J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n). Robot by robot below
+    :data:`ROBOT_INNER_MIN` robots (the pass runs ten times a substep: there the loop set-up
+    per joint was most of one robot's time)."""
     n_batch = vx.shape[1]
-    for sp in range(spring_body_a.shape[0]):
+    n_joints = spring_body_a.shape[0]
+    if n_batch < ROBOT_INNER_MIN:
+        for b in range(n_batch):
+            for sp in range(n_joints):
+                ia = spring_body_a[sp]
+                ib = spring_body_b[sp]
+                j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp], impulse, j_nx, j_ny,
+                                  j_can, j_cbn, j_bias, j_mass)  # fmt: skip
+                impulse[sp, b] += j
+                _push_body(vx, vy, om, ia, b, -1.0 * j, inv_mass[ia], inv_inertia[ia],
+                           j_nx[sp, b], j_ny[sp, b], j_can[sp, b])  # fmt: skip
+                _push_body(vx, vy, om, ib, b, 1.0 * j, inv_mass[ib], inv_inertia[ib],
+                           j_nx[sp, b], j_ny[sp, b], j_cbn[sp, b])  # fmt: skip
+        return
+    for sp in range(n_joints):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
         gamma = j_gamma[sp]
         for b in range(n_batch):
-            jv = (vx[ib, b] - vx[ia, b]) * j_nx[sp, b] + (vy[ib, b] - vy[ia, b]) * j_ny[sp, b]
-            jv += om[ib, b] * j_cbn[sp, b] - om[ia, b] * j_can[sp, b]
-            lam[b] = -j_mass[sp, b] * (jv + j_bias[sp, b] + gamma * impulse[sp, b])
+            lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, gamma, impulse, j_nx, j_ny, j_can,
+                                   j_cbn, j_bias, j_mass)  # fmt: skip
             impulse[sp, b] += lam[b]
         _apply_joint_impulse(
             vx, vy, om, ia, -1.0, inv_mass[ia], inv_inertia[ia], j_nx, j_ny, j_can, sp, lam
@@ -304,12 +470,34 @@ def _soft_joints_pass(
         )
 
 
+def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int):
+    """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
+    cost a tenth of one robot's step. Grouped and ordered as :func:`advance` unpacks them."""
+
+    def floats(k, *shape):
+        return tuple(np.zeros(shape) for _ in range(k))
+
+    def ints(k, n):
+        return tuple(np.zeros(n, dtype=np.int64) for _ in range(k))
+
+    return (
+        (*floats(7, n_springs, n_batch), np.zeros(n_springs)),
+        floats(5, n_batch),
+        ints(5, n_ropes * n_batch),
+        floats(4, n_ropes * n_batch),
+        floats(4, n_members, n_batch),
+        floats(6, n_bodies, n_batch),
+        ints(5, n_members * n_batch),
+        floats(11, n_members * n_batch),
+    )
+
+
 @njit(cache=True, error_model="numpy")
 def advance(
     state, seg, touched, actuation,
     member_body, member_offset, inv_mass, inv_inertia,
     spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
-    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse,
+    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse, work,
 ):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
@@ -325,6 +513,8 @@ def advance(
     accumulated impulse of the last substep, kept by the world). Solved to convergence that is
     implicit Euler for the spring-damper, whose numerical damping at h = 1/60 s 2D-VSR-Sim's
     gaits have.
+
+    ``work`` is the scratch of :func:`advance_work` (nothing in it outlives a call).
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_bodies, n_batch = px.shape
@@ -346,56 +536,25 @@ def advance(
     soft = phys[P_SPRINGS] == SPRINGS_SOFT
     n_iter = int(phys[P_ITERATIONS])
 
-    rest = np.empty((n_spr, n_batch))
-    n_soft = n_spr if soft else 0  # the soft joints' per-substep geometry
-    j_nx = np.empty((n_soft, n_batch))
-    j_ny = np.empty((n_soft, n_batch))
-    j_can = np.empty((n_soft, n_batch))
-    j_cbn = np.empty((n_soft, n_batch))
-    j_gamma = np.empty(n_soft)
-    j_bias = np.empty((n_soft, n_batch))
-    j_mass = np.empty((n_soft, n_batch))
-    lam = np.empty(n_batch)
-    buf_fx = np.empty(n_batch)
-    buf_fy = np.empty(n_batch)
-    buf_ta = np.empty(n_batch)
-    buf_tb = np.empty(n_batch)
-    rope_r = np.empty(n_rope * n_batch, dtype=np.int64)
-    rope_bi = np.empty(n_rope * n_batch, dtype=np.int64)
-    r_a = np.empty(n_rope * n_batch, dtype=np.int64)
-    r_b = np.empty(n_rope * n_batch, dtype=np.int64)
-    r_rob = np.empty(n_rope * n_batch, dtype=np.int64)
-    r_nx = np.empty(n_rope * n_batch)
-    r_ny = np.empty(n_rope * n_batch)
-    r_k = np.empty(n_rope * n_batch)
-    r_target = np.empty(n_rope * n_batch)
-    wx = np.empty((n_mem, n_batch))  # member positions at the start of the step
-    wy = np.empty((n_mem, n_batch))
-    rx = np.empty((n_mem, n_batch))
-    ry = np.empty((n_mem, n_batch))
-    fx = np.empty((n_bodies, n_batch))
-    v0x = np.empty((n_bodies, n_batch))
-    v0y = np.empty((n_bodies, n_batch))
-    om0 = np.empty((n_bodies, n_batch))
-    fy = np.empty((n_bodies, n_batch))
-    tq = np.empty((n_bodies, n_batch))
-    n_pairs = n_mem * n_batch
-    cand_m = np.empty(n_pairs, dtype=np.int64)
-    cand_b = np.empty(n_pairs, dtype=np.int64)
-    c_mem = np.empty(n_pairs, dtype=np.int64)
-    c_rob = np.empty(n_pairs, dtype=np.int64)
-    c_body = np.empty(n_pairs, dtype=np.int64)
-    c_qx = np.empty(n_pairs)
-    c_qy = np.empty(n_pairs)
-    c_rn = np.empty(n_pairs)
-    c_rt = np.empty(n_pairs)
-    c_kn = np.empty(n_pairs)
-    c_kt = np.empty(n_pairs)
-    c_nx = np.empty(n_pairs)
-    c_ny = np.empty(n_pairs)
-    c_target = np.empty(n_pairs)
-    c_jn = np.empty(n_pairs)
-    c_jt = np.empty(n_pairs)
+    (
+        (rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass, j_gamma),
+        (lam, buf_fx, buf_fy, buf_ta, buf_tb),
+        (rope_r, rope_bi, r_a, r_b, r_rob),
+        (r_nx, r_ny, r_k, r_target),
+        (wx, wy, rx, ry),  # wx, wy: member positions at the start of the step
+        (fx, fy, tq, v0x, v0y, om0),
+        (cand_m, cand_b, c_mem, c_rob, c_body),
+        (c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_nx, c_ny, c_target, c_jn, c_jt),
+    ) = work
+    if rest.shape != (n_spr, n_batch) or c_jt.shape[0] < n_mem * n_batch:
+        raise ValueError("physics.advance: work is not advance_work() of this model and batch")
+    # the fields that every body and robot update alike, flat: one loop over bodies × robots
+    # (a loop over one robot per body costs more in set-up than in work)
+    n_flat = n_bodies * n_batch
+    fpx, fpy, fvx, fvy, fom, frc, frs = _unpack(state.reshape(N_STATE, n_flat))
+    f0x = v0x.reshape(n_flat)
+    f0y = v0y.reshape(n_flat)
+    fom0 = om0.reshape(n_flat)
 
     n_vox = actuation.shape[1]
     for b in range(n_batch):
@@ -474,64 +633,20 @@ def advance(
         # After the explicit forces below a resting foot corner approaches the ground at more
         # than the 1 m/s threshold (it carries a quarter of the robot); judged on that, it
         # bounced every other substep and kept a phantom ±0.14 m/s in its stored velocity
-        v0x[:, :] = vx
-        v0y[:, :] = vy
-        om0[:, :] = om
+        for j in range(n_flat):
+            f0x[j] = fvx[j]
+            f0y[j] = fvy[j]
+            fom0[j] = fom[j]
         # (2) explicit spring-damper forces between anchor points on the bodies
         fx[:, :] = 0.0
         fy[:, :] = 0.0
         tq[:, :] = 0.0
-        # side springs two at a time: a pair shares its bodies and rest length, so the body
-        # state is loaded and the forces accumulated once for both (soft springs: none here)
-        for q in range(0 if soft else n_paired // 2):
-            s = 2 * q
-            ia = spring_body_a[s]
-            ib = spring_body_b[s]
-            o1ax = spring_off_a[s, 0]
-            o1ay = spring_off_a[s, 1]
-            o1bx = spring_off_b[s, 0]
-            o1by = spring_off_b[s, 1]
-            o2ax = spring_off_a[s + 1, 0]
-            o2ay = spring_off_a[s + 1, 1]
-            o2bx = spring_off_b[s + 1, 0]
-            o2by = spring_off_b[s + 1, 1]
-            k = spring_k[s]
-            c = spring_c[s]
-            for b in range(n_batch):
-                ca = rc[ia, b]
-                sa = rs[ia, b]
-                cb = rc[ib, b]
-                sb = rs[ib, b]
-                wa = om[ia, b]
-                wb = om[ib, b]
-                dpx = px[ib, b] - px[ia, b]
-                dpy = py[ib, b] - py[ia, b]
-                dvx0 = vx[ib, b] - vx[ia, b]
-                dvy0 = vy[ib, b] - vy[ia, b]
-                r0 = rest[s, b]
-                f1x, f1y, t1a, t1b = _spring_force(
-                    ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, o1ax, o1ay, o1bx, o1by, r0, k, c
-                )
-                f2x, f2y, t2a, t2b = _spring_force(
-                    ca, sa, cb, sb, wa, wb, dpx, dpy, dvx0, dvy0, o2ax, o2ay, o2bx, o2by, r0, k, c
-                )
-                buf_fx[b] = f1x + f2x
-                buf_fy[b] = f1y + f2y
-                buf_ta[b] = t1a + t2a
-                buf_tb[b] = t1b + t2b
-            _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
-        for s in range(n_spr if soft else n_paired, n_spr):
-            ia, ib, oax, oay, obx, oby, k, c = _spring_row(
-                s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
-            )
-            for b in range(n_batch):
-                buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _spring_force(
-                    rc[ia, b], rs[ia, b], rc[ib, b], rs[ib, b], om[ia, b], om[ib, b],
-                    px[ib, b] - px[ia, b], py[ib, b] - py[ia, b],
-                    vx[ib, b] - vx[ia, b], vy[ib, b] - vy[ia, b],
-                    oax, oay, obx, oby, rest[s, b], k, c,
-                )  # fmt: skip
-            _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb)
+        if not soft:
+            _explicit_springs(
+                px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a,
+                spring_body_b, spring_off_b, spring_k, spring_c, n_paired,
+                buf_fx, buf_fy, buf_ta, buf_tb,
+            )  # fmt: skip
         for i in range(n_bodies):
             im = inv_mass[i]
             ii = inv_inertia[i]
@@ -676,29 +791,34 @@ def advance(
             if c_jn[q] > 0.0:
                 touched[c_mem[q], c_rob[q]] = 1.0
         # (4) move; rotate (cos, sin) by δ = ω·h with a 5th-order polynomial, then renormalize
-        for i in range(n_bodies):
-            for b in range(n_batch):
-                px[i, b] += h * vx[i, b]
-                py[i, b] += h * vy[i, b]
-                d = h * om[i, b]
-                d2 = d * d
-                cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
-                sd = d * (1.0 - d2 * ((1.0 / 6.0) - d2 * (1.0 / 120.0)))
-                c0 = rc[i, b]
-                s0 = rs[i, b]
-                c1 = c0 * cd - s0 * sd
-                s1 = s0 * cd + c0 * sd
-                inv = 1.0 / math.sqrt(c1 * c1 + s1 * s1)
-                rc[i, b] = c1 * inv
-                rs[i, b] = s1 * inv
+        for j in range(n_flat):
+            fpx[j] += h * fvx[j]
+            fpy[j] += h * fvy[j]
+            d = h * fom[j]
+            d2 = d * d
+            cd = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0))
+            sd = d * (1.0 - d2 * ((1.0 / 6.0) - d2 * (1.0 / 120.0)))
+            c0 = frc[j]
+            s0 = frs[j]
+            c1 = c0 * cd - s0 * sd
+            s1 = s0 * cd + c0 * sd
+            inv = 1.0 / math.sqrt(c1 * c1 + s1 * s1)
+            frc[j] = c1 * inv
+            frs[j] = s1 * inv
     return -1
+
+
+def sense_work(n_members: int, n_batch: int) -> tuple:
+    """:func:`sense`'s scratch arrays (allocated once per world, as :func:`advance_work`)."""
+    return (*(np.zeros((n_members, n_batch)) for _ in range(4)),
+            *(np.zeros(n_batch) for _ in range(4)))  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")
 def sense(
     state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
     vel_hist, hist_slot, hist_count, touch_hist, touch_slot, touch_count,
-    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre,
+    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre, work,
 ):  # fmt: skip
     """Read every needed sensor of every voxel into ``table[v, slot, b]`` (normalized to [0, 1]).
 
@@ -708,7 +828,8 @@ def sense(
     ``touch_hist[v, k, b]`` are ring buffers for the moving averages; the caller advances
     ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions as unit vectors in
     the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which
-    readings are needed: the others are left as they are. Batch-innermost like ``advance``.
+    readings are needed: the others are left as they are. Batch-innermost like ``advance``;
+    ``work`` is the scratch of :func:`sense_work`.
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_mem = member_body.shape[0]
@@ -718,14 +839,7 @@ def sense(
     area0 = phys[P_SIDE] * phys[P_SIDE]
     vrange = phys[P_VISION_RANGE]
     n_touch = touch_hist.shape[1]
-    qx = np.empty((n_mem, n_batch))
-    qy = np.empty((n_mem, n_batch))
-    qvx = np.empty((n_mem, n_batch))
-    qvy = np.empty((n_mem, n_batch))
-    ux = np.empty(n_batch)
-    uy = np.empty(n_batch)
-    sum_x = np.empty(n_batch)
-    sum_y = np.empty(n_batch)
+    qx, qy, qvx, qvy, ux, uy, sum_x, sum_y = work
     for m in range(n_mem):
         i = member_body[m]
         ox = member_offset[m, 0]
@@ -787,12 +901,24 @@ def sense(
                 cvy = 0.25 * (qvy[m0, b] + qvy[m0 + 1, b] + qvy[m0 + 2, b] + qvy[m0 + 3, b])
                 vel_hist[v, hist_slot, 0, b] = cvx * ux[b] + cvy * uy[b]
                 vel_hist[v, hist_slot, 1, b] = -cvx * uy[b] + cvy * ux[b]
-            sum_x[:] = 0.0
-            sum_y[:] = 0.0
-            for k in range(hist_count):  # window sums, vectorized over the robots
+            # the window sums, in slot order: robot-innermost (vectorized) for a batch, robot
+            # by robot below ROBOT_INNER_MIN, where a loop over one robot per slot costs more
+            if n_batch < ROBOT_INNER_MIN:
                 for b in range(n_batch):
-                    sum_x[b] += vel_hist[v, k, 0, b]
-                    sum_y[b] += vel_hist[v, k, 1, b]
+                    sx = 0.0
+                    sy = 0.0
+                    for k in range(hist_count):
+                        sx += vel_hist[v, k, 0, b]
+                        sy += vel_hist[v, k, 1, b]
+                    sum_x[b] = sx
+                    sum_y[b] = sy
+            else:
+                sum_x[:] = 0.0
+                sum_y[:] = 0.0
+                for k in range(hist_count):
+                    for b in range(n_batch):
+                        sum_x[b] += vel_hist[v, k, 0, b]
+                        sum_y[b] += vel_hist[v, k, 1, b]
             for b in range(n_batch):
                 table[v, SLOT_VEL_X, b] = 0.5 + 0.5 * _tanh(sum_x[b] / hist_count / 4.0)
                 table[v, SLOT_VEL_Y, b] = 0.5 + 0.5 * _tanh(sum_y[b] / hist_count / 4.0)

@@ -206,14 +206,17 @@ class BatchWorld:
         m = self.model
         #: each soft joint's accumulated impulse, the next substep's warm start (zeroed on reset)
         self._impulse = np.zeros((m.spring_k.shape[0], self.n_robots))
+        work = physics.advance_work(
+            m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots
+        )
         #: physics.advance's arguments after the actuation: tables, terrain, parameters,
-        #: substeps, the soft joints' impulses
+        #: substeps, the soft joints' impulses, scratch
         self._model = (
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
             m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys, self.options.substeps,
-            self._impulse,
+            self._impulse, work,
         )  # fmt: skip
         self._obs_index = self._observation_index()
         self._voxel_sensors = np.array(
@@ -313,7 +316,7 @@ class BatchWorld:
         self._obs = np.zeros((B, self.sensors.n_readings))
         self._sensing = (
             self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist, self._table,
-            self._corners, self._voxel_centre, self._centre,
+            self._corners, self._voxel_centre, self._centre, physics.sense_work(nm, B),
         )  # fmt: skip
         self.t = 0.0
         self.steps = 0
