@@ -54,20 +54,6 @@ SPRINGS_EXPLICIT, SPRINGS_SOFT = 0.0, 1.0
 # Body state fields: state[S_*, body, robot] (one array keeps the kernels' signatures short).
 S_PX, S_PY, S_VX, S_VY, S_OMEGA, S_COS, S_SIN = 0, 1, 2, 3, 4, 5, 6
 N_STATE = 7
-#: What a world's ``model`` tuple holds, in order (:func:`advance`'s last argument), and the
-#: positions that :func:`sense` reads.
-MODEL_FIELDS = (
-    "member_body", "member_offset", "inv_mass", "inv_inertia", "spring_body_a", "spring_off_a",
-    "spring_body_b", "spring_off_b", "spring_voxel", "spring_len", "spring_k", "spring_c",
-    "n_paired", "rope_a", "rope_b", "tx", "ty", "t_lo", "t_hi", "phys", "n_sub", "impulse", "work",
-)  # fmt: skip
-M_MEMBER_BODY, M_MEMBER_OFFSET = 0, 1
-M_TX, M_TY, M_T_LO, M_T_HI, M_PHYS = 15, 16, 17, 18, 19
-#: What a world's ``sensing`` tuple holds, in order (:func:`sense`'s argument).
-SENSING_FIELDS = (
-    "voxel_sensors", "ray_dirs", "vel_hist", "touch_hist", "table", "corners", "vcentre",
-    "centre", "work",
-)  # fmt: skip
 # A member closer than this (beyond its radius) gets a (speculative) contact in a substep.
 CONTACT_MARGIN_M = 0.25
 # Members farther than this above the terrain at the start of a 1/60 s step cannot reach it
@@ -507,7 +493,12 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
 
 
 @njit(cache=True, error_model="numpy")
-def advance(state, seg, touched, actuation, model):
+def advance(
+    state, seg, touched, actuation,
+    member_body, member_offset, inv_mass, inv_inertia,
+    spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
+    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse, work,
+):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
     ``state[S_*, body, robot]`` is updated in place; ``actuation[robot, voxel]`` is clipped to
@@ -523,17 +514,8 @@ def advance(state, seg, touched, actuation, model):
     implicit Euler for the spring-damper, whose numerical damping at h = 1/60 s 2D-VSR-Sim's
     gaits have.
 
-    ``model`` is the world's tuple of everything else (:data:`MODEL_FIELDS`): body and spring
-    tables, terrain, parameters, substeps, the joints' impulses and ``work``, the scratch of
-    :func:`advance_work` (nothing in it outlives a call). One tuple, unpacked here: spread into
-    arguments at the call site it cost more than half a microsecond a call in reference counts.
+    ``work`` is the scratch of :func:`advance_work` (nothing in it outlives a call).
     """
-    (
-        member_body, member_offset, inv_mass, inv_inertia,
-        spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
-        spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse,
-        work,
-    ) = model  # fmt: skip
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_bodies, n_batch = px.shape
     n_mem = member_body.shape[0]
@@ -833,7 +815,11 @@ def sense_work(n_members: int, n_batch: int) -> tuple:
 
 
 @njit(cache=True, error_model="numpy")
-def sense(state, seg, touched, model, sensing, hist_slot, hist_count, touch_slot, touch_count):
+def sense(
+    state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
+    vel_hist, hist_slot, hist_count, touch_hist, touch_slot, touch_count,
+    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre, work,
+):  # fmt: skip
     """Read every needed sensor of every voxel into ``table[v, slot, b]`` (normalized to [0, 1]).
 
     Also writes the outer corner of every corner square ``corner_w[xy, member, b]`` (it turns
@@ -842,18 +828,9 @@ def sense(state, seg, touched, model, sensing, hist_slot, hist_count, touch_slot
     ``touch_hist[v, k, b]`` are ring buffers for the moving averages; the caller advances
     ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions as unit vectors in
     the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which
-    readings are needed: the others are left as they are. Batch-innermost like ``advance``.
-    ``model`` is :func:`advance`'s; ``sensing`` the world's sensing tuple (:data:`SENSING_FIELDS`,
-    ending with ``work``, the scratch of :func:`sense_work`).
+    readings are needed: the others are left as they are. Batch-innermost like ``advance``;
+    ``work`` is the scratch of :func:`sense_work`.
     """
-    member_body = model[M_MEMBER_BODY]
-    member_offset = model[M_MEMBER_OFFSET]
-    tx = model[M_TX]
-    ty = model[M_TY]
-    t_lo = model[M_T_LO]
-    t_hi = model[M_T_HI]
-    phys = model[M_PHYS]
-    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre, work = sensing
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_mem = member_body.shape[0]
     n_batch = px.shape[1]

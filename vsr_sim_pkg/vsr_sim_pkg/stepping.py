@@ -6,10 +6,9 @@ the controller inside. Both call :func:`sense_observe` after ``physics.advance``
 the sensors, fill their ring buffers and gather the readings in exactly the same order: the
 two loops give the same bits by construction, not by keeping two copies in step.
 
-``model`` is the world's tuple that ``physics.advance`` takes after the actuation (body and
-spring tables, terrain, numerical parameters, substeps, scratch: ``physics.MODEL_FIELDS``),
-``sensing`` its tuple of sensing arrays (``physics.SENSING_FIELDS``; see
-:meth:`BatchWorld.kernel_arguments`). :func:`advance_and_sense` is one whole step as every
+``model`` is the tuple of static arguments of ``physics.advance`` after the actuation (body and
+spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of sensing arrays
+(see :meth:`BatchWorld.kernel_arguments`). :func:`advance_and_sense` is one whole step as every
 compiled loop takes it; :func:`scheduled_run` runs an episode under an actuation schedule fixed in
 advance (the open-loop controllers, which never read the sensors).
 """
@@ -23,6 +22,10 @@ from vsr_sim_pkg import (
     physics,
 )
 
+#: Positions in the ``model`` tuple (the arguments of ``physics.advance`` after the actuation).
+M_MEMBER_BODY, M_MEMBER_OFFSET = 0, 1
+M_TX, M_TY, M_T_LO, M_T_HI, M_PHYS = 15, 16, 17, 18, 19
+
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
@@ -31,13 +34,16 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
     ``obs_index`` holds flat indices into the ``[voxel, slot]`` sensor table, in the centralized
     input order; the moving-average ring buffers advance with ``step``.
     """
-    n_vel = sensing[2].shape[1]  # vel_hist, touch_hist: physics.SENSING_FIELDS
-    n_touch = sensing[3].shape[1]
+    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre, work = sensing
+    n_vel = vel_hist.shape[1]
+    n_touch = touch_hist.shape[1]
     physics.sense(
-        state, seg, touched, model, sensing,
-        step % n_vel, min(step + 1, n_vel), step % n_touch, min(step + 1, n_touch),
+        state, seg, touched, model[M_MEMBER_BODY], model[M_MEMBER_OFFSET], voxel_sensors,
+        ray_dirs, vel_hist, step % n_vel, min(step + 1, n_vel),
+        touch_hist, step % n_touch, min(step + 1, n_touch),
+        model[M_TX], model[M_TY], model[M_T_LO], model[M_T_HI], model[M_PHYS],
+        table, corners, vcentre, centre, work,
     )  # fmt: skip
-    table = sensing[4]
     n_slots = table.shape[1]
     for i in range(obs_index.shape[0]):
         v = obs_index[i] // n_slots
@@ -50,7 +56,7 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
 def advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step, applied, centres):
     """Control step ``step + 1`` under ``applied``: physics, sensing, the robots' centres into
     ``centres[step + 1]``. Returns -1, or the flat index of a non-finite actuation (not stepped)."""
-    bad = physics.advance(state, seg, touched, applied, model)
+    bad = physics.advance(state, seg, touched, applied, *model)
     if bad >= 0:
         return bad
     sense_observe(state, seg, touched, model, sensing, step + 1, obs_index, obs)

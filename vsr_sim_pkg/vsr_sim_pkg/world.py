@@ -209,8 +209,8 @@ class BatchWorld:
         work = physics.advance_work(
             m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots
         )
-        #: physics.advance's last argument (physics.MODEL_FIELDS): tables, terrain,
-        #: parameters, substeps, the soft joints' impulses, scratch
+        #: physics.advance's arguments after the actuation: tables, terrain, parameters,
+        #: substeps, the soft joints' impulses, scratch
         self._model = (
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
@@ -340,7 +340,7 @@ class BatchWorld:
                 f"actuation of shape {act.shape}: allowed is "
                 f"({self.n_robots}, {self.model.n_voxels}) (robots, voxels)"
             )
-        bad = physics.advance(self.state, self.seg, self.touched, act, self._model)
+        bad = physics.advance(self.state, self.seg, self.touched, act, *self._model)
         _refuse_actuation(act, bad)
         self._actuation = act
         self.t += CONTROL_DT_S
