@@ -44,12 +44,12 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
         model[M_TX], model[M_TY], model[M_T_LO], model[M_T_HI], model[M_PHYS],
         table, corners, vcentre, centre, work,
     )  # fmt: skip
-    n_slots = table.shape[1]
+    n_vox, n_slots, n_batch = table.shape
+    rows = table.reshape(n_vox * n_slots, n_batch)  # row v·n_slots + slot: no division per step
     for i in range(obs_index.shape[0]):
-        v = obs_index[i] // n_slots
-        s = obs_index[i] % n_slots
-        for b in range(obs.shape[0]):
-            obs[b, i] = table[v, s, b]
+        row = obs_index[i]
+        for b in range(n_batch):
+            obs[b, i] = rows[row, b]
 
 
 @njit(cache=True, error_model="numpy", nogil=True, inline="always")
