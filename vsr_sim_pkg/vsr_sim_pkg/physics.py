@@ -808,17 +808,11 @@ def advance(
     return -1
 
 
-def sense_work(n_members: int, n_batch: int) -> tuple:
-    """:func:`sense`'s scratch arrays (allocated once per world, as :func:`advance_work`)."""
-    return (*(np.zeros((n_members, n_batch)) for _ in range(4)),
-            *(np.zeros(n_batch) for _ in range(4)))  # fmt: skip
-
-
 @njit(cache=True, error_model="numpy")
 def sense(
     state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
     vel_hist, hist_slot, hist_count, touch_hist, touch_slot, touch_count,
-    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre, work,
+    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre,
 ):  # fmt: skip
     """Read every needed sensor of every voxel into ``table[v, slot, b]`` (normalized to [0, 1]).
 
@@ -828,8 +822,7 @@ def sense(
     ``touch_hist[v, k, b]`` are ring buffers for the moving averages; the caller advances
     ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions as unit vectors in
     the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which
-    readings are needed: the others are left as they are. Batch-innermost like ``advance``;
-    ``work`` is the scratch of :func:`sense_work`.
+    readings are needed: the others are left as they are. Batch-innermost like ``advance``.
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_mem = member_body.shape[0]
@@ -839,7 +832,17 @@ def sense(
     area0 = phys[P_SIDE] * phys[P_SIDE]
     vrange = phys[P_VISION_RANGE]
     n_touch = touch_hist.shape[1]
-    qx, qy, qvx, qvy, ux, uy, sum_x, sum_y = work
+    # fresh arrays, not a world's scratch: LLVM knows that they alias nothing, so the loops that
+    # write them vectorize without runtime checks (scratch passed in was 5-10 % slower sensing
+    # for a batch of 48; the allocations are 0.2 µs a call)
+    qx = np.empty((n_mem, n_batch))
+    qy = np.empty((n_mem, n_batch))
+    qvx = np.empty((n_mem, n_batch))
+    qvy = np.empty((n_mem, n_batch))
+    ux = np.empty(n_batch)
+    uy = np.empty(n_batch)
+    sum_x = np.empty(n_batch)
+    sum_y = np.empty(n_batch)
     for m in range(n_mem):
         i = member_body[m]
         ox = member_offset[m, 0]

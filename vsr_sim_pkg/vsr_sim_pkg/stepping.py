@@ -34,7 +34,7 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
     ``obs_index`` holds flat indices into the ``[voxel, slot]`` sensor table, in the centralized
     input order; the moving-average ring buffers advance with ``step``.
     """
-    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre, work = sensing
+    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre = sensing
     n_vel = vel_hist.shape[1]
     n_touch = touch_hist.shape[1]
     physics.sense(
@@ -42,7 +42,7 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
         ray_dirs, vel_hist, step % n_vel, min(step + 1, n_vel),
         touch_hist, step % n_touch, min(step + 1, n_touch),
         model[M_TX], model[M_TY], model[M_T_LO], model[M_T_HI], model[M_PHYS],
-        table, corners, vcentre, centre, work,
+        table, corners, vcentre, centre,
     )  # fmt: skip
     n_vox, n_slots, n_batch = table.shape
     rows = table.reshape(n_vox * n_slots, n_batch)  # row v·n_slots + slot: no division per step

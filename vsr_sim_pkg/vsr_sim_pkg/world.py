@@ -316,7 +316,7 @@ class BatchWorld:
         self._obs = np.zeros((B, self.sensors.n_readings))
         self._sensing = (
             self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist, self._table,
-            self._corners, self._voxel_centre, self._centre, physics.sense_work(nm, B),
+            self._corners, self._voxel_centre, self._centre,
         )  # fmt: skip
         self.t = 0.0
         self.steps = 0
