@@ -68,8 +68,9 @@ ROPE_SLACK_M = 0.15
 # springs, dyn4j's default of 10 velocity iterations (Settings.velocityConstraintSolverIterations).
 N_ITERATIONS = 2
 N_ITERATIONS_SOFT = 10
-#: Batches of this many robots or more run the springs robot-innermost (the loop over robots
-#: vectorizes, four float64 lanes); smaller ones robot by robot.
+#: Batches of this many robots or more run the per-spring, per-joint and per-window-slot loops
+#: robot-innermost (the loop over robots vectorizes, four float64 lanes); smaller ones robot by
+#: robot.
 ROBOT_INNER_MIN = 4
 
 
@@ -256,32 +257,30 @@ def _explicit_springs(
         for b in range(n_batch):
             for q in range(n_paired // 2):
                 s = 2 * q
-                ia = spring_body_a[s]
-                ib = spring_body_b[s]
+                ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+                    s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+                )
                 gx, gy, ta, tb = _pair_force_at(
-                    px, py, vx, vy, om, rc, rs, ia, ib, b, _anchors(s, spring_off_a, spring_off_b),
-                    _anchors(s + 1, spring_off_a, spring_off_b), rest[s, b], spring_k[s],
-                    spring_c[s],
+                    px, py, vx, vy, om, rc, rs, ia, ib, b, (oax, oay, obx, oby),
+                    _anchors(s + 1, spring_off_a, spring_off_b), rest[s, b], k, c,
                 )  # fmt: skip
                 _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb)
             for s in range(n_paired, n_spr):
-                ia = spring_body_a[s]
-                ib = spring_body_b[s]
-                oax, oay, obx, oby = _anchors(s, spring_off_a, spring_off_b)
+                ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+                    s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+                )
                 gx, gy, ta, tb = _spring_force_at(
-                    px, py, vx, vy, om, rc, rs, ia, ib, b, oax, oay, obx, oby, rest[s, b],
-                    spring_k[s], spring_c[s],
-                )  # fmt: skip
+                    px, py, vx, vy, om, rc, rs, ia, ib, b, oax, oay, obx, oby, rest[s, b], k, c
+                )
                 _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb)
         return
     for q in range(n_paired // 2):
         s = 2 * q
-        ia = spring_body_a[s]
-        ib = spring_body_b[s]
-        o1 = _anchors(s, spring_off_a, spring_off_b)
+        ia, ib, oax, oay, obx, oby, k, c = _spring_row(
+            s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
+        )
+        o1 = (oax, oay, obx, oby)
         o2 = _anchors(s + 1, spring_off_a, spring_off_b)
-        k = spring_k[s]
-        c = spring_c[s]
         for b in range(n_batch):
             buf_fx[b], buf_fy[b], buf_ta[b], buf_tb[b] = _pair_force_at(
                 px, py, vx, vy, om, rc, rs, ia, ib, b, o1, o2, rest[s, b], k, c
@@ -313,11 +312,9 @@ def _accumulate(fx, fy, tq, ia, ib, buf_fx, buf_fy, buf_ta, buf_tb):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _spring_row(s, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c):
-    """Spring ``s``'s bodies, anchors in their frames, stiffness and damping."""
-    return (
-        spring_body_a[s], spring_body_b[s], spring_off_a[s, 0], spring_off_a[s, 1],
-        spring_off_b[s, 0], spring_off_b[s, 1], spring_k[s], spring_c[s],
-    )  # fmt: skip
+    """Spring ``s``'s bodies, anchors in their frames (:func:`_anchors`), stiffness, damping."""
+    oax, oay, obx, oby = _anchors(s, spring_off_a, spring_off_b)
+    return spring_body_a[s], spring_body_b[s], oax, oay, obx, oby, spring_k[s], spring_c[s]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -396,9 +393,9 @@ def _soft_joints_begin(
                                 j_gamma[sp], ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn,
                                 j_bias, j_mass)  # fmt: skip
                 j = impulse[sp, b]
-                _push_body(vx, vy, om, ia, b, -1.0 * j, ima, iia, j_nx[sp, b], j_ny[sp, b],
+                _push_body(vx, vy, om, ia, b, -j, ima, iia, j_nx[sp, b], j_ny[sp, b],
                            j_can[sp, b])  # fmt: skip
-                _push_body(vx, vy, om, ib, b, 1.0 * j, imb, iib, j_nx[sp, b], j_ny[sp, b],
+                _push_body(vx, vy, om, ib, b, j, imb, iib, j_nx[sp, b], j_ny[sp, b],
                            j_cbn[sp, b])  # fmt: skip
         return
     for sp in range(spring_k.shape[0]):
@@ -449,9 +446,9 @@ def _soft_joints_pass(
                 j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp], impulse, j_nx, j_ny,
                                   j_can, j_cbn, j_bias, j_mass)  # fmt: skip
                 impulse[sp, b] += j
-                _push_body(vx, vy, om, ia, b, -1.0 * j, inv_mass[ia], inv_inertia[ia],
+                _push_body(vx, vy, om, ia, b, -j, inv_mass[ia], inv_inertia[ia],
                            j_nx[sp, b], j_ny[sp, b], j_can[sp, b])  # fmt: skip
-                _push_body(vx, vy, om, ib, b, 1.0 * j, inv_mass[ib], inv_inertia[ib],
+                _push_body(vx, vy, om, ib, b, j, inv_mass[ib], inv_inertia[ib],
                            j_nx[sp, b], j_ny[sp, b], j_cbn[sp, b])  # fmt: skip
         return
     for sp in range(n_joints):
