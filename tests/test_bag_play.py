@@ -239,7 +239,9 @@ def test_clock_drives_a_use_sim_time_node_at_the_bags_pace(ros, bag: Path) -> No
                           == end, 10)  # fmt: skip
     assert stats["topics"] == {"/vsr/state": 61}  # the recorded /clock: not played
     assert stats["clock_hz"] == 40.0 and stats["clock_messages"] >= 10
-    assert clocks == sorted(clocks) and clocks[0] == 0
+    # The pass-start tick is 0; /clock is best effort, so under load a tick sent before this
+    # reader matched the player may be lost: the first one heard is then a later one.
+    assert clocks == sorted(clocks) and 0 <= clocks[0] <= TIMING_TOL_S * 1e9, clocks[:3]
     stamps = [s for s, _, _ in got]
     assert stamps == sorted(stamps) and len(stamps) == 61
     worst_clock = max(abs(clock - s) for s, clock, _ in got) / 1e9

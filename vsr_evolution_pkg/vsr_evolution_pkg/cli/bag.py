@@ -112,8 +112,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       "first")  # fmt: skip
     play.add_argument("--wait-for-subscribers", type=positive_float, default=None,
                       metavar="SECONDS", help="before the first message, wait up to this long "
-                      "until every topic has a subscriber (a message sent before its reader "
-                      "matched is lost)")  # fmt: skip
+                      "until every topic (/clock too with --clock) has a subscriber (a message "
+                      "sent before its reader matched is lost)")  # fmt: skip
     add_json_argument(play)
     play.set_defaults(func=run)
     parser.set_defaults(func=run)

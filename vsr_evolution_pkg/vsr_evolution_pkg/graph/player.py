@@ -107,14 +107,14 @@ class _Clock:
 
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp ClockQoS
         self._msg = Clock()
-        self._pub = session.node.create_publisher(Clock, CLOCK_TOPIC, qos)
+        self.publisher = session.node.create_publisher(Clock, CLOCK_TOPIC, qos)
         self.period_s = 1.0 / hz
         self.due = 0.0  # monotonic time of the next tick
         self.sent = 0
 
     def send(self, ns: int) -> None:
         self._msg.clock.sec, self._msg.clock.nanosec = divmod(int(ns), 1_000_000_000)
-        self._pub.publish(self._msg)
+        self.publisher.publish(self._msg)
         self.sent += 1
         self.due = time.monotonic() + self.period_s
 
@@ -166,16 +166,19 @@ class _Player:
         self.clock = _Clock(session, clock_hz) if clock_hz is not None else None
 
     def wait_for_subscribers(self, wait_s: float) -> None:
-        """Up to ``wait_s`` until every topic has a subscriber; those without go in
+        """Up to ``wait_s`` until every topic, ``/clock`` included with ``--clock``, has a
+        subscriber (every ``use_sim_time`` node has one on ``/clock``: waiting for it keeps the
+        pass-start tick from going out before anyone listens); those without go in
         ``unmatched``."""
-        pubs = self.publishers.values()
+        pubs = dict(self.publishers)
+        if self.clock is not None:
+            pubs[CLOCK_TOPIC] = self.clock.publisher
         if wait_s > 0:
             self.session.spin_for(
-                wait_s, lambda: all(p.get_subscription_count() > 0 for p in pubs) or self.stop()
+                wait_s,
+                lambda: all(p.get_subscription_count() > 0 for p in pubs.values()) or self.stop(),
             )
-        self.stats.unmatched = sorted(
-            t for t, p in self.publishers.items() if p.get_subscription_count() == 0
-        )
+        self.stats.unmatched = sorted(t for t, p in pubs.items() if p.get_subscription_count() == 0)
 
     def publish(self, message: Message) -> None:
         topic = message[0]
