@@ -28,9 +28,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
+from vsr_sim_pkg import (
+    jit_cache,  # noqa: F401  (first: where the kernels are cached)
+    physics,
+)
 from vsr_sim_pkg.numerics import tanh
-from vsr_sim_pkg.stepping import advance_and_sense
+from vsr_sim_pkg.stepping import SENSE_CENTRE, record_centre, sense_observe
 
 #: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
 T_SLACK_S = 1e-9
@@ -372,12 +375,14 @@ def episode_run(
     if compute_first:
         stats = control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect,
                         stats)  # fmt: skip
+    centre = sensing[SENSE_CENTRE]
     while step < n_steps:
         applied[:, :] = actuation
-        bad = advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step,
-                                applied, centres)  # fmt: skip
+        bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step, t, stats
+        sense_observe(state, seg, touched, sensing, step + 1, obs_index, obs)
+        record_centre(centre, centres, step + 1)
         step += 1
         t += dt
         if t_prune >= 0.0 and t + T_SLACK_S >= t_prune:

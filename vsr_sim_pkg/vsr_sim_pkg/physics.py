@@ -469,23 +469,18 @@ def _soft_joints_pass(
 
 def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int):
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
-    cost a tenth of one robot's step. Grouped and ordered as :func:`advance` unpacks them."""
-
-    def floats(k, *shape):
-        return tuple(np.zeros(shape) for _ in range(k))
-
-    def ints(k, n):
-        return tuple(np.zeros(n, dtype=np.int64) for _ in range(k))
-
+    cost a tenth of one robot's step. One array per shape, its rows the scratch fields (as
+    :func:`advance` names them): every array passed costs a reference count at each call."""
     return (
-        (*floats(7, n_springs, n_batch), np.zeros(n_springs)),
-        floats(5, n_batch),
-        ints(5, n_ropes * n_batch),
-        floats(4, n_ropes * n_batch),
-        floats(4, n_members, n_batch),
-        floats(6, n_bodies, n_batch),
-        ints(5, n_members * n_batch),
-        floats(11, n_members * n_batch),
+        np.zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
+        np.zeros(n_springs),  # the soft joints' γ
+        np.zeros((5, n_batch)),  # the robot-innermost spring force buffers
+        np.zeros((5, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
+        np.zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
+        np.zeros((4, n_members, n_batch)),  # member positions and lever arms
+        np.zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
+        np.zeros((5, n_members * n_batch), dtype=np.int64),  # contact candidates and contacts
+        np.zeros((11, n_members * n_batch)),  # the contacts' geometry and impulses
     )
 
 
@@ -533,18 +528,26 @@ def advance(
     soft = phys[P_SPRINGS] == SPRINGS_SOFT
     n_iter = int(phys[P_ITERATIONS])
 
-    (
-        (rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass, j_gamma),
-        (lam, buf_fx, buf_fy, buf_ta, buf_tb),
-        (rope_r, rope_bi, r_a, r_b, r_rob),
-        (r_nx, r_ny, r_k, r_target),
-        (wx, wy, rx, ry),  # wx, wy: member positions at the start of the step
-        (fx, fy, tq, v0x, v0y, om0),
-        (cand_m, cand_b, c_mem, c_rob, c_body),
-        (c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_nx, c_ny, c_target, c_jn, c_jt),
-    ) = work
-    if rest.shape != (n_spr, n_batch) or c_jt.shape[0] < n_mem * n_batch:
+    w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont = work
+    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < n_mem * n_batch:
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
+    rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
+        w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
+    )  # fmt: skip
+    lam, buf_fx, buf_fy, buf_ta, buf_tb = w_buf[0], w_buf[1], w_buf[2], w_buf[3], w_buf[4]
+    rope_r, rope_bi, r_a, r_b, r_rob = (
+        w_rope_i[0], w_rope_i[1], w_rope_i[2], w_rope_i[3], w_rope_i[4],
+    )  # fmt: skip
+    r_nx, r_ny, r_k, r_target = w_rope[0], w_rope[1], w_rope[2], w_rope[3]
+    wx, wy, rx, ry = w_mem[0], w_mem[1], w_mem[2], w_mem[3]  # wx, wy: at the start of the step
+    fx, fy, tq, v0x, v0y, om0 = w_body[0], w_body[1], w_body[2], w_body[3], w_body[4], w_body[5]
+    cand_m, cand_b, c_mem, c_rob, c_body = (
+        w_cont_i[0], w_cont_i[1], w_cont_i[2], w_cont_i[3], w_cont_i[4],
+    )  # fmt: skip
+    c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_nx, c_ny, c_target, c_jn, c_jt = (
+        w_cont[0], w_cont[1], w_cont[2], w_cont[3], w_cont[4], w_cont[5], w_cont[6], w_cont[7],
+        w_cont[8], w_cont[9], w_cont[10],
+    )  # fmt: skip
     # the fields that every body and robot update alike, flat: one loop over bodies × robots
     # (a loop over one robot per body costs more in set-up than in work)
     n_flat = n_bodies * n_batch

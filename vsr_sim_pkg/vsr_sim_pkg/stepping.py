@@ -7,10 +7,11 @@ the sensors, fill their ring buffers and gather the readings in exactly the same
 two loops give the same bits by construction, not by keeping two copies in step.
 
 ``model`` is the tuple of static arguments of ``physics.advance`` after the actuation (body and
-spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of sensing arrays
-(see :meth:`BatchWorld.kernel_arguments`). :func:`advance_and_sense` is one whole step as every
-compiled loop takes it; :func:`scheduled_run` runs an episode under an actuation schedule fixed in
-advance (the open-loop controllers, which never read the sensors).
+spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of what
+:func:`sense_observe` reads and writes (see :meth:`BatchWorld.kernel_arguments`). A compiled
+loop's step is ``physics.advance``, then :func:`sense_observe`, then :func:`record_centre`;
+:func:`scheduled_run` runs an episode under an actuation schedule fixed in advance (the
+open-loop controllers, which never read the sensors).
 """
 
 from __future__ import annotations
@@ -22,27 +23,30 @@ from vsr_sim_pkg import (
     physics,
 )
 
-#: Positions in the ``model`` tuple (the arguments of ``physics.advance`` after the actuation).
-M_MEMBER_BODY, M_MEMBER_OFFSET = 0, 1
-M_TX, M_TY, M_T_LO, M_T_HI, M_PHYS = 15, 16, 17, 18, 19
+#: Where the robots' centres are in the ``sensing`` tuple (its last array).
+SENSE_CENTRE = 14
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
+def sense_observe(state, seg, touched, sensing, step, obs_index, obs):
     """Read the sensors after control step ``step`` and gather the readings into ``obs[B, n]``.
 
     ``obs_index`` holds flat indices into the ``[voxel, slot]`` sensor table, in the centralized
-    input order; the moving-average ring buffers advance with ``step``.
+    input order; the moving-average ring buffers advance with ``step``. ``sensing`` holds every
+    array this reads, the few of the model's among them: a ``model`` tuple passed as well would
+    cost a reference count per array in it at every call.
     """
-    voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre = sensing
+    (
+        member_body, member_offset, tx, ty, t_lo, t_hi, phys,
+        voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre,
+    ) = sensing  # fmt: skip
     n_vel = vel_hist.shape[1]
     n_touch = touch_hist.shape[1]
     physics.sense(
-        state, seg, touched, model[M_MEMBER_BODY], model[M_MEMBER_OFFSET], voxel_sensors,
+        state, seg, touched, member_body, member_offset, voxel_sensors,
         ray_dirs, vel_hist, step % n_vel, min(step + 1, n_vel),
         touch_hist, step % n_touch, min(step + 1, n_touch),
-        model[M_TX], model[M_TY], model[M_T_LO], model[M_T_HI], model[M_PHYS],
-        table, corners, vcentre, centre,
+        tx, ty, t_lo, t_hi, phys, table, corners, vcentre, centre,
     )  # fmt: skip
     n_vox, n_slots, n_batch = table.shape
     rows = table.reshape(n_vox * n_slots, n_batch)  # row v·n_slots + slot: no division per step
@@ -53,18 +57,17 @@ def sense_observe(state, seg, touched, model, sensing, step, obs_index, obs):
 
 
 @njit(cache=True, error_model="numpy", nogil=True, inline="always")
-def advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step, applied, centres):
-    """Control step ``step + 1`` under ``applied``: physics, sensing, the robots' centres into
-    ``centres[step + 1]``. Returns -1, or the flat index of a non-finite actuation (not stepped)."""
-    bad = physics.advance(state, seg, touched, applied, *model)
-    if bad >= 0:
-        return bad
-    sense_observe(state, seg, touched, model, sensing, step + 1, obs_index, obs)
-    centre = sensing[7]
+def record_centre(centre, centres, k):
+    """The robots' centres after control step ``k`` into ``centres[k]``.
+
+    Every compiled loop calls ``physics.advance``, :func:`sense_observe` and this in its own body
+    rather than through one inlined step function taking the ``model`` and ``sensing`` tuples:
+    an inlined function's tuple arguments are bound again at every call, one reference count
+    per array in them (~85 arrays, 0.8 µs of one robot's 14 µs step).
+    """
     for b in range(centre.shape[1]):
-        centres[step + 1, b, 0] = centre[0, b]
-        centres[step + 1, b, 1] = centre[1, b]
-    return -1
+        centres[k, b, 0] = centre[0, b]
+        centres[k, b, 1] = centre[1, b]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -75,11 +78,13 @@ def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_s
     Returns ``(outcome, step)``: -1 when done, else the flat index of a non-finite actuation in
     ``applied`` (that step not taken).
     """
+    centre = sensing[SENSE_CENTRE]
     while step < n_steps:
         applied[:, :] = schedule[step]
-        bad = advance_and_sense(state, seg, touched, model, sensing, obs_index, obs, step,
-                                applied, centres)  # fmt: skip
+        bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step
+        sense_observe(state, seg, touched, sensing, step + 1, obs_index, obs)
+        record_centre(centre, centres, step + 1)
         step += 1
     return -1, step

@@ -315,8 +315,9 @@ class BatchWorld:
         self._actuation = np.zeros((B, nv))
         self._obs = np.zeros((B, self.sensors.n_readings))
         self._sensing = (
-            self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist, self._table,
-            self._corners, self._voxel_centre, self._centre,
+            m.member_body, m.member_offset, self._tx, self._ty, self._t_lo, self._t_hi,
+            self._phys, self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist,
+            self._table, self._corners, self._voxel_centre, self._centre,
         )  # fmt: skip
         self.t = 0.0
         self.steps = 0
@@ -353,8 +354,8 @@ class BatchWorld:
 
     def _sense(self) -> None:
         stepping.sense_observe(
-            self.state, self.seg, self.touched, self._model, self._sensing, self.steps,
-            self._obs_index, self._obs,
+            self.state, self.seg, self.touched, self._sensing, self.steps, self._obs_index,
+            self._obs,
         )  # fmt: skip
 
     # ----------------------------------------------------------------- compiled episode loops
