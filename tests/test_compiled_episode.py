@@ -266,3 +266,24 @@ def test_open_loop_controllers_give_the_same_floats(controller: str) -> None:
     np.testing.assert_array_equal(wa.state, wb.state)
     np.testing.assert_array_equal(wa.actuation, wb.actuation)
     np.testing.assert_array_equal(wa.observations(), wb.observations())
+
+
+@pytest.mark.parametrize(
+    "controller", ["constant:-0.25", "sinusoid:1.5:0.7", "sinusoid:2:1.5707963267948966"]
+)
+def test_an_open_loop_schedule_is_the_calls_it_replaces(controller: str) -> None:
+    """The whole episode's actuation at once: every step's row is what the call at t_k returns,
+    bit for bit, for every robot (a 60 s episode's 3600 times)."""
+    from vsr_controller_pkg.open_loop import parse_open_loop
+    from vsr_sim_pkg.world import control_time, control_times
+
+    ctrl = parse_open_loop(controller, MORPHOLOGY)
+    times = control_times(3601)
+    assert [float(t) for t in times[[0, 1, 59, 3600]]] == [
+        control_time(k) for k in (0, 1, 59, 3600)
+    ]
+    schedule = ctrl.schedule(times[1:], 3)
+    assert schedule.shape == (3600, 3, MORPHOLOGY.n_voxels)
+    no_readings = np.empty((3, 0))
+    for k in range(1, 3601):
+        np.testing.assert_array_equal(schedule[k - 1], ctrl(float(times[k]), no_readings))

@@ -18,7 +18,7 @@ import numpy as np
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.stepping import scheduled_run
-from vsr_sim_pkg.world import BatchWorld, control_time
+from vsr_sim_pkg.world import BatchWorld, control_times
 
 _ALLOWED = "constant:F (F in [-1, 1]) or sinusoid:FREQ:PHASE_PER_COLUMN"
 
@@ -34,15 +34,18 @@ class OpenLoop:
     def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
+        """The actuations ``[len(times), n_robots, n_voxels]`` that calls at ``times`` return,
+        computed at once (the same floats: the same operations on the same values)."""
+        raise NotImplementedError
+
     def run_compiled(self, world: BatchWorld, n_steps: int, centres: np.ndarray) -> bool:
         """Step the freshly reset ``world`` to ``n_steps``, the centres into ``centres[k]``."""
         if not world.noiseless:  # the step-by-step loop draws the noise (unused but drawn)
             return False
         shape = (world.n_robots, world.model.n_voxels)
         schedule = np.zeros((n_steps, *shape))
-        no_readings = np.empty((world.n_robots, 0))
-        for k in range(1, n_steps):
-            schedule[k] = self(control_time(k), no_readings)
+        schedule[1:] = self.schedule(control_times(n_steps)[1:], world.n_robots)
         applied = np.zeros(shape)
         state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
         outcome, step = scheduled_run(state, seg, touched, model, sensing, obs_index, obs,
@@ -61,6 +64,9 @@ class ConstantController(OpenLoop):
     def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
         return np.full((readings.shape[0], self.n_voxels), self.value)
 
+    def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
+        return np.full((len(times), n_robots, self.n_voxels), self.value)
+
 
 @dataclass(frozen=True)
 class SinusoidController(OpenLoop):
@@ -71,8 +77,23 @@ class SinusoidController(OpenLoop):
     columns: np.ndarray  # [n_voxels] grid x of each voxel
 
     def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
-        row = np.sin(2.0 * math.pi * self.freq_hz * t_s - self.phase_per_column * self.columns)
+        row = self._wave(np.float64(t_s))
         return np.broadcast_to(row, (readings.shape[0], row.shape[0]))
+
+    def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
+        rows = self._wave(np.asarray(times, dtype=np.float64))
+        return np.broadcast_to(rows[:, None, :], (rows.shape[0], n_robots, rows.shape[1]))
+
+    def _wave(self, t: np.ndarray) -> np.ndarray:
+        """The wave at time(s) ``t`` (a scalar: ``[n_voxels]``; ``[n]``: ``[n, n_voxels]``).
+
+        One expression for one step and for a whole episode: each element is the same
+        (2π·f)·t − φ·x and the same ``np.sin`` (whose SIMD loops treat every element alike,
+        whatever the array's length), so the schedule is what the step-by-step calls return.
+        """
+        return np.sin(
+            2.0 * math.pi * self.freq_hz * t[..., None] - self.phase_per_column * self.columns
+        )
 
 
 def _number(text: str, spec: str) -> float:

@@ -57,6 +57,12 @@ def control_time(step: int) -> float:
     return float(_CONTROL_TIMES[k])
 
 
+def control_times(n_steps: int) -> np.ndarray:
+    """``[control_time(k) for k in range(n_steps)]`` as one array (a copy of the table)."""
+    control_time(max(int(n_steps) - 1, 0))  # grows the table to hold them
+    return _CONTROL_TIMES[: int(n_steps)].copy()
+
+
 def control_steps(duration_s: float) -> int:
     """How many control steps an episode of ``duration_s`` has: the first k with t_k ≥ duration
     (3601 for 60 s: t_3600 falls just short of 60 in floating point)."""
