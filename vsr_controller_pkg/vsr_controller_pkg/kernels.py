@@ -33,7 +33,7 @@ from vsr_sim_pkg import (
     physics,
 )
 from vsr_sim_pkg.numerics import tanh
-from vsr_sim_pkg.stepping import SENSE_CENTRE, record_centre, sense_observe
+from vsr_sim_pkg.stepping import SENSE_CENTRE, record_centre
 
 #: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
 T_SLACK_S = 1e-9
@@ -381,7 +381,7 @@ def episode_run(
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step, t, stats
-        sense_observe(state, seg, touched, sensing, step + 1, obs_index, obs)
+        physics.sense(state, seg, touched, sensing, step + 1, obs_index, obs)
         record_centre(centre, centres, step + 1)
         step += 1
         t += dt

@@ -809,21 +809,32 @@ def advance(
 
 
 @njit(cache=True, error_model="numpy")
-def sense(
-    state, seg, touched, member_body, member_offset, voxel_sensors, ray_dirs,
-    vel_hist, hist_slot, hist_count, touch_hist, touch_slot, touch_count,
-    tx, ty, t_lo, t_hi, phys, table, corner_w, vcentre, centre,
-):  # fmt: skip
-    """Read every needed sensor of every voxel into ``table[v, slot, b]`` (normalized to [0, 1]).
+def sense(state, seg, touched, sensing, step, obs_index, obs):
+    """Read the sensors after control step ``step`` into the table, and the readings into
+    ``obs[B, n]``: what the world and every compiled loop call after :func:`advance`.
 
-    Also writes the outer corner of every corner square ``corner_w[xy, member, b]`` (it turns
-    with its body), the voxel centres ``vcentre[xy, v, b]`` and the robot centre
-    ``centre[xy, b]`` (the mean of the voxel centres). ``vel_hist[v, k, xy, b]`` and
-    ``touch_hist[v, k, b]`` are ring buffers for the moving averages; the caller advances
-    ``hist_slot``/``hist_count``. ``ray_dirs[r]`` are the vision directions as unit vectors in
-    the voxel frame; ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which
-    readings are needed: the others are left as they are. Batch-innermost like ``advance``.
+    ``sensing`` is ``(member_body, member_offset, tx, ty, t_lo, t_hi, phys, voxel_sensors,
+    ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre)``: every array this reads
+    or writes, in one tuple (each array passed costs a reference count at every call).
+    ``table[v, slot, b]`` gets every needed reading of every voxel, normalized to [0, 1];
+    ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which are needed: the others
+    are left as they are. Also written: the outer corner of every corner square
+    ``corner_w[xy, member, b]`` (it turns with its body), the voxel centres ``vcentre[xy, v, b]``
+    and the robot centre ``centre[xy, b]`` (the mean of the voxel centres). ``vel_hist[v, k,
+    xy, b]`` and ``touch_hist[v, k, b]`` are ring buffers for the moving averages, advancing
+    with ``step``; ``ray_dirs[r]`` are the vision directions as unit vectors in the voxel frame.
+    ``obs_index`` holds flat indices into the ``[voxel, slot]`` table, in the centralized input
+    order. Batch-innermost like ``advance``.
     """
+    (
+        member_body, member_offset, tx, ty, t_lo, t_hi, phys,
+        voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre,
+    ) = sensing  # fmt: skip
+    n_vel = vel_hist.shape[1]
+    hist_slot = step % n_vel
+    hist_count = min(step + 1, n_vel)
+    touch_slot = step % touch_hist.shape[1]
+    touch_count = min(step + 1, touch_hist.shape[1])
     px, py, vx, vy, om, rc, rs = _unpack(state)
     n_mem = member_body.shape[0]
     n_batch = px.shape[1]
@@ -938,6 +949,11 @@ def sense(
     for b in range(n_batch):
         centre[0, b] /= n_vox
         centre[1, b] /= n_vox
+    rows = table.reshape(n_vox * table.shape[1], n_batch)  # row v·n_slots + slot: no division
+    for i in range(obs_index.shape[0]):
+        row = obs_index[i]
+        for b in range(n_batch):
+            obs[b, i] = rows[row, b]
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,17 +1,17 @@
-"""A control step's compiled parts, shared by every episode loop; the open-loop episode loop.
+"""What every compiled episode loop shares; the open-loop episode loop.
 
 :class:`~vsr_sim_pkg.world.BatchWorld` steps its robots from Python one control step per call;
 a compiled episode loop (:mod:`vsr_controller_pkg.kernels`) steps them many steps per call, with
-the controller inside. Both call :func:`sense_observe` after ``physics.advance``, so both read
+the controller inside. Both call ``physics.advance`` and then ``physics.sense``, so both read
 the sensors, fill their ring buffers and gather the readings in exactly the same order: the
 two loops give the same bits by construction, not by keeping two copies in step.
 
 ``model`` is the tuple of static arguments of ``physics.advance`` after the actuation (body and
 spring tables, terrain, numerical parameters, substeps), ``sensing`` the tuple of what
-:func:`sense_observe` reads and writes (see :meth:`BatchWorld.kernel_arguments`). A compiled
-loop's step is ``physics.advance``, then :func:`sense_observe`, then :func:`record_centre`;
-:func:`scheduled_run` runs an episode under an actuation schedule fixed in advance (the
-open-loop controllers, which never read the sensors).
+``physics.sense`` reads and writes (see :meth:`BatchWorld.kernel_arguments`). A compiled loop's
+step is ``physics.advance``, ``physics.sense``, then :func:`record_centre`; :func:`scheduled_run`
+runs an episode under an actuation schedule fixed in advance (the open-loop controllers, which
+never read the sensors).
 """
 
 from __future__ import annotations
@@ -27,40 +27,11 @@ from vsr_sim_pkg import (
 SENSE_CENTRE = 14
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
-def sense_observe(state, seg, touched, sensing, step, obs_index, obs):
-    """Read the sensors after control step ``step`` and gather the readings into ``obs[B, n]``.
-
-    ``obs_index`` holds flat indices into the ``[voxel, slot]`` sensor table, in the centralized
-    input order; the moving-average ring buffers advance with ``step``. ``sensing`` holds every
-    array this reads, the few of the model's among them: a ``model`` tuple passed as well would
-    cost a reference count per array in it at every call.
-    """
-    (
-        member_body, member_offset, tx, ty, t_lo, t_hi, phys,
-        voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corners, vcentre, centre,
-    ) = sensing  # fmt: skip
-    n_vel = vel_hist.shape[1]
-    n_touch = touch_hist.shape[1]
-    physics.sense(
-        state, seg, touched, member_body, member_offset, voxel_sensors,
-        ray_dirs, vel_hist, step % n_vel, min(step + 1, n_vel),
-        touch_hist, step % n_touch, min(step + 1, n_touch),
-        tx, ty, t_lo, t_hi, phys, table, corners, vcentre, centre,
-    )  # fmt: skip
-    n_vox, n_slots, n_batch = table.shape
-    rows = table.reshape(n_vox * n_slots, n_batch)  # row v·n_slots + slot: no division per step
-    for i in range(obs_index.shape[0]):
-        row = obs_index[i]
-        for b in range(n_batch):
-            obs[b, i] = rows[row, b]
-
-
 @njit(cache=True, error_model="numpy", nogil=True, inline="always")
 def record_centre(centre, centres, k):
     """The robots' centres after control step ``k`` into ``centres[k]``.
 
-    Every compiled loop calls ``physics.advance``, :func:`sense_observe` and this in its own body
+    Every compiled loop calls ``physics.advance``, ``physics.sense`` and this in its own body
     rather than through one inlined step function taking the ``model`` and ``sensing`` tuples:
     an inlined function's tuple arguments are bound again at every call, one reference count
     per array in them (~85 arrays, 0.8 µs of one robot's 14 µs step).
@@ -84,7 +55,7 @@ def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_s
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step
-        sense_observe(state, seg, touched, sensing, step + 1, obs_index, obs)
+        physics.sense(state, seg, touched, sensing, step + 1, obs_index, obs)
         record_centre(centre, centres, step + 1)
         step += 1
     return -1, step

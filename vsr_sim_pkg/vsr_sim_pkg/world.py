@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vsr_sim_pkg import physics, stepping
+from vsr_sim_pkg import physics
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.limits import DURATION_S, SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
@@ -359,7 +359,7 @@ class BatchWorld:
         return self.observations()
 
     def _sense(self) -> None:
-        stepping.sense_observe(
+        physics.sense(
             self.state, self.seg, self.touched, self._sensing, self.steps, self._obs_index,
             self._obs,
         )  # fmt: skip
@@ -372,7 +372,7 @@ class BatchWorld:
         return self.options.sensor_noise_sigma == 0.0
 
     def kernel_arguments(self) -> tuple:
-        """What a compiled loop steps, as ``physics.advance`` and ``stepping.sense_observe``
+        """What a compiled loop steps, as ``physics.advance`` and ``physics.sense``
         take it: ``(state, seg, touched, model, sensing, obs_index, obs)``, every array the
         world's own (updated in place); ``obs`` holds the last readings."""
         return (self.state, self.seg, self.touched, self._model, self._sensing, self._obs_index,
