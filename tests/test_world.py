@@ -117,6 +117,22 @@ def test_wrong_actuation_shape_is_rejected() -> None:
         world.step(np.zeros((1, 10)))
 
 
+def test_the_physics_kernel_refuses_scratch_of_another_batch() -> None:
+    """``advance`` writes its scratch robot by robot: scratch sized for fewer robots would be
+    written past its end, so it is refused before the state changes."""
+    morphology = parse_morphology("worm-5x2")
+    world = BatchWorld(
+        morphology, parse_sensor_config("uniform", morphology), [build_terrain("flat")] * 2
+    )
+    state, seg, touched, model, *_ = world.kernel_arguments()
+    m = world.model
+    small = physics.advance_work(m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], 1)
+    before = state.copy()
+    with pytest.raises(ValueError, match="work is not advance_work"):
+        physics.advance(state, seg, touched, np.zeros((2, 10)), *model[:-1], small)
+    np.testing.assert_array_equal(state, before)
+
+
 def test_actuation_is_clipped_to_the_unit_interval() -> None:
     morphology = parse_morphology("box-2x2")
     sensors = parse_sensor_config("uniform", morphology)
