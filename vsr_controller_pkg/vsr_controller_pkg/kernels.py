@@ -87,20 +87,24 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                     out[0, i] = y
                 else:
                     sources[s0 + m + i, 0] = y
-        else:
+        else:  # through row views: no 2-D index arithmetic in the loops over robots
+            a = acc[:n_rows]
             for i in range(n):
                 base = p0 + i * stride
-                for r in range(n_rows):
-                    acc[r] = 0.0
+                a[:] = 0.0
                 for j in range(m):
+                    w = theta[base + 1 + j]
+                    src = sources[s0 + j]
                     for r in range(n_rows):
-                        acc[r] += theta[base + 1 + j, r] * sources[s0 + j, r]
-                for r in range(n_rows):
-                    y = tanh(acc[r] + theta[base, r])
-                    if last:
-                        out[r, i] = y
-                    else:
-                        sources[s0 + m + i, r] = y
+                        a[r] += w[r] * src[r]
+                bias = theta[base]
+                if last:
+                    for r in range(n_rows):
+                        out[r, i] = tanh(a[r] + bias[r])
+                else:
+                    dst = sources[s0 + m + i]
+                    for r in range(n_rows):
+                        dst[r] = tanh(a[r] + bias[r])
         p0 += n * stride
         s0 += m
 
