@@ -294,3 +294,35 @@ def test_loop_plays_again_until_a_signal_latched_topics_once(ros, bag: Path) -> 
     )
     assert len(passes) - (len(passes[-1]) < 61) == stats["loops"]
     assert len(meta) == 1 and stats["topics"]["/vsr/metadata"] == 1
+
+
+def test_remap_regex_exclusions_and_delay_as_ros2_bag_play(ros, bag: Path) -> None:
+    """``-e`` picks the state, the centre and the voxels' sensors, ``-x`` and
+    ``--exclude-topics`` drop all but the state again, ``-m`` renames it (a subscriber on the
+    new name gets every step, the old name nothing), ``-d`` waits before the first message."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from vsr_interfaces.msg import RobotState
+
+    renamed: list[int] = []
+    old: list[int] = []
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    ros.node.create_subscription(RobotState, "/replay/state", lambda m: renamed.append(m.step),
+                                 reliable)  # fmt: skip
+    ros.node.create_subscription(RobotState, "/vsr/state", lambda m: old.append(m.step), reliable)
+    player = _player(ros.env, bag, "-e", r"/vsr/(state|centre|voxel_\d_\d/sensors)", "-x",
+                     r".*/voxel_.*", "--exclude-topics", "/vsr/c*", "-m",
+                     "/vsr/state:=/replay/state", "-d", "0.5", "--fast")  # fmt: skip
+    assert ros.spin_until(lambda: len(renamed) == 61 or player.poll() not in (None, 0))
+    stats = _finished(player)
+    assert renamed == list(range(61)) and old == []
+    assert stats["topics"] == {"/replay/state": 61}
+    # the 0.5 s delay is inside the timed play, before the first message
+    assert stats["wall_s"] >= 0.5 and "/replay/state" not in stats["unmatched"]
+
+
+def test_bad_remap_and_delay_are_refused_in_one_line(ros, bag: Path) -> None:
+    remap = run_vsr(["bag", "play", str(bag), "-m", "/vsr/state=/x"], ros.env)
+    assert remap.returncode == 2 and "bad remap '/vsr/state=/x'" in remap.stderr
+    delay = run_vsr(["bag", "play", str(bag), "-d", "-1"], ros.env)
+    assert delay.returncode == 2 and "bad delay -1.0 s: allowed is a number >= 0" in delay.stderr

@@ -94,6 +94,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     play.add_argument("--topics", nargs="+", dest="topic_list", default=[], metavar="T",
                       help="topics to play, as ros2 bag play's flag (with TOPIC: either "
                       "matches)")  # fmt: skip
+    play.add_argument("-e", "--regex", default=None, metavar="REGEX",
+                      help="also play the topics whose whole name matches this Python regular "
+                      "expression (alone: only those)")  # fmt: skip
+    play.add_argument("--exclude-topics", nargs="+", default=[], metavar="T",
+                      help="topics (or fnmatch patterns) not to play")  # fmt: skip
+    play.add_argument("-x", "--exclude-regex", default=None, metavar="REGEX",
+                      help="do not play the topics whose whole name matches this "
+                      "expression")  # fmt: skip
+    play.add_argument("-m", "--remap", nargs="+", default=[], metavar="FROM:=TO",
+                      help="publish recorded topic FROM as TO (absolute names), e.g. "
+                      "/vsr/state:=/replay/state")  # fmt: skip
+    play.add_argument("-d", "--delay", type=float, default=0.0, metavar="S",
+                      help="wait S seconds before playing (before each pass with "
+                      "--loop)")  # fmt: skip
     pace = play.add_mutually_exclusive_group()
     pace.add_argument("-r", "--rate", type=positive_float, default=1.0,
                       help="pace relative to the recording (default: %(default)s)")  # fmt: skip
@@ -185,15 +199,17 @@ def run_play(args: argparse.Namespace) -> int:
     """``vsr bag play``: :func:`~vsr_evolution_pkg.graph.player.play` in a graph session."""
     from dataclasses import asdict
 
-    from vsr_evolution_pkg.graph.player import play
+    from vsr_evolution_pkg.graph.player import TopicFilter, parse_remap, play
     from vsr_evolution_pkg.graph.tools import GraphSession
 
-    patterns = (*args.topics, *args.topic_list) or ("*",)
+    patterns = (*args.topics, *args.topic_list) or (() if args.regex is not None else ("*",))
+    topics = TopicFilter(patterns, args.regex, tuple(args.exclude_topics), args.exclude_regex)
+    remap = parse_remap(args.remap)
     with _stop_flag() as stopping, GraphSession("vsr_bag_player", signal_handlers=False) as session:
-        stats = play(session, args.bag, patterns, rate=None if args.fast else args.rate,
+        stats = play(session, args.bag, topics, rate=None if args.fast else args.rate,
                      wait_s=args.wait_for_subscribers or 0.0, clock_hz=args.clock,
-                     loop=args.loop, start_offset_s=args.start_offset,
-                     stop=lambda: bool(stopping))  # fmt: skip
+                     loop=args.loop, start_offset_s=args.start_offset, remap=remap,
+                     delay_s=args.delay, stop=lambda: bool(stopping))  # fmt: skip
     if args.json:
         print_json(asdict(stats))
     else:

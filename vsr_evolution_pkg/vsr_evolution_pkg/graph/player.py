@@ -23,12 +23,21 @@ lost. What ``ros2 bag play`` offers besides, with its flags' meaning:
   message; earlier messages are skipped, except the last one of each latched topic before the
   offset (its state: the run description, the terrain), sent at once before the first paced
   one, so a late joiner still gets them.
+* ``regex`` / ``exclude`` / ``exclude_regex`` (``-e/--regex``, ``--exclude-topics``,
+  ``-x/--exclude-regex``): a topic is played when it matches a pattern or the regular
+  expression (matched against the whole name) and neither an excluded topic (or fnmatch
+  pattern) nor the exclusion expression.
+* ``remap`` (``-m/--remap FROM:=TO``): publish a recorded topic under another name (its type,
+  QoS and latching as recorded).
+* ``delay_s`` (``-d/--delay``): wait that long before each pass (after the latched state the
+  first pass sends at once; the clock, if any, starts with the pass, after the wait).
 """
 
 from __future__ import annotations
 
 import fnmatch
 import math
+import re
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -200,8 +209,12 @@ class _Player:
             self.session.executor.spin_once(timeout_sec=min(SPIN_S, max(wake - now, 0.0)))
         return False
 
-    def play_pass(self, messages: list[Message], start_ns: int, rate: float | None) -> bool:
-        """Publish ``messages`` paced from ``start_ns``; whether all were (not stopped)."""
+    def play_pass(self, messages: list[Message], start_ns: int, rate: float | None,
+                  delay_s: float = 0.0) -> bool:  # fmt: skip
+        """After ``delay_s``, publish ``messages`` paced from ``start_ns``; whether all were (not
+        stopped)."""
+        if delay_s > 0.0 and self.session.spin_for(delay_s, self.stop):
+            return False
         run = _Pass(start_ns, rate)
         if self.clock is not None:
             self.clock.send(start_ns)
@@ -224,34 +237,113 @@ class _Player:
         self.session.spin_for(ACK_WAIT_S, lambda: all(p.wait_for_all_acked(now) for p in pubs))
 
 
-def _selected(bag: str | Path, messages: list[Message], patterns: tuple[str, ...],
+def _regex(expression: str | None, flag: str) -> re.Pattern | None:
+    """``expression`` compiled, or a one-line error naming it and why it is not one."""
+    if expression is None:
+        return None
+    try:
+        return re.compile(expression)
+    except re.error as exc:
+        raise VsrInputError(
+            f"bad {flag} {expression!r}: not a regular expression ({exc})"
+        ) from None
+
+
+@dataclass(frozen=True)
+class TopicFilter:
+    """Which recorded topics a play publishes: those matching a pattern (fnmatch) or
+    ``regex`` (the whole name), minus those matching an ``exclude`` pattern or
+    ``exclude_regex``."""
+
+    patterns: tuple[str, ...] = ("*",)
+    regex: str | None = None
+    exclude: tuple[str, ...] = ()
+    exclude_regex: str | None = None
+
+    def keeps(self) -> Callable[[str], bool]:
+        """The test, with the expressions compiled (a bad one is a one-line error)."""
+        include = _regex(self.regex, "--regex")
+        drop = _regex(self.exclude_regex, "--exclude-regex")
+
+        def keep(topic: str) -> bool:
+            chosen = any(fnmatch.fnmatchcase(topic, p) for p in self.patterns) or bool(
+                include and include.fullmatch(topic)
+            )
+            dropped = any(fnmatch.fnmatchcase(topic, p) for p in self.exclude) or bool(
+                drop and drop.fullmatch(topic)
+            )
+            return chosen and not dropped
+
+        return keep
+
+    def describe(self) -> str:
+        parts = [" ".join(self.patterns)] if self.patterns else []
+        parts += [f"--regex {self.regex}"] if self.regex is not None else []
+        parts += [f"--exclude-topics {' '.join(self.exclude)}"] if self.exclude else []
+        parts += [f"--exclude-regex {self.exclude_regex}"] if self.exclude_regex is not None else []
+        return ", ".join(parts)
+
+
+def _selected(bag: str | Path, messages: list[Message], topics: TopicFilter,
               clock: bool) -> list[Message]:  # fmt: skip
-    """The messages on topics matching ``patterns`` (the bag's ``/clock`` left out when the
+    """The messages on the topics ``topics`` keeps (the bag's ``/clock`` left out when the
     player publishes the clock); none is a one-line error."""
-    chosen = [m for m in messages if any(fnmatch.fnmatchcase(m[0], p) for p in patterns)]
+    keep = topics.keeps()
+    chosen = [m for m in messages if keep(m[0])]
     played = [m for m in chosen if not (clock and m[0] == CLOCK_TOPIC)]
     if not played:
         why = " (the recorded /clock is not played with --clock)" if chosen else ""
         raise VsrInputError(f"no message of {bag} is on a topic matching "
-                            f"{' '.join(patterns)}{why}")  # fmt: skip
+                            f"{topics.describe()}{why}")  # fmt: skip
     return played
 
 
-def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
+def parse_remap(rules: list[str] | tuple[str, ...]) -> dict[str, str]:
+    """``FROM:=TO`` rules as a mapping, or a one-line error naming the bad rule."""
+    out: dict[str, str] = {}
+    for rule in rules:
+        old, sep, new = rule.partition(":=")
+        if not sep or not old.startswith("/") or not new.startswith("/") or old in out:
+            why = "a second rule for the same topic" if old in out else "not /FROM:=/TO"
+            raise VsrInputError(f"bad remap {rule!r} ({why}): allowed is /FROM:=/TO, absolute "
+                                "topic names, one rule per recorded topic")  # fmt: skip
+        out[old] = new
+    return out
+
+
+def _remapped(messages: list[Message], remap: dict[str, str]) -> list[Message]:
+    """The messages with their topics renamed; two topics onto one name is a one-line error."""
+    if not remap:
+        return messages
+    names: dict[str, str] = {}
+    for topic in dict.fromkeys(m[0] for m in messages):
+        new = remap.get(topic, topic)
+        if new in names:
+            raise VsrInputError(f"bad remap: {names[new]} and {topic} would both be played on "
+                                f"{new}: allowed is one recorded topic per name")  # fmt: skip
+        names[new] = topic
+    return [(remap.get(m[0], m[0]), m[1], m[2], m[3]) for m in messages]
+
+
+def play(session: Any, bag: str | Path, topics: TopicFilter = TopicFilter(), *,
          rate: float | None = 1.0, wait_s: float = 0.0, clock_hz: float | None = None,
-         loop: bool = False, start_offset_s: float = 0.0,
-         stop: Callable[[], bool] = lambda: False) -> PlayStats:  # fmt: skip
-    """Publish the messages of ``bag`` whose topic matches one of ``patterns`` (module doc)."""
+         loop: bool = False, start_offset_s: float = 0.0, remap: dict[str, str] | None = None,
+         delay_s: float = 0.0, stop: Callable[[], bool] = lambda: False) -> PlayStats:  # fmt: skip
+    """Publish the messages of ``bag`` on the topics ``topics`` keeps (module doc)."""
     from vsr_evolution_pkg.analysis.bags import bag_messages
 
     _check_options(rate, clock_hz)
+    if not (math.isfinite(delay_s) and delay_s >= 0.0):
+        raise VsrInputError(f"bad delay {delay_s!r} s: allowed is a number >= 0")
     everything = bag_messages(bag)
     if not everything:
         raise VsrInputError(f"bag {bag} holds no message")
     start_ns = start_time_ns(everything, start_offset_s, bag)
-    messages = _selected(bag, everything, patterns, clock_hz is not None)
+    recorded = _selected(bag, everything, topics, clock_hz is not None)
+    latched_as_recorded = latched_topics(bag, {m[0] for m in recorded})
+    messages = _remapped(recorded, remap or {})
+    latched = {(remap or {}).get(t, t) for t in latched_as_recorded}
     counts = Counter(m[0] for m in messages)
-    latched = latched_topics(bag, set(counts))
     # before the offset: the last message of each latched topic (its state), at once; later
     # passes: none of them
     prelude = list({m[0]: m for m in messages if m[2] < start_ns and m[0] in latched}.values())
@@ -265,7 +357,7 @@ def play(session: Any, bag: str | Path, patterns: tuple[str, ...] = ("*",), *,
     for message in prelude:
         player.publish(message)
     this_pass = first_pass
-    while player.play_pass(this_pass, start_ns, rate):
+    while player.play_pass(this_pass, start_ns, rate, delay_s):
         stats.loops += 1
         if not loop or not again or stop():
             break
