@@ -40,6 +40,8 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
         (["signal-variance:0.3:neuron"], []),
         (["signal-variance:0.3:neuron"], ["--same-process"]),
         (["signal-mean:0.5", "--fidelity", "2d-vsr-sim"], []),  # soft springs, re-pruned after t_p
+        # the sim node's overrides: identical floats only if both reach it (soft's own step is 1)
+        (["weight:0.5", "--springs", "soft", "--substeps", "2"], []),
     ],
 )
 def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
@@ -75,7 +77,8 @@ def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
     ):
         assert b[key] == a[key], key  # identical floats: the same code on the same inputs
     assert b["backend"] == "ros" and b["wall_s"] > 0 and b["fidelity"] == a["fidelity"]
-    assert b["springs"] == a["springs"] == ("soft" if a["fidelity"] == "2d-vsr-sim" else "explicit")
+    soft = a["fidelity"] == "2d-vsr-sim" or "soft" in prune
+    assert b["springs"] == a["springs"] == ("soft" if soft else "explicit")
     if a["fidelity"] == "2d-vsr-sim":  # re-pruning went on after t_p: more than rho pruned
         assert a["active_connections"] < a["total_connections"] // 2
 

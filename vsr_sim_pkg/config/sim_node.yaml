@@ -11,8 +11,9 @@
     terrain: flat                  # flat, hilly-H-W-SEED, hilly-1-10-rnd (needs seed), steppy-...
     duration: 60.0                 # s of simulated time
     seed: 0                        # random terrains
-    substeps: 0                    # physics substeps per control step; 0: the simulator default (2)
-    fidelity: described            # or 2d-vsr-sim: vision rays at ±36°/±18°, touch over 0.25 s
+    substeps: 0                    # physics substeps per control step; 0: the springs' default (2 explicit, 1 soft)
+    springs: ""                    # explicit or soft (as 2D-VSR-Sim); "": the fidelity profile's
+    fidelity: described            # or 2d-vsr-sim: rays at ±36°/±18°, touch over 0.25 s, soft springs
     mode: lockstep                 # lockstep (waits for each step's actuation) or realtime
     actuation_input: array         # array (/vsr/actuation) or voxels (/vsr/voxel_X_Y/actuation)
     actuation_timeout_s: 5.0       # wall time without a valid actuation before the episode fails

@@ -93,7 +93,7 @@ from vsr_interfaces.srv import GetStatus, GetTrajectory
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
-from vsr_sim_pkg.fidelity import FIDELITIES, fidelity
+from vsr_sim_pkg.fidelity import FIDELITIES, SPRING_MODELS, fidelity
 from vsr_sim_pkg.limits import DURATION_S
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
@@ -146,16 +146,26 @@ PARAMETERS = (
     NodeParam(
         "substeps",
         0,
-        "physics substeps per control step (0: the default, 2; 1 diverges and is refused)",
+        "physics substeps per control step (0: the springs' default, 2 explicit, 1 soft; 1 is "
+        "refused for explicit springs, which diverge)",
         0,
         64,
         read_only=True,
     ),
     NodeParam(
+        "springs",
+        "",
+        "the voxels' springs: explicit or soft (dyn4j's soft joints, as 2D-VSR-Sim); empty: "
+        "the fidelity profile's (described: explicit, 2d-vsr-sim: soft)",
+        choices=("", *SPRING_MODELS),
+        read_only=True,
+    ),
+    NodeParam(
         "fidelity",
         DEFAULT_FIDELITY,
-        "the sensors' switches: described (the paper's text: vision rays at ±45°/±22.5°, touch "
-        "0/1) or 2d-vsr-sim (its code: rays at ±36°/±18°, touch averaged over 0.25 s)",
+        "the simulator's switches: described (the paper's text: vision rays at ±45°/±22.5°, "
+        "touch 0/1, explicit springs) or 2d-vsr-sim (its code: rays at ±36°/±18°, touch "
+        "averaged over 0.25 s, soft springs)",
         choices=FIDELITIES,
         read_only=True,
     ),
@@ -359,7 +369,9 @@ class SimNode(LifecycleNode):
         self.layout = parse_sensor_config(v["sensors"], self.morphology)
         self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
         substeps = int(v["substeps"])
-        options = fidelity(str(v["fidelity"])).sim_options(substeps if substeps > 0 else None)
+        options = fidelity(str(v["fidelity"])).sim_options(
+            substeps if substeps > 0 else None, str(v["springs"]) or None
+        )
         self.n_voxels = self.morphology.n_voxels
         self.metadata = self._run_metadata(str(v["metadata_file"]).strip())
         self.world = BatchWorld(self.morphology, self.layout, [self.terrain], options)

@@ -181,6 +181,25 @@ def episode_from_args(args: argparse.Namespace) -> Any:
     return episode_spec(vars(args), explicit_flags(args))
 
 
+def add_step_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--substeps`` and ``--springs``: the simulator's step, overriding the fidelity profile's
+    (destinations ``substeps`` and ``springs``, None when not given)."""
+    from vsr_sim_pkg.fidelity import SPRING_MODELS
+
+    parser.add_argument(
+        "--substeps", type=int, default=None, metavar="N",
+        help="physics substeps per 1/60 s control step (default: the springs', 2 explicit, "
+        "1 soft)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--springs", choices=SPRING_MODELS, default=None,
+        help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
+        "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
+        "about 2x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
+        "(described: explicit, 2d-vsr-sim: soft)",
+    )  # fmt: skip
+
+
 def add_episode_arguments(
     parser: argparse.ArgumentParser, *, title: str | None = "episode"
 ) -> argparse._ArgumentGroup:

@@ -8,6 +8,7 @@ import sys
 from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
     add_json_argument,
+    add_step_arguments,
     positive_float,
     print_json,
 )
@@ -32,13 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="ros",
         help="where the episode runs; default: %(default)s",
     )
-    parser.add_argument(
-        "--substeps",
-        type=int,
-        default=None,
-        metavar="N",
-        help="physics substeps per 1/60 s control step (default: the simulator's)",
-    )
+    add_step_arguments(parser)
     parser.add_argument(
         "--actuation-timeout",
         type=positive_float,

@@ -7,12 +7,12 @@ import argparse
 from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
     add_json_argument,
+    add_step_arguments,
     non_negative_float,
     positive_int,
     print_json,
     times_list,
 )
-from vsr_sim_pkg.fidelity import SPRING_MODELS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,18 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_episode_arguments(parser)
     parser.set_defaults(controller="sinusoid:1.0:0.5")
-    parser.add_argument(
-        "--substeps", type=int, default=None, metavar="N",
-        help="physics substeps per 1/60 s control step (default: the springs', 2 explicit, "
-        "1 soft)",
-    )  # fmt: skip
-    parser.add_argument(
-        "--springs", choices=SPRING_MODELS, default=None,
-        help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
-        "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
-        "about 2x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
-        "(described: explicit, 2d-vsr-sim: soft)",
-    )  # fmt: skip
+    add_step_arguments(parser)
     ensemble = parser.add_argument_group("ensemble")
     ensemble.add_argument(
         "--ensemble", type=positive_int, default=None, metavar="N",
