@@ -94,10 +94,11 @@ class RosHarness:
     def spin_until(self, done: Any, timeout_s: float = WAIT_S) -> bool:
         return self.session.spin_for(timeout_s, done)
 
-    def call(self, name: str, timeout_s: float = WAIT_S, **request: Any) -> Any:
+    def call(self, name: str, timeout_s: float = WAIT_S, *, again: bool = False,
+             **request: Any) -> Any:  # fmt: skip
         """Call the service ``/vsr/<name>`` (of the type its server offers, with the request's
-        fields from ``request``) and return its answer (a lost answer of a read-only service is
-        asked for again: ``GraphSession.call_services``)."""
+        fields from ``request``) and return its answer (a lost answer of a read-only service, or
+        with ``again`` of any, is asked for again: ``GraphSession.call_services``)."""
         from vsr_evolution_pkg.graph.tools import fill, service_class
 
         full = f"/vsr/{name}"
@@ -105,7 +106,7 @@ class RosHarness:
         client = self.node.create_client(srv, full)
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
         (answer,) = self.session.call_services([client], timeout_s, requests=[
-            fill(srv.Request(), request)])  # fmt: skip
+            fill(srv.Request(), request)], resend_all=again)  # fmt: skip
         assert answer is not None, f"no answer from {name}"
         return answer
 

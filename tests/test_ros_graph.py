@@ -443,7 +443,9 @@ def test_fuzzed_messages_and_service_calls_leave_the_controller_serving(
         criterion = str(rng.choice(["weight", "random", "signal-variance", *_random_words(rng, 2)]))
         rate = _random_floats(rng, 1)[0]
         scope = str(rng.choice(["network", "layer", "neuron", *_random_words(rng, 1)]))
-        result = ros.call("prune", criterion=criterion, rate=rate, scope=scope)
+        # a lost answer (a new client's reply reader not yet matched by the server, under
+        # load) is asked for again: pruning twice does no harm here, only the answer counts
+        result = ros.call("prune", again=True, criterion=criterion, rate=rate, scope=scope)
         assert result.success or result.message, (criterion, rate, scope)
     before = len(answers)
     pub.publish(SensorReadings(step=10**6 + seed, labels=labels, values=[0.5] * n))

@@ -147,7 +147,8 @@ class GraphSession:
 
     def call_services(self, clients: list[Any], timeout_s: float,
                       on_wait: Callable[[], None] = lambda: None,
-                      requests: list[Any] | None = None) -> list[Any]:  # fmt: skip
+                      requests: list[Any] | None = None, *,
+                      resend_all: bool = False) -> list[Any]:  # fmt: skip
         """Call ``clients`` at once (each with its request, by default an empty one of its
         type); their answers (None: none came).
 
@@ -155,7 +156,8 @@ class GraphSession:
         :data:`RESEND_S` is asked again: ``service_is_ready`` sees only this side of discovery,
         and a server drops a response whose reader it has not matched yet (Fast DDS waits
         100 ms for it; seen under CI load). The others change state (start, resume, prune), so
-        they are asked once. ``on_wait`` runs between spins (e.g. to check node processes).
+        they are asked once, unless ``resend_all`` (a caller to whom a repeated request does no
+        harm). ``on_wait`` runs between spins (e.g. to check node processes).
         """
         if requests is None:
             requests = [c.srv_type.Request() for c in clients]
@@ -166,7 +168,7 @@ class GraphSession:
             if time.monotonic() > resend_at[0]:
                 resend_at[0] = time.monotonic() + RESEND_S
                 for i, (c, f) in enumerate(zip(clients, futures)):
-                    if not f.done() and _read_only(c.srv_name):
+                    if not f.done() and (resend_all or _read_only(c.srv_name)):
                         futures[i] = c.call_async(requests[i])
             on_wait()
 
