@@ -51,13 +51,15 @@ def hidden(name: str) -> bool:
 
 
 def find_node(session: GraphSession, name: str, spin_time: float) -> bool:
-    """Whether node ``name`` is on the graph, after a discovery wait for it."""
+    """Whether node ``name`` is on the graph, after a discovery wait for it: ``spin_time``, then
+    up to the settling limit as for a topic (a node seen by ``node list`` a moment before was
+    still not heard within ``spin_time`` alone by a new participant on a loaded machine)."""
     check_node_name(name)
 
     def present() -> bool:
         return name in node_names(session)
 
-    return session.discover(spin_time, present, timeout_s=spin_time)
+    return session.discover(spin_time, present)
 
 
 def node_names(session: GraphSession) -> list[str]:
