@@ -32,11 +32,13 @@ class OpenLoop:
     """
 
     def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The actuation ``[B, n_voxels]`` at ``t_s``: the schedule of that one time."""
+        return self.schedule(np.array([t_s], dtype=np.float64), readings.shape[0])[0]
 
     def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
-        """The actuations ``[len(times), n_robots, n_voxels]`` that calls at ``times`` return,
-        computed at once (the same floats: the same operations on the same values)."""
+        """The actuations ``[len(times), n_robots, n_voxels]`` at ``times``, computed at once:
+        every element by the same operations whatever the number of times, so one call per step
+        and one call per episode give the same floats."""
         raise NotImplementedError
 
     def run_compiled(self, world: BatchWorld, n_steps: int, centres: np.ndarray) -> bool:
@@ -61,9 +63,6 @@ class ConstantController(OpenLoop):
     value: float
     n_voxels: int
 
-    def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
-        return np.full((readings.shape[0], self.n_voxels), self.value)
-
     def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
         return np.full((len(times), n_robots, self.n_voxels), self.value)
 
@@ -76,24 +75,14 @@ class SinusoidController(OpenLoop):
     phase_per_column: float
     columns: np.ndarray  # [n_voxels] grid x of each voxel
 
-    def __call__(self, t_s: float, readings: np.ndarray) -> np.ndarray:
-        row = self._wave(np.float64(t_s))
-        return np.broadcast_to(row, (readings.shape[0], row.shape[0]))
-
     def schedule(self, times: np.ndarray, n_robots: int) -> np.ndarray:
-        rows = self._wave(np.asarray(times, dtype=np.float64))
-        return np.broadcast_to(rows[:, None, :], (rows.shape[0], n_robots, rows.shape[1]))
-
-    def _wave(self, t: np.ndarray) -> np.ndarray:
-        """The wave at time(s) ``t`` (a scalar: ``[n_voxels]``; ``[n]``: ``[n, n_voxels]``).
-
-        One expression for one step and for a whole episode: each element is the same
-        (2π·f)·t − φ·x and the same ``np.sin`` (whose SIMD loops treat every element alike,
-        whatever the array's length), so the schedule is what the step-by-step calls return.
-        """
-        return np.sin(
-            2.0 * math.pi * self.freq_hz * t[..., None] - self.phase_per_column * self.columns
+        # each element is (2π·f)·t − φ·x and one np.sin, whose SIMD loops treat every element
+        # alike whatever the array's length
+        t = np.asarray(times, dtype=np.float64)
+        rows = np.sin(
+            2.0 * math.pi * self.freq_hz * t[:, None] - self.phase_per_column * self.columns
         )
+        return np.broadcast_to(rows[:, None, :], (rows.shape[0], n_robots, rows.shape[1]))
 
 
 def _number(text: str, spec: str) -> float:

@@ -340,9 +340,9 @@ def play(session: Any, bag: str | Path, topics: TopicFilter = TopicFilter(), *,
         raise VsrInputError(f"bag {bag} holds no message")
     start_ns = start_time_ns(everything, start_offset_s, bag)
     recorded = _selected(bag, everything, topics, clock_hz is not None)
-    latched_as_recorded = latched_topics(bag, {m[0] for m in recorded})
-    messages = _remapped(recorded, remap or {})
-    latched = {(remap or {}).get(t, t) for t in latched_as_recorded}
+    remap = remap or {}
+    messages = _remapped(recorded, remap)
+    latched = {remap.get(t, t) for t in latched_topics(bag, {m[0] for m in recorded})}
     counts = Counter(m[0] for m in messages)
     # before the offset: the last message of each latched topic (its state), at once; later
     # passes: none of them
