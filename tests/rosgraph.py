@@ -82,6 +82,7 @@ class RosHarness:
                                     signal_handlers=False)  # fmt: skip
         self.node, self.executor = self.session.node, self.session.executor
         self.procs: list[Any] = []
+        self._clients: dict[tuple[str, str], Any] = {}
 
     def start(self, package: str, exe: str, **params: Any) -> Any:
         """Start ``PKG EXE`` with ``params`` as a node process in this domain."""
@@ -102,8 +103,13 @@ class RosHarness:
         from vsr_evolution_pkg.graph.tools import fill, service_class
 
         full = f"/vsr/{name}"
-        srv = service_class(self.session.service_type(full, timeout_s))
-        client = self.node.create_client(srv, full)
+        kind = self.session.service_type(full, timeout_s)
+        srv = service_class(kind)
+        # One client per service for the whole test: a server drops the answer to a reply
+        # reader it has not matched yet, so only a service's first call is exposed to that.
+        client = self._clients.get((full, kind))
+        if client is None:
+            client = self._clients[full, kind] = self.node.create_client(srv, full)
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
         (answer,) = self.session.call_services([client], timeout_s, requests=[
             fill(srv.Request(), request)], resend_all=again)  # fmt: skip

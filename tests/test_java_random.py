@@ -100,3 +100,44 @@ def test_bad_bound_is_rejected(bound: int) -> None:
 def test_bad_state_is_rejected(state: object) -> None:
     with pytest.raises(VsrInputError):
         JavaRandom(0).set_state(state)  # type: ignore[arg-type]
+
+
+def _java_gaussians(seed: int, n: int) -> list[float]:
+    """The Java API's documented ``nextGaussian`` in plain Python integers: the oracle of the
+    compiled generator (``new Random(seed)``, then ``n`` calls)."""
+    import math
+
+    state = (seed ^ 0x5DEECE66D) & ((1 << 48) - 1)
+
+    def bits(k: int) -> int:
+        nonlocal state
+        state = (state * 0x5DEECE66D + 0xB) & ((1 << 48) - 1)
+        return state >> (48 - k)
+
+    out: list[float] = []
+    while len(out) < n:
+        while True:
+            v1 = 2 * (((bits(26) << 27) + bits(27)) * 2.0**-53) - 1
+            v2 = 2 * (((bits(26) << 27) + bits(27)) * 2.0**-53) - 1
+            s = v1 * v1 + v2 * v2
+            if 0 < s < 1:
+                break
+        multiplier = math.sqrt(-2 * math.log(s) / s)
+        out += [v1 * multiplier, v2 * multiplier]
+    return out[:n]
+
+
+@given(seed=JAVA_LONGS, chunks=st.lists(st.integers(min_value=0, max_value=7), max_size=6))
+def test_gaussians_in_chunks_are_javas_stream(seed: int, chunks: list[int]) -> None:
+    """Drawn in any chunks (the cached second value carried across them), the compiled
+    Gaussians are Java's, bit for bit, and a single draw afterwards continues the stream."""
+    rng = JavaRandom(seed)
+    drawn = [g for n in chunks for g in rng.next_gaussians(n).tolist()]
+    drawn.append(rng.next_gaussian())
+    assert drawn == _java_gaussians(seed, sum(chunks) + 1)
+
+
+@pytest.mark.parametrize("count", [-1, 1.5, True, "3"])
+def test_bad_gaussian_count_is_rejected(count: object) -> None:
+    with pytest.raises(VsrInputError, match="bad count"):
+        JavaRandom(0).next_gaussians(count)  # type: ignore[arg-type]

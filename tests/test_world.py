@@ -172,3 +172,21 @@ def test_vectorizable_tanh_matches_libm() -> None:
     xs = np.concatenate([np.linspace(-30, 30, 20001), np.geomspace(1e-12, 1, 200)])
     worst = max(abs(_tanh(float(x)) - math.tanh(float(x))) for x in np.concatenate([xs, -xs]))
     assert worst <= 4.5e-16
+
+
+def test_tanh_scales_by_exact_powers_of_two() -> None:
+    """The exponent-bits 2^k that lets tanh's loops vectorize is the exact power for every k
+    a double can hold (a wrong bit pattern here would shift every activation by a factor)."""
+    from numba import njit
+
+    from vsr_sim_pkg.numerics import _exp2_integral
+
+    @njit
+    def powers(ks):
+        out = np.empty_like(ks)
+        for i in range(ks.size):
+            out[i] = _exp2_integral(ks[i])
+        return out
+
+    ks = np.arange(-1022, 1024, dtype=np.float64)
+    assert np.array_equal(powers(ks), np.ldexp(1.0, ks.astype(np.int64)))

@@ -27,10 +27,12 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(glob.glob("config/*.yaml"))),
     ],
-    # The simulator itself needs numpy and numba only; bags (--record) need rosbags.
+    # The simulator itself needs numpy and numba only (llvmlite: numba's own code generator, for
+    # one intrinsic); bags (--record) need rosbags.
     install_requires=[
         "numpy>=1.26",
         "numba>=0.60",
+        "llvmlite>=0.43",
         "rosbags>=0.11",
         "mcap>=1.1",
         "zstandard>=0.21",

@@ -7,6 +7,13 @@ validator. The generator is the 48-bit linear congruential one documented in the
 second value. ``math.sqrt`` is correctly rounded, as ``StrictMath.sqrt`` is; ``math.log`` (the C
 library's) and ``StrictMath.log`` (fdlibm) could differ by one ulp in rare cases, far below what
 any terrain or test vector resolves.
+
+The generator's step and the polar method are compiled (:func:`_lcg`, :func:`_polar_pairs`): an
+evolution builds a fresh random terrain for every robot of every generation, about 400
+Gaussians each, and Python's big-integer arithmetic made that 0.9 ms a terrain (7 % of a
+generation on two threads). numba's ``int64`` product wraps modulo 2^64, which keeps the low 48
+bits of ``seed·multiplier`` exact; ``math.log`` and ``math.sqrt`` there are the same C library
+calls as Python's.
 """
 
 from __future__ import annotations
@@ -15,7 +22,9 @@ import math
 from numbers import Integral
 
 import numpy as np
+from numba import njit
 
+from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
 from vsr_sim_pkg.errors import VsrInputError
 
 _MULTIPLIER = 0x5DEECE66D
@@ -28,6 +37,41 @@ _LONG_MAX = 2**63 - 1
 
 #: What :meth:`JavaRandom.get_state` returns: the 48-bit seed and the cached Gaussian (or None).
 JavaRandomState = tuple[int, float | None]
+
+
+@njit(cache=True)
+def _lcg(seed):
+    """The generator's next 48-bit seed (``seed`` in [0, 2^48))."""
+    return (seed * _MULTIPLIER + _ADDEND) & _MASK
+
+
+@njit(cache=True)
+def _next_double(seed):
+    """``nextDouble()`` from ``seed``: (the seed after its two draws, the value)."""
+    seed = _lcg(seed)
+    hi = seed >> 22  # next(26)
+    seed = _lcg(seed)
+    return seed, ((hi << 27) + (seed >> 21)) * _DOUBLE_UNIT  # next(27)
+
+
+@njit(cache=True)
+def _polar_pairs(seed, out):
+    """Fill ``out`` (even length) with pairs of ``nextGaussian()`` values as Java draws them,
+    each pair from one accepted polar-method point (the first value returned, the second the
+    one Java caches); return the seed after the last draw."""
+    for i in range(0, out.size, 2):
+        while True:
+            seed, u1 = _next_double(seed)
+            seed, u2 = _next_double(seed)
+            v1 = 2 * u1 - 1
+            v2 = 2 * u2 - 1
+            s = v1 * v1 + v2 * v2
+            if 0 < s < 1:
+                break
+        multiplier = math.sqrt(-2 * math.log(s) / s)
+        out[i] = v1 * multiplier
+        out[i + 1] = v2 * multiplier
+    return seed
 
 
 def _to_int32(value: int) -> int:
@@ -110,7 +154,7 @@ class JavaRandom:
         """
         if not 1 <= bits <= 32:
             raise VsrInputError(f"bad bit count {bits!r}: allowed are 1 to 32")
-        self._seed = (self._seed * _MULTIPLIER + _ADDEND) & _MASK
+        self._seed = int(_lcg(self._seed))
         return _to_int32(self._seed >> (48 - bits))
 
     def next_int(self, bound: int | None = None) -> int:
@@ -146,20 +190,25 @@ class JavaRandom:
 
     def next_double(self) -> float:
         """``nextDouble()``: 53 random bits scaled to [0, 1)."""
-        return ((self.next(26) << 27) + self.next(27)) * _DOUBLE_UNIT
+        seed, value = _next_double(self._seed)
+        self._seed = int(seed)
+        return float(value)
 
     def next_gaussian(self) -> float:
         """``nextGaussian()``: Marsaglia's polar method; every other call returns the cached one."""
-        if self._next_gaussian is not None:
-            value = self._next_gaussian
-            self._next_gaussian = None
-            return value
-        while True:
-            v1 = 2 * self.next_double() - 1
-            v2 = 2 * self.next_double() - 1
-            s = v1 * v1 + v2 * v2
-            if 0 < s < 1:
-                break
-        multiplier = math.sqrt(-2 * math.log(s) / s)
-        self._next_gaussian = v2 * multiplier
-        return v1 * multiplier
+        return float(self.next_gaussians(1)[0])
+
+    def next_gaussians(self, n: int) -> np.ndarray:
+        """``n`` successive ``nextGaussian()`` values (the cache used and left as Java would)."""
+        if isinstance(n, bool) or not isinstance(n, Integral) or n < 0:
+            raise VsrInputError(f"bad count {n!r}: allowed are integers >= 0")
+        out = np.empty(int(n))
+        done = 0
+        if n and self._next_gaussian is not None:
+            out[0], self._next_gaussian, done = self._next_gaussian, None, 1
+        pairs = np.empty(2 * ((n - done + 1) // 2))
+        self._seed = int(_polar_pairs(self._seed, pairs))
+        out[done:] = pairs[: n - done]
+        if (n - done) % 2:
+            self._next_gaussian = float(pairs[-1])
+        return out

@@ -11,7 +11,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
 
@@ -20,19 +22,37 @@ from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are c
 _LOG2E = 1.4426950408889634
 _LN2_HI = 0.6931471803691238
 _LN2_LO = 1.9082149292705877e-10
-_POW2 = 2.0 ** np.arange(0, 64, dtype=np.float64)
 _INV_FACT = np.array([1.0 / math.factorial(n) for n in range(14)])
+# 2^52 + 1023: added to an integral k in [-1022, 1023], it leaves k + 1023 in the low mantissa bits
+_EXPONENT_MAGIC = 2.0**52 + 1023.0
+
+
+@intrinsic
+def _exp2_integral(typingctx, k):
+    """2^k, exactly, for an integral float64 ``k`` in [-1022, 1023]: k + 1023 shifted into the
+    exponent field. Arithmetic on the float's bits, so a loop of them vectorizes; an int
+    conversion and a table lookup (what ``2.0 ** int(k)`` needs) are scalar on AVX2."""
+    if not isinstance(k, types.Float):
+        return None
+
+    def codegen(context, builder, signature, args):
+        word = ir.IntType(64)
+        biased = builder.fadd(args[0], ir.Constant(ir.DoubleType(), _EXPONENT_MAGIC))
+        exponent = builder.shl(builder.bitcast(biased, word), ir.Constant(word, 52))
+        return builder.bitcast(exponent, ir.DoubleType())
+
+    return types.float64(types.float64), codegen
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _exp_nonneg(y):
     """exp(y) for 0 <= y <= 44 (what tanh needs)."""
-    k = math.floor(y * _LOG2E + 0.5)
+    k = np.floor(y * _LOG2E + 0.5)  # a float: no int conversion in the loop
     r = (y - k * _LN2_HI) - k * _LN2_LO
     p = _INV_FACT[13]
     for n in range(12, -1, -1):
         p = p * r + _INV_FACT[n]
-    return p * _POW2[int(k)]
+    return p * _exp2_integral(k)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

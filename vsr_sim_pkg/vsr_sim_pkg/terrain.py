@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -126,13 +127,20 @@ def resolve_terrain_name(name: str, seed: int | None = None) -> str:
     return f"{name[: -len('rnd')]}{check_java_long(seed)}"
 
 
+def _gaussian_stream(rng: JavaRandom, chunk: int) -> Iterator[float]:
+    """``rng``'s Gaussians one by one, drawn ``chunk`` at a time (compiled: the same stream)."""
+    while True:
+        yield from rng.next_gaussians(chunk).tolist()
+
+
 def _random_walk(spec: _Spec, rng: JavaRandom) -> list[tuple[float, float]]:
     """The hilly/steppy points after the left wall, as 2D-VSR-Sim draws them (x first, then y)."""
     points: list[tuple[float, float]] = []
     x, y = BORDER, 0.0
+    gaussians = _gaussian_stream(rng, 2 * int(LENGTH / max(1.0, spec.width)) + 64)
     while x < LENGTH - BORDER:
-        x += max(1.0, (rng.next_gaussian() * 0.25 + 1.0) * spec.width)
-        dy = rng.next_gaussian() * spec.height
+        x += max(1.0, (next(gaussians) * 0.25 + 1.0) * spec.width)
+        dy = next(gaussians) * spec.height
         if spec.kind == "steppy":  # a flat tread, then a 0.5-wide ramp to the next level
             points.append((x, y))
             x += 0.5

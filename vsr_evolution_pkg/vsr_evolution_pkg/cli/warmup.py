@@ -30,6 +30,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     morphology = parse_morphology("biped-4x3")
     sensors = parse_sensor_config("spined-touch-sighted", morphology)
+    build_terrain("hilly-1-10-0")  # the terrains' generator (java_random's kernels)
     world = BatchWorld(morphology, sensors, [build_terrain("flat")])
     for _ in range(3):
         world.step(np.zeros((1, morphology.n_voxels)))
