@@ -46,7 +46,7 @@ RUN_PRUNE_DUE = -2
 def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 
-    ``acc`` is scratch of at least max(R, the widest layer) floats. Each robot's neuron sums
+    ``acc`` is scratch of at least max(R, n_in, the widest layer) floats. Each robot's neuron sums
     ``Σ_j w_j·s_j`` in source order from 0, adds the bias, then tanh: the same floats for R = 1
     and any R. R > 1 runs robot-innermost; R = 1 runs neuron-innermost (``acc[i]``: neuron i's
     sum), so that a layer's neurons are independent chains of additions that the CPU overlaps
@@ -55,13 +55,17 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
     """
     n_rows = theta.shape[1]
     n_layers = sizes.shape[0] - 1
-    for li in range(1, n_layers + 1):
+    for li in range(n_layers + 1):
         if acc.shape[0] < max(n_rows, sizes[li]):
             raise ValueError("mlp_forward: acc holds fewer floats than max(R, widest layer)")
-    if n_rows == 1:
+    if n_rows == 1:  # through acc: a contiguous loop of tanh vectorizes
         for j in range(sizes[0]):
-            v = x[0, j]
-            sources[j, 0] = tanh(v) if tanh_inputs else v
+            acc[j] = x[0, j]
+        if tanh_inputs:
+            for j in range(sizes[0]):
+                acc[j] = tanh(acc[j])
+        for j in range(sizes[0]):
+            sources[j, 0] = acc[j]
     else:
         for j in range(sizes[0]):
             for r in range(n_rows):
@@ -82,11 +86,14 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                 for i in range(n):
                     acc[i] += theta[p0 + i * stride + 1 + j, 0] * sj
             for i in range(n):
-                y = tanh(acc[i] + theta[p0 + i * stride, 0])
+                acc[i] = acc[i] + theta[p0 + i * stride, 0]
+            for i in range(n):
+                acc[i] = tanh(acc[i])
+            for i in range(n):
                 if last:
-                    out[0, i] = y
+                    out[0, i] = acc[i]
                 else:
-                    sources[s0 + m + i, 0] = y
+                    sources[s0 + m + i, 0] = acc[i]
         else:  # through row views: no 2-D index arithmetic in the loops over robots
             a = acc[:n_rows]
             for i in range(n):
