@@ -51,10 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="the voxels' springs: explicit (default; described) or soft (dyn4j's soft joints, "
         "as the 2d-vsr-sim profile and the campaigns run them)",
     )  # fmt: skip
-    sim.add_argument(
-        "--baseline", default=None, metavar="DIR",
-        help="another checkout of the project (set up): run both alternately, print ratios",
-    )  # fmt: skip
+    _add_baseline_argument(sim)
     add_json_argument(sim)
     sim.set_defaults(func=run)
     evolve = targets.add_parser(
@@ -62,7 +59,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Real vsr evolve generations (48 robots as one batch, 60 s episodes on fresh "
         "hilly-1-10-rnd terrains, centralized one hidden layer, weight:0.5 pruning at 20 s, "
         "checkpoints written), one core: generation_s (median over --generations, generation 0 "
-        "untimed) and projected_run_s for the 416-generation run (417 generations of 48).",
+        "untimed) and projected_run_s for the 416-generation run (417 generations of 48). With "
+        "--baseline DIR the same generations run in another checkout (after its set-up) and "
+        "here, alternately, --repeats rounds each (the campaigns' projection skipped), and the "
+        "ratios are printed.",
     )  # fmt: skip
     evolve.add_argument(
         "--generations", type=positive_int, default=3, help="generations timed (default: 3)"
@@ -85,6 +85,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="skip the projected CPU-hours of the paper-scale campaigns (rq1, rq1-worm, rq2, "
         "rq3: one timed generation per distinct run configuration, on 10 s episodes)",
     )  # fmt: skip
+    evolve.add_argument("--repeats", type=positive_int, default=3,
+                        help="with --baseline: rounds on each side (default: 3)")  # fmt: skip
+    _add_baseline_argument(evolve)
     add_json_argument(evolve)
     evolve.set_defaults(func=run)
     ros = targets.add_parser(
@@ -102,6 +105,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="simulated seconds per episode; default: %(default)s s")  # fmt: skip
     add_json_argument(ros)
     ros.set_defaults(func=run)
+
+
+def _add_baseline_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--baseline", default=None, metavar="DIR",
+        help="another checkout of the project (set up): run both alternately, print ratios "
+        "(flags this side has and DIR's lacks, such as --threads, go to this side only)",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -145,28 +156,48 @@ def run_sim(args: argparse.Namespace) -> int:
 
 
 def _run_baseline(args: argparse.Namespace) -> int:
+    """``--baseline DIR``: this benchmark here and in DIR, alternately; medians and ratios."""
     from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
 
-    common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
-              args.terrain, "--repeats", "1"]  # fmt: skip
-    if args.springs != "explicit":  # both sides on soft springs (a baseline must have them)
-        common += ["--springs", args.springs]
-    ours = ["--threads", str(args.threads)] if args.threads != 1 else []
-    result = compare_with_baseline(args.baseline, args.repeats, common, ours)
+    ours = [["--threads", str(args.threads)]] if args.threads != 1 else []
+    if args.target == "sim":
+        common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
+                  args.terrain, "--repeats", "1"]  # fmt: skip
+        if args.springs != "explicit":  # both sides on soft springs (a baseline must have them)
+            common += ["--springs", args.springs]
+    else:
+        common = ["--generations", str(args.generations)]
+        ours += [["--no-campaigns"]]
+        if args.prune != "weight:0.5":
+            ours += [["--prune", args.prune]]
+        if args.fidelity != DEFAULT_FIDELITY:
+            ours += [["--fidelity", args.fidelity]]
+    result = compare_with_baseline(args.baseline, args.repeats, args.target, common, ours)
     if args.json:
         print_json(result)
         return 0
-    steps, single = result["robot_steps_per_s"], result["single_episode_s"]
-    print(f"medians of {result['rounds']} alternated rounds; baseline {result['baseline']}")
-    print(f"  batch {args.batch}: {steps['this']:,.0f} vs {steps['baseline']:,.0f} robot-steps/s "
-          f"= {result['batch_speedup']:.2f}x")  # fmt: skip
-    print(f"  one robot: {single['this']:.3f} s vs {single['baseline']:.3f} s per episode "
-          f"= {result['single_speedup']:.2f}x")  # fmt: skip
+    flags = {side: " ".join(f) for side, f in result["flags"].items()}
+    print(f"medians of {result['rounds']} alternated rounds; baseline {result['baseline']} "
+          f"({flags['baseline']}), this ({flags['this']})")  # fmt: skip
+    if args.target == "sim":
+        steps, single = result["robot_steps_per_s"], result["single_episode_s"]
+        print(f"  batch {args.batch}: {steps['this']:,.0f} vs {steps['baseline']:,.0f} "
+              f"robot-steps/s = {steps['speedup']:.2f}x")  # fmt: skip
+        print(f"  one robot: {single['this']:.3f} s vs {single['baseline']:.3f} s per episode "
+              f"= {single['speedup']:.2f}x")  # fmt: skip
+    else:
+        gen, run = result["generation_s"], result["projected_run_s"]
+        print(f"  one generation: {gen['this']:.2f} s vs {gen['baseline']:.2f} s "
+              f"= {gen['speedup']:.2f}x")  # fmt: skip
+        print(f"  projected 416-generation run: {run['this'] / 60:.1f} vs "
+              f"{run['baseline'] / 60:.1f} min = {run['speedup']:.2f}x")  # fmt: skip
     return 0
 
 
 def run_evolve(args: argparse.Namespace) -> int:
     _one_thread_each()
+    if args.baseline is not None:
+        return _run_baseline(args)
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
     prune = None if args.prune.strip().lower() == "none" else args.prune

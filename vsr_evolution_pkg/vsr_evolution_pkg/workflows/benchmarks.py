@@ -5,8 +5,8 @@ episode, sensing and controller included, by the very loop ``vsr evolve`` runs
 (:func:`vsr_sim_pkg.episode.run_episode`, compiled where the controller allows it), on
 ``threads`` threads. It also times the step-by-step loop (one Python round trip per step) and
 splits that into its parts (physics, sensing, controller, the Python loop): the profile, for the
-batch and for one robot. ``compare_with_baseline`` runs the same benchmark in another checkout of
-the project, alternately with this one, and gives the ratios.
+batch and for one robot. ``compare_with_baseline`` runs the same benchmark (sim or evolve) in
+another checkout of the project, alternately with this one, and gives the ratios.
 """
 
 from __future__ import annotations
@@ -156,29 +156,46 @@ def simulator_throughput(
     )
 
 
+#: What ``vsr bench TARGET --baseline`` compares: each figure, and whether more of it is faster.
+COMPARED = {
+    "sim": {"robot_steps_per_s": True, "single_episode_s": False},
+    "evolve": {"generation_s": False, "projected_run_s": False},
+}
+
+
 def compare_with_baseline(
-    baseline: str | Path, rounds: int, arguments: list[str], ours: list[str]
+    baseline: str | Path, rounds: int, target: str, arguments: list[str], ours: list[list[str]]
 ) -> dict:
-    """``vsr bench sim --json ARGUMENTS`` in the checkout ``baseline`` (its own set-up's
-    ``.venv/bin/vsr``) and here (``ours``: extra flags only this version has), alternately,
-    ``rounds`` times each, so that both see the same load; medians and the ratios here/there."""
+    """``vsr bench TARGET --json ARGUMENTS`` in the checkout ``baseline`` (its own set-up's
+    ``.venv/bin/vsr``) and here, alternately, ``rounds`` times each, so that both see the same
+    load; the medians of :data:`COMPARED`'s figures and each one's speed-up here over there.
+
+    ``arguments`` go to both sides; each option of ``ours`` (``[flag]`` or ``[flag, value]``) to
+    this side, and to the baseline where its ``--help`` knows the flag (an older checkout may
+    predate ``--threads``); ``flags`` in the result says which side got what.
+    """
     vsr = Path(baseline) / ".venv" / "bin" / "vsr"
     if not vsr.is_file():
         raise VsrInputError(
             f"--baseline {str(baseline)!r} has no set-up ({vsr} is missing): allowed is a "
             "checkout of the project where bash scripts/setup.sh has run"
         )
+    known = subprocess.run([str(vsr), "bench", target, "--help"], capture_output=True,
+                           text=True, check=False).stdout  # fmt: skip
+    flags = {word.strip("[],") for word in known.split()}
+    mine = [a for option in ours for a in option]
+    theirs = [a for option in ours if option[0] in flags for a in option]
     here = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
-    commands = {"baseline": [str(vsr)], "this": here}
+    commands = {"baseline": ([str(vsr)], theirs), "this": (here, mine)}
     runs: dict[str, list[dict]] = {"baseline": [], "this": []}
     for _ in range(rounds):
-        for name, command in commands.items():
-            extra = ours if name == "this" else []
-            done = subprocess.run([*command, "bench", "sim", "--json", *arguments, *extra],
+        for name, (command, extra) in commands.items():
+            done = subprocess.run([*command, "bench", target, "--json", *arguments, *extra],
                                   capture_output=True, text=True, check=False)  # fmt: skip
             if done.returncode != 0:
                 raise VsrInputError(
-                    f"the {name} benchmark failed (exit {done.returncode}): "
+                    f"{'the baseline' if name == 'baseline' else 'this checkout'}'s benchmark "
+                    f"failed (exit {done.returncode}): "
                     f"{done.stderr.strip().splitlines()[-1:] or ['no message']}"
                 )
             runs[name].append(json.loads(done.stdout))
@@ -186,11 +203,12 @@ def compare_with_baseline(
     def median(name: str, key: str) -> float:
         return float(np.median([r[key] for r in runs[name]]))
 
-    out: dict = {"rounds": rounds, "baseline": str(baseline)}
-    for key in ("robot_steps_per_s", "single_episode_s"):
-        out[key] = {"baseline": median("baseline", key), "this": median("this", key)}
-    out["batch_speedup"] = out["robot_steps_per_s"]["this"] / out["robot_steps_per_s"]["baseline"]
-    out["single_speedup"] = out["single_episode_s"]["baseline"] / out["single_episode_s"]["this"]
+    out: dict = {"rounds": rounds, "baseline": str(baseline), "target": target,
+                 "flags": {"baseline": arguments + theirs, "this": arguments + mine}}  # fmt: skip
+    for key, more_is_faster in COMPARED[target].items():
+        there, ours_ = median("baseline", key), median("this", key)
+        out[key] = {"baseline": there, "this": ours_,
+                    "speedup": ours_ / there if more_is_faster else there / ours_}  # fmt: skip
     return out
 
 

@@ -1,0 +1,85 @@
+"""``vsr bench sim|evolve --baseline DIR``: both checkouts alternately, ratios of the medians.
+
+The baseline here is a stand-in for an older checkout (its ``.venv/bin/vsr`` answers ``bench
+TARGET --help`` without ``--threads`` and ``--json`` with fixed figures, and logs how it was
+called); this side runs the real benchmark at its smallest.
+"""
+
+from __future__ import annotations
+
+import json
+import stat
+import sys
+from pathlib import Path
+
+import pytest
+
+from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
+from vsr_sim_pkg.errors import VsrInputError
+
+FIGURES = {
+    "sim": {"robot_steps_per_s": 1000.0, "single_episode_s": 50.0},
+    "evolve": {"generation_s": 100.0, "projected_run_s": 41700.0},
+}
+
+
+def _old_checkout(root: Path, fail: bool = False) -> Path:
+    """A checkout whose ``vsr bench`` predates ``--threads`` and ``--no-campaigns``."""
+    vsr = root / ".venv" / "bin" / "vsr"
+    vsr.parent.mkdir(parents=True)
+    vsr.write_text(f"""#!{sys.executable}
+import json, sys
+argv = sys.argv[1:]
+with open({str(root / "calls.jsonl")!r}, "a") as fh:
+    fh.write(json.dumps(argv) + "\\n")
+if "--help" in argv:
+    print("usage: vsr bench TARGET [-h] [--batch BATCH] [--generations GENERATIONS] [--json]")
+    sys.exit(0)
+if {fail!r}:
+    print("vsr: error: something broke", file=sys.stderr)
+    sys.exit(3)
+print(json.dumps({json.dumps(FIGURES)}[argv[1]]))
+""")
+    vsr.chmod(vsr.stat().st_mode | stat.S_IXUSR)
+    return root
+
+
+def _calls(root: Path) -> list[list[str]]:
+    return [json.loads(line) for line in (root / "calls.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.parametrize("target, arguments, ours", [
+    ("sim", ["--batch", "2", "--repeats", "1"], [["--threads", "2"]]),
+    ("evolve", ["--generations", "1"], [["--threads", "2"], ["--no-campaigns"]]),
+])  # fmt: skip
+def test_both_sides_alternate_and_the_ratios_are_of_the_medians(
+    tmp_path: Path, target: str, arguments: list[str], ours: list[list[str]]
+) -> None:
+    old = _old_checkout(tmp_path / "old")
+    result = compare_with_baseline(old, 2, target, arguments, ours)
+    runs = [c for c in _calls(old) if "--help" not in c]
+    assert runs == [["bench", target, "--json", *arguments]] * 2  # no flag it lacks
+    assert result["flags"] == {
+        "baseline": arguments, "this": arguments + [a for o in ours for a in o]
+    }  # fmt: skip
+    for key, there in FIGURES[target].items():
+        here = result[key]["this"]
+        assert here > 0 and result[key]["baseline"] == there
+        faster = here / there if key == "robot_steps_per_s" else there / here
+        assert result[key]["speedup"] == pytest.approx(faster)
+
+
+def test_a_flag_the_baseline_knows_goes_to_both_sides(tmp_path: Path) -> None:
+    old = _old_checkout(tmp_path / "old")
+    result = compare_with_baseline(old, 1, "sim", ["--repeats", "1"],
+                                   [["--batch", "2"], ["--threads", "2"]])  # fmt: skip
+    assert result["flags"]["baseline"] == ["--repeats", "1", "--batch", "2"]
+    assert _calls(old)[-1] == ["bench", "sim", "--json", "--repeats", "1", "--batch", "2"]
+
+
+def test_a_checkout_without_set_up_or_a_failing_one_is_named(tmp_path: Path) -> None:
+    with pytest.raises(VsrInputError, match=r"has no set-up.*scripts/setup\.sh"):
+        compare_with_baseline(tmp_path, 1, "sim", [], [])
+    broken = _old_checkout(tmp_path / "broken", fail=True)
+    with pytest.raises(VsrInputError, match=r"baseline's benchmark failed \(exit 3\).*broke"):
+        compare_with_baseline(broken, 1, "evolve", ["--generations", "1"], [])
