@@ -47,9 +47,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="threads stepping slices of the batch (default: 1, one core)",
     )  # fmt: skip
     sim.add_argument(
-        "--springs", choices=SPRING_MODELS, default="explicit",
-        help="the voxels' springs: explicit (default; described) or soft (dyn4j's soft joints, "
-        "as the 2d-vsr-sim profile and the campaigns run them)",
+        "--springs", choices=(*SPRING_MODELS, "both"), default="explicit",
+        help="the voxels' springs: explicit (default; described), soft (dyn4j's soft joints, "
+        "as the 2d-vsr-sim profile and the campaigns run them) or both, one after the other "
+        "(--json: one object per model)",
     )  # fmt: skip
     _add_baseline_argument(sim)
     add_json_argument(sim)
@@ -129,16 +130,27 @@ def _one_thread_each() -> None:
 
 def run_sim(args: argparse.Namespace) -> int:
     _one_thread_each()
-    if args.baseline is not None:
-        return _run_baseline(args)
+    models = SPRING_MODELS if args.springs == "both" else (args.springs,)
+    results = {}
+    for springs in models:
+        if len(models) > 1 and not args.json:
+            print(f"{springs} springs:")
+        measure = _run_baseline if args.baseline is not None else _sim_once
+        results[springs] = measure(args, springs)
+    if args.json:
+        print_json(results if len(models) > 1 else results[models[0]])
+    return 0
+
+
+def _sim_once(args: argparse.Namespace, springs: str) -> dict:
+    """One ``vsr bench sim`` on ``springs``; the summary printed unless --json."""
     from vsr_evolution_pkg.workflows.benchmarks import simulator_throughput
 
     result = simulator_throughput(batch=args.batch, controller=args.controller,
                                   terrain=args.terrain, repeats=args.repeats,
-                                  threads=args.threads, springs=args.springs)  # fmt: skip
+                                  threads=args.threads, springs=springs)  # fmt: skip
     if args.json:
-        print_json(result.as_dict())
-        return 0
+        return result.as_dict()
     print(
         f"{result.robot_steps_per_s:,.0f} robot-steps/s ({result.batch} robots x "
         f"{result.steps} steps in {result.episode_wall_s:.2f} s on {result.threads} "
@@ -152,19 +164,20 @@ def run_sim(args: argparse.Namespace) -> int:
         total = sum(parts.values())
         cells = ", ".join(f"{k} {v:.3f} s ({100 * v / total:.0f} %)" for k, v in parts.items())
         print(f"  {label:10s} {cells}")
-    return 0
+    return result.as_dict()
 
 
-def _run_baseline(args: argparse.Namespace) -> int:
-    """``--baseline DIR``: this benchmark here and in DIR, alternately; medians and ratios."""
+def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
+    """``--baseline DIR``: this benchmark here and in DIR, alternately; medians and ratios
+    (printed unless --json)."""
     from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
 
     ours = [["--threads", str(args.threads)]] if args.threads != 1 else []
     if args.target == "sim":
         common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
                   args.terrain, "--repeats", "1"]  # fmt: skip
-        if args.springs != "explicit":  # both sides on soft springs (a baseline must have them)
-            common += ["--springs", args.springs]
+        if springs != "explicit":  # both sides on soft springs (a baseline must have them)
+            common += ["--springs", springs]
     else:
         common = ["--generations", str(args.generations)]
         ours += [["--no-campaigns"]]
@@ -174,8 +187,7 @@ def _run_baseline(args: argparse.Namespace) -> int:
             ours += [["--fidelity", args.fidelity]]
     result = compare_with_baseline(args.baseline, args.repeats, args.target, common, ours)
     if args.json:
-        print_json(result)
-        return 0
+        return result
     flags = {side: " ".join(f) for side, f in result["flags"].items()}
     print(f"medians of {result['rounds']} alternated rounds; baseline {result['baseline']} "
           f"({flags['baseline']}), this ({flags['this']})")  # fmt: skip
@@ -191,13 +203,16 @@ def _run_baseline(args: argparse.Namespace) -> int:
               f"= {gen['speedup']:.2f}x")  # fmt: skip
         print(f"  projected 416-generation run: {run['this'] / 60:.1f} vs "
               f"{run['baseline'] / 60:.1f} min = {run['speedup']:.2f}x")  # fmt: skip
-    return 0
+    return result
 
 
 def run_evolve(args: argparse.Namespace) -> int:
     _one_thread_each()
     if args.baseline is not None:
-        return _run_baseline(args)
+        result = _run_baseline(args)
+        if args.json:
+            print_json(result)
+        return 0
     from vsr_evolution_pkg.workflows.benchmarks import evolution_throughput
 
     prune = None if args.prune.strip().lower() == "none" else args.prune

@@ -1,4 +1,5 @@
-"""``vsr bench sim|evolve --baseline DIR``: both checkouts alternately, ratios of the medians.
+"""``vsr bench``'s comparisons: ``--springs both``, and ``sim|evolve --baseline DIR`` (both
+checkouts alternately, ratios of the medians).
 
 The baseline here is a stand-in for an older checkout (its ``.venv/bin/vsr`` answers ``bench
 TARGET --help`` without ``--threads`` and ``--json`` with fixed figures, and logs how it was
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from vsr_evolution_pkg.cli import main
 from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
 from vsr_sim_pkg.errors import VsrInputError
 
@@ -83,3 +85,23 @@ def test_a_checkout_without_set_up_or_a_failing_one_is_named(tmp_path: Path) -> 
     broken = _old_checkout(tmp_path / "broken", fail=True)
     with pytest.raises(VsrInputError, match=r"baseline's benchmark failed \(exit 3\).*broke"):
         compare_with_baseline(broken, 1, "evolve", ["--generations", "1"], [])
+
+
+def test_springs_both_measures_each_model(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "both"]) == 0
+    text = capsys.readouterr().out
+    assert text.index("explicit springs:") < text.index("soft springs:")
+    assert "2 robots x 3601 steps" in text and "soft springs, " in text
+
+
+def test_springs_both_against_a_baseline_gives_one_comparison_per_model(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    old = _old_checkout(tmp_path / "old")
+    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "both",
+                 "--baseline", str(old), "--json"]) == 0  # fmt: skip
+    result = json.loads(capsys.readouterr().out)
+    assert list(result) == ["explicit", "soft"]
+    assert "--springs" not in result["explicit"]["flags"]["baseline"]
+    assert result["soft"]["flags"]["baseline"][-2:] == ["--springs", "soft"]
+    assert result["soft"]["robot_steps_per_s"]["baseline"] == 1000.0
