@@ -105,3 +105,15 @@ def test_springs_both_against_a_baseline_gives_one_comparison_per_model(
     assert "--springs" not in result["explicit"]["flags"]["baseline"]
     assert result["soft"]["flags"]["baseline"][-2:] == ["--springs", "soft"]
     assert result["soft"]["robot_steps_per_s"]["baseline"] == 1000.0
+
+
+def test_what_is_measured_goes_to_both_sides_or_the_comparison_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--fidelity changes what a generation is: a baseline must run it too, not be compared
+    against another profile (the stand-in, like a real old checkout, refuses flags it lacks)."""
+    old = _old_checkout(tmp_path / "old", fail=True)
+    assert main(["bench", "evolve", "--fidelity", "2d-vsr-sim", "--baseline", str(old)]) == 2
+    assert "failed (exit 3)" in capsys.readouterr().err
+    (call,) = [c for c in _calls(old) if "--help" not in c]
+    assert call[-2:] == ["--fidelity", "2d-vsr-sim"]

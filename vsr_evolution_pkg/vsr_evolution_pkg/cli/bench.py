@@ -112,7 +112,8 @@ def _add_baseline_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--baseline", default=None, metavar="DIR",
         help="another checkout of the project (set up): run both alternately, print ratios "
-        "(flags this side has and DIR's lacks, such as --threads, go to this side only)",
+        "(what is measured goes to both sides; --threads and --no-campaigns only where DIR's "
+        "vsr has them, e.g. this side only against an older checkout)",
     )  # fmt: skip
 
 
@@ -172,19 +173,21 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
     (printed unless --json)."""
     from vsr_evolution_pkg.workflows.benchmarks import compare_with_baseline
 
+    # what is measured goes to both sides (a baseline without the flag fails, and says so);
+    # how it is run (threads, skipping the campaigns) to the baseline only if it knows the flag
     ours = [["--threads", str(args.threads)]] if args.threads != 1 else []
     if args.target == "sim":
         common = ["--batch", str(args.batch), "--controller", args.controller, "--terrain",
                   args.terrain, "--repeats", "1"]  # fmt: skip
-        if springs != "explicit":  # both sides on soft springs (a baseline must have them)
+        if springs != "explicit":
             common += ["--springs", springs]
     else:
         common = ["--generations", str(args.generations)]
         ours += [["--no-campaigns"]]
         if args.prune != "weight:0.5":
-            ours += [["--prune", args.prune]]
+            common += ["--prune", args.prune]
         if args.fidelity != DEFAULT_FIDELITY:
-            ours += [["--fidelity", args.fidelity]]
+            common += ["--fidelity", args.fidelity]
     result = compare_with_baseline(args.baseline, args.repeats, args.target, common, ours)
     if args.json:
         return result
