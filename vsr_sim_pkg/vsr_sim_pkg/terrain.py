@@ -137,6 +137,7 @@ def _random_walk(spec: _Spec, rng: JavaRandom) -> list[tuple[float, float]]:
     """The hilly/steppy points after the left wall, as 2D-VSR-Sim draws them (x first, then y)."""
     points: list[tuple[float, float]] = []
     x, y = BORDER, 0.0
+    # rng is this terrain's own, so the draws past the walk's end in the last chunk change nothing
     gaussians = _gaussian_stream(rng, 2 * int(LENGTH / max(1.0, spec.width)) + 64)
     while x < LENGTH - BORDER:
         x += max(1.0, (next(gaussians) * 0.25 + 1.0) * spec.width)

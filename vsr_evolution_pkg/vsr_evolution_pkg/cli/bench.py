@@ -14,6 +14,9 @@ from vsr_evolution_pkg.cli.common import (
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
 from vsr_sim_pkg.fidelity import FIDELITIES, SPRING_MODELS
 
+#: ``vsr bench evolve``'s pruning at 20 s (the paper's setting timed by default).
+DEFAULT_PRUNE = "weight:0.5"
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -73,7 +76,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="threads stepping slices of the population (default: 1, one core)",
     )  # fmt: skip
     evolve.add_argument(
-        "--prune", default="weight:0.5", metavar="CRITERION:RATE[:SCOPE]",
+        "--prune", default=DEFAULT_PRUNE, metavar="CRITERION:RATE[:SCOPE]",
         help="the runs' pruning at 20 s, or none (default: %(default)s)",
     )  # fmt: skip
     evolve.add_argument(
@@ -184,7 +187,7 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
     else:
         common = ["--generations", str(args.generations)]
         ours += [["--no-campaigns"]]
-        if args.prune != "weight:0.5":
+        if args.prune != DEFAULT_PRUNE:
             common += ["--prune", args.prune]
         if args.fidelity != DEFAULT_FIDELITY:
             common += ["--fidelity", args.fidelity]
@@ -201,11 +204,11 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
         print(f"  one robot: {single['this']:.3f} s vs {single['baseline']:.3f} s per episode "
               f"= {single['speedup']:.2f}x")  # fmt: skip
     else:
-        gen, run = result["generation_s"], result["projected_run_s"]
+        gen, whole = result["generation_s"], result["projected_run_s"]
         print(f"  one generation: {gen['this']:.2f} s vs {gen['baseline']:.2f} s "
               f"= {gen['speedup']:.2f}x")  # fmt: skip
-        print(f"  projected 416-generation run: {run['this'] / 60:.1f} vs "
-              f"{run['baseline'] / 60:.1f} min = {run['speedup']:.2f}x")  # fmt: skip
+        print(f"  projected 416-generation run: {whole['this'] / 60:.1f} vs "
+              f"{whole['baseline'] / 60:.1f} min = {whole['speedup']:.2f}x")  # fmt: skip
     return result
 
 
