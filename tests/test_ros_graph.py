@@ -290,6 +290,38 @@ def test_sigterm_while_starting_exits_cleanly(ros) -> None:
     assert proc.proc.returncode in (0, -signal.SIGTERM), proc.tail()
 
 
+# --------------------------------------------------------------------------- discovery profile
+SERVE_ONCE = """
+import rclpy
+from std_srvs.srv import Trigger
+rclpy.init()
+node = rclpy.create_node("profile_check")
+node.create_service(Trigger, "check", lambda req, resp: setattr(resp, "message", "ok") or resp)
+client = node.create_client(Trigger, "check")
+assert client.wait_for_service(timeout_sec=30.0)
+future = client.call_async(Trigger.Request())
+rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
+print(future.result().message)
+"""
+
+
+def test_fast_dds_accepts_the_nodes_profile(tmp_path: Path, ros_domain: int) -> None:
+    """The profile every node of the graph gets (fast discovery; a server waits up to 5 s for a
+    new client's reply reader): Fast DDS parses it without an error and a service still answers
+    under it. A typo in an element would be reported by Fast DDS's XML parser, and ignored."""
+    from vsr_evolution_pkg.graph.episode import FASTDDS_PROFILE
+
+    assert '<publisher profile_name="service">' in FASTDDS_PROFILE
+    profile = tmp_path / "fastdds.xml"
+    profile.write_text(FASTDDS_PROFILE)
+    env = ros_environment(ros_domain, tmp_path, profile)
+    done = subprocess.run([sys.executable, "-c", SERVE_ONCE], env=env, capture_output=True,
+                          text=True, timeout=WAIT_S)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["ok"]
+    assert "XMLPARSER" not in done.stderr and "Error" not in done.stderr, done.stderr
+
+
 # --------------------------------------------------------------------------- tooling, packaging
 @pytest.mark.slow
 def test_vsr_ros_run_and_introspection(ros) -> None:

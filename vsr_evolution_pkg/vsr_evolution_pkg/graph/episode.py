@@ -85,7 +85,12 @@ def check_namespace(namespace: str) -> str:
 
 
 #: Fast DDS profile: frequent initial announcements and short leases (docs/ros2-wheels.md: the
-#: worst cross-process discovery went from ~3 s to ~0.6 s).
+#: worst cross-process discovery went from ~3 s to ~0.6 s), and servers that wait up to 5 s for
+#: a new client's reply reader before answering. A service answers over a reader that its
+#: server has to discover; rmw_fastrtps waits for it for the reply writer's
+#: ``max_blocking_time`` (default 100 ms, read from the ``service`` publisher profile) and then
+#: drops the answer. A fresh server's first answer took 96 ms here on an idle machine, so under
+#: load the first call to a service was lost now and then.
 FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="vsr_fast_discovery" is_default_profile="true">
@@ -100,6 +105,9 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
       </builtin>
     </rtps>
   </participant>
+  <publisher profile_name="service">
+    <qos><reliability><max_blocking_time><sec>5</sec></max_blocking_time></reliability></qos>
+  </publisher>
 </profiles>
 """
 
