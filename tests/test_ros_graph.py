@@ -292,8 +292,12 @@ def test_sigterm_while_starting_exits_cleanly(ros) -> None:
 
 # --------------------------------------------------------------------------- discovery profile
 SERVE_ONCE = """
+import os
 import rclpy
 from std_srvs.srv import Trigger
+from vsr_sim_pkg.ros_runtime import use_node_profile
+use_node_profile()  # what every node does before rclpy.init
+print(os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE"))
 rclpy.init()
 node = rclpy.create_node("profile_check")
 node.create_service(Trigger, "check", lambda req, resp: setattr(resp, "message", "ok") or resp)
@@ -305,21 +309,55 @@ print(future.result().message)
 """
 
 
-def test_fast_dds_accepts_the_nodes_profile(tmp_path: Path, ros_domain: int) -> None:
-    """The profile every node of the graph gets (fast discovery; a server waits up to 5 s for a
-    new client's reply reader): Fast DDS parses it without an error and a service still answers
-    under it. A typo in an element would be reported by Fast DDS's XML parser, and ignored."""
+@pytest.mark.parametrize("given", [True, False], ids=["orchestrator", "node-default"])
+def test_fast_dds_accepts_the_profiles(tmp_path: Path, ros_domain: int, given: bool) -> None:
+    """The orchestrator's profile (fast discovery; servers wait up to 5 s for a new client's
+    reply reader), or, where nobody gives one, the nodes' own (that wait alone): Fast DDS parses
+    it without an error and a service answers under it. Fast DDS reports a typo in an element
+    and then ignores the profile."""
     from vsr_evolution_pkg.graph.episode import FASTDDS_PROFILE
+    from vsr_sim_pkg.ros_runtime import SERVICE_REPLY_PROFILE
 
-    assert '<publisher profile_name="service">' in FASTDDS_PROFILE
     profile = tmp_path / "fastdds.xml"
     profile.write_text(FASTDDS_PROFILE)
-    env = ros_environment(ros_domain, tmp_path, profile)
+    env = ros_environment(ros_domain, tmp_path, profile if given else None)
+    if not given:
+        for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
+                     "RMW_IMPLEMENTATION"):  # fmt: skip
+            env.pop(name, None)
     done = subprocess.run([sys.executable, "-c", SERVE_ONCE], env=env, capture_output=True,
-                          text=True, timeout=WAIT_S)  # fmt: skip
+                          text=True, timeout=WAIT_S, cwd=tmp_path)  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["ok"]
+    used, answer = done.stdout.split()
+    assert answer == "ok"
+    assert SERVICE_REPLY_PROFILE in Path(used).read_text()
+    assert (Path(used) == profile) is given
     assert "XMLPARSER" not in done.stderr and "Error" not in done.stderr, done.stderr
+
+
+def test_nodes_leave_a_users_own_profile_alone(tmp_path: Path, monkeypatch) -> None:
+    """A profile the user gives (either variable, or the file Fast DDS reads from the working
+    directory), or another RMW, is not replaced by the nodes' default."""
+    from vsr_sim_pkg.ros_runtime import USER_PROFILE_ENV, USER_PROFILE_FILE, use_node_profile
+
+    monkeypatch.chdir(tmp_path)
+    for name in (*USER_PROFILE_ENV, "RMW_IMPLEMENTATION"):
+        monkeypatch.delenv(name, raising=False)
+    for name in USER_PROFILE_ENV:
+        monkeypatch.setenv(name, "/my/profile.xml")
+        assert use_node_profile() is None
+        assert os.environ[name] == "/my/profile.xml"
+        monkeypatch.delenv(name)
+    monkeypatch.setenv("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
+    assert use_node_profile() is None
+    monkeypatch.delenv("RMW_IMPLEMENTATION")
+    (tmp_path / USER_PROFILE_FILE).write_text("<profiles/>")
+    assert use_node_profile() is None
+    assert not any(os.environ.get(name) for name in USER_PROFILE_ENV)
+    (tmp_path / USER_PROFILE_FILE).unlink()
+    written = use_node_profile()
+    assert written is not None and os.environ[USER_PROFILE_ENV[0]] == str(written)
+    assert use_node_profile() is None  # now it is set: a second call changes nothing
 
 
 # --------------------------------------------------------------------------- tooling, packaging

@@ -29,6 +29,50 @@ WAIT_ENV = "VSR_ROS_WAIT_S"
 DEFAULT_WAIT_S = 60.0
 
 
+#: Fast DDS: servers wait up to 5 s for a new client's reply reader before they answer. A
+#: service answers over a reader that its server has to discover; rmw_fastrtps waits for it for
+#: the reply writer's ``max_blocking_time`` (read from the ``service`` publisher profile; 100 ms
+#: by default) and then drops the answer. A fresh server's first answer took 96 ms on an idle
+#: machine here, so under load a new client (every ``ros2 service call``) lost one now and then.
+SERVICE_REPLY_PROFILE = """  <publisher profile_name="service">
+    <qos><reliability><max_blocking_time><sec>5</sec></max_blocking_time></reliability></qos>
+  </publisher>
+"""
+#: The variables and the file through which Fast DDS finds a user's own XML profiles.
+USER_PROFILE_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
+USER_PROFILE_FILE = "DEFAULT_FASTRTPS_PROFILES.xml"
+
+
+def use_node_profile() -> Path | None:
+    """Point Fast DDS at :data:`SERVICE_REPLY_PROFILE` unless the user configures it.
+
+    Called by every node process before ``rclpy.init``. A profile of the user's own (either
+    variable of :data:`USER_PROFILE_ENV`, or :data:`USER_PROFILE_FILE` in the working directory)
+    or another RMW than Fast DDS is left alone: then None. Otherwise the profile is written once
+    per content to the temporary directory (atomically) and its path returned.
+    """
+    import hashlib
+    import tempfile
+
+    if any(os.environ.get(name) for name in USER_PROFILE_ENV) or Path(USER_PROFILE_FILE).exists():
+        return None
+    if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
+        return None
+    text = (
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+        f"{SERVICE_REPLY_PROFILE}</profiles>\n"
+    )
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / f"vsr-fastdds-{digest}.xml"
+    if not path.exists():
+        part = path.with_name(f"{path.name}.{os.getpid()}.part")
+        part.write_text(text)
+        os.replace(part, path)
+    os.environ[USER_PROFILE_ENV[0]] = str(path)
+    return path
+
+
 def ros_wait_s() -> float:
     """How long to wait for the graph (``$VSR_ROS_WAIT_S``, default :data:`DEFAULT_WAIT_S`)."""
     given = os.environ.get(WAIT_ENV, "").strip()
@@ -152,6 +196,7 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
 
     nodes: list[Any] = []
     die_with_parent()  # started by an orchestrator (VSR_PARENT_PID): do not outlive it
+    use_node_profile()
     try:
         rclpy.init(args=args)
     except _impl.RCLError as exc:  # malformed --ros-args: rcl says why (after its own log line)

@@ -53,7 +53,7 @@ from vsr_sim_pkg.bag_writer import check_record_path
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
-from vsr_sim_pkg.ros_runtime import WAIT_ENV, ros_wait_s
+from vsr_sim_pkg.ros_runtime import SERVICE_REPLY_PROFILE, WAIT_ENV, ros_wait_s
 
 #: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
@@ -84,14 +84,11 @@ def check_namespace(namespace: str) -> str:
     return namespace
 
 
-#: Fast DDS profile: frequent initial announcements and short leases (docs/ros2-wheels.md: the
-#: worst cross-process discovery went from ~3 s to ~0.6 s), and servers that wait up to 5 s for
-#: a new client's reply reader before answering. A service answers over a reader that its
-#: server has to discover; rmw_fastrtps waits for it for the reply writer's
-#: ``max_blocking_time`` (default 100 ms, read from the ``service`` publisher profile) and then
-#: drops the answer. A fresh server's first answer took 96 ms here on an idle machine, so under
-#: load the first call to a service was lost now and then.
-FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
+#: Fast DDS profile of the orchestrated graphs (and the tests'): frequent initial announcements
+#: and short leases (docs/ros2-wheels.md: the worst cross-process discovery went from ~3 s to
+#: ~0.6 s), and the servers' wait for a new client's reply reader that every node has anyway
+#: (:data:`~vsr_sim_pkg.ros_runtime.SERVICE_REPLY_PROFILE`).
+FASTDDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <participant profile_name="vsr_fast_discovery" is_default_profile="true">
     <rtps>
@@ -105,10 +102,7 @@ FASTDDS_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
       </builtin>
     </rtps>
   </participant>
-  <publisher profile_name="service">
-    <qos><reliability><max_blocking_time><sec>5</sec></max_blocking_time></reliability></qos>
-  </publisher>
-</profiles>
+{SERVICE_REPLY_PROFILE}</profiles>
 """
 
 NODE_MODULES = {
