@@ -69,6 +69,8 @@ def test_both_sides_alternate_and_the_ratios_are_of_the_medians(
         assert here > 0 and result[key]["baseline"] == there
         faster = here / there if key == "robot_steps_per_s" else there / here
         assert result[key]["speedup"] == pytest.approx(faster)
+    # this side ran on two threads: how many cores the host gave them is measured (≤ 2)
+    assert 0 < result["host_cores"] <= 2
 
 
 def test_a_flag_the_baseline_knows_goes_to_both_sides(tmp_path: Path) -> None:
@@ -92,6 +94,17 @@ def test_springs_both_measures_each_model(capsys: pytest.CaptureFixture[str]) ->
     text = capsys.readouterr().out
     assert text.index("explicit springs:") < text.index("soft springs:")
     assert "2 robots x 3601 steps" in text and "soft springs, " in text
+    assert "the host gave" not in text  # one thread: nothing to say about the cores
+
+
+def test_host_cores_is_at_most_the_threads_and_printed_with_threads(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from vsr_evolution_pkg.workflows.benchmarks import host_cores
+
+    assert 0 < host_cores(3, iterations=2_000_000) <= 3
+    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--threads", "2"]) == 0
+    assert "the host gave " in capsys.readouterr().out
 
 
 def test_springs_both_against_a_baseline_gives_one_comparison_per_model(

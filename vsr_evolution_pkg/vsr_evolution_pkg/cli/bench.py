@@ -47,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sim.add_argument("--terrain", default="hilly-1-10-0", help="default: %(default)s")
     sim.add_argument(
         "--threads", type=positive_int, default=1,
-        help="threads stepping slices of the batch (default: 1, one core)",
+        help="threads stepping slices of the batch (default: 1, one core); with more, "
+        "how many cores the host gave them is measured and printed",
     )  # fmt: skip
     sim.add_argument(
         "--springs", choices=(*SPRING_MODELS, "both"), default="explicit",
@@ -73,7 +74,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     evolve.add_argument(
         "--threads", type=positive_int, default=1,
-        help="threads stepping slices of the population (default: 1, one core)",
+        help="threads stepping slices of the population (default: 1, one core); with "
+        "more, how many cores the host gave them is measured and printed",
     )  # fmt: skip
     evolve.add_argument(
         "--prune", default=DEFAULT_PRUNE, metavar="CRITERION:RATE[:SCOPE]",
@@ -162,6 +164,8 @@ def _sim_once(args: argparse.Namespace, springs: str) -> dict:
         f"{result.substeps} substeps); one robot "
         f"alone: {result.single_episode_s:.3f} s"
     )
+    if result.host_cores is not None:
+        print(f"  {_cores(result.host_cores, result.threads)}")
     print(f"step-by-step loop: {result.stepped_robot_steps_per_s:,.0f} robot-steps/s; profile:")
     for label, parts in ((f"batch {result.batch}", result.profile_s),
                          ("one robot", result.profile_single_s)):  # fmt: skip
@@ -209,7 +213,18 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
               f"= {gen['speedup']:.2f}x")  # fmt: skip
         print(f"  projected 416-generation run: {whole['this'] / 60:.1f} vs "
               f"{whole['baseline'] / 60:.1f} min = {whole['speedup']:.2f}x")  # fmt: skip
+    if result["host_cores"] is not None:
+        print(f"  {_cores(result['host_cores'], args.threads)} (median of this side's rounds)")
     return result
+
+
+def _cores(given: float, threads: int) -> str:
+    """What the host gave ``threads`` threads: a figure measured on threads is only as
+    parallel as that."""
+    return (
+        f"the host gave {given:.2f} of {threads} cores (a compiled loop on {threads} "
+        "threads at once against alone)"
+    )
 
 
 def run_evolve(args: argparse.Namespace) -> int:
@@ -238,6 +253,8 @@ def run_evolve(args: argparse.Namespace) -> int:
             f"{result.generation_s:.2f} s; "
             f"projected {result.n_gen}-generation run: {result.projected_run_s / 60:.1f} min"
         )
+        if result.host_cores is not None:
+            print(f"  {_cores(result.host_cores, result.threads)}")
         if projection is not None:
             print(f"paper-scale campaigns ({projection['configurations']} run configurations "
                   f"timed; wall on {projection['cores']} cores):")  # fmt: skip

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from vsr_controller_pkg.controllers import build_controller, controller_params
 from vsr_controller_pkg.open_loop import parse_open_loop
@@ -40,6 +41,40 @@ from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 CONTROLLERS = ("mlp", "sinusoid")
+
+#: Iterations of :func:`_spin` in one calibration copy (~0.1 s on this machine).
+SPIN_ITERATIONS = 50_000_000
+
+
+@njit(cache=True, nogil=True)
+def _spin(n: int) -> float:
+    """Work of a known size with no memory traffic: ``n`` dependent additions (not reassociated
+    without fast-math, so LLVM cannot shorten the loop)."""
+    total = 0.0
+    for i in range(n):
+        total += (i % 7) * 0.5
+    return total
+
+
+def host_cores(threads: int, iterations: int = SPIN_ITERATIONS) -> float:
+    """How many of ``threads`` cores the host gives right now: ``threads`` copies of
+    :func:`_spin` at once against one alone, threads × t_alone / t_together (``threads`` when
+    every core is free; on a shared virtual machine the second core is often partly taken).
+
+    A ``--threads`` benchmark is only as parallel as the host lets it be, so ``vsr bench``
+    reports this beside the figures it measured with threads.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    _spin(10)  # compiled (or loaded from the cache) before anything is timed
+    start = time.perf_counter()
+    _spin(iterations)
+    alone = time.perf_counter() - start
+    with ThreadPoolExecutor(threads) as pool:
+        start = time.perf_counter()
+        list(pool.map(_spin, [iterations] * threads))
+        together = time.perf_counter() - start
+    return round(min(float(threads), threads * alone / together), 2)
 
 
 @dataclass(frozen=True)
@@ -60,6 +95,7 @@ class SimBenchmark:
     stepped_robot_steps_per_s: float  # the batch, one Python round trip per step
     profile_s: dict[str, float]  # the stepped batch episode's wall time by part
     profile_single_s: dict[str, float]  # the same for one robot
+    host_cores: float | None  # threads > 1: the cores the host gave (host_cores, before/after)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -135,7 +171,10 @@ def simulator_throughput(
 
     best(1, 1)  # compile / warm caches
     single_wall, _ = best(1, 1)
+    cores = host_cores(threads) if threads > 1 else None
     wall, steps = best(batch, threads)
+    if cores is not None:
+        cores = round((cores + host_cores(threads)) / 2, 2)
     profile(1)
     stepped = profile(batch)
     return SimBenchmark(
@@ -153,6 +192,7 @@ def simulator_throughput(
         stepped_robot_steps_per_s=batch * steps / sum(stepped.values()),
         profile_s=stepped,
         profile_single_s=profile(1),
+        host_cores=cores,
     )
 
 
@@ -205,6 +245,8 @@ def compare_with_baseline(
 
     out: dict = {"rounds": rounds, "baseline": str(baseline), "target": target,
                  "flags": {"baseline": arguments + theirs, "this": arguments + mine}}  # fmt: skip
+    given = [r["host_cores"] for r in runs["this"] if r.get("host_cores") is not None]
+    out["host_cores"] = float(np.median(given)) if given else None
     for key, more_is_faster in COMPARED[target].items():
         there, ours_ = median("baseline", key), median("this", key)
         out[key] = {"baseline": there, "this": ours_,
@@ -226,6 +268,7 @@ class EvolveBenchmark:
     layers: int
     threads: int
     fidelity: str
+    host_cores: float | None  # threads > 1: the cores the host gave (host_cores, before/after)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -270,12 +313,15 @@ def evolution_throughput(
         fidelity=fidelity,
     )
     config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
+    cores = host_cores(threads) if threads > 1 else None
     with tempfile.TemporaryDirectory() as tmp:
         evaluator = PopulationEvaluator(spec, threads=threads)
         run_evolution(config, tmp, progress=False, evaluator=evaluator)
         with open(os.path.join(tmp, "history.csv")) as fh:
             walls = [float(row["wall_s"]) for row in csv.DictReader(fh)]
     per_generation = float(np.median(np.diff(walls)))
+    if cores is not None:
+        cores = round((cores + host_cores(threads)) / 2, 2)
     return EvolveBenchmark(
         generation_s=round(per_generation, 4),
         projected_run_s=round(per_generation * (n_gen + 1), 1),
@@ -287,6 +333,7 @@ def evolution_throughput(
         layers=layers,
         threads=threads,
         fidelity=fidelity,
+        host_cores=cores,
     )
 
 
