@@ -316,14 +316,13 @@ def test_fast_dds_accepts_the_profiles(tmp_path: Path, ros_domain: int, given: b
     it without an error and a service answers under it. Fast DDS reports a typo in an element
     and then ignores the profile."""
     from vsr_evolution_pkg.graph.episode import FASTDDS_PROFILE
-    from vsr_sim_pkg.ros_runtime import SERVICE_REPLY_PROFILE
+    from vsr_sim_pkg.ros_runtime import SERVICE_REPLY_PROFILE, USER_PROFILE_ENV
 
     profile = tmp_path / "fastdds.xml"
     profile.write_text(FASTDDS_PROFILE)
     env = ros_environment(ros_domain, tmp_path, profile if given else None)
     if not given:
-        for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE",
-                     "RMW_IMPLEMENTATION"):  # fmt: skip
+        for name in (*USER_PROFILE_ENV, "RMW_IMPLEMENTATION"):
             env.pop(name, None)
     done = subprocess.run([sys.executable, "-c", SERVE_ONCE], env=env, capture_output=True,
                           text=True, timeout=WAIT_S, cwd=tmp_path)  # fmt: skip

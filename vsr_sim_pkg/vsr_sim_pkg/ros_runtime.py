@@ -43,6 +43,15 @@ USER_PROFILE_ENV = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_
 USER_PROFILE_FILE = "DEFAULT_FASTRTPS_PROFILES.xml"
 
 
+def fastdds_profiles(elements: str) -> str:
+    """A Fast DDS XML profiles file holding ``elements`` (profile elements, one per line)."""
+    return (
+        '<?xml version="1.0" encoding="UTF-8" ?>\n'
+        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+        f"{elements}</profiles>\n"
+    )
+
+
 def use_node_profile() -> Path | None:
     """Point Fast DDS at :data:`SERVICE_REPLY_PROFILE` unless the user configures it.
 
@@ -58,11 +67,7 @@ def use_node_profile() -> Path | None:
         return None
     if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
         return None
-    text = (
-        '<?xml version="1.0" encoding="UTF-8" ?>\n'
-        '<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
-        f"{SERVICE_REPLY_PROFILE}</profiles>\n"
-    )
+    text = fastdds_profiles(SERVICE_REPLY_PROFILE)
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"vsr-fastdds-{digest}.xml"
     if not path.exists():

@@ -53,7 +53,12 @@ from vsr_sim_pkg.bag_writer import check_record_path
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
-from vsr_sim_pkg.ros_runtime import SERVICE_REPLY_PROFILE, WAIT_ENV, ros_wait_s
+from vsr_sim_pkg.ros_runtime import (
+    SERVICE_REPLY_PROFILE,
+    WAIT_ENV,
+    fastdds_profiles,
+    ros_wait_s,
+)
 
 #: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
@@ -84,12 +89,9 @@ def check_namespace(namespace: str) -> str:
     return namespace
 
 
-#: Fast DDS profile of the orchestrated graphs (and the tests'): frequent initial announcements
-#: and short leases (docs/ros2-wheels.md: the worst cross-process discovery went from ~3 s to
-#: ~0.6 s), and the servers' wait for a new client's reply reader that every node has anyway
-#: (:data:`~vsr_sim_pkg.ros_runtime.SERVICE_REPLY_PROFILE`).
-FASTDDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+#: Fast DDS participant profile: frequent initial announcements and short leases
+#: (docs/ros2-wheels.md: the worst cross-process discovery went from ~3 s to ~0.6 s).
+FAST_DISCOVERY_PROFILE = """\
   <participant profile_name="vsr_fast_discovery" is_default_profile="true">
     <rtps>
       <builtin>
@@ -102,8 +104,11 @@ FASTDDS_PROFILE = f"""<?xml version="1.0" encoding="UTF-8" ?>
       </builtin>
     </rtps>
   </participant>
-{SERVICE_REPLY_PROFILE}</profiles>
 """
+#: The Fast DDS profiles of the orchestrated graphs (and the tests'): fast discovery, and the
+#: servers' wait for a new client's reply reader that every node has anyway
+#: (:data:`~vsr_sim_pkg.ros_runtime.SERVICE_REPLY_PROFILE`).
+FASTDDS_PROFILE = fastdds_profiles(FAST_DISCOVERY_PROFILE + SERVICE_REPLY_PROFILE)
 
 NODE_MODULES = {
     ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",

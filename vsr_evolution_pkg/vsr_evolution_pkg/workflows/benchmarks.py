@@ -17,9 +17,10 @@ import os
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numba import njit
@@ -41,6 +42,7 @@ from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 CONTROLLERS = ("mlp", "sinusoid")
+T = TypeVar("T")
 
 #: Iterations of :func:`_spin` in one calibration copy (~0.1 s on this machine).
 SPIN_ITERATIONS = 50_000_000
@@ -75,6 +77,16 @@ def host_cores(threads: int, iterations: int = SPIN_ITERATIONS) -> float:
         list(pool.map(_spin, [iterations] * threads))
         together = time.perf_counter() - start
     return round(min(float(threads), threads * alone / together), 2)
+
+
+def _with_host_cores(threads: int, measure: Callable[[], T]) -> tuple[T, float | None]:
+    """``measure()`` and, with more than one thread, :func:`host_cores` before and after it,
+    averaged (None on one thread)."""
+    if threads == 1:
+        return measure(), None
+    before = host_cores(threads)
+    result = measure()
+    return result, round((before + host_cores(threads)) / 2, 2)
 
 
 @dataclass(frozen=True)
@@ -171,10 +183,7 @@ def simulator_throughput(
 
     best(1, 1)  # compile / warm caches
     single_wall, _ = best(1, 1)
-    cores = host_cores(threads) if threads > 1 else None
-    wall, steps = best(batch, threads)
-    if cores is not None:
-        cores = round((cores + host_cores(threads)) / 2, 2)
+    (wall, steps), cores = _with_host_cores(threads, lambda: best(batch, threads))
     profile(1)
     stepped = profile(batch)
     return SimBenchmark(
@@ -313,15 +322,16 @@ def evolution_throughput(
         fidelity=fidelity,
     )
     config = EvolutionConfig(spec, ESParams(n_pop=n_pop), generations)
-    cores = host_cores(threads) if threads > 1 else None
-    with tempfile.TemporaryDirectory() as tmp:
-        evaluator = PopulationEvaluator(spec, threads=threads)
-        run_evolution(config, tmp, progress=False, evaluator=evaluator)
-        with open(os.path.join(tmp, "history.csv")) as fh:
-            walls = [float(row["wall_s"]) for row in csv.DictReader(fh)]
+
+    def generation_walls() -> list[float]:
+        with tempfile.TemporaryDirectory() as tmp:
+            evaluator = PopulationEvaluator(spec, threads=threads)
+            run_evolution(config, tmp, progress=False, evaluator=evaluator)
+            with open(os.path.join(tmp, "history.csv")) as fh:
+                return [float(row["wall_s"]) for row in csv.DictReader(fh)]
+
+    walls, cores = _with_host_cores(threads, generation_walls)
     per_generation = float(np.median(np.diff(walls)))
-    if cores is not None:
-        cores = round((cores + host_cores(threads)) / 2, 2)
     return EvolveBenchmark(
         generation_s=round(per_generation, 4),
         projected_run_s=round(per_generation * (n_gen + 1), 1),
