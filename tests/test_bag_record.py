@@ -7,6 +7,7 @@ import dataclasses
 import json
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -92,6 +93,83 @@ def test_a_recording_that_joins_late_spans_its_stamps(tmp_path: Path) -> None:
     times = {topic: ts for topic, _, ts, _ in bag_messages(tmp_path / "late")}
     assert times[rm.topic("metadata")] == rm.time_ns(control_time(1300))
     assert json.loads(bag_info(tmp_path / "late")["metadata"]["lost"]) == {"/vsr/state": 2}
+
+
+class _ScriptedExecutor:
+    """Stands in for the graph session's executor: each ``spin_once`` waits its timeout (nothing
+    came) until ``silent`` calls have passed, then hands the ``late`` messages to the recorder,
+    as DDS does with samples it resends after the publisher's next heartbeat."""
+
+    def __init__(self, silent: int, late: list[tuple[str, str, bytes]]) -> None:
+        self.silent, self.late, self.spins = silent, late, 0
+        self.recorder: LiveRecorder | None = None
+
+    def spin_once(self, timeout_sec: float) -> None:
+        import time
+
+        self.spins += 1
+        if self.spins <= self.silent or not self.late:
+            time.sleep(timeout_sec)
+            return
+        self.recorder.take(*self.late.pop(0))
+
+
+def _centre(k: int) -> tuple[str, str, bytes]:
+    msg = rm.centre_msg(control_time(k), (k, 1.0))
+    return rm.topic("centre"), rm.POINT_STAMPED, rm.serialize(msg)
+
+
+def _drained(tmp_path: Path, silent: int, withheld: range) -> tuple[LiveRecorder, Any]:
+    """A 120-step episode whose /clock came whole and whose /vsr/centre misses ``withheld``
+    steps, which come after ``silent`` empty spins of the stop's drain."""
+    late = [_centre(k) for k in withheld]
+    executor = _ScriptedExecutor(silent, late)
+    rec = LiveRecorder(dataclasses.make_dataclass("S", ["executor"])(executor), tmp_path / "b")
+    executor.recorder = rec
+    rec.bag.open()
+    for k in range(120):
+        rec.take("/clock", rm.CLOCK, rm.serialize(rm.clock_msg(control_time(k))))
+        if k not in withheld:
+            rec.take(*_centre(k))
+    return rec, executor
+
+
+def test_the_stops_drain_waits_for_a_topic_that_is_behind(tmp_path: Path) -> None:
+    """The last 20 centres come 10 empty spins (>= 0.5 s) after the stop: longer than the quiet
+    period, so a drain that stopped at quiet would lose them; one that waits for the topics
+    that are behind takes them all, and stops at quiet once nothing is behind."""
+    rec, executor = _drained(tmp_path, silent=10, withheld=range(100, 120))
+    assert rec.behind() == [rm.topic("centre")]
+    rec.drain(10.0)
+    assert rec.stats.topics == {"/clock": 120, rm.topic("centre"): 120}
+    assert rec.behind() == [] and executor.spins < 10 + 20 + 10  # no wait once caught up
+    rec.close()
+
+
+def test_the_stops_drain_is_prompt_when_nothing_is_behind(tmp_path: Path) -> None:
+    rec, executor = _drained(tmp_path, silent=0, withheld=range(0))
+    assert rec.behind() == []
+    rec.drain(10.0)
+    assert executor.spins <= 8  # quiet for 0.3 s at 0.05 s a spin (or fewer, slower spins)
+    rec.close()
+
+
+def test_the_stops_drain_gives_up_on_what_does_not_come(tmp_path: Path, monkeypatch) -> None:
+    """Steps that never come (lost in the middle, or a tail DDS does not resend): the drain
+    waits REPAIR_WAIT_S of quiet for them, not its whole bound, and the losses are reported."""
+    import time
+
+    from vsr_evolution_pkg.graph import recorder
+
+    monkeypatch.setattr(recorder, "REPAIR_WAIT_S", 0.5)
+    rec, _ = _drained(tmp_path, silent=10**6, withheld=range(50, 52))
+    assert rec.behind() == [rm.topic("centre")]  # steps 50, 51 missing: told by the stamps
+    start = time.monotonic()
+    rec.drain(60.0)
+    assert time.monotonic() - start < 30.0  # far below the bound: it gave up after 0.5 s quiet
+    rec.close()
+    assert rec.stats.topics[rm.topic("centre")] == 118
+    assert rec.stats.lost == {rm.topic("centre"): 2}
 
 
 # ------------------------------------------------------------------------------------------------

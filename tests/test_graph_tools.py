@@ -80,19 +80,22 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     ros.start("vsr_sim_pkg", "sim_node", duration=2.0)
     ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
     assert ros.transition("configure")  # the sim's topics exist from configure on
+    wanted = ("/vsr/actuation", "/vsr/state", "/vsr/readings", "/vsr/centre", "/clock")
+    assert ros.spin_until(lambda: all(ros.node.count_publishers(t) >= 1 for t in wanted))
+    # every published topic's subscribers before the recorder (the controller's, on some)
+    before = {name: ros.node.count_subscribers(name)
+              for name, _ in ros.node.get_topic_names_and_types()
+              if (name.startswith("/vsr/") or name == "/clock")
+              and ros.node.count_publishers(name) > 0}  # fmt: skip
     bag = tmp_path / "live"
     recorder = _spawn(ros, ["bag", "record", "-o", str(bag), "--until-done", "--json"])
     echo = _spawn(
         ros, ["ros", "topic", "echo", "/vsr/centre", "--count", "3", "--json", "--timeout", "40"]
     )
-    # both subscribe to the centre once they have seen its publisher; the recorder to the rest
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/centre") >= 2)
-    recorded = ["/vsr/events", "/vsr/state", "/clock", "/vsr/voxel_0_0/sensors",
-                "/vsr/voxel_3_2/sensors", "/vsr/metadata"]  # fmt: skip
-    for name in recorded:
-        assert ros.spin_until(lambda n=name: ros.node.count_subscribers(n) >= 1, 20), name
-    # /vsr/actuation: the controller is subscribed to it already, so count the recorder's too
-    assert ros.spin_until(lambda: ros.node.count_subscribers("/vsr/actuation") >= 2)
+    # the episode starts once the recorder subscribes to every topic (and the echo to the centre)
+    for name, n in before.items():
+        k = n + (2 if name == "/vsr/centre" else 1)
+        assert ros.spin_until(lambda t=name, k=k: ros.node.count_subscribers(t) >= k, 20), name
     _start_episode(ros)
     out, err = echo.communicate(timeout=2 * WAIT_S)
     assert echo.returncode == 0, err
@@ -105,7 +108,7 @@ def test_echo_hz_and_live_recording_of_an_episode(ros, tmp_path: Path) -> None:
     stats = json.loads(out)
     assert stats["stopped_by"] == "event: done"
     steps = round(2.0 * 60)  # 60 control steps per second
-    assert stats["topics"]["/vsr/centre"] >= steps
+    assert stats["topics"]["/vsr/centre"] >= steps, stats
     assert stats["start_s"] == 0.0 and abs(stats["duration_s"] - 2.0) < 0.02
     info = _vsr(ros, ["bag", "info", str(bag), "--json"])
     assert info.returncode == 0, info.stderr

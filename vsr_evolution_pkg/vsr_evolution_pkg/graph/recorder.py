@@ -19,10 +19,11 @@ shows it), with ``vsr.source: live``: ``/vsr/actuation`` then holds the controll
 (answering a step, acting during the next one), while the applied actuation is in
 ``/vsr/state``, as in every bag.
 
-Nothing is lost silently: every ``vsr_interfaces`` message names its control ``step``, so a
-step skipped on a topic (the subscription's queue of :data:`QUEUE_DEPTH` overflowed because the
-recorder fell behind) is counted (:class:`StepGaps`), reported in ``lost`` and stored in the
-bag's ``vsr.lost``. A realtime episode at 60 Hz is ~1,000 messages/s on ~20 topics: recorded
+Nothing is lost silently: every ``vsr_interfaces`` message names its control ``step`` (every
+other stamped one names it by its stamp), so a step skipped on a topic (the subscription's queue
+of :data:`QUEUE_DEPTH` overflowed because the recorder fell behind) is counted
+(:class:`StepGaps`), reported in ``lost`` and stored in the bag's ``vsr.lost``. A realtime
+episode at 60 Hz is ~1,000 messages/s on ~20 topics: recorded
 whole (60 s measured with no gap, also beside two busy loops on a 2-core machine; the recorder
 kept up with the sim at up to ~4x realtime). A lockstep simulator does not wait for observers:
 at ~1,600-3,000 steps/s it publishes far more than a Python recorder takes in, so a long live
@@ -32,9 +33,12 @@ graph episode use the simulator node's ``record`` parameter (``vsr episode --bac
 episodes, played bags and topics of your own.
 
 The bag is closed on every exit: duration reached, the episode's ``done``/``failed`` event
-(``until_done``), SIGINT/SIGTERM or an error. At the episode's end and on a signal, what is
-already queued for the recorder is taken first (until the topics go quiet, at most
-:data:`DRAIN_MAX_S`): those messages were sent before the stop.
+(``until_done``), SIGINT/SIGTERM or an error. At the episode's end and on a signal, what was sent
+before the stop is taken first (:meth:`LiveRecorder.drain`, at most :data:`DRAIN_MAX_S`): until
+the topics go quiet *and* every stamped topic has caught up with the latest stamp heard and no
+step is missing. A reliable sample the recorder's side of DDS dropped under load is sent again
+only after the publisher's next heartbeat (Fast DDS: every 3 s), so quiet alone is not the end;
+a topic that stays behind for :data:`REPAIR_WAIT_S` without a message is given up on.
 """
 
 from __future__ import annotations
@@ -63,6 +67,9 @@ _NEVER = ("/rosout", "/parameter_events")
 QUEUE_DEPTH = 1000
 #: Seconds without a message after which the queues count as taken (at a stop).
 DRAIN_QUIET_S = 0.3
+#: Seconds without a message after which a topic still behind is given up on (at a stop): longer
+#: than Fast DDS's heartbeat period (3 s), after which a publisher resends what a reader missed.
+REPAIR_WAIT_S = 4.0
 #: Longest the recorder goes on taking queued messages after the episode's end or a signal.
 DRAIN_MAX_S = {"event": 10.0, "signal": 2.0}
 #: Messages without a stamp held until the first stamped one gives their time (at most).
@@ -213,6 +220,8 @@ class LiveRecorder:
         self._t: float | None = None  # the latest sim time stamped on a message
         self._pending: list[tuple[str, str, bytes, list[Any] | None]] = []
         self._finished: str | None = None
+        self._last_t: dict[str, float] = {}  # per stamped topic: its latest stamp
+        self._stride_t: dict[str, float] = {}  # ... and the smallest step between its stamps
 
     def _wanted(self, topic: str) -> bool:
         return topic not in _NEVER and any(fnmatch.fnmatchcase(topic, p) for p in self.patterns)
@@ -254,6 +263,8 @@ class LiveRecorder:
         resent = latched or resent_state(msgtype, raw)
         t = None if resent else message_time(msgtype, raw)
         step = message_step(msgtype, raw)
+        if step is None and t is not None:
+            step = control_step(t)  # a stamp names its step as well (exactly: step_time)
         if step is not None:
             self.gaps.see(topic, step)
         if t is None:
@@ -263,6 +274,7 @@ class LiveRecorder:
                 self._write(topic, msgtype, raw, self._t or 0.0, qos)
         else:
             self._stamped(t)
+            self._follow(topic, t)
             self._write(topic, msgtype, raw, t, qos)
         if msgtype == rm.STRING:
             self._on_text(topic, raw)
@@ -275,6 +287,25 @@ class LiveRecorder:
         self._t = s.end_s
         if self._pending:
             self._flush_pending(s.start_s)
+
+    def _follow(self, topic: str, t: float) -> None:
+        """Note a stamped topic's latest stamp and its stride (what :meth:`behind` compares)."""
+        last = self._last_t.get(topic)
+        if last is not None and t > last:
+            self._stride_t[topic] = min(self._stride_t.get(topic, math.inf), t - last)
+        if last is None or t > last:
+            self._last_t[topic] = t
+
+    def behind(self) -> list[str]:
+        """Topics that may still get messages sent before now: a stamped topic whose latest
+        stamp is a whole stride (the smallest step between its stamps) or more before the latest
+        stamp heard on any topic, and a topic missing steps (:class:`StepGaps`). DDS may still
+        resend those; a topic heard once has no stride and is never behind."""
+        latest = self.stats.end_s
+        strides = self._stride_t
+        late = {topic for topic, t in self._last_t.items()
+                if topic in strides and t + strides[topic] <= latest + 1e-9}  # fmt: skip
+        return sorted(late | set(self.gaps.lost()))
 
     def _flush_pending(self, t: float) -> None:
         pending, self._pending = self._pending, []
@@ -299,15 +330,20 @@ class LiveRecorder:
             self._finished = text
 
     def drain(self, max_s: float) -> None:
-        """Take what is queued already: spin until no message came for :data:`DRAIN_QUIET_S`
-        (or ``max_s`` passed: a graph that keeps publishing)."""
+        """Take what was sent before the stop: spin until no message came for
+        :data:`DRAIN_QUIET_S` and no topic is :meth:`behind`, or for :data:`REPAIR_WAIT_S`
+        whatever is behind (DDS would have resent it by then), or ``max_s`` passed (a graph
+        that keeps publishing)."""
         deadline = time.monotonic() + max_s
         quiet_since, seen = time.monotonic(), self.stats.messages + len(self._pending)
-        while time.monotonic() < deadline and time.monotonic() - quiet_since < DRAIN_QUIET_S:
+        while time.monotonic() < deadline:
             self.session.executor.spin_once(timeout_sec=0.05)
             now = self.stats.messages + len(self._pending)
             if now != seen:
                 quiet_since, seen = time.monotonic(), now
+            quiet = time.monotonic() - quiet_since
+            if quiet >= REPAIR_WAIT_S or (quiet >= DRAIN_QUIET_S and not self.behind()):
+                return
 
     def _stop_reason(self, start: float, duration_s: float | None, until_done: bool,
                      stop: Callable[[], bool]) -> str | None:  # fmt: skip
