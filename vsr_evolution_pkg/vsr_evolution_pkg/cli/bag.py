@@ -45,11 +45,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "MCAP+zstd bag, timestamped with sim time. By default every /vsr/* topic and /clock "
         "(topics appearing later are picked up too). Stops after --duration seconds of wall "
         "time, when the episode ends (--until-done: `done`/`failed` on /vsr/events), or on "
-        "Ctrl-C / SIGTERM; at the episode's end and on a signal what is already queued is "
-        "taken first, and the bag is closed and readable in every case. The duration reported "
+        "Ctrl-C / SIGTERM; at the episode's end and on a signal what was sent before is "
+        "taken first (until every stamped topic has caught up with the latest stamp, or 4 s "
+        "without a message: DDS resends what a subscriber missed after the publisher's next "
+        "heartbeat), and the bag is closed and readable in every case. The duration reported "
         "is the span of the recorded stamps (sim time). Messages the recorder could not take "
-        "in time (a step missing on a vsr_interfaces topic) are counted: a warning on stderr, "
-        "`lost` in --json and vsr.lost in the bag's metadata.",
+        "in time (a step missing on a topic, told by the step or the stamp its messages name) "
+        "are counted: a warning on stderr, `lost` in --json and vsr.lost in the bag's metadata.",
         epilog="example: vsr bag record -o out/live --until-done (a realtime episode at 60 Hz, "
         "about 1,000 messages/s, is recorded whole)",
     )
