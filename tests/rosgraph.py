@@ -63,6 +63,13 @@ def run_vsr(args: list[str], env: dict[str, str] | None = None, timeout: float =
                           cwd=ROOT, env=env)  # fmt: skip
 
 
+#: The state each lifecycle transition leads to (what a lost answer is confirmed by).
+TRANSITION_GOAL = {"configure": "inactive", "activate": "active", "deactivate": "inactive",
+                   "cleanup": "unconfigured", "shutdown": "finalized"}  # fmt: skip
+#: Seconds a transition's answer is waited for before the node's state is asked.
+TRANSITION_ANSWER_S = 15.0
+
+
 class RosHarness:
     """A private domain: the env for node processes, and a test node in its own context."""
 
@@ -96,10 +103,11 @@ class RosHarness:
         return self.session.spin_for(timeout_s, done)
 
     def call(self, name: str, timeout_s: float = WAIT_S, *, again: bool = False,
-             **request: Any) -> Any:  # fmt: skip
+             lost_ok: bool = False, **request: Any) -> Any:  # fmt: skip
         """Call the service ``/vsr/<name>`` (of the type its server offers, with the request's
         fields from ``request``) and return its answer (a lost answer of a read-only service, or
-        with ``again`` of any, is asked for again: ``GraphSession.call_services``)."""
+        with ``again`` of any, is asked for again: ``GraphSession.call_services``; with
+        ``lost_ok`` None when none came in ``timeout_s``)."""
         from vsr_evolution_pkg.graph.tools import fill, service_class
 
         full = f"/vsr/{name}"
@@ -113,12 +121,24 @@ class RosHarness:
         assert self.spin_until(client.service_is_ready, timeout_s), f"no service {name}"
         (answer,) = self.session.call_services([client], timeout_s, requests=[
             fill(srv.Request(), request)], resend_all=again)  # fmt: skip
-        assert answer is not None, f"no answer from {name}"
+        assert answer is not None or lost_ok, f"no answer from {name}"
         return answer
 
     def transition(self, label: str, node: str = "sim_node") -> bool:
-        """Drive ``/vsr/<node>``'s lifecycle through ``label`` (configure, activate, …)."""
-        return self.call(f"{node}/change_state", transition={"label": label}).success
+        """Drive ``/vsr/<node>``'s lifecycle through ``label`` (configure, activate, …) and say
+        whether it succeeded. A state change is not asked for again blindly (a duplicate would
+        be refused): when its answer is lost, the node's state says whether it happened."""
+        import time
+
+        deadline = time.monotonic() + WAIT_S
+        while True:
+            answer = self.call(f"{node}/change_state", TRANSITION_ANSWER_S, lost_ok=True,
+                               transition={"label": label})  # fmt: skip
+            if answer is not None:
+                return answer.success
+            if self.call(f"{node}/get_state").current_state.label == TRANSITION_GOAL[label]:
+                return True
+            assert time.monotonic() < deadline, f"no answer from {node}/change_state ({label})"
 
     def start_episode(self, node: str = "sim_node") -> None:
         """Configure the sim (unless it is), then activate it once it has matched its
