@@ -42,6 +42,7 @@ EPISODE = ["--controller", "centralized", "--genome", "random:1", "--duration", 
         (["signal-mean:0.5", "--fidelity", "2d-vsr-sim"], []),  # soft springs, re-pruned after t_p
         # the sim node's overrides: identical floats only if both reach it (soft's own step is 1)
         (["weight:0.5", "--springs", "soft", "--substeps", "2"], []),
+        (["signal-mean:0.5", "--fidelity", "2d-vsr-sim", "--bodies", "squares"], []),
     ],
 )
 def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
@@ -79,6 +80,7 @@ def test_episode_through_the_graph_gives_the_same_vx_as_simulate(
     assert b["backend"] == "ros" and b["wall_s"] > 0 and b["fidelity"] == a["fidelity"]
     soft = a["fidelity"] == "2d-vsr-sim" or "soft" in prune
     assert b["springs"] == a["springs"] == ("soft" if soft else "explicit")
+    assert b["bodies"] == a["bodies"] == ("squares" if "squares" in prune else "vertices")
     if a["fidelity"] == "2d-vsr-sim":  # re-pruning went on after t_p: more than rho pruned
         assert a["active_connections"] < a["total_connections"] // 2
 

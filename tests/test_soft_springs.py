@@ -52,9 +52,10 @@ N_RUNS = 30
 
 
 def _ensemble(shape: str, controller: str, terrain: str, duration: float, at: list,
-              springs: str = "soft") -> dict:  # fmt: skip
+              springs: str = "soft", bodies: str = "vertices") -> dict:  # fmt: skip
     spec = EpisodeSpec(morphology=shape, terrain=terrain, duration_s=duration,
-                       controller=controller, t_start_s=5.0, springs=springs)  # fmt: skip
+                       controller=controller, t_start_s=5.0, springs=springs,
+                       bodies=bodies)  # fmt: skip
     return run_ensemble(spec, N_RUNS, perturb_m=1e-7, at_s=at, threads=1)
 
 

@@ -13,6 +13,7 @@
     seed: 0                        # random terrains
     substeps: 0                    # physics substeps per control step; 0: the springs' default (2 explicit, 1 soft)
     springs: ""                    # explicit or soft (as 2D-VSR-Sim); "": the fidelity profile's
+    bodies: vertices               # or squares: every corner square a body, dyn4j's island order (soft springs)
     fidelity: described            # or 2d-vsr-sim: rays at ±36°/±18°, touch over 0.25 s, soft springs
     mode: lockstep                 # lockstep (waits for each step's actuation) or realtime
     actuation_input: array         # array (/vsr/actuation) or voxels (/vsr/voxel_X_Y/actuation)

@@ -34,11 +34,16 @@ from vsr_sim_pkg.errors import VsrInputError
 if TYPE_CHECKING:  # the simulator is imported on use: the CLI reads the profile names at start
     from vsr_sim_pkg.world import SimOptions
 
-__all__ = ["DEFAULT", "FIDELITIES", "PROFILES", "SPRING_MODELS", "Fidelity", "fidelity"]
+__all__ = ["BODY_MODELS", "DEFAULT", "FIDELITIES", "PROFILES", "SPRING_MODELS", "Fidelity",
+           "fidelity"]  # fmt: skip
 
 #: How the voxels' springs can be solved (:data:`vsr_sim_pkg.world.SPRINGS`; named here, where
 #: the CLI reads them without loading the simulator).
 SPRING_MODELS = ("explicit", "soft")
+#: How the corner squares are bodies (:class:`vsr_sim_pkg.world.SimOptions` ``bodies``): the
+#: welded squares of a grid vertex as one rigid body, or every square its own body as in
+#: 2D-VSR-Sim, solved in dyn4j's island order (soft springs only). Not a profile's switch.
+BODY_MODELS = ("vertices", "squares")
 
 
 @dataclass(frozen=True)

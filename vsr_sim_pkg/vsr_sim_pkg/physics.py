@@ -72,6 +72,9 @@ N_ITERATIONS_SOFT = 10
 #: robot-innermost (the loop over robots vectorizes, four float64 lanes); smaller ones robot by
 #: robot.
 ROBOT_INNER_MIN = 4
+#: Friction between two corner squares (the squares model's diagonal contacts): 10 each, mixed
+#: as √(10·10).
+SQUARES_FRICTION = 10.0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -427,6 +430,21 @@ def _joint_lambda(vx, vy, om, ia, ib, b, sp, gamma, impulse, j_nx, j_ny, j_can, 
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+                        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, sp, b):  # fmt: skip
+    """Robot ``b``'s soft joint ``sp`` in one Gauss-Seidel pass (see :func:`_soft_joints_pass`)."""
+    ia = spring_body_a[sp]
+    ib = spring_body_b[sp]
+    j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp], impulse, j_nx, j_ny, j_can, j_cbn,
+                      j_bias, j_mass)  # fmt: skip
+    impulse[sp, b] += j
+    _push_body(vx, vy, om, ia, b, -j, inv_mass[ia], inv_inertia[ia], j_nx[sp, b], j_ny[sp, b],
+               j_can[sp, b])  # fmt: skip
+    _push_body(vx, vy, om, ib, b, j, inv_mass[ib], inv_inertia[ib], j_nx[sp, b], j_ny[sp, b],
+               j_cbn[sp, b])  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_pass(
     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
     j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
@@ -441,15 +459,9 @@ def _soft_joints_pass(
     if n_batch < ROBOT_INNER_MIN:
         for b in range(n_batch):
             for sp in range(n_joints):
-                ia = spring_body_a[sp]
-                ib = spring_body_b[sp]
-                j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp], impulse, j_nx, j_ny,
-                                  j_can, j_cbn, j_bias, j_mass)  # fmt: skip
-                impulse[sp, b] += j
-                _push_body(vx, vy, om, ia, b, -j, inv_mass[ia], inv_inertia[ia],
-                           j_nx[sp, b], j_ny[sp, b], j_can[sp, b])  # fmt: skip
-                _push_body(vx, vy, om, ib, b, j, inv_mass[ib], inv_inertia[ib],
-                           j_nx[sp, b], j_ny[sp, b], j_cbn[sp, b])  # fmt: skip
+                _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a,
+                                    spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma,
+                                    j_bias, j_mass, sp, b)  # fmt: skip
         return
     for sp in range(n_joints):
         ia = spring_body_a[sp]
@@ -467,20 +479,399 @@ def _soft_joints_pass(
         )
 
 
-def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int):
+@njit(cache=True, error_model="numpy", inline="always")
+def _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q, r_a, r_b, r_rob,
+                  r_nx, r_ny, r_k, r_target):  # fmt: skip
+    """Taut rope ``q`` (of :func:`advance`'s list) in one pass: it only pushes its two members
+    apart, to its target speed."""
+    ma = r_a[q]
+    mb = r_b[q]
+    b = r_rob[q]
+    ia = member_body[ma]
+    ib = member_body[mb]
+    nx = r_nx[q]
+    ny = r_ny[q]
+    vax = vx[ia, b] - om[ia, b] * ry[ma, b]
+    vay = vy[ia, b] + om[ia, b] * rx[ma, b]
+    vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
+    vby = vy[ib, b] + om[ib, b] * rx[mb, b]
+    vrel = (vbx - vax) * nx + (vby - vay) * ny
+    if vrel < r_target[q]:
+        j = (r_target[q] - vrel) * r_k[q]
+        ra = rx[ma, b] * ny - ry[ma, b] * nx
+        rb = rx[mb, b] * ny - ry[mb, b] * nx
+        vx[ia, b] -= j * nx * inv_mass[ia]
+        vy[ia, b] -= j * ny * inv_mass[ia]
+        om[ia, b] -= j * ra * inv_inertia[ia]
+        vx[ib, b] += j * nx * inv_mass[ib]
+        vy[ib, b] += j * ny * inv_mass[ib]
+        om[ib, b] += j * rb * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body, c_nx, c_ny, c_qx,
+                     c_qy, c_rn, c_rt, c_kn, c_kt, c_target, c_jn, c_jt):  # fmt: skip
+    """Terrain contact ``q`` (of :func:`advance`'s list) in one pass: the accumulated normal
+    impulse stays >= 0, then Coulomb friction |j_t| <= mu j_n."""
+    b = c_rob[q]
+    i = c_body[q]
+    im = inv_mass[i]
+    ii = inv_inertia[i]
+    nx = c_nx[q]
+    ny = c_ny[q]
+    qx = c_qx[q]
+    qy = c_qy[q]
+    wvx = vx[i, b] - om[i, b] * qy
+    wvy = vy[i, b] + om[i, b] * qx
+    jn_new = max(c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) * c_kn[q], 0.0)
+    dj = jn_new - c_jn[q]
+    c_jn[q] = jn_new
+    vx[i, b] += dj * nx * im
+    vy[i, b] += dj * ny * im
+    om[i, b] += dj * c_rn[q] * ii
+    wvx = vx[i, b] - om[i, b] * qy
+    wvy = vy[i, b] + om[i, b] * qx
+    bound = mu * jn_new
+    jt = c_jt[q] - (wvy * nx - wvx * ny) * c_kt[q]
+    jt_new = min(max(jt, -bound), bound)
+    dj = jt_new - c_jt[q]
+    c_jt[q] = jt_new
+    vx[i, b] -= dj * ny * im
+    vy[i, b] += dj * nx * im
+    om[i, b] += dj * c_rt[q] * ii
+
+
+# --------------------------------------------------------------------------- the squares model
+# Every corner square its own body, as in 2D-VSR-Sim: the welds are joints, the diagonal squares
+# at a grid vertex collide, and each robot's constraints are solved in dyn4j's island order.
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _weld_lever(rc, rs, island, w, b):
+    """Weld ``w``'s lever arm from body a's centre to the anchor (b's centre), world frame."""
+    lx = island[2][w, 0]
+    ly = island[2][w, 1]
+    ia = island[0][w]
+    return rc[ia, b] * lx - rs[ia, b] * ly, rs[ia, b] * lx + rc[ia, b] * ly
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _apply_weld(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray):
+    """Bodies a and b of a weld take the impulse (jx, jy) at the anchor and the torque jw."""
+    vx[ia, b] -= jx * inv_mass[ia]
+    vy[ia, b] -= jy * inv_mass[ia]
+    om[ia, b] -= (rax * jy - ray * jx + jw) * inv_inertia[ia]
+    vx[ib, b] += jx * inv_mass[ib]
+    vy[ib, b] += jy * inv_mass[ib]
+    om[ib, b] += jw * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy")
+def _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse):
+    """Warm start: each weld's accumulated impulse of the last substep, applied again (its three
+    rows follow the springs' in ``impulse``)."""
+    n_spr = impulse.shape[0] - 3 * island[0].shape[0]
+    for w in range(island[0].shape[0]):
+        row = n_spr + 3 * w
+        for b in range(vx.shape[1]):
+            rax, ray = _weld_lever(rc, rs, island, w, b)
+            jx, jy, jw = impulse[row, b], impulse[row + 1, b], impulse[row + 2, b]
+            _apply_weld(vx, vy, om, inv_mass, inv_inertia, island[0][w], island[1][w], b,
+                        jx, jy, jw, rax, ray)  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse, w, b,
+                  beta, h):  # fmt: skip
+    """Weld ``w`` of robot ``b`` in one pass: the 3x3 point-and-angle constraint of dyn4j's
+    ``WeldJoint`` (anchor at b's centre), its drift corrected by a Baumgarte bias."""
+    ia = island[0][w]
+    ib = island[1][w]
+    rax, ray = _weld_lever(rc, rs, island, w, b)
+    ima = inv_mass[ia]
+    imb = inv_mass[ib]
+    iia = inv_inertia[ia]
+    iib = inv_inertia[ib]
+    ex = px[ib, b] - (px[ia, b] + rax)
+    ey = py[ib, b] - (py[ia, b] + ray)
+    ew = math.atan2(rs[ib, b] * rc[ia, b] - rc[ib, b] * rs[ia, b],
+                    rc[ib, b] * rc[ia, b] + rs[ib, b] * rs[ia, b])  # fmt: skip
+    r1 = -(vx[ib, b] - vx[ia, b] + om[ia, b] * ray + beta * ex / h)
+    r2 = -(vy[ib, b] - vy[ia, b] - om[ia, b] * rax + beta * ey / h)
+    r3 = -(om[ib, b] - om[ia, b] + beta * ew / h)
+    k11 = ima + imb + ray * ray * iia
+    k12 = -ray * rax * iia
+    k13 = -ray * iia
+    k22 = ima + imb + rax * rax * iia
+    k23 = rax * iia
+    k33 = iia + iib
+    c11 = k22 * k33 - k23 * k23
+    c12 = k13 * k23 - k12 * k33
+    c13 = k12 * k23 - k13 * k22
+    c22 = k11 * k33 - k13 * k13
+    c23 = k12 * k13 - k11 * k23
+    c33 = k11 * k22 - k12 * k12
+    det = k11 * c11 + k12 * c12 + k13 * c13
+    jx = (c11 * r1 + c12 * r2 + c13 * r3) / det
+    jy = (c12 * r1 + c22 * r2 + c23 * r3) / det
+    jw = (c13 * r1 + c23 * r2 + c33 * r3) / det
+    row = impulse.shape[0] - 3 * island[0].shape[0] + 3 * w
+    impulse[row, b] += jx
+    impulse[row + 1, b] += jy
+    impulse[row + 2, b] += jw
+    _apply_weld(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _box_extent(rc, rs, i, b, ux, uy, half):
+    """Half the extent of body ``i``'s square along the unit axis (ux, uy)."""
+    return half * (abs(rc[i, b] * ux + rs[i, b] * uy) + abs(rc[i, b] * uy - rs[i, b] * ux))
+
+
+@njit(cache=True, error_model="numpy")
+def _diagonal_contacts(px, py, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, island, phys, b,
+                       w_isl_i, w_isl):  # fmt: skip
+    """Robot ``b``'s overlapping diagonal squares (separating axes of two squares: the axis of
+    least overlap is the normal, from a to b; the point is b's corner deepest in a), as contacts
+    with the mixed friction of two squares; returns their number."""
+    half = phys[P_MASS_HALF]
+    h = phys[P_H]
+    n = 0
+    for d in range(island[3].shape[0]):
+        ia = island[3][d]
+        ib = island[4][d]
+        dx = px[ib, b] - px[ia, b]
+        dy = py[ib, b] - py[ia, b]
+        depth = math.inf
+        nx = 1.0
+        ny = 0.0
+        for k in range(4):
+            i = ia if k < 2 else ib
+            ux = rc[i, b] if k % 2 == 0 else -rs[i, b]
+            uy = rs[i, b] if k % 2 == 0 else rc[i, b]
+            along = dx * ux + dy * uy
+            overlap = (_box_extent(rc, rs, ia, b, ux, uy, half)
+                       + _box_extent(rc, rs, ib, b, ux, uy, half) - abs(along))  # fmt: skip
+            if overlap < depth:
+                depth = overlap
+                sign = 1.0 if along >= 0.0 else -1.0
+                nx = sign * ux
+                ny = sign * uy
+        if depth <= 0.0:
+            continue
+        # the point: b's corner deepest along -n; of two as deep (a face along n), the one
+        # nearer a's centre, which is the corner inside a
+        cx = 0.0
+        cy = 0.0
+        low = math.inf
+        near = math.inf
+        for k in range(4):
+            sx = half if k == 1 or k == 2 else -half
+            sy = half if k >= 2 else -half
+            qx = px[ib, b] + rc[ib, b] * sx - rs[ib, b] * sy
+            qy = py[ib, b] + rs[ib, b] * sx + rc[ib, b] * sy
+            along = qx * nx + qy * ny
+            d2 = (qx - px[ia, b]) ** 2 + (qy - py[ia, b]) ** 2
+            if along < low - 1e-9 or (along < low + 1e-9 and d2 < near):
+                low = min(low, along)
+                near = d2
+                cx = qx
+                cy = qy
+        rax = cx - px[ia, b]
+        ray = cy - py[ia, b]
+        rbx = cx - px[ib, b]
+        rby = cy - py[ib, b]
+        ran = rax * ny - ray * nx
+        rbn = rbx * ny - rby * nx
+        rat = rax * nx + ray * ny
+        rbt = rbx * nx + rby * ny
+        kn = inv_mass[ia] + inv_mass[ib] + ran * ran * inv_inertia[ia] + rbn * rbn * inv_inertia[ib]
+        kt = inv_mass[ia] + inv_mass[ib] + rat * rat * inv_inertia[ia] + rbt * rbt * inv_inertia[ib]
+        vn0 = ((v0x[ib, b] - om0[ib, b] * rby) - (v0x[ia, b] - om0[ia, b] * ray)) * nx
+        vn0 += ((v0y[ib, b] + om0[ib, b] * rbx) - (v0y[ia, b] + om0[ia, b] * rax)) * ny
+        target = min(phys[P_BAUMGARTE] * depth / h, phys[P_MAX_PUSH])
+        if vn0 < -phys[P_REST_THRESHOLD]:
+            target = max(target, -phys[P_RESTITUTION] * vn0)
+        w_isl_i[6, n] = ia
+        w_isl_i[7, n] = ib
+        w_isl_i[8, n] = 0  # not on the island yet
+        for row, value in enumerate((nx, ny, rax, ray, rbx, rby, 1.0 / kn, 1.0 / kt, target,
+                                     0.0, 0.0)):  # fmt: skip
+            w_isl[row, n] = value
+        n += 1
+    return n
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, w_isl, q):
+    """Diagonal contact ``q``'s bodies take the impulse (jx, jy) (b) and its opposite (a)."""
+    vx[ia, b] -= jx * inv_mass[ia]
+    vy[ia, b] -= jy * inv_mass[ia]
+    om[ia, b] -= (w_isl[2, q] * jy - w_isl[3, q] * jx) * inv_inertia[ia]
+    vx[ib, b] += jx * inv_mass[ib]
+    vy[ib, b] += jy * inv_mass[ib]
+    om[ib, b] += (w_isl[4, q] * jy - w_isl[5, q] * jx) * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _relative_velocity(vx, vy, om, ia, ib, b, w_isl, q):
+    """Velocity of diagonal contact ``q``'s point on b relative to a."""
+    vrx = (vx[ib, b] - om[ib, b] * w_isl[5, q]) - (vx[ia, b] - om[ia, b] * w_isl[3, q])
+    vry = (vy[ib, b] + om[ib, b] * w_isl[4, q]) - (vy[ia, b] + om[ia, b] * w_isl[2, q])
+    return vrx, vry
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _diagonal_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, b, w_isl_i, w_isl):
+    """Diagonal contact ``q`` in one pass: normal impulse >= 0, then Coulomb friction."""
+    ia = w_isl_i[6, q]
+    ib = w_isl_i[7, q]
+    nx = w_isl[0, q]
+    ny = w_isl[1, q]
+    vrx, vry = _relative_velocity(vx, vy, om, ia, ib, b, w_isl, q)
+    jn = max(w_isl[9, q] + (w_isl[8, q] - (vrx * nx + vry * ny)) * w_isl[6, q], 0.0)
+    dj = jn - w_isl[9, q]
+    w_isl[9, q] = jn
+    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, dj * nx, dj * ny, w_isl, q)
+    vrx, vry = _relative_velocity(vx, vy, om, ia, ib, b, w_isl, q)
+    bound = mu * jn
+    jt = min(max(w_isl[10, q] - (vry * nx - vrx * ny) * w_isl[7, q], -bound), bound)
+    dj = jt - w_isl[10, q]
+    w_isl[10, q] = jt
+    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, -dj * ny, dj * nx, w_isl, q)
+
+
+@njit(cache=True, error_model="numpy")
+def _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag, w_isl_i):
+    """Robot ``b``'s constraints in dyn4j's island order (``World.step``): a depth-first walk
+    (LIFO stack) from its first body, each body's contact edges (terrain contacts, then its
+    diagonal contacts) before its joint edges, in the order they were added; a body is marked
+    when pushed. Writes the joint order to row 0 and the contact order to row 2 (terrain
+    contacts as their index, diagonal ones after ``c_hi``); returns the two counts."""
+    ptr, joints, other = island[5], island[6], island[7]
+    jorder, jdone, corder, marked, stack = (w_isl_i[0], w_isl_i[1], w_isl_i[2], w_isl_i[3],
+                                            w_isl_i[4])  # fmt: skip
+    jdone[:] = 0
+    marked[:n_bodies] = 0
+    n_j = 0
+    n_co = 0
+    for seed in range(n_bodies):
+        if marked[seed]:
+            continue
+        marked[seed] = 1
+        stack[0] = seed
+        top = 1
+        while top > 0:
+            top -= 1
+            body = stack[top]
+            for q in range(c_lo, c_hi):
+                if c_body[q] == body:
+                    corder[n_co] = q
+                    n_co += 1
+            for q in range(n_diag):
+                if w_isl_i[8, q] == 0 and (w_isl_i[6, q] == body or w_isl_i[7, q] == body):
+                    w_isl_i[8, q] = 1
+                    corder[n_co] = c_hi + q
+                    n_co += 1
+                    peer = w_isl_i[7, q] if w_isl_i[6, q] == body else w_isl_i[6, q]
+                    if not marked[peer]:
+                        marked[peer] = 1
+                        stack[top] = peer
+                        top += 1
+            for e in range(ptr[body], ptr[body + 1]):
+                u = joints[e]
+                if jdone[u]:
+                    continue
+                jdone[u] = 1
+                jorder[n_j] = u
+                n_j += 1
+                if not marked[other[e]]:
+                    marked[other[e]] = 1
+                    stack[top] = other[e]
+                    top += 1
+    return n_j, n_co
+
+
+@njit(cache=True, error_model="numpy")
+def _island_passes(
+    px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
+    spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
+    rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope, n_r, w_cont_i, w_cont, n_c,
+    w_isl_i, w_isl,
+):  # fmt: skip
+    """The Gauss-Seidel passes of the squares model, robot by robot, in dyn4j's island order
+    (:func:`_island_order`): each pass the joints (springs, taut ropes, welds), then the
+    contacts (terrain and diagonal squares), as ``Island.solve``. Joint ids: springs, then
+    ropes, then welds (:func:`vsr_sim_pkg.voxel_model.build_robot_model`)."""
+    n_bodies, n_batch = px.shape
+    n_spr = spring_body_a.shape[0]
+    mu = phys[P_MU]
+    beta = phys[P_BAUMGARTE]
+    c_rob = w_cont_i[3]
+    c_body = w_cont_i[4]
+    rope_slot = w_isl_i[5]
+    c_lo = 0
+    q_r = 0
+    for b in range(n_batch):
+        c_hi = c_lo
+        while c_hi < n_c and c_rob[c_hi] == b:  # the contacts are robot-major
+            c_hi += 1
+        rope_slot[:n_rope] = -1
+        while q_r < n_r and w_rope_i[4, q_r] == b:  # so are the taut ropes
+            rope_slot[w_rope_i[5, q_r]] = q_r
+            q_r += 1
+        n_diag = _diagonal_contacts(px, py, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia,
+                                    island, phys, b, w_isl_i, w_isl)  # fmt: skip
+        n_j, n_co = _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag,
+                                  w_isl_i)  # fmt: skip
+        for _it in range(n_iter):
+            for k in range(n_j):
+                u = w_isl_i[0, k]
+                if u < n_spr:
+                    _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a,
+                                        spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn,
+                                        j_gamma, j_bias, j_mass, u, b)  # fmt: skip
+                elif u < n_spr + n_rope:
+                    q = rope_slot[u - n_spr]
+                    if q >= 0:
+                        _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q,
+                                      w_rope_i[2], w_rope_i[3], w_rope_i[4], w_rope[0],
+                                      w_rope[1], w_rope[2], w_rope[3])  # fmt: skip
+                else:
+                    _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island,
+                                  impulse, u - n_spr - n_rope, b, beta, phys[P_H])  # fmt: skip
+            for k in range(n_co):
+                q = w_isl_i[2, k]
+                if q < c_hi:
+                    _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body,
+                                     w_cont[6], w_cont[7], w_cont[0], w_cont[1], w_cont[2],
+                                     w_cont[3], w_cont[4], w_cont[5], w_cont[8], w_cont[9],
+                                     w_cont[10])  # fmt: skip
+                else:
+                    _diagonal_impulse(vx, vy, om, inv_mass, inv_inertia, SQUARES_FRICTION,
+                                      q - c_hi, b, w_isl_i, w_isl)  # fmt: skip
+        c_lo = c_hi
+
+
+def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int,
+                 n_joints: int = 0, n_diagonals: int = 0):  # fmt: skip
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
     cost a tenth of one robot's step. One array per shape, its rows the scratch fields (as
-    :func:`advance` names them): every array passed costs a reference count at each call."""
+    :func:`advance` names them): every array passed costs a reference count at each call.
+    ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`)."""
+    width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
     return (
         np.zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
         np.zeros(n_springs),  # the soft joints' γ
         np.zeros((5, n_batch)),  # the robot-innermost spring force buffers
-        np.zeros((5, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
+        np.zeros((6, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
         np.zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
         np.zeros((4, n_members, n_batch)),  # member positions and lever arms
         np.zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
         np.zeros((5, n_members * n_batch), dtype=np.int64),  # contact candidates and contacts
         np.zeros((11, n_members * n_batch)),  # the contacts' geometry and impulses
+        np.zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
+        np.zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
     )
 
 
@@ -489,7 +880,8 @@ def advance(
     state, seg, touched, actuation,
     member_body, member_offset, inv_mass, inv_inertia,
     spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_voxel, spring_len,
-    spring_k, spring_c, n_paired, rope_a, rope_b, tx, ty, t_lo, t_hi, phys, n_sub, impulse, work,
+    spring_k, spring_c, n_paired, rope_a, rope_b, island, tx, ty, t_lo, t_hi, phys, n_sub,
+    impulse, work,
 ):  # fmt: skip
     """Advance every robot of the batch by one control step (``n_sub`` substeps).
 
@@ -528,7 +920,10 @@ def advance(
     soft = phys[P_SPRINGS] == SPRINGS_SOFT
     n_iter = int(phys[P_ITERATIONS])
 
-    w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont = work
+    w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont, w_isl_i, w_isl = work
+    in_island_order = island[5].shape[0] > 0  # the squares model: welds are joints
+    if in_island_order and not soft:
+        raise ValueError("physics.advance: the squares model needs the soft springs")
     if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < n_mem * n_batch:
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
@@ -717,6 +1112,7 @@ def advance(
                 r_a[n_r] = ma
                 r_b[n_r] = mb
                 r_rob[n_r] = b
+                w_rope_i[5, n_r] = rope_r[q]
                 r_nx[n_r] = nx
                 r_ny[n_r] = ny
                 r_k[n_r] = 1.0 / kk
@@ -728,65 +1124,31 @@ def advance(
                 spring_body_b, spring_off_b, spring_k, spring_c, rest, h, impulse,
                 j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
             )  # fmt: skip
-        # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push apart;
-        # normal impulse >= 0, then Coulomb friction |j_t| <= mu j_n (accumulated per contact)
-        for _it in range(n_iter):
-            if soft:  # dyn4j's order: joints (springs, then ropes), then contacts
-                _soft_joints_pass(
-                    vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
-                    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
-                )  # fmt: skip
-            # ropes first, so that the terrain (next) has the last word in each pass
-            for q in range(n_r):
-                ma = r_a[q]
-                mb = r_b[q]
-                b = r_rob[q]
-                ia = member_body[ma]
-                ib = member_body[mb]
-                nx = r_nx[q]
-                ny = r_ny[q]
-                vax = vx[ia, b] - om[ia, b] * ry[ma, b]
-                vay = vy[ia, b] + om[ia, b] * rx[ma, b]
-                vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
-                vby = vy[ib, b] + om[ib, b] * rx[mb, b]
-                vrel = (vbx - vax) * nx + (vby - vay) * ny
-                if vrel < r_target[q]:
-                    j = (r_target[q] - vrel) * r_k[q]
-                    ra = rx[ma, b] * ny - ry[ma, b] * nx
-                    rb = rx[mb, b] * ny - ry[mb, b] * nx
-                    vx[ia, b] -= j * nx * inv_mass[ia]
-                    vy[ia, b] -= j * ny * inv_mass[ia]
-                    om[ia, b] -= j * ra * inv_inertia[ia]
-                    vx[ib, b] += j * nx * inv_mass[ib]
-                    vy[ib, b] += j * ny * inv_mass[ib]
-                    om[ib, b] += j * rb * inv_inertia[ib]
-            for q in range(n_c):
-                b = c_rob[q]
-                i = c_body[q]
-                im = inv_mass[i]
-                ii = inv_inertia[i]
-                nx = c_nx[q]
-                ny = c_ny[q]
-                qx = c_qx[q]
-                qy = c_qy[q]
-                wvx = vx[i, b] - om[i, b] * qy
-                wvy = vy[i, b] + om[i, b] * qx
-                jn_new = max(c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) * c_kn[q], 0.0)
-                dj = jn_new - c_jn[q]
-                c_jn[q] = jn_new
-                vx[i, b] += dj * nx * im
-                vy[i, b] += dj * ny * im
-                om[i, b] += dj * c_rn[q] * ii
-                wvx = vx[i, b] - om[i, b] * qy
-                wvy = vy[i, b] + om[i, b] * qx
-                bound = mu * jn_new
-                jt = c_jt[q] - (wvy * nx - wvx * ny) * c_kt[q]
-                jt_new = min(max(jt, -bound), bound)
-                dj = jt_new - c_jt[q]
-                c_jt[q] = jt_new
-                vx[i, b] -= dj * ny * im
-                vy[i, b] += dj * nx * im
-                om[i, b] += dj * c_rt[q] * ii
+        if in_island_order:
+            _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse)
+            _island_passes(
+                px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
+                spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias,
+                j_mass, rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope, n_r, w_cont_i,
+                w_cont, n_c, w_isl_i, w_isl,
+            )  # fmt: skip
+        else:
+            # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push
+            # apart; normal impulse >= 0, then Coulomb friction |j_t| <= mu j_n (accumulated)
+            for _it in range(n_iter):
+                if soft:  # dyn4j's order: joints (springs, then ropes), then contacts
+                    _soft_joints_pass(
+                        vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+                        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
+                    )  # fmt: skip
+                # ropes first, so that the terrain (next) has the last word in each pass
+                for q in range(n_r):
+                    _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q,
+                                  r_a, r_b, r_rob, r_nx, r_ny, r_k, r_target)  # fmt: skip
+                for q in range(n_c):
+                    _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body,
+                                     c_nx, c_ny, c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_target,
+                                     c_jn, c_jt)  # fmt: skip
         for q in range(n_c):
             if c_jn[q] > 0.0:
                 touched[c_mem[q], c_rob[q]] = 1.0

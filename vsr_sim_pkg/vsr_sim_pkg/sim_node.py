@@ -92,8 +92,8 @@ from vsr_interfaces.msg import Actuation, RobotState, SensorReadings, VoxelSenso
 from vsr_interfaces.srv import GetStatus, GetTrajectory
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import BODY_MODELS, FIDELITIES, SPRING_MODELS, fidelity
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
-from vsr_sim_pkg.fidelity import FIDELITIES, SPRING_MODELS, fidelity
 from vsr_sim_pkg.limits import DURATION_S
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
@@ -158,6 +158,14 @@ PARAMETERS = (
         "the voxels' springs: explicit or soft (dyn4j's soft joints, as 2D-VSR-Sim); empty: "
         "the fidelity profile's (described: explicit, 2d-vsr-sim: soft)",
         choices=("", *SPRING_MODELS),
+        read_only=True,
+    ),
+    NodeParam(
+        "bodies",
+        "vertices",
+        "the corner squares as bodies: vertices (the welded squares of a vertex as one body) or "
+        "squares (every square its own body, dyn4j's island order; soft springs only)",
+        choices=BODY_MODELS,
         read_only=True,
     ),
     NodeParam(
@@ -370,7 +378,7 @@ class SimNode(LifecycleNode):
         self.terrain = build_terrain(v["terrain"], seed=int(v["seed"]))
         substeps = int(v["substeps"])
         options = fidelity(str(v["fidelity"])).sim_options(
-            substeps if substeps > 0 else None, str(v["springs"]) or None
+            substeps if substeps > 0 else None, str(v["springs"]) or None, bodies=str(v["bodies"])
         )
         self.n_voxels = self.morphology.n_voxels
         self.metadata = self._run_metadata(str(v["metadata_file"]).strip())

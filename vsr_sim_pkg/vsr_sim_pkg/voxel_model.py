@@ -21,7 +21,7 @@ between the lengths that give area ratios 1 ∓ 0.225, exactly as 2D-VSR-Sim doe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -80,6 +80,14 @@ class VoxelParams:
         return 2.0 * m_eff * self.spring_damping_ratio * 2.0 * math.pi * self.spring_hz
 
 
+def _no_ints() -> np.ndarray:
+    return np.zeros(0, dtype=np.int64)
+
+
+def _no_pairs() -> np.ndarray:
+    return np.zeros((0, 2))
+
+
 @dataclass(frozen=True)
 class RobotModel:
     """The arrays the physics kernel needs for one morphology (shared by a whole batch).
@@ -107,6 +115,25 @@ class RobotModel:
     n_paired_springs: int  # springs [0, n) come in pairs (2q, 2q + 1) sharing bodies and voxel
     rope_a: np.ndarray  # [n_ropes] member index (adjacent members of a voxel)
     rope_b: np.ndarray  # [n_ropes]
+    # Only in the squares model (``squares=True``; empty otherwise): the welds as joints, the
+    # colliding diagonal squares, and each body's joint edges in the order 2D-VSR-Sim adds the
+    # joints (ids: springs, then ropes, then welds), for dyn4j's island order.
+    weld_a: np.ndarray = field(
+        default_factory=_no_ints
+    )  # [n_welds] body (the left or lower square)
+    weld_b: np.ndarray = field(
+        default_factory=_no_ints
+    )  # [n_welds] body (the right or upper square)
+    weld_anchor: np.ndarray = field(
+        default_factory=_no_pairs
+    )  # [n_welds, 2] b's centre in a's frame
+    diagonal_a: np.ndarray = field(default_factory=_no_ints)  # [n_diagonals] body
+    diagonal_b: np.ndarray = field(default_factory=_no_ints)  # [n_diagonals] body
+    joint_ptr: np.ndarray = field(
+        default_factory=_no_ints
+    )  # [n_bodies + 1] CSR row starts into joint_list
+    joint_list: np.ndarray = field(default_factory=_no_ints)  # [2 n_joints] joint ids
+    joint_other: np.ndarray = field(default_factory=_no_ints)  # [2 n_joints] the joint's other body
 
     @property
     def n_voxels(self) -> int:
@@ -119,6 +146,11 @@ class RobotModel:
     @property
     def n_members(self) -> int:
         return int(self.member_body.shape[0])
+
+    @property
+    def squares(self) -> bool:
+        """Whether every corner square is its own body (the welds are joints)."""
+        return self.joint_ptr.shape[0] > 0
 
 
 def _welds(morphology: Morphology) -> list[tuple[int, int]]:
@@ -152,8 +184,43 @@ def _union_find_groups(n: int, pairs: list[tuple[int, int]]) -> np.ndarray:
     return np.array([labels.setdefault(find(i), len(labels)) for i in range(n)], dtype=np.int64)
 
 
-def build_robot_model(morphology: Morphology, params: VoxelParams | None = None) -> RobotModel:
-    """Bodies, members, springs and ropes of ``morphology`` at rest (robot's corner at 0, 0)."""
+def _diagonals(morphology: Morphology) -> list[tuple[int, int]]:
+    """Pairs of members at a grid vertex that touch only at a corner (diagonal voxels): not
+    welded in 2D-VSR-Sim, which lets a robot's squares collide."""
+    pairs = []
+    for v, (x, y) in enumerate(morphology.voxels):
+        north_east = morphology.index_of(x + 1, y + 1)
+        if north_east >= 0:
+            pairs.append((4 * v + TR, 4 * north_east + BL))
+        north_west = morphology.index_of(x - 1, y + 1)
+        if north_west >= 0:
+            pairs.append((4 * v + TL, 4 * north_west + BR))
+    return pairs
+
+
+def _joint_edges(n_bodies: int, joints: list[tuple[int, int]]) -> tuple[np.ndarray, ...]:
+    """Each body's joint edges (joint id, other body) in the order of ``joints`` (body pairs,
+    indexed by joint id), as CSR: row starts, joint ids, other bodies."""
+    edges: list[list[tuple[int, int]]] = [[] for _ in range(n_bodies)]
+    for u, (a, b) in enumerate(joints):
+        edges[a].append((u, b))
+        edges[b].append((u, a))
+    ptr = np.cumsum([0] + [len(e) for e in edges]).astype(np.int64)
+    flat = [edge for row in edges for edge in row]
+    return (ptr, np.array([u for u, _ in flat], dtype=np.int64),
+            np.array([o for _, o in flat], dtype=np.int64))  # fmt: skip
+
+
+def build_robot_model(
+    morphology: Morphology, params: VoxelParams | None = None, *, squares: bool = False
+) -> RobotModel:
+    """Bodies, members, springs and ropes of ``morphology`` at rest (robot's corner at 0, 0).
+
+    ``squares``: every corner square its own body, as in 2D-VSR-Sim, the welds joints between
+    them (anchored at the right or upper square's centre, as 2D-VSR-Sim's), with the diagonal
+    squares at a vertex that collide and the joint edges of dyn4j's island order; otherwise the
+    welded squares of a grid vertex are one rigid body.
+    """
     params = params or VoxelParams()
     n_vox = morphology.n_voxels
     n_mem = 4 * n_vox
@@ -162,7 +229,8 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
     for v, (x, y) in enumerate(morphology.voxels):
         centre = np.array([(x + 0.5) * params.side_m, (y + 0.5) * params.side_m])
         member_pos[4 * v : 4 * v + 4] = centre + off * CORNER_SIGNS
-    member_body = _union_find_groups(n_mem, _welds(morphology))
+    welds = _welds(morphology)
+    member_body = np.arange(n_mem, dtype=np.int64) if squares else _union_find_groups(n_mem, welds)
     n_bodies = int(member_body.max()) + 1
     body_mass = np.zeros(n_bodies)
     body_pos = np.zeros((n_bodies, 2))
@@ -204,6 +272,31 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
     rope_a = [4 * v + a for v in range(n_vox) for a, _ in sides]
     rope_b = [4 * v + b for v in range(n_vox) for _, b in sides]
     as_int = lambda seq: np.asarray(seq, dtype=np.int64)  # noqa: E731
+    island = {}
+    if squares:
+        # 2D-VSR-Sim adds a voxel's springs then its ropes, voxel by voxel, then the welds;
+        # joint ids are springs (as indexed above), then ropes, then welds
+        n_spr, n_rope, per_voxel = len(springs), len(rope_a), n_paired // n_vox
+        added = []
+        for v in range(n_vox):  # its side springs, its two diagonals, its four ropes
+            added += [*range(per_voxel * v, per_voxel * (v + 1)), n_paired + 2 * v]
+            added += [n_paired + 2 * v + 1, *range(n_spr + 4 * v, n_spr + 4 * v + 4)]
+        added += list(range(n_spr + n_rope, n_spr + n_rope + len(welds)))
+        bodies = [(sp[0], sp[2]) for sp in springs] + list(zip(rope_a, rope_b)) + welds
+        ptr, position, joint_other = _joint_edges(n_mem, [bodies[u] for u in added])
+        diagonals = _diagonals(morphology)
+        island = {
+            "weld_a": as_int([a for a, _ in welds]),
+            "weld_b": as_int([b for _, b in welds]),
+            "weld_anchor": np.array([member_pos[b] - member_pos[a] for a, b in welds]).reshape(
+                -1, 2
+            ),
+            "diagonal_a": as_int([a for a, _ in diagonals]),
+            "diagonal_b": as_int([b for _, b in diagonals]),
+            "joint_ptr": ptr,
+            "joint_list": as_int(added)[position],
+            "joint_other": joint_other,
+        }
     return RobotModel(
         morphology=morphology,
         params=params,
@@ -224,4 +317,5 @@ def build_robot_model(morphology: Morphology, params: VoxelParams | None = None)
         n_paired_springs=n_paired,
         rope_a=as_int(rope_a),
         rope_b=as_int(rope_b),
+        **island,
     )

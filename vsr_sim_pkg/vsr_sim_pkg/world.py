@@ -19,6 +19,7 @@ import numpy as np
 
 from vsr_sim_pkg import physics
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import BODY_MODELS
 from vsr_sim_pkg.limits import DURATION_S, SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.sensors import SensorLayout
@@ -121,6 +122,10 @@ class SimOptions:
     #: "explicit" spring-damper forces, or "soft": dyn4j's soft distance joints among the
     #: impulses, as 2D-VSR-Sim solves its voxels (docs/simulator.md §2)
     springs: str = "explicit"
+    #: "vertices": the welded corner squares of a grid vertex are one rigid body; "squares":
+    #: every square its own body, as 2D-VSR-Sim's, solved in dyn4j's island order (with soft
+    #: springs; docs/simulator.md §2)
+    bodies: str = "vertices"
     vision_angles: str = "paper"  # or "2d-vsr-sim" (±36°, ±18°, 0°)
     touch_window_s: float = 0.0  # 2D-VSR-Sim averages touch over 0.25 s; the paper reads 0/1
     velocity_window_s: float = 0.5
@@ -135,6 +140,17 @@ class SimOptions:
             raise VsrInputError(
                 f"unknown springs {self.springs!r}: allowed are {', '.join(SPRINGS)} (explicit: "
                 "spring forces over substeps; soft: dyn4j's soft joints, as 2D-VSR-Sim)"
+            )
+        if self.bodies not in BODY_MODELS:
+            raise VsrInputError(
+                f"unknown bodies {self.bodies!r}: allowed are {', '.join(BODY_MODELS)} "
+                "(vertices: the welded squares of a vertex as one body; squares: every square "
+                "its own body)"
+            )
+        if self.bodies == "squares" and self.springs != "soft":
+            raise VsrInputError(
+                f"bodies 'squares' needs springs 'soft', not {self.springs!r}: the welds are "
+                "joints solved among dyn4j's soft joints"
             )
         if self.substeps is None:
             object.__setattr__(self, "substeps", SPRINGS[self.springs][0])
@@ -193,7 +209,9 @@ class BatchWorld:
         self.sensors = sensors
         self.terrains = tuple(terrains)
         self.options = options or SimOptions()
-        self.model: RobotModel = build_robot_model(morphology, params)
+        self.model: RobotModel = build_robot_model(
+            morphology, params, squares=self.options.bodies == "squares"
+        )
         self.n_robots = len(self.terrains)
         shifts = (
             np.zeros(self.n_robots)
@@ -211,16 +229,20 @@ class BatchWorld:
         self._phys = self._pack_params()
         m = self.model
         #: each soft joint's accumulated impulse, the next substep's warm start (zeroed on reset)
-        self._impulse = np.zeros((m.spring_k.shape[0], self.n_robots))
+        #: (then each weld's three, in the squares model)
+        self._impulse = np.zeros((m.spring_k.shape[0] + 3 * m.weld_a.shape[0], self.n_robots))
         work = physics.advance_work(
-            m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots
-        )
+            m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots,
+            m.joint_list.shape[0] // 2, m.diagonal_a.shape[0],
+        )  # fmt: skip
+        island = (m.weld_a, m.weld_b, m.weld_anchor, m.diagonal_a, m.diagonal_b, m.joint_ptr,
+                  m.joint_list, m.joint_other)  # fmt: skip
         #: physics.advance's arguments after the actuation: tables, terrain, parameters,
         #: substeps, the soft joints' impulses, scratch
         self._model = (
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
-            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b,
+            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b, island,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys, self.options.substeps,
             self._impulse, work,
         )  # fmt: skip

@@ -182,9 +182,10 @@ def episode_from_args(args: argparse.Namespace) -> Any:
 
 
 def add_step_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--substeps`` and ``--springs``: the simulator's step, overriding the fidelity profile's
-    (destinations ``substeps`` and ``springs``, None when not given)."""
-    from vsr_sim_pkg.fidelity import SPRING_MODELS
+    """``--substeps``, ``--springs`` and ``--bodies``: the simulator's step and model, overriding
+    the fidelity profile's (destinations ``substeps`` and ``springs``, None when not given;
+    ``bodies``, default vertices)."""
+    from vsr_sim_pkg.fidelity import BODY_MODELS, SPRING_MODELS
 
     parser.add_argument(
         "--substeps", type=int, default=None, metavar="N",
@@ -197,6 +198,14 @@ def add_step_arguments(parser: argparse.ArgumentParser) -> None:
         "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
         "about 2x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
         "(described: explicit, 2d-vsr-sim: soft)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--bodies", choices=BODY_MODELS, default="vertices",
+        help="the corner squares as bodies: vertices (default: the welded squares of a grid "
+        "vertex are one rigid body, one fixed solver order) or squares (every square its own "
+        "body as in 2D-VSR-Sim: the welds are joints, the diagonal squares collide, and each "
+        "robot is solved in dyn4j's island order, whose changes give ensembles 2D-VSR-Sim's "
+        "spread; soft springs only; docs/simulator.md §2)",
     )  # fmt: skip
 
 

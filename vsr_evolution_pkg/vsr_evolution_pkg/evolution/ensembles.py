@@ -115,6 +115,7 @@ def run_ensemble(
         "controller": spec.controller,
         "duration": spec.duration_s,
         "springs": options.springs,
+        "bodies": options.bodies,
         "substeps": options.substeps,
         "vx_window": [t0, t_end],
         "vx": describe(result.velocity_x(t0)),

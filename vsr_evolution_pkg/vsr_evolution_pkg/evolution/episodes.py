@@ -69,6 +69,7 @@ class EpisodeSpec:
     seed: int = 0
     substeps: int | None = None
     springs: str | None = None
+    bodies: str = "vertices"
     record: str | None = None
     layers: int = 1
     nc: int = 2
@@ -87,8 +88,8 @@ class EpisodeSpec:
         return fidelity(self.fidelity)
 
     def sim_options(self) -> SimOptions:
-        """The simulator's options of this episode (its profile, substeps and springs)."""
-        return self.profile.sim_options(self.substeps, self.springs)
+        """The simulator's options of this episode (its profile, substeps, springs, bodies)."""
+        return self.profile.sim_options(self.substeps, self.springs, bodies=self.bodies)
 
     @property
     def neural(self) -> bool:
@@ -118,8 +119,8 @@ def _no_prune(text: str | None) -> bool:
 
 
 def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> EpisodeSpec:
-    """The episode of ``settings`` (names of :data:`EPISODE_DEFAULTS`, plus ``substeps`` and
-    ``springs``; a missing one takes its default; validated later, on build).
+    """The episode of ``settings`` (names of :data:`EPISODE_DEFAULTS`, plus ``substeps``,
+    ``springs`` and ``bodies``; a missing one takes its default; validated later, on build).
 
     ``given`` names the settings the user chose. Defaults that depend on other choices apply only
     to the others: a genome file supplies its architecture, morphology, sensors, layers, nc and
@@ -189,6 +190,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         seed=setting("seed"),
         substeps=settings.get("substeps"),
         springs=settings.get("springs"),
+        bodies=settings.get("bodies") or "vertices",
         record=setting("record"),
         layers=values["layers"],
         nc=values["nc"],
@@ -239,6 +241,7 @@ def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
         "seed": spec.seed,
         "substeps": spec.substeps,
         "springs": spec.sim_options().springs,
+        "bodies": spec.bodies,
         "fidelity": spec.fidelity,
     }
     if spec.neural:
@@ -404,6 +407,7 @@ def _summarize(
         "duration": spec.duration_s,
         "fidelity": spec.fidelity,
         "springs": spec.sim_options().springs,
+        "bodies": spec.bodies,
         "vx": float(result.velocity_x(t0)[0]),
         "vx_window": [t0, t_end],
         "centre": result.centre[-1, 0].tolist(),

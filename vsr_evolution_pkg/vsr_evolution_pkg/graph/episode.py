@@ -331,6 +331,7 @@ def run_ros_episode(
             "seed": spec.seed,
             "substeps": spec.substeps or 0,
             "springs": spec.springs or "",
+            "bodies": spec.bodies,
             "fidelity": spec.fidelity,
             "actuation_timeout_s": float(actuation_timeout_s),
             "hold_at_s": float(spec.t_prune_s) if prune is not None else -1.0,
