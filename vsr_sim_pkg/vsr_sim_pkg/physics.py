@@ -898,6 +898,12 @@ def advance(
     implicit Euler for the spring-damper, whose numerical damping at h = 1/60 s 2D-VSR-Sim's
     gaits have.
 
+    ``island`` is the squares model's (weld_a, weld_b, weld_anchor, diagonal_a, diagonal_b,
+    joint_ptr, joint_list, joint_other) of :class:`~vsr_sim_pkg.voxel_model.RobotModel`; when
+    ``joint_ptr`` is not empty (one body per corner square, soft springs only) each robot's
+    passes run in dyn4j's island order (:func:`_island_passes`), the welds' accumulated
+    impulses in ``impulse``'s rows after the springs'. Empty arrays otherwise.
+
     ``work`` is the scratch of :func:`advance_work` (nothing in it outlives a call).
     """
     px, py, vx, vy, om, rc, rs = _unpack(state)

@@ -16,6 +16,10 @@ stiffness for two 0.36 kg bodies (k = m_eff·(2π·8 Hz)², ζ = 0.3). With this
 passive and actuated biped sag as in 2D-VSR-Sim (docs/simulator.md §9; see
 ``tests/test_physics_reference.py``). Actuation moves every spring's rest length linearly
 between the lengths that give area ratios 1 ∓ 0.225, exactly as 2D-VSR-Sim does.
+
+The squares model (``build_robot_model(..., squares=True)``) keeps 2D-VSR-Sim's structure
+instead: one body per corner square, the welds as joints, and the bookkeeping of dyn4j's island
+order (docs/simulator.md §2).
 """
 
 from __future__ import annotations
