@@ -21,7 +21,7 @@ from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
 from vsr_sim_pkg.voxel_model import build_robot_model
-from vsr_sim_pkg.world import BatchWorld, SimOptions
+from vsr_sim_pkg.world import BODIES, BatchWorld, SimOptions
 
 SQUARES = SimOptions(springs="soft", bodies="squares")
 
@@ -56,7 +56,8 @@ def test_bad_bodies_are_refused_with_what_is_allowed() -> None:
         SimOptions(springs="soft", bodies="cubes")
     with pytest.raises(VsrInputError, match=r"'squares' needs springs 'soft', not 'explicit'"):
         SimOptions(bodies="squares")
-    assert BODY_MODELS == ("vertices", "squares") and SimOptions().bodies == "vertices"
+    assert BODY_MODELS == BODIES == ("vertices", "squares")  # the CLI names them without numba
+    assert SimOptions().bodies == "vertices"
 
 
 def test_the_island_order_visits_every_joint_once_and_follows_the_contacts() -> None:

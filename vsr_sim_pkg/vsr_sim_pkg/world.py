@@ -19,7 +19,6 @@ import numpy as np
 
 from vsr_sim_pkg import physics
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.fidelity import BODY_MODELS
 from vsr_sim_pkg.limits import DURATION_S, SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.sensors import SensorLayout
@@ -108,6 +107,9 @@ SPRINGS = {
     "explicit": (2, physics.N_ITERATIONS),
     "soft": (1, physics.N_ITERATIONS_SOFT),
 }
+#: How the corner squares are bodies (:data:`~vsr_sim_pkg.fidelity.BODY_MODELS`): the welded
+#: squares of a grid vertex as one rigid body, or every square its own body (the squares model).
+BODIES = ("vertices", "squares")
 
 
 @dataclass(frozen=True)
@@ -141,9 +143,9 @@ class SimOptions:
                 f"unknown springs {self.springs!r}: allowed are {', '.join(SPRINGS)} (explicit: "
                 "spring forces over substeps; soft: dyn4j's soft joints, as 2D-VSR-Sim)"
             )
-        if self.bodies not in BODY_MODELS:
+        if self.bodies not in BODIES:
             raise VsrInputError(
-                f"unknown bodies {self.bodies!r}: allowed are {', '.join(BODY_MODELS)} "
+                f"unknown bodies {self.bodies!r}: allowed are {', '.join(BODIES)} "
                 "(vertices: the welded squares of a vertex as one body; squares: every square "
                 "its own body)"
             )
