@@ -65,8 +65,7 @@ def test_the_island_order_visits_every_joint_once_and_follows_the_contacts() -> 
     added; a diagonal contact between two squares makes the walk reach the second square's
     joints earlier, so the order changes with the contacts."""
     model = build_robot_model(parse_morphology("worm-2x2"), squares=True)
-    island = (model.weld_a, model.weld_b, model.weld_anchor, model.diagonal_a, model.diagonal_b,
-              model.joint_ptr, model.joint_list, model.joint_other)  # fmt: skip
+    island = model.island
     n_joints = len(model.joint_list) // 2
     none = np.zeros(0, dtype=np.int64)
 

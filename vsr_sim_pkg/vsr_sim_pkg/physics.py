@@ -556,14 +556,15 @@ def _weld_lever(rc, rs, island, w, b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _apply_weld(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray):
-    """Bodies a and b of a weld take the impulse (jx, jy) at the anchor and the torque jw."""
+def _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray, rbx, rby):
+    """Body b takes the impulse (jx, jy) at lever (rbx, rby) and the torque jw, body a their
+    opposites at (rax, ray): a weld (b's lever 0) or a diagonal contact (no torque)."""
     vx[ia, b] -= jx * inv_mass[ia]
     vy[ia, b] -= jy * inv_mass[ia]
     om[ia, b] -= (rax * jy - ray * jx + jw) * inv_inertia[ia]
     vx[ib, b] += jx * inv_mass[ib]
     vy[ib, b] += jy * inv_mass[ib]
-    om[ib, b] += jw * inv_inertia[ib]
+    om[ib, b] += (rbx * jy - rby * jx + jw) * inv_inertia[ib]
 
 
 @njit(cache=True, error_model="numpy")
@@ -576,8 +577,8 @@ def _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse):
         for b in range(vx.shape[1]):
             rax, ray = _weld_lever(rc, rs, island, w, b)
             jx, jy, jw = impulse[row, b], impulse[row + 1, b], impulse[row + 2, b]
-            _apply_weld(vx, vy, om, inv_mass, inv_inertia, island[0][w], island[1][w], b,
-                        jx, jy, jw, rax, ray)  # fmt: skip
+            _apply_pair(vx, vy, om, inv_mass, inv_inertia, island[0][w], island[1][w], b,
+                        jx, jy, jw, rax, ray, 0.0, 0.0)  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -619,7 +620,7 @@ def _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island, imp
     impulse[row, b] += jx
     impulse[row + 1, b] += jy
     impulse[row + 2, b] += jw
-    _apply_weld(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray)
+    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, ray, 0.0, 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -703,17 +704,6 @@ def _diagonal_contacts(px, py, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, isl
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, w_isl, q):
-    """Diagonal contact ``q``'s bodies take the impulse (jx, jy) (b) and its opposite (a)."""
-    vx[ia, b] -= jx * inv_mass[ia]
-    vy[ia, b] -= jy * inv_mass[ia]
-    om[ia, b] -= (w_isl[2, q] * jy - w_isl[3, q] * jx) * inv_inertia[ia]
-    vx[ib, b] += jx * inv_mass[ib]
-    vy[ib, b] += jy * inv_mass[ib]
-    om[ib, b] += (w_isl[4, q] * jy - w_isl[5, q] * jx) * inv_inertia[ib]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _relative_velocity(vx, vy, om, ia, ib, b, w_isl, q):
     """Velocity of diagonal contact ``q``'s point on b relative to a."""
     vrx = (vx[ib, b] - om[ib, b] * w_isl[5, q]) - (vx[ia, b] - om[ia, b] * w_isl[3, q])
@@ -732,13 +722,15 @@ def _diagonal_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, b, w_isl_i, w_is
     jn = max(w_isl[9, q] + (w_isl[8, q] - (vrx * nx + vry * ny)) * w_isl[6, q], 0.0)
     dj = jn - w_isl[9, q]
     w_isl[9, q] = jn
-    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, dj * nx, dj * ny, w_isl, q)
+    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, dj * nx, dj * ny, 0.0,
+                w_isl[2, q], w_isl[3, q], w_isl[4, q], w_isl[5, q])  # fmt: skip
     vrx, vry = _relative_velocity(vx, vy, om, ia, ib, b, w_isl, q)
     bound = mu * jn
     jt = min(max(w_isl[10, q] - (vry * nx - vrx * ny) * w_isl[7, q], -bound), bound)
     dj = jt - w_isl[10, q]
     w_isl[10, q] = jt
-    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, -dj * ny, dj * nx, w_isl, q)
+    _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, -dj * ny, dj * nx, 0.0,
+                w_isl[2, q], w_isl[3, q], w_isl[4, q], w_isl[5, q])  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

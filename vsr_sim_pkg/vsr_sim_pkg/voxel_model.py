@@ -156,6 +156,13 @@ class RobotModel:
         """Whether every corner square is its own body (the welds are joints)."""
         return self.joint_ptr.shape[0] > 0
 
+    @property
+    def island(self) -> tuple[np.ndarray, ...]:
+        """The squares model's arrays as :func:`vsr_sim_pkg.physics.advance` takes them (its
+        ``island`` argument; empty arrays in the vertices model)."""
+        return (self.weld_a, self.weld_b, self.weld_anchor, self.diagonal_a, self.diagonal_b,
+                self.joint_ptr, self.joint_list, self.joint_other)  # fmt: skip
+
 
 def _welds(morphology: Morphology) -> list[tuple[int, int]]:
     """Pairs of members welded together: the touching corners of edge-adjacent voxels."""

@@ -237,14 +237,12 @@ class BatchWorld:
             m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots,
             m.joint_list.shape[0] // 2, m.diagonal_a.shape[0],
         )  # fmt: skip
-        island = (m.weld_a, m.weld_b, m.weld_anchor, m.diagonal_a, m.diagonal_b, m.joint_ptr,
-                  m.joint_list, m.joint_other)  # fmt: skip
         #: physics.advance's arguments after the actuation: tables, terrain, parameters,
         #: substeps, the soft joints' impulses, scratch
         self._model = (
             m.member_body, m.member_offset, m.body_inv_mass, m.body_inv_inertia,
             m.spring_body_a, m.spring_off_a, m.spring_body_b, m.spring_off_b, m.spring_voxel,
-            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b, island,
+            m.spring_len, m.spring_k, m.spring_c, m.n_paired_springs, m.rope_a, m.rope_b, m.island,
             self._tx, self._ty, self._t_lo, self._t_hi, self._phys, self.options.substeps,
             self._impulse, work,
         )  # fmt: skip
