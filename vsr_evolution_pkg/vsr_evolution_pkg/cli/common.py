@@ -205,7 +205,8 @@ def add_step_arguments(parser: argparse.ArgumentParser) -> None:
         "vertex are one rigid body, one fixed solver order) or squares (every square its own "
         "body as in 2D-VSR-Sim: the welds are joints, the diagonal squares collide, and each "
         "robot is solved in dyn4j's island order, whose changes give ensembles 2D-VSR-Sim's "
-        "spread; soft springs only; docs/simulator.md §2)",
+        "spread; soft springs only; experimental: a robot at rest keeps ~1e-5 J of motion, and "
+        "full-amplitude actuation at 4-5 Hz can blow it up; docs/simulator.md §2, its limits)",
     )  # fmt: skip
 
 
