@@ -2,7 +2,7 @@
 
 biped-4x3, spined-touch-sighted, flat, the same constant actuation on every voxel, under both
 spring models (explicit forces; dyn4j's soft joints, as 2D-VSR-Sim solves them) and in the
-squares model (every corner square a body and a box, on soft springs). Heights are
+squares model (every corner square its own body, on soft springs). Heights are
 matched tightly (y within 0.15); x is chaotic in 2D-VSR-Sim (a 1e-12 m shift of the start moves
 it by 0.17 m at 10 s, and its solver drifts forward on landing), so x is matched within 0.3.
 """
@@ -34,14 +34,18 @@ def _biped_world(vision: str = "paper", springs: str = "explicit",
     return BatchWorld(morphology, sensors, [build_terrain("flat")], options)
 
 
-@pytest.fixture(scope="module", params=["explicit", "soft", "soft-squares"])
+@pytest.fixture(
+    scope="module",
+    params=[("explicit", "vertices"), ("soft", "vertices"), ("soft", "squares")],
+    ids=["explicit", "soft", "soft-squares"],
+)
 def episodes(request) -> dict:
     """One 10 s episode per constant actuation, under each spring model, and in the squares
     model (which runs on soft springs)."""
-    springs, _, bodies = request.param.partition("-")
+    springs, bodies = request.param
     out = {}
     for f in REFERENCE:
-        world = _biped_world("2d-vsr-sim", springs, bodies or "vertices")
+        world = _biped_world("2d-vsr-sim", springs, bodies)
         result = run_episode(world, ConstantController(f, 10), 10.0)
         out[f] = (world, result)
     return out
