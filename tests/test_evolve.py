@@ -226,6 +226,36 @@ def test_resume_refuses_another_config(capsys: pytest.CaptureFixture, tmp_path: 
     assert len(_history(out)) == 2
 
 
+def test_the_substeps_of_a_run_are_its_own_and_its_genomes(
+    capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    """--substeps N runs every episode at N: another run (another fitness), recorded in
+    config.yaml and best.json, resumed only under it, and replayed at N by the genome."""
+    default, four = tmp_path / "default", tmp_path / "four"
+    flat = [*TINY, "--terrain", "flat"]  # a replay on the run's terrain, whatever its seed
+    assert _run(capsys, *flat, "--gens", "0", "--out", str(default))[0] == 0
+    assert _run(capsys, *flat, "--gens", "0", "--substeps", "4", "--out", str(four))[0] == 0
+    assert "substeps" not in (default / "config.yaml").read_text()  # older runs: same hash
+    assert "substeps: 4" in (four / "config.yaml").read_text()
+    genome = json.loads((four / "best.json").read_text())
+    assert genome["substeps"] == 4 and "substeps" not in json.loads(
+        (default / "best.json").read_text()
+    )
+    assert _history(default) != _history(four)
+    code, _, err = _run(capsys, *flat, "--gens", "1", "--out", str(four), "--resume")
+    _one_line_error(code, err, "another configuration")
+    config = str(four / "config.yaml")
+    assert _run(capsys, "--config", config, "--gens", "1", "--out", str(four), "--resume",
+                "--quiet")[0] == 0  # fmt: skip
+    replay = ["simulate", "--genome", str(four / "best.json"), "--duration", "3", "--t-start",
+              "1", "--terrain", "flat"]  # fmt: skip
+    code, at_four, _ = main_json(capsys, *replay)
+    assert code == 0 and at_four["substeps"] == 4
+    assert at_four["vx"] == json.loads((four / "best.json").read_text())["metadata"]["fitness"]
+    code, at_two, _ = main_json(capsys, *replay, "--substeps", "2")
+    assert code == 0 and at_two["substeps"] == 2 and at_two["vx"] != at_four["vx"]
+
+
 def test_corrupt_checkpoint(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert _run(capsys, *TINY, "--gens", "0", "--out", str(out))[0] == 0
@@ -301,6 +331,8 @@ def test_existing_out_dir_needs_resume(capsys: pytest.CaptureFixture, tmp_path: 
         (["--terrain", "bumpy"], ["unknown terrain"]),
         (["--seed", "-1"], ["--seed"]),
         (["--prune", "bogus:0.5"], ["bogus"]),
+        (["--substeps", "1"], ["bad substeps 1", "2..64"]),  # the explicit springs diverge
+        (["--substeps", "65"], ["bad substeps 65", "2..64"]),
     ],
 )
 def test_bad_input(

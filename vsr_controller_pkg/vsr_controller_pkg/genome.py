@@ -13,14 +13,15 @@ File format (JSON, one object)::
      "morphology": {"name": "biped-4x3", "grid": "1111-1111-1001"},
      "sensors": "spined-touch-sighted", "layers": 1, "nc": 2,
      "pruning": {"criterion": "weight", "rate": 0.5, "scope": "network", "t_prune": 20.0} | null,
-     "fidelity": "described" | "2d-vsr-sim",
+     "fidelity": "described" | "2d-vsr-sim", ["substeps": 32,]
      "params": 1620, "theta": [...], "metadata": {...}}
 
 θ is written with ``repr`` precision (Python's shortest round-tripping float), so a loaded genome
 reproduces the run bit for bit. ``pruning`` records the variant the genome was evolved (or is
 meant to be run) with, ``fidelity`` the profile of its evolution (:mod:`vsr_sim_pkg.fidelity`;
-files without it were made before profiles existed, under ``described``); ``metadata`` is
-free (fitness, generation, seed, …).
+files without it were made before profiles existed, under ``described``), ``substeps`` the
+physics substeps per control step of its evolution where they were chosen (absent: the springs'
+own); ``metadata`` is free (fitness, generation, seed, …).
 
 ``random:SEED`` stands for θ ~ U(−1, 1)^p drawn with ``numpy.random.default_rng(SEED)``: the
 ES's initial distribution (Algorithm 2), reproducible from the seed alone.
@@ -66,8 +67,9 @@ VERSION = 1
 @dataclass(frozen=True)
 class ControllerConfig:
     """What θ parametrises: architecture, robot, sensors, topology, the pruning variant, and
-    the fidelity profile it was evolved under (θ means the same numbers, but the robot does not
-    move the same under the other profile)."""
+    the fidelity profile and the physics substeps it was evolved under (θ means the same numbers,
+    but the robot does not move the same under another profile or step; ``substeps`` None: the
+    springs' own)."""
 
     architecture: str
     morphology: Morphology
@@ -77,10 +79,17 @@ class ControllerConfig:
     prune: PruneSpec | None = None
     t_prune_s: float = 20.0
     fidelity: str = DEFAULT_FIDELITY
+    substeps: int | None = None
 
     def __post_init__(self) -> None:
         """Normalise names to objects and check that the configuration can be built."""
         check_fidelity(self.fidelity)
+        if self.substeps is not None and (
+            isinstance(self.substeps, bool)
+            or not isinstance(self.substeps, int)
+            or self.substeps < 1
+        ):
+            raise VsrInputError(f"substeps must be an integer >= 1: got {self.substeps!r}")
         if isinstance(self.morphology, str):
             object.__setattr__(self, "morphology", parse_morphology(self.morphology))
         if isinstance(self.prune, str):
@@ -150,7 +159,7 @@ class ControllerConfig:
             "nc": self.nc,
             "pruning": pruning,
             "fidelity": self.fidelity,
-        }
+        } | ({} if self.substeps is None else {"substeps": self.substeps})
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "genome") -> ControllerConfig:
@@ -175,6 +184,7 @@ class ControllerConfig:
                 prune=prune,
                 t_prune_s=t_prune,
                 fidelity=data.get("fidelity", DEFAULT_FIDELITY),
+                substeps=data.get("substeps"),
             )
         except KeyError as exc:
             raise VsrInputError(f"{source} is not a vsr genome: missing field {exc}") from None

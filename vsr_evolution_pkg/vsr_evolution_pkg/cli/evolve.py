@@ -25,7 +25,7 @@ from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
 
 #: The run's own flags (their argparse default is None, meaning "not given", so that a --config
 #: file can supply them and a flag still overrides the file; defaults: ``RUN_SETTINGS``).
-_RUN_FLAGS = ("pop", "gens", "evals", "sigma", "out")
+_RUN_FLAGS = ("pop", "gens", "evals", "sigma", "substeps", "out")
 #: Episode flags that make no sense for evolution (θ is what evolves; episodes are not recorded).
 _NOT_FOR_EVOLVE = ("genome", "record")
 
@@ -84,6 +84,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         metavar="S",
         help=f"standard deviation of the mutation; default: {RUN_SETTINGS['sigma'].default}",
+    )
+    group.add_argument(
+        "--substeps",
+        type=positive_int,
+        default=None,
+        metavar="N",
+        help="physics substeps per 1/60 s control step, for every episode of the run (default: "
+        "the springs' own, 2 explicit, 1 soft; 32 converges the reference gaits at about 10x "
+        "the cost: README, 'Convergence in the step size'); best.json records it",
     )
     group.add_argument(
         "--out",

@@ -132,6 +132,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
 
     chosen = ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune", "fidelity")
     values = {name: setting(name) for name in chosen}
+    substeps = settings.get("substeps")
     genome = setting("genome")
     if genome is not None and not is_random_genome(genome):
         if "controller" in given and values["controller"] not in NEURAL:
@@ -161,6 +162,8 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         for key, value in from_file.items():
             if key not in given:
                 values[key] = value
+        if substeps is None:  # the step it was evolved at, unless one is chosen
+            substeps = config.substeps
     controller = values["controller"]
     if controller in NEURAL:
         if (
@@ -188,7 +191,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         controller=controller,
         t_start_s=setting("t_start"),
         seed=setting("seed"),
-        substeps=settings.get("substeps"),
+        substeps=substeps,
         springs=settings.get("springs"),
         bodies=settings.get("bodies") or "vertices",
         record=setting("record"),
@@ -277,6 +280,7 @@ def controller_config(
         prune=None if spec.prune is None else parse_prune_spec(spec.prune),
         t_prune_s=spec.t_prune_s,
         fidelity=spec.fidelity,
+        substeps=spec.substeps,
     )
 
 
@@ -408,6 +412,7 @@ def _summarize(
         "fidelity": spec.fidelity,
         "springs": spec.sim_options().springs,
         "bodies": spec.bodies,
+        "substeps": spec.sim_options().substeps,
         "vx": float(result.velocity_x(t0)[0]),
         "vx_window": [t0, t_end],
         "centre": result.centre[-1, 0].tolist(),

@@ -168,6 +168,8 @@ class EvolutionConfig:
         out["prune"] = ep.prune or "none"
         if ep.fidelity != DEFAULT_FIDELITY:  # so runs made before profiles keep their hashes
             out["fidelity"] = ep.fidelity
+        if ep.substeps is not None:  # likewise: only where chosen
+            out["substeps"] = ep.substeps
         return out | {"pop": self.es.n_pop, "sigma": self.es.sigma}
 
     def to_dict(self) -> dict[str, Any]:

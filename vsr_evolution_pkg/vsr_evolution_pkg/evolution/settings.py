@@ -94,6 +94,13 @@ RUN_SETTINGS: dict[str, Setting] = {
         "profile of the switches where the paper's code differs from its text",
         choices=FIDELITIES,
     ),
+    "substeps": Setting(
+        int,
+        None,
+        "physics substeps per 1/60 s control step; default: the springs' own, 2 explicit, 1 soft"
+        " (32 converges the reference gaits, at about 10x the cost)",
+        1,
+    ),
     "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
     "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),
     "t_start": Setting(float, _E["t_start"], "start of the fitness window t_i, s", 0.0),
