@@ -61,6 +61,23 @@ def test_distributed_configs_round_trip(tmp_path) -> None:
         np.testing.assert_array_equal(back.theta, genome.theta)
 
 
+def test_substeps_are_written_only_where_chosen(tmp_path) -> None:
+    """A genome evolved at N substeps says so; one at the springs' own says nothing (older
+    files and default runs are the same bytes); a substeps that is not an integer is refused."""
+    from dataclasses import replace
+
+    plain = save_genome(random_genome(CENTRAL, 3), tmp_path / "plain.json")
+    assert "substeps" not in json.loads(plain.read_text())
+    assert load_genome(plain).config.substeps is None
+    four = save_genome(random_genome(replace(CENTRAL, substeps=4), 3), tmp_path / "four.json")
+    assert json.loads(four.read_text())["substeps"] == 4
+    assert load_genome(four).config.substeps == 4
+    data = json.loads(four.read_text()) | {"substeps": "many"}
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    with pytest.raises(VsrInputError, match="substeps must be an integer: got 'many'"):
+        load_genome(tmp_path / "bad.json")
+
+
 def test_random_genome_is_uniform_from_default_rng() -> None:
     genome = resolve_genome("random:42", CENTRAL)
     np.testing.assert_array_equal(genome.theta, np.random.default_rng(42).uniform(-1, 1, 1620))

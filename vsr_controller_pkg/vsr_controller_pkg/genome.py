@@ -85,11 +85,9 @@ class ControllerConfig:
         """Normalise names to objects and check that the configuration can be built."""
         check_fidelity(self.fidelity)
         if self.substeps is not None and (
-            isinstance(self.substeps, bool)
-            or not isinstance(self.substeps, int)
-            or self.substeps < 1
-        ):
-            raise VsrInputError(f"substeps must be an integer >= 1: got {self.substeps!r}")
+            isinstance(self.substeps, bool) or not isinstance(self.substeps, int)
+        ):  # its range depends on the springs: the simulator's options check it
+            raise VsrInputError(f"substeps must be an integer: got {self.substeps!r}")
         if isinstance(self.morphology, str):
             object.__setattr__(self, "morphology", parse_morphology(self.morphology))
         if isinstance(self.prune, str):
