@@ -403,6 +403,7 @@ def _summarize(
     """The JSON summary of a finished episode, and the recording when one was kept."""
     t_end = float(result.t[-1])
     t0 = summary_window(spec, result)
+    options = spec.sim_options()
     summary = {
         "morphology": morphology.name,
         "sensors": sensors_name,
@@ -410,9 +411,9 @@ def _summarize(
         "controller": spec.controller,
         "duration": spec.duration_s,
         "fidelity": spec.fidelity,
-        "springs": spec.sim_options().springs,
+        "springs": options.springs,
         "bodies": spec.bodies,
-        "substeps": spec.sim_options().substeps,
+        "substeps": options.substeps,
         "vx": float(result.velocity_x(t0)[0]),
         "vx_window": [t0, t_end],
         "centre": result.centre[-1, 0].tolist(),
