@@ -156,18 +156,17 @@ def test_hz_and_bw_print_ros2s_lines(graph) -> None:
 def test_pub_publishes_what_echo_receives(graph) -> None:
     import time
 
+    # the echo is given the type: no priming publisher whose late message it could print
     echo = subprocess.Popen(
-        [*VSR, "ros", "topic", "echo", "/test/pub", "--count", "2", "--json", "--timeout",
-         str(2 * WAIT_S)], cwd=ROOT, env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-        text=True,
+        [*VSR, "ros", "topic", "echo", "/test/pub", "geometry_msgs/msg/PointStamped", "--count",
+         "2", "--json", "--timeout", str(2 * WAIT_S)], cwd=ROOT, env=graph.env,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     try:
-        # the echo finds the topic's type on the graph: publish until it has subscribed
         deadline = time.monotonic() + 2 * WAIT_S
         while graph.node.count_subscribers("/test/pub") == 0:
             assert time.monotonic() < deadline and echo.poll() is None, echo.stderr
-            run_vsr(["ros", "topic", "pub", "--once", "-w", "0", "/test/pub",
-                     "geometry_msgs/msg/PointStamped", "{point: {x: 0.0}}"], graph.env)  # fmt: skip
+            time.sleep(0.1)
         out = ok(
             vsr(
                 graph,
