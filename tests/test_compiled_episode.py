@@ -149,6 +149,16 @@ def test_re_pruning_every_step_is_the_same_floats(prune: str, compensate: bool) 
     assert (net.active_connections < once.active_connections).any()  # it did prune again
 
 
+def test_one_robot_re_pruning_is_the_same_floats() -> None:
+    """One robot's network reads its transposed weights (:func:`.kernels.weight_slot`): the
+    compiled loop's re-pruning zeroes them there too, as the stepped path's new θ does."""
+    runs = [_episode(c, "signal-mean:0.5", seeds=SEEDS[:1], theta=_theta(1), **REPRUNING)
+            for c in (False, True)]  # fmt: skip
+    _assert_same_run(*runs)
+    net = runs[1][1].net
+    assert net.mlp.batch_size == 1 and net.active_connections[0] < net.total_connections // 2
+
+
 def test_distributed_re_pruning_is_the_same_floats() -> None:
     layout = parse_sensor_config("spined-touch-sighted", MORPHOLOGY)
     p = controller_params("hetero-distributed", MORPHOLOGY, layout, 1, 2)

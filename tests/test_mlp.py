@@ -157,16 +157,35 @@ def test_batch_of_48_paper_network_bit_identical_over_many_steps() -> None:
             assert np.array_equal(net.forward(x[b : b + 1])[0], y[b])
 
 
+def test_one_network_reads_its_weights_transposed() -> None:
+    """Every weight of θ sits where :func:`.kernels.weight_slot` says in the transposed copy a
+    single network's pass reads; biases have no slot."""
+    sizes = (5, 4, 3, 2)
+    theta = np.arange(1.0, n_params(sizes) + 1)
+    net = MLP(sizes, theta)
+    wt = net.kernel_arguments[4]
+    slots = [kernels.weight_slot(np.array(sizes), k) for k in range(theta.size)]
+    biases = {p0 + i * (m + 1) for p0, m, n in zip(np.cumsum([0, 24, 15]), sizes, sizes[1:])
+              for i in range(n)}  # fmt: skip
+    assert [k for k, q in enumerate(slots) if q < 0] == sorted(biases)
+    assert sorted(q for q in slots if q >= 0) == list(range(wt.size))
+    assert all(wt[q] == theta[k] for k, q in enumerate(slots) if q >= 0)
+    assert MLP(sizes, np.tile(theta, (2, 1))).kernel_arguments[4].size == 0  # a batch: none
+
+
 def test_the_kernel_refuses_scratch_smaller_than_a_layer() -> None:
     """One robot's pass keeps a sum per neuron in ``acc``: too small a scratch is an error, not
     a write past its end."""
     sizes = (35, 35, 10)
     theta = np.zeros((n_params(sizes), 1))
     args = (theta, np.array(sizes), False, np.zeros((1, 35)), np.zeros((70, 1)), np.zeros((1, 10)))
+    wt = np.zeros(35 * 35 + 35 * 10)
     with pytest.raises(ValueError, match="acc"):
-        kernels.mlp_forward(*args, np.zeros(34))
+        kernels.mlp_forward(*args, np.zeros(34), wt)
+    with pytest.raises(ValueError, match="transposed weights"):
+        kernels.mlp_forward(*args, np.zeros(35), wt[1:])
     out = args[-1]
-    kernels.mlp_forward(*args, np.zeros(35))
+    kernels.mlp_forward(*args, np.zeros(35), wt)
     assert np.array_equal(out, np.zeros((1, 10)))  # tanh(0): all weights and biases 0
 
 

@@ -20,7 +20,8 @@ layer), the array the pruning statistics read; inputs ``x[R, n_in]`` and outputs
 are per robot. With the robot innermost a batch's inner loop runs over robots, so it vectorizes
 (3.5× faster than row by row at R = 48) while every robot's sum keeps its own order; a single
 robot runs neuron-innermost instead (a layer's sums side by side), the same operations in the same
-order.
+order, reading its weights from a transposed copy (``wt``, kept by the network and by
+:func:`reprune_step`), where a source's weights to a layer's neurons are contiguous.
 """
 
 from __future__ import annotations
@@ -42,8 +43,35 @@ RUN_DONE = -1
 RUN_PRUNE_DUE = -2
 
 
+@njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def n_weights(sizes):
+    """A network's weights (its parameters less the biases): what ``wt`` holds."""
+    total = 0
+    for li in range(sizes.shape[0] - 1):
+        total += sizes[li] * sizes[li + 1]
+    return total
+
+
+@njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def weight_slot(sizes, k):
+    """Where θ entry ``k`` of one network sits in its transposed weights (:func:`mlp_forward`'s
+    ``wt``), or -1 for a bias: layer by layer, the weights of source j to the layer's neurons
+    side by side, ``wt[q_l + j·n_l + i]`` = the weight of neuron i from source j."""
+    p0 = 0
+    q0 = 0
+    for li in range(sizes.shape[0] - 1):
+        m = sizes[li]
+        n = sizes[li + 1]
+        if k < p0 + n * (m + 1):
+            i, c = divmod(k - p0, m + 1)
+            return -1 if c == 0 else q0 + (c - 1) * n + i
+        p0 += n * (m + 1)
+        q0 += n * m
+    return -1
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
-def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
+def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 
     ``acc`` is scratch of at least max(R, n_in, the widest layer) floats. Each robot's neuron sums
@@ -51,13 +79,17 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
     and any R. R > 1 runs robot-innermost; R = 1 runs neuron-innermost (``acc[i]``: neuron i's
     sum), so that a layer's neurons are independent chains of additions that the CPU overlaps
     and its tanh are one loop that vectorizes (one 35-35-10 network 2.7× faster than neuron by
-    neuron, where each sum waits on the one before).
+    neuron, where each sum waits on the one before). For R = 1 the weights come from ``wt``,
+    θ's weights transposed (:func:`weight_slot`; the biases stay in θ), so that a source's
+    weights to a layer's neurons are contiguous and their products vectorize; R > 1 ignores it.
     """
     n_rows = theta.shape[1]
     n_layers = sizes.shape[0] - 1
     for li in range(n_layers + 1):
         if acc.shape[0] < max(n_rows, sizes[li]):
             raise ValueError("mlp_forward: acc holds fewer floats than max(R, widest layer)")
+    if n_rows == 1 and wt.shape[0] != n_weights(sizes):
+        raise ValueError("mlp_forward: one network's pass needs its transposed weights wt")
     if n_rows == 1:  # through acc: a contiguous loop of tanh vectorizes
         for j in range(sizes[0]):
             acc[j] = x[0, j]
@@ -73,6 +105,7 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                 sources[j, r] = tanh(v) if tanh_inputs else v
     p0 = 0
     s0 = 0
+    q0 = 0
     for li in range(n_layers):
         m = sizes[li]
         n = sizes[li + 1]
@@ -83,8 +116,9 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                 acc[i] = 0.0
             for j in range(m):
                 sj = sources[s0 + j, 0]
+                w = wt[q0 + j * n : q0 + (j + 1) * n]
                 for i in range(n):
-                    acc[i] += theta[p0 + i * stride + 1 + j, 0] * sj
+                    acc[i] += w[i] * sj
             for i in range(n):
                 acc[i] = acc[i] + theta[p0 + i * stride, 0]
             for i in range(n):
@@ -114,6 +148,7 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc):
                         dst[r] = tanh(a[r] + bias[r])
         p0 += n * stride
         s0 += m
+        q0 += n * m
 
 
 def load_step_kernels() -> None:
@@ -125,7 +160,7 @@ def load_step_kernels() -> None:
     theta = np.zeros((2, 1))
     sources = np.zeros((1, 1))
     mlp_forward(theta, np.array([1, 1], dtype=np.int64), False, np.zeros((1, 1)), sources,
-                np.zeros((1, 1)), np.zeros(1))  # fmt: skip
+                np.zeros((1, 1)), np.zeros(1), np.zeros(1))  # fmt: skip
     welford_update(1, sources, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
 
 
@@ -259,6 +294,7 @@ def reprune_step(nets, reprune):
             reprune[g]
         )
         theta = nets[g][0]
+        wt = nets[g][4]
         count[0] += 1
         connection_welford(count[0], nets[g][2], source, eff, mean, abs_mean, m2)
         fn = float(count[0])
@@ -278,6 +314,9 @@ def reprune_step(nets, reprune):
                     eff[b, j] = 0.0
                     theta[j, b] = 0.0
                     active[b, j] = False
+                    k = weight_slot(nets[g][1], j) if wt.shape[0] else -1
+                    if k >= 0:  # one network: its transposed weights too
+                        wt[k] = 0.0
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -322,7 +361,7 @@ def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, coll
     """One control step of any of the paper's controllers, as groups of same-topology networks.
 
     Group g (``groups[g]`` = ``(readings, act_map, comm_voxel)``, ``nets[g]`` = ``(theta,
-    sizes, sources, acc, x, out, mean, abs_mean, m2)``) has ``V_g`` networks per robot, rows
+    sizes, sources, acc, wt, x, out, mean, abs_mean, m2)``) has ``V_g`` networks per robot, rows
     ``b·V_g + j``. Network j reads the readings ``obs[b, readings[j]]`` and then, from the flat
     signals ``signals[b, (V+1)·w]`` (w = 4·n_c values per voxel), ``comm_index[comm_voxel[j]]``;
     its outputs are ``len(act_map[j])`` actuations (to voxels ``act_map[j]``) and then w signals
@@ -334,7 +373,7 @@ def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, coll
     width = comm_index.shape[1]
     for g in range(len(nets)):
         readings, act_map, comm_voxel = groups[g]
-        theta, sizes, sources, acc, x, out, mean, abs_mean, m2 = nets[g]
+        theta, sizes, sources, acc, wt, x, out, mean, abs_mean, m2 = nets[g]
         n_v = readings.shape[0]
         n_r = readings.shape[1]
         for b in range(n_robots):
@@ -345,12 +384,12 @@ def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, coll
                 v = comm_voxel[j]
                 for k in range(width):
                     x[row, n_r + k] = signals[b, comm_index[v, k]]
-        mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc)
+        mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt)
         if collect:
             welford_update(stats + 1, sources, mean, abs_mean, m2)
     for g in range(len(nets)):
         readings, act_map, comm_voxel = groups[g]
-        out = nets[g][5]
+        out = nets[g][6]
         n_v = act_map.shape[0]
         n_a = act_map.shape[1]
         for b in range(n_robots):

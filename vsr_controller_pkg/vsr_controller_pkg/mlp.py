@@ -168,6 +168,9 @@ class MLP:
         self._acc = np.zeros(max(self.batch_size, *self.sizes))
         self._sizes = np.array(self.sizes, dtype=np.int64)
         self._theta = np.zeros((self.n_params, self.batch_size))  # robot innermost
+        # one network's weights transposed, as its forward pass reads them (none for a batch)
+        n_wt = sum(m * n for m, n in pairwise(self.sizes)) if self.batch_size == 1 else 0
+        self._wt = np.zeros(n_wt)
         self.set_theta(th)
 
     @property
@@ -183,13 +186,18 @@ class MLP:
                 f"theta must keep the batch size {self.batch_size}: got {th.shape[0]} rows"
             )
         self._theta[...] = th.T
+        if self._wt.size:
+            self._wt[...] = np.concatenate([
+                th[0, sl].reshape(n, m + 1)[:, 1:].T.ravel()
+                for sl, m, n in zip(layer_slices(self.sizes), self.sizes[:-1], self.sizes[1:])
+            ])  # fmt: skip
 
     @property
-    def kernel_arguments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """``(theta, sizes, sources, acc)`` as :func:`.kernels.mlp_forward` takes them, with
+    def kernel_arguments(self) -> tuple[np.ndarray, ...]:
+        """``(theta, sizes, sources, acc, wt)`` as :func:`.kernels.mlp_forward` takes them, with
         :attr:`tanh_inputs` (the network's own arrays: a compiled loop that runs it updates
         :attr:`source_table`, and sees a new θ installed by :meth:`set_theta`)."""
-        return self._theta, self._sizes, self.source_table, self._acc
+        return self._theta, self._sizes, self.source_table, self._acc, self._wt
 
     def forward(self, x: np.ndarray) -> np.ndarray:
         """Outputs ``[B, n_out]`` in (−1, 1) for inputs ``[B, n_in]``; fills :attr:`sources`."""
@@ -202,7 +210,7 @@ class MLP:
         if not (xa.flags.c_contiguous and xa.flags.writeable):
             xa = np.array(xa, order="C")  # one kernel signature: C-contiguous, writeable
         mlp_forward(self._theta, self._sizes, self.tanh_inputs, xa, self.source_table, self._out,
-                    self._acc)  # fmt: skip
+                    self._acc, self._wt)  # fmt: skip
         return self._out.copy()
 
     __call__ = forward
