@@ -479,66 +479,87 @@ def _soft_joints_pass(
         )
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q, r_a, r_b, r_rob,
-                  r_nx, r_ny, r_k, r_target):  # fmt: skip
-    """Taut rope ``q`` (of :func:`advance`'s list) in one pass: it only pushes its two members
-    apart, to its target speed."""
-    ma = r_a[q]
-    mb = r_b[q]
-    b = r_rob[q]
-    ia = member_body[ma]
-    ib = member_body[mb]
-    nx = r_nx[q]
-    ny = r_ny[q]
-    vax = vx[ia, b] - om[ia, b] * ry[ma, b]
-    vay = vy[ia, b] + om[ia, b] * rx[ma, b]
-    vbx = vx[ib, b] - om[ib, b] * ry[mb, b]
-    vby = vy[ib, b] + om[ib, b] * rx[mb, b]
-    vrel = (vbx - vax) * nx + (vby - vay) * ny
-    if vrel < r_target[q]:
-        j = (r_target[q] - vrel) * r_k[q]
-        ra = rx[ma, b] * ny - ry[ma, b] * nx
-        rb = rx[mb, b] * ny - ry[mb, b] * nx
-        vx[ia, b] -= j * nx * inv_mass[ia]
-        vy[ia, b] -= j * ny * inv_mass[ia]
-        om[ia, b] -= j * ra * inv_inertia[ia]
-        vx[ib, b] += j * nx * inv_mass[ib]
-        vy[ib, b] += j * ny * inv_mass[ib]
-        om[ib, b] += j * rb * inv_inertia[ib]
+# Rows of advance_work()'s scratch that advance and its solver passes index directly: the contact
+# candidates' and contacts' integer rows (w_cont_i) and float rows (w_cont), the rope candidates'
+# and taut ropes' (w_rope_i, w_rope), the members' lever arms (w_mem). Whole arrays, not row
+# views: a view costs a reference count where it is made and one where it dies (one robot's step
+# made ~215 of them, ~6 ns each), and an inlined call binds its arrays again at every call.
+CI_CAND_M, CI_CAND_B, CI_MEMBER, CI_ROBOT, CI_BODY = range(5)
+CF_QX, CF_QY, CF_RN, CF_RT, CF_KN, CF_KT, CF_NX, CF_NY, CF_TARGET, CF_JN, CF_JT = range(11)
+RI_CAND, RI_CAND_ROBOT, RI_A, RI_B, RI_ROBOT, RI_SLOT = range(6)
+RF_NX, RF_NY, RF_K, RF_TARGET = 0, 1, 2, 3
+M_RX, M_RY = 2, 3
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body, c_nx, c_ny, c_qx,
-                     c_qy, c_rn, c_rt, c_kn, c_kt, c_target, c_jn, c_jt):  # fmt: skip
-    """Terrain contact ``q`` (of :func:`advance`'s list) in one pass: the accumulated normal
-    impulse stays >= 0, then Coulomb friction |j_t| <= mu j_n."""
-    b = c_rob[q]
-    i = c_body[q]
-    im = inv_mass[i]
-    ii = inv_inertia[i]
-    nx = c_nx[q]
-    ny = c_ny[q]
-    qx = c_qx[q]
-    qy = c_qy[q]
-    wvx = vx[i, b] - om[i, b] * qy
-    wvy = vy[i, b] + om[i, b] * qx
-    jn_new = max(c_jn[q] + (c_target[q] - (wvx * nx + wvy * ny)) * c_kn[q], 0.0)
-    dj = jn_new - c_jn[q]
-    c_jn[q] = jn_new
-    vx[i, b] += dj * nx * im
-    vy[i, b] += dj * ny * im
-    om[i, b] += dj * c_rn[q] * ii
-    wvx = vx[i, b] - om[i, b] * qy
-    wvy = vy[i, b] + om[i, b] * qx
-    bound = mu * jn_new
-    jt = c_jt[q] - (wvy * nx - wvx * ny) * c_kt[q]
-    jt_new = min(max(jt, -bound), bound)
-    dj = jt_new - c_jt[q]
-    c_jt[q] = jt_new
-    vx[i, b] -= dj * ny * im
-    vy[i, b] += dj * nx * im
-    om[i, b] += dj * c_rt[q] * ii
+def _rope_impulses(state, inv_mass, inv_inertia, member_body, w_mem, q0, q1, w_rope_i, w_rope):
+    """Taut ropes ``q0``..``q1 - 1`` (of :func:`advance`'s list), one after the other, in one
+    pass: each only pushes its two members apart, to its target speed."""
+    for q in range(q0, q1):
+        ma = w_rope_i[RI_A, q]
+        mb = w_rope_i[RI_B, q]
+        b = w_rope_i[RI_ROBOT, q]
+        ia = member_body[ma]
+        ib = member_body[mb]
+        nx = w_rope[RF_NX, q]
+        ny = w_rope[RF_NY, q]
+        rxa = w_mem[M_RX, ma, b]
+        rya = w_mem[M_RY, ma, b]
+        rxb = w_mem[M_RX, mb, b]
+        ryb = w_mem[M_RY, mb, b]
+        vax = state[S_VX, ia, b] - state[S_OMEGA, ia, b] * rya
+        vay = state[S_VY, ia, b] + state[S_OMEGA, ia, b] * rxa
+        vbx = state[S_VX, ib, b] - state[S_OMEGA, ib, b] * ryb
+        vby = state[S_VY, ib, b] + state[S_OMEGA, ib, b] * rxb
+        vrel = (vbx - vax) * nx + (vby - vay) * ny
+        target = w_rope[RF_TARGET, q]
+        if vrel < target:
+            j = (target - vrel) * w_rope[RF_K, q]
+            ra = rxa * ny - rya * nx
+            rb = rxb * ny - ryb * nx
+            state[S_VX, ia, b] -= j * nx * inv_mass[ia]
+            state[S_VY, ia, b] -= j * ny * inv_mass[ia]
+            state[S_OMEGA, ia, b] -= j * ra * inv_inertia[ia]
+            state[S_VX, ib, b] += j * nx * inv_mass[ib]
+            state[S_VY, ib, b] += j * ny * inv_mass[ib]
+            state[S_OMEGA, ib, b] += j * rb * inv_inertia[ib]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _contact_impulses(state, inv_mass, inv_inertia, mu, q0, q1, w_cont_i, w_cont):
+    """Terrain contacts ``q0``..``q1 - 1`` (of :func:`advance`'s list), one after the other, in
+    one pass: each one's accumulated normal impulse stays >= 0, then Coulomb friction |j_t| <=
+    mu j_n."""
+    for q in range(q0, q1):
+        b = w_cont_i[CI_ROBOT, q]
+        i = w_cont_i[CI_BODY, q]
+        im = inv_mass[i]
+        ii = inv_inertia[i]
+        nx = w_cont[CF_NX, q]
+        ny = w_cont[CF_NY, q]
+        qx = w_cont[CF_QX, q]
+        qy = w_cont[CF_QY, q]
+        wvx = state[S_VX, i, b] - state[S_OMEGA, i, b] * qy
+        wvy = state[S_VY, i, b] + state[S_OMEGA, i, b] * qx
+        jn_old = w_cont[CF_JN, q]
+        jn_new = max(jn_old + (w_cont[CF_TARGET, q] - (wvx * nx + wvy * ny)) * w_cont[CF_KN, q],
+                     0.0)  # fmt: skip
+        dj = jn_new - jn_old
+        w_cont[CF_JN, q] = jn_new
+        state[S_VX, i, b] += dj * nx * im
+        state[S_VY, i, b] += dj * ny * im
+        state[S_OMEGA, i, b] += dj * w_cont[CF_RN, q] * ii
+        wvx = state[S_VX, i, b] - state[S_OMEGA, i, b] * qy
+        wvy = state[S_VY, i, b] + state[S_OMEGA, i, b] * qx
+        bound = mu * jn_new
+        jt_old = w_cont[CF_JT, q]
+        jt = jt_old - (wvy * nx - wvx * ny) * w_cont[CF_KT, q]
+        jt_new = min(max(jt, -bound), bound)
+        dj = jt_new - jt_old
+        w_cont[CF_JT, q] = jt_new
+        state[S_VX, i, b] -= dj * ny * im
+        state[S_VY, i, b] += dj * nx * im
+        state[S_OMEGA, i, b] += dj * w_cont[CF_RT, q] * ii
 
 
 # --------------------------------------------------------------------------- the squares model
@@ -786,7 +807,7 @@ def _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag, w_isl_
 
 @njit(cache=True, error_model="numpy")
 def _island_passes(
-    px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
+    state, w_mem, px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
     spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
     rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope, n_r, w_cont_i, w_cont, n_c,
     w_isl_i, w_isl,
@@ -826,19 +847,16 @@ def _island_passes(
                 elif u < n_spr + n_rope:
                     q = rope_slot[u - n_spr]
                     if q >= 0:
-                        _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q,
-                                      w_rope_i[2], w_rope_i[3], w_rope_i[4], w_rope[0],
-                                      w_rope[1], w_rope[2], w_rope[3])  # fmt: skip
+                        _rope_impulses(state, inv_mass, inv_inertia, member_body, w_mem, q,
+                                       q + 1, w_rope_i, w_rope)  # fmt: skip
                 else:
                     _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island,
                                   impulse, u - n_spr - n_rope, b, beta, phys[P_H])  # fmt: skip
             for k in range(n_co):
                 q = w_isl_i[2, k]
                 if q < c_hi:
-                    _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body,
-                                     w_cont[6], w_cont[7], w_cont[0], w_cont[1], w_cont[2],
-                                     w_cont[3], w_cont[4], w_cont[5], w_cont[8], w_cont[9],
-                                     w_cont[10])  # fmt: skip
+                    _contact_impulses(state, inv_mass, inv_inertia, mu, q, q + 1, w_cont_i,
+                                      w_cont)  # fmt: skip
                 else:
                     _diagonal_impulse(vx, vy, om, inv_mass, inv_inertia, SQUARES_FRICTION,
                                       q - c_hi, b, w_isl_i, w_isl)  # fmt: skip
@@ -928,19 +946,8 @@ def advance(
         w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
     )  # fmt: skip
     lam, buf_fx, buf_fy, buf_ta, buf_tb = w_buf[0], w_buf[1], w_buf[2], w_buf[3], w_buf[4]
-    rope_r, rope_bi, r_a, r_b, r_rob = (
-        w_rope_i[0], w_rope_i[1], w_rope_i[2], w_rope_i[3], w_rope_i[4],
-    )  # fmt: skip
-    r_nx, r_ny, r_k, r_target = w_rope[0], w_rope[1], w_rope[2], w_rope[3]
     wx, wy, rx, ry = w_mem[0], w_mem[1], w_mem[2], w_mem[3]  # wx, wy: at the start of the step
     fx, fy, tq, v0x, v0y, om0 = w_body[0], w_body[1], w_body[2], w_body[3], w_body[4], w_body[5]
-    cand_m, cand_b, c_mem, c_rob, c_body = (
-        w_cont_i[0], w_cont_i[1], w_cont_i[2], w_cont_i[3], w_cont_i[4],
-    )  # fmt: skip
-    c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_nx, c_ny, c_target, c_jn, c_jt = (
-        w_cont[0], w_cont[1], w_cont[2], w_cont[3], w_cont[4], w_cont[5], w_cont[6], w_cont[7],
-        w_cont[8], w_cont[9], w_cont[10],
-    )  # fmt: skip
     # the fields that every body and robot update alike, flat: one loop over bodies × robots
     # (a loop over one robot per body costs more in set-up than in work)
     n_flat = n_bodies * n_batch
@@ -997,8 +1004,8 @@ def advance(
                 sm = _locate(tx, lo, hi, seg[m, b], wx[m, b])
                 seg[m, b] = sm
                 if wy[m, b] - reach <= _window(tx, ty, lo, hi, sm, wx[m, b], reach)[2]:
-                    cand_m[n_cand] = m
-                    cand_b[n_cand] = b
+                    w_cont_i[CI_CAND_M, n_cand] = m
+                    w_cont_i[CI_CAND_B, n_cand] = b
                     n_cand += 1
 
     # ropes that may become taut during this step (distances change by far less than this)
@@ -1009,8 +1016,8 @@ def advance(
             dx = wx[rope_b[r], b] - wx[rope_a[r], b]
             dy = wy[rope_b[r], b] - wy[rope_a[r], b]
             if dx * dx + dy * dy < slack2:
-                rope_r[n_rc] = r
-                rope_bi[n_rc] = b
+                w_rope_i[RI_CAND, n_rc] = r
+                w_rope_i[RI_CAND_ROBOT, n_rc] = b
                 n_rc += 1
 
     for _sub in range(n_sub):
@@ -1031,9 +1038,11 @@ def advance(
             f0y[j] = fvy[j]
             fom0[j] = fom[j]
         # (2) explicit spring-damper forces between anchor points on the bodies
-        fx[:, :] = 0.0
-        fy[:, :] = 0.0
-        tq[:, :] = 0.0
+        for i in range(n_bodies):  # element by element: a slice is a view, two reference counts
+            for b in range(n_batch):
+                fx[i, b] = 0.0
+                fy[i, b] = 0.0
+                tq[i, b] = 0.0
         if not soft:
             _explicit_springs(
                 px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a,
@@ -1051,8 +1060,8 @@ def advance(
         # geometry (lever arms, effective masses) is fixed for the substep, so it is computed once
         n_c = 0
         for q in range(n_cand):
-            m = cand_m[q]
-            b = cand_b[q]
+            m = w_cont_i[CI_CAND_M, q]
+            b = w_cont_i[CI_CAND_B, q]
             i = member_body[m]
             lo = t_lo[b]
             hi = t_hi[b]
@@ -1073,27 +1082,27 @@ def advance(
                         target = max(target, -e_rest * vn0)
                 rn = qx * ny - qy * nx
                 rt = qx * nx + qy * ny  # lever arm across the tangent t = (-ny, nx)
-                c_mem[n_c] = m
-                c_rob[n_c] = b
-                c_body[n_c] = i
-                c_nx[n_c] = nx
-                c_ny[n_c] = ny
-                c_qx[n_c] = qx
-                c_qy[n_c] = qy
-                c_rn[n_c] = rn
-                c_rt[n_c] = rt
-                c_kn[n_c] = 1.0 / (inv_mass[i] + rn * rn * inv_inertia[i])
-                c_kt[n_c] = 1.0 / (inv_mass[i] + rt * rt * inv_inertia[i])
-                c_target[n_c] = target
-                c_jn[n_c] = 0.0
-                c_jt[n_c] = 0.0
+                w_cont_i[CI_MEMBER, n_c] = m
+                w_cont_i[CI_ROBOT, n_c] = b
+                w_cont_i[CI_BODY, n_c] = i
+                w_cont[CF_NX, n_c] = nx
+                w_cont[CF_NY, n_c] = ny
+                w_cont[CF_QX, n_c] = qx
+                w_cont[CF_QY, n_c] = qy
+                w_cont[CF_RN, n_c] = rn
+                w_cont[CF_RT, n_c] = rt
+                w_cont[CF_KN, n_c] = 1.0 / (inv_mass[i] + rn * rn * inv_inertia[i])
+                w_cont[CF_KT, n_c] = 1.0 / (inv_mass[i] + rt * rt * inv_inertia[i])
+                w_cont[CF_TARGET, n_c] = target
+                w_cont[CF_JN, n_c] = 0.0
+                w_cont[CF_JT, n_c] = 0.0
                 n_c += 1
         # ropes that are taut now (adjacent corner masses of a voxel closer than rope_min)
         n_r = 0
         for q in range(n_rc):
-            ma = rope_a[rope_r[q]]
-            mb = rope_b[rope_r[q]]
-            b = rope_bi[q]
+            ma = rope_a[w_rope_i[RI_CAND, q]]
+            mb = rope_b[w_rope_i[RI_CAND, q]]
+            b = w_rope_i[RI_CAND_ROBOT, q]
             ia = member_body[ma]
             ib = member_body[mb]
             dx = px[ib, b] + rx[mb, b] - px[ia, b] - rx[ma, b]
@@ -1107,14 +1116,14 @@ def advance(
                 rb = rx[mb, b] * ny - ry[mb, b] * nx
                 kk = inv_mass[ia] + ra * ra * inv_inertia[ia]
                 kk += inv_mass[ib] + rb * rb * inv_inertia[ib]
-                r_a[n_r] = ma
-                r_b[n_r] = mb
-                r_rob[n_r] = b
-                w_rope_i[5, n_r] = rope_r[q]
-                r_nx[n_r] = nx
-                r_ny[n_r] = ny
-                r_k[n_r] = 1.0 / kk
-                r_target[n_r] = min(beta * (rope_min - length) / h, max_push)
+                w_rope_i[RI_A, n_r] = ma
+                w_rope_i[RI_B, n_r] = mb
+                w_rope_i[RI_ROBOT, n_r] = b
+                w_rope_i[RI_SLOT, n_r] = w_rope_i[RI_CAND, q]
+                w_rope[RF_NX, n_r] = nx
+                w_rope[RF_NY, n_r] = ny
+                w_rope[RF_K, n_r] = 1.0 / kk
+                w_rope[RF_TARGET, n_r] = min(beta * (rope_min - length) / h, max_push)
                 n_r += 1
         if soft:
             _soft_joints_begin(
@@ -1125,10 +1134,10 @@ def advance(
         if in_island_order:
             _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse)
             _island_passes(
-                px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
-                spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias,
-                j_mass, rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope, n_r, w_cont_i,
-                w_cont, n_c, w_isl_i, w_isl,
+                state, w_mem, px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia,
+                member_body, spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn,
+                j_gamma, j_bias, j_mass, rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope,
+                n_r, w_cont_i, w_cont, n_c, w_isl_i, w_isl,
             )  # fmt: skip
         else:
             # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push
@@ -1140,16 +1149,12 @@ def advance(
                         j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
                     )  # fmt: skip
                 # ropes first, so that the terrain (next) has the last word in each pass
-                for q in range(n_r):
-                    _rope_impulse(vx, vy, om, inv_mass, inv_inertia, member_body, rx, ry, q,
-                                  r_a, r_b, r_rob, r_nx, r_ny, r_k, r_target)  # fmt: skip
-                for q in range(n_c):
-                    _contact_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, c_rob, c_body,
-                                     c_nx, c_ny, c_qx, c_qy, c_rn, c_rt, c_kn, c_kt, c_target,
-                                     c_jn, c_jt)  # fmt: skip
+                _rope_impulses(state, inv_mass, inv_inertia, member_body, w_mem, 0, n_r,
+                               w_rope_i, w_rope)  # fmt: skip
+                _contact_impulses(state, inv_mass, inv_inertia, mu, 0, n_c, w_cont_i, w_cont)
         for q in range(n_c):
-            if c_jn[q] > 0.0:
-                touched[c_mem[q], c_rob[q]] = 1.0
+            if w_cont[CF_JN, q] > 0.0:
+                touched[w_cont_i[CI_MEMBER, q], w_cont_i[CI_ROBOT, q]] = 1.0
         # (4) move; rotate (cos, sin) by δ = ω·h with a 5th-order polynomial, then renormalize
         for j in range(n_flat):
             fpx[j] += h * fvx[j]
