@@ -71,6 +71,16 @@ def weight_slot(sizes, k):
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
+def transpose_weights(theta, sizes, wt):
+    """One network's θ (``theta[p]``) into its transposed weights ``wt``, laid out as
+    :func:`weight_slot` says (the biases are not copied)."""
+    for k in range(theta.shape[0]):
+        q = weight_slot(sizes, k)
+        if q >= 0:
+            wt[q] = theta[k]
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
 def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 

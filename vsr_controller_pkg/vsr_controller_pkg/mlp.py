@@ -26,7 +26,7 @@ import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
 
-from .kernels import mlp_forward
+from .kernels import mlp_forward, n_weights, transpose_weights
 
 __all__ = [
     "MLP",
@@ -169,8 +169,7 @@ class MLP:
         self._sizes = np.array(self.sizes, dtype=np.int64)
         self._theta = np.zeros((self.n_params, self.batch_size))  # robot innermost
         # one network's weights transposed, as its forward pass reads them (none for a batch)
-        n_wt = sum(m * n for m, n in pairwise(self.sizes)) if self.batch_size == 1 else 0
-        self._wt = np.zeros(n_wt)
+        self._wt = np.zeros(n_weights(self._sizes) if self.batch_size == 1 else 0)
         self.set_theta(th)
 
     @property
@@ -187,10 +186,7 @@ class MLP:
             )
         self._theta[...] = th.T
         if self._wt.size:
-            self._wt[...] = np.concatenate([
-                th[0, sl].reshape(n, m + 1)[:, 1:].T.ravel()
-                for sl, m, n in zip(layer_slices(self.sizes), self.sizes[:-1], self.sizes[1:])
-            ])  # fmt: skip
+            transpose_weights(th[0], self._sizes, self._wt)
 
     @property
     def kernel_arguments(self) -> tuple[np.ndarray, ...]:
