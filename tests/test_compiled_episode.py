@@ -297,3 +297,27 @@ def test_an_open_loop_schedule_is_the_calls_it_replaces(controller: str) -> None
     no_readings = np.empty((3, 0))
     for k in range(1, 3601):
         np.testing.assert_array_equal(schedule[k - 1], ctrl(float(times[k]), no_readings))
+
+
+def test_hot_path_kernels_are_compiled_without_reference_counting():
+    """The kernels every step runs carry ``jit_cache.NO_REFCOUNTS`` (without it one robot's
+    ``physics.advance`` took a third longer), and numba honours the option: a kernel that
+    allocates under it does not compile, so the option is not silently ignored."""
+    from numba import njit
+
+    from vsr_controller_pkg import kernels
+    from vsr_sim_pkg import jit_cache, physics, stepping
+
+    hot = [physics.advance, physics._island_passes, physics._island_order,
+           physics._welds_begin, physics._diagonal_contacts, stepping.scheduled_run,
+           kernels.episode_run, kernels.control, kernels.mlp_forward, kernels.reprune_step,
+           kernels.welford_update, kernels.connection_welford]  # fmt: skip
+    counting = [k.py_func.__name__ for k in hot if k.targetoptions.get("_nrt") is not False]
+    assert not counting, f"hot-path kernels compiled with reference counting: {counting}"
+
+    def allocate(n):
+        return np.zeros(n).sum()
+
+    assert njit(allocate)(3) == 0.0  # with the counting it compiles
+    with pytest.raises(Exception, match="nopython"):
+        njit(**jit_cache.NO_REFCOUNTS)(allocate)(3)

@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from vsr_sim_pkg import (
-    jit_cache,  # noqa: F401  (first: where the kernels are cached)
+    jit_cache,  # first: where the kernels are cached
     physics,
 )
 from vsr_sim_pkg.numerics import tanh
@@ -70,7 +70,7 @@ def weight_slot(sizes, k):
     return -1
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def transpose_weights(theta, sizes, wt):
     """One network's θ (``theta[p]``) into its transposed weights ``wt``, laid out as
     :func:`weight_slot` says (the biases are not copied)."""
@@ -80,7 +80,7 @@ def transpose_weights(theta, sizes, wt):
             wt[q] = theta[k]
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 
@@ -286,7 +286,7 @@ def select_newly_lowest(scores, bounds, budget, active, new):
                 new[b, j] = chosen[j] and active[b, j]
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def reprune_step(nets, reprune):
     """2D-VSR-Sim's re-pruning before a step, inside the loop: each network's statistics take
     the last step's connection signals (:func:`connection_welford`), :func:`select_newly_lowest`
@@ -329,7 +329,7 @@ def reprune_step(nets, reprune):
                         wt[k] = 0.0
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
     """Add sample number ``n`` of every connection's signal to its running statistics (as
     :func:`welford_update`): the signal of connection j of row b is ``eff[b, j]`` times its
@@ -349,7 +349,7 @@ def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
             abs_mean[b, j] += (abs(v) - abs_mean[b, j]) / fn
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def welford_update(n, x, mean, abs_mean, m2):
     """Add sample number ``n`` (1-based) ``x`` to the running mean, mean of |x| and M2, in place.
 
@@ -366,7 +366,7 @@ def welford_update(n, x, mean, abs_mean, m2):
             abs_mean[r, j] += (abs(v) - abs_mean[r, j]) / fn
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, collect, stats):
     """One control step of any of the paper's controllers, as groups of same-topology networks.
 
@@ -413,7 +413,7 @@ def control(obs, actuation, signals, comm_index, groups, nets, tanh_inputs, coll
     return stats + 1 if collect else stats
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def episode_run(
     state, seg, touched, model, sensing, obs_index, obs,
     step, n_steps, t, dt, t_prune, compute_first, actuation, applied, centres,
@@ -437,7 +437,9 @@ def episode_run(
                         stats)  # fmt: skip
     centre = sensing[SENSE_CENTRE]
     while step < n_steps:
-        applied[:, :] = actuation
+        for b in range(applied.shape[0]):  # element by element: no NRT here
+            for v in range(applied.shape[1]):
+                applied[b, v] = actuation[b, v]
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step, t, stats

@@ -30,6 +30,14 @@ import sys
 import tempfile
 from pathlib import Path
 
+#: numba's option compiling a kernel without reference counting (its runtime, NRT): for the
+#: kernels of the stepping hot path, which allocate nothing and keep no array. With it a kernel
+#: neither counts its array arguments and views nor has LLVM treat each count as a call that may
+#: write any memory, which kept loads in the loops: one robot's ``physics.advance`` took 25 %
+#: less time, a batch of 48's 29 % (same bits). A kernel that allocates does not compile with it
+#: ("NRT required"): such kernels (the pruning's selection) keep the counting, and are called
+#: from these as usual.
+NO_REFCOUNTS = {"_nrt": False}
 #: The packages whose kernels this locator caches (any other code keeps numba's locators).
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
 #: The kernel modules any cached kernel of the project may call (next to this file).

@@ -13,7 +13,10 @@ Layout: structure of arrays with the batch innermost (``px[body, robot]``), so t
 springs and bodies run over contiguous robots and LLVM vectorizes them (AVX). No fast-math: a
 SIMD lane computes exactly what the scalar code does, and robots never interact, so a batch and
 a lone robot give bit-identical trajectories. Body rotations are kept as (cos, sin) pairs and
-advanced with a polynomial rotation, so the hot loop calls no trigonometric function.
+advanced with a polynomial rotation, so the hot loop calls no trigonometric function. The
+kernels :func:`advance` runs allocate nothing, so they are compiled without numba's reference
+counting (:data:`vsr_sim_pkg.jit_cache.NO_REFCOUNTS`); :func:`sense` allocates nothing either
+but keeps the counting, which measured faster for a batch (its loops vectorize differently).
 
 Sensor table layout per voxel (``SLOT_*``): area, touch, velocity x, velocity y, vision 0-4,
 already soft-normalized to [0, 1].
@@ -26,7 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
-from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
+from vsr_sim_pkg import jit_cache  # first: where the kernels are cached
 from vsr_sim_pkg.numerics import tanh as _tanh
 
 SLOT_AREA, SLOT_TOUCH, SLOT_VEL_X, SLOT_VEL_Y, SLOT_VISION = 0, 1, 2, 3, 4
@@ -482,8 +485,9 @@ def _soft_joints_pass(
 # Rows of advance_work()'s scratch that advance and its solver passes index directly: the contact
 # candidates' and contacts' integer rows (w_cont_i) and float rows (w_cont), the rope candidates'
 # and taut ropes' (w_rope_i, w_rope), the members' lever arms (w_mem). Whole arrays, not row
-# views: a view costs a reference count where it is made and one where it dies (one robot's step
-# made ~215 of them, ~6 ns each), and an inlined call binds its arrays again at every call.
+# views: chosen while advance still counted references (a view cost a count where it was made and
+# one where it died, ~215 a step, ~6 ns each); compiled without counting (jit_cache.NO_REFCOUNTS)
+# neither costs a count, and the named rows stay the clearer layout.
 CI_CAND_M, CI_CAND_B, CI_MEMBER, CI_ROBOT, CI_BODY = range(5)
 CF_QX, CF_QY, CF_RN, CF_RT, CF_KN, CF_KT, CF_NX, CF_NY, CF_TARGET, CF_JN, CF_JT = range(11)
 RI_CAND, RI_CAND_ROBOT, RI_A, RI_B, RI_ROBOT, RI_SLOT = range(6)
@@ -588,7 +592,7 @@ def _apply_pair(vx, vy, om, inv_mass, inv_inertia, ia, ib, b, jx, jy, jw, rax, r
     om[ib, b] += (rbx * jy - rby * jx + jw) * inv_inertia[ib]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.NO_REFCOUNTS)
 def _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse):
     """Warm start: each weld's accumulated impulse of the last substep, applied again (its three
     rows follow the springs' in ``impulse``)."""
@@ -650,7 +654,7 @@ def _box_extent(rc, rs, i, b, ux, uy, half):
     return half * (abs(rc[i, b] * ux + rs[i, b] * uy) + abs(rc[i, b] * uy - rs[i, b] * ux))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.NO_REFCOUNTS)
 def _diagonal_contacts(px, py, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, island, phys, b,
                        w_isl_i, w_isl):  # fmt: skip
     """Robot ``b``'s overlapping diagonal squares (separating axes of two squares: the axis of
@@ -754,7 +758,7 @@ def _diagonal_impulse(vx, vy, om, inv_mass, inv_inertia, mu, q, b, w_isl_i, w_is
                 w_isl[2, q], w_isl[3, q], w_isl[4, q], w_isl[5, q])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.NO_REFCOUNTS)
 def _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag, w_isl_i):
     """Robot ``b``'s constraints in dyn4j's island order (``World.step``): a depth-first walk
     (LIFO stack) from its first body, each body's contact edges (terrain contacts, then its
@@ -805,7 +809,7 @@ def _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag, w_isl_
     return n_j, n_co
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.NO_REFCOUNTS)
 def _island_passes(
     state, w_mem, px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
     spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
@@ -867,7 +871,7 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
                  n_joints: int = 0, n_diagonals: int = 0):  # fmt: skip
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
     cost a tenth of one robot's step. One array per shape, its rows the scratch fields (as
-    :func:`advance` names them): every array passed costs a reference count at each call.
+    :func:`advance` names them): fewer arguments, fewer words passed at each call.
     ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`)."""
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
     return (
@@ -885,7 +889,7 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.NO_REFCOUNTS)
 def advance(
     state, seg, touched, actuation,
     member_body, member_offset, inv_mass, inv_inertia,
@@ -1038,7 +1042,7 @@ def advance(
             f0y[j] = fvy[j]
             fom0[j] = fom[j]
         # (2) explicit spring-damper forces between anchor points on the bodies
-        for i in range(n_bodies):  # element by element: a slice is a view, two reference counts
+        for i in range(n_bodies):  # element by element (a slice fill needs no view)
             for b in range(n_batch):
                 fx[i, b] = 0.0
                 fy[i, b] = 0.0
@@ -1173,14 +1177,22 @@ def advance(
     return -1
 
 
+def sense_work(n_members: int, n_batch: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sense`'s scratch, allocated once per world: the corner positions and velocities
+    ``[4, member, robot]``, and the voxel axis and velocity sums ``[4, robot]``."""
+    return np.zeros((4, n_members, n_batch)), np.zeros((4, n_batch))
+
+
 @njit(cache=True, error_model="numpy")
 def sense(state, seg, touched, sensing, step, obs_index, obs):
     """Read the sensors after control step ``step`` into the table, and the readings into
     ``obs[B, n]``: what the world and every compiled loop call after :func:`advance`.
 
     ``sensing`` is ``(member_body, member_offset, tx, ty, t_lo, t_hi, phys, voxel_sensors,
-    ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre)``: every array this reads
-    or writes, in one tuple (each array passed costs a reference count at every call).
+    ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre, w_corner, w_robot)``: every
+    array this reads or writes, in one tuple (each array passed costs a reference count at every
+    call: this kernel counts them); the last two are scratch, :func:`sense_work` (allocating them in every call cost a
+    quarter of one robot's sensing).
     ``table[v, slot, b]`` gets every needed reading of every voxel, normalized to [0, 1];
     ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which are needed: the others
     are left as they are. Also written: the outer corner of every corner square
@@ -1194,6 +1206,7 @@ def sense(state, seg, touched, sensing, step, obs_index, obs):
     (
         member_body, member_offset, tx, ty, t_lo, t_hi, phys,
         voxel_sensors, ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre,
+        w_corner, w_robot,
     ) = sensing  # fmt: skip
     n_vel = vel_hist.shape[1]
     hist_slot = step % n_vel
@@ -1208,17 +1221,8 @@ def sense(state, seg, touched, sensing, step, obs_index, obs):
     area0 = phys[P_SIDE] * phys[P_SIDE]
     vrange = phys[P_VISION_RANGE]
     n_touch = touch_hist.shape[1]
-    # fresh arrays, not a world's scratch: LLVM knows that they alias nothing, so the loops that
-    # write them vectorize without runtime checks (scratch passed in was 5-10 % slower sensing
-    # for a batch of 48; the allocations are 0.2 µs a call)
-    qx = np.empty((n_mem, n_batch))
-    qy = np.empty((n_mem, n_batch))
-    qvx = np.empty((n_mem, n_batch))
-    qvy = np.empty((n_mem, n_batch))
-    ux = np.empty(n_batch)
-    uy = np.empty(n_batch)
-    sum_x = np.empty(n_batch)
-    sum_y = np.empty(n_batch)
+    qx, qy, qvx, qvy = w_corner[0], w_corner[1], w_corner[2], w_corner[3]
+    ux, uy, sum_x, sum_y = w_robot[0], w_robot[1], w_robot[2], w_robot[3]
     for m in range(n_mem):
         i = member_body[m]
         ox = member_offset[m, 0]

@@ -19,11 +19,11 @@ from __future__ import annotations
 from numba import njit
 
 from vsr_sim_pkg import (
-    jit_cache,  # noqa: F401  (first: where the kernels are cached)
+    jit_cache,  # first: where the kernels are cached
     physics,
 )
 
-#: Where the robots' centres are in the ``sensing`` tuple (its last array).
+#: Where the robots' centres are in the ``sensing`` tuple (after them: the scratch).
 SENSE_CENTRE = 14
 
 
@@ -33,15 +33,16 @@ def record_centre(centre, centres, k):
 
     Every compiled loop calls ``physics.advance``, ``physics.sense`` and this in its own body
     rather than through one inlined step function taking the ``model`` and ``sensing`` tuples:
-    an inlined function's tuple arguments are bound again at every call, one reference count
-    per array in them (~85 arrays, 0.8 µs of one robot's 14 µs step).
+    an inlined function's tuple arguments are bound again at every call, which in a kernel that
+    counts references cost one count per array in them (~85 arrays, 0.8 µs of one robot's 14 µs
+    step when these loops still counted).
     """
     for b in range(centre.shape[1]):
         centres[k, b, 0] = centre[0, b]
         centres[k, b, 1] = centre[1, b]
 
 
-@njit(cache=True, error_model="numpy", nogil=True)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_steps, schedule,
                   applied, centres):  # fmt: skip
     """Step from control step ``step`` to ``n_steps``, ``schedule[k]`` acting during step k + 1.
@@ -51,7 +52,9 @@ def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_s
     """
     centre = sensing[SENSE_CENTRE]
     while step < n_steps:
-        applied[:, :] = schedule[step]
+        for b in range(applied.shape[0]):  # element by element: no NRT here
+            for v in range(applied.shape[1]):
+                applied[b, v] = schedule[step, b, v]
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step

@@ -346,6 +346,7 @@ class BatchWorld:
             m.member_body, m.member_offset, self._tx, self._ty, self._t_lo, self._t_hi,
             self._phys, self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist,
             self._table, self._corners, self._voxel_centre, self._centre,
+            *physics.sense_work(nm, B),
         )  # fmt: skip
         self.t = 0.0
         self.steps = 0
