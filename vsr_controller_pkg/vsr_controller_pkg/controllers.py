@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from vsr_sim_pkg.arrays import aligned_zeros
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.limits import MAX_LAYERS, MAX_NC
 from vsr_sim_pkg.morphology import Morphology, parse_morphology
@@ -423,11 +424,14 @@ class NeuralController:
         signals, comm_index, groups = plan
         state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
         scratch = [
-            (np.zeros((net.batch_size, net.sizes[0])), np.zeros((net.batch_size, net.sizes[-1])))
+            (
+                aligned_zeros((net.batch_size, net.sizes[0])),
+                aligned_zeros((net.batch_size, net.sizes[-1])),
+            )
             for net in self._nets
         ]
         tanh_inputs = self._nets[0].mlp.tanh_inputs
-        actuation = np.zeros((self.batch_size, self.n_voxels))
+        actuation = aligned_zeros((self.batch_size, self.n_voxels))
         applied = world.actuation.copy()
         step, t, compute_first = int(world.steps), float(world.t), False
         while True:
@@ -565,7 +569,7 @@ class DistributedController(NeuralController):
         # Communication: signals[B, V + 1, 4·n_c] holds every voxel's last [o_N, o_E, o_S, o_W];
         # row V stays zero and stands for a missing neighbour. comm_index gathers each voxel's
         # [i_N, i_E, i_S, i_W] from the flattened array in one take.
-        self._signals = np.zeros((b, v + 1, 4 * nc))
+        self._signals = aligned_zeros((b, v + 1, 4 * nc))
         index = np.empty((v, 4 * nc), dtype=np.int64)
         for i in range(v):
             for d, direction in enumerate(DIRECTIONS):

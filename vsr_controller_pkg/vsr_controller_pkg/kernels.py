@@ -109,10 +109,14 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
         for j in range(sizes[0]):
             sources[j, 0] = acc[j]
     else:
-        for j in range(sizes[0]):
-            for r in range(n_rows):
-                v = x[r, j]
-                sources[j, r] = tanh(v) if tanh_inputs else v
+        for r in range(n_rows):  # the transposition first, then tanh over contiguous rows
+            for j in range(sizes[0]):
+                sources[j, r] = x[r, j]
+        if tanh_inputs:
+            for j in range(sizes[0]):
+                src = sources[j]
+                for r in range(n_rows):
+                    src[r] = tanh(src[r])
     p0 = 0
     s0 = 0
     q0 = 0
@@ -143,11 +147,28 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
             for i in range(n):
                 base = p0 + i * stride
                 a[:] = 0.0
-                for j in range(m):
+                j = 0
+                while j + 4 <= m:  # four sources per pass: a[r] loaded and stored once per
+                    w0 = theta[base + 1 + j]  # four products, still added one by one in order
+                    w1 = theta[base + 2 + j]
+                    w2 = theta[base + 3 + j]
+                    w3 = theta[base + 4 + j]
+                    x0 = sources[s0 + j]
+                    x1 = sources[s0 + j + 1]
+                    x2 = sources[s0 + j + 2]
+                    x3 = sources[s0 + j + 3]
+                    for r in range(n_rows):
+                        t = a[r] + w0[r] * x0[r]
+                        t = t + w1[r] * x1[r]
+                        t = t + w2[r] * x2[r]
+                        a[r] = t + w3[r] * x3[r]
+                    j += 4
+                while j < m:
                     w = theta[base + 1 + j]
                     src = sources[s0 + j]
                     for r in range(n_rows):
                         a[r] += w[r] * src[r]
+                    j += 1
                 bias = theta[base]
                 if last:
                     for r in range(n_rows):

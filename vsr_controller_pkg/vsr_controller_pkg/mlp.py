@@ -24,6 +24,7 @@ from itertools import pairwise
 
 import numpy as np
 
+from vsr_sim_pkg.arrays import aligned_zeros
 from vsr_sim_pkg.errors import VsrInputError
 
 from .kernels import mlp_forward, n_weights, transpose_weights
@@ -162,14 +163,14 @@ class MLP:
             slice(int(a), int(b)) for a, b in pairwise(starts)
         )
         #: ``[Σ_l n_{l−1}, B]`` source activations of the last forward pass (robot innermost).
-        self.source_table: np.ndarray = np.zeros((int(starts[-1]), self.batch_size))
-        self._out = np.zeros((self.batch_size, self.sizes[-1]))
+        self.source_table: np.ndarray = aligned_zeros((int(starts[-1]), self.batch_size))
+        self._out = aligned_zeros((self.batch_size, self.sizes[-1]))
         # the forward pass's scratch: a sum per robot, or per neuron for one robot
-        self._acc = np.zeros(max(self.batch_size, *self.sizes))
+        self._acc = aligned_zeros(max(self.batch_size, *self.sizes))
         self._sizes = np.array(self.sizes, dtype=np.int64)
-        self._theta = np.zeros((self.n_params, self.batch_size))  # robot innermost
+        self._theta = aligned_zeros((self.n_params, self.batch_size))  # robot innermost
         # one network's weights transposed, as its forward pass reads them (none for a batch)
-        self._wt = np.zeros(n_weights(self._sizes) if self.batch_size == 1 else 0)
+        self._wt = aligned_zeros(n_weights(self._sizes) if self.batch_size == 1 else 0)
         self.set_theta(th)
 
     @property

@@ -55,6 +55,7 @@ from itertools import pairwise
 
 import numpy as np
 
+from vsr_sim_pkg.arrays import aligned_copy, aligned_zeros
 from vsr_sim_pkg.errors import VsrInputError
 
 from .kernels import connection_welford, select_lowest, select_newly_lowest, welford_update
@@ -356,9 +357,9 @@ class RunningStats:
 
     def __init__(self, shape: tuple[int, ...]) -> None:
         self.n: int = 0
-        self.mean = np.zeros(shape)
-        self.abs_mean = np.zeros(shape)
-        self.m2 = np.zeros(shape)
+        self.mean = aligned_zeros(shape)
+        self.abs_mean = aligned_zeros(shape)
+        self.m2 = aligned_zeros(shape)
 
     def update(self, x: np.ndarray) -> None:
         """Add one sample ``x`` (same shape, 2-D) with the compiled update the episode loop uses."""
@@ -480,7 +481,7 @@ class PrunableMLP:
         """Start a new life: all connections active, no statistics, not pruned."""
         b, p = self.batch_size, self.layout.n_params
         self._mask = np.ones((b, p), dtype=bool)
-        self._eff = self._theta.copy()
+        self._eff = aligned_copy(self._theta)
         self.mlp.set_theta(self._eff)
         self._src_stats = RunningStats(self.mlp.source_table.shape) if self._needs_stats else None
         self._conn_stats: RunningStats | None = None

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from vsr_sim_pkg import jit_cache  # first: where the kernels are cached
+from vsr_sim_pkg.arrays import aligned_zeros
 from vsr_sim_pkg.numerics import tanh as _tanh
 
 SLOT_AREA, SLOT_TOUCH, SLOT_VEL_X, SLOT_VEL_Y, SLOT_VISION = 0, 1, 2, 3, 4
@@ -875,17 +876,17 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
     ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`)."""
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
     return (
-        np.zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
-        np.zeros(n_springs),  # the soft joints' γ
-        np.zeros((5, n_batch)),  # the robot-innermost spring force buffers
-        np.zeros((6, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
-        np.zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
-        np.zeros((4, n_members, n_batch)),  # member positions and lever arms
-        np.zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
-        np.zeros((5, n_members * n_batch), dtype=np.int64),  # contact candidates and contacts
-        np.zeros((11, n_members * n_batch)),  # the contacts' geometry and impulses
-        np.zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
-        np.zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
+        aligned_zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
+        aligned_zeros(n_springs),  # the soft joints' γ
+        aligned_zeros((5, n_batch)),  # the robot-innermost spring force buffers
+        aligned_zeros((6, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
+        aligned_zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
+        aligned_zeros((4, n_members, n_batch)),  # member positions and lever arms
+        aligned_zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
+        aligned_zeros((5, n_members * n_batch), dtype=np.int64),  # contact candidates and contacts
+        aligned_zeros((11, n_members * n_batch)),  # the contacts' geometry and impulses
+        aligned_zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
+        aligned_zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
     )
 
 
@@ -1180,7 +1181,7 @@ def advance(
 def sense_work(n_members: int, n_batch: int) -> tuple[np.ndarray, np.ndarray]:
     """:func:`sense`'s scratch, allocated once per world: the corner positions and velocities
     ``[4, member, robot]``, and the voxel axis and velocity sums ``[4, robot]``."""
-    return np.zeros((4, n_members, n_batch)), np.zeros((4, n_batch))
+    return aligned_zeros((4, n_members, n_batch)), aligned_zeros((4, n_batch))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1191,8 +1192,8 @@ def sense(state, seg, touched, sensing, step, obs_index, obs):
     ``sensing`` is ``(member_body, member_offset, tx, ty, t_lo, t_hi, phys, voxel_sensors,
     ray_dirs, vel_hist, touch_hist, table, corner_w, vcentre, centre, w_corner, w_robot)``: every
     array this reads or writes, in one tuple (each array passed costs a reference count at every
-    call: this kernel counts them); the last two are scratch, :func:`sense_work` (allocating them in every call cost a
-    quarter of one robot's sensing).
+    call: this kernel counts them); the last two are scratch, :func:`sense_work` (allocating them
+    in every call cost a quarter of one robot's sensing).
     ``table[v, slot, b]`` gets every needed reading of every voxel, normalized to [0, 1];
     ``voxel_sensors[v, kind]`` (area, touch, velocity, vision) says which are needed: the others
     are left as they are. Also written: the outer corner of every corner square

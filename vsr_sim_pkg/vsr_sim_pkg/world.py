@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vsr_sim_pkg import physics
+from vsr_sim_pkg.arrays import aligned_zeros
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.limits import DURATION_S, SUBSTEPS
 from vsr_sim_pkg.morphology import Morphology
@@ -232,7 +233,7 @@ class BatchWorld:
         m = self.model
         #: each soft joint's accumulated impulse, the next substep's warm start (zeroed on reset)
         #: (then each weld's three, in the squares model)
-        self._impulse = np.zeros((m.spring_k.shape[0] + 3 * m.weld_a.shape[0], self.n_robots))
+        self._impulse = aligned_zeros((m.spring_k.shape[0] + 3 * m.weld_a.shape[0], self.n_robots))
         work = physics.advance_work(
             m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots,
             m.joint_list.shape[0] // 2, m.diagonal_a.shape[0],
@@ -314,7 +315,7 @@ class BatchWorld:
         B, nb, nm, nv = self.n_robots, m.n_bodies, m.n_members, m.n_voxels
         side = m.params.side_m
         # body state, [field, body, robot] (the kernel's batch-innermost layout)
-        self.state = np.zeros((physics.N_STATE, nb, B))
+        self.state = aligned_zeros((physics.N_STATE, nb, B))
         self.state[physics.S_COS] = 1.0
         vox = np.array(self.morphology.voxels, dtype=np.float64)
         for b, terrain in enumerate(self.terrains):
@@ -324,24 +325,24 @@ class BatchWorld:
             dy = self.options.placement_gap_m - np.min(vox[:, 1] * side - ground)
             self.state[physics.S_PX, :, b] = m.body_rest_pos[:, 0] + x0
             self.state[physics.S_PY, :, b] = m.body_rest_pos[:, 1] + dy
-        self.seg = np.empty((nm, B), dtype=np.int64)
+        self.seg = aligned_zeros((nm, B), dtype=np.int64)
         member_x = self.state[physics.S_PX][m.member_body] + m.member_offset[:, 0, None]
         for b in range(B):
             lo, hi = self._t_lo[b], self._t_hi[b]
             idx = np.searchsorted(self._tx[lo : hi + 1], member_x[:, b], side="right") - 1
             self.seg[:, b] = lo + np.clip(idx, 0, hi - lo - 1)
-        self.touched = np.zeros((nm, B))
+        self.touched = aligned_zeros((nm, B))
         self._impulse[:] = 0.0
-        self._vel_hist = np.zeros((nv, _window_steps(self.options.velocity_window_s), 2, B))
+        self._vel_hist = aligned_zeros((nv, _window_steps(self.options.velocity_window_s), 2, B))
         n_touch = _window_steps(self.options.touch_window_s) if self.options.touch_window_s else 1
-        self._touch_hist = np.zeros((nv, n_touch, B))
+        self._touch_hist = aligned_zeros((nv, n_touch, B))
         # sensing outputs, batch-innermost as the kernel writes them (public views below)
-        self._table = np.zeros((nv, physics.N_SLOTS, B))
-        self._corners = np.zeros((2, nm, B))
-        self._voxel_centre = np.zeros((2, nv, B))
-        self._centre = np.zeros((2, B))
-        self._actuation = np.zeros((B, nv))
-        self._obs = np.zeros((B, self.sensors.n_readings))
+        self._table = aligned_zeros((nv, physics.N_SLOTS, B))
+        self._corners = aligned_zeros((2, nm, B))
+        self._voxel_centre = aligned_zeros((2, nv, B))
+        self._centre = aligned_zeros((2, B))
+        self._actuation = aligned_zeros((B, nv))
+        self._obs = aligned_zeros((B, self.sensors.n_readings))
         self._sensing = (
             m.member_body, m.member_offset, self._tx, self._ty, self._t_lo, self._t_hi,
             self._phys, self._voxel_sensors, self._ray_dirs, self._vel_hist, self._touch_hist,

@@ -181,17 +181,28 @@ def episode_from_args(args: argparse.Namespace) -> Any:
     return episode_spec(vars(args), explicit_flags(args))
 
 
+def add_substeps_argument(parser: Any, *, scope: str = "") -> None:
+    """``--substeps N`` (destination ``substeps``, None when not given), defined once for every
+    command that runs episodes; ``scope`` says where the value applies (e.g. "for every episode
+    of the run")."""
+    parser.add_argument(
+        "--substeps",
+        type=int,
+        default=None,
+        metavar="N",
+        help=f"physics substeps per 1/60 s control step{scope} (default: the springs' own, "
+        "2 explicit, 1 soft; 32 converges the reference gaits at about 10x the cost: README, "
+        "'Convergence in the step size')",
+    )
+
+
 def add_step_arguments(parser: argparse.ArgumentParser) -> None:
     """``--substeps``, ``--springs`` and ``--bodies``: the simulator's step and model, overriding
     the fidelity profile's (destinations ``substeps`` and ``springs``, None when not given;
     ``bodies``, default vertices)."""
     from vsr_sim_pkg.fidelity import BODY_MODELS, SPRING_MODELS
 
-    parser.add_argument(
-        "--substeps", type=int, default=None, metavar="N",
-        help="physics substeps per 1/60 s control step (default: the springs', 2 explicit, "
-        "1 soft)",
-    )  # fmt: skip
+    add_substeps_argument(parser)
     parser.add_argument(
         "--springs", choices=SPRING_MODELS, default=None,
         help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
@@ -365,6 +376,7 @@ __all__ = [
     "add_episode_arguments",
     "add_force_argument",
     "add_json_argument",
+    "add_substeps_argument",
     "episode_duration",
     "explicit_flags",
     "non_negative_float",

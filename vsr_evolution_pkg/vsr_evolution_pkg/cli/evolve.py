@@ -15,6 +15,7 @@ from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
     add_force_argument,
     add_json_argument,
+    add_substeps_argument,
     explicit_flags,
     non_negative_int,
     positive_float,
@@ -85,15 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help=f"standard deviation of the mutation; default: {RUN_SETTINGS['sigma'].default}",
     )
-    group.add_argument(
-        "--substeps",
-        type=positive_int,
-        default=None,
-        metavar="N",
-        help="physics substeps per 1/60 s control step, for every episode of the run (default: "
-        "the springs' own, 2 explicit, 1 soft; 32 converges the reference gaits at about 10x "
-        "the cost: README, 'Convergence in the step size'); best.json records it",
-    )
+    add_substeps_argument(group, scope=", for every episode of the run (best.json records it)")
     group.add_argument(
         "--out",
         default=None,
