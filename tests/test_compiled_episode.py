@@ -321,3 +321,54 @@ def test_hot_path_kernels_are_compiled_without_reference_counting():
     assert njit(allocate)(3) == 0.0  # with the counting it compiles
     with pytest.raises(Exception, match="nopython"):
         njit(**jit_cache.NO_REFCOUNTS)(allocate)(3)
+
+
+def test_every_kernel_states_whether_it_counts_references():
+    """numba compiles a kernel that leaves the option unset with the setting of whichever kernel
+    first needs it: on a cold cache the episode loop (no counts) compiled the pruning's selection
+    without counts, which failed, and ``physics.sense`` without them, which was slower. So every
+    kernel that is not inlined states ``NO_REFCOUNTS`` or ``WITH_REFCOUNTS``; and a counting
+    kernel first compiled from one without counts keeps its own setting."""
+    import importlib
+    import pkgutil
+
+    from numba import njit
+    from numba.core.registry import CPUDispatcher
+
+    import vsr_controller_pkg
+    import vsr_evolution_pkg
+    import vsr_sim_pkg
+    from vsr_sim_pkg import jit_cache
+
+    unstated, kernels_seen = [], 0
+    for package in (vsr_sim_pkg, vsr_controller_pkg, vsr_evolution_pkg):
+        for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
+            if ".graph" in info.name or info.name.endswith(("_node", "cli")):
+                continue  # ROS adapters and the CLI hold no kernels
+            module = importlib.import_module(info.name)
+            for name, obj in vars(module).items():
+                if not isinstance(obj, CPUDispatcher) or obj.py_func.__module__ != info.name:
+                    continue
+                kernels_seen += 1
+                options = obj.targetoptions
+                if options.get("inline", "never") != "always" and "_nrt" not in options:
+                    unstated.append(f"{info.name}.{name}")
+    assert kernels_seen > 40
+    assert not unstated, f"kernels that leave reference counting to their first caller: {unstated}"
+
+    def allocate(n):
+        return np.zeros(n).sum()
+
+    counting = njit(**jit_cache.WITH_REFCOUNTS)(allocate)
+
+    def outer(n):
+        return counting(n)
+
+    assert njit(**jit_cache.NO_REFCOUNTS)(outer)(3) == 0.0
+    inheriting = njit(allocate)
+
+    def outer_inheriting(n):
+        return inheriting(n)
+
+    with pytest.raises(Exception, match="nopython"):  # what the explicit option prevents
+        njit(**jit_cache.NO_REFCOUNTS)(outer_inheriting)(3)

@@ -195,7 +195,7 @@ def load_step_kernels() -> None:
     welford_update(1, sources, np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def _kth_lowest(a, n, k):
     """The ``k``-th lowest (0-based) of ``a[:n]`` (no NaN), reordering ``a`` in place:
     Hoare's selection with a median-of-three pivot (numba's ``np.partition`` was 4× slower)."""
@@ -223,7 +223,7 @@ def _kth_lowest(a, n, k):
     return a[k]
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def _mark_lowest(seg, k, work, row, lo):
     """``row[lo + j] = True`` for the ``k`` lowest of ``seg`` (0 < k < len), equal values in
     index order, NaN last: the first ``k`` of a stable sort, in linear time (the k-th lowest
@@ -249,7 +249,7 @@ def _mark_lowest(seg, k, work, row, lo):
             left -= 1
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def select_lowest(scores, bounds, budget, chosen):
     """Algorithm 1's choice: in every partition ``[bounds[s], bounds[s + 1])`` of every row
     ``b`` of ``scores`` ``[B, p]``, mark in ``chosen`` the ``budget[b, s]`` lowest scores, equal
@@ -265,7 +265,7 @@ def select_lowest(scores, bounds, budget, chosen):
                 _mark_lowest(scores[b, lo:hi], k, work, chosen[b], lo)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def select_newly_lowest(scores, bounds, budget, active, new):
     """Re-pruning: mark in ``new`` the ``active`` connections that :func:`select_lowest` would
     choose now (``new`` all False where none would).

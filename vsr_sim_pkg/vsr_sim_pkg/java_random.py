@@ -24,7 +24,7 @@ from numbers import Integral
 import numpy as np
 from numba import njit
 
-from vsr_sim_pkg import jit_cache  # noqa: F401  (first: where the kernels are cached)
+from vsr_sim_pkg import jit_cache  # first: where the kernels are cached
 from vsr_sim_pkg.errors import VsrInputError
 
 _MULTIPLIER = 0x5DEECE66D
@@ -39,13 +39,13 @@ _LONG_MAX = 2**63 - 1
 JavaRandomState = tuple[int, float | None]
 
 
-@njit(cache=True)
+@njit(cache=True, **jit_cache.WITH_REFCOUNTS)
 def _lcg(seed):
     """The generator's next 48-bit seed (``seed`` in [0, 2^48))."""
     return (seed * _MULTIPLIER + _ADDEND) & _MASK
 
 
-@njit(cache=True)
+@njit(cache=True, **jit_cache.WITH_REFCOUNTS)
 def _next_double(seed):
     """``nextDouble()`` from ``seed``: (the seed after its two draws, the value)."""
     seed = _lcg(seed)
@@ -54,7 +54,7 @@ def _next_double(seed):
     return seed, ((hi << 27) + (seed >> 21)) * _DOUBLE_UNIT  # next(27)
 
 
-@njit(cache=True)
+@njit(cache=True, **jit_cache.WITH_REFCOUNTS)
 def _polar_pairs(seed, out):
     """Fill ``out`` (even length) with pairs of ``nextGaussian()`` values as Java draws them,
     each pair from one accepted polar-method point (the first value returned, the second the

@@ -1184,7 +1184,7 @@ def sense_work(n_members: int, n_batch: int) -> tuple[np.ndarray, np.ndarray]:
     return aligned_zeros((4, n_members, n_batch)), aligned_zeros((4, n_batch))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.WITH_REFCOUNTS)
 def sense(state, seg, touched, sensing, step, obs_index, obs):
     """Read the sensors after control step ``step`` into the table, and the readings into
     ``obs[B, n]``: what the world and every compiled loop call after :func:`advance`.
@@ -1326,7 +1326,7 @@ def sense(state, seg, touched, sensing, step, obs_index, obs):
             obs[b, i] = rows[row, b]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", **jit_cache.WITH_REFCOUNTS)
 def member_gaps(state, seg, member_body, member_offset, tx, ty, t_lo, t_hi, radius):
     """Signed distance of each corner-mass disc to the terrain ``[member, robot]`` (< 0: sunk).
 

@@ -27,6 +27,7 @@ from numba import njit
 
 from vsr_controller_pkg.controllers import build_controller, controller_params
 from vsr_controller_pkg.open_loop import parse_open_loop
+from vsr_sim_pkg import jit_cache
 from vsr_sim_pkg.episode import run_episode, run_sliced
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.limits import (
@@ -48,7 +49,7 @@ T = TypeVar("T")
 SPIN_ITERATIONS = 50_000_000
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def _spin(n: int) -> float:
     """Work of a known size with no memory traffic: ``n`` dependent additions (not reassociated
     without fast-math, so LLVM cannot shorten the loop)."""
