@@ -43,8 +43,8 @@ NO_REFCOUNTS = {"_nrt": False}
 #: needed: on a cold cache, the episode loop (no runtime) compiled the pruning's selection without
 #: it, which fails where the selection allocates, and ``physics.sense`` without it, which is slower
 #: (0.83-0.95x as fast, called from a loop without counts, in one process); either depended on
-#: which kernel happened to compile first.
-#: ``tests/test_compiled_episode.py`` checks that every kernel of the project states one or the other.
+#: which kernel happened to compile first. ``tests/test_compiled_episode.py`` checks that every
+#: kernel of the project states one or the other.
 WITH_REFCOUNTS = {"_nrt": True}
 #: The packages whose kernels this locator caches (any other code keeps numba's locators).
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
