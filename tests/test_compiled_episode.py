@@ -343,8 +343,8 @@ def test_every_kernel_states_whether_it_counts_references():
     unstated, kernels_seen = [], 0
     for package in (vsr_sim_pkg, vsr_controller_pkg, vsr_evolution_pkg):
         for info in pkgutil.walk_packages(package.__path__, package.__name__ + "."):
-            if ".graph" in info.name or info.name.endswith(("_node", "cli")):
-                continue  # ROS adapters and the CLI hold no kernels
+            if ".graph" in info.name or info.name.endswith("_node"):
+                continue  # the ROS adapters (they import rclpy) hold no kernels
             module = importlib.import_module(info.name)
             for name, obj in vars(module).items():
                 if not isinstance(obj, CPUDispatcher) or obj.py_func.__module__ != info.name:

@@ -34,7 +34,7 @@ from vsr_sim_pkg import (
     physics,
 )
 from vsr_sim_pkg.numerics import tanh
-from vsr_sim_pkg.stepping import SENSE_CENTRE, record_centre
+from vsr_sim_pkg.stepping import SENSE_CENTRE, apply_actuation, record_centre
 
 #: Slack on ``t ≥ t_p`` (as :mod:`vsr_controller_pkg.controllers`: t accumulates 1/60 s).
 T_SLACK_S = 1e-9
@@ -458,9 +458,7 @@ def episode_run(
                         stats)  # fmt: skip
     centre = sensing[SENSE_CENTRE]
     while step < n_steps:
-        for b in range(applied.shape[0]):  # element by element: no NRT here
-            for v in range(applied.shape[1]):
-                applied[b, v] = actuation[b, v]
+        apply_actuation(applied, actuation)
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step, t, stats

@@ -28,6 +28,15 @@ SENSE_CENTRE = 14
 
 
 @njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def apply_actuation(applied, actuation):
+    """``applied[:, :] = actuation``, what acts during the next step, element by element: a
+    slice assignment needs numba's runtime, which the loops calling this are compiled without."""
+    for b in range(applied.shape[0]):
+        for v in range(applied.shape[1]):
+            applied[b, v] = actuation[b, v]
+
+
+@njit(cache=True, error_model="numpy", nogil=True, inline="always")
 def record_centre(centre, centres, k):
     """The robots' centres after control step ``k`` into ``centres[k]``.
 
@@ -52,9 +61,7 @@ def scheduled_run(state, seg, touched, model, sensing, obs_index, obs, step, n_s
     """
     centre = sensing[SENSE_CENTRE]
     while step < n_steps:
-        for b in range(applied.shape[0]):  # element by element: no NRT here
-            for v in range(applied.shape[1]):
-                applied[b, v] = schedule[step, b, v]
+        apply_actuation(applied, schedule[step])
         bad = physics.advance(state, seg, touched, applied, *model)
         if bad >= 0:
             return bad, step

@@ -181,7 +181,9 @@ def episode_from_args(args: argparse.Namespace) -> Any:
     return episode_spec(vars(args), explicit_flags(args))
 
 
-def add_substeps_argument(parser: Any, *, scope: str = "") -> None:
+def add_substeps_argument(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, *, scope: str = ""
+) -> None:
     """``--substeps N`` (destination ``substeps``, None when not given), defined once for every
     command that runs episodes; ``scope`` says where the value applies (e.g. "for every episode
     of the run")."""
