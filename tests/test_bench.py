@@ -1,4 +1,4 @@
-"""``vsr bench``'s comparisons: ``--springs both``, and ``sim|evolve --baseline DIR`` (both
+"""``vsr bench``'s comparisons: ``--springs all``, and ``sim|evolve --baseline DIR`` (both
 checkouts alternately, ratios of the medians).
 
 The baseline here is a stand-in for an older checkout (its ``.venv/bin/vsr`` answers ``bench
@@ -89,10 +89,12 @@ def test_a_checkout_without_set_up_or_a_failing_one_is_named(tmp_path: Path) -> 
         compare_with_baseline(broken, 1, "evolve", ["--generations", "1"], [])
 
 
-def test_springs_both_measures_each_model(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "both"]) == 0
+def test_springs_all_measures_each_model(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "all"]) == 0
     text = capsys.readouterr().out
-    assert text.index("explicit springs:") < text.index("soft springs:")
+    assert (
+        text.index("explicit springs:") < text.index("soft springs:") < text.index("dyn4j springs:")
+    )
     assert "2 robots x 3601 steps" in text and "soft springs, " in text
     assert "the host gave" not in text  # one thread: nothing to say about the cores
 
@@ -107,14 +109,14 @@ def test_host_cores_is_at_most_the_threads_and_printed_with_threads(
     assert "the host gave " in capsys.readouterr().out
 
 
-def test_springs_both_against_a_baseline_gives_one_comparison_per_model(
+def test_springs_all_against_a_baseline_gives_one_comparison_per_model(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     old = _old_checkout(tmp_path / "old")
-    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "both",
+    assert main(["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "all",
                  "--baseline", str(old), "--json"]) == 0  # fmt: skip
     result = json.loads(capsys.readouterr().out)
-    assert list(result) == ["explicit", "soft"]
+    assert list(result) == ["explicit", "soft", "dyn4j"]
     assert "--springs" not in result["explicit"]["flags"]["baseline"]
     assert result["soft"]["flags"]["baseline"][-2:] == ["--springs", "soft"]
     assert result["soft"]["robot_steps_per_s"]["baseline"] == 1000.0

@@ -36,12 +36,17 @@ def _biped_world(vision: str = "paper", springs: str = "explicit",
 
 @pytest.fixture(
     scope="module",
-    params=[("explicit", "vertices"), ("soft", "vertices"), ("soft", "squares")],
-    ids=["explicit", "soft", "soft-squares"],
+    params=[
+        ("explicit", "vertices"),
+        ("soft", "vertices"),
+        ("soft", "squares"),
+        ("dyn4j", "vertices"),
+    ],
+    ids=["explicit", "soft", "soft-squares", "dyn4j"],
 )
 def episodes(request) -> dict:
     """One 10 s episode per constant actuation, under each spring model, and in the squares
-    model (which runs on soft springs)."""
+    model (on soft springs)."""
     springs, bodies = request.param
     out = {}
     for f in REFERENCE:

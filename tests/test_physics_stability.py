@@ -40,7 +40,7 @@ def _actuation_program(n_robots: int, n_voxels: int, rng: np.random.Generator):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("springs", ["explicit", "soft"])
+@pytest.mark.parametrize("springs", ["explicit", "soft", "dyn4j"])
 @pytest.mark.parametrize("shape", ["biped-4x3"])
 def test_random_actuation_is_stable_on_all_terrains(shape: str, springs: str) -> None:
     morphology = parse_morphology(shape)
@@ -83,7 +83,7 @@ def test_random_actuation_is_stable_on_all_terrains(shape: str, springs: str) ->
     assert sink.max() < 0.45, f"a corner mass sank {sink.max():.3f} m into the terrain"
 
 
-@pytest.mark.parametrize("springs", ["explicit", "soft"])
+@pytest.mark.parametrize("springs", ["explicit", "soft", "dyn4j"])
 @pytest.mark.parametrize("shape", ["biped-4x3", "worm-5x2"])
 def test_a_resting_robot_comes_to_rest(shape: str, springs: str) -> None:
     """No phantom velocity: a passive robot on flat ground settles to zero velocity.

@@ -54,7 +54,9 @@ def test_the_biped_has_a_body_per_square_its_welds_and_its_diagonals() -> None:
 def test_bad_bodies_are_refused_with_what_is_allowed() -> None:
     with pytest.raises(VsrInputError, match=r"bodies 'cubes': allowed are vertices, squares"):
         SimOptions(springs="soft", bodies="cubes")
-    with pytest.raises(VsrInputError, match=r"'squares' needs springs 'soft', not 'explicit'"):
+    with pytest.raises(
+        VsrInputError, match=r"'squares' needs springs 'soft' or 'dyn4j', not 'explicit'"
+    ):
         SimOptions(bodies="squares")
     assert BODY_MODELS == BODIES == ("vertices", "squares")  # the CLI names them without numba
     assert SimOptions().bodies == "vertices"

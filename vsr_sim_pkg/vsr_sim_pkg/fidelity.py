@@ -39,7 +39,7 @@ __all__ = ["BODY_MODELS", "DEFAULT", "FIDELITIES", "PROFILES", "SPRING_MODELS", 
 
 #: How the voxels' springs can be solved (:data:`vsr_sim_pkg.world.SPRINGS`; named here, where
 #: the CLI reads them without loading the simulator).
-SPRING_MODELS = ("explicit", "soft")
+SPRING_MODELS = ("explicit", "soft", "dyn4j")
 #: How the corner squares are bodies (:data:`vsr_sim_pkg.world.BODIES`, named here for the CLI
 #: too): the welded squares of a grid vertex as one rigid body, or every square its own body as
 #: in 2D-VSR-Sim, solved in dyn4j's island order (soft springs only). Not a profile's switch.

@@ -53,8 +53,10 @@ P_SIDE, P_MASS_HALF = 15, 16
 # the spring model (SPRINGS_*) and the Gauss-Seidel passes per substep
 P_SPRINGS, P_ITERATIONS = 17, 18
 N_PHYS = 19
-#: Explicit spring-damper forces, or dyn4j's soft distance joints solved among the impulses.
-SPRINGS_EXPLICIT, SPRINGS_SOFT = 0.0, 1.0
+#: Explicit spring-damper forces, or dyn4j's soft distance joints solved among the impulses:
+#: with each spring's own stiffness (soft), or with the stiffness dyn4j 3.3 gives a joint
+#: between two corner squares at every step (dyn4j; :func:`_joint_geometry`).
+SPRINGS_EXPLICIT, SPRINGS_SOFT, SPRINGS_DYN4J = 0.0, 1.0, 2.0
 # Body state fields: state[S_*, body, robot] (one array keeps the kernels' signatures short).
 S_PX, S_PY, S_VX, S_VY, S_OMEGA, S_COS, S_SIN = 0, 1, 2, 3, 4, 5, 6
 N_STATE = 7
@@ -72,6 +74,10 @@ ROPE_SLACK_M = 0.15
 # springs, dyn4j's default of 10 velocity iterations (Settings.velocityConstraintSolverIterations).
 N_ITERATIONS = 2
 N_ITERATIONS_SOFT = 10
+#: Contacts one corner square can have in a substep: a disc has one; a box (the dyn4j springs'
+#: model) its four corners against the terrain and up to two of the terrain's corners against
+#: its faces.
+BOX_CONTACTS = 6
 #: Batches of this many robots or more run the per-spring, per-joint and per-window-slot loops
 #: robot-innermost (the loop over robots vectorizes, four float64 lanes); smaller ones robot by
 #: robot.
@@ -152,6 +158,92 @@ def _terrain_contact(tx, ty, lo, hi, s, px, py, radius, margin):
     if above:
         return d - radius, (px - qx) / d, (py - qy) / d
     return -d - radius, (qx - px) / d, (qy - py) / d
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _add_contact(w_cont_i, w_cont, n_c, m, b, i, qx, qy, phi, nx, ny, inv_mass, inv_inertia,
+                 v0x, v0y, om0, h, beta, max_push, e_thr, e_rest):  # fmt: skip
+    """Append robot ``b``'s contact of member ``m`` (body ``i``) at lever (qx, qy) from the
+    body's centre, gap ``phi`` (< 0: penetration) along the normal (nx, ny) pointing from the
+    terrain into the body: its velocity target (close a gap within the substep; push out a
+    penetration with Baumgarte's factor, at most ``max_push``; bounce an impact), its lever
+    arms and effective masses, its impulses zeroed. Returns the new count."""
+    vn0 = (v0x[i, b] - om0[i, b] * qy) * nx + (v0y[i, b] + om0[i, b] * qx) * ny
+    if phi > 0.0:
+        target = -phi / h
+    else:
+        target = min(beta * (-phi) / h, max_push)
+        if vn0 < -e_thr:  # an impact: bounce back a fraction of its approach speed
+            target = max(target, -e_rest * vn0)
+    rn = qx * ny - qy * nx
+    rt = qx * nx + qy * ny  # lever arm across the tangent t = (-ny, nx)
+    w_cont_i[CI_MEMBER, n_c] = m
+    w_cont_i[CI_ROBOT, n_c] = b
+    w_cont_i[CI_BODY, n_c] = i
+    w_cont[CF_NX, n_c] = nx
+    w_cont[CF_NY, n_c] = ny
+    w_cont[CF_QX, n_c] = qx
+    w_cont[CF_QY, n_c] = qy
+    w_cont[CF_RN, n_c] = rn
+    w_cont[CF_RT, n_c] = rt
+    w_cont[CF_KN, n_c] = 1.0 / (inv_mass[i] + rn * rn * inv_inertia[i])
+    w_cont[CF_KT, n_c] = 1.0 / (inv_mass[i] + rt * rt * inv_inertia[i])
+    w_cont[CF_TARGET, n_c] = target
+    w_cont[CF_JN, n_c] = 0.0
+    w_cont[CF_JT, n_c] = 0.0
+    return n_c + 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _box_contacts(tx, ty, lo, hi, sm, m, b, i, mx, my, lx0, ly0, c, sn, half, margin, w_cont_i,
+                  w_cont, n_c, inv_mass, inv_inertia, v0x, v0y, om0, h, beta, max_push, e_thr,
+                  e_rest):  # fmt: skip
+    """Member ``m``'s square (centre (mx, my), lever (lx0, ly0) from its body's centre, turned
+    by (c, sn), half-side ``half``) against the terrain, as dyn4j's polygons meet: each of its
+    four corners against the polyline (a point: gap and normal as a disc of radius 0), then
+    each convex corner of the terrain (a step's edge, a bump's top) that lies within
+    ``margin`` of one of its faces, along that face's normal; at most two of those."""
+    for corner in range(4):
+        sx = half if corner == 1 or corner == 2 else -half
+        sy = half if corner >= 2 else -half
+        ox = c * sx - sn * sy
+        oy = sn * sx + c * sy
+        s = _locate(tx, lo, hi, sm, mx + ox)
+        phi, nx, ny = _terrain_contact(tx, ty, lo, hi, s, mx + ox, my + oy, 0.0, margin)
+        if phi < margin:
+            n_c = _add_contact(w_cont_i, w_cont, n_c, m, b, i, lx0 + ox, ly0 + oy, phi, nx, ny,
+                               inv_mass, inv_inertia, v0x, v0y, om0, h, beta, max_push, e_thr,
+                               e_rest)  # fmt: skip
+    j0, j1, _top = _window(tx, ty, lo, hi, sm, mx, half * math.sqrt(2.0) + margin)
+    found = 0
+    for v in range(max(j0, lo + 1), min(j1 + 1, hi - 1) + 1):
+        e1x = tx[v] - tx[v - 1]
+        e1y = ty[v] - ty[v - 1]
+        e2x = tx[v + 1] - tx[v]
+        e2y = ty[v + 1] - ty[v]
+        if e1x * e2y - e1y * e2x >= 0.0 or found == BOX_CONTACTS - 4:
+            continue  # a concave or straight vertex: the corners meet its segments
+        dx = tx[v] - mx
+        dy = ty[v] - my
+        ux = c * dx + sn * dy  # in the square's frame
+        uy = c * dy - sn * dx
+        gap_x = abs(ux) - half  # > 0: outside the faces normal to x
+        gap_y = abs(uy) - half
+        if min(gap_x, gap_y) >= 0.0 or max(gap_x, gap_y) >= margin:
+            continue  # beside a corner (the corners' contacts) or too far from every face
+        if gap_x >= gap_y:  # the face the vertex is nearest to, or least deep behind
+            fx = c if ux > 0.0 else -c
+            fy = sn if ux > 0.0 else -sn
+            phi = gap_x
+        else:
+            fx = -sn if uy > 0.0 else sn
+            fy = c if uy > 0.0 else -c
+            phi = gap_y
+        n_c = _add_contact(w_cont_i, w_cont, n_c, m, b, i, lx0 + dx, ly0 + dy, phi, -fx, -fy,
+                           inv_mass, inv_inertia, v0x, v0y, om0, h, beta, max_push, e_thr,
+                           e_rest)  # fmt: skip
+        found += 1
+    return n_c
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -344,9 +436,19 @@ def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k, gamma,
-                    ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass):  # fmt: skip
-    """Robot ``b``'s joint ``sp`` for the substep: direction, r×n, bias and soft mass."""
+def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, off_a, off_b, rest, h, k, c, lever,
+                    ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias,
+                    j_mass):  # fmt: skip
+    """Robot ``b``'s joint ``sp`` for the substep: direction, r×n, γ, bias and soft mass.
+
+    ``lever`` > 0 (the dyn4j springs): k and c are scaled as dyn4j 3.3's ``DistanceJoint``
+    scales them, by the joint's effective mass 1/(J M⁻¹ Jᵀ) between its two corner squares at
+    this step over the nominal m/2 of translation: 1/(1 + lever·((r_a×n)² + (r_b×n)²)), with
+    r the anchor's offset from its square's centre (``off[:, 2:4]``, in the body's frame) and
+    lever = m/(2I) = 3/s² for a square of side s. A joint between square centres keeps k; one
+    at the squares' corners is softer, and more so as the squares turn.
+    """
+    oax, oay, obx, oby = _anchors(sp, off_a, off_b)
     rax = rc[ia, b] * oax - rs[ia, b] * oay
     ray = rs[ia, b] * oax + rc[ia, b] * oay
     rbx = rc[ib, b] * obx - rs[ib, b] * oby
@@ -358,10 +460,22 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, 
     ny = dy / length
     can = rax * ny - ray * nx
     cbn = rbx * ny - rby * nx
+    if lever > 0.0:
+        sax = rc[ia, b] * off_a[sp, 2] - rs[ia, b] * off_a[sp, 3]
+        say = rs[ia, b] * off_a[sp, 2] + rc[ia, b] * off_a[sp, 3]
+        sbx = rc[ib, b] * off_b[sp, 2] - rs[ib, b] * off_b[sp, 3]
+        sby = rs[ib, b] * off_b[sp, 2] + rc[ib, b] * off_b[sp, 3]
+        ca = sax * ny - say * nx
+        cb = sbx * ny - sby * nx
+        scale = 1.0 / (1.0 + lever * (ca * ca + cb * cb))
+        k = k * scale
+        c = c * scale
+    gamma = 1.0 / (h * (c + h * k))
     j_nx[sp, b] = nx
     j_ny[sp, b] = ny
     j_can[sp, b] = can
     j_cbn[sp, b] = cbn
+    j_gamma[sp, b] = gamma
     j_bias[sp, b] = (length - rest[sp, b]) * h * k * gamma
     j_mass[sp, b] = 1.0 / (ima + iia * can * can + imb + iib * cbn * cbn + gamma)
 
@@ -369,7 +483,7 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, 
 @njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_begin(
     px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a, spring_body_b,
-    spring_off_b, spring_k, spring_c, rest, h, impulse,
+    spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
     j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
 ):  # fmt: skip
     """Each soft joint's geometry for the substep, and its warm start.
@@ -379,26 +493,24 @@ def _soft_joints_begin(
     γ = 1/(h(c + hk)), the bias (length − rest)·h·k·γ and the soft effective mass
     1/(J M⁻¹ Jᵀ + γ); then the accumulated impulse of the last substep is applied again. k and c
     are the springs' own (as the explicit forces use), so the statics are the same in both
-    models. Robot-innermost for a batch, robot by robot below :data:`ROBOT_INNER_MIN` (as
-    :func:`_explicit_springs`; each robot sees its joints in the same order either way).
+    models; or, with ``lever`` > 0, dyn4j's, from the joint's effective mass at this step
+    (:func:`_joint_geometry`). Robot-innermost for a batch, robot by robot below
+    :data:`ROBOT_INNER_MIN` (as :func:`_explicit_springs`; each robot sees its joints in the
+    same order either way).
     """
     n_batch = px.shape[1]
-    for sp in range(spring_k.shape[0]):
-        j_gamma[sp] = 1.0 / (h * (spring_c[sp] + h * spring_k[sp]))
     if n_batch < ROBOT_INNER_MIN:
         for b in range(n_batch):
             for sp in range(spring_k.shape[0]):
-                ia, ib, oax, oay, obx, oby, k, _c = _spring_row(
-                    sp, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k,
-                    spring_c,
-                )  # fmt: skip
+                ia = spring_body_a[sp]
+                ib = spring_body_b[sp]
                 ima = inv_mass[ia]
                 iia = inv_inertia[ia]
                 imb = inv_mass[ib]
                 iib = inv_inertia[ib]
-                _joint_geometry(px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k,
-                                j_gamma[sp], ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn,
-                                j_bias, j_mass)  # fmt: skip
+                _joint_geometry(px, py, rc, rs, ia, ib, b, sp, spring_off_a, spring_off_b, rest,
+                                h, spring_k[sp], spring_c[sp], lever, ima, iia, imb, iib, j_nx,
+                                j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass)  # fmt: skip
                 j = impulse[sp, b]
                 _push_body(vx, vy, om, ia, b, -j, ima, iia, j_nx[sp, b], j_ny[sp, b],
                            j_can[sp, b])  # fmt: skip
@@ -406,18 +518,18 @@ def _soft_joints_begin(
                            j_cbn[sp, b])  # fmt: skip
         return
     for sp in range(spring_k.shape[0]):
-        ia, ib, oax, oay, obx, oby, k, _c = _spring_row(
-            sp, spring_body_a, spring_off_a, spring_body_b, spring_off_b, spring_k, spring_c
-        )
-        gamma = j_gamma[sp]
+        ia = spring_body_a[sp]
+        ib = spring_body_b[sp]
+        k = spring_k[sp]
+        c = spring_c[sp]
         ima = inv_mass[ia]
         iia = inv_inertia[ia]
         imb = inv_mass[ib]
         iib = inv_inertia[ib]
         for b in range(n_batch):
             _joint_geometry(
-                px, py, rc, rs, ia, ib, b, sp, oax, oay, obx, oby, rest, h, k, gamma,
-                ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass,
+                px, py, rc, rs, ia, ib, b, sp, spring_off_a, spring_off_b, rest, h, k, c, lever,
+                ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
             )  # fmt: skip
             lam[b] = impulse[sp, b]
         _apply_joint_impulse(vx, vy, om, ia, -1.0, ima, iia, j_nx, j_ny, j_can, sp, lam)
@@ -439,7 +551,7 @@ def _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring
     """Robot ``b``'s soft joint ``sp`` in one Gauss-Seidel pass (see :func:`_soft_joints_pass`)."""
     ia = spring_body_a[sp]
     ib = spring_body_b[sp]
-    j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp], impulse, j_nx, j_ny, j_can, j_cbn,
+    j = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp, b], impulse, j_nx, j_ny, j_can, j_cbn,
                       j_bias, j_mass)  # fmt: skip
     impulse[sp, b] += j
     _push_body(vx, vy, om, ia, b, -j, inv_mass[ia], inv_inertia[ia], j_nx[sp, b], j_ny[sp, b],
@@ -470,10 +582,9 @@ def _soft_joints_pass(
     for sp in range(n_joints):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
-        gamma = j_gamma[sp]
         for b in range(n_batch):
-            lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, gamma, impulse, j_nx, j_ny, j_can,
-                                   j_cbn, j_bias, j_mass)  # fmt: skip
+            lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp, b], impulse, j_nx,
+                                   j_ny, j_can, j_cbn, j_bias, j_mass)  # fmt: skip
             impulse[sp, b] += lam[b]
         _apply_joint_impulse(
             vx, vy, om, ia, -1.0, inv_mass[ia], inv_inertia[ia], j_nx, j_ny, j_can, sp, lam
@@ -877,14 +988,15 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
     return (
         aligned_zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
-        aligned_zeros(n_springs),  # the soft joints' γ
+        aligned_zeros((n_springs, n_batch)),  # the soft joints' γ
         aligned_zeros((5, n_batch)),  # the robot-innermost spring force buffers
         aligned_zeros((6, n_ropes * n_batch), dtype=np.int64),  # the ropes that may be taut
         aligned_zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
         aligned_zeros((4, n_members, n_batch)),  # member positions and lever arms
         aligned_zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
-        aligned_zeros((5, n_members * n_batch), dtype=np.int64),  # contact candidates and contacts
-        aligned_zeros((11, n_members * n_batch)),  # the contacts' geometry and impulses
+        # contact candidates and contacts, the contacts' geometry and impulses
+        aligned_zeros((5, BOX_CONTACTS * n_members * n_batch), dtype=np.int64),
+        aligned_zeros((11, BOX_CONTACTS * n_members * n_batch)),
         aligned_zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
         aligned_zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
     )
@@ -938,14 +1050,19 @@ def advance(
     beta = phys[P_BAUMGARTE]
     max_push = phys[P_MAX_PUSH]
     rope_min = phys[P_ROPE_MIN]
-    soft = phys[P_SPRINGS] == SPRINGS_SOFT
+    soft = phys[P_SPRINGS] != SPRINGS_EXPLICIT
+    boxes = phys[P_SPRINGS] == SPRINGS_DYN4J  # its corner squares meet the terrain as boxes
+    # the dyn4j springs' stiffness from each joint's effective mass: m/(2I) = 3/s² of a square
+    lever = (
+        0.75 / (phys[P_MASS_HALF] * phys[P_MASS_HALF]) if phys[P_SPRINGS] == SPRINGS_DYN4J else 0.0
+    )
     n_iter = int(phys[P_ITERATIONS])
 
     w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont, w_isl_i, w_isl = work
     in_island_order = island[5].shape[0] > 0  # the squares model: welds are joints
     if in_island_order and not soft:
         raise ValueError("physics.advance: the squares model needs the soft springs")
-    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < n_mem * n_batch:
+    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < BOX_CONTACTS * n_mem * n_batch:
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
         w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
@@ -1074,34 +1191,18 @@ def advance(
             my = py[i, b] + ry[m, b]
             sm = _locate(tx, lo, hi, seg[m, b], mx)
             seg[m, b] = sm
-            phi, nx, ny = _terrain_contact(tx, ty, lo, hi, sm, mx, my, radius, margin)
-            if phi < margin:
-                qx = rx[m, b] - radius * nx
-                qy = ry[m, b] - radius * ny
-                vn0 = (v0x[i, b] - om0[i, b] * qy) * nx + (v0y[i, b] + om0[i, b] * qx) * ny
-                if phi > 0.0:
-                    target = -phi / h
-                else:
-                    target = min(beta * (-phi) / h, max_push)
-                    if vn0 < -e_thr:  # an impact: bounce back a fraction of its approach speed
-                        target = max(target, -e_rest * vn0)
-                rn = qx * ny - qy * nx
-                rt = qx * nx + qy * ny  # lever arm across the tangent t = (-ny, nx)
-                w_cont_i[CI_MEMBER, n_c] = m
-                w_cont_i[CI_ROBOT, n_c] = b
-                w_cont_i[CI_BODY, n_c] = i
-                w_cont[CF_NX, n_c] = nx
-                w_cont[CF_NY, n_c] = ny
-                w_cont[CF_QX, n_c] = qx
-                w_cont[CF_QY, n_c] = qy
-                w_cont[CF_RN, n_c] = rn
-                w_cont[CF_RT, n_c] = rt
-                w_cont[CF_KN, n_c] = 1.0 / (inv_mass[i] + rn * rn * inv_inertia[i])
-                w_cont[CF_KT, n_c] = 1.0 / (inv_mass[i] + rt * rt * inv_inertia[i])
-                w_cont[CF_TARGET, n_c] = target
-                w_cont[CF_JN, n_c] = 0.0
-                w_cont[CF_JT, n_c] = 0.0
-                n_c += 1
+            if not boxes:
+                phi, nx, ny = _terrain_contact(tx, ty, lo, hi, sm, mx, my, radius, margin)
+                if phi < margin:
+                    n_c = _add_contact(w_cont_i, w_cont, n_c, m, b, i, rx[m, b] - radius * nx,
+                                       ry[m, b] - radius * ny, phi, nx, ny, inv_mass,
+                                       inv_inertia, v0x, v0y, om0, h, beta, max_push, e_thr,
+                                       e_rest)  # fmt: skip
+                continue
+            n_c = _box_contacts(tx, ty, lo, hi, sm, m, b, i, mx, my, rx[m, b], ry[m, b],
+                                rc[i, b], rs[i, b], radius, margin, w_cont_i, w_cont, n_c,
+                                inv_mass, inv_inertia, v0x, v0y, om0, h, beta, max_push, e_thr,
+                                e_rest)  # fmt: skip
         # ropes that are taut now (adjacent corner masses of a voxel closer than rope_min)
         n_r = 0
         for q in range(n_rc):
@@ -1133,7 +1234,7 @@ def advance(
         if soft:
             _soft_joints_begin(
                 px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a,
-                spring_body_b, spring_off_b, spring_k, spring_c, rest, h, impulse,
+                spring_body_b, spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
                 j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
             )  # fmt: skip
         if in_island_order:

@@ -155,7 +155,8 @@ PARAMETERS = (
     NodeParam(
         "springs",
         "",
-        "the voxels' springs: explicit or soft (dyn4j's soft joints, as 2D-VSR-Sim); empty: "
+        "the voxels' springs: explicit, soft (dyn4j's soft joints, as 2D-VSR-Sim) or dyn4j "
+        "(its 18 joints a voxel, with dyn4j's stiffness); empty: "
         "the fidelity profile's (described: explicit, 2d-vsr-sim: soft)",
         choices=("", *SPRING_MODELS),
         read_only=True,
@@ -164,7 +165,7 @@ PARAMETERS = (
         "bodies",
         "vertices",
         "the corner squares as bodies: vertices (the welded squares of a vertex as one body) or "
-        "squares (every square its own body, dyn4j's island order; soft springs only)",
+        "squares (every square its own body, dyn4j's island order; soft or dyn4j springs)",
         choices=BODY_MODELS,
         read_only=True,
     ),

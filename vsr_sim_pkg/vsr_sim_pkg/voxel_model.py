@@ -109,9 +109,11 @@ class RobotModel:
     body_inv_inertia: np.ndarray  # [n_bodies]
     body_rest_pos: np.ndarray  # [n_bodies, 2], relative to the robot's lower-left corner
     spring_body_a: np.ndarray  # [n_springs] body of the first anchor
-    spring_off_a: np.ndarray  # [n_springs, 2] anchor in that body's frame
+    # [n_springs, 4]: the anchor in that body's frame, then its offset from its corner
+    # square's centre (in the same frame; the dyn4j springs' effective mass needs it)
+    spring_off_a: np.ndarray
     spring_body_b: np.ndarray  # [n_springs]
-    spring_off_b: np.ndarray  # [n_springs, 2]
+    spring_off_b: np.ndarray  # [n_springs, 4]
     spring_voxel: np.ndarray  # [n_springs] whose actuation sets the rest length
     spring_len: np.ndarray  # [n_springs, 3] (min, rest, max) lengths
     spring_k: np.ndarray  # [n_springs] N/m
@@ -223,9 +225,17 @@ def _joint_edges(n_bodies: int, joints: list[tuple[int, int]]) -> tuple[np.ndarr
 
 
 def build_robot_model(
-    morphology: Morphology, params: VoxelParams | None = None, *, squares: bool = False
+    morphology: Morphology,
+    params: VoxelParams | None = None,
+    *,
+    squares: bool = False,
+    side_cross: bool = False,
 ) -> RobotModel:
     """Bodies, members, springs and ropes of ``morphology`` at rest (robot's corner at 0, 0).
+
+    ``side_cross``: also 2D-VSR-Sim's eight side-cross joints per voxel (each side's two
+    crossing diagonals between its corner squares' facing corners, after the side springs),
+    so that a voxel has all 18 of its joints, as the dyn4j springs solve them.
 
     ``squares``: every corner square its own body, as in 2D-VSR-Sim, the welds joints between
     them (anchored at the right or upper square's centre, as 2D-VSR-Sim's), with the diagonal
@@ -274,6 +284,17 @@ def build_robot_model(
                 off_b = member_offset[mb] + half * (-u + sign * perp)
                 springs.append((ma, off_a, mb, off_b, v, gap, params.side_spring_share))
     n_paired = len(springs)
+    cross = np.sqrt(params.mass_side_m**2 + gap**2)  # a corner to the facing square's far one
+    for v in range(n_vox if side_cross else 0):
+        for a, b in sides:
+            ma, mb = 4 * v + a, 4 * v + b
+            u = (member_pos[mb] - member_pos[ma]) / params.side_range_m[1]
+            perp = np.array([-u[1], u[0]])
+            for sign in (1.0, -1.0):
+                off_a = member_offset[ma] + half * (u + sign * perp)
+                off_b = member_offset[mb] + half * (-u - sign * perp)
+                springs.append((ma, off_a, mb, off_b, v, cross, 1.0))
+    n_crossed = len(springs)
     for v in range(n_vox):
         for a, b in diagonals:
             ma, mb = 4 * v + a, 4 * v + b
@@ -288,10 +309,13 @@ def build_robot_model(
         # 2D-VSR-Sim adds a voxel's springs then its ropes, voxel by voxel, then the welds;
         # joint ids are springs (as indexed above), then ropes, then welds
         n_spr, n_rope, per_voxel = len(springs), len(rope_a), n_paired // n_vox
+        per_cross = (n_crossed - n_paired) // n_vox
         added = []
-        for v in range(n_vox):  # its side springs, its two diagonals, its four ropes
-            added += [*range(per_voxel * v, per_voxel * (v + 1)), n_paired + 2 * v]
-            added += [n_paired + 2 * v + 1, *range(n_spr + 4 * v, n_spr + 4 * v + 4)]
+        for v in range(n_vox):  # its side springs, side-cross ones, two diagonals, four ropes
+            added += [*range(per_voxel * v, per_voxel * (v + 1))]
+            added += [*range(n_paired + per_cross * v, n_paired + per_cross * (v + 1))]
+            added += [n_crossed + 2 * v, n_crossed + 2 * v + 1]
+            added += [*range(n_spr + 4 * v, n_spr + 4 * v + 4)]
         added += list(range(n_spr + n_rope, n_spr + n_rope + len(welds)))
         bodies = [(sp[0], sp[2]) for sp in springs] + list(zip(rope_a, rope_b)) + welds
         ptr, position, joint_other = _joint_edges(n_mem, [bodies[u] for u in added])
@@ -318,9 +342,9 @@ def build_robot_model(
         body_inv_inertia=1.0 / inertia,
         body_rest_pos=body_pos,
         spring_body_a=member_body[as_int([sp[0] for sp in springs])],
-        spring_off_a=np.array([sp[1] for sp in springs]),
+        spring_off_a=np.array([[*sp[1], *(sp[1] - member_offset[sp[0]])] for sp in springs]),
         spring_body_b=member_body[as_int([sp[2] for sp in springs])],
-        spring_off_b=np.array([sp[3] for sp in springs]),
+        spring_off_b=np.array([[*sp[3], *(sp[3] - member_offset[sp[2]])] for sp in springs]),
         spring_voxel=as_int([sp[4] for sp in springs]),
         spring_len=np.array([sp[5] for sp in springs]),
         spring_k=np.array([sp[6] for sp in springs]) * params.spring_k,

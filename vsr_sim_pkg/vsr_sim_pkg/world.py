@@ -107,6 +107,7 @@ _SLOTS = {
 SPRINGS = {
     "explicit": (2, physics.N_ITERATIONS),
     "soft": (1, physics.N_ITERATIONS_SOFT),
+    "dyn4j": (1, physics.N_ITERATIONS_SOFT),
 }
 #: How the corner squares are bodies (:data:`~vsr_sim_pkg.fidelity.BODY_MODELS`): the welded
 #: squares of a grid vertex as one rigid body, or every square its own body (the squares model).
@@ -123,7 +124,9 @@ class SimOptions:
     #: physics substeps per 1/60 s control step; None: the springs' own (2 explicit, 1 soft)
     substeps: int | None = None  # type: ignore[assignment]  (an int after __post_init__)
     #: "explicit" spring-damper forces, or "soft": dyn4j's soft distance joints among the
-    #: impulses, as 2D-VSR-Sim solves its voxels (docs/simulator.md §2)
+    #: impulses, as 2D-VSR-Sim solves its voxels (docs/simulator.md §2), or "dyn4j": the same
+    #: solver over all 18 of 2D-VSR-Sim's joints per voxel, each with the stiffness dyn4j 3.3
+    #: derives from its effective mass at every step
     springs: str = "explicit"
     #: "vertices": the welded corner squares of a grid vertex are one rigid body; "squares":
     #: every square its own body, as 2D-VSR-Sim's, solved in dyn4j's island order (with soft
@@ -142,7 +145,8 @@ class SimOptions:
         if self.springs not in SPRINGS:
             raise VsrInputError(
                 f"unknown springs {self.springs!r}: allowed are {', '.join(SPRINGS)} (explicit: "
-                "spring forces over substeps; soft: dyn4j's soft joints, as 2D-VSR-Sim)"
+                "spring forces over substeps; soft: dyn4j's soft joints, as 2D-VSR-Sim; dyn4j: "
+                "its 18 joints a voxel, with dyn4j's stiffness from their effective masses)"
             )
         if self.bodies not in BODIES:
             raise VsrInputError(
@@ -150,15 +154,15 @@ class SimOptions:
                 "(vertices: the welded squares of a vertex as one body; squares: every square "
                 "its own body)"
             )
-        if self.bodies == "squares" and self.springs != "soft":
+        if self.bodies == "squares" and self.springs == "explicit":
             raise VsrInputError(
-                f"bodies 'squares' needs springs 'soft', not {self.springs!r}: the welds are "
-                "joints solved among dyn4j's soft joints"
+                "bodies 'squares' needs springs 'soft' or 'dyn4j', not 'explicit': the welds "
+                "are joints solved among dyn4j's soft joints"
             )
         if self.substeps is None:
             object.__setattr__(self, "substeps", SPRINGS[self.springs][0])
         lo, hi = SUBSTEPS
-        if self.springs == "soft":
+        if self.springs != "explicit":
             lo = 1  # soft joints are implicit: stable at h = 1/60 s (2D-VSR-Sim's step)
         if not (isinstance(self.substeps, int) and lo <= self.substeps <= hi):
             raise VsrInputError(
@@ -213,7 +217,10 @@ class BatchWorld:
         self.terrains = tuple(terrains)
         self.options = options or SimOptions()
         self.model: RobotModel = build_robot_model(
-            morphology, params, squares=self.options.bodies == "squares"
+            morphology,
+            params,
+            squares=self.options.bodies == "squares",
+            side_cross=self.options.springs == "dyn4j",
         )
         self.n_robots = len(self.terrains)
         shifts = (
@@ -291,9 +298,11 @@ class BatchWorld:
         phys[physics.P_VISION_RANGE] = self.options.vision_range_m
         phys[physics.P_SIDE] = p.side_m
         phys[physics.P_MASS_HALF] = p.mass_side_m / 2.0
-        phys[physics.P_SPRINGS] = (
-            physics.SPRINGS_SOFT if self.options.springs == "soft" else physics.SPRINGS_EXPLICIT
-        )
+        phys[physics.P_SPRINGS] = {
+            "explicit": physics.SPRINGS_EXPLICIT,
+            "soft": physics.SPRINGS_SOFT,
+            "dyn4j": physics.SPRINGS_DYN4J,
+        }[self.options.springs]
         phys[physics.P_ITERATIONS] = SPRINGS[self.options.springs][1]
         return phys
 

@@ -51,10 +51,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "how many cores the host gave them is measured and printed",
     )  # fmt: skip
     sim.add_argument(
-        "--springs", choices=(*SPRING_MODELS, "both"), default="explicit",
+        "--springs", choices=(*SPRING_MODELS, "all"), default="explicit",
         help="the voxels' springs: explicit (default; described), soft (dyn4j's soft joints, "
-        "as the 2d-vsr-sim profile and the campaigns run them) or both, one after the other "
-        "(--json: one object per model)",
+        "as the 2d-vsr-sim profile and the campaigns run them), dyn4j (its 18 joints a voxel, "
+        "with dyn4j's stiffness) or all: every model, one after the other (--json: one object "
+        "per model)",
     )  # fmt: skip
     _add_baseline_argument(sim)
     add_json_argument(sim)
@@ -136,7 +137,7 @@ def _one_thread_each() -> None:
 
 def run_sim(args: argparse.Namespace) -> int:
     _one_thread_each()
-    models = SPRING_MODELS if args.springs == "both" else (args.springs,)
+    models = SPRING_MODELS if args.springs == "all" else (args.springs,)
     results = {}
     for springs in models:
         if len(models) > 1 and not args.json:

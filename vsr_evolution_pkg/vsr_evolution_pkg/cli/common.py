@@ -207,10 +207,12 @@ def add_step_arguments(parser: argparse.ArgumentParser) -> None:
     add_substeps_argument(parser)
     parser.add_argument(
         "--springs", choices=SPRING_MODELS, default=None,
-        help="the voxels' springs: explicit (spring forces over substeps) or soft (dyn4j's soft "
+        help="the voxels' springs: explicit (spring forces over substeps), soft (dyn4j's soft "
         "distance joints solved among the impulses at h = 1/60 s, as 2D-VSR-Sim: its gaits, at "
-        "about 2x the physics' cost; docs/simulator.md §2). Default: the fidelity profile's "
-        "(described: explicit, 2d-vsr-sim: soft)",
+        "about 2x the physics' cost; docs/simulator.md §2) or dyn4j (the same solver over all "
+        "18 of 2D-VSR-Sim's joints a voxel, each as stiff as dyn4j 3.3 makes it from its "
+        "effective mass at every step: its heights, a research option; README, 'Physics "
+        "model'). Default: the fidelity profile's (described: explicit, 2d-vsr-sim: soft)",
     )  # fmt: skip
     parser.add_argument(
         "--bodies", choices=BODY_MODELS, default="vertices",
@@ -218,7 +220,7 @@ def add_step_arguments(parser: argparse.ArgumentParser) -> None:
         "vertex are one rigid body, one fixed solver order) or squares (every square its own "
         "body as in 2D-VSR-Sim: the welds are joints, the diagonal squares collide, and each "
         "robot is solved in dyn4j's island order, whose changes give ensembles 2D-VSR-Sim's "
-        "spread; soft springs only; experimental: a robot at rest keeps ~1e-5 J of motion, and "
+        "spread; soft or dyn4j springs; experimental: a robot at rest keeps ~1e-5 J of motion, and "
         "full-amplitude actuation at 4-5 Hz can blow it up; docs/simulator.md §2, its limits)",
     )  # fmt: skip
 
