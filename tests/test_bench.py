@@ -99,6 +99,15 @@ def test_springs_all_measures_each_model(capsys: pytest.CaptureFixture[str]) -> 
     assert "the host gave" not in text  # one thread: nothing to say about the cores
 
 
+def test_the_substeps_are_the_ones_asked_for(capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "dyn4j", "--json"]
+    assert main([*args, "--substeps", "2"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert (result["springs"], result["substeps"]) == ("dyn4j", 2)
+    assert main([*args, "--substeps", "0"]) == 2  # refused, with what is allowed
+    assert "bad substeps 0: allowed is an integer 1..64" in capsys.readouterr().err
+
+
 def test_host_cores_is_at_most_the_threads_and_printed_with_threads(
     capsys: pytest.CaptureFixture[str],
 ) -> None:

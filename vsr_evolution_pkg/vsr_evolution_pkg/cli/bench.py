@@ -7,6 +7,7 @@ import os
 
 from vsr_evolution_pkg.cli.common import (
     add_json_argument,
+    add_substeps_argument,
     episode_duration,
     positive_int,
     print_json,
@@ -57,6 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "with dyn4j's stiffness) or all: every model, one after the other (--json: one object "
         "per model)",
     )  # fmt: skip
+    add_substeps_argument(sim, scope=" of every episode measured")
     _add_baseline_argument(sim)
     add_json_argument(sim)
     sim.set_defaults(func=run)
@@ -155,7 +157,8 @@ def _sim_once(args: argparse.Namespace, springs: str) -> dict:
 
     result = simulator_throughput(batch=args.batch, controller=args.controller,
                                   terrain=args.terrain, repeats=args.repeats,
-                                  threads=args.threads, springs=springs)  # fmt: skip
+                                  threads=args.threads, springs=springs,
+                                  substeps=args.substeps)  # fmt: skip
     if args.json:
         return result.as_dict()
     print(
@@ -189,6 +192,8 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
                   args.terrain, "--repeats", "1"]  # fmt: skip
         if springs != "explicit":
             common += ["--springs", springs]
+        if args.substeps is not None:
+            common += ["--substeps", str(args.substeps)]
     else:
         common = ["--generations", str(args.generations)]
         ours += [["--no-campaigns"]]

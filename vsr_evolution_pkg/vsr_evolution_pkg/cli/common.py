@@ -193,8 +193,8 @@ def add_substeps_argument(
         default=None,
         metavar="N",
         help=f"physics substeps per 1/60 s control step{scope} (default: the springs' own, "
-        "2 explicit, 1 soft; 32 converges the reference gaits at about 10x the cost: README, "
-        "'Convergence in the step size')",
+        "2 explicit, 1 soft or dyn4j; 32 converges the reference gaits at about 10x the "
+        "cost: README, 'Convergence in the step size')",
     )
 
 

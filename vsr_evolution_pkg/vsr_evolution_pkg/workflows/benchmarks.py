@@ -156,13 +156,15 @@ def simulator_throughput(
     seed: int = 0,
     threads: int = 1,
     springs: str = "explicit",
+    substeps: int | None = None,
 ) -> SimBenchmark:
     """Best of ``repeats`` batch episodes, one robot alone, and the stepped profiles (each after
-    a warm-up run), on ``springs`` (explicit: the library's default; soft: 2D-VSR-Sim's)."""
+    a warm-up run), on ``springs`` (explicit: the library's default; soft: 2D-VSR-Sim's) at
+    ``substeps`` (None: the springs' own)."""
     shape = parse_morphology(morphology)
     sensors = parse_sensor_config("spined-touch-sighted", shape)
     ground = build_terrain(terrain)
-    options = SimOptions(springs=springs)
+    options = SimOptions(springs=springs, substeps=substeps)
     params = controller_params("centralized", shape, sensors, 1) if controller == "mlp" else 0
     check_range("duration", duration_s, DURATION_S)
     check_memory(f"a batch of {batch} robots", batch * (BYTES_PER_ROBOT + params * BYTES_PER_PARAM))
