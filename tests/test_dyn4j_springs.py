@@ -82,7 +82,9 @@ def test_each_joints_stiffness_is_dyn4js_from_its_effective_mass(angle: float) -
         for sp in range(n_spr):
             ia, ib = model.spring_body_a[sp], model.spring_body_b[sp]
             physics._joint_geometry(
-                px, py, rc, rs, ia, ib, 0, sp, model.spring_off_a, model.spring_off_b, rest,
+                px, py, rc, rs, ia, ib, 0, sp,
+                (*model.spring_off_a[sp, :2], *model.spring_off_b[sp, :2]),
+                (*model.spring_off_a[sp, 2:], *model.spring_off_b[sp, 2:]), rest,
                 h, model.spring_k[sp], model.spring_c[sp], lever,
                 model.body_inv_mass[ia], model.body_inv_inertia[ia], model.body_inv_mass[ib],
                 model.body_inv_inertia[ib], *out,

@@ -326,6 +326,13 @@ def _anchors(s, spring_off_a, spring_off_b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _square_offsets(s, spring_off_a, spring_off_b):
+    """Spring ``s``'s anchors' offsets from their corner squares' centres, (ax, ay, bx, by), in
+    the bodies' frames (the dyn4j springs' lever arms: :func:`_joint_geometry`)."""
+    return spring_off_a[s, 2], spring_off_a[s, 3], spring_off_b[s, 2], spring_off_b[s, 3]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb):
     """Robot ``b``'s spring force on body ``ia`` (and its opposite on ``ib``), with the torques."""
     fx[ia, b] += gx
@@ -436,7 +443,7 @@ def _apply_joint_impulse(vx, vy, om, i, sign, im, ii, j_nx, j_ny, j_cr, sp, lam)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, off_a, off_b, rest, h, k, c, lever,
+def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k, c, lever,
                     ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias,
                     j_mass):  # fmt: skip
     """Robot ``b``'s joint ``sp`` for the substep: direction, r×n, γ, bias and soft mass.
@@ -444,11 +451,14 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, off_a, off_b, rest, h, k, c, 
     ``lever`` > 0 (the dyn4j springs): k and c are scaled as dyn4j 3.3's ``DistanceJoint``
     scales them, by the joint's effective mass 1/(J M⁻¹ Jᵀ) between its two corner squares at
     this step over the nominal m/2 of translation: 1/(1 + lever·((r_a×n)² + (r_b×n)²)), with
-    r the anchor's offset from its square's centre (``off[:, 2:4]``, in the body's frame) and
-    lever = m/(2I) = 3/s² for a square of side s. A joint between square centres keeps k; one
-    at the squares' corners is softer, and more so as the squares turn.
+    r the anchor's offset from its square's centre (``squares``: a's and b's, in the bodies'
+    frames; ``anchors``: the anchors in the bodies' frames) and lever = m/(2I) = 3/s² for a
+    square of side s. A joint between square centres keeps k; one at the squares' corners is
+    softer, and more so as the squares turn. The anchors come as scalars, read once per joint
+    outside the loop over robots (loads from the offset arrays inside it cost the soft
+    springs' batch about a tenth).
     """
-    oax, oay, obx, oby = _anchors(sp, off_a, off_b)
+    oax, oay, obx, oby = anchors
     rax = rc[ia, b] * oax - rs[ia, b] * oay
     ray = rs[ia, b] * oax + rc[ia, b] * oay
     rbx = rc[ib, b] * obx - rs[ib, b] * oby
@@ -461,10 +471,11 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, off_a, off_b, rest, h, k, c, 
     can = rax * ny - ray * nx
     cbn = rbx * ny - rby * nx
     if lever > 0.0:
-        sax = rc[ia, b] * off_a[sp, 2] - rs[ia, b] * off_a[sp, 3]
-        say = rs[ia, b] * off_a[sp, 2] + rc[ia, b] * off_a[sp, 3]
-        sbx = rc[ib, b] * off_b[sp, 2] - rs[ib, b] * off_b[sp, 3]
-        sby = rs[ib, b] * off_b[sp, 2] + rc[ib, b] * off_b[sp, 3]
+        qax, qay, qbx, qby = squares
+        sax = rc[ia, b] * qax - rs[ia, b] * qay
+        say = rs[ia, b] * qax + rc[ia, b] * qay
+        sbx = rc[ib, b] * qbx - rs[ib, b] * qby
+        sby = rs[ib, b] * qbx + rc[ib, b] * qby
         ca = sax * ny - say * nx
         cb = sbx * ny - sby * nx
         scale = 1.0 / (1.0 + lever * (ca * ca + cb * cb))
@@ -508,8 +519,10 @@ def _soft_joints_begin(
                 iia = inv_inertia[ia]
                 imb = inv_mass[ib]
                 iib = inv_inertia[ib]
-                _joint_geometry(px, py, rc, rs, ia, ib, b, sp, spring_off_a, spring_off_b, rest,
-                                h, spring_k[sp], spring_c[sp], lever, ima, iia, imb, iib, j_nx,
+                _joint_geometry(px, py, rc, rs, ia, ib, b, sp,
+                                _anchors(sp, spring_off_a, spring_off_b),
+                                _square_offsets(sp, spring_off_a, spring_off_b), rest, h,
+                                spring_k[sp], spring_c[sp], lever, ima, iia, imb, iib, j_nx,
                                 j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass)  # fmt: skip
                 j = impulse[sp, b]
                 _push_body(vx, vy, om, ia, b, -j, ima, iia, j_nx[sp, b], j_ny[sp, b],
@@ -526,12 +539,22 @@ def _soft_joints_begin(
         iia = inv_inertia[ia]
         imb = inv_mass[ib]
         iib = inv_inertia[ib]
-        for b in range(n_batch):
-            _joint_geometry(
-                px, py, rc, rs, ia, ib, b, sp, spring_off_a, spring_off_b, rest, h, k, c, lever,
-                ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
-            )  # fmt: skip
-            lam[b] = impulse[sp, b]
+        anchors = _anchors(sp, spring_off_a, spring_off_b)
+        squares = _square_offsets(sp, spring_off_a, spring_off_b)
+        if lever > 0.0:
+            for b in range(n_batch):
+                _joint_geometry(
+                    px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k, c, lever,
+                    ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
+                )  # fmt: skip
+                lam[b] = impulse[sp, b]
+        else:  # a literal 0: the scaling compiled out, γ the same for every robot (hoisted)
+            for b in range(n_batch):
+                _joint_geometry(
+                    px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k, c, 0.0,
+                    ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
+                )  # fmt: skip
+                lam[b] = impulse[sp, b]
         _apply_joint_impulse(vx, vy, om, ia, -1.0, ima, iia, j_nx, j_ny, j_can, sp, lam)
         _apply_joint_impulse(vx, vy, om, ib, 1.0, imb, iib, j_nx, j_ny, j_cbn, sp, lam)
 
@@ -563,13 +586,15 @@ def _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring
 @njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_pass(
     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
-    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
+    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
 ):  # fmt: skip
     """One Gauss-Seidel pass over the soft joints (dyn4j's ``solveVelocityConstraints``):
     λ = −m_soft·(J v + bias + γ·Σλ), accumulated into ``impulse``, with
     J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n). Robot by robot below
     :data:`ROBOT_INNER_MIN` robots (the pass runs ten times a substep: there the loop set-up
-    per joint was most of one robot's time)."""
+    per joint was most of one robot's time). γ is each robot's with ``lever`` > 0 (the dyn4j
+    springs), else the joint's own, the same for every robot: read once (a load per robot
+    and pass cost the soft springs' batch 13 %)."""
     n_batch = vx.shape[1]
     n_joints = spring_body_a.shape[0]
     if n_batch < ROBOT_INNER_MIN:
@@ -582,10 +607,17 @@ def _soft_joints_pass(
     for sp in range(n_joints):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
-        for b in range(n_batch):
-            lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp, b], impulse, j_nx,
-                                   j_ny, j_can, j_cbn, j_bias, j_mass)  # fmt: skip
-            impulse[sp, b] += lam[b]
+        if lever > 0.0:
+            for b in range(n_batch):
+                lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, j_gamma[sp, b], impulse, j_nx,
+                                       j_ny, j_can, j_cbn, j_bias, j_mass)  # fmt: skip
+                impulse[sp, b] += lam[b]
+        else:
+            gamma = j_gamma[sp, 0]
+            for b in range(n_batch):
+                lam[b] = _joint_lambda(vx, vy, om, ia, ib, b, sp, gamma, impulse, j_nx, j_ny,
+                                       j_can, j_cbn, j_bias, j_mass)  # fmt: skip
+                impulse[sp, b] += lam[b]
         _apply_joint_impulse(
             vx, vy, om, ia, -1.0, inv_mass[ia], inv_inertia[ia], j_nx, j_ny, j_can, sp, lam
         )
@@ -980,12 +1012,14 @@ def _island_passes(
 
 
 def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int,
-                 n_joints: int = 0, n_diagonals: int = 0):  # fmt: skip
+                 n_joints: int = 0, n_diagonals: int = 0, boxes: bool = False):  # fmt: skip
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
     cost a tenth of one robot's step. One array per shape, its rows the scratch fields (as
     :func:`advance` names them): fewer arguments, fewer words passed at each call.
-    ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`)."""
+    ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`); ``boxes``:
+    room for :data:`BOX_CONTACTS` contacts a member (the dyn4j springs), else one."""
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
+    n_contacts = (BOX_CONTACTS if boxes else 1) * n_members * n_batch
     return (
         aligned_zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
         aligned_zeros((n_springs, n_batch)),  # the soft joints' γ
@@ -994,9 +1028,8 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
         aligned_zeros((4, n_ropes * n_batch)),  # and the taut ones' normals, masses, targets
         aligned_zeros((4, n_members, n_batch)),  # member positions and lever arms
         aligned_zeros((6, n_bodies, n_batch)),  # forces, torques, start-of-substep velocities
-        # contact candidates and contacts, the contacts' geometry and impulses
-        aligned_zeros((5, BOX_CONTACTS * n_members * n_batch), dtype=np.int64),
-        aligned_zeros((11, BOX_CONTACTS * n_members * n_batch)),
+        aligned_zeros((5, n_contacts), dtype=np.int64),  # contact candidates and contacts
+        aligned_zeros((11, n_contacts)),  # the contacts' geometry and impulses
         aligned_zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
         aligned_zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
     )
@@ -1062,7 +1095,10 @@ def advance(
     in_island_order = island[5].shape[0] > 0  # the squares model: welds are joints
     if in_island_order and not soft:
         raise ValueError("physics.advance: the squares model needs the soft springs")
-    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < BOX_CONTACTS * n_mem * n_batch:
+    if (
+        w_spr.shape[1:] != (n_spr, n_batch)
+        or w_cont.shape[1] < (BOX_CONTACTS if boxes else 1) * n_mem * n_batch
+    ):
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
         w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
@@ -1252,7 +1288,7 @@ def advance(
                 if soft:  # dyn4j's order: joints (springs, then ropes), then contacts
                     _soft_joints_pass(
                         vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
-                        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
+                        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
                     )  # fmt: skip
                 # ropes first, so that the terrain (next) has the last word in each pass
                 _rope_impulses(state, inv_mass, inv_inertia, member_body, w_mem, 0, n_r,
