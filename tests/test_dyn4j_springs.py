@@ -176,10 +176,11 @@ def test_a_batch_is_its_robots_alone_bit_for_bit() -> None:
     np.testing.assert_array_equal(stepped.centre, together.centre)
 
 
-def _ensemble(shape: str, controller: str, terrain: str, duration: float, substeps: int) -> dict:
+def _ensemble(shape: str, controller: str, terrain: str, duration: float, substeps: int,
+              bodies: str) -> dict:  # fmt: skip
     spec = EpisodeSpec(morphology=shape, terrain=terrain, duration_s=duration,
                        controller=controller, t_start_s=5.0, springs="dyn4j",
-                       substeps=substeps)  # fmt: skip
+                       substeps=substeps, bodies=bodies)  # fmt: skip
     return run_ensemble(spec, N_RUNS, perturb_m=1e-7, at_s=[10.0], threads=1)
 
 
@@ -190,18 +191,26 @@ def _within(stat: dict, mean: float, sd: float) -> bool:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("substeps", "missed"), [(1, {"1 Hz y(10)", "steppy x(10)", "steppy y(10)"}), (4, set())]
+    ("bodies", "substeps", "missed"),
+    [
+        ("vertices", 1, {"1 Hz y(10)", "steppy x(10)", "steppy y(10)"}),
+        ("vertices", 4, set()),
+        ("squares", 4, set()),
+    ],
 )
-def test_the_reference_means_the_dyn4j_springs_match(substeps: int, missed: set) -> None:
+def test_the_reference_means_the_dyn4j_springs_match(
+    bodies: str, substeps: int, missed: set
+) -> None:
     """Every reference quantity, matched or not, as measured (README, "Physics model"). At
     dyn4j's step: the worms' v_x and x at 10 s and the 2 Hz worm's height are matched (1.24 and
     0.14 against 1.113 ± 0.188 and 0.122 ± 0.220), the 1 Hz worm's height (9.09 against
     8.512 ± 0.201) and the steppy biped (17.11, 5.02 against 17.486 ± 0.123, 4.993 ± 0.008)
-    not. At 4 substeps all eight, with the 2 Hz worm's spread of the same order. A change that
-    moves any of them fails here, and the README's table must then say so."""
-    fast = _ensemble("worm-5x2", f"sinusoid:2:{math.pi / 2}", "flat", 20.0, substeps)
-    slow = _ensemble("worm-5x2", f"sinusoid:1:{math.pi / 4}", "flat", 20.0, substeps)
-    biped = _ensemble("biped-4x3", "constant:0", "steppy-1-10-0", 10.0, substeps)
+    not. At 4 substeps all eight, with the 2 Hz worm's spread of the same order; in the
+    squares model (dyn4j's island order) both worms' spreads. A change that moves any of them
+    fails here, and the README's table must then say so."""
+    fast = _ensemble("worm-5x2", f"sinusoid:2:{math.pi / 2}", "flat", 20.0, substeps, bodies)
+    slow = _ensemble("worm-5x2", f"sinusoid:1:{math.pi / 4}", "flat", 20.0, substeps, bodies)
+    biped = _ensemble("biped-4x3", "constant:0", "steppy-1-10-0", 10.0, substeps, bodies)
     assert (fast["springs"], fast["substeps"]) == ("dyn4j", substeps)
     at10 = {name: out["centre_at"]["10"] for name, out in (("2", fast), ("1", slow), ("b", biped))}
     matched = {
@@ -217,3 +226,5 @@ def test_the_reference_means_the_dyn4j_springs_match(substeps: int, missed: set)
     assert {name for name, ok in matched.items() if not ok} == missed, (fast, slow, biped)
     if substeps == 4:
         assert fast["vx"]["sd"] > 0.188 / 3  # a spread of 2D-VSR-Sim's order
+    if bodies == "squares":
+        assert slow["vx"]["sd"] > 0.220 / 3
