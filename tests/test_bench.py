@@ -103,7 +103,10 @@ def test_the_substeps_are_the_ones_asked_for(capsys: pytest.CaptureFixture[str])
     args = ["bench", "sim", "--batch", "2", "--repeats", "1", "--springs", "dyn4j", "--json"]
     assert main([*args, "--substeps", "2"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert (result["springs"], result["substeps"]) == ("dyn4j", 2)
+    assert (result["springs"], result["substeps"], result["bodies"]) == ("dyn4j", 2, "vertices")
+    assert main([*args, "--substeps", "4", "--bodies", "squares"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert (result["substeps"], result["bodies"]) == (4, "squares")
     assert main([*args, "--substeps", "0"]) == 2  # refused, with what is allowed
     assert "bad substeps 0: allowed is an integer 1..64" in capsys.readouterr().err
 

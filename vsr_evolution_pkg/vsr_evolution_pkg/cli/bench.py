@@ -12,8 +12,8 @@ from vsr_evolution_pkg.cli.common import (
     positive_int,
     print_json,
 )
+from vsr_sim_pkg.fidelity import BODY_MODELS, FIDELITIES, SPRING_MODELS
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
-from vsr_sim_pkg.fidelity import FIDELITIES, SPRING_MODELS
 
 #: ``vsr bench evolve``'s pruning at 20 s (the paper's setting timed by default).
 DEFAULT_PRUNE = "weight:0.5"
@@ -59,6 +59,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "per model)",
     )  # fmt: skip
     add_substeps_argument(sim, scope=" of every episode measured")
+    sim.add_argument(
+        "--bodies", choices=BODY_MODELS, default="vertices",
+        help="the corner squares as bodies: vertices (default) or squares (every square its "
+        "own body, in dyn4j's island order; soft or dyn4j springs)",
+    )  # fmt: skip
     _add_baseline_argument(sim)
     add_json_argument(sim)
     sim.set_defaults(func=run)
@@ -158,14 +163,14 @@ def _sim_once(args: argparse.Namespace, springs: str) -> dict:
     result = simulator_throughput(batch=args.batch, controller=args.controller,
                                   terrain=args.terrain, repeats=args.repeats,
                                   threads=args.threads, springs=springs,
-                                  substeps=args.substeps)  # fmt: skip
+                                  substeps=args.substeps, bodies=args.bodies)  # fmt: skip
     if args.json:
         return result.as_dict()
     print(
         f"{result.robot_steps_per_s:,.0f} robot-steps/s ({result.batch} robots x "
         f"{result.steps} steps in {result.episode_wall_s:.2f} s on {result.threads} "
         f"thread(s), {result.controller} controller, {result.springs} springs, "
-        f"{result.substeps} substeps); one robot "
+        f"{result.substeps} substeps, {result.bodies}); one robot "
         f"alone: {result.single_episode_s:.3f} s"
     )
     if result.host_cores is not None:
@@ -194,6 +199,8 @@ def _run_baseline(args: argparse.Namespace, springs: str = "explicit") -> dict:
             common += ["--springs", springs]
         if args.substeps is not None:
             common += ["--substeps", str(args.substeps)]
+        if args.bodies != "vertices":
+            common += ["--bodies", args.bodies]
     else:
         common = ["--generations", str(args.generations)]
         ours += [["--no-campaigns"]]

@@ -104,6 +104,7 @@ class SimBenchmark:
     terrain: str
     substeps: int
     springs: str
+    bodies: str
     threads: int
     stepped_robot_steps_per_s: float  # the batch, one Python round trip per step
     profile_s: dict[str, float]  # the stepped batch episode's wall time by part
@@ -157,14 +158,15 @@ def simulator_throughput(
     threads: int = 1,
     springs: str = "explicit",
     substeps: int | None = None,
+    bodies: str = "vertices",
 ) -> SimBenchmark:
     """Best of ``repeats`` batch episodes, one robot alone, and the stepped profiles (each after
     a warm-up run), on ``springs`` (explicit: the library's default; soft: 2D-VSR-Sim's) at
-    ``substeps`` (None: the springs' own)."""
+    ``substeps`` (None: the springs' own), with ``bodies`` (vertices or squares)."""
     shape = parse_morphology(morphology)
     sensors = parse_sensor_config("spined-touch-sighted", shape)
     ground = build_terrain(terrain)
-    options = SimOptions(springs=springs, substeps=substeps)
+    options = SimOptions(springs=springs, substeps=substeps, bodies=bodies)
     params = controller_params("centralized", shape, sensors, 1) if controller == "mlp" else 0
     check_range("duration", duration_s, DURATION_S)
     check_memory(f"a batch of {batch} robots", batch * (BYTES_PER_ROBOT + params * BYTES_PER_PARAM))
@@ -200,6 +202,7 @@ def simulator_throughput(
         terrain=terrain,
         substeps=options.substeps,
         springs=options.springs,
+        bodies=options.bodies,
         threads=threads,
         stepped_robot_steps_per_s=batch * steps / sum(stepped.values()),
         profile_s=stepped,
