@@ -121,7 +121,8 @@ class SimOptions:
     Defaults follow the paper; each switch names the 2D-VSR-Sim behaviour it turns on.
     """
 
-    #: physics substeps per 1/60 s control step; None: the springs' own (2 explicit, 1 soft)
+    #: physics substeps per 1/60 s control step; None: the springs' own (2 explicit, 1 soft or
+    #: dyn4j)
     substeps: int | None = None  # type: ignore[assignment]  (an int after __post_init__)
     #: "explicit" spring-damper forces, or "soft": dyn4j's soft distance joints among the
     #: impulses, as 2D-VSR-Sim solves its voxels (docs/simulator.md §2), or "dyn4j": the same
