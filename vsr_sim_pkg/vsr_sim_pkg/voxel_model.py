@@ -271,29 +271,29 @@ def build_robot_model(
     half = params.mass_side_m / 2.0
     sides = [(BL, BR), (BR, TR), (TR, TL), (TL, BL)]
     diagonals = [(BL, TR), (BR, TL)]
-    # Side springs first, the two of each side next to each other (the kernel evaluates such a
-    # pair in one pass: same bodies, same rest length), then the diagonals.
     springs: list[tuple[int, np.ndarray, int, np.ndarray, int, np.ndarray, float]] = []
-    for v in range(n_vox):
-        for a, b in sides:
-            ma, mb = 4 * v + a, 4 * v + b
-            u = (member_pos[mb] - member_pos[ma]) / params.side_range_m[1]
-            perp = np.array([-u[1], u[0]])
-            for sign in (1.0, -1.0):  # the outer and the inner pair of facing corners
-                off_a = member_offset[ma] + half * (u + sign * perp)
-                off_b = member_offset[mb] + half * (-u + sign * perp)
-                springs.append((ma, off_a, mb, off_b, v, gap, params.side_spring_share))
+
+    def side_joints(turn: float, length: np.ndarray, share: float) -> None:
+        """Two joints a voxel side between corners of its two squares: from a's corner on
+        either side of the side's line to b's corner on the same side (``turn`` 1: facing
+        corners, the side springs) or the other (``turn`` -1: the side-cross joints)."""
+        for v in range(n_vox):
+            for a, b in sides:
+                ma, mb = 4 * v + a, 4 * v + b
+                u = (member_pos[mb] - member_pos[ma]) / params.side_range_m[1]
+                perp = np.array([-u[1], u[0]])
+                for sign in (1.0, -1.0):  # the outer and the inner corner of a
+                    off_a = member_offset[ma] + half * (u + sign * perp)
+                    off_b = member_offset[mb] + half * (-u + turn * sign * perp)
+                    springs.append((ma, off_a, mb, off_b, v, length, share))
+
+    # Side springs first, the two of each side next to each other (the kernel evaluates such a
+    # pair in one pass: same bodies, same rest length), then the side-cross joints (the dyn4j
+    # springs only), then the diagonals.
+    side_joints(1.0, gap, params.side_spring_share)
     n_paired = len(springs)
-    cross = np.sqrt(params.mass_side_m**2 + gap**2)  # a corner to the facing square's far one
-    for v in range(n_vox if side_cross else 0):
-        for a, b in sides:
-            ma, mb = 4 * v + a, 4 * v + b
-            u = (member_pos[mb] - member_pos[ma]) / params.side_range_m[1]
-            perp = np.array([-u[1], u[0]])
-            for sign in (1.0, -1.0):
-                off_a = member_offset[ma] + half * (u + sign * perp)
-                off_b = member_offset[mb] + half * (-u - sign * perp)
-                springs.append((ma, off_a, mb, off_b, v, cross, 1.0))
+    if side_cross:  # a corner to the facing square's far one
+        side_joints(-1.0, np.sqrt(params.mass_side_m**2 + gap**2), 1.0)
     n_crossed = len(springs)
     for v in range(n_vox):
         for a, b in diagonals:
