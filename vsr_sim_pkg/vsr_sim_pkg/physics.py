@@ -455,8 +455,8 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k,
     frames; ``anchors``: the anchors in the bodies' frames) and lever = m/(2I) = 3/s² for a
     square of side s. A joint between square centres keeps k; one at the squares' corners is
     softer, and more so as the squares turn. The anchors come as scalars, read once per joint
-    outside the loop over robots (loads from the offset arrays inside it cost the soft
-    springs' batch about a tenth).
+    outside the loop over robots, as before the dyn4j springs (the soft springs' loop is meant
+    to stay what it was; alternated benchmarks could not tell it from 3ea0e3b's: README).
     """
     oax, oay, obx, oby = anchors
     rax = rc[ia, b] * oax - rs[ia, b] * oay
@@ -548,7 +548,7 @@ def _soft_joints_begin(
                     ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
                 )  # fmt: skip
                 lam[b] = impulse[sp, b]
-        else:  # a literal 0: the scaling compiled out, γ the same for every robot (hoisted)
+        else:  # a literal 0, so the scaling compiles out and γ is loop-invariant
             for b in range(n_batch):
                 _joint_geometry(
                     px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k, c, 0.0,
@@ -593,8 +593,9 @@ def _soft_joints_pass(
     J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n). Robot by robot below
     :data:`ROBOT_INNER_MIN` robots (the pass runs ten times a substep: there the loop set-up
     per joint was most of one robot's time). γ is each robot's with ``lever`` > 0 (the dyn4j
-    springs), else the joint's own, the same for every robot: read once (a load per robot
-    and pass cost the soft springs' batch 13 %)."""
+    springs), else the joint's own, the same for every robot: read once per joint, as before
+    the dyn4j springs (what a load per robot and pass would cost was not told apart from the
+    host's noise)."""
     n_batch = vx.shape[1]
     n_joints = spring_body_a.shape[0]
     if n_batch < ROBOT_INNER_MIN:
