@@ -81,6 +81,32 @@ def test_a_flag_the_baseline_knows_goes_to_both_sides(tmp_path: Path) -> None:
     assert _calls(old)[-1] == ["bench", "sim", "--json", "--repeats", "1", "--batch", "2"]
 
 
+def test_the_side_that_runs_first_swaps_every_round(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """ABBA: in four rounds each side runs first twice, so neither gains from its place."""
+    import subprocess
+
+    from vsr_evolution_pkg.workflows import benchmarks
+
+    old = _old_checkout(tmp_path / "old")
+    order: list[str] = []
+    real_run = subprocess.run
+
+    def run(command: list[str], **kwargs: object) -> subprocess.CompletedProcess:
+        if "--help" in command:
+            return real_run(command, **kwargs)
+        side = "this" if command[0] == sys.executable else "baseline"
+        order.append(side)
+        figures = dict(FIGURES["sim"], robot_steps_per_s=2000.0 if side == "this" else 1000.0)
+        return subprocess.CompletedProcess(command, 0, json.dumps(figures), "")
+
+    monkeypatch.setattr(benchmarks.subprocess, "run", run)
+    result = compare_with_baseline(old, 4, "sim", [], [])
+    assert order == ["baseline", "this", "this", "baseline"] * 2
+    assert result["robot_steps_per_s"]["speedup"] == pytest.approx(2.0)
+
+
 def test_a_checkout_without_set_up_or_a_failing_one_is_named(tmp_path: Path) -> None:
     with pytest.raises(VsrInputError, match=r"has no set-up.*scripts/setup\.sh"):
         compare_with_baseline(tmp_path, 1, "sim", [], [])

@@ -124,7 +124,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def _add_baseline_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--baseline", default=None, metavar="DIR",
-        help="another checkout of the project (set up): run both alternately, print ratios "
+        help="another checkout of the project (set up): run both alternately (the side that "
+        "goes first swaps every round), print ratios of the medians "
         "(what is measured goes to both sides; --threads and --no-campaigns only where DIR's "
         "vsr has them, e.g. this side only against an older checkout)",
     )  # fmt: skip

@@ -225,6 +225,9 @@ def compare_with_baseline(
     ``.venv/bin/vsr``) and here, alternately, ``rounds`` times each, so that both see the same
     load; the medians of :data:`COMPARED`'s figures and each one's speed-up here over there.
 
+    Each round the side that runs first swaps (baseline first in even rounds), so an even
+    ``rounds`` gives both sides the same number of first places.
+
     ``arguments`` go to both sides; each option of ``ours`` (``[flag]`` or ``[flag, value]``) to
     this side, and to the baseline where its ``--help`` knows the flag (an older checkout may
     predate ``--threads``); ``flags`` in the result says which side got what.
@@ -243,8 +246,11 @@ def compare_with_baseline(
     here = [sys.executable, "-m", "vsr_evolution_pkg.cli"]
     commands = {"baseline": ([str(vsr)], theirs), "this": (here, mine)}
     runs: dict[str, list[dict]] = {"baseline": [], "this": []}
-    for _ in range(rounds):
-        for name, (command, extra) in commands.items():
+    for r in range(rounds):
+        # ABBA: the side that goes first swaps every round, so that neither gains from its place
+        # (a warmer cache, the host's clock ramping up) in every round
+        for name in ("baseline", "this") if r % 2 == 0 else ("this", "baseline"):
+            command, extra = commands[name]
             done = subprocess.run([*command, "bench", target, "--json", *arguments, *extra],
                                   capture_output=True, text=True, check=False)  # fmt: skip
             if done.returncode != 0:
