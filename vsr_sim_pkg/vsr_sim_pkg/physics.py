@@ -548,7 +548,7 @@ def _soft_joints_begin(
                     ima, iia, imb, iib, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
                 )  # fmt: skip
                 lam[b] = impulse[sp, b]
-        else:  # a literal 0, so the scaling compiles out and γ is loop-invariant
+        else:  # a literal 0: the scaling compiles out, γ is loop-invariant (_soft_joints_pass)
             for b in range(n_batch):
                 _joint_geometry(
                     px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k, c, 0.0,
@@ -593,9 +593,12 @@ def _soft_joints_pass(
     J v = (v_b − v_a)·n + ω_b (r_b×n) − ω_a (r_a×n). Robot by robot below
     :data:`ROBOT_INNER_MIN` robots (the pass runs ten times a substep: there the loop set-up
     per joint was most of one robot's time). γ is each robot's with ``lever`` > 0 (the dyn4j
-    springs), else the joint's own, the same for every robot: read once per joint, as before
-    the dyn4j springs (what a load per robot and pass would cost was not told apart from the
-    host's noise)."""
+    springs), else the joint's own, the same for every robot: read once per joint. The soft
+    springs keep a loop of their own with γ hoisted (and :func:`_soft_joints_begin` one with a
+    literal 0 for ``lever``): one loop for both models, each robot's γ read and ``lever``
+    tested per robot, made :func:`advance` of 48 soft-spring robots 1.11× slower and of 8
+    robots 1.5× (in-process A/B of advance alone, 9 alternated rounds of 600 steps, twice
+    each; the same bits)."""
     n_batch = vx.shape[1]
     n_joints = spring_body_a.shape[0]
     if n_batch < ROBOT_INNER_MIN:
