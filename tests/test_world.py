@@ -133,6 +133,28 @@ def test_the_physics_kernel_refuses_scratch_of_another_batch() -> None:
     np.testing.assert_array_equal(state, before)
 
 
+def test_the_physics_kernel_refuses_disc_room_for_box_contacts() -> None:
+    """The dyn4j springs' boxes hold up to ``BOX_CONTACTS`` contacts a member: scratch with
+    room for one (the discs') is refused, as scratch of another batch is."""
+    morphology = parse_morphology("worm-5x2")
+    world = BatchWorld(
+        morphology, parse_sensor_config("uniform", morphology), [build_terrain("flat")] * 2,
+        SimOptions(springs="dyn4j"),
+    )  # fmt: skip
+    state, seg, touched, model, *_ = world.kernel_arguments()
+    m = world.model
+    args = (m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], 2)
+    assert physics.contact_room(m.n_members, 2, True) == physics.BOX_CONTACTS * m.n_members * 2
+    before = state.copy()
+    with pytest.raises(ValueError, match="work is not advance_work"):
+        physics.advance(state, seg, touched, np.zeros((2, 10)), *model[:-1],
+                        physics.advance_work(*args, boxes=False))  # fmt: skip
+    np.testing.assert_array_equal(state, before)
+    physics.advance(state, seg, touched, np.zeros((2, 10)), *model[:-1],
+                    physics.advance_work(*args, boxes=True))  # fmt: skip
+    assert not np.array_equal(state, before)  # the room the world allocates is accepted
+
+
 def test_actuation_is_clipped_to_the_unit_interval() -> None:
     morphology = parse_morphology("box-2x2")
     sensors = parse_sensor_config("uniform", morphology)

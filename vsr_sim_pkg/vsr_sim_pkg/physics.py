@@ -1015,6 +1015,15 @@ def _island_passes(
         c_lo = c_hi
 
 
+@njit(cache=True, inline="always")
+def contact_room(n_members, n_batch, boxes):
+    """How many contacts a step of ``n_batch`` robots can hold: one a member, or
+    :data:`BOX_CONTACTS` where the corner squares are boxes (the dyn4j springs). Compiled, so
+    that :func:`advance_work` (which allocates the room) and :func:`advance` (which checks it)
+    share it."""
+    return (BOX_CONTACTS if boxes else 1) * n_members * n_batch
+
+
 def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int,
                  n_joints: int = 0, n_diagonals: int = 0, boxes: bool = False):  # fmt: skip
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
@@ -1023,7 +1032,7 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
     ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`); ``boxes``:
     room for :data:`BOX_CONTACTS` contacts a member (the dyn4j springs), else one."""
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
-    n_contacts = (BOX_CONTACTS if boxes else 1) * n_members * n_batch
+    n_contacts = contact_room(n_members, n_batch, boxes)
     return (
         aligned_zeros((7, n_springs, n_batch)),  # rest lengths; the soft joints' n, r×n, bias, mass
         aligned_zeros((n_springs, n_batch)),  # the soft joints' γ
@@ -1101,7 +1110,7 @@ def advance(
         raise ValueError("physics.advance: the squares model needs the soft springs")
     if (
         w_spr.shape[1:] != (n_spr, n_batch)
-        or w_cont.shape[1] < (BOX_CONTACTS if boxes else 1) * n_mem * n_batch
+        or w_cont.shape[1] < contact_room(n_mem, n_batch, boxes)
     ):
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
