@@ -1108,10 +1108,7 @@ def advance(
     in_island_order = island[5].shape[0] > 0  # the squares model: welds are joints
     if in_island_order and not soft:
         raise ValueError("physics.advance: the squares model needs the soft springs")
-    if (
-        w_spr.shape[1:] != (n_spr, n_batch)
-        or w_cont.shape[1] < contact_room(n_mem, n_batch, boxes)
-    ):
+    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < contact_room(n_mem, n_batch, boxes):
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
         w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
