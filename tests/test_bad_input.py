@@ -112,6 +112,7 @@ FILES = [
      "labels.csv"),
     (["simulate", "--duration", "0.1", "--record", "{tmp}/" + "x" * 300], "bytes long"),
     (["simulate", "--duration", "0.1", "--record", "/proc/vsr-bag"], "cannot create"),
+    (["simulate", "--duration", "0.1", "--record", "{tmp}/empty.npz"], "exists already"),
     (["static", "--out", "{tmp}/afile", "--nets", "1"], "is a file"),
     (["episode", "--duration", "0.1", "--log-dir", "{tmp}/afile"], "is a file"),
     (["episode", "--duration", "0.1", "--record", "/proc/vsr-bag"], "cannot create"),
@@ -128,6 +129,38 @@ def test_bad_files_and_paths_are_one_line_errors(
     capsys: pytest.CaptureFixture, files: Path, argv: list[str], words: str
 ) -> None:
     _refused(capsys, [a.replace("{tmp}", str(files)) for a in argv], words)
+
+
+TIMES = [
+    (["simulate", "--controller", "centralized", "--prune", "weight:0.5", "--t-prune", "80"],
+     ["--t-prune 80 s is not before", "--duration 60 s", "would never happen"]),
+    (["simulate", "--controller", "centralized", "--prune", "weight:0.5", "--duration", "10"],
+     ["--t-prune 20 s (the default)", "0 <= t_prune < 10", "--prune none"]),
+    (["simulate", "--t-start", "100"], ["--t-start 100 s is not before", "0 <= t_start < 60"]),
+    (["evolve", "--pop", "4", "--gens", "1", "--duration", "3", "--t-start", "3", "--out",
+      "{tmp}/o"], ["--t-start 3 s"]),
+    (["evolve", "--pop", "4", "--gens", "1", "--duration", "3", "--t-start", "1", "--prune",
+      "weight:0.5", "--out", "{tmp}/o"], ["--t-prune 20 s (the default)"]),
+    (["campaign", "rq1", "--out", "{tmp}/o"], ["required", "--scale"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("argv, words", TIMES, ids=[" ".join(a[:3]) for a, _ in TIMES])
+def test_times_that_measure_or_prune_nothing_and_a_missing_scale_are_refused(
+    capsys: pytest.CaptureFixture, tmp_path: Path, argv: list[str], words: list[str]
+) -> None:
+    """A pruning after the episode's end, a v_x window after it, and a campaign without its
+    scale (even smoke is hundreds of runs) are refused before any work."""
+    _refused(capsys, [a.replace("{tmp}", str(tmp_path)) for a in argv], *words)
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_default_t_start_falls_back_to_the_whole_episode(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    """Without --t-start, a 10 s episode (the default t_i is 20 s) reports v_x over all of it."""
+    assert main(["simulate", "--duration", "10", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["vx_window"][0] == 0.0
 
 
 def test_a_bad_ros_domain_in_the_environment(

@@ -49,6 +49,23 @@ def test_top_level_help_and_usage_errors(capsys: pytest.CaptureFixture[str]) -> 
     assert "Traceback" not in err
 
 
+def test_positionals_after_an_option_join_the_list_and_leftovers_name_the_subcommand(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``vsr bag play BAG -r 50 TOPIC``: the topic after the option is one of the topics; what
+    is still left over is refused by the subcommand's parser, pointing to its own -h."""
+    parser = cli.build_parser()
+    args = parser.parse_args(["bag", "play", "b", "/vsr/state", "-r", "50", "/vsr/centre", "/x"])
+    assert args.bag == "b" and args.topics == ["/vsr/state", "/vsr/centre", "/x"]
+    assert args.rate == 50.0
+    assert exit_code(["bag", "play", "b", "-r", "50", "--bogus"]) == 2
+    assert "vsr bag play: error: unrecognized arguments: --bogus (see: vsr bag play -h)" in (
+        capsys.readouterr().err
+    )
+    assert exit_code(["simulate", "--duration", "1", "extra"]) == 2  # no list to join
+    assert "vsr simulate: error: unrecognized arguments: extra" in capsys.readouterr().err
+
+
 def _patch_run(monkeypatch: pytest.MonkeyPatch, exc: BaseException) -> None:
     """Make `vsr info terrain` raise ``exc``."""
     import vsr_evolution_pkg.cli.info as info

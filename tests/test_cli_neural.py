@@ -66,22 +66,13 @@ def test_pre_pruning_window_starts_at_5_s(capsys: pytest.CaptureFixture) -> None
         "6.5",
     )
     assert s["vx_pre_window"] == [5.0, 6.0] and s["genome"] == "random:0"  # random:<--seed>
-    s = _json(
-        capsys,
-        "simulate",
-        "--controller",
-        "centralized",
-        "--layers",
-        "0",
-        "--prune",
-        "random:0.25",
-        "--t-prune",
-        "9",
-        "--duration",
-        "1",
+    # a pruning at or after the episode's end would never happen: refused, not reported as n/a
+    argv = ["simulate", "--controller", "centralized", "--layers", "0", "--prune",
+            "random:0.25", "--t-prune", "9", "--duration", "1"]  # fmt: skip
+    assert main(argv) == 2
+    assert "--t-prune 9 s is not before the episode's end (--duration 1 s)" in (
+        capsys.readouterr().err
     )
-    assert s["vx_post"] is None and s["pruned_at"] is None  # the episode ended before t_p
-    assert s["active_connections"] == s["total_connections"]
 
 
 def test_distributed_controllers_and_homo_default_sensors(capsys: pytest.CaptureFixture) -> None:

@@ -63,6 +63,35 @@ class _OneLineParser(argparse.ArgumentParser):
     def error(self, message: str) -> typing.NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: error: {_one_line(message)} (see: {self.prog} -h)\n")
 
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        """As argparse's, with two differences for what is left over: positionals after an
+        option (``vsr bag play BAG -r 50 /vsr/centre``) go to the subcommand's list positional
+        (``nargs`` ``*`` or ``+``) where it has one, as a user expects, instead of being refused;
+        and what is still refused is refused by the subcommand's parser, so that the message
+        points to its ``-h``, not to ``vsr -h``."""
+        namespace, extras = self.parse_known_args(args, namespace)
+        if extras:
+            parser = _deepest_parser(self, namespace)
+            lists = [a for a in parser._actions if not a.option_strings and a.nargs in ("*", "+")]
+            if lists and "--" not in extras:
+                taken = [e for e in extras if not e.startswith("-")]
+                if len(taken) == len(extras):
+                    dest = lists[-1].dest
+                    setattr(namespace, dest, [*(getattr(namespace, dest, None) or []), *taken])
+                    return namespace
+            parser.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace
+
+
+def _deepest_parser(parser: argparse.ArgumentParser, namespace: argparse.Namespace):
+    """The (sub)parser that parsed the last subcommand named in ``namespace``."""
+    while True:
+        sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
+        name = getattr(namespace, sub.dest, None) if sub is not None else None
+        if name not in (sub.choices if sub is not None else {}):
+            return parser
+        parser = sub.choices[name]
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``vsr`` parser with every registered subcommand."""

@@ -137,10 +137,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--scale",
         choices=SCALE_NAMES,
-        default="smoke",
-        help="budgets: smoke (minutes), paper (the paper's; a cluster), "
-        "smoke-fig8 (post-pruning's Figure 8 effect in 7 CPU-minutes), test "
-        "(seconds); default: %(default)s",
+        required=True,
+        help="budgets, required (no default: smoke is already hundreds of runs): test "
+        "(seconds), smoke (minutes to tens of minutes: rq1 is 468 runs), smoke-fig8 "
+        "(post-pruning's Figure 8 effect in 7 CPU-minutes), paper (the paper's; a cluster); "
+        "each below, under 'Scales'",
     )
     parser.add_argument(
         "--out",

@@ -360,7 +360,8 @@ def add_episode_arguments(
         action=_ExplicitStore,
         metavar="BAGDIR",
         default=d["record"],
-        help="record the episode as a rosbag2 directory (MCAP, zstd) at BAGDIR",
+        help="record the episode as a new rosbag2 directory (MCAP, zstd) at BAGDIR; a path "
+        "ending in .npz writes one Recording file instead (in-process only). Neither may exist",
     )
     group.add_argument(
         "--seed",
