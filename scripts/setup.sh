@@ -10,7 +10,8 @@
 #
 # Environment: PYTHON=/path/to/python3.X picks the interpreter (default: python3);
 # VSR_FORCE_SETUP=1 ignores the stamp and reinstalls; VSR_UNLOCKED=1 ignores the lock (newest
-# allowed versions); VSR_SKIP_WARMUP=1 skips the warm-up.
+# allowed versions); VSR_SKIP_WARMUP=1 skips the warm-up; VSR_VERBOSE_SETUP=1 shows pip's whole
+# log. Everything this prints goes to stderr.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -69,7 +70,11 @@ print(h.hexdigest())
 EOF
 )"
 have="$(cat "$STAMP" 2>/dev/null || true)"
-if [ "${VSR_FORCE_SETUP:-0}" != "1" ] && [ "$want" = "$have" ] && [ -x "$VENV/bin/vsr" ]; then
+if [ -L "$VENV" ]; then
+  # Another checkout's environment (the README test's throw-away copies link it): installing
+  # from here would point its editable packages at this copy, which is then deleted.
+  log "$VENV links to $(readlink -f "$VENV"), another checkout's: not reinstalled from here"
+elif [ "${VSR_FORCE_SETUP:-0}" != "1" ] && [ "$want" = "$have" ] && [ -x "$VENV/bin/vsr" ]; then
   log "dependencies up to date (stamp $STAMP)"
 else
   rm -f "$STAMP"
@@ -80,15 +85,19 @@ else
     req+=(-c requirements.lock)
   fi
   log "installing dependencies (${req[*]}); this takes a few minutes the first time"
-  "$VPY" -m pip install --disable-pip-version-check "${req[@]}"
+  # pip's log goes to stderr (stdout stays free for callers, as the report path of run-main.sh)
+  # and only its warnings and errors, unless VSR_VERBOSE_SETUP=1
+  quiet=(--quiet)
+  [ "${VSR_VERBOSE_SETUP:-0}" = "1" ] && quiet=()
+  "$VPY" -m pip install --disable-pip-version-check "${quiet[@]}" "${req[@]}" >&2
   log "installing the three packages in editable mode"
   editable=()
   for pkg in "${PACKAGES[@]}"; do editable+=(-e "./$pkg"); done
   # compat mode: a path entry per package (a .pth) instead of an import hook. From the
   # repository root the outer vsr_*_pkg/ folders are namespace-package candidates, and Python
   # only prefers a regular package over them when that package is found on sys.path itself.
-  "$VPY" -m pip install --disable-pip-version-check --no-deps \
-    --config-settings editable_mode=compat "${editable[@]}"
+  "$VPY" -m pip install --disable-pip-version-check --no-deps "${quiet[@]}" \
+    --config-settings editable_mode=compat "${editable[@]}" >&2
   [ -x "$VENV/bin/vsr" ] || die "pip did not install $VENV/bin/vsr"
   echo "$want" >"$STAMP"
 fi

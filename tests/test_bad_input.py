@@ -135,12 +135,13 @@ TIMES = [
     (["simulate", "--controller", "centralized", "--prune", "weight:0.5", "--t-prune", "80"],
      ["--t-prune 80 s is not before", "--duration 60 s", "would never happen"]),
     (["simulate", "--controller", "centralized", "--prune", "weight:0.5", "--duration", "10"],
-     ["--t-prune 20 s (the default)", "0 <= t_prune < 10", "--prune none"]),
+     ["--t-prune 20 s is not before", "0 <= t_prune < 10", "default t_prune is 20 s",
+      "--prune none"]),
     (["simulate", "--t-start", "100"], ["--t-start 100 s is not before", "0 <= t_start < 60"]),
     (["evolve", "--pop", "4", "--gens", "1", "--duration", "3", "--t-start", "3", "--out",
       "{tmp}/o"], ["--t-start 3 s"]),
     (["evolve", "--pop", "4", "--gens", "1", "--duration", "3", "--t-start", "1", "--prune",
-      "weight:0.5", "--out", "{tmp}/o"], ["--t-prune 20 s (the default)"]),
+      "weight:0.5", "--out", "{tmp}/o"], ["--t-prune 20 s is not before"]),
     (["campaign", "rq1", "--out", "{tmp}/o"], ["required", "--scale"]),
 ]  # fmt: skip
 

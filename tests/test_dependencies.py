@@ -116,6 +116,42 @@ def test_setup_installs_under_the_lock() -> None:
     assert "-c requirements.lock" in text and "requirements.lock" in text.split("stamp_inputs")[1]
 
 
+def test_setup_leaves_a_linked_environment_alone(tmp_path: Path) -> None:
+    """A copy whose ``.venv`` links another checkout's (the README test's copies do) must not
+    reinstall into it even when its stamp is stale: pip would point the editable packages at
+    the copy, which is deleted after. Here the linked environment's python logs its calls."""
+    import os
+    import shutil
+
+    env_dir = tmp_path / "theirs" / ".venv"
+    (env_dir / "bin").mkdir(parents=True)
+    calls = tmp_path / "calls.log"
+    python = env_dir / "bin" / "python"
+    python.write_text(
+        f'#!/usr/bin/env bash\necho "$@" >> "{calls}"\nexec "{sys.executable}" "$@"\n'
+    )
+    python.chmod(0o755)
+    (env_dir / "bin" / "vsr").write_text("#!/usr/bin/env bash\nexit 1\n")
+    (env_dir / "bin" / "vsr").chmod(0o755)
+    (env_dir / ".stamp").write_text("stale\n")
+    copy = tmp_path / "copy"
+    (copy / "scripts").mkdir(parents=True)
+    shutil.copy(ROOT / "scripts" / "setup.sh", copy / "scripts" / "setup.sh")
+    (copy / "scripts" / "build-interfaces.sh").write_text("exit 0\n")
+    for pkg in PACKAGES:
+        (copy / pkg / "resource").mkdir(parents=True)
+        (copy / pkg / "resource" / pkg).write_text("")
+        (copy / pkg / "package.xml").write_text("<package/>\n")
+    os.symlink(env_dir, copy / ".venv")
+    done = subprocess.run(["bash", str(copy / "scripts" / "setup.sh")], capture_output=True,
+                          text=True, env={**os.environ, "VSR_SKIP_WARMUP": "1"},
+                          timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "another checkout's: not reinstalled from here" in done.stderr
+    assert "-m pip" not in calls.read_text()
+    assert (env_dir / ".stamp").read_text() == "stale\n"
+
+
 @pytest.mark.slow
 def test_vsr_sim_pkg_alone_installs_and_runs_an_episode(tmp_path: Path) -> None:
     """A clean virtual environment, ``pip install ./vsr_sim_pkg`` and nothing else."""

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sized
 
 from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
 from vsr_evolution_pkg.graph.player import DEFAULT_CLOCK_HZ
@@ -192,7 +192,7 @@ def run_record(args: argparse.Namespace) -> int:
             if stats.start_s is None
             else f"sim time {stats.start_s:.3f}-{stats.end_s:.3f} s ({stats.duration_s:.3f} s)"
         )
-        print(f"bag: {stats.path}: {stats.messages} messages on {len(stats.topics)} topics, "
+        print(f"bag: {stats.path}: {stats.messages} messages on {_topics(stats.topics)}, "
               f"{span}, {stats.wall_s:.1f} s wall (stopped by {stats.stopped_by})")  # fmt: skip
     return 0
 
@@ -217,7 +217,7 @@ def run_play(args: argparse.Namespace) -> int:
     else:
         loops = f", {stats.loops} loops" if args.loop else ""
         clock = f", {stats.clock_messages} /clock messages" if args.clock else ""
-        print(f"played {stats.messages} messages on {len(stats.topics)} topics from "
+        print(f"played {stats.messages} messages on {_topics(stats.topics)} from "
               f"{stats.path}: {stats.bag_time_s:.3f} s of the bag in {stats.wall_s:.1f} s"
               f"{loops}{clock} (stopped by {stats.stopped_by})")  # fmt: skip
         if stats.unmatched:
@@ -247,3 +247,9 @@ def run_info(args: argparse.Namespace) -> int:
     for i, (key, value) in enumerate(run):
         print(f"{'vsr run:' if i == 0 else '':<19}{key}: {value}")
     return 1 if damaged else 0
+
+
+def _topics(topics: Sized) -> str:
+    """How many topics, in words: 1 topic, 3 topics."""
+    n = len(topics)
+    return f"{n} topic{'' if n == 1 else 's'}"

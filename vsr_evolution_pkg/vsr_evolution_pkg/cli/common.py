@@ -130,6 +130,19 @@ def positive_int(text: str) -> int:
     return int(value)
 
 
+def population_size(text: str) -> int:
+    """``--pop``: an integer the ES can run with, refused in the ES's own words at any value."""
+    from vsr_evolution_pkg.evolution.es import ESParams
+    from vsr_sim_pkg.errors import VsrInputError
+
+    value = int(_number(text, int))
+    try:
+        ESParams(n_pop=value)
+    except VsrInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
+
+
 def non_negative_int(text: str) -> int:
     value = _number(text, int)
     if value < 0:
@@ -386,6 +399,7 @@ __all__ = [
     "explicit_flags",
     "non_negative_float",
     "non_negative_int",
+    "population_size",
     "positive_float",
     "positive_int",
     "print_json",

@@ -8,8 +8,8 @@ import argparse
 from vsr_evolution_pkg.cli.common import (
     add_json_argument,
     non_negative_int,
+    population_size,
     positive_float,
-    positive_int,
     print_json,
 )
 
@@ -34,7 +34,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="DIR",
         help="report folder, new or empty (default: %(default)s)",
     )
-    parser.add_argument("--pop", type=positive_int, default=d.pop, help="default: %(default)s")
+    parser.add_argument(
+        "--pop",
+        type=population_size,
+        default=d.pop,
+        help="population size n_pop (>= 4); default: %(default)s",
+    )
     parser.add_argument(
         "--gens",
         type=non_negative_int,

@@ -18,6 +18,7 @@ from vsr_evolution_pkg.cli.common import (
     add_substeps_argument,
     explicit_flags,
     non_negative_int,
+    population_size,
     positive_float,
     positive_int,
     print_json,
@@ -57,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group = parser.add_argument_group("evolution")
     group.add_argument(
         "--pop",
-        type=positive_int,
+        type=population_size,
         default=None,
         metavar="N",
         help=f"population size n_pop (>= 4); default: {RUN_SETTINGS['pop'].default}",
@@ -158,18 +159,19 @@ def run(args: argparse.Namespace) -> int:
     evaluator = backend_evaluator(args.backend, config.episode, threads=args.threads)
     summary = run_evolution(config, Path(args.out), resume=args.resume, force=args.force,
                             progress=not args.quiet, evaluator=evaluator)  # fmt: skip
-    history = Path(args.out) / "history.csv"
-    if history.exists():
-        from vsr_evolution_pkg.evolution.plots import plot_history
+    from vsr_evolution_pkg.evolution.plots import plot_run
 
-        summary["fitness_plot"] = str(plot_history(history, Path(args.out) / "fitness.png"))
+    plot = plot_run(Path(args.out))
+    if plot is not None:
+        summary["fitness_plot"] = str(plot)
     if args.json:
         print_json(summary)
     else:
         best = summary["best"]
+        n = summary["generations"]
         print(
-            f"{summary['generations']} generations, {summary['evaluations']} evaluations in "
-            f"{summary['wall_s']:.1f} s: best v_x = "
+            f"generation 0 and {n} more ({n + 1} in all), {summary['evaluations']} evaluations "
+            f"in {summary['wall_s']:.1f} s: the last generation's best v_x = "
             f"{'n/a' if best is None else f'{best:.4f}'} m/s; genome {summary['best_genome']}"
         )
     return 0

@@ -81,6 +81,22 @@ class EpisodeSpec:
 
     def __post_init__(self) -> None:
         fidelity(self.fidelity)  # an unknown profile is refused before any work
+        self._check_t_prune()
+
+    def _check_t_prune(self) -> None:
+        """A pruning at or after the episode's end never happens: refused (its report would
+        read "after = n/a" for a pruning that was asked for), whoever set t_p."""
+        try:
+            end, t_p = float(self.duration_s), float(self.t_prune_s)
+        except (TypeError, ValueError):
+            return  # left to the range checks
+        if self.prune is not None and t_p >= end:
+            parse_prune_spec(self.prune)  # a bad spec is the first thing to say
+            raise VsrInputError(
+                f"--t-prune {t_p:g} s is not before the episode's end (--duration {end:g} s): "
+                f"--prune {self.prune} would never happen; allowed is 0 <= t_prune < {end:g} "
+                "(the default t_prune is 20 s, and a genome file brings its own), or --prune none"
+            )
 
     @property
     def profile(self) -> Fidelity:
@@ -134,7 +150,6 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
     values = {name: setting(name) for name in chosen}
     substeps = settings.get("substeps")
     genome = setting("genome")
-    from_genome: set[str] = set()
     if genome is not None and not is_random_genome(genome):
         if "controller" in given and values["controller"] not in NEURAL:
             raise VsrInputError(
@@ -163,7 +178,6 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         for key, value in from_file.items():
             if key not in given:
                 values[key] = value
-                from_genome.add(key)
         if substeps is None:  # the step it was evolved at, unless one is chosen
             substeps = config.substeps
     controller = values["controller"]
@@ -185,12 +199,7 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
                 f"--prune {values['prune']!r} needs a neural controller (centralized, "
                 f"homo-distributed, hetero-distributed); {controller!r} has no synapses to prune"
             )
-    t_prune_origin = (
-        "given" if "t_prune" in given else "genome" if "t_prune" in from_genome else "default"
-    )
-    _check_times(setting("duration"), setting("t_start"), "t_start" in given,
-                 None if _no_prune(values["prune"]) else values["prune"], values["t_prune"],
-                 t_prune_origin)  # fmt: skip
+    _check_t_start(setting("duration"), setting("t_start"), "t_start" in given)
     return EpisodeSpec(
         morphology=values["morphology"],
         sensors=values["sensors"],
@@ -213,40 +222,19 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
     )
 
 
-def _check_times(
-    duration: Any,
-    t_start: Any,
-    t_start_given: bool,
-    prune: str | None,
-    t_prune: Any,
-    t_prune_origin: str,
-) -> None:
-    """Refuse times that would make an episode measure or prune nothing, before any work.
-
-    A pruning at or after the episode's end never happens (its report would read "after = n/a"
-    for a pruning that was asked for), whether t_p was given or is the default (20 s, or a
-    genome file's). A t_i the user gave at or after the end leaves no window; the default t_i
-    (20 s) falls back to the whole episode instead, so that ``--duration 10`` alone still
-    reports a v_x. ``t_prune_origin``: given, genome (the genome file's) or default. Values
-    that are not numbers are left to the range checks that follow.
-    """
+def _check_t_start(duration: Any, t_start: Any, given: bool) -> None:
+    """Refuse a t_i the user gave at or after the episode's end (it leaves no window), before
+    any work. The default t_i (20 s) falls back to the whole episode instead
+    (:func:`summary_window`), so that ``--duration 10`` alone still reports a v_x. Values that
+    are not numbers are left to the range checks that follow."""
     try:
-        end, t_i, t_p = float(duration), float(t_start), float(t_prune)
+        end, t_i = float(duration), float(t_start)
     except (TypeError, ValueError):
         return
-    if t_start_given and t_i >= end:
+    if given and t_i >= end:
         raise VsrInputError(
             f"--t-start {t_i:g} s is not before the episode's end (--duration {end:g} s): "
             f"allowed is 0 <= t_start < {end:g}"
-        )
-    if prune is not None and t_p >= end:
-        origin = {"given": "", "genome": " (the genome file's)"}.get(
-            t_prune_origin, " (the default)"
-        )
-        raise VsrInputError(
-            f"--t-prune {t_p:g} s{origin} is not before the episode's end (--duration "
-            f"{end:g} s): --prune {prune} would never happen; allowed is 0 <= t_prune < {end:g}"
-            ", or --prune none"
         )
 
 

@@ -214,6 +214,12 @@ class EvolutionNode(Node):
         finally:
             run.done.set()
         if run.summary is not None:
+            from vsr_evolution_pkg.evolution.plots import plot_run
+
+            try:  # as vsr evolve's run directory: the learning curve beside history.csv
+                plot_run(run.out)
+            except Exception as exc:  # a figure is not worth failing a finished run for
+                self.get_logger().warning(f"fitness.png not written: {exc}")
             self.get_logger().info(f"evolution {run.state}: best {run.summary['best']}")
 
     def _publish(self, message: Any) -> None:

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -556,6 +556,9 @@ def ros_throughput(duration_s: float = 60.0, repeats: int = 2) -> dict:
         return best([run_ros_episode(spec, same_process=same_process) for _ in range(repeats)])
 
     ten = {"voxel_nodes": 10, "hosting": "host"}
+    # the in-process episode's first call in a process loads its compiled kernels (most of a
+    # short episode's wall time): one untimed episode first, as the graph's nodes are warm too
+    run_single_episode(replace(central, duration_s=1.0, t_start_s=0.0))
     return {
         "centralized": runs(central, False),
         "centralized_same_process": runs(central, True),

@@ -81,6 +81,8 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig, run_evolution
     from vsr_sim_pkg.files import MARKER, atomic_write_text, claim_output_dir, write_json
 
+    # the ES's and the episode's own checks (population size, times) before anything is made
+    evo_config = EvolutionConfig(_episode(config), ESParams(n_pop=config.pop), config.gens)
     out = Path(out)
     if out.exists() and any(p.name != MARKER for p in out.iterdir()):
         raise VsrInputError(f"--out {str(out)!r} exists and is not empty: choose a new folder "
@@ -93,7 +95,6 @@ def run_demo(config: DemoConfig, out: str | Path, *, progress: bool = True,
     done = _step(log, timings, f"evolving ({config.pop} robots x {config.gens + 1} generations, "
                  f"{config.duration_s:g} s episodes, pruning {config.prune} at "
                  f"{config.t_prune_s:g} s)")  # fmt: skip
-    evo_config = EvolutionConfig(_episode(config), ESParams(n_pop=config.pop), config.gens)
     summary["evolution"] = run_evolution(evo_config, out / "evolution", progress=progress)
     best = str(out / "evolution" / "best.json")
     done()
@@ -186,8 +187,9 @@ def _report(summary: dict[str, Any]) -> str:
         "# vsr demo report",
         "",
         f"- Evolution: {evo['generations'] + 1} generations x {cfg['pop']} robots, pruning "
-        f"{cfg['prune']} at {cfg['t_prune_s']:g} s; best fitness {_fmt(evo['best'])} m/s "
-        f"({evo['wall_s']:.1f} s).",
+        f"{cfg['prune']} at {cfg['t_prune_s']:g} s; the last generation's best fitness "
+        f"{_fmt(evo['best'])} m/s (each generation on fresh terrains, so an earlier one's can be "
+        f"higher; {evo['wall_s']:.1f} s).",
     ]
     if ros.get("ok"):
         r = ros["summary"]
@@ -207,7 +209,7 @@ def _report(summary: dict[str, Any]) -> str:
         "|---|---|",
         "| `episode.gif`, `episode.png` | the recorded episode (voxels coloured by area ratio; "
         "pruning marked) |",
-        "| `fitness.png` | best and median fitness per generation |",
+        "| `fitness.png` | best, median and worst fitness of each generation |",
         "| `episode_bag/`, `unpruned_bag/` | rosbag2 MCAP bags (`vsr bag info`, Foxglove) |",
         "| `behaviour/` | §5.5 features (`features.csv`), PCA (`pca.csv`, `pca.png`, "
         "`scatter.png`) |",
