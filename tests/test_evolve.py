@@ -378,7 +378,11 @@ def test_bench_evolve_projects_the_run() -> None:
 
     result = evolution_throughput(n_pop=4, generations=2, duration_s=2, t_start_s=1, t_prune_s=1)
     assert result.generation_s > 0
-    assert result.projected_run_s == pytest.approx(417 * result.generation_s, rel=0.01)
+    # both are rounded (the run to 0.1 s, a generation to 0.1 ms): a fast generation's 1 %
+    # is smaller than the rounding, so the rounding's own error is allowed on top
+    assert result.projected_run_s == pytest.approx(
+        417 * result.generation_s, rel=0.01, abs=0.05 + 417 * 0.00005
+    )
 
 
 def test_random_pruning_of_a_distributed_controller_replays(

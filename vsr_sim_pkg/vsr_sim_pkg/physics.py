@@ -456,7 +456,8 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k,
     square of side s. A joint between square centres keeps k; one at the squares' corners is
     softer, and more so as the squares turn. The anchors come as scalars, read once per joint
     outside the loop over robots, as before the dyn4j springs (the soft springs' loop is meant
-    to stay what it was; alternated benchmarks could not tell it from 3ea0e3b's: README).
+    to stay what it was; alternated benchmarks could not tell it from 3ea0e3b's:
+    docs/performance.md).
     """
     oax, oay, obx, oby = anchors
     rax = rc[ia, b] * oax - rs[ia, b] * oay
