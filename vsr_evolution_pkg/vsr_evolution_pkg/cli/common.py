@@ -357,7 +357,8 @@ def add_episode_arguments(
         metavar="SECONDS",
         type=non_negative_float,
         default=d["t_prune"],
-        help="simulated time t_p at which pruning happens; default: %(default)s s",
+        help="simulated time t_p at which pruning happens, before --duration's end (with "
+        "--prune, a later one is refused: it would never happen); default: %(default)s s",
     )
     group.add_argument(
         "--t-start",
@@ -365,8 +366,9 @@ def add_episode_arguments(
         metavar="SECONDS",
         type=non_negative_float,
         default=d["t_start"],
-        help="start t_i of the window [t_i, t_f] over which the velocity v_x is measured; "
-        "default: %(default)s s",
+        help="start t_i of the window [t_i, t_f] over which the velocity v_x is measured, "
+        "before --duration's end; default: %(default)s s (in a shorter episode: the whole "
+        "episode)",
     )
     group.add_argument(
         "--record",
