@@ -41,6 +41,7 @@ import numpy as np
 
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.files import TMP_MARK
 from vsr_sim_pkg.morphology import Morphology
 from vsr_sim_pkg.recording import Recorder, Recording
 from vsr_sim_pkg.rosbag2_mcap import PARTIAL_SUFFIX, Rosbag2Writer, TopicQos
@@ -54,36 +55,50 @@ BAG_FORMAT = "2"
 CUSTOM_PREFIX = "vsr."
 
 
-def check_record_path(path: str | Path) -> Path:
+def check_record_path(path: str | Path, *, file: bool = False) -> Path:
     """``path`` if a new bag can be written there, else a one-line :class:`VsrInputError`: it
     (or its ``.partial``) exists, its name is too long, or no directory on the way is writable.
-    Checked before a run starts, so a recording never fails after the work."""
+    Checked before a run starts, so a recording never fails after the work.
+
+    ``file``: a Recording file (``.npz``) instead, written atomically beside its name (its
+    temporary name ends in :data:`~vsr_sim_pkg.files.TMP_MARK` + suffix, and its folder is not
+    made for it): it exists, its name is too long, or its folder is missing or not writable."""
     p = Path(path)
-    partial = p.with_name(p.name + PARTIAL_SUFFIX)
     existing = p.absolute().parent
-    while not existing.exists():
-        existing = existing.parent
+    if file:
+        kind, extra, taken = "a recording file's", len(TMP_MARK), (p,)
+        if not existing.is_dir():
+            raise VsrInputError(
+                f"cannot record to {str(p)!r}: its folder {str(existing)!r} does not exist (a "
+                "recording file's folder is not made for it)"
+            )
+    else:
+        kind, extra = "a bag's", len(PARTIAL_SUFFIX)
+        taken = (p, p.with_name(p.name + PARTIAL_SUFFIX))
+        while not existing.exists():
+            existing = existing.parent
     try:
         name_max = os.pathconf(existing, "PC_NAME_MAX")
     except (OSError, ValueError):
         name_max = 255
-    if len(os.fsencode(partial.name)) > name_max:
+    if len(os.fsencode(p.name)) + extra > name_max:
         raise VsrInputError(
             f"cannot record to {str(p)!r}: the name is {len(os.fsencode(p.name))} bytes long; "
-            f"this file system allows {name_max - len(PARTIAL_SUFFIX)} for a bag's name"
+            f"this file system allows {name_max - extra} for {kind} name"
         )
-    for q in (p, partial):
+    for q in taken:
         if q.exists():
+            what = "a recording is a new file" if file else "a bag is a new directory"
             raise VsrInputError(
-                f"cannot record to {str(p)!r}: {str(q)!r} exists already (a bag is a new "
-                "directory; remove it or choose another path)"
+                f"cannot record to {str(p)!r}: {str(q)!r} exists already ({what}; remove it or "
+                "choose another path)"
             )
     try:  # a real probe: permissions alone do not tell (root, read-only mounts, /proc)
         os.rmdir(tempfile.mkdtemp(prefix=".vsr-probe-", dir=existing))
     except OSError as exc:
         raise VsrInputError(
-            f"cannot record to {str(p)!r}: cannot create a directory in {str(existing)!r} "
-            f"({exc.strerror or exc})"
+            f"cannot record to {str(p)!r}: cannot create a "
+            f"{'file' if file else 'directory'} in {str(existing)!r} ({exc.strerror or exc})"
         ) from None
     return p
 

@@ -259,11 +259,9 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
     from vsr_evolution_pkg.analysis.bags import is_npz
 
     if is_npz(spec.record):
-        if Path(spec.record).exists():  # as a bag directory is: nothing of the user's is lost
-            raise VsrInputError(
-                f"cannot record to {str(spec.record)!r}: it exists already (remove it or choose "
-                "another path)"
-            )
+        from vsr_sim_pkg.bag_writer import check_record_path
+
+        check_record_path(spec.record, file=True)  # before the work, as a bag's is
         summary, recording = simulate_recorded(spec, keep=True)
         assert recording is not None
         summary["record"] = str(recording.save(spec.record))
