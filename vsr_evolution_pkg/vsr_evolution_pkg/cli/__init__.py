@@ -73,12 +73,10 @@ class _OneLineParser(argparse.ArgumentParser):
         if extras:
             parser = _deepest_parser(self, namespace)
             lists = [a for a in parser._actions if not a.option_strings and a.nargs in ("*", "+")]
-            if lists and "--" not in extras:
-                taken = [e for e in extras if not e.startswith("-")]
-                if len(taken) == len(extras):
-                    dest = lists[-1].dest
-                    setattr(namespace, dest, [*(getattr(namespace, dest, None) or []), *taken])
-                    return namespace
+            if lists and not any(e.startswith("-") for e in extras):
+                dest = lists[-1].dest
+                setattr(namespace, dest, [*(getattr(namespace, dest, None) or []), *extras])
+                return namespace
             parser.error(f"unrecognized arguments: {' '.join(extras)}")
         return namespace
 
@@ -87,10 +85,9 @@ def _deepest_parser(parser: argparse.ArgumentParser, namespace: argparse.Namespa
     """The (sub)parser that parsed the last subcommand named in ``namespace``."""
     while True:
         sub = next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
-        name = getattr(namespace, sub.dest, None) if sub is not None else None
-        if name not in (sub.choices if sub is not None else {}):
+        if sub is None or getattr(namespace, sub.dest, None) not in sub.choices:
             return parser
-        parser = sub.choices[name]
+        parser = sub.choices[getattr(namespace, sub.dest)]
 
 
 def build_parser() -> argparse.ArgumentParser:
