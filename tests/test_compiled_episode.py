@@ -323,6 +323,41 @@ def test_hot_path_kernels_are_compiled_without_reference_counting():
         njit(**jit_cache.NO_REFCOUNTS)(allocate)(3)
 
 
+def test_the_spring_loops_are_compiled_with_arguments_that_do_not_overlap():
+    """The springs' and joints' kernels carry ``jit_cache.NO_ALIAS`` (without it their loops over
+    robots ran scalar below 24-32 robots: a 16-robot soft-spring step took twice as long), and
+    numba honours the option registered for it: a kernel compiled with it declares its array
+    arguments ``noalias`` in its LLVM IR, one compiled without it does not. A numba that drops
+    the flag fails here instead of running slower unseen."""
+    import re
+
+    from numba import njit
+
+    from vsr_sim_pkg import jit_cache, physics
+
+    assert jit_cache.NO_ALIAS, "this numba has no noalias flag to register"
+    kernels = [physics._explicit_springs, physics._soft_joints_begin, physics._soft_joints_pass]
+    unmarked = [k.py_func.__name__ for k in kernels
+                if k.targetoptions.get(jit_cache.NO_ALIAS_OPTION) is not True]  # fmt: skip
+    assert not unmarked, f"spring kernels without NO_ALIAS: {unmarked}"
+
+    def scale(out, a, c):
+        for i in range(out.shape[0]):
+            out[i] = a[i] * c
+
+    def noalias_args(options: dict) -> int:
+        kernel = njit(**options, **jit_cache.NO_REFCOUNTS)(scale)
+        kernel(np.zeros(3), np.ones(3), 2.0)
+        ir = next(iter(kernel.inspect_llvm().values()))
+        name = re.escape(kernel.overloads[kernel.signatures[0]].fndesc.mangled_name)
+        header = re.search(rf"define [^\n]*@\"?{name}\"?\(([^\n]*)\)", ir)
+        assert header, "the kernel's own function is not in its IR"
+        return header.group(1).count("noalias")
+
+    plain, marked = noalias_args({}), noalias_args(jit_cache.NO_ALIAS)
+    assert marked >= plain + 2, f"noalias attributes: {plain} without the option, {marked} with"
+
+
 def test_every_kernel_states_whether_it_counts_references():
     """numba compiles a kernel that leaves the option unset with the setting of whichever kernel
     first needs it: on a cold cache the episode loop (no counts) compiled the pruning's selection

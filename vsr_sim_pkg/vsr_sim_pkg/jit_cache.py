@@ -46,6 +46,37 @@ NO_REFCOUNTS = {"_nrt": False}
 #: which kernel happened to compile first. ``tests/test_compiled_episode.py`` checks that every
 #: kernel of the project states one or the other.
 WITH_REFCOUNTS = {"_nrt": True}
+#: The jit option that marks a kernel's array arguments ``noalias`` (numba's own ``noalias`` flag,
+#: which its parallel gufuncs use but ``@njit`` does not expose; :func:`_no_alias_option`).
+NO_ALIAS_OPTION = "_vsr_noalias"
+
+
+def _no_alias_option() -> dict:
+    """``{NO_ALIAS_OPTION: True}`` for ``@njit``, or ``{}`` where this numba has no such flag.
+
+    Why: in a loop over robots that writes one array and reads others, LLVM cannot tell that the
+    arrays do not overlap, so it vectorizes the loop behind run-time overlap checks and, to pay
+    for them, only from 24-32 robots on (8 float64 lanes, AVX-512); a batch of 16 ran scalar. With
+    the arguments ``noalias`` the checks go and the loop vectorizes from 8: ``physics.advance`` of
+    16 soft-spring robots took 0.43-0.49 of its time, of 48 0.76-0.85 (same bits). It is a
+    promise: a kernel compiled with it must never get two arguments whose memory overlaps where
+    one of them is written (distinct rows of one array are fine). Registered here, on numba's
+    option table, because no public option sets the flag; without it (another numba) the
+    kernels compile as before, slower, with the same results.
+    """
+    try:
+        from numba.core import compiler, cpu, options
+    except ImportError:  # pragma: no cover - numba moved its internals
+        return {}
+    if not (hasattr(compiler.Flags, "noalias") and hasattr(options.TargetOptions, "Mapping")):
+        return {}  # pragma: no cover
+    if not hasattr(cpu.CPUTargetOptions, NO_ALIAS_OPTION):
+        setattr(cpu.CPUTargetOptions, NO_ALIAS_OPTION, options.TargetOptions.Mapping("noalias"))
+    return {NO_ALIAS_OPTION: True}
+
+
+#: The options of a kernel whose array arguments never overlap (:func:`_no_alias_option`).
+NO_ALIAS = _no_alias_option()
 #: The packages whose kernels this locator caches (any other code keeps numba's locators).
 PACKAGES = ("vsr_sim_pkg", "vsr_controller_pkg", "vsr_evolution_pkg")
 #: The kernel modules any cached kernel of the project may call (next to this file).
