@@ -196,6 +196,32 @@ def test_forward_output_is_a_fresh_array() -> None:
     assert not np.shares_memory(y1, y2) and not np.array_equal(y1, y2)
 
 
+def test_inputs_in_the_networks_own_arrays_reach_the_kernel_as_a_copy(monkeypatch) -> None:
+    """The forward kernel's arrays must not overlap (it is compiled ``noalias``, so an overlap
+    would be undefined, not merely slow): inputs that are a view of the network's own sources
+    (one network's are C-contiguous, so they would pass as they are) reach it as a copy, and the
+    pass gives what the same values in a fresh array give."""
+    from vsr_controller_pkg import mlp as mlp_module
+
+    sizes = (3, 3, 2)
+    rng = np.random.default_rng(4)
+    net = MLP(sizes, rng.uniform(-1, 1, (1, n_params(sizes))))
+    net.forward(rng.uniform(-1, 1, (1, 3)))
+    view = net.source_table.reshape(1, -1)[:, 3:6]  # the hidden layer's last activations
+    assert view.flags.c_contiguous and view.flags.writeable
+    fresh = view.copy()
+    overlaps = []
+
+    def recording(theta, sizes_, tanh_inputs, x, sources, out, acc, wt):
+        overlaps.append([np.shares_memory(x, a) for a in (theta, sources, out, acc, wt)])
+        kernels.mlp_forward(theta, sizes_, tanh_inputs, x, sources, out, acc, wt)
+
+    monkeypatch.setattr(mlp_module, "mlp_forward", recording)
+    got = net.forward(view)
+    assert overlaps == [[False] * 5]
+    np.testing.assert_array_equal(got, MLP(sizes, net._theta.T.copy()).forward(fresh))
+
+
 @pytest.mark.parametrize(
     "call, fragment",
     [

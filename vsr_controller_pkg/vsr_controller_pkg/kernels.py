@@ -80,7 +80,8 @@ def transpose_weights(theta, sizes, wt):
             wt[q] = theta[k]
 
 
-@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
+@njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_ALIAS,
+      **jit_cache.NO_REFCOUNTS)  # fmt: skip
 def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
     """``out[R, n_out]`` = the networks' outputs for inputs ``x[R, n_in]``; fills ``sources``.
 
@@ -92,6 +93,8 @@ def mlp_forward(theta, sizes, tanh_inputs, x, sources, out, acc, wt):
     neuron, where each sum waits on the one before). For R = 1 the weights come from ``wt``,
     θ's weights transposed (:func:`weight_slot`; the biases stay in θ), so that a source's
     weights to a layer's neurons are contiguous and their products vectorize; R > 1 ignores it.
+    Its arrays must not overlap (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`: the loops over robots
+    vectorize without overlap checks; a 48-robot pass took 0.89 of its time, 8 robots 0.77).
     """
     n_rows = theta.shape[1]
     n_layers = sizes.shape[0] - 1

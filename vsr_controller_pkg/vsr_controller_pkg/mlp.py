@@ -204,8 +204,11 @@ class MLP:
                 f"inputs must have shape [{self.batch_size}, {self.sizes[0]}]: "
                 f"got {list(np.shape(x))}"
             )
-        if not (xa.flags.c_contiguous and xa.flags.writeable):
-            xa = np.array(xa, order="C")  # one kernel signature: C-contiguous, writeable
+        own = (self.source_table, self._out, self._acc)
+        if not (xa.flags.c_contiguous and xa.flags.writeable) or any(
+            np.may_share_memory(xa, a) for a in own
+        ):  # one kernel signature (C-contiguous, writeable), and no input in the pass's output
+            xa = np.array(xa, order="C")  # (the kernel's arrays must not overlap: NO_ALIAS)
         mlp_forward(self._theta, self._sizes, self.tanh_inputs, xa, self.source_table, self._out,
                     self._acc, self._wt)  # fmt: skip
         return self._out.copy()
