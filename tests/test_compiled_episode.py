@@ -324,8 +324,9 @@ def test_hot_path_kernels_are_compiled_without_reference_counting():
 
 
 def test_the_spring_loops_are_compiled_with_arguments_that_do_not_overlap():
-    """The springs' and joints' kernels carry ``jit_cache.NO_ALIAS`` (without it their loops over
-    robots ran scalar below 24-32 robots: a 16-robot soft-spring step took twice as long), and
+    """The springs', joints' and MLP's batch kernels carry ``jit_cache.NO_ALIAS`` (without it their
+    loops over robots ran scalar below 24-32 robots: a 16-robot soft-spring step took twice as
+    long), and
     numba honours the option registered for it: a kernel compiled with it declares its array
     arguments ``noalias`` in its LLVM IR, one compiled without it does not. A numba that drops
     the flag fails here instead of running slower unseen."""
@@ -333,13 +334,15 @@ def test_the_spring_loops_are_compiled_with_arguments_that_do_not_overlap():
 
     from numba import njit
 
+    from vsr_controller_pkg import kernels as kernels_
     from vsr_sim_pkg import jit_cache, physics
 
     assert jit_cache.NO_ALIAS, "this numba has no noalias flag to register"
-    kernels = [physics._explicit_springs, physics._soft_joints_begin, physics._soft_joints_pass]
+    kernels = [physics._explicit_springs_batch, physics._soft_joints_begin_batch,
+               physics._soft_joints_pass_batch, kernels_.mlp_forward]  # fmt: skip
     unmarked = [k.py_func.__name__ for k in kernels
                 if k.targetoptions.get(jit_cache.NO_ALIAS_OPTION) is not True]  # fmt: skip
-    assert not unmarked, f"spring kernels without NO_ALIAS: {unmarked}"
+    assert not unmarked, f"batch kernels without NO_ALIAS: {unmarked}"
 
     def scale(out, a, c):
         for i in range(out.shape[0]):

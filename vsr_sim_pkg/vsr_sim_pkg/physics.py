@@ -17,11 +17,12 @@ advanced with a polynomial rotation, so the hot loop calls no trigonometric func
 kernels :func:`advance` runs allocate nothing, so they are compiled without numba's reference
 counting (:data:`vsr_sim_pkg.jit_cache.NO_REFCOUNTS`); :func:`sense` allocates nothing either
 but keeps the counting, which measured faster for a batch (its loops vectorize differently).
-The springs' and joints' loops (:func:`_explicit_springs`, :func:`_soft_joints_begin`,
-:func:`_soft_joints_pass`) are kernels of their own whose array arguments are marked as not
-overlapping (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`): :func:`advance` passes them distinct rows
-of the state and of its scratch, and so their loops over robots vectorize from 8 robots on
-instead of 24-32 (behind overlap checks before), which a batch split over threads needs.
+The springs' and joints' loops over a batch (:func:`_explicit_springs_batch`,
+:func:`_soft_joints_begin_batch`, :func:`_soft_joints_pass_batch`) are kernels of their own
+whose array arguments are marked as not overlapping (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`):
+:func:`advance` passes them distinct rows of the state and of its scratch, and so their loops
+over robots vectorize from 8 robots on instead of 24-32 (behind overlap checks before), which a
+batch split over threads needs.
 
 Sensor table layout per voxel (``SLOT_*``): area, touch, velocity x, velocity y, vision 0-4,
 already soft-normalized to [0, 1].
@@ -348,7 +349,7 @@ def _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb):
     tq[ib, b] -= tb
 
 
-@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+@njit(cache=True, error_model="numpy", inline="always")
 def _explicit_springs(
     px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a, spring_body_b,
     spring_off_b, spring_k, spring_c, n_paired, buf_fx, buf_fy, buf_ta, buf_tb,
@@ -361,7 +362,7 @@ def _explicit_springs(
     over robots vectorizes (through the force buffers ``buf_*[robot]``); fewer robots run
     robot by robot, where that loop's set-up per spring would cost more than the forces (one
     robot's springs 2.6× faster). The arithmetic and the order are the same, so are the bits.
-    Its arrays must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`; see the module).
+    The batch runs in :func:`_explicit_springs_batch`.
     """
     n_batch = px.shape[1]
     n_spr = spring_body_a.shape[0]
@@ -386,6 +387,23 @@ def _explicit_springs(
                 )
                 _add_force(fx, fy, tq, ia, ib, b, gx, gy, ta, tb)
         return
+    _explicit_springs_batch(
+        px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a, spring_body_b,
+        spring_off_b, spring_k, spring_c, n_paired, buf_fx, buf_fy, buf_ta, buf_tb,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+def _explicit_springs_batch(
+    px, py, vx, vy, om, rc, rs, fx, fy, tq, rest, spring_body_a, spring_off_a, spring_body_b,
+    spring_off_b, spring_k, spring_c, n_paired, buf_fx, buf_fy, buf_ta, buf_tb,
+):  # fmt: skip
+    """:func:`_explicit_springs` for a batch, robot-innermost: a kernel of its own whose arrays
+    must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`), so that its loops over robots
+    vectorize from 8 robots on; fewer robots stay inlined (one robot's step was 1.14x
+    slower through the call)."""
+    n_batch = px.shape[1]
+    n_spr = spring_body_a.shape[0]
     for q in range(n_paired // 2):
         s = 2 * q
         ia, ib, oax, oay, obx, oby, k, c = _spring_row(
@@ -498,7 +516,7 @@ def _joint_geometry(px, py, rc, rs, ia, ib, b, sp, anchors, squares, rest, h, k,
     j_mass[sp, b] = 1.0 / (ima + iia * can * can + imb + iib * cbn * cbn + gamma)
 
 
-@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+@njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_begin(
     px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a, spring_body_b,
     spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
@@ -514,7 +532,7 @@ def _soft_joints_begin(
     models; or, with ``lever`` > 0, dyn4j's, from the joint's effective mass at this step
     (:func:`_joint_geometry`). Robot-innermost for a batch, robot by robot below
     :data:`ROBOT_INNER_MIN` (as :func:`_explicit_springs`; each robot sees its joints in the
-    same order either way). Its arrays must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`).
+    same order either way); the batch in :func:`_soft_joints_begin_batch`.
     """
     n_batch = px.shape[1]
     if n_batch < ROBOT_INNER_MIN:
@@ -537,6 +555,24 @@ def _soft_joints_begin(
                 _push_body(vx, vy, om, ib, b, j, imb, iib, j_nx[sp, b], j_ny[sp, b],
                            j_cbn[sp, b])  # fmt: skip
         return
+    _soft_joints_begin_batch(
+        px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a,
+        spring_body_b, spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
+        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+def _soft_joints_begin_batch(
+    px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, spring_body_a, spring_off_a, spring_body_b,
+    spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
+    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
+):  # fmt: skip
+    """:func:`_soft_joints_begin` for a batch, robot-innermost: a kernel of its own whose arrays
+    must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`), so that its loops over robots
+    vectorize from 8 robots on; fewer robots stay inlined (one robot's step was 1.14x
+    slower through the call)."""
+    n_batch = px.shape[1]
     for sp in range(spring_k.shape[0]):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
@@ -590,7 +626,7 @@ def _soft_joint_impulse(vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring
                j_cbn[sp, b])  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+@njit(cache=True, error_model="numpy", inline="always")
 def _soft_joints_pass(
     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
     j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
@@ -605,7 +641,7 @@ def _soft_joints_pass(
     literal 0 for ``lever``): one loop for both models, each robot's γ read and ``lever``
     tested per robot, made :func:`advance` of 48 soft-spring robots 1.11× slower and of 8
     robots 1.5× (in-process A/B of advance alone, 9 alternated rounds of 600 steps, twice
-    each; the same bits). Its arrays must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`)."""
+    each; the same bits). The batch runs in :func:`_soft_joints_pass_batch`."""
     n_batch = vx.shape[1]
     n_joints = spring_body_a.shape[0]
     if n_batch < ROBOT_INNER_MIN:
@@ -615,6 +651,23 @@ def _soft_joints_pass(
                                     spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma,
                                     j_bias, j_mass, sp, b)  # fmt: skip
         return
+    _soft_joints_pass_batch(
+        vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+        j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
+    )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.NO_REFCOUNTS)
+def _soft_joints_pass_batch(
+    vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
+    j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
+):  # fmt: skip
+    """:func:`_soft_joints_pass` for a batch, robot-innermost: a kernel of its own whose arrays
+    must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`), so that its loops over robots
+    vectorize from 8 robots on; fewer robots stay inlined (one robot's step was 1.14x
+    slower through the call)."""
+    n_batch = vx.shape[1]
+    n_joints = spring_body_a.shape[0]
     for sp in range(n_joints):
         ia = spring_body_a[sp]
         ib = spring_body_b[sp]
