@@ -75,7 +75,7 @@ def test_the_island_order_visits_every_joint_once_and_follows_the_contacts() -> 
         work = physics.advance_work(model.n_bodies, model.n_members, len(model.spring_k),
                                     len(model.rope_a), 1, n_joints,
                                     len(model.diagonal_a))  # fmt: skip
-        w_isl_i = work[-2]
+        w_isl_i = work[9]  # advance_work's island order
         for q, (a, b) in enumerate(diagonals):
             w_isl_i[6:9, q] = a, b, 0
         n_j, n_co = physics._island_order(model.n_bodies, island, 0, none, none, 0, 0,

@@ -692,7 +692,8 @@ def _soft_joints_pass_batch(
 
 # Rows of advance_work()'s scratch that advance and its solver passes index directly: the contact
 # candidates' and contacts' integer rows (w_cont_i) and float rows (w_cont), the rope candidates'
-# and taut ropes' (w_rope_i, w_rope), the members' lever arms (w_mem). Whole arrays, not row
+# and taut ropes' (w_rope_i, w_rope), the members' lever arms (w_mem), the squares model's welds
+# for the substep (w_weld). Whole arrays, not row
 # views: chosen while advance still counted references (a view cost a count where it was made and
 # one where it died, ~215 a step, ~6 ns each); compiled without counting (jit_cache.NO_REFCOUNTS)
 # neither costs a count, and the named rows stay the clearer layout.
@@ -701,6 +702,8 @@ CF_QX, CF_QY, CF_RN, CF_RT, CF_KN, CF_KT, CF_NX, CF_NY, CF_TARGET, CF_JN, CF_JT 
 RI_CAND, RI_CAND_ROBOT, RI_A, RI_B, RI_ROBOT, RI_SLOT = range(6)
 RF_NX, RF_NY, RF_K, RF_TARGET = 0, 1, 2, 3
 M_RX, M_RY = 2, 3
+WW_RX, WW_RY, WW_BX, WW_BY, WW_BW = range(5)
+WW_C11, WW_C12, WW_C13, WW_C22, WW_C23, WW_C33, WW_DET = range(5, 12)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -815,37 +818,62 @@ def _welds_begin(vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island, impulse, w, b,
-                  beta, h):  # fmt: skip
+def _weld_geometry(px, py, rc, rs, inv_mass, inv_inertia, island, b, beta, h, w_weld):
+    """Robot ``b``'s welds for the substep, as the passes read them (:func:`_weld_impulse`): the
+    lever arm, the Baumgarte biases of the position and angle errors, the 3x3 effective mass's
+    cofactors and determinant. The positions do not move during the passes, so these are
+    computed once a substep instead of once a pass (the atan2 of the angle error was a tenth of
+    a squares-model step); the same floats, so the same bits."""
+    for w in range(island[0].shape[0]):
+        ia = island[0][w]
+        ib = island[1][w]
+        rax, ray = _weld_lever(rc, rs, island, w, b)
+        ima = inv_mass[ia]
+        imb = inv_mass[ib]
+        iia = inv_inertia[ia]
+        iib = inv_inertia[ib]
+        ex = px[ib, b] - (px[ia, b] + rax)
+        ey = py[ib, b] - (py[ia, b] + ray)
+        ew = math.atan2(rs[ib, b] * rc[ia, b] - rc[ib, b] * rs[ia, b],
+                        rc[ib, b] * rc[ia, b] + rs[ib, b] * rs[ia, b])  # fmt: skip
+        k11 = ima + imb + ray * ray * iia
+        k12 = -ray * rax * iia
+        k13 = -ray * iia
+        k22 = ima + imb + rax * rax * iia
+        k23 = rax * iia
+        k33 = iia + iib
+        c11 = k22 * k33 - k23 * k23
+        c12 = k13 * k23 - k12 * k33
+        c13 = k12 * k23 - k13 * k22
+        c22 = k11 * k33 - k13 * k13
+        c23 = k12 * k13 - k11 * k23
+        c33 = k11 * k22 - k12 * k12
+        det = k11 * c11 + k12 * c12 + k13 * c13
+        rows = (rax, ray, beta * ex / h, beta * ey / h, beta * ew / h,
+                c11, c12, c13, c22, c23, c33, det)  # fmt: skip
+        for row, value in enumerate(rows):  # WW_RX .. WW_DET
+            w_weld[row, w] = value
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _weld_impulse(vx, vy, om, inv_mass, inv_inertia, island, impulse, w, b, w_weld):
     """Weld ``w`` of robot ``b`` in one pass: the 3x3 point-and-angle constraint of dyn4j's
-    ``WeldJoint`` (anchor at b's centre), its drift corrected by a Baumgarte bias."""
+    ``WeldJoint`` (anchor at b's centre), its drift corrected by a Baumgarte bias; its geometry
+    is the substep's (:func:`_weld_geometry`)."""
     ia = island[0][w]
     ib = island[1][w]
-    rax, ray = _weld_lever(rc, rs, island, w, b)
-    ima = inv_mass[ia]
-    imb = inv_mass[ib]
-    iia = inv_inertia[ia]
-    iib = inv_inertia[ib]
-    ex = px[ib, b] - (px[ia, b] + rax)
-    ey = py[ib, b] - (py[ia, b] + ray)
-    ew = math.atan2(rs[ib, b] * rc[ia, b] - rc[ib, b] * rs[ia, b],
-                    rc[ib, b] * rc[ia, b] + rs[ib, b] * rs[ia, b])  # fmt: skip
-    r1 = -(vx[ib, b] - vx[ia, b] + om[ia, b] * ray + beta * ex / h)
-    r2 = -(vy[ib, b] - vy[ia, b] - om[ia, b] * rax + beta * ey / h)
-    r3 = -(om[ib, b] - om[ia, b] + beta * ew / h)
-    k11 = ima + imb + ray * ray * iia
-    k12 = -ray * rax * iia
-    k13 = -ray * iia
-    k22 = ima + imb + rax * rax * iia
-    k23 = rax * iia
-    k33 = iia + iib
-    c11 = k22 * k33 - k23 * k23
-    c12 = k13 * k23 - k12 * k33
-    c13 = k12 * k23 - k13 * k22
-    c22 = k11 * k33 - k13 * k13
-    c23 = k12 * k13 - k11 * k23
-    c33 = k11 * k22 - k12 * k12
-    det = k11 * c11 + k12 * c12 + k13 * c13
+    rax = w_weld[WW_RX, w]
+    ray = w_weld[WW_RY, w]
+    r1 = -(vx[ib, b] - vx[ia, b] + om[ia, b] * ray + w_weld[WW_BX, w])
+    r2 = -(vy[ib, b] - vy[ia, b] - om[ia, b] * rax + w_weld[WW_BY, w])
+    r3 = -(om[ib, b] - om[ia, b] + w_weld[WW_BW, w])
+    c11 = w_weld[WW_C11, w]
+    c12 = w_weld[WW_C12, w]
+    c13 = w_weld[WW_C13, w]
+    c22 = w_weld[WW_C22, w]
+    c23 = w_weld[WW_C23, w]
+    c33 = w_weld[WW_C33, w]
+    det = w_weld[WW_DET, w]
     jx = (c11 * r1 + c12 * r2 + c13 * r3) / det
     jy = (c12 * r1 + c22 * r2 + c23 * r3) / det
     jw = (c13 * r1 + c23 * r2 + c33 * r3) / det
@@ -1022,7 +1050,7 @@ def _island_passes(
     state, w_mem, px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia, member_body,
     spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass,
     rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope, n_r, w_cont_i, w_cont, n_c,
-    w_isl_i, w_isl,
+    w_isl_i, w_isl, w_weld,
 ):  # fmt: skip
     """The Gauss-Seidel passes of the squares model, robot by robot, in dyn4j's island order
     (:func:`_island_order`): each pass the joints (springs, taut ropes, welds), then the
@@ -1049,6 +1077,7 @@ def _island_passes(
                                     island, phys, b, w_isl_i, w_isl)  # fmt: skip
         n_j, n_co = _island_order(n_bodies, island, b, c_rob, c_body, c_lo, c_hi, n_diag,
                                   w_isl_i)  # fmt: skip
+        _weld_geometry(px, py, rc, rs, inv_mass, inv_inertia, island, b, beta, phys[P_H], w_weld)
         for _it in range(n_iter):
             for k in range(n_j):
                 u = w_isl_i[0, k]
@@ -1062,8 +1091,8 @@ def _island_passes(
                         _rope_impulses(state, inv_mass, inv_inertia, member_body, w_mem, q,
                                        q + 1, w_rope_i, w_rope)  # fmt: skip
                 else:
-                    _weld_impulse(px, py, vx, vy, om, rc, rs, inv_mass, inv_inertia, island,
-                                  impulse, u - n_spr - n_rope, b, beta, phys[P_H])  # fmt: skip
+                    _weld_impulse(vx, vy, om, inv_mass, inv_inertia, island, impulse,
+                                  u - n_spr - n_rope, b, w_weld)  # fmt: skip
             for k in range(n_co):
                 q = w_isl_i[2, k]
                 if q < c_hi:
@@ -1085,12 +1114,13 @@ def contact_room(n_members, n_batch, boxes):
 
 
 def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_batch: int,
-                 n_joints: int = 0, n_diagonals: int = 0, boxes: bool = False):  # fmt: skip
+                 n_joints: int = 0, n_diagonals: int = 0, boxes: bool = False,
+                 n_welds: int = 0):  # fmt: skip
     """:func:`advance`'s scratch arrays, allocated once per world: allocating them in every call
     cost a tenth of one robot's step. One array per shape, its rows the scratch fields (as
     :func:`advance` names them): fewer arguments, fewer words passed at each call.
-    ``n_joints`` and ``n_diagonals``: the squares model's (:func:`_island_passes`); ``boxes``:
-    room for :data:`BOX_CONTACTS` contacts a member (the dyn4j springs), else one."""
+    ``n_joints``, ``n_diagonals`` and ``n_welds``: the squares model's (:func:`_island_passes`);
+    ``boxes``: room for :data:`BOX_CONTACTS` contacts a member (the dyn4j springs), else one."""
     width = max(n_joints, n_members + n_diagonals, n_bodies, n_ropes, 1)
     n_contacts = contact_room(n_members, n_batch, boxes)
     return (
@@ -1105,6 +1135,7 @@ def advance_work(n_bodies: int, n_members: int, n_springs: int, n_ropes: int, n_
         aligned_zeros((11, n_contacts)),  # the contacts' geometry and impulses
         aligned_zeros((9, width), dtype=np.int64),  # the island's order and its diagonal contacts
         aligned_zeros((11, max(n_diagonals, 1))),  # the diagonal contacts' geometry and impulses
+        aligned_zeros((12, max(n_welds, 1))),  # one robot's welds for the substep (WW_*)
     )
 
 
@@ -1164,11 +1195,13 @@ def advance(
     )
     n_iter = int(phys[P_ITERATIONS])
 
-    w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont, w_isl_i, w_isl = work
+    (w_spr, j_gamma, w_buf, w_rope_i, w_rope, w_mem, w_body, w_cont_i, w_cont, w_isl_i, w_isl,
+     w_weld) = work  # fmt: skip
     in_island_order = island[5].shape[0] > 0  # the squares model: welds are joints
     if in_island_order and not soft:
         raise ValueError("physics.advance: the squares model needs the soft springs")
-    if w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < contact_room(n_mem, n_batch, boxes):
+    if (w_spr.shape[1:] != (n_spr, n_batch) or w_cont.shape[1] < contact_room(n_mem, n_batch, boxes)
+            or w_weld.shape[1] < island[0].shape[0]):  # fmt: skip
         raise ValueError("physics.advance: work is not advance_work() of this model and batch")
     rest, j_nx, j_ny, j_can, j_cbn, j_bias, j_mass = (
         w_spr[0], w_spr[1], w_spr[2], w_spr[3], w_spr[4], w_spr[5], w_spr[6],
@@ -1349,7 +1382,7 @@ def advance(
                 state, w_mem, px, py, vx, vy, om, rc, rs, v0x, v0y, om0, inv_mass, inv_inertia,
                 member_body, spring_body_a, spring_body_b, impulse, j_nx, j_ny, j_can, j_cbn,
                 j_gamma, j_bias, j_mass, rx, ry, n_rope, island, phys, n_iter, w_rope_i, w_rope,
-                n_r, w_cont_i, w_cont, n_c, w_isl_i, w_isl,
+                n_r, w_cont_i, w_cont, n_c, w_isl_i, w_isl, w_weld,
             )  # fmt: skip
         else:
             # (3b) Gauss-Seidel passes over the taut ropes and the contacts: ropes only push

@@ -245,6 +245,7 @@ class BatchWorld:
         work = physics.advance_work(
             m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], self.n_robots,
             m.joint_list.shape[0] // 2, m.diagonal_a.shape[0], self.options.springs == "dyn4j",
+            m.weld_a.shape[0],
         )  # fmt: skip
         #: physics.advance's arguments after the actuation: tables, terrain, parameters,
         #: substeps, the soft joints' impulses, scratch
