@@ -155,6 +155,29 @@ def test_the_physics_kernel_refuses_disc_room_for_box_contacts() -> None:
     assert not np.array_equal(state, before)  # the room the world allocates is accepted
 
 
+def test_the_physics_kernel_refuses_scratch_without_room_for_the_welds() -> None:
+    """The squares model's passes keep each weld's geometry for the substep in the scratch: one
+    without room for the welds (``n_welds`` left out) is refused before the state changes."""
+    morphology = parse_morphology("worm-5x2")
+    world = BatchWorld(
+        morphology, parse_sensor_config("uniform", morphology), [build_terrain("flat")],
+        SimOptions(springs="dyn4j", bodies="squares"),
+    )  # fmt: skip
+    state, seg, touched, model, *_ = world.kernel_arguments()
+    m = world.model
+    args = (m.n_bodies, m.n_members, m.spring_k.shape[0], m.rope_a.shape[0], 1,
+            m.joint_list.shape[0] // 2, m.diagonal_a.shape[0], True)  # fmt: skip
+    assert m.weld_a.shape[0] > 1
+    before = state.copy()
+    with pytest.raises(ValueError, match="work is not advance_work"):
+        physics.advance(state, seg, touched, np.zeros((1, 10)), *model[:-1],
+                        physics.advance_work(*args))  # fmt: skip
+    np.testing.assert_array_equal(state, before)
+    physics.advance(state, seg, touched, np.zeros((1, 10)), *model[:-1],
+                    physics.advance_work(*args, n_welds=m.weld_a.shape[0]))  # fmt: skip
+    assert not np.array_equal(state, before)
+
+
 def test_actuation_is_clipped_to_the_unit_interval() -> None:
     morphology = parse_morphology("box-2x2")
     sensors = parse_sensor_config("uniform", morphology)
