@@ -339,7 +339,7 @@ def test_the_spring_loops_are_compiled_with_arguments_that_do_not_overlap():
 
     assert jit_cache.NO_ALIAS, "this numba has no noalias flag to register"
     kernels = [physics._explicit_springs_batch, physics._soft_joints_begin_batch,
-               physics._soft_joints_pass_batch, kernels_.mlp_forward]  # fmt: skip
+               physics._soft_joints_pass_batch, physics.sense, kernels_.mlp_forward]  # fmt: skip
     unmarked = [k.py_func.__name__ for k in kernels
                 if k.targetoptions.get(jit_cache.NO_ALIAS_OPTION) is not True]  # fmt: skip
     assert not unmarked, f"batch kernels without NO_ALIAS: {unmarked}"

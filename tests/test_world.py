@@ -117,6 +117,43 @@ def test_wrong_actuation_shape_is_rejected() -> None:
         world.step(np.zeros((1, 10)))
 
 
+def _arrays(args) -> list[np.ndarray]:
+    """The arrays among a kernel's arguments, tuples flattened (as numba passes them)."""
+    out = []
+    for a in args:
+        if isinstance(a, tuple):
+            out += _arrays(a)
+        elif isinstance(a, np.ndarray) and a.size:
+            out.append(a)
+    return out
+
+
+@pytest.mark.parametrize(
+    "options, sensors",
+    [
+        (SimOptions(), "spined-touch-sighted"),
+        (SimOptions(springs="soft", touch_window_s=0.25), "uniform"),
+        (SimOptions(springs="dyn4j", bodies="squares"), "spined-touch-sighted"),
+    ],
+)
+def test_the_kernels_arrays_never_overlap(options: SimOptions, sensors: str) -> None:
+    """``physics.advance``'s batch kernels and ``physics.sense`` are compiled ``noalias``
+    (``jit_cache.NO_ALIAS``): an overlap among their arrays would be undefined, not merely slow.
+    Every array a world passes to ``advance`` or ``sense`` is its own memory (``advance`` hands
+    its batch kernels distinct rows of these)."""
+    morphology = parse_morphology("biped-4x3")
+    world = BatchWorld(morphology, parse_sensor_config(sensors, morphology),
+                       [build_terrain("hilly-1-10-0")] * 3, options)  # fmt: skip
+    state, seg, touched, model, sensing, obs_index, obs = world.kernel_arguments()
+    for kernel, args in (("advance", (state, seg, touched, world.actuation, *model)),
+                         ("sense", (state, seg, touched, sensing, obs_index, obs))):  # fmt: skip
+        arrays = _arrays(args)
+        assert len(arrays) > 15
+        shared = [(i, j) for i in range(len(arrays)) for j in range(i)
+                  if np.may_share_memory(arrays[i], arrays[j])]  # fmt: skip
+        assert not shared, f"{kernel}: arguments {shared} share memory"
+
+
 def test_the_physics_kernel_refuses_scratch_of_another_batch() -> None:
     """``advance`` writes its scratch robot by robot: scratch sized for fewer robots would be
     written past its end, so it is refused before the state changes."""

@@ -16,7 +16,8 @@ a lone robot give bit-identical trajectories. Body rotations are kept as (cos, s
 advanced with a polynomial rotation, so the hot loop calls no trigonometric function. The
 kernels :func:`advance` runs allocate nothing, so they are compiled without numba's reference
 counting (:data:`vsr_sim_pkg.jit_cache.NO_REFCOUNTS`); :func:`sense` allocates nothing either
-but keeps the counting, which measured faster for a batch (its loops vectorize differently).
+but keeps the counting, which measured faster for a batch (its loops vectorize differently), and
+is compiled :data:`~vsr_sim_pkg.jit_cache.NO_ALIAS` too.
 The springs' and joints' loops over a batch (:func:`_explicit_springs_batch`,
 :func:`_soft_joints_begin_batch`, :func:`_soft_joints_pass_batch`) are kernels of their own
 whose array arguments are marked as not overlapping (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`):
@@ -1424,7 +1425,7 @@ def sense_work(n_members: int, n_batch: int) -> tuple[np.ndarray, np.ndarray]:
     return aligned_zeros((4, n_members, n_batch)), aligned_zeros((4, n_batch))
 
 
-@njit(cache=True, error_model="numpy", **jit_cache.WITH_REFCOUNTS)
+@njit(cache=True, error_model="numpy", **jit_cache.NO_ALIAS, **jit_cache.WITH_REFCOUNTS)
 def sense(state, seg, touched, sensing, step, obs_index, obs):
     """Read the sensors after control step ``step`` into the table, and the readings into
     ``obs[B, n]``: what the world and every compiled loop call after :func:`advance`.
@@ -1442,7 +1443,10 @@ def sense(state, seg, touched, sensing, step, obs_index, obs):
     xy, b]`` and ``touch_hist[v, k, b]`` are ring buffers for the moving averages, advancing
     with ``step``; ``ray_dirs[r]`` are the vision directions as unit vectors in the voxel frame.
     ``obs_index`` holds flat indices into the ``[voxel, slot]`` table, in the centralized input
-    order. Batch-innermost like ``advance``.
+    order. Batch-innermost like ``advance``. Its arrays must be distinct allocations (compiled
+    :data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`, and it counts references through each: the
+    world's are, ``tests/test_world.py``): its loops over robots then vectorize without overlap
+    checks (8 robots 0.77 of the time, 24 robots 0.67, 48 robots 0.88; one robot the same).
     """
     (
         member_body, member_offset, tx, ty, t_lo, t_hi, phys,
