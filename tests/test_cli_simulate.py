@@ -144,3 +144,18 @@ def test_render_corrupt_recording(capsys: pytest.CaptureFixture, tmp_path) -> No
     code = main(["render", str(bad), "--out", str(tmp_path / "x.png")])
     _, err = capsys.readouterr()
     assert code == 2 and len(err.strip().splitlines()) == 1 and "corrupt.npz" in err
+
+
+@pytest.mark.parametrize("name", ["run.npz", "bag"])
+def test_the_text_output_says_where_the_recording_went(
+    capsys: pytest.CaptureFixture, tmp_path, name: str
+) -> None:
+    """Without --json the episode's line is followed by where --record wrote it and what reads
+    it (a bag is a directory whatever its name)."""
+    path = tmp_path / name
+    code, out, err = _run(capsys, "simulate", "--duration", "0.5", "--record", str(path))
+    assert code == 0, err
+    last = out.strip().splitlines()[-1]
+    assert last.startswith(f"recorded: {path}") and path.exists()
+    assert (f"vsr bag info|play {path}" in last) == path.is_dir()
+    assert f"vsr analyze {path} --out DIR" in last

@@ -186,6 +186,21 @@ def explicit_flags(args: argparse.Namespace) -> frozenset[str]:
     return frozenset(getattr(args, EXPLICIT_ATTR, None) or ())
 
 
+def recorded_line(summary: Mapping[str, Any]) -> str | None:
+    """Where ``--record`` wrote the episode and what reads it (None without a recording): the
+    episode's line says nothing of it, and a bag is a directory whatever its name."""
+    from vsr_evolution_pkg.analysis.bags import is_npz
+
+    path = summary.get("record")
+    if path is None:
+        return None
+    readers = f"vsr render {path} --out FILE, vsr analyze {path} --out DIR"
+    if is_npz(path):
+        return f"recorded: {path} (NumPy arrays; read by {readers})"
+    return (f"recorded: {path}/ (a rosbag2 directory, MCAP; read by vsr bag info|play {path}, "
+            f"{readers}, ros2 bag info|play)")  # fmt: skip
+
+
 def episode_from_args(args: argparse.Namespace) -> Any:
     """The :class:`~vsr_evolution_pkg.evolution.episodes.EpisodeSpec` of parsed
     :func:`add_episode_arguments` flags (the flags given on the command line count as chosen)."""

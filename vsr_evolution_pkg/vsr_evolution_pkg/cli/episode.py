@@ -11,6 +11,7 @@ from vsr_evolution_pkg.cli.common import (
     add_step_arguments,
     positive_float,
     print_json,
+    recorded_line,
 )
 
 
@@ -120,4 +121,6 @@ def run(args: argparse.Namespace) -> int:
             f"{summary['vx_window'][1]:g}] s; {summary['steps']} steps in "
             f"{summary['wall_s']:.2f} s ({args.backend})"
         )
+        if (recorded := recorded_line(summary)) is not None:
+            print(recorded)
     return 0

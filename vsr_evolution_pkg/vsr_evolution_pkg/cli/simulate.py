@@ -56,7 +56,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.cli.common import episode_from_args
+    from vsr_evolution_pkg.cli.common import episode_from_args, recorded_line
     from vsr_evolution_pkg.evolution.episodes import run_single_episode
     from vsr_sim_pkg.errors import VsrInputError
 
@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
             f"{summary['centre'][1]:.4f}); {summary['steps']} steps in {summary['wall_s']:.2f} s"
             f" ({summary['fidelity']}, {summary['springs']} springs)"
         )
+        if (recorded := recorded_line(summary)) is not None:
+            print(recorded)
         if "params" in summary:
             print(
                 f"{summary['params']} parameters ({summary['genome']}); connections "
