@@ -569,10 +569,8 @@ def _soft_joints_begin_batch(
     spring_off_b, spring_k, spring_c, rest, h, lever, impulse,
     j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam,
 ):  # fmt: skip
-    """:func:`_soft_joints_begin` for a batch, robot-innermost: a kernel of its own whose arrays
-    must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`), so that its loops over robots
-    vectorize from 8 robots on; fewer robots stay inlined (one robot's step was 1.14x
-    slower through the call)."""
+    """:func:`_soft_joints_begin` for a batch, robot-innermost: a kernel of its own, as
+    :func:`_explicit_springs_batch` (its arrays must not overlap)."""
     n_batch = px.shape[1]
     for sp in range(spring_k.shape[0]):
         ia = spring_body_a[sp]
@@ -663,10 +661,8 @@ def _soft_joints_pass_batch(
     vx, vy, om, inv_mass, inv_inertia, spring_body_a, spring_body_b, impulse,
     j_nx, j_ny, j_can, j_cbn, j_gamma, j_bias, j_mass, lam, lever,
 ):  # fmt: skip
-    """:func:`_soft_joints_pass` for a batch, robot-innermost: a kernel of its own whose arrays
-    must not overlap (:data:`~vsr_sim_pkg.jit_cache.NO_ALIAS`), so that its loops over robots
-    vectorize from 8 robots on; fewer robots stay inlined (one robot's step was 1.14x
-    slower through the call)."""
+    """:func:`_soft_joints_pass` for a batch, robot-innermost: a kernel of its own, as
+    :func:`_explicit_springs_batch` (its arrays must not overlap)."""
     n_batch = vx.shape[1]
     n_joints = spring_body_a.shape[0]
     for sp in range(n_joints):
