@@ -16,14 +16,13 @@ a lone robot give bit-identical trajectories. Body rotations are kept as (cos, s
 advanced with a polynomial rotation, so the hot loop calls no trigonometric function. The
 kernels :func:`advance` runs allocate nothing, so they are compiled without numba's reference
 counting (:data:`vsr_sim_pkg.jit_cache.NO_REFCOUNTS`); :func:`sense` allocates nothing either
-but keeps the counting, which measured faster for a batch (its loops vectorize differently), and
-is compiled :data:`~vsr_sim_pkg.jit_cache.NO_ALIAS` too.
+but keeps the counting, which measured faster for a batch (its loops vectorize differently).
 The springs' and joints' loops over a batch (:func:`_explicit_springs_batch`,
 :func:`_soft_joints_begin_batch`, :func:`_soft_joints_pass_batch`) are kernels of their own
-whose array arguments are marked as not overlapping (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`):
-:func:`advance` passes them distinct rows of the state and of its scratch, and so their loops
-over robots vectorize from 8 robots on instead of 24-32 (behind overlap checks before), which a
-batch split over threads needs.
+whose array arguments are marked as not overlapping (:data:`vsr_sim_pkg.jit_cache.NO_ALIAS`), and
+so is :func:`sense`: :func:`advance` passes them distinct rows of the state and of its scratch,
+and so their loops over robots vectorize from 8 robots on instead of 24-32 (behind overlap
+checks before), which a batch split over threads needs.
 
 Sensor table layout per voxel (``SLOT_*``): area, touch, velocity x, velocity y, vision 0-4,
 already soft-normalized to [0, 1].
@@ -690,10 +689,10 @@ def _soft_joints_pass_batch(
 # Rows of advance_work()'s scratch that advance and its solver passes index directly: the contact
 # candidates' and contacts' integer rows (w_cont_i) and float rows (w_cont), the rope candidates'
 # and taut ropes' (w_rope_i, w_rope), the members' lever arms (w_mem), the squares model's welds
-# for the substep (w_weld). Whole arrays, not row
-# views: chosen while advance still counted references (a view cost a count where it was made and
-# one where it died, ~215 a step, ~6 ns each); compiled without counting (jit_cache.NO_REFCOUNTS)
-# neither costs a count, and the named rows stay the clearer layout.
+# for the substep (w_weld). Whole arrays, not row views: chosen while advance still counted
+# references (a view cost a count where it was made and one where it died, ~215 a step, ~6 ns
+# each); compiled without counting (jit_cache.NO_REFCOUNTS) neither costs a count, and the named
+# rows stay the clearer layout.
 CI_CAND_M, CI_CAND_B, CI_MEMBER, CI_ROBOT, CI_BODY = range(5)
 CF_QX, CF_QY, CF_RN, CF_RT, CF_KN, CF_KT, CF_NX, CF_NY, CF_TARGET, CF_JN, CF_JT = range(11)
 RI_CAND, RI_CAND_ROBOT, RI_A, RI_B, RI_ROBOT, RI_SLOT = range(6)
