@@ -475,6 +475,30 @@ def test_re_pruning_selection_equals_the_full_selection_of_active_connections() 
                 assert np.array_equal(got, want), (trial, scope, rounding)
 
 
+def test_re_pruning_keys_order_as_the_floats_compare() -> None:
+    """The re-pruning's integer keys (kernels._score_key) decide "nothing changes" as the float
+    comparisons do: signed zeros equal, denormals, infinities, ties; on rows where the pruned
+    are the lowest (the fast path's case) and where they are not (the exact path's)."""
+    from vsr_controller_pkg.pruning import select_newly_pruned
+
+    rng = np.random.default_rng(5)
+    sizes = (6, 5, 3)
+    p = n_params(sizes)
+    special = np.array([0.0, -0.0, 5e-324, -5e-324, np.inf, -np.inf, 1.0, -1.0, 2.2e-308])
+    for trial in range(300):
+        x = rng.choice(special, (4, p)) if trial % 2 else rng.normal(size=(4, p))
+        x[:, rng.random(p) < 0.3] = rng.choice(special)
+        rates = rng.uniform(0, 1, 4)
+        for scope in SCOPES:
+            for rounding in ("floor", "round"):
+                full = select_pruned(x, sizes, scope, rates, rounding)
+                lowest = ~full if trial % 3 == 0 else rng.random((4, p)) > 0.5
+                for active in (~full, lowest):  # nothing new, or the exact path decides
+                    want = full & active
+                    got = select_newly_pruned(x, sizes, scope, rates, rounding, active)
+                    assert np.array_equal(got, want), (trial, scope, rounding)
+
+
 def test_select_pruned_equals_the_ranks_below_the_count() -> None:
     """The linear-time selection is the stable sort's first n_pruned (ties in θ order, NaN
     last), on the real topology's sizes."""

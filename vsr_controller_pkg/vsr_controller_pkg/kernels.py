@@ -268,60 +268,101 @@ def select_lowest(scores, bounds, budget, chosen):
                 _mark_lowest(scores[b, lo:hi], k, work, chosen[b], lo)
 
 
+#: Scores as ordered integers (:func:`_score_key`): the float bits' magnitude mask, the key of
+#: +inf (a NaN's key is above it: NaN rows take the exact path anyway).
+_MAGNITUDE = np.int64(0x7FFFFFFFFFFFFFFF)
+_KEY_INF = np.int64(0x7FF0000000000000)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _score_key(bits):
+    """A float's bits as an int64 that orders as the floats compare (not NaN): negative floats'
+    magnitude bits flipped, and -0.0 (then -1) made +0.0's 0, as ``-0.0 == 0.0``. Integer
+    minima and counts vectorize without fast-math; float minima do not."""
+    k = bits ^ ((bits >> 63) & _MAGNITUDE)
+    return k + (k == -1)
+
+
 @njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
 def select_newly_lowest(scores, bounds, budget, active, new):
     """Re-pruning: mark in ``new`` the ``active`` connections that :func:`select_lowest` would
-    choose now (``new`` all False where none would).
+    choose now (``new`` all False where none would), row by row (:func:`newly_lowest_row`)."""
+    for b in range(scores.shape[0]):
+        newly_lowest_row(scores, bounds, budget, active, new, b)
+
+
+@njit(cache=True, nogil=True, **jit_cache.WITH_REFCOUNTS)
+def newly_lowest_row(scores, bounds, budget, active, new, b):
+    """:func:`select_newly_lowest` for row ``b`` (``scores`` C-contiguous).
 
     2D-VSR-Sim ranks every connection again before every step after t_p, but the choice rarely
     changes: the lowest active connection (lowest score, then lowest index) is chosen iff fewer
-    than k connections rank before it, and if it is not, no other active one is. So each
-    partition costs two passes, and a selection only where something does change.
+    than k connections rank before it, and if it is not, no other active one is. So a
+    partition first takes two branch-free passes over ordered integer keys
+    (:func:`_score_key`): the lowest active key, then how many scores are below it; k or more
+    below, and nothing is chosen (ties at the lowest score only add to those before it). Else,
+    or with a NaN or no finite active score, the exact ranking decides, and a selection runs
+    only where something does change. (Passes over the floats, branching on ``active``, took
+    ~4.5 ns a connection; the keys ~1.2.)
     """
-    work = np.empty(scores.shape[1])
-    chosen = np.zeros(scores.shape[1], dtype=np.bool_)
-    for b in range(scores.shape[0]):
-        for j in range(scores.shape[1]):
-            new[b, j] = False
-        for s in range(bounds.size - 1):
-            lo, hi = bounds[s], bounds[s + 1]
-            k = budget[b, s]
-            if k <= 0:
+    keys = scores.view(np.int64)
+    for j in range(scores.shape[1]):
+        new[b, j] = False
+    for s in range(bounds.size - 1):
+        lo, hi = bounds[s], bounds[s + 1]
+        k = budget[b, s]
+        if k <= 0:
+            continue
+        lowest = _MAGNITUDE
+        nan = 0
+        for j in range(lo, hi):
+            x = scores[b, j]
+            nan += x != x
+            lowest = min(lowest, _score_key(keys[b, j]) if active[b, j] else _MAGNITUDE)
+        if nan == 0 and lowest < _KEY_INF:
+            below = 0
+            for j in range(lo, hi):
+                below += _score_key(keys[b, j]) < lowest
+            if below >= k:
                 continue
-            first, u, has_nan = -1, np.inf, False
-            for j in range(lo, hi):  # the lowest active (first of equals); branches that predict
-                x = scores[b, j]
-                if x != x:
-                    has_nan = True
-                elif active[b, j] and x < u:
-                    first, u = j, x
-            if first >= 0 and not has_nan:  # (else: the whole selection decides)
-                before = 0
-                for j in range(lo, hi):
-                    if scores[b, j] < u or (scores[b, j] == u and j < first):
-                        before += 1
-                if before >= k:
-                    continue  # not even the lowest active one is chosen
+        first, u, has_nan = -1, np.inf, False
+        for j in range(lo, hi):  # the lowest active (first of equals)
+            x = scores[b, j]
+            if x != x:
+                has_nan = True
+            elif active[b, j] and x < u:
+                first, u = j, x
+        if first >= 0 and not has_nan:  # (else: the whole selection decides)
+            before = 0
             for j in range(lo, hi):
-                chosen[j] = k >= hi - lo
-            if k < hi - lo:
-                _mark_lowest(scores[b, lo:hi], k, work, chosen, lo)
-            for j in range(lo, hi):
-                new[b, j] = chosen[j] and active[b, j]
+                if scores[b, j] < u or (scores[b, j] == u and j < first):
+                    before += 1
+            if before >= k:
+                continue  # not even the lowest active one is chosen
+        chosen = np.full(hi - lo, k >= hi - lo)
+        if k < hi - lo:
+            _mark_lowest(scores[b, lo:hi], k, np.empty(hi - lo), chosen, 0)
+        for j in range(lo, hi):
+            new[b, j] = chosen[j - lo] and active[b, j]
 
 
 @njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def reprune_step(nets, reprune):
     """2D-VSR-Sim's re-pruning before a step, inside the loop: each network's statistics take
-    the last step's connection signals (:func:`connection_welford`), :func:`select_newly_lowest`
+    the last step's connection signals (:func:`connection_welford`), :func:`newly_lowest_row`
     says which active connections its criterion now chooses, and those are zeroed in the
     effective θ (the caller's ``[B, p]`` and the forward pass's ``[p, B]``) and the mask.
 
     ``reprune[g]`` = ``(eff, source, mean, abs_mean, m2, count, criterion, bounds, budget,
     active, new, scores)`` for the network of ``nets[g]``: ``count[0]`` the statistics' sample
     count, ``criterion[b]`` 1 signal-mean, 2 abs-signal-mean or 3 signal-variance (indices of
-    ``pruning.CRITERIA``; the variance is M2/n, as :attr:`RunningStats.variance`). Nothing is
-    compensated: a network whose pruning compensates re-prunes in Python.
+    ``pruning.CRITERIA``; the variance is M2/n, as :attr:`RunningStats.variance`, in
+    ``scores``; the means are ranked where they are). Nothing is compensated: a network whose
+    pruning compensates re-prunes in Python.
+
+    Row by row (each robot's network): its statistics, its selection and its zeroing while its
+    rows are in cache. The three passes over the whole batch streamed ~260 kB a robot and step
+    from L3 for a 35-35-35-10 network and took ~20 µs a robot-step, more than the physics.
     """
     for g in range(len(reprune)):
         eff, source, mean, abs_mean, m2, count, criterion, bounds, budget, active, new, scores = (
@@ -330,19 +371,18 @@ def reprune_step(nets, reprune):
         theta = nets[g][0]
         wt = nets[g][4]
         count[0] += 1
-        connection_welford(count[0], nets[g][2], source, eff, mean, abs_mean, m2)
         fn = float(count[0])
         for b in range(eff.shape[0]):
+            _welford_row(fn, nets[g][2], source, eff, mean, abs_mean, m2, b)
             c = criterion[b]
-            for j in range(eff.shape[1]):
-                if c == 1:
-                    scores[b, j] = mean[b, j]
-                elif c == 2:
-                    scores[b, j] = abs_mean[b, j]
-                else:
+            if c == 1:
+                newly_lowest_row(mean, bounds, budget, active, new, b)
+            elif c == 2:
+                newly_lowest_row(abs_mean, bounds, budget, active, new, b)
+            else:
+                for j in range(eff.shape[1]):
                     scores[b, j] = m2[b, j] / fn
-        select_newly_lowest(scores, bounds, budget, active, new)
-        for b in range(eff.shape[0]):
+                newly_lowest_row(scores, bounds, budget, active, new, b)
             for j in range(eff.shape[1]):
                 if new[b, j]:
                     eff[b, j] = 0.0
@@ -353,6 +393,19 @@ def reprune_step(nets, reprune):
                         wt[k] = 0.0
 
 
+@njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def _welford_row(fn, source_table, source, eff, mean, abs_mean, m2, b):
+    """Row ``b`` of :func:`connection_welford` (``fn`` the sample number, a float)."""
+    n_src = source_table.shape[0]
+    for j in range(eff.shape[1]):
+        sj = source[j]
+        v = eff[b, j] if sj >= n_src else eff[b, j] * source_table[sj, b]
+        d = v - mean[b, j]
+        mean[b, j] += d / fn
+        m2[b, j] += (v - mean[b, j]) * d
+        abs_mean[b, j] += (abs(v) - abs_mean[b, j]) / fn
+
+
 @njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
 def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
     """Add sample number ``n`` of every connection's signal to its running statistics (as
@@ -360,17 +413,10 @@ def connection_welford(n, source_table, source, eff, mean, abs_mean, m2):
     source's activation ``source_table[source[j], b]``, or times 1 for a bias (``source[j]``
     past the table's end). After a first pruning under re-pruning, the weights change, so the
     statistics are kept per connection; this is the one update of both the Python steps and
-    the compiled loop."""
+    the compiled loop (:func:`reprune_step` runs it a row at a time)."""
     fn = float(n)
-    n_src = source_table.shape[0]
     for b in range(eff.shape[0]):
-        for j in range(eff.shape[1]):
-            sj = source[j]
-            v = eff[b, j] if sj >= n_src else eff[b, j] * source_table[sj, b]
-            d = v - mean[b, j]
-            mean[b, j] += d / fn
-            m2[b, j] += (v - mean[b, j]) * d
-            abs_mean[b, j] += (abs(v) - abs_mean[b, j]) / fn
+        _welford_row(fn, source_table, source, eff, mean, abs_mean, m2, b)
 
 
 @njit(cache=True, error_model="numpy", nogil=True, **jit_cache.NO_REFCOUNTS)
