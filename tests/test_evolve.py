@@ -256,6 +256,49 @@ def test_the_substeps_of_a_run_are_its_own_and_its_genomes(
     assert code == 0 and at_two["substeps"] == 2 and at_two["vx"] != at_four["vx"]
 
 
+def test_the_springs_and_bodies_of_a_run_are_its_own_and_its_genomes(
+    capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    """--springs and --bodies (as vsr simulate's) choose the model of every episode: recorded
+    in config.yaml and best.json only where chosen, resumed from the config, and replayed by the
+    genome with its own fitness."""
+    soft, squares = tmp_path / "soft", tmp_path / "squares"
+    flat = [*TINY, "--terrain", "flat", "--gens", "0"]
+    assert _run(capsys, *flat, "--springs", "soft", "--out", str(soft))[0] == 0
+    assert _run(capsys, *flat, "--springs", "dyn4j", "--bodies", "squares", "--substeps", "2",
+                "--out", str(squares))[0] == 0  # fmt: skip
+    assert "springs: soft" in (soft / "config.yaml").read_text()
+    assert "bodies" not in (soft / "config.yaml").read_text()
+    assert "bodies: squares" in (squares / "config.yaml").read_text()
+    genome = json.loads((squares / "best.json").read_text())
+    assert (genome["springs"], genome["bodies"]) == ("dyn4j", "squares")
+    assert "bodies" not in json.loads((soft / "best.json").read_text())
+    assert _history(soft) != _history(squares)
+    assert _run(capsys, "--config", str(squares / "config.yaml"), "--gens", "1", "--out",
+                str(squares), "--resume", "--quiet")[0] == 0  # fmt: skip
+    replay = ["simulate", "--genome", str(squares / "best.json"), "--duration", "3",
+              "--t-start", "1", "--terrain", "flat"]  # fmt: skip
+    code, summary, _ = main_json(capsys, *replay)
+    assert code == 0 and (summary["springs"], summary["bodies"]) == ("dyn4j", "squares")
+    assert summary["vx"] == json.loads((squares / "best.json").read_text())["metadata"]["fitness"]
+    code, _, err = _run(capsys, *flat, "--bodies", "squares", "--out", str(tmp_path / "bad"))
+    _one_line_error(code, err, "bodies 'squares' needs springs 'soft' or 'dyn4j'")
+
+
+def test_a_short_run_without_t_start_is_fit_over_the_whole_episode(
+    capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    """As vsr simulate: the default t_i (20 s) past a 2 s episode's end means v_x over all of it,
+    recorded as t-start 0; a t_i the user gives past the end is still refused."""
+    out = tmp_path / "short"
+    argv = ["--pop", "4", "--gens", "0", "--duration", "2", "--terrain", "flat", "--quiet"]
+    assert _run(capsys, *argv, "--out", str(out))[0] == 0
+    assert "t-start: 0.0" in (out / "config.yaml").read_text()
+    assert json.loads((out / "best.json").read_text())["metadata"]["t_start"] == 0.0
+    code, _, err = _run(capsys, *argv, "--t-start", "20", "--out", str(tmp_path / "bad"))
+    _one_line_error(code, err, "--t-start 20", "--duration 2")
+
+
 def test_corrupt_checkpoint(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:
     out = tmp_path / "run"
     assert _run(capsys, *TINY, "--gens", "0", "--out", str(out))[0] == 0

@@ -13,7 +13,8 @@ File format (JSON, one object)::
      "morphology": {"name": "biped-4x3", "grid": "1111-1111-1001"},
      "sensors": "spined-touch-sighted", "layers": 1, "nc": 2,
      "pruning": {"criterion": "weight", "rate": 0.5, "scope": "network", "t_prune": 20.0} | null,
-     "fidelity": "described" | "2d-vsr-sim", ["substeps": 32,]
+     "fidelity": "described" | "2d-vsr-sim", ["substeps": 32,] ["springs": "dyn4j",]
+     ["bodies": "squares",]
      "params": 1620, "theta": [...], "metadata": {...}}
 
 θ is written with ``repr`` precision (Python's shortest round-tripping float), so a loaded genome
@@ -21,7 +22,8 @@ reproduces the run bit for bit. ``pruning`` records the variant the genome was e
 meant to be run) with, ``fidelity`` the profile of its evolution (:mod:`vsr_sim_pkg.fidelity`;
 files without it were made before profiles existed, under ``described``), ``substeps`` the
 physics substeps per control step of its evolution where they were chosen (absent: the springs'
-own); ``metadata`` is free (fitness, generation, seed, …).
+own), ``springs`` and ``bodies`` the simulator's model where it was chosen (absent: the profile's
+springs, the ``vertices`` bodies); ``metadata`` is free (fitness, generation, seed, …).
 
 ``random:SEED`` stands for θ ~ U(−1, 1)^p drawn with ``numpy.random.default_rng(SEED)``: the
 ES's initial distribution (Algorithm 2), reproducible from the seed alone.
@@ -38,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import BODY_MODELS, SPRING_MODELS
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
 from vsr_sim_pkg.fidelity import fidelity as check_fidelity
 from vsr_sim_pkg.files import atomic_write_text, load_json
@@ -67,9 +70,9 @@ VERSION = 1
 @dataclass(frozen=True)
 class ControllerConfig:
     """What θ parametrises: architecture, robot, sensors, topology, the pruning variant, and
-    the fidelity profile and the physics substeps it was evolved under (θ means the same numbers,
-    but the robot does not move the same under another profile or step; ``substeps`` None: the
-    springs' own)."""
+    the fidelity profile, the physics substeps and the simulator's model it was evolved under (θ
+    means the same numbers, but the robot does not move the same under another profile, step or
+    model; ``substeps`` None: the springs' own; ``springs`` None: the profile's)."""
 
     architecture: str
     morphology: Morphology
@@ -80,10 +83,20 @@ class ControllerConfig:
     t_prune_s: float = 20.0
     fidelity: str = DEFAULT_FIDELITY
     substeps: int | None = None
+    springs: str | None = None
+    bodies: str = "vertices"
 
     def __post_init__(self) -> None:
         """Normalise names to objects and check that the configuration can be built."""
         check_fidelity(self.fidelity)
+        if self.springs is not None and self.springs not in SPRING_MODELS:
+            raise VsrInputError(
+                f"unknown springs {self.springs!r}: allowed are {', '.join(SPRING_MODELS)}"
+            )
+        if self.bodies not in BODY_MODELS:
+            raise VsrInputError(
+                f"unknown bodies {self.bodies!r}: allowed are {', '.join(BODY_MODELS)}"
+            )
         if self.substeps is not None and (
             isinstance(self.substeps, bool) or not isinstance(self.substeps, int)
         ):  # its range depends on the springs: the simulator's options check it
@@ -157,7 +170,13 @@ class ControllerConfig:
             "nc": self.nc,
             "pruning": pruning,
             "fidelity": self.fidelity,
-        } | ({} if self.substeps is None else {"substeps": self.substeps})
+        } | {
+            key: value
+            for key, value, unset in (("substeps", self.substeps, None),
+                                      ("springs", self.springs, None),
+                                      ("bodies", self.bodies, "vertices"))
+            if value != unset
+        }  # fmt: skip
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "genome") -> ControllerConfig:
@@ -183,6 +202,8 @@ class ControllerConfig:
                 t_prune_s=t_prune,
                 fidelity=data.get("fidelity", DEFAULT_FIDELITY),
                 substeps=data.get("substeps"),
+                springs=data.get("springs"),
+                bodies=data.get("bodies", "vertices"),
             )
         except KeyError as exc:
             raise VsrInputError(f"{source} is not a vsr genome: missing field {exc}") from None

@@ -226,13 +226,16 @@ def add_substeps_argument(
     )
 
 
-def add_step_arguments(parser: argparse.ArgumentParser) -> None:
+def add_step_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, scope: str = ""
+) -> None:
     """``--substeps``, ``--springs`` and ``--bodies``: the simulator's step and model, overriding
-    the fidelity profile's (destinations ``substeps`` and ``springs``, None when not given;
-    ``bodies``, default vertices)."""
+    the fidelity profile's, a genome's or a configuration file's (destinations ``substeps``,
+    ``springs`` and ``bodies``, None when not given); ``scope`` as
+    :func:`add_substeps_argument`'s."""
     from vsr_sim_pkg.fidelity import BODY_MODELS, SPRING_MODELS
 
-    add_substeps_argument(parser)
+    add_substeps_argument(parser, scope=scope)
     parser.add_argument(
         "--springs", choices=SPRING_MODELS, default=None,
         help="the voxels' springs: explicit (spring forces over substeps), soft (dyn4j's soft "
@@ -240,16 +243,18 @@ def add_step_arguments(parser: argparse.ArgumentParser) -> None:
         "about 2x the physics' cost; docs/simulator.md §2) or dyn4j (the same solver over all "
         "18 of 2D-VSR-Sim's joints a voxel, each as stiff as dyn4j 3.3 makes it from its "
         "effective mass at every step: its heights, a research option; README, 'Physics "
-        "model'). Default: the fidelity profile's (described: explicit, 2d-vsr-sim: soft)",
+        "model'). Default: a genome's, else the fidelity profile's (described: explicit, "
+        "2d-vsr-sim: soft)",
     )  # fmt: skip
     parser.add_argument(
-        "--bodies", choices=BODY_MODELS, default="vertices",
-        help="the corner squares as bodies: vertices (default: the welded squares of a grid "
-        "vertex are one rigid body, one fixed solver order) or squares (every square its own "
-        "body as in 2D-VSR-Sim: the welds are joints, the diagonal squares collide, and each "
-        "robot is solved in dyn4j's island order, whose changes give ensembles 2D-VSR-Sim's "
-        "spread; soft or dyn4j springs; experimental: a robot at rest keeps ~1e-5 J of motion, and "
-        "full-amplitude actuation at 4-5 Hz can blow it up; docs/simulator.md §2, its limits)",
+        "--bodies", choices=BODY_MODELS, default=None,
+        help="the corner squares as bodies: vertices (the welded squares of a grid vertex are "
+        "one rigid body, one fixed solver order) or squares (every square its own body as in "
+        "2D-VSR-Sim: the welds are joints, the diagonal squares collide, and each robot is "
+        "solved in dyn4j's island order, whose changes give ensembles 2D-VSR-Sim's spread; soft "
+        "or dyn4j springs; experimental: a robot at rest keeps ~1e-5 J of motion, and "
+        "full-amplitude actuation at 4-5 Hz can blow it up; docs/simulator.md §2, its limits). "
+        "Default: a genome's, else vertices",
     )  # fmt: skip
 
 

@@ -15,7 +15,7 @@ from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
     add_force_argument,
     add_json_argument,
-    add_substeps_argument,
+    add_step_arguments,
     explicit_flags,
     non_negative_int,
     population_size,
@@ -27,7 +27,7 @@ from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
 
 #: The run's own flags (their argparse default is None, meaning "not given", so that a --config
 #: file can supply them and a flag still overrides the file; defaults: ``RUN_SETTINGS``).
-_RUN_FLAGS = ("pop", "gens", "evals", "sigma", "substeps", "out")
+_RUN_FLAGS = ("pop", "gens", "evals", "sigma", "substeps", "springs", "bodies", "out")
 #: Episode flags that make no sense for evolution (θ is what evolves; episodes are not recorded).
 _NOT_FOR_EVOLVE = ("genome", "record")
 
@@ -87,7 +87,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="S",
         help=f"standard deviation of the mutation; default: {RUN_SETTINGS['sigma'].default}",
     )
-    add_substeps_argument(group, scope=", for every episode of the run (best.json records it)")
+    add_step_arguments(
+        group,
+        scope=", for every episode of the run (best.json records it, and "
+        "--springs and --bodies where given)",
+    )
     group.add_argument(
         "--out",
         default=None,

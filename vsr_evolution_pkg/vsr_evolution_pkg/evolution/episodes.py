@@ -149,6 +149,8 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
     chosen = ("controller", "morphology", "sensors", "layers", "nc", "prune", "t_prune", "fidelity")
     values = {name: setting(name) for name in chosen}
     substeps = settings.get("substeps")
+    springs = settings.get("springs")
+    bodies = settings.get("bodies")
     genome = setting("genome")
     if genome is not None and not is_random_genome(genome):
         if "controller" in given and values["controller"] not in NEURAL:
@@ -178,8 +180,12 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         for key, value in from_file.items():
             if key not in given:
                 values[key] = value
-        if substeps is None:  # the step it was evolved at, unless one is chosen
+        if substeps is None:  # the step and model it was evolved with, unless one is chosen
             substeps = config.substeps
+        if springs is None:
+            springs = config.springs
+        if bodies is None:
+            bodies = config.bodies
     controller = values["controller"]
     if controller in NEURAL:
         if (
@@ -209,8 +215,8 @@ def episode_spec(settings: Mapping[str, Any], given: Collection[str] = ()) -> Ep
         t_start_s=setting("t_start"),
         seed=setting("seed"),
         substeps=substeps,
-        springs=settings.get("springs"),
-        bodies=settings.get("bodies") or "vertices",
+        springs=springs,
+        bodies=bodies or "vertices",
         record=setting("record"),
         layers=values["layers"],
         nc=values["nc"],
@@ -317,6 +323,8 @@ def controller_config(
         t_prune_s=spec.t_prune_s,
         fidelity=spec.fidelity,
         substeps=spec.substeps,
+        springs=spec.springs,
+        bodies=spec.bodies,
     )
 
 

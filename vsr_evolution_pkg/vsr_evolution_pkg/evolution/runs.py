@@ -151,6 +151,9 @@ class EvolutionConfig:
         the run)."""
         given = {k: v for k, v in check_settings(settings, where, spell).items() if v is not None}
         values = {k: s.default for k, s in RUN_SETTINGS.items() if s.default is not None} | given
+        if "t_start" not in given and values["t_start"] >= values["duration"]:
+            # as vsr simulate: the default t_i past a short episode's end means all of it
+            values["t_start"] = 0.0
         es = ESParams(n_pop=values["pop"], sigma=values["sigma"])
         return cls.from_budget(
             episode_spec(values, given=set(given)), es, values.get("gens"), values.get("evals")
@@ -170,6 +173,10 @@ class EvolutionConfig:
             out["fidelity"] = ep.fidelity
         if ep.substeps is not None:  # likewise: only where chosen
             out["substeps"] = ep.substeps
+        if ep.springs is not None:
+            out["springs"] = ep.springs
+        if ep.bodies != "vertices":
+            out["bodies"] = ep.bodies
         return out | {"pop": self.es.n_pop, "sigma": self.es.sigma}
 
     def to_dict(self) -> dict[str, Any]:

@@ -14,8 +14,8 @@ from pathlib import Path
 from typing import Any
 
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.fidelity import BODY_MODELS, FIDELITIES, SPRING_MODELS
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
-from vsr_sim_pkg.fidelity import FIDELITIES
 from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
 #: The episode settings and their defaults (the names of the CLI's episode flags, with ``_``).
@@ -100,6 +100,19 @@ RUN_SETTINGS: dict[str, Setting] = {
         "physics substeps per 1/60 s control step; default: the springs' own, 2 explicit, 1 soft"
         " (32 converges the reference gaits, at about 10x the cost)",
         1,
+    ),
+    "springs": Setting(
+        str,
+        None,
+        "the voxels' springs; default: the fidelity profile's (described: explicit, 2d-vsr-sim: "
+        "soft)",
+        choices=SPRING_MODELS,
+    ),
+    "bodies": Setting(
+        str,
+        None,
+        "the corner squares as bodies (squares: soft or dyn4j springs); default: vertices",
+        choices=BODY_MODELS,
     ),
     "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
     "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),
