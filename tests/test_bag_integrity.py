@@ -208,9 +208,12 @@ def test_a_garbage_metadata_yaml_is_salvaged_or_refused_in_one_line(
                  ["analyze", str(bag), "--out", str(tmp_path / "a"), "--windows", "0:1,1:2"],
                  ["bag", "info", str(bag)]):  # fmt: skip
         code = main(argv)
-        _, err = capsys.readouterr()
+        out, err = capsys.readouterr()
         assert "Traceback" not in err
-        assert code in (0, 2), (argv, code, err)
+        assert code in ((1,) if argv[0] == "bag" else (0, 2)), (argv, code, err)
         lines = err.strip().splitlines()
         assert all(line.startswith(("vsr: warning:", "vsr: error:")) for line in lines), err
         assert sum(line.startswith("vsr: error:") for line in lines) == (code == 2), err
+    # bag info reports the damage (exit 1) and the run from the intact MCAP
+    assert re.search(r"^Integrity: +damaged bag .*pass their CRC checks", out, re.M), out
+    assert re.search(r"^vsr run: +morphology_name: biped-4x3$", out, re.M), out

@@ -8,6 +8,7 @@ for. The interrupt test runs ``vsr`` as a subprocess and signals it while it rec
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
 import subprocess
@@ -298,6 +299,19 @@ def test_truncated_long_bag_is_salvaged(tmp_path: Path, in_process, capsys) -> N
     np.testing.assert_array_equal(part.corners, rec.corners[: part.n_steps])
     assert "readable steps" in capsys.readouterr().err
     assert main(["render", str(path), "--out", str(tmp_path / "x.png")]) == 0
+    # bag info reports what is left, says where the bag is cut and exits 1 (damage), as for a
+    # damaged chunk; --json the same
+    capsys.readouterr()
+    assert main(["bag", "info", str(path)]) == 1
+    out, err = capsys.readouterr()
+    assert re.search(r"^Integrity: +damaged bag .*long\.mcap.*from byte \d+ on", out, re.M), out
+    assert "from byte" in err and re.search(r"^Compression: +zstd$", out, re.M), out
+    assert main(["bag", "info", str(path), "--json"]) == 1
+    info = json.loads(capsys.readouterr().out)
+    counts = {t["name"]: t["count"] for t in info["topics"]}
+    assert counts["/vsr/state"] == part.n_steps and counts["/vsr/metadata"] == 1
+    assert info["metadata"]["morphology_name"] == rec.morphology.name
+    assert info["duration_s"] == pytest.approx(float(part.t[-1] - part.t[0]), abs=1e-6)
 
 
 def test_existing_bag_path_is_refused(bag: Path, capsys: pytest.CaptureFixture) -> None:

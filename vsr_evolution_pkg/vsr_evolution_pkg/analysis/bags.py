@@ -117,6 +117,8 @@ def _custom_data(stored: dict[str, Any]) -> dict[str, str]:
 def _chunk_compression(files: list[Path]) -> str:
     """Compression of the MCAP chunks (rosbag2 ``STORAGE`` mode leaves metadata.yaml's empty)."""
     from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
 
     kinds: set[str] = set()
     for file in files:
@@ -124,6 +126,11 @@ def _chunk_compression(files: list[Path]) -> str:
             summary = make_reader(f).get_summary()
             if summary is not None:
                 kinds |= {c.compression or "none" for c in summary.chunk_indexes}
+                continue
+        with suppress(Exception), file.open("rb") as f:  # no summary (cut short): the chunks
+            for record in StreamReader(f, emit_chunks=True).records:
+                if isinstance(record, Chunk):
+                    kinds.add(record.compression or "none")
     return ",".join(sorted(kinds)) or "none"
 
 
@@ -394,31 +401,33 @@ def load_source(path: str | Path, *, salvage: bool = False) -> Recording:
 
 def bag_info(path: str | Path) -> dict[str, Any]:
     """``vsr bag info``: topics (type, count), totals, time span, storage, size, run metadata,
-    and ``integrity``: ``"intact"`` or where the CRC check found damage (the summary of a bag
-    whose chunks are damaged still reads; a bag with no readable summary raises)."""
-    from rosbags.highlevel import AnyReader
-
+    and ``integrity``: ``"intact"`` or where the CRC check found damage. A bag whose chunks are
+    damaged reads from its summary; one without a readable summary (cut short: a copy that
+    stopped, a full disk) from the messages of its undamaged chunks, as ``vsr render`` and
+    ``vsr analyze`` salvage them; a bag with neither raises."""
     p = _bag_dir(path)
     damage = _crc_damage(_integrity(p))
     stored = _bagfile_information(p)
     try:
-        with AnyReader([p], default_typestore=rm.typestore()) as reader:
-            counts: dict[str, int] = {}
-            types: dict[str, str] = {}
-            formats: dict[str, str] = {}
-            for conn in reader.connections:
-                counts[conn.topic] = counts.get(conn.topic, 0) + int(conn.msgcount)
-                types[conn.topic] = conn.msgtype
-                formats[conn.topic] = getattr(conn.ext, "serialization_format", "cdr")
-            start, end = int(reader.start_time), int(reader.end_time)
-            meta_raw = None
-            meta_conns = [c for c in reader.connections if c.topic == rm.topic("metadata")]
-            # (an empty connection list would mean *every* connection to AnyReader.messages)
-            for conn, _, raw in reader.messages(meta_conns) if meta_conns else ():
-                meta_raw = rm.deserialize(raw, conn.msgtype).data
-                break
+        counts, types, formats, start, end, meta_raw = _summary(p)
     except Exception as exc:
-        raise (damage or _damaged(p, exc)) from exc
+        cause = damage or _damaged(p, exc)
+        messages, _, salvaged = _messages(p, salvage=True)
+        if not messages:
+            raise cause from exc
+        if damage is None:  # the MCAP is whole: what rosbags refused is the rest of the bag
+            detail = " ".join(str(exc).split()) or type(exc).__name__
+            salvaged = VsrInputError(f"damaged bag {str(p)!r}: {detail} (its MCAP files pass "
+                                     "their CRC checks; read without metadata.yaml)")  # fmt: skip
+        damage = salvaged or cause
+        counts, types, formats = {}, {}, {}
+        for topic, msgtype, _, _ in messages:
+            counts[topic] = counts.get(topic, 0) + 1
+            types[topic] = msgtype
+            formats[topic] = "cdr"
+        start, end = messages[0][2], messages[-1][2]
+        meta_raw = next((rm.deserialize(raw, msgtype).data for topic, msgtype, _, raw in messages
+                         if topic == rm.topic("metadata")), None)  # fmt: skip
     try:
         metadata: dict[str, Any] = json.loads(meta_raw) if meta_raw else {}
     except json.JSONDecodeError as exc:
@@ -452,6 +461,28 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         "metadata": metadata,
         "integrity": "intact" if damage is None else str(damage),
     }
+
+
+def _summary(p: Path) -> tuple[dict[str, int], dict[str, str], dict[str, str], int, int, Any]:
+    """Per topic the message count, type and serialization format, the time span and the raw
+    run metadata, from a bag's summary (rosbags)."""
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([p], default_typestore=rm.typestore()) as reader:
+        counts: dict[str, int] = {}
+        types: dict[str, str] = {}
+        formats: dict[str, str] = {}
+        for conn in reader.connections:
+            counts[conn.topic] = counts.get(conn.topic, 0) + int(conn.msgcount)
+            types[conn.topic] = conn.msgtype
+            formats[conn.topic] = getattr(conn.ext, "serialization_format", "cdr")
+        meta_raw = None
+        meta_conns = [c for c in reader.connections if c.topic == rm.topic("metadata")]
+        # (an empty connection list would mean *every* connection to AnyReader.messages)
+        for conn, _, raw in reader.messages(meta_conns) if meta_conns else ():
+            meta_raw = rm.deserialize(raw, conn.msgtype).data
+            break
+        return counts, types, formats, int(reader.start_time), int(reader.end_time), meta_raw
 
 
 def _bagfile_information(path: Path) -> dict[str, Any]:
