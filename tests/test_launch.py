@@ -167,6 +167,11 @@ def test_the_evolution_launch_runs_a_run_to_completion(ros, tmp_path: Path) -> N
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-2000:]
     assert len((out / "history.csv").read_text().splitlines()) == 1 + 2  # header, gens 0 and 1
     assert (out / "best.json").is_file()
+    # exit_when_done ends the process only once the run has ended as vsr evolve ends one: its
+    # learning curve written and a line saying how it ended (was: killed before either)
+    assert (out / "fitness.png").stat().st_size > 0, done.stdout[-3000:]
+    assert f"evolution finished in {out} after generation 1: best v_x = " in done.stdout
+    assert f"genome {out / 'best.json'}" in done.stdout
 
 
 @pytest.mark.ros
@@ -192,6 +197,8 @@ def test_sigint_ends_every_process_within_5_s(ros) -> None:
     assert time.monotonic() - sent < 5.0, rest
     assert proc.returncode == 128 + signal.SIGINT
     assert "[launch] ended: SIGINT" in rest
+    # a step's messages published after the SIGINT are dropped, not a FATAL callback error
+    assert "[sim_node] [FATAL]" not in rest and "Traceback" not in rest, rest
     _, alive = psutil.wait_procs(children, timeout=0.5)
     assert not alive, alive
 

@@ -3,6 +3,8 @@ cleanup resets; a transition in a wrong order is refused with the lifecycle's ow
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -112,3 +114,88 @@ def test_realtime_factor_changes_the_pace_while_running(ros) -> None:
     ros.spin_until(lambda: False, 2.0)
     # 2 s at 0.05 x 60 steps/s: at most 6 steps (+1 for the tick in progress), not ~120
     assert ros.call("status").step - before <= 7
+
+
+@pytest.mark.parametrize("architecture", ["centralized", "homo-distributed"])
+def test_a_second_episode_starts_unpruned_and_repeats_the_first(ros, architecture: str) -> None:
+    """After deactivate, cleanup, configure, activate the controllers start over from θ: not
+    pruned before t_p, prunable at t_p, the same floats as the first episode; a prune request
+    after an episode's end is refused."""
+    from vsr_sim_pkg.morphology import parse_morphology
+
+    prune = {"prune_criterion": "signal-mean", "prune_rate": 0.5}
+    if architecture == "centralized":
+        ros.start("vsr_sim_pkg", "sim_node", duration=1.0, hold_at_s=0.5)
+        ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1", **prune)
+        nodes = [""]
+    else:  # every voxel in one host: co-hosted neighbours hand their channels over directly
+        ros.start("vsr_sim_pkg", "sim_node", duration=1.0, hold_at_s=0.5, sensors="uniform",
+                  actuation_input="voxels")  # fmt: skip
+        ros.start("vsr_controller_pkg", "voxel_controller_host", genome="random:2",
+                  architecture=architecture, **prune)  # fmt: skip
+        nodes = [f"voxel_{x}_{y}/" for x, y in parse_morphology("biped-4x3").voxels]
+    episodes = []
+    for episode in (1, 2):
+        ros.start_episode()
+        assert ros.spin_until(lambda: ros.call("status").state == "held")
+        pruned = []
+        for node in nodes:
+            status = ros.call(f"{node}controller_status")
+            assert status.episode == episode and not status.pruned, (node, status)
+            assert status.active_connections == status.total_connections > 0
+            answer = ros.call(f"{node}prune", episode=episode)
+            assert answer.success, (node, answer.message)
+            pruned.append(answer.active_connections)
+        assert ros.call("resume").success
+        assert ros.spin_until(lambda: ros.call("status").state == "done")
+        trajectory = ros.call("trajectory")
+        assert trajectory.episode == episode
+        episodes.append((list(trajectory.t), list(trajectory.x), list(trajectory.y), pruned))
+        for node in nodes:  # once the sim's "done" has reached the node
+            assert ros.spin_until(lambda n=node: "has ended" in ros.call(
+                f"{n}prune", criterion="weight", rate=0.5).message), node  # fmt: skip
+        assert ros.reset_episode()
+    assert episodes[1] == episodes[0]  # identical floats: the same controller, the same inputs
+
+
+#: A sim node whose context is shut down (what rclpy's SIGINT/SIGTERM handler does) while a
+#: lockstep episode waits for an actuation, which then arrives: the callback steps and publishes
+#: into the shut-down context, then the watchdog asks for the subscription counts.
+CALLBACKS_AFTER_SHUTDOWN = """
+import sys
+import numpy as np
+import rclpy
+from vsr_sim_pkg import ros_messages as rm
+from vsr_sim_pkg.sim_node import SimNode
+rclpy.init(args=["--ros-args", "-p", "record:=" + sys.argv[1]])
+node = SimNode()
+node.trigger_configure()
+node._begin()  # the episode, without waiting for a controller to match
+assert node.state == "running" and node.waiting_step == 1
+rclpy.try_shutdown()
+n = node.n_voxels
+node._on_actuation(rm.actuation_codec(n).encode(node.world.t, node.waiting_step, np.zeros(n)))
+node._watchdog()
+node.close()
+print(node.state, node.world.steps)
+"""
+
+
+def test_callbacks_after_sigint_end_quietly_and_the_bag_closes_incomplete(
+    ros_domain: int, tmp_path: Path
+) -> None:
+    """Publishing after the context is shut down raises RCLError ("publisher's context is
+    invalid"); out of a callback the executor logs it as FATAL with a traceback. The sim node
+    drops those messages instead, and the bag still closes, marked incomplete."""
+    from vsr_evolution_pkg.analysis.bags import bag_info, read_bag
+    from vsr_evolution_pkg.graph.episode import ros_environment
+
+    bag = tmp_path / "bag"
+    done = subprocess.run([sys.executable, "-c", CALLBACKS_AFTER_SHUTDOWN, str(bag)],
+                          env=ros_environment(ros_domain, tmp_path, None), capture_output=True,
+                          text=True, timeout=3 * WAIT_S, cwd=tmp_path)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert done.stdout.split() == ["running", "2"]  # stepped under the actuation that came
+    assert "Traceback" not in done.stderr and "context is invalid" not in done.stderr
+    assert bag_info(bag)["metadata"]["complete"] is False
+    assert read_bag(bag).n_steps == 3  # the placement and steps 1 and 2

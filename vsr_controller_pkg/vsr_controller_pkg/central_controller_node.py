@@ -23,7 +23,7 @@ from vsr_controller_pkg.controller_node import ControllerNode, with_sim
 from vsr_controller_pkg.controllers import build_controller
 from vsr_interfaces.msg import Actuation, SensorReadings
 from vsr_sim_pkg import ros_messages as rm
-from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_nodes
+from vsr_sim_pkg.ros_runtime import lockstep_qos, publish, spin_nodes
 
 
 class CentralControllerNode(ControllerNode):
@@ -74,7 +74,7 @@ class CentralControllerNode(ControllerNode):
         self.steps += 1
         data = self._actuation.encode(t, step, actuation[0])
         self.answered = (step, [(self.pub, data)])
-        self.pub.publish(data)
+        publish(self, self.pub, data)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -9,8 +9,9 @@ the request's ``criterion``, ``rate`` and ``scope`` (an empty criterion: the nod
 ``prune_criterion``, ``prune_rate``, ``prune_scope``, which also say which signal statistics the
 node collects from the start of an episode), and answers ``success: false`` with a message (the
 node keeps running) when the variant is invalid, when the request names another run or episode
-than the node's (a stale request), when no data has been seen yet, when already pruned, or when
-a data-driven criterion is asked for after the episode ran with another one (its statistics
+than the node's (a stale request), when the sim has reported the node's episode ended (``done``
+or ``failed: …`` on ``/vsr/events``), when no data has been seen yet, when already pruned, or
+when a data-driven criterion is asked for after the episode ran with another one (its statistics
 were not collected). weight/random need no history: the controller is rebuilt for them. The
 answer counts the connections removed and those left. The status service
 (``vsr_interfaces/srv/GetStatus``) says what the node has seen and whether it is matched.
@@ -21,6 +22,12 @@ just answered again are a *repeat* (the sim sends a step again when no answer ca
 node publishes its cached answer once more and computes nothing, so the signals and the pruning
 statistics see every step exactly once. (So two consecutive one-step episodes look like a
 repeat: an episode is at least two steps for a controller node.)
+
+Every episode starts as the node's first one did: from a controller newly built from the genome
+for the pruning parameters read at its first readings (unpruned, no statistics, the pruning
+seed's first draws), with the step count, ``t`` and the cached answer cleared (a voxel node also
+drops its neighbours' channels of the old episode). So a second episode gives the floats of the
+first for the same readings, as in-process episodes do, and is pruned only at its own t_p.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from typing import Any
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from vsr_controller_pkg.genome import ControllerConfig, Genome, resolve_genome
 from vsr_controller_pkg.kernels import load_step_kernels
@@ -41,12 +49,13 @@ from vsr_controller_pkg.pruning import (
     parse_prune_spec,
 )
 from vsr_interfaces.srv import GetStatus, Prune
+from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
 from vsr_sim_pkg.fidelity import FIDELITIES, fidelity
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
-from vsr_sim_pkg.ros_runtime import node_clock_s
+from vsr_sim_pkg.ros_runtime import lockstep_qos, node_clock_s, publish
 from vsr_sim_pkg.sensors import parse_sensor_config
 from vsr_sim_pkg.world import control_time
 
@@ -105,6 +114,10 @@ class ControllerNode(Node):
         self.rejected = 0
         self._warned: set[str] = set()
         self.episode = 0
+        #: Why the node's episode has ended, as the sim said on ``events`` ("done", "failed:
+        #: …"); empty while it runs. A prune request then is refused: it would prune a
+        #: controller that no episode runs any more.
+        self.ended = ""
         self.steps = 0
         self.controller: Any = None
         self.genome: Genome | None = None
@@ -112,11 +125,7 @@ class ControllerNode(Node):
     def _setup_controller(self, architecture: str, prune_service: str,
                           status_service: str) -> None:  # fmt: skip
         """Resolve the genome, build the controller, offer the prune and status services."""
-        try:
-            spec = self._prune_spec()
-        except VsrInputError as exc:  # answered at the prune call; the node still runs
-            self.get_logger().warning(f"invalid pruning parameters: {exc}")
-            spec = None
+        spec = self._episode_spec()
         config = ControllerConfig(
             architecture=architecture,
             morphology=self.morphology,
@@ -131,6 +140,37 @@ class ControllerNode(Node):
         load_step_kernels()  # now, not inside the first control step's actuation timeout
         self.create_service(Prune, prune_service, self._on_prune)
         self.create_service(GetStatus, status_service, self._on_status)
+        # the sim's episode events: how the node learns that its episode has ended
+        self.create_subscription(String, rm.topic("events", self.get_namespace()),
+                                 self._on_event, lockstep_qos())  # fmt: skip
+
+    def _episode_spec(self) -> PruneSpec | None:
+        """The PruneSpec of the pruning parameters an episode starts with (None: invalid ones,
+        answered at the prune call; the node still runs)."""
+        try:
+            return self._prune_spec()
+        except VsrInputError as exc:
+            self.get_logger().warning(f"invalid pruning parameters: {exc}")
+            return None
+
+    def _on_event(self, msg: String) -> None:
+        text = str(msg.data)
+        if text == "done" or text.startswith("failed"):
+            self.ended = text
+
+    def _begin_episode(self, step: int) -> None:
+        """Start the next episode, whose first readings are of ``step``, as the first one
+        started: a fresh controller (episode 1 still has the untouched one built at start-up,
+        unless the pruning parameters changed since), no steps, no answer cached. Subclasses
+        reset their own lockstep state too."""
+        self.episode += 1
+        self.ended = ""
+        self.last_t = None
+        self.steps = 0
+        self.answered = None
+        spec = self._episode_spec()
+        if self.episode > 1 or spec != self.controller.prune_spec:
+            self.controller = self._build(spec)
 
     def _build(self, spec: PruneSpec | None) -> Any:
         raise NotImplementedError
@@ -153,8 +193,9 @@ class ControllerNode(Node):
         """``(step, t, payload)`` of a lockstep message; None (and a warning line) for one of
         another shape: a bad message never stops the node. ``t`` is the simulator's exact
         float time of the step (:func:`~vsr_sim_pkg.world.control_time`). The node's own
-        ``readings`` count the episodes (a step before the last one begins a new one); a repeat
-        of the last step is answered here from :attr:`answered` and gives None."""
+        ``readings`` count the episodes (a step before the last one begins a new one, reset by
+        :meth:`_begin_episode` before it is computed); a repeat of the last step is answered
+        here from :attr:`answered` and gives None."""
         try:
             step, payload = codec.decode(raw)
             t = control_time(step)  # a step no episode has is refused too
@@ -173,10 +214,10 @@ class ControllerNode(Node):
                 self.repeats += 1
                 if self.answered is not None and self.answered[0] == step:
                     for pub, data in self.answered[1]:
-                        pub.publish(data)
+                        publish(self, pub, data)
                 return None
             if self.last_step is None or step < self.last_step:
-                self.episode += 1
+                self._begin_episode(step)
             self.last_step = step
         return step, t, payload
 
@@ -203,6 +244,11 @@ class ControllerNode(Node):
         if request.episode and request.episode != self.episode:
             response.message = (f"a request for episode {request.episode}: this node is in "
                                 f"episode {self.episode}")  # fmt: skip
+            return response
+        if self.ended:
+            response.message = (f"episode {self.episode} has ended (the sim reported "
+                                f"{self.ended!r}): nothing to prune until the next episode, "
+                                "which starts unpruned")  # fmt: skip
             return response
         try:
             spec = self._prune_spec(request)

@@ -23,8 +23,9 @@ One-step delay (the paper, ``signal_update="delayed"``): the readings of step t_
 with the neighbours' channel outputs of the previous control step t_{k-1} (zeros at the first
 step). Topics are not ordered with respect to each other, so the node buffers: it computes step
 k once it holds its readings for k and every neighbour's channels of its own previous step.
-Readings of a step at or before the previous one start a new life for the signals (a reset
-sim): the buffers are cleared (pruning state is kept, as in the central node).
+Readings of a step before the previous one start a new episode (a reset sim), as in the central
+node: a fresh, unpruned network, and the buffers cleared but for the neighbours' channels of
+that first step (a co-hosted neighbour may have computed it first and handed them over already).
 
 ``voxel_controller_host`` runs one such node per voxel of ``morphology`` in a single process on
 one EventsExecutor (node names ``voxel_controller_X_Y``): fewer processes, faster lockstep. The
@@ -50,7 +51,7 @@ from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam
-from vsr_sim_pkg.ros_runtime import lockstep_qos, spin_node, spin_nodes, steady_clock
+from vsr_sim_pkg.ros_runtime import lockstep_qos, publish, spin_node, spin_nodes, steady_clock
 
 DISTRIBUTED = ("homo-distributed", "hetero-distributed")
 OPPOSITE = {"N": "S", "E": "W", "S": "N", "W": "E"}
@@ -187,12 +188,19 @@ class VoxelControllerNode(ControllerNode):
         if got is None:
             return
         step, t, (values,) = got
-        if self._prev_step is not None and step < self._prev_step:  # a new episode
-            self._prev_step = None
-            for box in self._inbox.values():
-                box.clear()
         self._pending = (step, t, values.copy())
         self._try_step()
+
+    def _begin_episode(self, step: int) -> None:
+        super()._begin_episode(step)
+        self._pending = None
+        self._prev_step = None  # the first step takes zeros from every neighbour
+        # The old episode's channels are of its last steps, all after ``step``. A neighbour
+        # that began the new episode first can only have sent its own first step's (its next
+        # one waits for this node's), which is kept: dropping it would stall the lockstep.
+        for box in self._inbox.values():
+            for old in [k for k in box if k != step]:
+                del box[old]
 
     def _on_channels(self, direction: str, raw: bytes) -> None:
         got = self._decode(self._peer_codecs[direction], raw, "channels", readings=False)
@@ -218,7 +226,7 @@ class VoxelControllerNode(ControllerNode):
         self._pending = None
         y = self.controller.step_from(t, readings, outputs)
         actuation = self._actuation_codec.encode(t, step, y[:1])
-        self.pub_actuation.publish(actuation)
+        publish(self, self.pub_actuation, actuation)
         answer = [(self.pub_actuation, actuation)]
         for box in self._inbox.values():
             box.pop(self._prev_step, None)  # the outputs just used
@@ -231,7 +239,7 @@ class VoxelControllerNode(ControllerNode):
         out = y[1:]
         if self._publish_channels:
             channels = self._channels_codec.encode(t, step, *out.reshape(4, self.nc))
-            self.pub_channels.publish(channels)
+            publish(self, self.pub_channels, channels)
             answer.append((self.pub_channels, channels))
         self.answered = (step, answer)
         for peer, direction in self._local_peers:

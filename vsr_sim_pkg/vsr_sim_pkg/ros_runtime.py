@@ -52,10 +52,34 @@ def fastdds_profiles(elements: str) -> str:
     )
 
 
-def use_node_profile() -> Path | None:
-    """Point Fast DDS at :data:`SERVICE_REPLY_PROFILE` unless the user configures it.
+#: Fast DDS participant profile: frequent initial announcements and short lease announcements.
+#: Without it a new participant (every ``vsr ros`` verb, every node) heard a node of a busy graph
+#: only at its next announcement, 3 s apart by default: on a loaded 2-core machine ``vsr ros
+#: service list`` printed 0 of 24 services in two runs of six, and the endpoints came 1.1-3.3 s
+#: after the start; with the nodes on this profile, 0.15-0.75 s (docs/ros2-wheels.md).
+FAST_DISCOVERY_PROFILE = """\
+  <participant profile_name="vsr_fast_discovery" is_default_profile="true">
+    <rtps>
+      <builtin>
+        <discovery_config>
+          <initialAnnouncements>
+            <count>20</count><period><nanosec>100000000</nanosec></period>
+          </initialAnnouncements>
+          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
+        </discovery_config>
+      </builtin>
+    </rtps>
+  </participant>
+"""
+#: Every node's Fast DDS profiles where the user gives none (:func:`use_node_profile`).
+NODE_PROFILE = fastdds_profiles(FAST_DISCOVERY_PROFILE + SERVICE_REPLY_PROFILE)
 
-    Called by every node process before ``rclpy.init``. A profile of the user's own (either
+
+def use_node_profile() -> Path | None:
+    """Point Fast DDS at :data:`NODE_PROFILE` unless the user configures it.
+
+    Called by every node process, and by the command-line tools' sessions, before
+    ``rclpy.init``. A profile of the user's own (either
     variable of :data:`USER_PROFILE_ENV`, or :data:`USER_PROFILE_FILE` in the working directory)
     or another RMW than Fast DDS is left alone: then None. Otherwise the profile is written once
     per content to the temporary directory (atomically) and its path returned.
@@ -67,7 +91,7 @@ def use_node_profile() -> Path | None:
         return None
     if os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp") != "rmw_fastrtps_cpp":
         return None
-    text = fastdds_profiles(SERVICE_REPLY_PROFILE)
+    text = NODE_PROFILE
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     path = Path(tempfile.gettempdir()) / f"vsr-fastdds-{digest}.xml"
     if not path.exists():
@@ -76,6 +100,22 @@ def use_node_profile() -> Path | None:
         os.replace(part, path)
     os.environ[USER_PROFILE_ENV[0]] = str(path)
     return path
+
+
+def publish(node: Any, pub: Any, msg: Any) -> None:
+    """``pub.publish(msg)``, dropped once ``node`` is ending. rclpy's SIGINT/SIGTERM handler
+    shuts the context down while a callback may still be running, and rcl then refuses every
+    publish with ``RCLError`` ("publisher's context is invalid"): raised out of the callback,
+    the executor logged it as FATAL with a traceback (a Ctrl-C of a launch, 2 runs in 5). The
+    spin loop ends next, and each node's ``close()`` runs (the sim closes its bag, marked
+    incomplete). A publish refused while the context is still valid raises."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+
+    try:
+        pub.publish(msg)
+    except _impl.RCLError:
+        if node.context.ok():
+            raise
 
 
 def ros_wait_s() -> float:

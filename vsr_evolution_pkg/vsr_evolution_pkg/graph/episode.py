@@ -53,12 +53,7 @@ from vsr_sim_pkg.bag_writer import check_record_path
 from vsr_sim_pkg.episode import EpisodeResult
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import child_environment
-from vsr_sim_pkg.ros_runtime import (
-    SERVICE_REPLY_PROFILE,
-    WAIT_ENV,
-    fastdds_profiles,
-    ros_wait_s,
-)
+from vsr_sim_pkg.ros_runtime import NODE_PROFILE, WAIT_ENV, ros_wait_s
 
 #: Namespace of the graph's nodes when they are started by hand; a run's own is below it.
 NAMESPACE = "/vsr"
@@ -89,26 +84,10 @@ def check_namespace(namespace: str) -> str:
     return namespace
 
 
-#: Fast DDS participant profile: frequent initial announcements and short leases
-#: (docs/ros2-wheels.md: the worst cross-process discovery went from ~3 s to ~0.6 s).
-FAST_DISCOVERY_PROFILE = """\
-  <participant profile_name="vsr_fast_discovery" is_default_profile="true">
-    <rtps>
-      <builtin>
-        <discovery_config>
-          <initialAnnouncements>
-            <count>20</count><period><nanosec>100000000</nanosec></period>
-          </initialAnnouncements>
-          <leaseAnnouncement><sec>0</sec><nanosec>500000000</nanosec></leaseAnnouncement>
-        </discovery_config>
-      </builtin>
-    </rtps>
-  </participant>
-"""
-#: The Fast DDS profiles of the orchestrated graphs (and the tests'): fast discovery, and the
-#: servers' wait for a new client's reply reader that every node has anyway
-#: (:data:`~vsr_sim_pkg.ros_runtime.SERVICE_REPLY_PROFILE`).
-FASTDDS_PROFILE = fastdds_profiles(FAST_DISCOVERY_PROFILE + SERVICE_REPLY_PROFILE)
+#: The Fast DDS profiles of the orchestrated graphs (and the tests'): the nodes' own
+#: (:data:`~vsr_sim_pkg.ros_runtime.NODE_PROFILE`: fast discovery, and the servers' wait for a
+#: new client's reply reader), written to the run's folder and named in its environment.
+FASTDDS_PROFILE = NODE_PROFILE
 
 NODE_MODULES = {
     ("vsr_sim_pkg", "sim_node"): "vsr_sim_pkg.sim_node",

@@ -108,6 +108,12 @@ class Run:
     def state(self) -> str:
         if not self.done.is_set():
             return "stopping" if self.stop.is_set() else "running"
+        return self.outcome
+
+    @property
+    def outcome(self) -> str:
+        """How the run ended, once :func:`run_evolution` has returned or raised (the worker
+        reports it before ``done`` is set)."""
         if self.error is not None:
             return "failed"
         return "stopped" if self.summary and self.summary["stopped"] else "finished"
@@ -210,17 +216,37 @@ class EvolutionNode(Node):
                                         should_stop=run.stop.is_set)  # fmt: skip
         except Exception as exc:  # reported in the result and the log; the node keeps running
             run.error = f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"evolution failed: {exc}")
         finally:
-            run.done.set()
-        if run.summary is not None:
-            from vsr_evolution_pkg.evolution.plots import plot_run
+            # done only once the run directory and the log are final: exit_when_done ends the
+            # process as soon as it is set, and a goal's result promises the finished files
+            try:
+                self._finish(run)
+            finally:
+                run.done.set()
 
-            try:  # as vsr evolve's run directory: the learning curve beside history.csv
-                plot_run(run.out)
-            except Exception as exc:  # a figure is not worth failing a finished run for
-                self.get_logger().warning(f"fitness.png not written: {exc}")
-            self.get_logger().info(f"evolution {run.state}: best {run.summary['best']}")
+    def _finish(self, run: Run) -> None:
+        """The end of a run, as ``vsr evolve`` ends one: ``fitness.png`` beside
+        ``history.csv`` (when the run has one) and a log line saying how the run ended."""
+        if run.error is not None:
+            self.get_logger().error(f"evolution failed in {run.out}: {run.error}")
+            return
+        if run.summary is None:  # run_evolution neither returned nor raised an Exception
+            return
+        from vsr_evolution_pkg.evolution.plots import plot_run
+
+        try:  # as vsr evolve's run directory: the learning curve beside history.csv
+            plot_run(run.out)
+        except Exception as exc:  # a figure is not worth failing a finished run for
+            self.get_logger().warning(f"fitness.png not written: {exc}")
+        summary = run.summary
+        if summary["best"] is None:
+            self.get_logger().info(f"evolution {run.outcome} in {run.out} before generation 0 "
+                                   "ended: no best genome yet")  # fmt: skip
+            return
+        self.get_logger().info(
+            f"evolution {run.outcome} in {run.out} after generation {summary['generations']}: "
+            f"best v_x = {summary['best']:.4f} m/s; genome {summary['best_genome']}"
+        )
 
     def _publish(self, message: Any) -> None:
         from contextlib import suppress

@@ -33,6 +33,7 @@ import numpy as np
 
 from vsr_sim_pkg import limits
 from vsr_sim_pkg.errors import VsrInputError
+from vsr_sim_pkg.ros_runtime import use_node_profile
 from vsr_sim_pkg.rosbag2_mcap import TopicQos
 
 #: Seconds without an answer after which :meth:`GraphSession.call_services` asks a read-only
@@ -63,6 +64,7 @@ class GraphSession:
         from rclpy.experimental import EventsExecutor
         from rclpy.signals import SignalHandlerOptions
 
+        use_node_profile()  # announced as the nodes are: heard at once, not at the next round
         if domain_id is None and os.environ.get("ROS_DOMAIN_ID"):
             domain_id = limits.domain_id(os.environ["ROS_DOMAIN_ID"], "ROS_DOMAIN_ID")
         elif domain_id is not None:
