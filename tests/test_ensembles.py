@@ -84,6 +84,8 @@ def test_cli_json_shape(capsys: pytest.CaptureFixture) -> None:
         (["--ensemble", "20000"], "bad ensemble size 20000"),
         (["--ensemble", "2", "--perturb", "5"], "bad --perturb 5"),
         (["--threads", "2"], "--threads goes with --ensemble"),
+        (["--at", "100"], "--at goes with --ensemble"),  # one run would ignore them
+        (["--perturb", "1e-3"], "--perturb goes with --ensemble"),
     ],
 )
 def test_bad_ensembles_are_one_line(

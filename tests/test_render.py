@@ -198,3 +198,29 @@ def test_render_from_saved_recording_and_missing_one(tmp_path: Path, rec: Record
         render(tmp_path / "missing.npz", tmp_path / "x.png")
     with pytest.raises(TypeError, match="unknown options"):
         render(rec, tmp_path / "x.png", colour="blue")
+
+
+def test_vsr_render_records_what_it_draws_and_refuses_flags_a_recording_ignores(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """``vsr render --record`` writes the simulated episode (as ``vsr simulate --record``) and
+    says where; episode flags beside a SOURCE would change nothing, so they are refused."""
+    from vsr_evolution_pkg.cli import main
+    from vsr_sim_pkg.recording import Recording
+
+    npz, bag = tmp_path / "run.npz", tmp_path / "runbag"
+    argv = ["render", "--duration", "1", "--out", str(tmp_path / "a.png")]
+    assert main([*argv, "--record", str(npz)]) == 0
+    out = capsys.readouterr().out
+    assert f"recorded: {npz}" in out and npz.is_file()
+    assert Recording.load(npz).n_steps == 61
+    assert main([*argv, "--record", str(bag), "--json"]) == 0
+    assert f'"record": "{bag}"' in capsys.readouterr().out and (bag / "metadata.yaml").is_file()
+    assert main(["render", str(npz), "--out", str(tmp_path / "b.png")]) == 0
+    capsys.readouterr()
+    for flags in (["--controller", "centralized"], ["--record", str(tmp_path / "c.npz")]):
+        code = main(["render", str(npz), *flags, "--out", str(tmp_path / "c.png")])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and flags[0] in err, err
+        assert "apply only without SOURCE" in err
+    assert not (tmp_path / "c.png").exists() and not (tmp_path / "c.npz").exists()

@@ -50,17 +50,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.analysis.bags import load_source
-    from vsr_evolution_pkg.cli.common import episode_from_args
-    from vsr_evolution_pkg.evolution.episodes import simulate_recorded
+    from vsr_evolution_pkg.cli.common import episode_from_args, explicit_flags, recorded_line
+    from vsr_evolution_pkg.evolution.episodes import recorded_episode
+    from vsr_sim_pkg.errors import VsrInputError
     from vsr_sim_pkg.render import render
 
+    summary: dict = {}
     if args.source is not None:
+        given = sorted(explicit_flags(args))
+        if given:  # a recording is drawn as it was run: an episode flag would change nothing
+            flags = ", ".join("--" + name.replace("_", "-") for name in given)
+            raise VsrInputError(
+                f"vsr render {args.source} draws that recording as it was run: {flags} "
+                "(episode flags) apply only without SOURCE, to the episode simulated"
+            )
         recording = load_source(args.source, salvage=True)
     else:
-        _, recording = simulate_recorded(episode_from_args(args))
+        summary, recording = recorded_episode(episode_from_args(args))
+    assert recording is not None
     path = render(recording, args.out, fps=args.fps, speed=args.speed)
     if args.json:
-        print_json({"out": str(path), "steps": recording.n_steps - 1})
+        record = {"record": summary["record"]} if "record" in summary else {}
+        print_json({"out": str(path), "steps": recording.n_steps - 1} | record)
     else:
         print(path)
+        line = recorded_line(summary)
+        if line is not None:
+            print(line)
     return 0

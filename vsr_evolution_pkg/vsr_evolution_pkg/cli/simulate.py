@@ -14,6 +14,9 @@ from vsr_evolution_pkg.cli.common import (
     times_list,
 )
 
+#: Start shift between two runs of an ensemble, m (``--perturb``'s default).
+PERTURB_M = 1e-7
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -39,8 +42,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="run N perturbed starts as one batch and report their distribution",
     )  # fmt: skip
     ensemble.add_argument(
-        "--perturb", type=non_negative_float, default=1e-7, metavar="METRES",
-        help="start shift between two runs of the ensemble (default: %(default)g m)",
+        "--perturb", type=non_negative_float, default=None, metavar="METRES",
+        help=f"start shift between two runs of the ensemble (default: {PERTURB_M:g} m)",
     )  # fmt: skip
     ensemble.add_argument(
         "--at", type=times_list, default=None, metavar="T[,T...]",
@@ -63,8 +66,13 @@ def run(args: argparse.Namespace) -> int:
     spec = episode_from_args(args)
     if args.ensemble is not None:
         return _run_ensemble(args, spec)
-    if args.threads is not None:
-        raise VsrInputError("--threads goes with --ensemble (one run is one robot)")
+    for flag, why in (
+        ("threads", "one run is one robot"),
+        ("perturb", "one run starts where it is placed"),
+        ("at", "one run's centres at 1, 2, 5 and 10 s are in its --json summary"),
+    ):
+        if getattr(args, flag) is not None:  # ensemble flags: one run would ignore them
+            raise VsrInputError(f"--{flag} goes with --ensemble N ({why})")  # fmt: skip
     summary = run_single_episode(spec)
     if args.json:
         print_json(summary)
@@ -106,7 +114,8 @@ def _stat(d: dict, unit: str = "") -> str:
 def _run_ensemble(args: argparse.Namespace, spec) -> int:
     from vsr_evolution_pkg.evolution.ensembles import run_ensemble
 
-    out = run_ensemble(spec, args.ensemble, perturb_m=args.perturb, at_s=args.at,
+    perturb = PERTURB_M if args.perturb is None else args.perturb
+    out = run_ensemble(spec, args.ensemble, perturb_m=perturb, at_s=args.at,
                        threads=args.threads)  # fmt: skip
     if args.json:
         print_json(out)

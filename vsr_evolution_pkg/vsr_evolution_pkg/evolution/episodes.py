@@ -253,15 +253,21 @@ def _same_shape(name: str, morphology: Morphology) -> bool:
 
 
 def run_single_episode(spec: EpisodeSpec) -> dict:
-    """Run ``spec`` for one robot; return the JSON summary (and write the recording if asked).
+    """Run ``spec`` for one robot; return the JSON summary (and write the recording if asked:
+    :func:`recorded_episode`)."""
+    return recorded_episode(spec, keep=False)[0]
+
+
+def recorded_episode(spec: EpisodeSpec, *, keep: bool = True) -> tuple[dict, Recording | None]:
+    """Run ``spec`` for one robot, writing its ``record`` if it has one; the JSON summary and,
+    with ``keep`` (or an ``.npz`` to write), the recording.
 
     ``--record`` paths ending in ``.npz`` get a Recording file; anything else is a new rosbag2
     bag directory (MCAP + zstd), streamed while the episode runs so that an interrupted run
     (Ctrl-C, SIGTERM) still leaves a valid bag of the steps so far.
     """
     if spec.record is None:
-        summary, _ = simulate_recorded(spec, keep=False)
-        return summary
+        return simulate_recorded(spec, keep=keep)
     from vsr_evolution_pkg.analysis.bags import is_npz
 
     if is_npz(spec.record):
@@ -271,10 +277,10 @@ def run_single_episode(spec: EpisodeSpec) -> dict:
         summary, recording = simulate_recorded(spec, keep=True)
         assert recording is not None
         summary["record"] = str(recording.save(spec.record))
-        return summary
-    summary, _ = simulate_recorded(spec, keep=True, bag=spec.record)
+        return summary, recording
+    summary, recording = simulate_recorded(spec, keep=True, bag=spec.record)
     summary["record"] = str(spec.record)
-    return summary
+    return summary, recording
 
 
 def bag_run_metadata(spec: EpisodeSpec, genome: Genome | None) -> dict:
