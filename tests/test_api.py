@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -52,3 +53,22 @@ def test_the_documented_evaluation_runs() -> None:
     assert fitness.shape == (3,) and np.isfinite(fitness).all()
     again = evaluator.evaluate(thetas[::-1], [2, 1, 0]).fitness
     assert np.array_equal(again, fitness[::-1])  # a robot's fitness does not depend on its batch
+
+
+def test_a_bad_evaluation_names_the_whole_shape_and_the_controller() -> None:
+    """θ is checked whole before the batch is sliced over threads: the error says the shape the
+    caller gave (not a thread's slice of it) and the parameters the controller has."""
+    from vsr_evolution_pkg import EpisodeSpec, PopulationEvaluator
+    from vsr_sim_pkg.errors import VsrInputError
+
+    evaluator = PopulationEvaluator(
+        EpisodeSpec(controller="centralized", terrain="flat", duration_s=1.0, t_start_s=0.5),
+        threads=2,
+    )
+    p = evaluator.n_params
+    for theta, shape in ((np.zeros((3, 361)), "[3, 361]"), (np.zeros(p), f"[{p}]")):
+        with pytest.raises(VsrInputError, match=rf"\[robots, {p}\].*centralized.*got shape "
+                                                 rf"{re.escape(shape)}"):  # fmt: skip
+            evaluator.evaluate(theta, [0, 1, 2][: len(theta) if theta.ndim == 2 else 1])
+    with pytest.raises(VsrInputError, match="got 1 seeds for 2 rows"):
+        evaluator.evaluate(np.zeros((2, p)), [0])

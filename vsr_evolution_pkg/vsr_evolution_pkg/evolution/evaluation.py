@@ -143,10 +143,14 @@ class PopulationEvaluator:
         """Run every row of ``thetas`` [B, p] in one batch episode; robot b with evaluation seed
         ``seeds[b]`` (its random terrain, ignored by a fixed one, and its random pruning)."""
         thetas = np.asarray(thetas, dtype=np.float64)
-        if thetas.ndim != 2 or thetas.shape[0] != len(seeds):
+        if thetas.ndim != 2 or thetas.shape[1] != self.n_params:  # whole, before any slicing
             raise VsrInputError(
-                f"need one seed per θ row: got {len(seeds)} seeds for θ of shape "
-                f"{list(thetas.shape)}"
+                f"θ must be [robots, {self.n_params}] (one row of {self.n_params} parameters per "
+                f"robot: {self.config.describe()}): got shape {list(thetas.shape)}"
+            )
+        if thetas.shape[0] != len(seeds):
+            raise VsrInputError(
+                f"need one seed per θ row: got {len(seeds)} seeds for {thetas.shape[0]} rows"
             )
         spec = self.spec
         terrains = [build_terrain(spec.terrain, seed=s) for s in seeds]
