@@ -87,7 +87,7 @@ def test_the_memory_limit_can_be_raised_and_lowered(
     """--memory-limit replaces the machine's estimate: a batch of 48 fits 10G, not 1M."""
     monkeypatch.setenv(limits.MEMORY_ENV, "10G")  # restored after the test (the flag sets it)
     line = _refused(capsys, ["--memory-limit", "1M", "simulate", "--ensemble", "48",
-                             "--duration", "0.1"], "VSR_MEMORY_LIMIT=1M")  # fmt: skip
+                             "--duration", "0.1"], "VSR_MEMORY_LIMIT: 1M")  # fmt: skip
     assert "MiB of memory" in line
     assert main(["--memory-limit", "10G", "simulate", "--ensemble", "3", "--duration",
                  "0.1", "--json"]) == 0  # fmt: skip

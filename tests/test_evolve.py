@@ -477,3 +477,19 @@ def test_bench_evolve_projects_the_campaigns() -> None:
     assert out["configurations"] == 3 and rq3["runs"] == 260
     assert rq3["cpu_h"] > 0
     assert rq3["wall_h"] == pytest.approx(rq3["cpu_h"] / out["cores"], abs=0.01)
+
+
+def test_another_commands_directory_is_refused_by_name(
+    capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    """An --out that vsr marked for another command (here a static experiment) is not a run to
+    resume: the error names what it is, and nothing in it changes."""
+    from vsr_sim_pkg.files import claim_output_dir
+
+    static = claim_output_dir(tmp_path / "static", "static experiment")
+    (static / "results.csv").write_text("x\n")
+    before = sorted(p.name for p in static.iterdir())
+    for extra in ([], ["--resume"]):
+        code, _, err = _run(capsys, *TINY, "--gens", "0", "--out", str(static), *extra)
+        _one_line_error(code, err, "is a vsr static experiment, not a run directory")
+    assert sorted(p.name for p in static.iterdir()) == before

@@ -159,12 +159,23 @@ def claim_output_dir(out: str | Path, what: str, *, force: bool = False) -> Path
     """Create ``out`` (or take it again) as the ``what`` directory of a command, proven writable.
 
     Never clobber: a non-empty directory without vsr's :data:`MARKER` holds someone else's files,
-    and is refused unless ``force``. A directory vsr made is marked, so the same command can
-    resume in it (each command then checks that the directory holds *its* run).
+    and is refused unless ``force``; one marked by another command (its ``what``: e.g. a static
+    experiment given to ``vsr evolve``) too. A directory vsr made is marked, so the same command
+    can resume in it (each command then checks that the directory holds *its* run).
     """
     out = Path(out)
     reject_file(out)
     marker = out / MARKER
+    if marker.is_file() and not force:  # vsr's, but another command's: not this one to resume
+        try:
+            made = json.loads(marker.read_text()).get("what")
+        except (OSError, ValueError, AttributeError):
+            made = None  # an unreadable mark says nothing: the command's own checks decide
+        if isinstance(made, str) and made != what:
+            raise VsrInputError(
+                f"--out {str(out)!r} is a vsr {made}, not a {what}: choose a new or empty "
+                "directory (nothing was changed)"
+            )
     if out.is_dir() and not marker.exists() and not force:
         foreign = sorted(p.name for p in out.iterdir())
         if foreign:

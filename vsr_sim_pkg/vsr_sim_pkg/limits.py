@@ -89,7 +89,7 @@ def memory_limit() -> tuple[int, str]:
     """The memory a command may plan to use, and where that limit comes from."""
     given = os.environ.get(MEMORY_ENV)
     if given:
-        return parse_size(given), f"{MEMORY_ENV}={given}"
+        return parse_size(given), f"vsr --memory-limit or ${MEMORY_ENV}: {given}"
     return int(MEMORY_FRACTION * available_memory()), "80 % of the memory available now"
 
 
