@@ -133,6 +133,28 @@ def test_bad_labels(bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixt
     assert "none.csv" in err
 
 
+@pytest.mark.parametrize(
+    ("row", "words"),
+    [("abc,0.5", "criterion 'abc'"), ("weight,abc", "rate 'abc'"), ("weight,1.5", "rate 1.5")],
+)
+def test_labels_the_scatter_reads_are_checked(
+    bags: list[Path], tmp_path: Path, capsys: pytest.CaptureFixture, row: str, words: str
+) -> None:
+    """criterion and rate name the scatter's cells: a value outside the criteria or [0, 1] is
+    refused naming it and its source; a source without a row is warned about."""
+    a, b = map(str, bags[:2])
+    labels = tmp_path / "labels.csv"
+    labels.write_text(f"source,criterion,rate\n{a},{row}\n")
+    err = _error(capsys, ["analyze", a, "--out", str(tmp_path / "o"), "--windows", "1:3",
+                          "--labels", str(labels)])  # fmt: skip
+    assert words in err and a in err and "allowed" in err
+    labels.write_text(f"source,criterion,rate\n{a},weight,0.5\n")
+    assert main(["analyze", a, b, "--out", str(tmp_path / "p"), "--windows", "1:3",
+                 "--labels", str(labels)]) == 0  # fmt: skip
+    err = capsys.readouterr().err
+    assert err.startswith("vsr: warning: --labels has no row for ") and b in err, err
+
+
 def test_truncated_bag_is_analysed_up_to_its_end(
     tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:

@@ -76,13 +76,36 @@ def read_labels(path: str | Path) -> dict[str, dict[str, Any]]:
 
 
 def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[str, dict]:
-    """Labels keyed by each SOURCE as typed, matching the file's keys also as resolved paths."""
+    """Labels keyed by each SOURCE as typed, matching the file's keys also as resolved paths;
+    the ``criterion`` and ``rate`` columns checked (the scatter reads them), and a warning
+    naming the SOURCEs the file has no row for (their rows get no labels)."""
+    from vsr_controller_pkg.pruning import CRITERIA
+    from vsr_sim_pkg.errors import VsrInputError
+
     resolved = {str(Path(k).resolve()): v for k, v in labels.items()}
     out = {}
     for s in sources:
         found = labels.get(s, resolved.get(str(Path(s).resolve())))
-        if found is not None:
-            out[s] = found
+        if found is None:
+            continue
+        criterion, rate = found.get("criterion"), found.get("rate")
+        if criterion is not None and str(criterion) not in (*CRITERIA, "none"):
+            raise VsrInputError(
+                f"--labels: criterion {criterion!r} of {s!r}: allowed are "
+                f"{', '.join(CRITERIA)}, none"
+            )
+        if rate is not None and (
+            isinstance(rate, bool) or not isinstance(rate, int | float) or not 0 <= rate <= 1
+        ):
+            raise VsrInputError(f"--labels: rate {rate!r} of {s!r}: allowed is a number in [0, 1]")
+        out[s] = found
+    missing = [s for s in sources if s not in out]
+    if missing:
+        shown = ", ".join(missing[:3]) + (
+            f" and {len(missing) - 3} more" if len(missing) > 3 else ""
+        )
+        print(f"vsr: warning: --labels has no row for {shown}: its rows get no labels",
+              file=sys.stderr)  # fmt: skip
     return out
 
 
