@@ -205,3 +205,51 @@ def test_vsr_ros_action_send_goal(ros, tmp_path: Path) -> None:
     assert [m["feedback"]["progress"]["generation"] for m in lines[:-1]] == [0, 1]
     assert lines[-1]["result"]["success"] is True
     assert lines[-1]["result"]["best_genome"] == str(tmp_path / "r" / "best.json")
+
+
+def test_an_interrupted_send_goal_cancels_then_exits_130_or_143(ros, tmp_path: Path) -> None:
+    """Ctrl-C or SIGTERM during ``vsr ros action send_goal``: the goal is cancelled (CANCELED,
+    stopped), the result printed, then the exit code is 130 / 143 as every vsr command's."""
+    import signal
+
+    ros.start("vsr_evolution_pkg", "evolution_node", pop=4, duration=2.0, t_start=1.0)
+    for sig, code in ((signal.SIGTERM, 143), (signal.SIGINT, 130)):
+        out = tmp_path / f"run{code}"
+        goal = subprocess.Popen([*VSR, "ros", "action", "send_goal", "/vsr/evolve",
+                                 f"{{gens: 100000, out: {out}}}", "--feedback", "--json",
+                                 "--timeout", str(WAIT_S)], cwd=ROOT, env=ros.env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+        try:
+            first = goal.stdout.readline()  # the first feedback: the run is going
+            assert "feedback" in first, first + goal.stderr.read()
+            goal.send_signal(sig)
+            rest, err = goal.communicate(timeout=2 * WAIT_S)
+        finally:
+            goal.kill()
+        assert goal.returncode == code, err
+        result = json.loads(rest.splitlines()[-1])["result"]
+        assert result["stopped"] is True and not result["success"], result
+        assert err.strip().splitlines()[-1] == ("vsr: terminated" if code == 143
+                                                else "vsr: interrupted")  # fmt: skip
+
+
+def test_a_goal_with_only_the_run_directory_resumes_the_run_as_configured(tmp_path: Path) -> None:
+    """A goal ``{out: RUN, gens: N}`` (every other field unset, as after a cancel) takes the
+    run's config.yaml under its fields, as ``vsr evolve --config RUN/config.yaml --resume``
+    does: the same configuration, so the checkpoint is the run's; a given field still wins."""
+    from vsr_evolution_pkg.cli import main
+    from vsr_evolution_pkg.evolution.runs import EvolutionConfig
+    from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS, read_settings
+    from vsr_evolution_pkg.graph.evolution_node import evolution_config
+
+    out = tmp_path / "run"
+    assert main(["evolve", *RUN, "--gens", "0", "--out", str(out)]) == 0
+    unset = dict.fromkeys(RUN_SETTINGS)  # what the node's parameters hold when none is set
+    config, where = evolution_config(unset | {"out": str(out), "gens": 3}, "")
+    file = read_settings(out / "config.yaml") | {"gens": 3}
+    assert where == out and config.es.n_pop == 4 and config.episode.duration_s == 2.0
+    assert config.result_hash() == EvolutionConfig.from_settings(file).result_hash()
+    config, _ = evolution_config(unset | {"out": str(out), "gens": 3, "seed": 9}, "")
+    assert config.episode.seed == 9  # a field of the goal overrides the run's file
+    fresh, _ = evolution_config(unset | {"out": str(tmp_path / "new"), "gens": 3}, "")
+    assert fresh.es.n_pop == RUN_SETTINGS["pop"].default  # no run there: the defaults

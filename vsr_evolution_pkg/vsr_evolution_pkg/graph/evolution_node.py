@@ -14,7 +14,8 @@ Interface (names relative to the node's namespace, ``/vsr`` by default):
 * action ``evolve`` (``vsr_interfaces/action/Evolve``): a goal runs the run. Its fields are the
   settings; a field left at its default (empty text, -1) takes the node's parameter, then the
   config file's value, then the default. A goal whose run directory holds a checkpoint continues
-  it (``--resume`` semantics: the result is the one of an uninterrupted run). Feedback: one
+  it (``--resume`` semantics: the result is the one of an uninterrupted run), its settings by
+  default the run's own ``config.yaml``: ``{out: DIR}`` alone resumes. Feedback: one
   ``EvolutionProgress`` (the ``history.csv`` row) per generation. Cancel ends the run after the
   generation in progress (state CANCELED, ``stopped`` in the result, checkpoint kept). One run
   at a time: a goal sent while one executes is aborted, naming the run.
@@ -52,10 +53,19 @@ RUN_PLACE = ("out", "config", "backend")
 
 def evolution_config(settings: dict[str, Any], config: str,
                      where: str = "the node's parameters") -> tuple[Any, Path]:  # fmt: skip
-    """The run of ``settings`` (named ``where`` in errors) over the ``config`` file's."""
+    """The run of ``settings`` (named ``where`` in errors) over the ``config`` file's; without
+    one, over the run's own ``config.yaml`` where ``out`` holds a checkpoint to resume (as
+    ``vsr evolve --config OUT/config.yaml --out OUT --resume``: a goal ``{out: OUT}`` alone
+    continues the run as it was configured, and fields it gives override the file)."""
     from vsr_evolution_pkg.evolution.runs import EvolutionConfig
     from vsr_evolution_pkg.evolution.settings import merge_settings, read_settings
 
+    run = Path(settings["out"]) if settings.get("out") else None
+    resumable = run is not None and all(
+        (run / f).is_file() for f in ("checkpoint.npz", "config.yaml")
+    )
+    if not config and resumable:
+        config = str(run / "config.yaml")
     if config:
         settings = merge_settings(read_settings(config, f"config file {config!r}"), settings)
     if settings.get("out") is None:
