@@ -152,7 +152,8 @@ def replayed(bag: Path, tmp_path_factory) -> Path:
         ros.close()
     assert stats["unmatched"] == [] and stats["loops"] == 1
     assert recorded["topics"] == stats["topics"] and recorded["lost"] == {}
-    assert recorded["start_s"] == 0.0 and recorded["duration_s"] == pytest.approx(1.0, abs=1e-9)
+    assert recorded["missed_start"] == {} and recorded["start_s"] == 0.0
+    assert recorded["duration_s"] == pytest.approx(1.0, abs=1e-9)
     return out
 
 
@@ -205,6 +206,72 @@ def test_analyze_finds_the_same_features_in_the_re_recorded_bag(
     a, b = read_bag(bag), read_bag(replayed)
     for name in ("t", "centre", "corners", "area_ratio", "touch", "readings", "actuation"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def _recorder(ros, out: Path, *topics: str) -> subprocess.Popen:
+    """``vsr bag record -o OUT TOPICS --json``, running (its node on the graph) for 2 s: a
+    recorder started before the player, as one is."""
+    proc = subprocess.Popen([*VSR, "bag", "record", "-o", str(out), *topics, "--json"], cwd=ROOT,
+                            env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)  # fmt: skip
+    assert ros.spin_until(lambda: "vsr_bag_recorder" in ros.node.get_node_names()
+                          or proc.poll() is not None)  # fmt: skip
+    ros.spin_until(lambda: proc.poll() is not None, 2.0)
+    assert proc.poll() is None, proc.communicate()
+    return proc
+
+
+def _stopped(proc: subprocess.Popen) -> tuple[dict, str]:
+    import signal
+
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=2 * WAIT_S)
+    assert proc.returncode == 0, err
+    return json.loads(out), err
+
+
+def test_play_waits_for_a_running_recorder_by_default(ros, bag: Path, tmp_path: Path) -> None:
+    """No --wait-for-subscribers: the player still waits for discovery, so a recorder already
+    running subscribes to every topic before the first message and gets the whole bag (at
+    once, it got only what came after its subscriptions matched, lost: {} and no warning)."""
+    recorder = _recorder(ros, tmp_path / "re")
+    try:
+        player = subprocess.Popen([*VSR, "bag", "play", str(bag), "--rate", "5", "--json"],
+                                  cwd=ROOT, env=ros.env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True)  # fmt: skip
+        out, err = player.communicate(timeout=2 * WAIT_S)
+    finally:
+        recorded, rec_err = _stopped(recorder)
+    assert player.returncode == 0 and "warning" not in err, err
+    stats = json.loads(out)
+    assert stats["unmatched"] == [] and stats["messages"] == sum(stats["topics"].values())
+    assert recorded["topics"] == stats["topics"], rec_err
+    assert recorded["lost"] == {} and recorded["missed_start"] == {} and recorded["start_s"] == 0.0
+    assert "warning" not in rec_err
+
+
+def test_play_warns_in_one_line_about_topics_nobody_subscribed_to(ros, bag: Path) -> None:
+    done = run_vsr(["bag", "play", str(bag), "/vsr/state", "--fast", "--json"], ros.env)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.strip().splitlines() == [
+        "vsr: warning: nobody subscribed to /vsr/state before the first message (their "
+        "messages go to no one); to wait for subscribers still to come, give "
+        "--wait-for-subscribers SECONDS"
+    ]
+    assert json.loads(done.stdout)["unmatched"] == ["/vsr/state"]
+
+
+def test_a_played_clock_records_without_false_losses(ros, bag: Path, tmp_path: Path) -> None:
+    """``--clock``'s 40 Hz /clock (best effort, ticking between the 60 Hz steps) recorded beside
+    the state: no loss reported for it (its jumps of 1-2 steps once read as 104 lost)."""
+    recorder = _recorder(ros, tmp_path / "clocked", "/clock", "/vsr/state")
+    try:
+        stats = _finished(_player(ros.env, bag, "--topics", "/vsr/state", "--clock"))
+    finally:
+        recorded, err = _stopped(recorder)
+    assert stats["unmatched"] == [] and stats["clock_messages"] >= 10
+    assert recorded["lost"] == {} and "lost" not in err, err
+    assert recorded["topics"]["/vsr/state"] == 61 and recorded["topics"]["/clock"] >= 10
 
 
 def test_clock_drives_a_use_sim_time_node_at_the_bags_pace(ros, bag: Path) -> None:

@@ -95,6 +95,80 @@ def test_a_recording_that_joins_late_spans_its_stamps(tmp_path: Path) -> None:
     assert json.loads(bag_info(tmp_path / "late")["metadata"]["lost"]) == {"/vsr/state": 2}
 
 
+def _state(k: int) -> bytes:
+    return rm.state_cdr(control_time(k), k, [0.0, 0.0], np.zeros((1, 4, 2)), np.ones(1),
+                        np.zeros(1), np.zeros(1))  # fmt: skip
+
+
+def _events(text: str) -> tuple[str, str, bytes]:
+    return rm.topic("events"), rm.STRING, rm.serialize(rm.string_msg(text))
+
+
+def test_a_recording_that_began_after_the_episode_says_what_it_missed(tmp_path: Path) -> None:
+    """Subscribed when the sim had published steps 0-28 (no gap after: ``lost`` stays empty):
+    the messages missed per topic, at each topic's stride and from its first step (the readings
+    start at 1), are in ``missed_start``, the warning and ``vsr.missed_start``; the bag is not
+    the complete episode even though its end was heard."""
+    from vsr_evolution_pkg.analysis.bags import bag_info
+
+    readings = rm.readings_codec(("voxel_0_0/area",))
+    rec = LiveRecorder(None, tmp_path / "late", ("/vsr/*", "/clock"))
+    rec.bag.open()
+    for k in range(29, 41):
+        rec.take("/clock", rm.CLOCK, rm.serialize(rm.clock_msg(control_time(k))))
+        rec.take(rm.topic("state"), rm.ROBOT_STATE, _state(k))
+        rec.take(rm.topic("readings"), rm.SENSOR_READINGS,
+                 readings.encode(control_time(k), k, [0.5]))  # fmt: skip
+        if k % 2 == 0:  # markers every other step: 15 of them (0, 2, ..., 28) missed
+            markers = rm.voxel_markers_cdr(control_time(k), np.zeros((1, 4, 2)), np.ones(1))
+            rec.take(rm.topic("markers"), rm.MARKER_ARRAY, markers)
+    rec.take(*_events("done"))
+    rec.close()
+    s = rec.stats
+    missed = {"/clock": 29, rm.topic("markers"): 15, rm.topic("readings"): 28,
+              rm.topic("state"): 29}  # fmt: skip
+    assert s.lost == {} and s.missed_start == missed
+    assert s.missed_start_warning() == (
+        f"the recording began after the episode did (its first stamp: sim time "
+        f"{control_time(29):.3f} s): 101 earlier messages were sent before the recorder "
+        "subscribed (/clock: 29, /vsr/markers: 15, /vsr/readings: 28, /vsr/state: 29); start "
+        "the recorder and wait for it before the sim is activated, or play the bag with "
+        "--wait-for-subscribers"
+    )
+    meta = bag_info(tmp_path / "late")["metadata"]
+    assert json.loads(meta["missed_start"]) == missed and meta["complete"] is False
+
+
+def test_a_recording_from_the_first_step_missed_nothing(tmp_path: Path) -> None:
+    rec = LiveRecorder(None, tmp_path / "whole", ("/vsr/*",))
+    rec.bag.open()
+    rec.take(*_events("started"))
+    for k in range(0, 5):
+        rec.take(rm.topic("state"), rm.ROBOT_STATE, _state(k))
+    rec.take(*_events("done"))
+    rec.close()
+    assert rec.stats.missed_start == {} and rec.stats.missed_start_warning() == ""
+    assert rec.stats.lost == {}
+
+
+def test_a_clock_ticking_between_the_steps_is_not_counted_as_lost(tmp_path: Path) -> None:
+    """``vsr bag play --clock``'s /clock at 40 Hz of playback time (between the 60 Hz steps,
+    with the pass-start tick on one) beside a whole /vsr/state: no loss, and the drain does not
+    wait for the clock; a gap on /vsr/state is still counted."""
+    rec = LiveRecorder(None, tmp_path / "clock", ("/vsr/*", "/clock"))
+    rec.bag.open()
+    rec.take("/clock", rm.CLOCK, rm.serialize(rm.clock_msg(0.0)))
+    for k in range(0, 61):
+        if k != 30:  # one state lost
+            rec.take(rm.topic("state"), rm.ROBOT_STATE, _state(k))
+        if k % 3 == 1:  # a tick every 25 ms, 40 Hz, never on a step
+            rec.take("/clock", rm.CLOCK, rm.serialize(rm.clock_msg((k // 3 + 1) * 0.025 - 0.001)))
+    assert rec.behind() == [rm.topic("state")]
+    rec.close()
+    assert rec.stats.lost == {rm.topic("state"): 1} and rec.stats.missed_start == {}
+    assert rec.stats.topics["/clock"] == 21
+
+
 class _ScriptedExecutor:
     """Stands in for the graph session's executor: each ``spin_once`` waits its timeout (nothing
     came) until ``silent`` calls have passed, then hands the ``late`` messages to the recorder,
@@ -265,3 +339,38 @@ def test_a_recorder_that_falls_behind_says_how_many_it_lost(ros, tmp_path: Path)
     assert stats.lost_warning() == ("lost 44 messages the recorder could not take in time "
                                     "(/vsr/state: 44); the bag holds the rest")  # fmt: skip
     assert json.loads(bag_info(tmp_path / "slow")["metadata"]["lost"]) == {"/vsr/state": 44}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_recorder_that_joins_a_running_episode_says_what_it_missed(ros, tmp_path: Path) -> None:
+    """The sim publishing before the recorder subscribed (a recorder started before a sim that
+    is activated at once only hears the topics once they are there): its first steps and the
+    ``started`` event never came, and no gap shows it. Said in one warning, ``missed_start``
+    and ``vsr.missed_start``; ``lost`` stays empty and the bag is not complete."""
+    from vsr_evolution_pkg.analysis.bags import bag_info
+    from vsr_interfaces.msg import RobotState
+    from vsr_sim_pkg.ros_runtime import lockstep_qos
+
+    ros.start("vsr_sim_pkg", "sim_node", mode="realtime", duration=6.0)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    seen: list[int] = []
+    ros.node.create_subscription(RobotState, "/vsr/state", lambda m: seen.append(m.step),
+                                 lockstep_qos())  # fmt: skip
+    ros.start_episode()
+    assert ros.spin_until(lambda: bool(seen) and seen[-1] >= 20)
+    bag = tmp_path / "late"
+    args = ["-o", str(bag), "/vsr/state", "/clock", "/vsr/events", "--until-done", "--json"]
+    recorder = subprocess.Popen([*VSR, "bag", "record", *args], cwd=ROOT, env=ros.env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    out, err = recorder.communicate(timeout=4 * WAIT_S)
+    assert recorder.returncode == 0, err
+    stats = json.loads(out)
+    first = {topic: steps[0] for topic, steps in _steps(bag).items()}
+    assert stats["stopped_by"] == "event: done" and stats["lost"] == {}
+    assert stats["missed_start"] == first and min(first.values()) >= 20, (first, stats)
+    assert stats["start_s"] == control_time(min(first.values()))
+    warnings = [line for line in err.splitlines() if line.startswith("vsr: warning:")]
+    assert len(warnings) == 1 and "the recording began after the episode did" in warnings[0]
+    meta = bag_info(bag)["metadata"]
+    assert json.loads(meta["missed_start"]) == first and meta["complete"] is False

@@ -5,7 +5,9 @@ description stored in it). ``vsr bag record -o BAGDIR`` records the live ROS 2 g
 (:mod:`vsr_evolution_pkg.graph.recorder`) into a bag that ``vsr render`` / ``vsr analyze`` read
 like the bags of in-process runs. ``vsr bag play BAG`` publishes a bag's messages on the live
 graph again (:mod:`vsr_evolution_pkg.graph.player`), at the recorded pace or faster, with ros2
-bag play's ``--clock``, ``--topics``, ``--loop`` and ``--start-offset``.
+bag play's ``--clock``, ``--topics``, ``--loop`` and ``--start-offset``; unlike ros2 bag play
+it waits for discovery before the first message (a recorder started just before it would miss the
+start) and warns about topics nobody subscribed to.
 """
 
 from __future__ import annotations
@@ -15,7 +17,12 @@ import contextlib
 import sys
 from collections.abc import Iterator, Sized
 
-from vsr_evolution_pkg.cli.common import add_json_argument, positive_float, print_json
+from vsr_evolution_pkg.cli.common import (
+    add_json_argument,
+    non_negative_float,
+    positive_float,
+    print_json,
+)
 from vsr_evolution_pkg.graph.player import DEFAULT_CLOCK_HZ
 
 
@@ -51,7 +58,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "heartbeat), and the bag is closed and readable in every case. The duration reported "
         "is the span of the recorded stamps (sim time). Messages the recorder could not take "
         "in time (a step missing on a topic, told by the step or the stamp its messages name) "
-        "are counted: a warning on stderr, `lost` in --json and vsr.lost in the bag's metadata.",
+        "are counted: a warning on stderr, `lost` in --json and vsr.lost in the bag's metadata "
+        "(only on reliable topics whose messages name every step: a best-effort or off-step "
+        "clock, e.g. `vsr bag play --clock`'s, is not counted). A recording that began after "
+        "the episode did (its first step heard is past the episode's first) says how many "
+        "messages it missed: a warning, `missed_start` in --json and vsr.missed_start.",
         epilog="example: vsr bag record -o out/live --until-done (a realtime episode at 60 Hz, "
         "about 1,000 messages/s, is recorded whole)",
     )
@@ -126,10 +137,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                       "span); earlier messages are skipped, except the last one of each "
                       "latched topic (the run description, the terrain), sent at once "
                       "first")  # fmt: skip
-    play.add_argument("--wait-for-subscribers", type=positive_float, default=None,
+    play.add_argument("--wait-for-subscribers", type=non_negative_float, default=None,
                       metavar="SECONDS", help="before the first message, wait up to this long "
                       "until every topic (/clock too with --clock) has a subscriber (a message "
-                      "sent before its reader matched is lost)")  # fmt: skip
+                      "sent before its reader matched is lost); without it the player waits "
+                      "for discovery only (1-5 s: subscribers already on the graph, and a "
+                      "running `vsr bag record`, match) and warns about topics nobody "
+                      "subscribed to; 0: no wait at all, as ros2 bag play")  # fmt: skip
     add_json_argument(play)
     play.set_defaults(func=run)
     parser.set_defaults(func=run)
@@ -182,6 +196,8 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"vsr: recording {' '.join(patterns)} to {args.output} (Ctrl-C stops)",
               file=sys.stderr)  # fmt: skip
         stats = recorder.record(args.duration, args.until_done, stop=lambda: bool(stopping))
+    if stats.missed_start:
+        print(f"vsr: warning: {stats.missed_start_warning()}", file=sys.stderr)
     if stats.lost:
         print(f"vsr: warning: {stats.lost_warning()}", file=sys.stderr)
     if args.json:
@@ -209,9 +225,11 @@ def run_play(args: argparse.Namespace) -> int:
     remap = parse_remap(args.remap)
     with _stop_flag() as stopping, GraphSession("vsr_bag_player", signal_handlers=False) as session:
         stats = play(session, args.bag, topics, rate=None if args.fast else args.rate,
-                     wait_s=args.wait_for_subscribers or 0.0, clock_hz=args.clock,
+                     wait_s=args.wait_for_subscribers, clock_hz=args.clock,
                      loop=args.loop, start_offset_s=args.start_offset, remap=remap,
-                     delay_s=args.delay, stop=lambda: bool(stopping))  # fmt: skip
+                     delay_s=args.delay, stop=lambda: bool(stopping),
+                     warn=lambda line: print(f"vsr: warning: {line}", file=sys.stderr,
+                                             flush=True))  # fmt: skip
     if args.json:
         print_json(asdict(stats))
     else:
@@ -220,8 +238,6 @@ def run_play(args: argparse.Namespace) -> int:
         print(f"played {stats.messages} messages on {_topics(stats.topics)} from "
               f"{stats.path}: {stats.bag_time_s:.3f} s of the bag in {stats.wall_s:.1f} s"
               f"{loops}{clock} (stopped by {stats.stopped_by})")  # fmt: skip
-        if stats.unmatched:
-            print(f"nobody subscribed to: {', '.join(stats.unmatched)}")
     return 0
 
 

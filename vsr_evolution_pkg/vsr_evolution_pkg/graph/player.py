@@ -6,9 +6,20 @@ publishers so, e.g. the run description on ``/vsr/metadata``); the raw CDR is pu
 stored, no deserialising (the middleware pads it to a multiple of 4 bytes: what a recorder then
 gets). The pace is the bag's log time (sim time in every vsr bag) from its first message,
 divided by ``rate``, against the wall clock from the start (a late message does not delay the
-next ones), or as fast as the middleware takes them (``rate`` None). Before the first message the
-player can wait for subscribers (``wait_s``): a message written before its reader has matched is
-lost. What ``ros2 bag play`` offers besides, with its flags' meaning:
+next ones), or as fast as the middleware takes them (``rate`` None).
+
+A message written before its reader has matched is lost (volatile topics keep nothing for late
+joiners), so before the first message the player waits for discovery (:meth:`_Player.discover`):
+by default (``wait_s`` None) at least :data:`DISCOVERY_S`, then until the subscriptions have not
+changed for :data:`~vsr_evolution_pkg.graph.tools.SETTLE_S`: long enough for the subscribers
+already on the graph to match, and for a running ``vsr bag record`` to see the new publishers
+and subscribe (it looks every 0.5 s); at most :data:`DISCOVERY_LIMIT_S`. ``ros2 bag play`` does
+not wait, and is usually started well after its recorder has been discovered; here a recorder
+started a few seconds before got half of a played bag, silently. With ``wait_s`` > 0 the player
+first waits up to that long until every topic has a subscriber (subscribers still to come);
+``wait_s`` 0 does not wait at all (as ``ros2 bag play``). The topics nobody subscribed to by then
+are in ``unmatched``, and ``warn`` (the CLI's ``vsr: warning:`` line) says so before the first
+message. What ``ros2 bag play`` offers besides, with its flags' meaning:
 
 * ``clock_hz`` (``--clock [HZ]``): ``rosgraph_msgs/Clock`` on ``/clock`` at HZ (wall time; best
   effort, depth 1, as rosbag2's ``ClockQoS``) giving the playback time, so ``use_sim_time``
@@ -55,6 +66,16 @@ DEFAULT_CLOCK_HZ = 40.0
 CLOCK_TOPIC = "/clock"
 #: Longest single spin while waiting for a message's time (signals are seen this often).
 SPIN_S = 0.05
+#: Seconds the default discovery wait spins at least before the first message: a subscriber
+#: already on the graph matches in a fraction of that, and ``vsr bag record`` (which subscribes
+#: to the publishers it sees, looking every 0.5 s) within it on an idle machine.
+DISCOVERY_S = 1.0
+#: Seconds the subscriptions must stay unchanged, at the end of a discovery wait, while a
+#: subscription is known to the graph but not matched to its publisher yet (an incompatible
+#: QoS never matches: this bounds the wait for it).
+PENDING_SETTLE_S = 2.0
+#: Longest a discovery wait goes on (after a ``wait_s`` wait, if any).
+DISCOVERY_LIMIT_S = 5.0
 
 Message = tuple[str, str, int, bytes]  # topic, type, log time (ns), raw CDR
 
@@ -174,20 +195,63 @@ class _Player:
             )
         self.clock = _Clock(session, clock_hz) if clock_hz is not None else None
 
-    def wait_for_subscribers(self, wait_s: float) -> None:
-        """Up to ``wait_s`` until every topic, ``/clock`` included with ``--clock``, has a
-        subscriber (every ``use_sim_time`` node has one on ``/clock``: waiting for it keeps the
-        pass-start tick from going out before anyone listens); those without go in
-        ``unmatched``."""
+    def wait_for_subscribers(self, wait_s: float | None) -> None:
+        """Wait for subscribers before the first message (module doc): with ``wait_s`` > 0 up
+        to that long until every topic, ``/clock`` included with ``--clock``, has one (every
+        ``use_sim_time`` node has one on ``/clock``: waiting for it keeps the pass-start tick
+        from going out before anyone listens), then (``wait_s`` not 0) for discovery to settle;
+        the topics without a subscriber then go in ``unmatched``."""
         pubs = dict(self.publishers)
         if self.clock is not None:
             pubs[CLOCK_TOPIC] = self.clock.publisher
-        if wait_s > 0:
+        if wait_s is not None and wait_s > 0:
             self.session.spin_for(
                 wait_s,
                 lambda: all(p.get_subscription_count() > 0 for p in pubs.values()) or self.stop(),
             )
+        if wait_s != 0:
+            self.discover(pubs, DISCOVERY_S if wait_s is None else 0.0)
         self.stats.unmatched = sorted(t for t, p in pubs.items() if p.get_subscription_count() == 0)
+
+    def discover(self, pubs: dict[str, Any], min_s: float) -> None:
+        """Spin ``min_s``, then until the subscriptions (per topic: those matched to the
+        publisher and those the graph knows) and the nodes have not changed for
+        :data:`~vsr_evolution_pkg.graph.tools.SETTLE_S` (:data:`PENDING_SETTLE_S` while the
+        graph knows a subscription not matched yet), at most :data:`DISCOVERY_LIMIT_S` in all.
+
+        Without a daemon the player's participant hears the others one by one, and a recorder
+        subscribes only once it has heard the player's publishers: a fixed window or a check of
+        the first subscriber alone started before half the topics had matched."""
+        from vsr_evolution_pkg.graph.tools import SETTLE_S
+
+        node, spin = self.session.node, self.session.spin_for
+        deadline = time.monotonic() + DISCOVERY_LIMIT_S
+
+        def picture() -> tuple:
+            counts = tuple((p.get_subscription_count(), node.count_subscribers(t))
+                           for t, p in pubs.items())  # fmt: skip
+            return counts, tuple(sorted(node.get_node_names_and_namespaces()))
+
+        spin(min(min_s, DISCOVERY_LIMIT_S), self.stop)
+        last, since = picture(), time.monotonic()
+        while time.monotonic() < deadline and not self.stop():
+            pending = any(matched < known for matched, known in last[0])
+            if time.monotonic() - since >= (PENDING_SETTLE_S if pending else SETTLE_S):
+                return
+            spin(0.1, self.stop)
+            now = picture()
+            if now != last:
+                last, since = now, time.monotonic()
+
+    def unmatched_warning(self) -> str:
+        """The line warned with when topics have no subscriber at the first message ("" when
+        every one has): their messages go to no one, and nothing else would say so."""
+        topics = self.stats.unmatched
+        if not topics:
+            return ""
+        return (f"nobody subscribed to {', '.join(topics)} before the first message (their "
+                "messages go to no one); to wait for subscribers still to come, give "
+                "--wait-for-subscribers SECONDS")  # fmt: skip
 
     def publish(self, message: Message) -> None:
         topic = message[0]
@@ -326,13 +390,17 @@ def _remapped(messages: list[Message], remap: dict[str, str]) -> list[Message]:
 
 
 def play(session: Any, bag: str | Path, topics: TopicFilter = TopicFilter(), *,
-         rate: float | None = 1.0, wait_s: float = 0.0, clock_hz: float | None = None,
+         rate: float | None = 1.0, wait_s: float | None = None, clock_hz: float | None = None,
          loop: bool = False, start_offset_s: float = 0.0, remap: dict[str, str] | None = None,
-         delay_s: float = 0.0, stop: Callable[[], bool] = lambda: False) -> PlayStats:  # fmt: skip
-    """Publish the messages of ``bag`` on the topics ``topics`` keeps (module doc)."""
+         delay_s: float = 0.0, stop: Callable[[], bool] = lambda: False,
+         warn: Callable[[str], None] = lambda line: None) -> PlayStats:  # fmt: skip
+    """Publish the messages of ``bag`` on the topics ``topics`` keeps (module doc); ``warn``
+    gets the line saying which topics nobody subscribed to, before the first message."""
     from vsr_evolution_pkg.analysis.bags import bag_messages
 
     _check_options(rate, clock_hz)
+    if wait_s is not None and not (math.isfinite(wait_s) and wait_s >= 0.0):
+        raise VsrInputError(f"bad subscriber wait {wait_s!r} s: allowed is a number >= 0")
     if not (math.isfinite(delay_s) and delay_s >= 0.0):
         raise VsrInputError(f"bad delay {delay_s!r} s: allowed is a number >= 0")
     everything = bag_messages(bag)
@@ -353,6 +421,8 @@ def play(session: Any, bag: str | Path, topics: TopicFilter = TopicFilter(), *,
     player = _Player(session, stats, {m[0]: m[1] for m in messages}, counts, latched, clock_hz,
                      stop)  # fmt: skip
     player.wait_for_subscribers(wait_s)
+    if stats.unmatched and not stop():
+        warn(player.unmatched_warning())
     started = time.monotonic()
     for message in prelude:
         player.publish(message)

@@ -22,10 +22,18 @@ shows it), with ``vsr.source: live``: ``/vsr/actuation`` then holds the controll
 Nothing is lost silently: every ``vsr_interfaces`` message names its control ``step`` (every
 other stamped one names it by its stamp), so a step skipped on a topic (the subscription's queue
 of :data:`QUEUE_DEPTH` overflowed because the recorder fell behind) is counted
-(:class:`StepGaps`), reported in ``lost`` and stored in the bag's ``vsr.lost``. A realtime
-episode at 60 Hz is ~1,000 messages/s on ~20 topics: recorded
-whole (60 s measured with no gap, also beside two busy loops on a 2-core machine; the recorder
-kept up with the sim at up to ~4x realtime). A lockstep simulator does not wait for observers:
+(:class:`StepGaps`), reported in ``lost`` and stored in the bag's ``vsr.lost``. Only streams
+that promise every step are counted so: a reliable publisher's (a best-effort one, e.g. the 40 Hz
+``ClockQoS`` clock of ``vsr bag play --clock``, may drop or overwrite a message itself, and DDS
+never resends it), and for messages without a ``step`` field only a topic whose every stamp is a
+control step's exact time (a clock ticking at its own rate, between the steps, is no stream of
+steps: counting its jumps as gaps gave false losses). A recording that began after the episode
+did (it subscribed when the sim was already publishing: the first step heard on a topic is past
+the episode's first) says so too: ``missed_start``, the messages per topic sent before its first
+one, a warning and ``vsr.missed_start`` in the bag (``vsr.complete`` is then "false"). A
+realtime episode at 60 Hz is ~1,000 messages/s on ~20 topics: recorded whole (60 s measured
+with no gap, also beside two busy loops on a 2-core machine; the recorder kept up with the sim
+at up to ~4x realtime). A lockstep simulator does not wait for observers:
 at ~1,600-3,000 steps/s it publishes far more than a Python recorder takes in, so a long live
 recording of a lockstep episode misses messages (reported as lost). For a complete bag of a
 graph episode use the simulator node's ``record`` parameter (``vsr episode --backend ros
@@ -57,7 +65,7 @@ from typing import Any
 from vsr_sim_pkg import ros_messages as rm
 from vsr_sim_pkg.bag_writer import BagWriter
 from vsr_sim_pkg.errors import VsrInputError
-from vsr_sim_pkg.world import control_step, step_time
+from vsr_sim_pkg.world import control_step, control_time, step_time
 
 #: Topics recorded when none are named: everything of the vsr namespace, and /clock.
 DEFAULT_PATTERNS = ("/vsr/*", "/clock")
@@ -140,32 +148,72 @@ def message_step(msgtype: str, raw: bytes) -> int | None:
         return None
 
 
+#: The ``vsr_interfaces`` types whose first message of an episode names step 1, not 0: the
+#: readings and what answers them (the placement, step 0, has no readings: only the state,
+#: centre, clock and markers are sent there).
+FROM_STEP_1 = (rm.SENSOR_READINGS, rm.VOXEL_SENSORS, rm.ACTUATION, rm.CHANNEL_MESSAGE)
+
+
 class StepGaps:
     """Messages missing on each topic, told by the steps the messages name.
 
     A topic's steps go up by its stride (1, or e.g. ``marker_every``: the greatest common
     divisor of its jumps); a jump of k strides lost k - 1 messages. A repeated step (a lockstep
-    resend) loses nothing; a smaller one starts a new episode. Counted from the first message
-    heard on the topic: what was published before the subscription matched never was ours.
+    resend) loses nothing; a smaller one starts a new episode. Gaps are counted from the first
+    message heard on the topic: what was published before the subscription matched never was
+    ours, and is told apart as a late start (:meth:`missed_start`). A topic found not to be a
+    stream of steps (:meth:`ignore`) is not counted at all.
     """
 
     def __init__(self) -> None:
         self._last: dict[str, int] = {}
         self._jumps: dict[str, Counter[int]] = {}
+        self._first: dict[str, tuple[int, int]] = {}  # topic: (first step heard, its origin)
+        self._ignored: set[str] = set()
 
-    def see(self, topic: str, step: int) -> None:
-        """Note that a message of ``step`` came on ``topic``."""
+    def see(self, topic: str, step: int, origin: int = 0) -> None:
+        """Note that a message of ``step`` came on ``topic``, whose episode starts at step
+        ``origin`` (1 for the readings and their answers: :data:`FROM_STEP_1`)."""
+        if topic in self._ignored:
+            return
         last = self._last.get(topic)
         if last is not None and step > last:
             self._jumps.setdefault(topic, Counter())[step - last] += 1
         self._last[topic] = step
+        self._first.setdefault(topic, (step, origin))
+
+    def ignore(self, topic: str) -> None:
+        """Stop counting ``topic`` (and forget what it had): it is no stream of steps (a clock
+        ticking between them) or may drop messages itself (a best-effort publisher)."""
+        self._ignored.add(topic)
+        for table in (self._last, self._jumps, self._first):
+            table.pop(topic, None)
+
+    def counted(self, topic: str) -> bool:
+        """Whether ``topic``'s steps are counted (:meth:`ignore` was not called for it)."""
+        return topic not in self._ignored
+
+    def _stride(self, topic: str) -> int:
+        jumps = self._jumps.get(topic)
+        return math.gcd(*jumps) if jumps else 1
 
     def lost(self) -> dict[str, int]:
         """Messages missed so far, per topic that missed any."""
         out = {}
         for topic, jumps in self._jumps.items():
-            stride = math.gcd(*jumps)
+            stride = self._stride(topic)
             missing = sum(n * (jump // stride - 1) for jump, n in jumps.items())
+            if missing:
+                out[topic] = missing
+        return dict(sorted(out.items()))
+
+    def missed_start(self) -> dict[str, int]:
+        """Messages sent before the first one heard, per topic whose first step heard is past
+        its episode's first (at the topic's stride; a topic heard once counts every step): what
+        a recording that began after the episode did never got."""
+        out = {}
+        for topic, (first, origin) in self._first.items():
+            missing = max(first - origin, 0) // self._stride(topic)
             if missing:
                 out[topic] = missing
         return dict(sorted(out.items()))
@@ -184,6 +232,7 @@ class RecordStats:
     end_s: float | None = None
     duration_s: float = 0.0
     lost: dict[str, int] = field(default_factory=dict)
+    missed_start: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
     stopped_by: str = ""
     metadata: bool = False
@@ -199,6 +248,19 @@ class RecordStats:
         where = ", ".join(f"{topic}: {n}" for topic, n in self.lost.items())
         return (f"lost {self.lost_total} messages the recorder could not take in time "
                 f"({where}); the bag holds the rest")  # fmt: skip
+
+    def missed_start_warning(self) -> str:
+        """The line ``vsr bag record`` warns with when it began after the episode did ("" when
+        it heard the start): a late subscription loses the first steps without any gap."""
+        if not self.missed_start:
+            return ""
+        total = sum(self.missed_start.values())
+        where = ", ".join(f"{topic}: {n}" for topic, n in self.missed_start.items())
+        first = "" if self.start_s is None else f" (its first stamp: sim time {self.start_s:.3f} s)"
+        return (f"the recording began after the episode did{first}: {total} earlier messages "
+                f"were sent before the recorder subscribed ({where}); start the recorder and "
+                "wait for it before the sim is activated, or play the bag with "
+                "--wait-for-subscribers")  # fmt: skip
 
 
 class LiveRecorder:
@@ -228,7 +290,7 @@ class LiveRecorder:
 
     def discover(self) -> None:
         """Subscribe to every new matching topic that has a publisher."""
-        from rclpy.qos import DurabilityPolicy
+        from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
         from vsr_evolution_pkg.graph.tools import message_class, offered_qos, publishers_qos
 
@@ -241,6 +303,8 @@ class LiveRecorder:
             msgtype = types[0]
             qos = offered_qos(node, topic, depth=self.depth)
             latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+            if qos.reliability != ReliabilityPolicy.RELIABLE:
+                self.gaps.ignore(topic)  # a best-effort publisher promises no step: not counted
             callback = self._callback(topic, msgtype, publishers_qos(node, topic) or None, latched)
             self._subs[topic] = node.create_subscription(
                 message_class(msgtype), topic, callback, qos, raw=True
@@ -265,8 +329,12 @@ class LiveRecorder:
         step = message_step(msgtype, raw)
         if step is None and t is not None:
             step = control_step(t)  # a stamp names its step as well (exactly: step_time)
+            if t != control_time(step):  # between two steps: no stream of steps (a clock)
+                self.gaps.ignore(topic)
+                self._last_t.pop(topic, None)
+                self._stride_t.pop(topic, None)
         if step is not None:
-            self.gaps.see(topic, step)
+            self.gaps.see(topic, step, 1 if msgtype in FROM_STEP_1 else 0)
         if t is None:
             if self._t is None and len(self._pending) < MAX_PENDING:
                 self._pending.append((topic, msgtype, raw, qos))  # its time is not known yet
@@ -289,7 +357,10 @@ class LiveRecorder:
             self._flush_pending(s.start_s)
 
     def _follow(self, topic: str, t: float) -> None:
-        """Note a stamped topic's latest stamp and its stride (what :meth:`behind` compares)."""
+        """Note a stamped topic's latest stamp and its stride (what :meth:`behind` compares);
+        a topic whose steps are not counted is never waited for (nothing to catch up with)."""
+        if not self.gaps.counted(topic):
+            return
         last = self._last_t.get(topic)
         if last is not None and t > last:
             self._stride_t[topic] = min(self._stride_t.get(topic, math.inf), t - last)
@@ -395,7 +466,10 @@ class LiveRecorder:
         if s.start_s is not None and s.end_s is not None:
             s.duration_s = s.end_s - s.start_s
         s.lost = self.gaps.lost()
-        self.bag.set_custom_data({"complete": "true" if self._finished == "done" else "false",
+        s.missed_start = self.gaps.missed_start()
+        # complete: the whole episode, its end heard and its start too
+        whole = self._finished == "done" and not s.missed_start
+        self.bag.set_custom_data({"complete": "true" if whole else "false",
                                   "steps": str(s.topics.get(rm.topic("state"), 0)),
-                                  "lost": s.lost})  # fmt: skip
+                                  "lost": s.lost, "missed_start": s.missed_start})  # fmt: skip
         self.bag.close()
