@@ -94,8 +94,9 @@ def test_sim_node_parameters_mean_what_they_say(ros) -> None:
         assert json.loads(got.stdout) == {"duration": 12, "terrain": "flat"}
         refused = _param("set", "/lab/walker", "morphology", "worm-5x2", env=ros.env)
         assert refused.returncode != 0 and "read-only" in refused.stdout + refused.stderr
-        refused = _param("set", "/lab/walker", "duration", "-3", env=ros.env)
-        assert refused.returncode != 0 and "not allowed" in refused.stdout + refused.stderr
+        refused = _param("set", "/lab/walker", "duration", "-3", env=ros.env)  # -3.0: the range
+        assert refused.returncode != 0 and "out of range Min: 0.01" in refused.stdout, (
+            refused.stdout + refused.stderr)  # fmt: skip
         refused = _param("set", "/lab/walker", "marker_every", "2.5", env=ros.env)
         assert refused.returncode != 0 and "an integer" in refused.stdout + refused.stderr
         assert _param("set", "/lab/walker", "duration", "30", env=ros.env).returncode == 0
@@ -111,6 +112,41 @@ def test_sim_node_parameters_mean_what_they_say(ros) -> None:
     assert bad.stderr.strip().splitlines() == [
         "sim_node: error: mode = 'fast' is not allowed: one of lockstep, realtime"
     ]
+
+
+def test_an_integer_for_a_double_parameter_stays_a_double(ros, tmp_path) -> None:
+    """ros2cli and YAML read ``3`` as an integer: a double parameter takes it as 3.0 (set, load
+    and start-up) and keeps its type; an integral double is an integer parameter's integer; any
+    other type is refused naming the value and the type expected."""
+    node = "/vsr/sim_node"
+    proc = _start(ros, "vsr_sim_pkg", "sim_node", "-p", "duration:=12")
+    try:
+        assert _param("get", node, "duration", env=ros.env).stdout == "Double value is: 12.0\n"
+        done = _param("set", node, "duration", "3", env=ros.env)
+        assert done.stdout == "Set parameter successful\n", done.stderr
+        assert _param("get", node, "duration", env=ros.env).stdout == "Double value is: 3.0\n"
+        described = _param("describe", node, "duration", env=ros.env).stdout
+        assert described.splitlines()[1] == "  Type: double"
+        file = tmp_path / "params.yaml"
+        file.write_text("/**:\n  ros__parameters:\n    duration: 2\n    marker_every: 3.0\n")
+        done = _param("load", node, str(file), env=ros.env)
+        assert done.returncode == 0, done.stdout + done.stderr
+        dumped = yaml.safe_load(_param("dump", node, env=ros.env).stdout)[node]["ros__parameters"]
+        assert type(dumped["duration"]) is float and dumped["duration"] == 2.0
+        assert type(dumped["marker_every"]) is int and dumped["marker_every"] == 3
+        done = _param("set", node, "duration", "abc", env=ros.env)
+        assert done.returncode == 1 and done.stdout == (
+            "Setting parameter failed: duration = 'abc' has the wrong type: expected a double, "
+            "got a string\n")  # fmt: skip
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+    bad = subprocess.run([*VSR, "ros", "run", "vsr_sim_pkg", "sim_node", "--ros-args", "-p",
+                          "duration:=abc"], env=ros.env, cwd=ROOT, capture_output=True,
+                         text=True, timeout=WAIT_S)  # fmt: skip
+    assert bad.returncode == 2
+    line = bad.stderr.strip().splitlines()[-1]
+    assert line.startswith("sim_node: error: duration = 'abc' is not allowed: a number in "), line
 
 
 @pytest.mark.parametrize(
@@ -137,6 +173,10 @@ def test_controller_parameters_mean_what_they_say(ros, exe: str, node: str,
         assert _param("set", node, "prune_criterion", "weight", env=ros.env).returncode == 0
         got = _param("get", node, "prune_rate", "prune_criterion", "--json", env=ros.env)
         assert json.loads(got.stdout) == {"prune_rate": 1, "prune_criterion": "weight"}
+        assert _param("get", node, "prune_rate", env=ros.env).stdout == "Double value is: 1.0\n"
+        assert _param("set", node, "prune_criterion", "", env=ros.env).returncode == 0
+        got = _param("get", node, "prune_criterion", "--json", env=ros.env)
+        assert json.loads(got.stdout) == {"prune_criterion": ""}
     finally:
         proc.terminate()
         proc.wait(timeout=10)

@@ -129,7 +129,7 @@ def test_echo_prints_ros2s_yaml_documents(graph) -> None:
     refused(vsr(graph, "topic", "echo", "/vsr/centre", "--once", "--field", "point.w"),
             "bad field 'point.w': point has no 'w' (fields: x, y, z)")  # fmt: skip
     refused(vsr(graph, "topic", "echo", "/vsr/centre", "std_msgs/msg/String", "--once"),
-            "is geometry_msgs/msg/PointStamped, not std_msgs/msg/String")  # fmt: skip
+            "has type geometry_msgs/msg/PointStamped, not std_msgs/msg/String")  # fmt: skip
     refused(vsr(graph, "topic", "echo", "/vsr/nothing", "--once", "--timeout", "1"),
             "no publisher of topic '/vsr/nothing'")  # fmt: skip
 
@@ -426,3 +426,90 @@ def test_echo_with_a_type_waits_for_a_publisher_that_comes_later(graph) -> None:
         echo.kill()
     assert echo.returncode == 0, err
     assert json.loads(out) == {"data": "late"}
+
+
+def test_every_graph_verb_takes_spin_time() -> None:
+    """docs/interfaces.md: every verb that waits for discovery takes --spin-time (alias --wait);
+    only run, launch, interface and pkg, which never look at the graph, do not."""
+    from vsr_evolution_pkg.cli import build_parser
+
+    parser = build_parser()
+    ros = next(a for a in parser._subparsers._group_actions[0].choices["ros"]._actions
+               if a.dest == "ros_command")  # fmt: skip
+    checked = []
+    for group, group_parser in ros.choices.items():
+        if group in ("run", "launch", "interface", "pkg"):
+            continue
+        verbs = next(a for a in group_parser._actions if a.dest == f"{group}_command")
+        for verb, verb_parser in verbs.choices.items():
+            flags = {f for a in verb_parser._actions for f in a.option_strings}
+            assert {"--spin-time", "--wait"} <= flags, f"vsr ros {group} {verb}"
+            checked.append(f"{group} {verb}")
+    assert {"param list", "param get", "param load", "topic echo", "lifecycle get"} <= set(checked)
+    args = parser.parse_args(["ros", "param", "get", SIM, "duration", "--spin-time", "2"])
+    assert args.spin_time == 2.0
+    args = parser.parse_args(["ros", "param", "list", SIM, "--wait", "0.5"])
+    assert args.spin_time == 0.5
+
+
+def test_param_list_and_get_wait_spin_time_first(graph) -> None:
+    out = ok(vsr(graph, "param", "get", SIM, "morphology", "--spin-time", "1"))
+    assert out == "String value is: biped-4x3\n"
+    assert "  duration" in ok(vsr(graph, "param", "list", SIM, "--wait", "1")).splitlines()
+
+
+def test_a_wrong_type_is_named_at_once(graph) -> None:
+    """A service or topic the graph knows by another type: one line naming both, exit 2, at
+    once (not a timeout that says nothing of the type)."""
+    import time
+
+    start = time.monotonic()
+    refused(vsr(graph, "service", "call", "/vsr/prune", "std_srvs/srv/Trigger", "{}"),
+            "service '/vsr/prune' has type vsr_interfaces/srv/Prune, not std_srvs/srv/Trigger"
+            )  # fmt: skip
+    refused(vsr(graph, "topic", "echo", "/vsr/state", "std_msgs/msg/String", "--once",
+                "--timeout", "30"),
+            "topic '/vsr/state' has type vsr_interfaces/msg/RobotState, not std_msgs/msg/String"
+            )  # fmt: skip
+    assert time.monotonic() - start < 25  # neither waited for its timeout
+
+
+def test_echo_names_the_type_of_a_publisher_that_comes_later(graph) -> None:
+    """A publisher of another type heard after echo subscribed (slow discovery): the type
+    is named then, not after the timeout as "got 0 of 1 messages"."""
+    from std_msgs.msg import String
+
+    echo = subprocess.Popen([*VSR, "ros", "topic", "echo", "/test/other", "std_msgs/msg/Header",
+                             "--once", "--timeout", str(2 * WAIT_S)], cwd=ROOT, env=graph.env,
+                            text=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE)  # fmt: skip
+    try:
+        assert graph.spin_until(lambda: graph.node.count_subscribers("/test/other") == 1)
+        pub = graph.node.create_publisher(String, "/test/other", 10)
+        graph.spin_until(lambda: echo.poll() is not None)
+        out, err = echo.communicate(timeout=WAIT_S)
+    finally:
+        echo.kill()
+        graph.node.destroy_publisher(pub)
+    assert echo.returncode == 2, (out, err)
+    assert err.strip().splitlines() == [
+        "vsr: error: topic '/test/other' has type std_msgs/msg/String, not std_msgs/msg/Header"
+    ]
+
+
+def test_param_set_an_empty_string_and_an_unknown_name(graph) -> None:
+    """ros2 param set NODE NAME '' sets an empty string (an empty criterion: none); a
+    parameter the node does not have is named, with the ones it has."""
+    node = "/vsr/central_controller_node"
+    assert ok(vsr(graph, "param", "set", node, "prune_criterion", "weight")) == (
+        "Set parameter successful\n")  # fmt: skip
+    assert ok(vsr(graph, "param", "set", node, "prune_criterion", "")) == (
+        "Set parameter successful\n")  # fmt: skip
+    assert ok(vsr(graph, "param", "get", node, "prune_criterion")) == "String value is: \n"
+    assert ok(vsr(graph, "param", "set", SIM, "hold_event", "")) == "Set parameter successful\n"
+    got = json.loads(ok(vsr(graph, "param", "get", SIM, "hold_event", "--json")))
+    assert got == {"hold_event": ""}
+    assert ok(vsr(graph, "param", "set", SIM, "hold_event", "pruning")) == (
+        "Set parameter successful\n")  # fmt: skip
+    done = vsr(graph, "param", "set", SIM, "nonexistent", "1")
+    refused(done, "node '/vsr/sim_node' has no parameter 'nonexistent'; it has: ")
+    assert "duration" in done.stderr and "[]" not in done.stderr

@@ -6,12 +6,18 @@ declared with a ``ParameterDescriptor`` (description, ``FloatingPointRange``/``I
 (``vsr ros param set``, ``ros2 param set``) is checked before it happens: a read-only parameter is
 refused by rclpy, a value of the wrong type or out of range by :func:`check_value` with the
 reason, and a parameter that may change only between episodes is refused while one runs.
-Numbers accept integers for floats (``param set duration 30``). Why here: the simulator node and
-the controller nodes share it, and ``vsr_sim_pkg`` is the bottom of the package stack.
+A parameter keeps its declared type (statically typed, as rclpy declares by default): an integer
+given for a float (``param set duration 30``, ``duration: 30`` in a parameter file or ``-p
+duration:=30``) is converted to a double before rclpy checks it, an integral float for an integer
+(``marker_every: 2.0``) to an integer; any other type is refused by rclpy (``Wrong parameter
+type, expected …``). Why convert rather than refuse: ros2cli and YAML read ``30`` as an integer,
+and refusing it for a double is a classic annoyance. Why here: the simulator node and the
+controller nodes share it, and ``vsr_sim_pkg`` is the bottom of the package stack.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -81,30 +87,56 @@ def _descriptor(param: NodeParam) -> Any:
                 step=1,
             )
         ]
-    if kind in (int, float):
-        descriptor.dynamic_typing = True  # 3 and 3.0 both; the type is checked by check_value
+    # Not dynamic_typing: with it rclpy stores whatever type comes (``duration 3`` became an
+    # integer while ``describe`` still said double); :func:`_converted` brings 3 to 3.0 instead.
     return descriptor
+
+
+def _converted(param: NodeParam | None, given: Any) -> Any:
+    """``given`` (an rclpy ``Parameter``) in ``param``'s declared type where the value is the
+    same number in it (3 for a float: 3.0; 2.0 for an integer: 2); otherwise as it is (rclpy
+    then refuses a wrong type with its reason)."""
+    from rclpy.parameter import Parameter
+
+    if param is None:
+        return given
+    kind, value = type(param.default), given.value
+    if kind is float and given.type_ == Parameter.Type.INTEGER:
+        return Parameter(given.name, Parameter.Type.DOUBLE, float(value))
+    if (kind is int and given.type_ == Parameter.Type.DOUBLE and math.isfinite(value)
+            and float(value).is_integer()):  # fmt: skip
+        return Parameter(given.name, Parameter.Type.INTEGER, int(value))
+    return given
 
 
 def declare_params(
     node: Any, params: Sequence[NodeParam], running: Callable[[], bool] = lambda: False
 ) -> dict[str, Any]:
-    """Declare ``params`` on ``node``, refuse bad sets; return the start-up values (checked).
+    """Declare ``params`` on ``node`` (typed), convert numbers and refuse bad sets; return the
+    start-up values (checked).
 
     A value given at start-up (``-p``, a params file) that is not allowed raises
     :class:`~vsr_sim_pkg.errors.VsrInputError` naming it; ``running()`` says whether an episode
     runs (then ``idle_only`` sets are refused).
     """
     from rcl_interfaces.msg import SetParametersResult
-    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
     table = {p.name: p for p in params}
+    # Start-up values (``-p``, params files) bypass pre-set callbacks: convert them here. rclpy
+    # has no public way to reach them, so its ``_parameter_overrides`` (name -> Parameter).
+    overrides = getattr(node, "_parameter_overrides", {})
     values = {}
     for p in params:
+        if p.name in overrides:
+            overrides[p.name] = _converted(p, overrides[p.name])
         try:
             values[p.name] = node.declare_parameter(p.name, p.default, _descriptor(p)).value
         except InvalidParameterValueException as exc:  # out of the descriptor's range
             raise VsrInputError(f"{p.name} is not allowed: {p.allowed()} ({exc})") from None
+        except InvalidParameterTypeException:  # -p duration:=abc
+            given = getattr(overrides.get(p.name), "value", None)
+            raise VsrInputError(f"{p.name} = {given!r} is not allowed: {p.allowed()}") from None
         reason = check_value(p, values[p.name])
         if reason is not None:
             raise VsrInputError(reason)
@@ -121,5 +153,9 @@ def declare_params(
                 return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
+    def pre_set(changes: list[Any]) -> list[Any]:
+        return [_converted(table.get(change.name), change) for change in changes]
+
+    node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
     return values

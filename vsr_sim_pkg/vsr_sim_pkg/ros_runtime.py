@@ -102,20 +102,35 @@ def use_node_profile() -> Path | None:
     return path
 
 
-def publish(node: Any, pub: Any, msg: Any) -> None:
-    """``pub.publish(msg)``, dropped once ``node`` is ending. rclpy's SIGINT/SIGTERM handler
-    shuts the context down while a callback may still be running, and rcl then refuses every
-    publish with ``RCLError`` ("publisher's context is invalid"): raised out of the callback,
-    the executor logged it as FATAL with a traceback (a Ctrl-C of a launch, 2 runs in 5). The
-    spin loop ends next, and each node's ``close()`` runs (the sim closes its bag, marked
-    incomplete). A publish refused while the context is still valid raises."""
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+class UnlessEnding:
+    """``with UnlessEnding(node):`` a callback's graph calls, given up quietly once ``node`` is
+    ending. rclpy's SIGINT/SIGTERM handler shuts the context down while a callback may still be
+    running, and rcl then refuses every publish, count and lifecycle transition with
+    ``RCLError`` ("publisher's context is invalid"): raised out of the callback, the executor
+    logged it as FATAL with a traceback (a Ctrl-C of a launch, 2 runs in 5). The spin loop ends
+    next, and each node's ``close()`` runs (the sim closes its bag, marked incomplete). An error
+    while the context is still valid is raised."""
 
-    try:
+    __slots__ = ("node",)
+
+    def __init__(self, node: Any) -> None:
+        self.node = node
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: Any, exc: Any, tb: Any) -> bool:
+        if kind is None:
+            return False
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+
+        return issubclass(kind, _impl.RCLError) and not self.node.context.ok()
+
+
+def publish(node: Any, pub: Any, msg: Any) -> None:
+    """``pub.publish(msg)``, dropped once ``node`` is ending (:class:`UnlessEnding`)."""
+    with UnlessEnding(node):
         pub.publish(msg)
-    except _impl.RCLError:
-        if node.context.ok():
-            raise
 
 
 def ros_wait_s() -> float:

@@ -99,6 +99,7 @@ from vsr_sim_pkg.limits import DURATION_S
 from vsr_sim_pkg.morphology import parse_morphology
 from vsr_sim_pkg.ros_params import NodeParam, declare_params
 from vsr_sim_pkg.ros_runtime import (
+    UnlessEnding,
     end_process,
     latched_qos,
     lockstep_qos,
@@ -659,12 +660,12 @@ class SimNode(LifecycleNode):
             self._advance()
 
     def _watchdog(self) -> None:
-        try:
-            self._refresh_observers()
-        except _impl.RCLError:  # the subscription counts are refused too once the node ends
-            if self.context.ok():
-                raise
-            return
+        with UnlessEnding(self):  # counts and transitions are refused too once the node ends
+            self._watch()
+
+    def _watch(self) -> None:
+        """The watchdog's round (every 0.1 s): observers, autostart, resends, the stall."""
+        self._refresh_observers()
         if (
             self._autostart
             and self.state == "idle"

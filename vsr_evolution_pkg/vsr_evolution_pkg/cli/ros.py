@@ -5,8 +5,9 @@
 ``node``, ``topic``, ``service``, ``action``, ``param`` and ``interface`` verbs take ros2cli's
 flags and print ros2cli's formats (:mod:`vsr_evolution_pkg.graph.introspection`,
 :mod:`vsr_evolution_pkg.graph.tools`), each with ``--json`` for scripts. Without ros2's daemon
-every verb waits for discovery itself: ``--spin-time`` (default 1 s), then until the graph has
-not changed for half a second. A bad name, an absent node or topic, a wrong type: one line on
+every verb waits for discovery itself: ``--spin-time`` (default 1 s; none on the verbs that
+wait for one node's services or one topic's endpoints anyway), then until the graph has not
+changed for half a second. A bad name, an absent node or topic, a wrong type: one line on
 stderr (ros2cli's wording where it has one) and exit 2.
 """
 
@@ -95,6 +96,17 @@ def _spin_time(p: argparse.ArgumentParser, default: float = 1.0) -> None:
                    "for 0.5 s (at most 10 s more); default: %(default)s s")  # fmt: skip
 
 
+def _first_spin_time(p: argparse.ArgumentParser) -> None:
+    """``--spin-time`` for a verb that waits for what it needs by itself (a node's services, a
+    publisher, subscriptions): an extra discovery wait first, none unless asked for (a default
+    of 1 s would only slow every call down)."""
+    p.add_argument("--spin-time", "--wait", dest="spin_time", type=positive_float,
+                   default=None, metavar="SECONDS",
+                   help="discovery first: spin at least this long, then until the graph is "
+                   "unchanged for 0.5 s (at most 10 s more); default: no such wait, only the "
+                   "verb's own for what it needs")  # fmt: skip
+
+
 def _timeout(p: argparse.ArgumentParser, what: str, default: float = 10.0) -> None:
     p.add_argument("--timeout", type=positive_float, default=default, metavar="SECONDS",
                    help=f"{what} (default: %(default)s s)")  # fmt: skip
@@ -154,6 +166,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
         help="cut arrays and strings after N elements (default: %(default)s)",
     )
     echo.add_argument("--flow-style", action="store_true", help="YAML flow style")
+    _first_spin_time(echo)
     echo.add_argument("--timeout", type=positive_float, default=None, metavar="SECONDS",
                       help="give up after this long (default: wait for the messages as long as "
                       "it takes, as ros2 does; a topic without publisher is an error after 10 s "
@@ -175,6 +188,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
         m.add_argument("--duration", type=positive_float, default=None, metavar="SECONDS",
                        help="stop after this long (default: Ctrl-C)")  # fmt: skip
         _timeout(m, "wait this long for a publisher")
+        _first_spin_time(m)
         add_json_argument(m)
     pub = _verb(gs, "pub", "publish a message on a topic", _pub,
                 description="Publish VALUES (YAML, e.g. \"{data: 0.5}\"; {header: auto} and "
@@ -216,6 +230,7 @@ def _topic_verbs(gs: argparse._SubParsersAction) -> None:
     pub.add_argument("--qos-reliability", choices=("reliable", "best_effort"), default="reliable")
     pub.add_argument("--qos-durability", choices=("volatile", "transient_local"),
                      default="volatile")  # fmt: skip
+    _first_spin_time(pub)
 
 
 def _service_verbs(gs: argparse._SubParsersAction) -> None:
@@ -268,9 +283,9 @@ def _action_verbs(gs: argparse._SubParsersAction) -> None:
                  description="Send a goal to action NAME, as ros2 action send_goal does: its "
                  "type is TYPE, --type or the one its server offers; the goal's fields come from "
                  "GOAL (YAML or JSON, e.g. \"{out: out/evo, gens: 5}\"; empty: defaults). Waits "
-                 "for the result; Ctrl-C cancels the goal and waits for the server to confirm. "
-                 "Exit code 0 when the goal succeeded or was cancelled by Ctrl-C, 1 when it was "
-                 "rejected or aborted.",
+                 "for the result; Ctrl-C (or SIGTERM) cancels the goal and waits for the server to "
+                 "confirm. Exit code 0 when the goal succeeded, 1 when it was rejected or "
+                 "aborted, 130 (143 on SIGTERM) when interrupted, after the cancel.",
                  epilog="example: vsr ros action send_goal /vsr/evolve \"{out: out/evo, gens: 5}\" "
                  "--feedback")  # fmt: skip
     _typed_call_arguments(goal, "goal", "action")
@@ -304,6 +319,7 @@ def _param_verbs(gs: argparse._SubParsersAction) -> None:
         elif verb == "list":
             q.add_argument("--param-type", action="store_true", help="add each one's type")
         _timeout(q, "for the node's parameter services")
+        _first_spin_time(q)
         if verb != "dump":
             add_json_argument(q)
 
@@ -352,6 +368,7 @@ def _lifecycle_verbs(gs: argparse._SubParsersAction) -> None:
                            help="a label (configure, activate, deactivate, cleanup, shutdown) "
                            "or its id")  # fmt: skip
         _timeout(q, "for the node and its answer")
+        _first_spin_time(q)
         add_json_argument(q)
 
 
@@ -482,6 +499,12 @@ def _session(**kwargs: object) -> object:
     return GraphSession(**kwargs)
 
 
+def _first_discovery(s: object, args: argparse.Namespace) -> None:
+    """The discovery wait of :func:`_first_spin_time`'s ``--spin-time``, when one is given."""
+    if getattr(args, "spin_time", None):
+        s.discover(args.spin_time)
+
+
 def _list(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.introspection import hidden, node_names
 
@@ -580,7 +603,13 @@ def _call(args: argparse.Namespace) -> int:
         srv = service_class(kind or s.service_type(args.name, wait))
         request = fill(srv.Request(), fields)
         client = s.node.create_client(srv, args.name)
-        if not s.spin_for(wait, client.service_is_ready):
+
+        def ready() -> bool:
+            if kind is not None:  # the graph may know the service by another type
+                s.check_type(args.name, "service", srv, kind)
+            return client.service_is_ready()
+
+        if not s.spin_for(wait, ready):
             raise VsrInputError(f"service {args.name!r} not available within {args.timeout:g} s")
         if not args.json:
             print(f"requester: making request: {request!r}\n", flush=True)
@@ -622,6 +651,9 @@ def _send_goal(args: argparse.Namespace) -> int:
             print("Sending goal:\n" + _indented(message_yaml(to_plain(goal)), 5) + "\n",
                   flush=True)  # fmt: skip
         client = GoalClient(s, args.name, action)
+        if kind is not None:  # a server of another type never gets ready: say so at once
+            s.spin_for(wait, lambda: s.check_type(args.name, "action", action, kind)
+                       or client.client.server_is_ready())  # fmt: skip
         on_feedback = (lambda m: show("feedback", m)) if args.feedback else (lambda _m: None)
         if not client.send(goal, wait, on_feedback):
             print("Goal was rejected.", flush=True)
@@ -629,18 +661,21 @@ def _send_goal(args: argparse.Namespace) -> int:
         if not args.json:
             goal_id = bytes(client.handle.goal_id.uuid).hex()
             print(f"Goal accepted with ID: {goal_id}\n", flush=True)
-        wanted = "SUCCEEDED"
+        interrupted: KeyboardInterrupt | None = None
         try:
             state, result = client.result(math.inf)
-        except KeyboardInterrupt:
-            wanted = "CANCELED"  # what the user asked for
-            print("cancelling the goal (Ctrl-C) …", file=sys.stderr, flush=True)
+        except KeyboardInterrupt as exc:  # SIGTERM too (vsr_sim_pkg.processes.Terminated)
+            interrupted = exc
+            signal = "SIGTERM" if getattr(exc, "exit_code", 130) != 130 else "Ctrl-C"
+            print(f"cancelling the goal ({signal}) …", file=sys.stderr, flush=True)
             client.cancel(args.timeout)
             state, result = client.result(math.inf)
     show("result", result)
     if not args.json:
         print(f"Goal finished with status: {state}", flush=True)
-    return 0 if state == wanted else 1
+    if interrupted is not None:  # cancelled and reported: now exit 130/143 as every vsr command
+        raise interrupted
+    return 0 if state == "SUCCEEDED" else 1
 
 
 def _indented(text: str, spaces: int) -> str:
@@ -668,6 +703,7 @@ def _echo(args: argparse.Namespace) -> int:
                   flush=True)  # fmt: skip
 
     with _session() as s:
+        _first_discovery(s, args)
         got = echo(s, args.topic, count or math.inf, timeout, show, args.message_type)
     if count and got < count:
         from vsr_sim_pkg.errors import VsrInputError
@@ -697,6 +733,7 @@ def _monitor(args: argparse.Namespace) -> int:
                   f"{_bytes(b['max_bytes'], b['bytes_per_s'])}", flush=True)  # fmt: skip
 
     with _session() as s:
+        _first_discovery(s, args)
         monitor = TopicMonitor(s, args.topic, args.window, args.timeout)
         if args.verb == "bw" and not args.json:
             print(f"Subscribed to [{args.topic}]", flush=True)
@@ -743,6 +780,7 @@ def _pub(args: argparse.Namespace) -> int:
             print(f"publishing #{k}: {msg!r}\n", flush=True)
 
     with _session() as s:
+        _first_discovery(s, args)
         try:
             topic_pub(s, args.topic, args.message_type, values, rate_hz=args.rate, times=times,
                       wait_matching=wait if wait is not None else (1 if times else 0),
@@ -758,6 +796,7 @@ def _param(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.introspection import format_value, param_get, param_set
 
     with _session() as s:
+        _first_discovery(s, args)
         if args.verb == "set":
             result = param_set(s, args.node, args.name, args.value, args.timeout)
         else:
@@ -785,6 +824,7 @@ def _param_describe(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.introspection import format_descriptor, param_describe
 
     with _session() as s:
+        _first_discovery(s, args)
         descriptors = param_describe(s, args.node, list(args.names), args.timeout)
     if args.json:
         print_json({"descriptors": descriptors})
@@ -799,6 +839,7 @@ def _param_dump(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.graph.introspection import param_dump, param_get
 
     with _session() as s:
+        _first_discovery(s, args)
         values = param_get(s, args.node, [], args.timeout)
     print(yaml.safe_dump(param_dump(values, args.node), default_flow_style=False,
                          sort_keys=False).rstrip("\n"))  # fmt: skip
@@ -814,6 +855,7 @@ def _param_load(args: argparse.Namespace) -> int:
     values = file_parameters(load_yaml(args.file, "parameter file"), args.node, args.file,
                              use_wildcard=not args.no_use_wildcard)  # fmt: skip
     with _session() as s:
+        _first_discovery(s, args)
         results = param_load(s, args.node, values, args.timeout)
     if args.json:
         print_json({"results": results})
@@ -923,6 +965,7 @@ def _lifecycle(args: argparse.Namespace) -> int:
             s.discover(args.spin_time)
             print("\n".join(lifecycle_nodes(s)))
             return 0
+        _first_discovery(s, args)
         find_lifecycle_node(s, args.node, args.timeout)  # once, for every call below
         if args.verb == "get":
             state = lifecycle_call(s, args.node, "get_state", args.timeout).current_state

@@ -336,21 +336,70 @@ def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def param_load(session: GraphSession, node: str, values: dict[str, Any], timeout_s: float
                ) -> list[dict[str, Any]]:  # fmt: skip
     """Set ``values`` on ``node``, one result per parameter (its success and the node's reason),
-    as ``ros2 param load`` does (not atomically: each is accepted or refused on its own)."""
+    as ``ros2 param load`` does (not atomically: each is accepted or refused on its own).
+
+    A parameter the node does not declare is refused here, by name: rclpy's own answer names
+    an empty list (``Invalid access to undeclared parameter(s): []``). A null value is refused
+    before anything is sent: rclpy reads it as "not set", which undeclares the parameter."""
     from rclpy.parameter import Parameter
 
     params = []
     for name, value in values.items():
+        if value is None:
+            raise VsrInputError(f"parameter {name!r} has no value (null): give one, e.g. '' "
+                                "for empty text")  # fmt: skip
         try:
             params.append(Parameter(name, value=value))
         except (TypeError, ValueError) as exc:
             raise VsrInputError(f"unsupported value {value!r} of parameter {name!r}: {exc}"
                                 ) from None  # fmt: skip
     client = _parameter_client(session, node, timeout_s)
-    answer = session.wait_future(lambda: client.set_parameters(params), timeout_s,
-                                 "set_parameters")  # fmt: skip
-    return [{"name": p.name, "successful": bool(r.successful), "reason": r.reason}
-            for p, r in zip(params, answer.results)]  # fmt: skip
+    return _set_parameters(session, client, node, params,
+                           _parameter_names(session, client, timeout_s), timeout_s)  # fmt: skip
+
+
+def _set_parameters(session: GraphSession, client: Any, node: str, params: list[Any],
+                    known: list[str], timeout_s: float) -> list[dict[str, Any]]:  # fmt: skip
+    """Send the ``params`` that ``node`` declares (``known``); one result per parameter."""
+    sent = [p for p in params if p.name in known]
+    answer = (session.wait_future(lambda: client.set_parameters(sent), timeout_s,
+                                  "set_parameters") if sent else None)  # fmt: skip
+    results = dict(zip((p.name for p in sent), answer.results if answer else ()))
+    out = []
+    for p in params:
+        r = results.get(p.name)
+        if r is None:
+            out.append({"name": p.name, "successful": False,
+                        "reason": f"node {node!r} has no parameter {p.name!r} (see: vsr ros "
+                        f"param list {node})"})  # fmt: skip
+        else:
+            out.append({"name": p.name, "successful": bool(r.successful),
+                        "reason": _set_reason(p, r.reason)})  # fmt: skip
+    return out
+
+
+def _parameter_names(session: GraphSession, client: Any, timeout_s: float) -> list[str]:
+    """The names of the parameters the node of ``client`` declares, sorted."""
+    listed = session.wait_future(lambda: client.list_parameters([], 0), timeout_s,
+                                 "list_parameters", read_only=True)  # fmt: skip
+    return sorted(listed.result.names)
+
+
+def _set_reason(param: Any, reason: str) -> str:
+    """The node's reason for refusing ``param``, rclpy's wrong-type one with the value named:
+    ``duration = 'abc' has the wrong type: expected a double, got a string``."""
+    import re
+
+    found = re.match(r"Wrong parameter type, expected 'Type\.(\w+)' got 'Type\.(\w+)'$", reason)
+    if found is None:
+        return reason
+    expected, got = (found[i].lower().replace("_", " ") for i in (1, 2))
+    return (f"{param.name} = {param.value!r} has the wrong type: expected "
+            f"{_article(expected)}, got {_article(got)}")  # fmt: skip
+
+
+def _article(kind: str) -> str:
+    return ("an " if kind[0] in "aeiou" else "a ") + kind
 
 
 def param_get(session: GraphSession, node: str, names: list[str], timeout_s: float
@@ -359,9 +408,7 @@ def param_get(session: GraphSession, node: str, names: list[str], timeout_s: flo
     from rclpy.parameter import parameter_value_to_python
 
     client = _parameter_client(session, node, timeout_s)
-    listed = session.wait_future(lambda: client.list_parameters([], 0), timeout_s,
-                                 "list_parameters", read_only=True)  # fmt: skip
-    known = sorted(listed.result.names)
+    known = _parameter_names(session, client, timeout_s)
     missing = [n for n in names if n not in known]
     if missing:
         raise VsrInputError(f"node {node!r} has no parameter {missing[0]!r}; it has: "
@@ -388,14 +435,32 @@ def format_value(value: Any) -> str:
 
 def param_set(session: GraphSession, node: str, name: str, text: str, timeout_s: float
               ) -> dict[str, Any]:  # fmt: skip
-    """Set parameter ``name`` of ``node`` to ``text`` read as YAML (as ``ros2 param set``)."""
+    """Set parameter ``name`` of ``node`` to ``text`` read as ``ros2 param set`` reads it.
+
+    As ros2cli's ``get_parameter_value``: YAML that gives a bool, a number, text or a list is
+    that value; anything else (``''``, ``null``, a mapping) is the text itself, a string: an
+    empty argument sets an empty string (read as YAML it is null, which rclpy takes for "not
+    set" and refuses as an undeclare). A parameter the node does not have is an error naming
+    it and the ones it has."""
     import yaml
+    from rclpy.parameter import Parameter
 
     try:
         value = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise VsrInputError(f"cannot read parameter value {text!r}: {exc}") from exc
-    (result,) = param_load(session, node, {name: value}, timeout_s)
+    except yaml.YAMLError:
+        value = text  # ros2cli: what YAML cannot read is a string
+    if not isinstance(value, bool | int | float | str | list):
+        value = text
+    try:
+        param = Parameter(name, value=value)
+    except (TypeError, ValueError) as exc:  # a list of mixed types
+        raise VsrInputError(f"unsupported value {text!r} of parameter {name!r}: {exc}") from None
+    client = _parameter_client(session, node, timeout_s)
+    known = _parameter_names(session, client, timeout_s)
+    if name not in known:
+        raise VsrInputError(f"node {node!r} has no parameter {name!r}; it has: "
+                            f"{', '.join(known)}")  # fmt: skip
+    (result,) = _set_parameters(session, client, node, [param], known, timeout_s)
     return {"node": node, "name": name, "value": to_plain(value), **result}
 
 

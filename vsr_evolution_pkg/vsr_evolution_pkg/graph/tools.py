@@ -204,6 +204,48 @@ class GraphSession:
             "(see `vsr ros action list`)",
         )  # fmt: skip
 
+    def check_type(self, name: str, what: str, cls: Any, type_name: str) -> None:
+        """Refuse at once a ``type_name`` (its class ``cls``) the graph does not know ``what``
+        (topic, service, action) ``name`` by: one line naming the types it has. Nothing when
+        ``name`` is not on the graph yet, or has ``cls`` among its types.
+
+        Why: an endpoint of the wrong type never matches, so the wait for a server or a message
+        would end in a timeout that says nothing of the type (``service '/vsr/prune' not
+        available within 10 s``). The types are the other nodes' (topic endpoints, service and
+        action servers): this session's own client or subscription of ``type_name`` counts for
+        the name too once it is made."""
+        types = self._others_types(name, what)
+        if not types:
+            return
+        kind = {"topic": "msg", "service": "srv", "action": "action"}[what]
+        for other in types:
+            try:
+                if message_class(other, kind) is cls:
+                    return
+            except VsrInputError:  # a type this install lacks: not the one asked for
+                continue
+        raise VsrInputError(f"{what} {name!r} has type {', '.join(types)}, not {type_name}")
+
+    def _others_types(self, name: str, what: str) -> list[str]:
+        """The types other nodes give ``what`` ``name`` (see :meth:`check_type`), sorted."""
+        from rclpy.action import get_action_server_names_and_types_by_node
+
+        n = self.node
+        me = (n.get_name(), n.get_namespace())
+        if what == "topic":
+            infos = n.get_publishers_info_by_topic(name) + n.get_subscriptions_info_by_topic(name)
+            return sorted({i.topic_type for i in infos if (i.node_name, i.node_namespace) != me})
+
+        def servers(a: str, b: str) -> list:
+            return get_action_server_names_and_types_by_node(n, a, b)
+
+        by_node = n.get_service_names_and_types_by_node if what == "service" else servers
+        found: set[str] = set()
+        for node, ns in n.get_node_names_and_namespaces():
+            if (node, ns) != me:
+                found.update(t for other, ts in by_node(node, ns) if other == name for t in ts)
+        return sorted(found)
+
     def _graph_type(self, name: str, seconds: float, names_and_types: Callable[[], list],
                     present: Callable[[], bool], missing: str) -> str:  # fmt: skip
         check_graph_name(name, missing.split()[3])  # "no server of service …": its kind
@@ -531,9 +573,7 @@ def echo(
             return dict(session.node.get_topic_names_and_types()).get(topic, [])
 
         session.spin_for(min(timeout_s, 1.0), lambda: bool(types()))  # discovery, if it is up
-        found = (types() or [type_name])[0]
-        if message_class(found) is not cls:
-            raise VsrInputError(f"topic {topic!r} is {found}, not {type_name}")
+        session.check_type(topic, "topic", cls, type_name)
     else:
         cls = message_class(session.topic_type(topic, min(timeout_s, TYPE_WAIT_S)))
     received = 0
@@ -548,10 +588,15 @@ def echo(
             except VsrInputError as exc:
                 failed.append(exc)
 
+    def done() -> bool:
+        if type_name is not None and not received:  # a publisher heard late: its type too
+            session.check_type(topic, "topic", cls, type_name)
+        return received >= count or bool(failed)
+
     sub = session.node.create_subscription(cls, topic, callback,
                                            offered_qos(session.node, topic))  # fmt: skip
     try:
-        session.spin_for(timeout_s, lambda: received >= count or bool(failed))
+        session.spin_for(timeout_s, done)
         if failed:
             raise failed[0]
     except KeyboardInterrupt:
