@@ -42,8 +42,8 @@ Scales change the budgets only: ``paper`` = n_pop 48, 416 generations (20 000 ev
 seeds, 60 s episodes, t_i = t_p = 20 s (life-long t_i = 5 s); ``smoke`` = n_pop 12, 15
 generations, 4 seeds (the fewest with which a Mann–Whitney U test can give p <= 0.05), 15 s
 episodes, t_i = t_p = 5 s, life-long t_i = 1.25 s (every time at the paper's ratio to t_f; rq1:
-468 runs, about 37 CPU-minutes: 30 min with ``--workers 2`` on a 2-core VM, a few minutes with
-``--workers 8``); ``test`` = seconds, for the test suite (centralized, n_layers 0 (rq3 and
+468 runs: 14 min with ``--workers 2`` on a 2-core VM shared with other work, a few minutes
+with ``--workers 8``); ``test`` = seconds, for the test suite (centralized, n_layers 0 (rq3 and
 behaviour: 1), weight/random at ρ = 0.5 only). ``smoke-fig8`` is for ``post-pruning``: smoke's
 15 generations are too few for Figure 8's effect (evolved-with-pruning more robust to pruning:
 p > 0.05 in 35 of 36 at smoke); n_pop 12, 60 generations, 10 seeds, 15 s, centralized,
