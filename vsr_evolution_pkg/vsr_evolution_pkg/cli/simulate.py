@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         ("at", "one run's centres at 1, 2, 5 and 10 s are in its --json summary"),
     ):
         if getattr(args, flag) is not None:  # ensemble flags: one run would ignore them
-            raise VsrInputError(f"--{flag} goes with --ensemble N ({why})")  # fmt: skip
+            raise VsrInputError(f"--{flag} goes with --ensemble N ({why})")
     summary = run_single_episode(spec)
     if args.json:
         print_json(summary)
