@@ -226,15 +226,17 @@ def test_bad_actuation_is_rejected_and_logged(ros) -> None:
     from vsr_interfaces.msg import Actuation
 
     sim, pub, readings, k = _sim_awaiting_actuation(ros, actuation_timeout_s=3.0)
-    pub.publish(Actuation(step=k, values=[0.0] * 3))  # wrong length
-    pub.publish(Actuation(step=k, values=[float("nan")] * 10))  # NaN
+    for _ in range(3):  # a flood: counted every time, warned once per kind
+        pub.publish(Actuation(step=k, values=[0.0] * 3))  # wrong length
+        pub.publish(Actuation(step=k, values=[float("nan")] * 10))  # NaN
     pub.publish(Actuation(step=k, values=[0.0] * 10))  # valid: the sim steps on
     assert ros.spin_until(lambda: len(readings) >= 2)
     status = ros.call("status")
-    assert status.rejected_actuations == 2 and status.state == "running"
+    assert status.rejected_actuations == 6 and status.state == "running"
     assert sim.proc.poll() is None
     log = (ros.logs / "sim_node.out").read_text()
-    assert "rejected actuation" in log
+    assert log.count("rejected actuation") == 2, log
+    assert "NaN or infinite" in log and "only counted" in log
 
 
 def test_a_step_without_an_answer_is_sent_again(ros) -> None:

@@ -470,6 +470,7 @@ class SimNode(LifecycleNode):
         self.waiting_step: int | None = None  # the step whose actuation the node waits for
         self.last_progress = time.monotonic()
         self.rejected = 0
+        self._warned: set[str] = set()  # the kinds of rejected actuation warned about
         self.resends = 0
         self._resent_at = 0.0
         self.wall_start = 0.0
@@ -611,12 +612,18 @@ class SimNode(LifecycleNode):
             self._advance()
 
     # ------------------------------------------------------------------ callbacks
-    def _reject(self, what: str) -> None:
+    def _reject(self, kind: str, what: str) -> None:
+        """Count a rejected actuation; warn once per ``kind`` (as the controllers do: a flood
+        of bad messages, e.g. a publisher at 5 Hz, stays one line; the count is in ``status``)."""
         self.rejected += 1
+        if kind in self._warned:
+            return
+        self._warned.add(kind)
         k = self.waiting_step
         when = f"step {k} (t={control_time(k):.4f} s)" if k is not None else "realtime"
         self.get_logger().warning(
-            f"rejected actuation for {when}: {what}; still waiting for a valid one"
+            f"rejected actuation for {when}: {what}; still waiting for a valid one (further "
+            "ones only counted: status.rejected_actuations)"
         )
 
     def _actuation_values(self, raw: bytes, expected: int) -> np.ndarray | None:
@@ -626,12 +633,12 @@ class SimNode(LifecycleNode):
         try:
             step, (values,) = rm.actuation_codec(expected).decode(raw)
         except ValueError as exc:
-            self._reject(str(exc))
+            self._reject("malformed", str(exc))
             return None
         if self.mode == "lockstep" and step != self.waiting_step:
             return None  # a late answer to an earlier step (or a future one)
         if not np.all(np.isfinite(values)):
-            self._reject("NaN or infinite values")
+            self._reject("non-finite", "NaN or infinite values")
             return None
         return values
 
