@@ -72,3 +72,25 @@ def test_a_bad_evaluation_names_the_whole_shape_and_the_controller() -> None:
             evaluator.evaluate(theta, [0, 1, 2][: len(theta) if theta.ndim == 2 else 1])
     with pytest.raises(VsrInputError, match="got 1 seeds for 2 rows"):
         evaluator.evaluate(np.zeros((2, p)), [0])
+
+
+@pytest.mark.parametrize(
+    ("fields", "words"),
+    [
+        ({"duration_s": -1.0}, "bad duration -1.0"),
+        ({"duration_s": "long"}, "bad duration 'long': allowed is a number"),
+        ({"controller": "foo"}, "unknown controller 'foo': allowed are constant:F"),
+        ({"t_start_s": float("nan")}, "bad t_start nan"),
+        ({"seed": -2}, "bad seed -2: allowed is an integer >= 0"),
+        ({"layers": 1.5}, "bad layers 1.5"),
+        ({"nc": True}, "bad nc True"),
+    ],
+)
+def test_an_episode_spec_is_checked_when_it_is_made(fields: dict, words: str) -> None:
+    """From Python as from the CLI: a bad field is refused when the spec is made, not at its
+    first use deep in a run."""
+    from vsr_evolution_pkg import EpisodeSpec
+    from vsr_sim_pkg.errors import VsrInputError
+
+    with pytest.raises(VsrInputError, match=re.escape(words)):
+        EpisodeSpec(**fields)

@@ -8,12 +8,15 @@ and the evolution node its parameters, neither through the other.
 
 from __future__ import annotations
 
+import math
 import signal
 from collections.abc import Callable, Collection, Mapping
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from vsr_controller_pkg.controllers import NeuralController, build_controller, controller_params
 from vsr_controller_pkg.genome import (
@@ -81,6 +84,13 @@ class EpisodeSpec:
 
     def __post_init__(self) -> None:
         fidelity(self.fidelity)  # an unknown profile is refused before any work
+        _check_controller(self.controller)
+        check_range("duration", _number(self.duration_s, "duration"), DURATION_S)
+        check_range("t_start", _number(self.t_start_s, "t_start"), (0.0, math.inf))
+        for name in ("seed", "layers", "nc"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+                raise VsrInputError(f"bad {name} {value!r}: allowed is an integer >= 0")
         self._check_t_prune()
 
     def _check_t_prune(self) -> None:
@@ -128,6 +138,23 @@ class EpisodeSpec:
         what = f"{robots} robot(s) of {params} parameters each" if robots > 1 else "the episode"
         check_memory(f"{what} ({self.duration_s:g} s{', recorded' if recorded else ''})",
                      estimate)  # fmt: skip
+
+
+def _number(value: Any, name: str) -> float:
+    """``value`` as a float, or the error naming ``name`` (an :class:`EpisodeSpec` from Python
+    is checked as the CLI's flags are)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise VsrInputError(f"bad {name} {value!r}: allowed is a number")
+    return float(value)
+
+
+def _check_controller(controller: Any) -> None:
+    """Refuse a controller that is neither a neural architecture nor an open-loop spec."""
+    if not isinstance(controller, str) or not (controller in NEURAL or is_open_loop(controller)):
+        raise VsrInputError(
+            f"unknown controller {controller!r}: allowed are constant:F, "
+            "sinusoid:FREQ:PHASE_PER_COLUMN, " + ", ".join(NEURAL)
+        )
 
 
 def _no_prune(text: str | None) -> bool:
@@ -398,11 +425,7 @@ def simulate_recorded(
     morphology = parse_morphology(spec.morphology)
     sensors = parse_sensor_config(spec.sensors, morphology)
     terrain = build_terrain(spec.terrain, seed=spec.seed)
-    if not spec.neural and not is_open_loop(spec.controller):
-        raise VsrInputError(
-            f"unknown controller {spec.controller!r}: allowed are constant:F, "
-            "sinusoid:FREQ:PHASE_PER_COLUMN, " + ", ".join(NEURAL)
-        )
+    _check_controller(spec.controller)
     world = BatchWorld(morphology, sensors, [terrain], spec.sim_options())
     recorder: Recorder | None = None
     neural: NeuralController | None = None

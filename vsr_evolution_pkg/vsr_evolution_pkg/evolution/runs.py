@@ -173,16 +173,17 @@ class EvolutionConfig:
             out["fidelity"] = ep.fidelity
         if ep.substeps is not None:  # likewise: only where chosen
             out["substeps"] = ep.substeps
-        if ep.springs is not None:
-            out["springs"] = ep.springs
         if ep.bodies != "vertices":
             out["bodies"] = ep.bodies
         return out | {"pop": self.es.n_pop, "sigma": self.es.sigma}
 
     def to_dict(self) -> dict[str, Any]:
-        """The resolved configuration written to config.yaml."""
+        """The resolved configuration written to config.yaml (the springs where chosen, so that
+        ``--config`` repeats the choice; the hash counts the springs the run uses instead:
+        :meth:`result_hash`)."""
         budget = {"gens": self.generations} if self.evals is None else {"evals": self.evals}
-        return self.result_dict() | {"fidelity": self.episode.fidelity} | budget
+        springs = {} if self.episode.springs is None else {"springs": self.episode.springs}
+        return self.result_dict() | {"fidelity": self.episode.fidelity} | springs | budget
 
     def result_hash(self) -> str:
         """SHA-256 of :meth:`result_dict` (canonical JSON): what a checkpoint must match."""
