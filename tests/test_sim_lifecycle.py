@@ -154,6 +154,7 @@ def test_a_second_episode_starts_unpruned_and_repeats_the_first(ros, architectur
         for node in nodes:  # once the sim's "done" has reached the node
             assert ros.spin_until(lambda n=node: "has ended" in ros.call(
                 f"{n}prune", criterion="weight", rate=0.5).message), node  # fmt: skip
+            assert ros.call(f"{node}controller_status").state == "done", node
         assert ros.reset_episode()
     assert episodes[1] == episodes[0]  # identical floats: the same controller, the same inputs
 

@@ -290,7 +290,10 @@ class ControllerNode(Node):
     def _on_status(self, request: Any, response: Any) -> Any:
         response.run_id = self.run_id
         response.episode = self.episode
-        response.state = "waiting" if self.last_t is None else "running"
+        if self.ended:  # the sim said so on /vsr/events: until the next episode's readings
+            response.state = "failed" if self.ended.startswith("failed") else "done"
+        else:
+            response.state = "waiting" if self.last_t is None else "running"
         response.t = 0.0 if self.last_t is None else self.last_t
         response.step = self.steps
         response.pruned = bool(self.controller.pruned)
