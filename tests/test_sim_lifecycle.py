@@ -3,6 +3,7 @@ cleanup resets; a transition in a wrong order is refused with the lifecycle's ow
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -66,6 +67,31 @@ def test_deactivate_pauses_the_episode_and_activate_continues_it(ros) -> None:
     assert ros.spin_until(lambda: ros.call("status").step > paused.step + 5, WAIT_S)
     status = ros.call("status")
     assert status.episode == 1  # the same episode, continued
+
+
+def test_a_cleanup_before_the_end_is_announced_and_the_controller_reports_it_stopped(
+    ros,
+) -> None:
+    """An episode cleaned up before its end says so on /vsr/events; its controller, which
+    learns of an episode's end only from the sim, stops reporting it running and refuses to
+    prune it; the sim's next episode runs it again from the start."""
+    sim = ros.start("vsr_sim_pkg", "sim_node", duration=600.0, hold_at_s=0.5)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    ros.start_episode()
+    assert ros.spin_until(lambda: ros.call("status").state == "held")
+    assert ros.call("controller_status").state == "running"
+    assert ros.transition("deactivate") and ros.transition("cleanup")
+    assert ros.spin_until(lambda: ros.call("controller_status").state == "stopped")
+    refused = ros.call("prune", criterion="weight", rate=0.5)
+    assert not refused.success, refused.message
+    # the event carries the exact float of the step it stopped at, as held t=… does
+    stopped = re.search(r"stopped t=([0-9.e+-]+): cleaned up before its end", refused.message)
+    assert stopped and abs(float(stopped.group(1)) - 0.5) < 1e-9, refused.message
+    assert "episode stopped at t=0.5 s: cleaned up before its end" in sim.log.read_text()
+    ros.start_episode()  # a new episode: the controller runs again
+    assert ros.spin_until(lambda: ros.call("status").state == "held")
+    status = ros.call("controller_status")
+    assert status.state == "running" and status.episode == 2, status
 
 
 def test_autostart_configures_and_activates_by_itself(ros, tmp_path: Path) -> None:

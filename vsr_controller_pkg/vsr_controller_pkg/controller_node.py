@@ -9,12 +9,13 @@ the request's ``criterion``, ``rate`` and ``scope`` (an empty criterion: the nod
 ``prune_criterion``, ``prune_rate``, ``prune_scope``, which also say which signal statistics the
 node collects from the start of an episode), and answers ``success: false`` with a message (the
 node keeps running) when the variant is invalid, when the request names another run or episode
-than the node's (a stale request), when the sim has reported the node's episode ended (``done``
-or ``failed: …`` on ``/vsr/events``), when no data has been seen yet, when already pruned, or
-when a data-driven criterion is asked for after the episode ran with another one (its statistics
-were not collected). weight/random need no history: the controller is rebuilt for them. The
-answer counts the connections removed and those left. The status service
-(``vsr_interfaces/srv/GetStatus``) says what the node has seen and whether it is matched.
+than the node's (a stale request), when the sim has reported the node's episode ended
+(``done``, ``failed: …`` or ``stopped t=…: …`` on ``/vsr/events``), when no data has been seen
+yet, when already pruned, or when a data-driven criterion is asked for after the episode ran
+with another one (its statistics were not collected). weight/random need no history: the
+controller is rebuilt for them. The answer counts the connections removed and those left. The
+status service (``vsr_interfaces/srv/GetStatus``) says what the node has seen and whether it is
+matched.
 
 An episode, for a controller node, begins with the first readings and again whenever a step
 before the previous one arrives (a reset sim): ``episode`` counts them. Readings of the step
@@ -155,7 +156,7 @@ class ControllerNode(Node):
 
     def _on_event(self, msg: String) -> None:
         text = str(msg.data)
-        if text == "done" or text.startswith("failed"):
+        if text == "done" or text.startswith(("failed", "stopped")):
             self.ended = text
 
     def _begin_episode(self, step: int) -> None:
@@ -291,7 +292,7 @@ class ControllerNode(Node):
         response.run_id = self.run_id
         response.episode = self.episode
         if self.ended:  # the sim said so on /vsr/events: until the next episode's readings
-            response.state = "failed" if self.ended.startswith("failed") else "done"
+            response.state = self.ended.split(":")[0].split(" ")[0]  # done, failed, stopped
         else:
             response.state = "waiting" if self.last_t is None else "running"
         response.t = 0.0 if self.last_t is None else self.last_t

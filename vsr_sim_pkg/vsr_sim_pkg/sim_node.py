@@ -12,7 +12,8 @@ header stamped with the sim time and the integer control ``step``):
   ``/vsr/markers`` (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps;
   the terrain at the start and again whenever a new subscriber appears), ``/vsr/metadata`` (the
   JSON run description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``,
-  ``held t=…``, ``paused``, ``resumed``, ``done``, ``failed: …``);
+  ``held t=…``, ``paused``, ``resumed``, ``done``, ``failed: …``, ``stopped t=…: …`` (an
+  episode cleaned up or shut down before its end));
 * subscribes ``/vsr/actuation`` (``vsr_interfaces/Actuation``; ``actuation_input = array``, the
   default: one value per voxel, for the central controller) or every
   ``/vsr/voxel_X_Y/actuation`` (``actuation_input = voxels``: one value each, from the voxel
@@ -365,11 +366,13 @@ class SimNode(LifecycleNode):
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
         """End the episode (its bag closed) and reset the world to t = 0."""
+        self._stop_unfinished("cleaned up before its end")
         self._reset_state()
         self.state = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._stop_unfinished("shut down before its end")
         self.close()
         return TransitionCallbackReturn.SUCCESS
 
@@ -598,6 +601,14 @@ class SimNode(LifecycleNode):
             self.get_logger().info(f"episode done: {self.world.steps} steps in {self.wall_s:.3f} s")
             if self._exit_when_done:
                 end_process(self, 0)
+
+    def _stop_unfinished(self, why: str) -> None:
+        """Say on ``events`` that the episode in progress ends here unfinished (``stopped t=…:
+        why``): without it its controllers, which learn of an episode's end only from the sim,
+        went on reporting it running after a cleanup."""
+        if self.state in ("running", "held", "paused"):
+            self.get_logger().info(f"episode stopped at t={self.world.t:g} s: {why}")
+            self._event(f"stopped t={self.world.t!r}: {why}")
 
     def _fail(self, reason: str) -> None:
         self.state, self.reason, self.waiting_step = "failed", reason, None
