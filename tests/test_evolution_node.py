@@ -163,7 +163,12 @@ def test_cancel_then_a_new_goal_gives_the_uninterrupted_run(ros, tmp_path: Path)
 def test_a_bad_goal_is_aborted_with_the_reason_and_a_good_one_overrides_parameters(
     ros, tmp_path: Path
 ) -> None:
-    ros.start("vsr_evolution_pkg", "evolution_node", out=str(tmp_path / "r"), pop=0,
+    # a run directory vsr made that holds no checkpoint (a run stopped before generation 0
+    # ended): the good goal below starts it again rather than asking for a --resume
+    out = tmp_path / "r"
+    assert _evolve([*RUN, "--gens", "0", "--out", str(out)]).returncode == 0
+    (out / "checkpoint.npz").unlink()
+    ros.start("vsr_evolution_pkg", "evolution_node", out=str(out), pop=0,
               prune="weight:0.5")  # fmt: skip
     client, goal = _goal(ros)
     assert client.send(goal, WAIT_S)
@@ -173,6 +178,13 @@ def test_a_bad_goal_is_aborted_with_the_reason_and_a_good_one_overrides_paramete
         "bad pop 0 in the node's parameters (population size n_pop): allowed is an integer >= 4"
     ) in result.message
     assert result.last_generation == -1 and result.best_genome == ""
+    # a refusal of the core names the node's parameters, not the CLI's flags
+    client, goal = _goal(ros, pop=4, duration=2.0, t_prune=3.0)
+    assert client.send(goal, WAIT_S)
+    state, result = client.result(WAIT_S)
+    assert state == "ABORTED", result.message
+    assert "t_prune 3 s is not before the episode's end (duration 2 s)" in result.message
+    assert "--" not in result.message, result.message
     # the node keeps running; a goal's fields win over the parameters
     client, goal = _goal(ros, pop=4, gens=1, duration=2.0, t_start=1.0, t_prune=1.5,
                          terrain="flat")  # fmt: skip
@@ -253,3 +265,19 @@ def test_a_goal_with_only_the_run_directory_resumes_the_run_as_configured(tmp_pa
     assert config.episode.seed == 9  # a field of the goal overrides the run's file
     fresh, _ = evolution_config(unset | {"out": str(tmp_path / "new"), "gens": 3}, "")
     assert fresh.es.n_pop == RUN_SETTINGS["pop"].default  # no run there: the defaults
+
+
+def test_the_cores_flags_are_spelled_as_the_nodes_parameters() -> None:
+    """The node reports the core's refusals with its parameters' names: a run setting's flag
+    becomes the parameter (``--t-prune`` -> ``t_prune``), other flags and words stay."""
+    from vsr_evolution_pkg.evolution.settings import as_parameters
+
+    assert as_parameters("give either --gens or --evals, not both") == (
+        "give either gens or evals, not both"
+    )
+    assert as_parameters("--t-prune 80 s is not before the end (--duration 60 s)") == (
+        "t_prune 80 s is not before the end (duration 60 s)"
+    )
+    assert as_parameters("add --resume, or --no-such; a--pop, x --out y") == (
+        "add --resume, or --no-such; a--pop, x out y"
+    )

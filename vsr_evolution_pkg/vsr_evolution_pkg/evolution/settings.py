@@ -8,6 +8,7 @@ purpose: importing this module imports no simulator (the CLI reads it on every s
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,6 +135,19 @@ def setting_name(key: object) -> str:
 def as_flag(name: str) -> str:
     """A setting's name as the CLI spells it (``t_start`` -> ``--t-start``)."""
     return "--" + name.replace("_", "-")
+
+
+def as_parameters(text: str) -> str:
+    """``text`` with the flags of run settings spelled as the evolution node's parameters
+    (``--t-prune 80`` -> ``t_prune 80``): the core's refusals name the CLI's flags, and a ROS
+    user who set ``t_prune`` should not be told of a ``--t-prune`` the node has none of. Other
+    flags (``--resume``) are left as they are."""
+
+    def spelled(match: re.Match[str]) -> str:
+        name = setting_name(match.group(1))
+        return name if name in RUN_SETTINGS else match.group(0)
+
+    return re.sub(r"(?<![\w-])--([a-z][a-z0-9-]*)", spelled, text)
 
 
 def check_setting(name: str, value: Any, where: str = "", spell: Callable[[str], str] = str) -> Any:

@@ -15,10 +15,11 @@ Interface (names relative to the node's namespace, ``/vsr`` by default):
   settings; a field left at its default (empty text, -1) takes the node's parameter, then the
   config file's value, then the default. A goal whose run directory holds a checkpoint continues
   it (``--resume`` semantics: the result is the one of an uninterrupted run), its settings by
-  default the run's own ``config.yaml``: ``{out: DIR}`` alone resumes. Feedback: one
-  ``EvolutionProgress`` (the ``history.csv`` row) per generation. Cancel ends the run after the
-  generation in progress (state CANCELED, ``stopped`` in the result, checkpoint kept). One run
-  at a time: a goal sent while one executes is aborted, naming the run.
+  default the run's own ``config.yaml``: ``{out: DIR}`` alone resumes; one vsr made that holds
+  no checkpoint starts again. Refusals name the parameters (``t_prune``), not the CLI's flags.
+  Feedback: one ``EvolutionProgress`` (the ``history.csv`` row) per generation. Cancel ends the
+  run after the generation in progress (state CANCELED, ``stopped`` in the result, checkpoint
+  kept). One run at a time: a goal sent while one executes is aborted, naming the run.
 * ``evolution/progress`` (``vsr_interfaces/msg/EvolutionProgress``, transient local: a late
   subscriber gets the rows so far, up to :data:`PROGRESS_HISTORY`): the same rows, for tools
   that watch a topic (``vsr ros topic echo``, a bag).
@@ -41,6 +42,7 @@ from typing import Any
 
 from rclpy.node import Node
 
+from vsr_evolution_pkg.evolution.settings import as_parameters
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.ros_runtime import latched_qos, spin_node
 
@@ -183,7 +185,7 @@ class EvolutionNode(Node):
                 )
             except VsrInputError as exc:
                 self._refused = True
-                self.get_logger().error(str(exc))
+                self.get_logger().error(as_parameters(str(exc)))
 
     # ------------------------------------------------------------------------------ the run
     def _begin(self, chosen: dict[str, Any], feedback: Callable[[Any], None]) -> Run:
@@ -221,9 +223,14 @@ class EvolutionNode(Node):
             feedback(message)
 
         try:
-            run.summary = run_evolution(config, run.out, resume=run.resumed, progress=False,
+            # resume even without a checkpoint: a run directory vsr made but that holds none (a
+            # run stopped before generation 0 ended) starts again, as the module doc promises,
+            # instead of being refused with the CLI's "add --resume"
+            run.summary = run_evolution(config, run.out, resume=True, progress=False,
                                         evaluator=evaluator, on_generation=on_generation,
                                         should_stop=run.stop.is_set)  # fmt: skip
+        except VsrInputError as exc:  # refused (e.g. an out holding others' files): as _begin's
+            run.error = as_parameters(str(exc))
         except Exception as exc:  # reported in the result and the log; the node keeps running
             run.error = f"{type(exc).__name__}: {exc}"
         finally:
@@ -274,7 +281,7 @@ class EvolutionNode(Node):
                                   self._evolve.Feedback(progress=m)))  # fmt: skip
         except VsrInputError as exc:
             goal_handle.abort()
-            result.message = str(exc)
+            result.message = as_parameters(str(exc))
             return result
         while not run.done.wait(0.1):
             if goal_handle.is_cancel_requested:
