@@ -120,6 +120,33 @@ def test_an_unknown_argument_or_assignment_is_refused() -> None:
         parse_assignments(["duration=3"])
 
 
+def test_show_args_lists_the_arguments_as_ros2_launch_does(capsys: pytest.CaptureFixture) -> None:
+    """``--show-args`` prints ros2 launch's layout: a block per declared argument with its
+    quoted name, its description and its default; a required one has no default line."""
+    from vsr_evolution_pkg.cli import main
+
+    assert main(["ros", "launch", "vsr_evolution_pkg", "centralized_episode.launch.yaml",
+                 "--show-args"]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    _, declared = read_launch(LAUNCH / "centralized_episode.launch.yaml", {})
+    assert out.startswith("Arguments (pass arguments as '<name>:=<value>'):\n\n    'ns':\n")
+    blocks = out.split("\n\n")[1:]
+    assert len(blocks) == len(declared)
+    for block, (name, (default, text)) in zip(blocks, declared.items(), strict=True):
+        lines = block.rstrip("\n").split("\n")
+        assert lines[0] == f"    '{name}':"
+        assert lines[1] == f"        {text or 'no description given'}"  # as ros2 launch says
+        assert lines[2:] == ([] if default is None else [f"        (default: '{default}')"])
+
+
+def test_every_argument_of_our_launch_files_is_described() -> None:
+    """``--show-args`` is how a user learns a launch file: none of ours leaves one bare."""
+    for path in sorted(LAUNCH.glob("*.launch.yaml")):
+        _, declared = read_launch(path, {})
+        bare = [name for name, (_, text) in declared.items() if not text]
+        assert not bare, f"{path.name}: {bare}"
+
+
 # --------------------------------------------------------------------------- through the graph
 rclpy = pytest.importorskip("rclpy")
 from rosgraph import VSR, WAIT_S  # noqa: E402

@@ -31,4 +31,6 @@ def test_describe_allowed() -> None:
     assert describe_allowed(float, 0.0, exclusive_min=True) == "a number > 0"
     assert describe_allowed(int, 1, 64) == "an integer in [1, 64]"
     assert describe_allowed(str, choices=("a", "b")) == "one of a, b"
+    # an empty choice (a parameter's "not set") is shown, not lost between commas
+    assert describe_allowed(str, choices=("", "none", "a")) == "one of '', none, a"
     assert describe_allowed(bool) == "true or false"

@@ -6,9 +6,9 @@
 # episode is done (exit_when_done + on_exit: shutdown). A bag: record:=DIR.
 launch:
 - arg: {name: ns, default: vsr, description: namespace of the nodes}
-- arg: {name: morphology, default: biped-4x3}
-- arg: {name: sensors, default: spined-touch-sighted}
-- arg: {name: terrain, default: flat}
+- arg: {name: morphology, default: biped-4x3, description: "robot shape, e.g. biped-4x3, worm-5x1 (vsr info morphology)"}
+- arg: {name: sensors, default: spined-touch-sighted, description: "sensor configuration, e.g. spined-touch-sighted, uniform"}
+- arg: {name: terrain, default: flat, description: "flat, hilly-H-W-SEED, steppy-H-W-SEED, ... (vsr info terrain)"}
 - arg: {name: duration, default: "20.0", description: simulated seconds}
 - arg: {name: genome, default: "random:0", description: a genome JSON file or random:SEED}
 - arg: {name: fidelity, default: described, description: "described (the paper's text) or 2d-vsr-sim (its code)"}

@@ -10,8 +10,8 @@
 launch:
 - arg: {name: ns, default: vsr, description: namespace of the nodes}
 - arg: {name: architecture, default: homo-distributed, description: homo- or hetero-distributed}
-- arg: {name: sensors, default: uniform}
-- arg: {name: terrain, default: flat}
+- arg: {name: sensors, default: uniform, description: "sensor configuration, e.g. spined-touch-sighted, uniform"}
+- arg: {name: terrain, default: flat, description: "flat, hilly-H-W-SEED, steppy-H-W-SEED, ... (vsr info terrain)"}
 - arg: {name: duration, default: "20.0", description: simulated seconds}
 - arg: {name: genome, default: "random:0", description: a genome JSON file or random:SEED}
 - arg: {name: fidelity, default: described, description: "described (the paper's text) or 2d-vsr-sim (its code)"}

@@ -12,7 +12,7 @@ launch:
 - arg: {name: prune, default: none, description: "CRITERION:RATE[:SCOPE] at t_prune, or none"}
 - arg: {name: duration, default: "60.0", description: simulated seconds per episode}
 - arg: {name: t_start, default: "20.0", description: start of the fitness window (s)}
-- arg: {name: seed, default: "0"}
+- arg: {name: seed, default: "0", description: "seed of the run: initial genotypes, mutations, terrains, random pruning"}
 - arg: {name: backend, default: in-process, description: in-process or ros}
 - group:
   - push_ros_namespace: {namespace: $(var ns)}

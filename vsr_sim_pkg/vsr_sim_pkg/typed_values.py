@@ -23,9 +23,10 @@ def describe_allowed(
     exclusive_min: bool = False,
     choices: Sequence[str] = (),
 ) -> str:
-    """What is allowed, in words, e.g. ``an integer >= 4``, ``a number in [0, 1]``."""
+    """What is allowed, in words, e.g. ``an integer >= 4``, ``a number in [0, 1]`` (an empty
+    choice reads ``''``: a bare one vanished between the commas)."""
     if choices:
-        return "one of " + ", ".join(choices)
+        return "one of " + ", ".join(c if c else "''" for c in choices)
     what = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "text")
     if minimum is not None and maximum is not None:
         what += f" in [{minimum:g}, {maximum:g}]"

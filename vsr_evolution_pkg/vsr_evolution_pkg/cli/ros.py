@@ -486,11 +486,23 @@ def _launch(args: argparse.Namespace) -> int:
             raise VsrInputError(f"no launch file {name!r} in {package}'s share/launch")
     nodes, declared = read_launch(path, {} if args.show_args else parse_assignments(items))
     if args.show_args:
-        for name, (default, text) in declared.items():
-            print(f"{name}:={default if default is not None else '(required)'}"
-                  + (f"  # {text}" if text else ""))  # fmt: skip
+        print(launch_arguments_text(declared))
         return 0
     return launch(nodes, env=_ament_environment())
+
+
+def launch_arguments_text(declared: dict[str, tuple[str | None, str]]) -> str:
+    """``--show-args``'s listing, laid out as ``ros2 launch --show-args`` lays it out (a block
+    per argument: its quoted name, its description, its default if it has one), so that
+    whoever reads ros2's reads ours."""
+    lines = ["Arguments (pass arguments as '<name>:=<value>'):"]
+    for name, (default, text) in declared.items():
+        lines += ["", f"    '{name}':", f"        {text or 'no description given'}"]
+        if default is not None:
+            lines.append(f"        (default: '{default}')")
+    if not declared:
+        lines += ["", "  No arguments."]
+    return "\n".join(lines)
 
 
 def _session(**kwargs: object) -> object:
