@@ -109,6 +109,25 @@ def _converted(param: NodeParam | None, given: Any) -> Any:
     return given
 
 
+def _start_up_value(node: Any, param: NodeParam) -> Any:
+    """The value given for ``param`` at start-up (``-p``, a params file), converted by
+    :func:`_converted`, or None if none was given.
+
+    Start-up values bypass the pre-set callbacks, and rclpy offers no public way to read one
+    before its parameter is declared; a declaration of any type (``dynamic_typing``) takes it
+    as it came. So the parameter is first declared untyped, read and undeclared; the caller
+    then declares it typed with the converted value and ``ignore_override``.
+    """
+    from rcl_interfaces.msg import ParameterDescriptor
+    from rclpy.parameter import Parameter
+
+    probe = node.declare_parameter(param.name, None, ParameterDescriptor(dynamic_typing=True))
+    node.undeclare_parameter(param.name)
+    if probe.type_ == Parameter.Type.NOT_SET:
+        return None
+    return _converted(param, probe)
+
+
 def declare_params(
     node: Any, params: Sequence[NodeParam], running: Callable[[], bool] = lambda: False
 ) -> dict[str, Any]:
@@ -120,23 +139,22 @@ def declare_params(
     runs (then ``idle_only`` sets are refused).
     """
     from rcl_interfaces.msg import SetParametersResult
-    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.exceptions import InvalidParameterValueException
+    from rclpy.parameter import Parameter
 
     table = {p.name: p for p in params}
-    # Start-up values (``-p``, params files) bypass pre-set callbacks: convert them here. rclpy
-    # has no public way to reach them, so its ``_parameter_overrides`` (name -> Parameter).
-    overrides = getattr(node, "_parameter_overrides", {})
     values = {}
     for p in params:
-        if p.name in overrides:
-            overrides[p.name] = _converted(p, overrides[p.name])
+        given = _start_up_value(node, p)
+        if given is not None and given.type_ != Parameter.Type.from_parameter_value(p.default):
+            raise VsrInputError(f"{p.name} = {given.value!r} is not allowed: {p.allowed()}")
+        value = p.default if given is None else given.value
         try:
-            values[p.name] = node.declare_parameter(p.name, p.default, _descriptor(p)).value
+            values[p.name] = node.declare_parameter(
+                p.name, value, _descriptor(p), ignore_override=True
+            ).value
         except InvalidParameterValueException as exc:  # out of the descriptor's range
             raise VsrInputError(f"{p.name} is not allowed: {p.allowed()} ({exc})") from None
-        except InvalidParameterTypeException:  # -p duration:=abc
-            given = getattr(overrides.get(p.name), "value", None)
-            raise VsrInputError(f"{p.name} = {given!r} is not allowed: {p.allowed()}") from None
         reason = check_value(p, values[p.name])
         if reason is not None:
             raise VsrInputError(reason)
