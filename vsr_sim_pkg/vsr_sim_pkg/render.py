@@ -278,6 +278,9 @@ def render_png(rec: Recording, path: str | Path, *, times: Sequence[float] | Non
         cax.set_yticks([])
         cax.set_xticks([AREA_CONTRACTED, 1.0, AREA_EXPANDED])
         cax.tick_params(labelsize=8)
+        ends = cax.get_xticklabels()  # inside the bar: centred, 0.775 ran into the x plot
+        ends[0].set_horizontalalignment("left")
+        ends[-1].set_horizontalalignment("right")
         cax.set_xlabel("area ratio", fontsize=9)
         cax.set_box_aspect(0.25)
     _save_canvas_png(canvas, path)

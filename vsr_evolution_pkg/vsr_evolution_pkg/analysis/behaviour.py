@@ -637,12 +637,18 @@ def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path:
             _scatter_windows(ax, cell, window_names, colours, vmax)
             if i == 0:
                 ax.set_title(f"ρ = {rate:g}")
-            if j == 0:
-                ax.set_ylabel(f"{criterion}\nPC2")
+            if j == 0:  # the row's criterion, bold, left of the axis label
+                ax.set_ylabel("PC2")
+                ax.annotate(criterion, (0, 0.5), xytext=(-62, 0), xycoords="axes fraction",
+                            textcoords="offset points", rotation=90, ha="center",
+                            va="center", fontweight="bold")  # fmt: skip
             if i == len(criteria) - 1:
                 ax.set_xlabel("PC1")
+    # below the panels: at the upper right it covered the title of a figure one panel wide
     handles = _window_handles(window_names)
-    fig.legend(handles=handles, loc="upper right", title="window", fontsize="small")
+    fig.legend(handles=handles, loc="lower center", title="window", fontsize="small",
+               ncol=min(len(handles), 4), frameon=False)  # fmt: skip
     fig.suptitle("PCA of behaviour features (bubble area ∝ $v_x$)")
-    fig.tight_layout(rect=(0, 0, 0.9, 0.96))
+    legend_inches = 0.3 + 0.25 * -(-len(handles) // 4)  # its title and rows of four
+    fig.tight_layout(rect=(0, legend_inches / fig.get_figheight(), 1, 0.96))
     save_figure(fig, path, dpi=110)
