@@ -259,6 +259,11 @@ def test_play_warns_in_one_line_about_topics_nobody_subscribed_to(ros, bag: Path
         "--wait-for-subscribers SECONDS"
     ]
     assert json.loads(done.stdout)["unmatched"] == ["/vsr/state"]
+    # --wait-for-subscribers 0 chose not to wait: no advice to wait, the topics still listed
+    done = run_vsr(["bag", "play", str(bag), "/vsr/state", "--fast", "--json",
+                    "--wait-for-subscribers", "0"], ros.env)  # fmt: skip
+    assert done.returncode == 0 and "warning" not in done.stderr, done.stderr
+    assert json.loads(done.stdout)["unmatched"] == ["/vsr/state"]
 
 
 def test_a_played_clock_records_without_false_losses(ros, bag: Path, tmp_path: Path) -> None:

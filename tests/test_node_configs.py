@@ -185,4 +185,5 @@ def test_controller_parameters_mean_what_they_say(ros, exe: str, node: str,
                          text=True, timeout=WAIT_S)  # fmt: skip
     assert bad.returncode == 2, bad.stderr
     line = bad.stderr.strip().splitlines()[-1]  # one line naming the value and what is allowed
-    assert line.startswith(f"{exe}: error: layers is not allowed: an integer in [0, 16]"), line
+    # the value and what is allowed, once (rclpy's own wording of the range is not repeated)
+    assert line == f"{exe}: error: layers = -1 is not allowed: an integer in [0, 16]", line

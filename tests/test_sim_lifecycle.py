@@ -88,10 +88,35 @@ def test_a_cleanup_before_the_end_is_announced_and_the_controller_reports_it_sto
     stopped = re.search(r"stopped t=([0-9.e+-]+): cleaned up before its end", refused.message)
     assert stopped and abs(float(stopped.group(1)) - 0.5) < 1e-9, refused.message
     assert "episode stopped at t=0.5 s: cleaned up before its end" in sim.log.read_text()
+    bogus = ros.call("prune", criterion="bogus", rate=0.5)  # named as bad, not as too late
+    assert not bogus.success and "invalid pruning parameters" in bogus.message, bogus.message
     ros.start_episode()  # a new episode: the controller runs again
     assert ros.spin_until(lambda: ros.call("status").state == "held")
     status = ros.call("controller_status")
     assert status.state == "running" and status.episode == 2, status
+
+
+def test_the_events_say_when_a_hold_begins_and_ends(ros) -> None:
+    """/vsr/events: started, held t=…, resumed t=… (the same t, on /vsr/resume), done; a live
+    watcher sees when the hold ended, which only the bag's pruning event said."""
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    events: list[str] = []
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    sub = ros.node.create_subscription(String, "/vsr/events", lambda m: events.append(m.data),
+                                       qos)  # fmt: skip
+    ros.start("vsr_sim_pkg", "sim_node", duration=1.0, hold_at_s=0.5)
+    ros.start("vsr_controller_pkg", "central_controller_node", genome="random:1")
+    assert ros.transition("configure")  # the events' publisher exists from here
+    assert ros.spin_until(lambda: sub.get_publisher_count() > 0)
+    ros.start_episode()
+    assert ros.spin_until(lambda: ros.call("status").state == "held")
+    assert ros.call("resume").success
+    assert ros.spin_until(lambda: "done" in events), events
+    assert [e.split(" ")[0] for e in events] == ["started", "held", "resumed", "done"], events
+    held, resumed = (float(e.split("t=")[1]) for e in events[1:3])
+    assert held == resumed and abs(held - 0.5) < 1e-9, events
 
 
 def test_autostart_configures_and_activates_by_itself(ros, tmp_path: Path) -> None:

@@ -246,15 +246,15 @@ class ControllerNode(Node):
             response.message = (f"a request for episode {request.episode}: this node is in "
                                 f"episode {self.episode}")  # fmt: skip
             return response
+        try:  # a bad request is named as such whatever the episode's state
+            spec = self._prune_spec(request)
+        except VsrInputError as exc:
+            response.message = f"invalid pruning parameters: {exc}"
+            return response
         if self.ended:
             response.message = (f"episode {self.episode} has ended (the sim reported "
                                 f"{self.ended!r}): nothing to prune until the next episode, "
                                 "which starts unpruned")  # fmt: skip
-            return response
-        try:
-            spec = self._prune_spec(request)
-        except VsrInputError as exc:
-            response.message = f"invalid pruning parameters: {exc}"
             return response
         if spec is None:
             response.message = ("no pruning asked: give criterion (and rate, scope) in the "

@@ -153,8 +153,8 @@ def declare_params(
             values[p.name] = node.declare_parameter(
                 p.name, value, _descriptor(p), ignore_override=True
             ).value
-        except InvalidParameterValueException as exc:  # out of the descriptor's range
-            raise VsrInputError(f"{p.name} is not allowed: {p.allowed()} ({exc})") from None
+        except InvalidParameterValueException:  # out of the descriptor's range
+            raise VsrInputError(f"{p.name} = {value!r} is not allowed: {p.allowed()}") from None
         reason = check_value(p, values[p.name])
         if reason is not None:
             raise VsrInputError(reason)

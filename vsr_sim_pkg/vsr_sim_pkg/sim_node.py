@@ -12,7 +12,8 @@ header stamped with the sim time and the integer control ``step``):
   ``/vsr/markers`` (``MarkerArray``: voxels coloured by area ratio every ``marker_every`` steps;
   the terrain at the start and again whenever a new subscriber appears), ``/vsr/metadata`` (the
   JSON run description, transient local), ``/vsr/events`` (``std_msgs/String``: ``started``,
-  ``held t=…``, ``paused``, ``resumed``, ``done``, ``failed: …``, ``stopped t=…: …`` (an
+  ``held t=…``, ``resumed t=…`` (after a hold), ``paused``, ``resumed`` (after a pause),
+  ``done``, ``failed: …``, ``stopped t=…: …`` (an
   episode cleaned up or shut down before its end));
 * subscribes ``/vsr/actuation`` (``vsr_interfaces/Actuation``; ``actuation_input = array``, the
   default: one value per voxel, for the central controller) or every
@@ -744,6 +745,7 @@ class SimNode(LifecycleNode):
         self.last_progress = time.monotonic()
         if self._steps_writer is not None and self.hold_event:
             self._steps_writer.event(self.world.t, self.hold_event)
+        self._event(f"resumed t={self.world.t!r}")  # live watchers see the hold end too
         self._release()
         response.success, response.message = True, f"resumed at t={self.world.t!r}"
         return response

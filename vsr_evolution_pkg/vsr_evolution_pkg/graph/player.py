@@ -421,7 +421,7 @@ def play(session: Any, bag: str | Path, topics: TopicFilter = TopicFilter(), *,
     player = _Player(session, stats, {m[0]: m[1] for m in messages}, counts, latched, clock_hz,
                      stop)  # fmt: skip
     player.wait_for_subscribers(wait_s)
-    if stats.unmatched and not stop():
+    if stats.unmatched and not stop() and wait_s != 0:  # 0: not waiting was the user's choice
         warn(player.unmatched_warning())
     started = time.monotonic()
     for message in prelude:

@@ -72,7 +72,10 @@ class GraphSession:
         self.rclpy = rclpy
         self.context = rclpy.Context()
         options = SignalHandlerOptions.ALL if signal_handlers else SignalHandlerOptions.NO
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=options)
+        # args=[]: not sys.argv, whose own flags rcl would read as ROS arguments (vsr bag play
+        # -m A:=B drew rcl's "deprecated remap syntax" warning)
+        rclpy.init(args=[], context=self.context, domain_id=domain_id,
+                   signal_handler_options=options)  # fmt: skip
         self.node = rclpy.create_node(name, namespace=namespace, context=self.context,
                                       start_parameter_services=False)  # fmt: skip
         self.executor = EventsExecutor(context=self.context)
