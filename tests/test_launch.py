@@ -7,6 +7,7 @@ SIGINT within 5 s, and reports a process that dies.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -199,6 +200,34 @@ def test_the_evolution_launch_runs_a_run_to_completion(ros, tmp_path: Path) -> N
     assert (out / "fitness.png").stat().st_size > 0, done.stdout[-3000:]
     assert f"evolution finished in {out} after generation 1: best v_x = " in done.stdout
     assert f"genome {out / 'best.json'}" in done.stdout
+
+
+@pytest.mark.ros
+@pytest.mark.e2e
+def test_the_evolution_launch_can_serve_goals_instead(ros, tmp_path: Path) -> None:
+    """autostart:=false exit_when_done:=false: no run at start; the node serves Evolve goals
+    (one run, then another goal's) until the launch is stopped."""
+    out = tmp_path / "evo"
+    launch = subprocess.Popen([*VSR, "ros", "launch", "vsr_evolution_pkg", "evolution.launch.yaml",
+                               f"out:={out}", "pop:=4", "duration:=1", "t_start:=0.25",
+                               "autostart:=false", "exit_when_done:=false"], cwd=ROOT,
+                              env=ros.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)  # fmt: skip
+    try:
+        for gens in (1, 2):  # the second goal resumes the first's run directory
+            goal = subprocess.run([*VSR, "ros", "action", "send_goal", "/vsr/evolve",
+                                   f"{{gens: {gens}}}", "--json", "--timeout", str(TIMEOUT_S)],
+                                  cwd=ROOT, env=ros.env, capture_output=True, text=True,
+                                  timeout=2 * TIMEOUT_S)  # fmt: skip
+            assert goal.returncode == 0, goal.stdout[-2000:] + goal.stderr[-2000:]
+            result = json.loads(goal.stdout.splitlines()[-1])["result"]
+            assert result["success"] and result["last_generation"] == gens, result
+        assert launch.poll() is None  # still serving
+    finally:
+        launch.send_signal(signal.SIGINT)
+        rest, _ = launch.communicate(timeout=30)
+    assert launch.returncode == 128 + signal.SIGINT, rest[-3000:]
+    assert len((out / "history.csv").read_text().splitlines()) == 1 + 3  # gens 0, 1 and 2
 
 
 @pytest.mark.ros

@@ -3,7 +3,8 @@
 #   vsr ros launch vsr_evolution_pkg evolution.launch.yaml out:=out/evo gens:=50 prune:=weight:0.5
 #   ros2 launch vsr_evolution_pkg evolution.launch.yaml out:=out/evo   (a Jazzy install)
 # backend:=ros evaluates every robot as an episode through the graph (sim and controller nodes
-# started by the evolution node itself).
+# started by the evolution node itself). autostart:=false exit_when_done:=false: no run at
+# start, the node serves Evolve goals on /vsr/evolve until the launch is stopped.
 launch:
 - arg: {name: ns, default: vsr, description: namespace of the node}
 - arg: {name: out, default: out/evolution, description: the run directory}
@@ -14,6 +15,8 @@ launch:
 - arg: {name: t_start, default: "20.0", description: start of the fitness window (s)}
 - arg: {name: seed, default: "0", description: "seed of the run: initial genotypes, mutations, terrains, random pruning"}
 - arg: {name: backend, default: in-process, description: in-process or ros}
+- arg: {name: autostart, default: "true", description: "start the run at once (false: wait for an Evolve goal on /vsr/evolve)"}
+- arg: {name: exit_when_done, default: "true", description: "end the launch when the run has ended (false: keep serving goals)"}
 - group:
   - push_ros_namespace: {namespace: $(var ns)}
   - node:
@@ -30,5 +33,5 @@ launch:
       - {name: t_start, value: $(var t_start)}
       - {name: seed, value: $(var seed)}
       - {name: backend, value: $(var backend)}
-      - {name: autostart, value: true}
-      - {name: exit_when_done, value: true}
+      - {name: autostart, value: $(var autostart)}
+      - {name: exit_when_done, value: $(var exit_when_done)}
