@@ -406,6 +406,10 @@ def test_lifecycle_verbs(ros) -> None:
         run_vsr(["ros", "lifecycle", "get", "/vsr/nobody", "--timeout", "1"], ros.env),
         "no lifecycle node '/vsr/nobody'",
     )
+    refused(  # a node that is there, without a lifecycle (this test's own): said as such
+        run_vsr(["ros", "lifecycle", "get", "/vsr/test_node", "--timeout", "1"], ros.env),
+        "'/vsr/test_node' is not a lifecycle node (it offers no /vsr/test_node/get_state",
+    )
 
 
 def test_echo_with_a_type_waits_for_a_publisher_that_comes_later(graph) -> None:

@@ -599,6 +599,9 @@ def find_lifecycle_node(session: GraphSession, node: str, timeout_s: float) -> N
     check_node_name(node)
     if not session.discover(min(timeout_s, 1.0), lambda: node in lifecycle_nodes(session),
                             timeout_s=timeout_s):  # fmt: skip
+        if node in node_names(session):  # there, without a lifecycle: say so, not "not found"
+            raise VsrInputError(f"{node!r} is not a lifecycle node (it offers no {node}/get_state "
+                                "service; see: vsr ros lifecycle nodes)")  # fmt: skip
         raise VsrInputError(f"Node not found: no lifecycle node {node!r} within {timeout_s:g} s "
                             "(see: vsr ros lifecycle nodes)")  # fmt: skip
 
