@@ -138,7 +138,8 @@ def test_hz_and_bw_print_ros2s_lines(graph) -> None:
     out = ok(vsr(graph, "topic", "hz", "/clock", "--duration", "3.5"))
     reports = re.findall(r"average rate: (\d+\.\d{3})\n\tmin: \d+\.\d{3}s max: \d+\.\d{3}s "
                          r"std dev: \d+\.\d{5}s window: (\d+)\n", out)  # fmt: skip
-    assert len(reports) >= 2 and "".join(re.split(r"average rate[^\n]*\n\t[^\n]*\n", out)) == ""
+    rest = "".join(re.split(r"average rate[^\n]*\n\t[^\n]*\n", out))
+    assert len(reports) >= 2 and rest.replace("no new messages\n", "") == "", out
     assert all(10 < float(rate) < 200 for rate, _ in reports)  # realtime: 60 Hz, load permitting
     summary = json.loads(ok(vsr(graph, "topic", "hz", "/clock", "--duration", "2", "--json")))
     assert summary["messages"] > 20 and summary["rate_hz"] > 10
@@ -151,6 +152,33 @@ def test_hz_and_bw_print_ros2s_lines(graph) -> None:
                          rf"max: {unit}\n", body)  # fmt: skip
     assert len(reports) >= 2 and all(r[2] == "20" for r in reports[1:]), out
     refused(vsr(graph, "topic", "hz", "/vsr/nothing", "--timeout", "1"), "no publisher of topic")
+
+
+def test_hz_says_no_new_messages_once_a_publisher_stops(graph) -> None:
+    """As ros2 topic hz: a report with nothing new since the last says so, instead of the last
+    rate again (it kept printing the held sim's old rate)."""
+    import time
+
+    from std_msgs.msg import String
+
+    pub = graph.node.create_publisher(String, "/vsr/burst", 10)
+    hz = subprocess.Popen([*VSR, "ros", "topic", "hz", "/vsr/burst", "--duration", "8"], cwd=ROOT,
+                          env=graph.env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True)  # fmt: skip
+    try:
+        assert graph.spin_until(lambda: pub.get_subscription_count() > 0)
+        for k in range(40):  # a burst of 40 messages in about 1 s, then nothing
+            pub.publish(String(data=str(k)))
+            graph.spin_until(lambda: False, 0.025)
+        deadline = time.monotonic() + 4 * WAIT_S
+        while hz.poll() is None and time.monotonic() < deadline:
+            graph.spin_until(lambda: False, 0.1)
+        out, err = hz.communicate(timeout=WAIT_S)
+    finally:
+        hz.kill()
+        graph.node.destroy_publisher(pub)
+    assert hz.returncode == 0, err
+    assert "average rate: " in out and out.rstrip().endswith("no new messages"), out
 
 
 def test_pub_publishes_what_echo_receives(graph) -> None:

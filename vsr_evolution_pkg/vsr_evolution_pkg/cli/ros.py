@@ -731,9 +731,15 @@ def _monitor(args: argparse.Namespace) -> int:
 
     from vsr_evolution_pkg.graph.tools import TopicMonitor
 
+    reported = [0]  # messages received at the last report
+
     def report() -> None:
         if args.json:
             return
+        if reported[0] and monitor.received == reported[0]:  # as ros2: not the old rate again
+            print("no new messages", flush=True)
+            return
+        reported[0] = monitor.received
         if args.verb == "hz" and (r := monitor.rate()):
             print(f"average rate: {r['rate_hz']:.3f}\n\tmin: {r['min_s']:.3f}s max: "
                   f"{r['max_s']:.3f}s std dev: {r['std_s']:.5f}s window: {r['window']}",
