@@ -259,7 +259,10 @@ def test_bag_info_json(bag: Path, capsys: pytest.CaptureFixture) -> None:
     assert isinstance(meta["theta"], list) and len(meta["theta"]) > 0
     assert meta["steps"] == 122 and meta["recording_metadata"]["summary"]["steps"] == 121
     assert main(["bag", "info", str(bag)]) == 0
-    assert "/vsr/state" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "/vsr/state" in out
+    # the recorded rows told apart from the control steps (121 in the 2 s episode)
+    assert "steps: 122 recorded (the placement at t = 0, then 121 control steps)" in out, out
 
 
 @pytest.mark.parametrize("keep", [0, 100, 0.5])

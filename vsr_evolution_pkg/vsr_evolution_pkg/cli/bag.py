@@ -261,6 +261,9 @@ def run_info(args: argparse.Namespace) -> int:
                                         "genome", "prune", "t_prune", "complete", "steps")
            if meta.get(key) is not None]  # fmt: skip
     for i, (key, value) in enumerate(run):
+        if key == "steps" and meta.get("complete") and not meta.get("missed_start"):
+            # rows, not control steps: "steps: 3602" for a 60 s episode read as one too many
+            value = f"{value} recorded (the placement at t = 0, then {value - 1} control steps)"
         print(f"{'vsr run:' if i == 0 else '':<19}{key}: {value}")
     return 1 if damaged else 0
 
