@@ -142,3 +142,20 @@ def test_episode_arguments_defaults_and_validation() -> None:
         with pytest.raises(SystemExit) as info:
             parser.parse_args(bad)
         assert info.value.code == 2
+
+
+def test_episode_prints_simulates_report(capsys: pytest.CaptureFixture[str]) -> None:
+    """``vsr episode`` gives ``vsr simulate``'s summary, so its readable lines are the same too
+    (it printed v_x alone): all but the wall time and the backend named beside the model."""
+    import re
+
+    flags = ["--controller", "centralized", "--duration", "2", "--prune", "weight:0.5",
+             "--t-prune", "1"]  # fmt: skip
+    reports = []
+    for argv in (["simulate", *flags], ["episode", "--backend", "inprocess", *flags]):
+        assert cli.main(argv) == 0
+        out = capsys.readouterr().out
+        reports.append(re.sub(r"steps in \d+\.\d\d s", "steps in T s", out))
+    simulated, episode = reports
+    assert len(simulated.splitlines()) == 3  # the run, the network, the pruning
+    assert episode == simulated.replace("explicit springs)", "explicit springs, inprocess)", 1)

@@ -186,6 +186,39 @@ def explicit_flags(args: argparse.Namespace) -> frozenset[str]:
     return frozenset(getattr(args, EXPLICIT_ATTR, None) or ())
 
 
+def episode_lines(summary: Mapping[str, Any], backend: str = "") -> list[str]:
+    """The readable report of one episode's summary: ``vsr simulate``'s, and ``vsr episode``'s
+    (the same summary, so the same lines; ``backend`` named beside the model): the robot and
+    its v_x, where ``--record`` wrote, the network's size and pruning, v_x before and after."""
+    how = f"{summary['fidelity']}, {summary['springs']} springs" + (f", {backend}" if backend
+                                                                       else "")  # fmt: skip
+    lines = [
+        f"{summary['morphology']} on {summary['terrain']} with {summary['controller']}: "
+        f"v_x = {summary['vx']:.4f} m/s over [{summary['vx_window'][0]:g}, "
+        f"{summary['vx_window'][1]:g}] s; final centre ({summary['centre'][0]:.4f}, "
+        f"{summary['centre'][1]:.4f}); {summary['steps']} steps in {summary['wall_s']:.2f} s"
+        f" ({how})"
+    ]
+    if (recorded := recorded_line(summary)) is not None:
+        lines.append(recorded)
+    if "params" in summary:
+        lines.append(
+            f"{summary['params']} parameters ({summary['genome']}); connections "
+            f"{summary['active_connections']}/{summary['total_connections']} active, "
+            f"{summary['multiply_adds']}/{summary['dense_multiply_adds']} multiply-adds "
+            "per step (pruned/dense)"
+        )
+    if "prune" in summary:
+        pre, post = summary["vx_pre"], summary["vx_post"]
+        lines.append(
+            f"pruning {summary['prune']} at t_p = {summary['t_prune']:g} s: "
+            f"v_x before = {'n/a' if pre is None else f'{pre:.4f}'} m/s over "
+            f"[{summary['vx_pre_window'][0]:g}, {summary['vx_pre_window'][1]:g}] s, after = "
+            f"{'n/a' if post is None else f'{post:.4f}'} m/s"
+        )
+    return lines
+
+
 def recorded_line(summary: Mapping[str, Any]) -> str | None:
     """Where ``--record`` wrote the episode and what reads it (None without a recording): the
     episode's line says nothing of it, and a bag is a directory whatever its name."""

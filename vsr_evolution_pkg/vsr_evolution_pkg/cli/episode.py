@@ -9,9 +9,9 @@ from vsr_evolution_pkg.cli.common import (
     add_episode_arguments,
     add_json_argument,
     add_step_arguments,
+    episode_lines,
     positive_float,
     print_json,
-    recorded_line,
 )
 
 
@@ -115,12 +115,6 @@ def run(args: argparse.Namespace) -> int:
             return 1
     if args.json:
         print_json(summary)
-    else:
-        print(
-            f"v_x = {summary['vx']:.6f} m/s over [{summary['vx_window'][0]:g}, "
-            f"{summary['vx_window'][1]:g}] s; {summary['steps']} steps in "
-            f"{summary['wall_s']:.2f} s ({args.backend})"
-        )
-        if (recorded := recorded_line(summary)) is not None:
-            print(recorded)
+    else:  # vsr simulate's lines: the same summary (tested), the backend named
+        print("\n".join(episode_lines(summary, args.backend)))
     return 0

@@ -59,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.cli.common import episode_from_args, recorded_line
+    from vsr_evolution_pkg.cli.common import episode_from_args, episode_lines
     from vsr_evolution_pkg.evolution.episodes import run_single_episode
     from vsr_sim_pkg.errors import VsrInputError
 
@@ -77,30 +77,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(
-            f"{summary['morphology']} on {summary['terrain']} with {summary['controller']}: "
-            f"v_x = {summary['vx']:.4f} m/s over [{summary['vx_window'][0]:g}, "
-            f"{summary['vx_window'][1]:g}] s; final centre ({summary['centre'][0]:.4f}, "
-            f"{summary['centre'][1]:.4f}); {summary['steps']} steps in {summary['wall_s']:.2f} s"
-            f" ({summary['fidelity']}, {summary['springs']} springs)"
-        )
-        if (recorded := recorded_line(summary)) is not None:
-            print(recorded)
-        if "params" in summary:
-            print(
-                f"{summary['params']} parameters ({summary['genome']}); connections "
-                f"{summary['active_connections']}/{summary['total_connections']} active, "
-                f"{summary['multiply_adds']}/{summary['dense_multiply_adds']} multiply-adds "
-                "per step (pruned/dense)"
-            )
-        if "prune" in summary:
-            pre, post = summary["vx_pre"], summary["vx_post"]
-            print(
-                f"pruning {summary['prune']} at t_p = {summary['t_prune']:g} s: "
-                f"v_x before = {'n/a' if pre is None else f'{pre:.4f}'} m/s over "
-                f"[{summary['vx_pre_window'][0]:g}, {summary['vx_pre_window'][1]:g}] s, after = "
-                f"{'n/a' if post is None else f'{post:.4f}'} m/s"
-            )
+        print("\n".join(episode_lines(summary)))
     return 0
 
 
