@@ -112,6 +112,11 @@ def test_the_events_say_when_a_hold_begins_and_ends(ros) -> None:
     assert ros.spin_until(lambda: sub.get_publisher_count() > 0)
     ros.start_episode()
     assert ros.spin_until(lambda: ros.call("status").state == "held")
+    held_t = ros.call("status").t
+    pruned = ros.call("prune", criterion="weight", rate=0.5)  # says which step runs pruned
+    assert pruned.success and pruned.message.endswith(f"from the next, t={held_t!r} s, on"), (
+        pruned.message
+    )
     assert ros.call("resume").success
     assert ros.spin_until(lambda: "done" in events), events
     assert [e.split(" ")[0] for e in events] == ["started", "held", "resumed", "done"], events

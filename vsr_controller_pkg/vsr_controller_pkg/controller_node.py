@@ -284,7 +284,9 @@ class ControllerNode(Node):
         response.pruned = before["active_connections"] - after["active_connections"]
         response.active_connections = after["active_connections"]
         response.total_connections = after["total_connections"]
-        response.message = f"pruned {spec} after t={self.last_t!r} s"
+        # the step computed last is the one before the hold (t_p - 1/60 s): say which runs pruned
+        response.message = (f"pruned {spec} after the step at t={self.last_t!r} s: from the "
+                            f"next, t={control_time(self.last_step + 1)!r} s, on")  # fmt: skip
         self.get_logger().info(response.message)
         return response
 
