@@ -379,3 +379,5 @@ def test_a_node_refuses_bad_arguments_at_start(ros_domain: int, ros_args, words)
     assert "Traceback" not in proc.stderr
     errors = [line for line in proc.stderr.splitlines() if "sim_node: error:" in line]
     assert len(errors) == 1 and words in errors[0], proc.stderr
+    if ros_args == ["-p"]:  # one line: rcl's own "Failed to parse global arguments" is dropped
+        assert proc.stderr.strip().splitlines() == errors, proc.stderr

@@ -10,9 +10,10 @@ node's ``close()`` (if it has one: the sim node closes its bag there) runs befor
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -239,6 +240,32 @@ def spin_node(make_node: Callable[[], Any], args: list[str] | None = None, *,
     spin_nodes(lambda: [make_node()], args, multi_threaded=multi_threaded)
 
 
+class _Held:
+    text = ""
+
+
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[_Held]:
+    """Hold what is written to file descriptor 2 in the block (rcl logs from C, past Python's
+    ``sys.stderr``): a malformed ``--ros-args`` made rcl print ``[ERROR] [rcl]: Failed to
+    parse global arguments`` before the node's own one-line error. The caller writes
+    ``text`` out when the block succeeded and drops it when it raised."""
+    import tempfile
+
+    held = _Held()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as sink:
+        os.dup2(sink.fileno(), 2)
+        try:
+            yield held
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            sink.seek(0)
+            held.text = sink.read().decode(errors="replace")
+
+
 def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = None, *,
                multi_threaded: bool = False) -> None:  # fmt: skip
     """:func:`spin_node` for several nodes in one process, all on one EventsExecutor.
@@ -258,11 +285,13 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
     die_with_parent()  # started by an orchestrator (VSR_PARENT_PID): do not outlive it
     use_node_profile()
     try:
-        rclpy.init(args=args)
-    except _impl.RCLError as exc:  # malformed --ros-args: rcl says why (after its own log line)
+        with _stderr_held() as held:
+            rclpy.init(args=args)
+    except _impl.RCLError as exc:  # malformed --ros-args: rcl says why; its own log line dropped
         detail = " ".join(str(exc).split()).split(", at ")[0]
         print(f"{Path(sys.argv[0]).name}: error: bad --ros-args: {detail}", file=sys.stderr)
         raise SystemExit(2) from None
+    sys.stderr.write(held.text)  # what rcl said while it started (nothing, as a rule)
     try:
         if multi_threaded:
             from rclpy.executors import MultiThreadedExecutor
