@@ -116,8 +116,8 @@ class ControllerNode(Node):
         self._warned: set[str] = set()
         self.episode = 0
         #: Why the node's episode has ended, as the sim said on ``events`` ("done", "failed:
-        #: …"); empty while it runs. A prune request then is refused: it would prune a
-        #: controller that no episode runs any more.
+        #: …", "stopped t=…: …"); empty while it runs. A prune request then is refused: it
+        #: would prune a controller that no episode runs any more.
         self.ended = ""
         self.steps = 0
         self.controller: Any = None

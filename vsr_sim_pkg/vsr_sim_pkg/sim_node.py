@@ -400,11 +400,11 @@ class SimNode(LifecycleNode):
         self.pub_state = self.create_publisher(RobotState, rm.topic("state", ns), qos)
         self.pub_markers = self.create_publisher(MarkerArray, rm.topic("markers", ns), qos)
         self.pub_metadata = self.create_publisher(String, rm.topic("metadata", ns), latched_qos())
-        self._publish(self.pub_metadata, String(data=json.dumps(self.metadata, sort_keys=True)))
+        publish(self, self.pub_metadata, String(data=json.dumps(self.metadata, sort_keys=True)))
         self._terrain_cdr = rm.serialize(rm.terrain_marker_msg(0.0, self.terrain.points))
         self.pub_terrain = self.create_publisher(MarkerArray, rm.topic("terrain", ns),
                                                  latched_qos())  # fmt: skip
-        self._publish(self.pub_terrain, self._terrain_cdr)
+        publish(self, self.pub_terrain, self._terrain_cdr)
         self.voxel_pubs = []
         if v["publish_voxel_topics"] or self.actuation_input == "voxels":
             for i, (x, y) in enumerate(self.layout.voxels):
@@ -482,12 +482,8 @@ class SimNode(LifecycleNode):
         self.traj_t: list[float] = []
         self.traj_c: list[tuple[float, float]] = []
 
-    def _publish(self, pub: Any, msg: Any) -> None:
-        """``pub.publish(msg)``, dropped once the node is ending (:func:`.ros_runtime.publish`)."""
-        publish(self, pub, msg)
-
     def _event(self, text: str) -> None:
-        self._publish(self.pub_events, String(data=text))
+        publish(self, self.pub_events, String(data=text))
 
     def _refresh_observers(self) -> None:
         """Which observer topics have subscribers (checked every 0.1 s, not every step)."""
@@ -499,7 +495,7 @@ class SimNode(LifecycleNode):
         self._state_on = self.pub_state.get_subscription_count() > 0
         markers = self.pub_markers.get_subscription_count()
         if markers > self._marker_subs:  # a new viewer: it needs the terrain (sent once)
-            self._publish(self.pub_markers, self._terrain_cdr)
+            publish(self, self.pub_markers, self._terrain_cdr)
         self._marker_subs = markers
         lockstep = self.actuation_input == "voxels"
         self._voxel_on = [(pub, sl, codec) for pub, sl, codec in self.voxel_pubs
@@ -511,18 +507,18 @@ class SimNode(LifecycleNode):
         self.traj_t.append(t)
         self.traj_c.append((float(c[0]), float(c[1])))
         if self._clock_on:
-            self._publish(self.pub_clock, Clock(clock=_stamp(t)))
+            publish(self, self.pub_clock, Clock(clock=_stamp(t)))
         if self._centre_on:
             point = Point(x=float(c[0]), y=float(c[1]), z=0.0)
-            self._publish(self.pub_centre, PointStamped(header=rm_header(t), point=point))
+            publish(self, self.pub_centre, PointStamped(header=rm_header(t), point=point))
         k = w.steps
         if self._state_on or self._marker_subs or self._steps_writer is not None:
             corners, area, touch = w.corners[0], w.area_ratios()[0], w.voxel_touch()[0]
             if self._state_on:
                 state = rm.state_cdr(t, k, c, corners, area, touch, w.actuation[0])
-                self._publish(self.pub_state, state)
+                publish(self, self.pub_state, state)
             if self._marker_subs and k % self.marker_every == 0:
-                self._publish(self.pub_markers, rm.voxel_markers_cdr(t, corners, area))
+                publish(self, self.pub_markers, rm.voxel_markers_cdr(t, corners, area))
             if self._steps_writer is not None:
                 self._steps_writer.step(t, c, corners, area, touch, self.readings[0],
                                         w.actuation[0])  # fmt: skip
@@ -533,9 +529,9 @@ class SimNode(LifecycleNode):
         """The lockstep topics of the current step: what the controllers answer."""
         t, k, r = self.world.t, self.world.steps, self.readings[0]
         for pub, sl, codec in self._voxel_on:
-            self._publish(pub, codec.encode(t, k, r[sl]))
+            publish(self, pub, codec.encode(t, k, r[sl]))
         if self._readings_on:
-            self._publish(self.pub_readings, self._readings_codec.encode(t, k, r))
+            publish(self, self.pub_readings, self._readings_codec.encode(t, k, r))
 
     # ------------------------------------------------------------------ recording
     def _open_bag(self) -> None:

@@ -81,6 +81,7 @@ def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[s
     naming the SOURCEs the file has no row for (their rows get no labels)."""
     from vsr_controller_pkg.pruning import CRITERIA
     from vsr_sim_pkg.errors import VsrInputError
+    from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
     resolved = {str(Path(k).resolve()): v for k, v in labels.items()}
     out = {}
@@ -94,10 +95,10 @@ def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[s
                 f"--labels: criterion {criterion!r} of {s!r}: allowed are "
                 f"{', '.join(CRITERIA)}, none"
             )
-        if rate is not None and (
-            isinstance(rate, bool) or not isinstance(rate, int | float) or not 0 <= rate <= 1
-        ):
-            raise VsrInputError(f"--labels: rate {rate!r} of {s!r}: allowed is a number in [0, 1]")
+        if rate is not None and not is_allowed(float, rate, 0.0, 1.0):
+            raise VsrInputError(
+                f"--labels: rate {rate!r} of {s!r}: allowed is {describe_allowed(float, 0.0, 1.0)}"
+            )
         out[s] = found
     missing = [s for s in sources if s not in out]
     if missing:

@@ -52,6 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.analysis.bags import load_source
     from vsr_evolution_pkg.cli.common import episode_from_args, explicit_flags, recorded_line
     from vsr_evolution_pkg.evolution.episodes import recorded_episode
+    from vsr_evolution_pkg.evolution.settings import as_flag
     from vsr_sim_pkg.errors import VsrInputError
     from vsr_sim_pkg.render import render
 
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
     if args.source is not None:
         given = sorted(explicit_flags(args))
         if given:  # a recording is drawn as it was run: an episode flag would change nothing
-            flags = ", ".join("--" + name.replace("_", "-") for name in given)
+            flags = ", ".join(as_flag(name) for name in given)
             raise VsrInputError(
                 f"vsr render {args.source} draws that recording as it was run: {flags} "
                 "(episode flags) apply only without SOURCE, to the episode simulated"

@@ -224,7 +224,7 @@ class _Player:
         the first subscriber alone started before half the topics had matched."""
         from vsr_evolution_pkg.graph.tools import SETTLE_S
 
-        node, spin = self.session.node, self.session.spin_for
+        node = self.session.node
         deadline = time.monotonic() + DISCOVERY_LIMIT_S
 
         def picture() -> tuple:
@@ -232,16 +232,12 @@ class _Player:
                            for t, p in pubs.items())  # fmt: skip
             return counts, tuple(sorted(node.get_node_names_and_namespaces()))
 
-        spin(min(min_s, DISCOVERY_LIMIT_S), self.stop)
-        last, since = picture(), time.monotonic()
-        while time.monotonic() < deadline and not self.stop():
+        def quiet_s(last: tuple) -> float:
             pending = any(matched < known for matched, known in last[0])
-            if time.monotonic() - since >= (PENDING_SETTLE_S if pending else SETTLE_S):
-                return
-            spin(0.1, self.stop)
-            now = picture()
-            if now != last:
-                last, since = now, time.monotonic()
+            return PENDING_SETTLE_S if pending else SETTLE_S
+
+        self.session.spin_for(min(min_s, DISCOVERY_LIMIT_S), self.stop)
+        self.session.settle(picture, deadline, quiet_s, self.stop)
 
     def unmatched_warning(self) -> str:
         """The line warned with when topics have no subscriber at the first message ("" when

@@ -123,13 +123,24 @@ class GraphSession:
                                        else max(timeout_s, spin_time))  # fmt: skip
         self.spin_for(spin_time)
         found = self.spin_for(max(0.0, deadline - time.monotonic()), present)
-        last, since = self.graph_snapshot(), time.monotonic()
-        while time.monotonic() - since < SETTLE_S and time.monotonic() < deadline:
-            self.spin_for(0.1)
-            now = self.graph_snapshot()
+        self.settle(self.graph_snapshot, deadline)
+        return found or present()
+
+    def settle(self, picture: Callable[[], Any], deadline: float,
+               quiet_s: Callable[[Any], float] = lambda _: SETTLE_S,
+               stop: Callable[[], bool] = lambda: False) -> None:  # fmt: skip
+        """Spin until ``picture()`` (what discovery shows: :meth:`graph_snapshot`, or a tool's
+        own view) has not changed for ``quiet_s(picture)`` seconds, or until the monotonic
+        ``deadline`` or ``stop()``: endpoints keep arriving for a while on a loaded machine,
+        one by one, and a quiet spell is the sign that discovery has caught up."""
+        last, since = picture(), time.monotonic()
+        while time.monotonic() < deadline and not stop():
+            if time.monotonic() - since >= quiet_s(last):
+                return
+            self.spin_for(0.1, stop)
+            now = picture()
             if now != last:
                 last, since = now, time.monotonic()
-        return found or present()
 
     def wait_future(self, call: Callable[[], Any], seconds: float, what: str,
                     read_only: bool = False) -> Any:  # fmt: skip
