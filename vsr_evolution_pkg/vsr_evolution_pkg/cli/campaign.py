@@ -42,13 +42,14 @@ Scales change the budgets only: ``paper`` = n_pop 48, 416 generations (20 000 ev
 seeds, 60 s episodes, t_i = t_p = 20 s (life-long t_i = 5 s); ``smoke`` = n_pop 12, 15
 generations, 4 seeds (the fewest with which a Mann–Whitney U test can give p <= 0.05), 15 s
 episodes, t_i = t_p = 5 s, life-long t_i = 1.25 s (every time at the paper's ratio to t_f; rq1:
-468 runs: 14 min with ``--workers 2`` on a 2-core VM shared with other work, a few minutes
+468 runs: 11 min with ``--workers 2`` on a 2-core VM shared with other work, a few minutes
 with ``--workers 8``); ``test`` = seconds, for the test suite (centralized, n_layers 0 (rq3 and
 behaviour: 1), weight/random at ρ = 0.5 only). ``smoke-fig8`` is for ``post-pruning``: smoke's
 15 generations are too few for Figure 8's effect (evolved-with-pruning more robust to pruning:
-p > 0.05 in 35 of 36 at smoke); n_pop 12, 60 generations, 10 seeds, 15 s, centralized,
-n_layers 1, weight/random at ρ 0.5/0.75 (50 runs, 7 CPU-minutes) shows it for weight at ρ = 0.75
-(re-assessed v_x 1.45 vs 0.06 m/s, p = 0.014), not for random.
+p > 0.05 in 36 of 36 at smoke); n_pop 12, 60 generations, 10 seeds, 15 s, centralized,
+n_layers 1, weight/random at ρ 0.5/0.75 (50 runs, 5-10 CPU-minutes) shows it under ``--fidelity
+described`` for weight at ρ = 0.75 (re-assessed v_x 1.15 vs 0.35 m/s, p = 0.045), not for
+random; under ``2d-vsr-sim`` weight at ρ = 0.5 points that way (1.43 vs 0.35 m/s, p = 0.14).
 
 The campaign directory ``OUT``::
 
@@ -140,7 +141,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         required=True,
         help="budgets, required (no default: smoke is already hundreds of runs): test "
         "(seconds), smoke (minutes to tens of minutes: rq1 is 468 runs), smoke-fig8 "
-        "(post-pruning's Figure 8 effect in 7 CPU-minutes), paper (the paper's; a cluster); "
+        "(post-pruning's Figure 8 effect in 5-10 CPU-minutes), paper (the paper's; a cluster); "
         "each below, under 'Scales'",
     )
     parser.add_argument(

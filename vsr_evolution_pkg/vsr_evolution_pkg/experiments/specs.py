@@ -99,7 +99,8 @@ class Scale:
         """One line for --help and the campaign's log."""
         return (
             f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
-            f"seeds, {self.duration_s:g} s episodes (t_i = t_p = {self.t_start_s:g} s)"
+            f"seeds, {self.duration_s:g} s episodes (t_p = {self.t_prune_s:g} s; t_i = t_p, "
+            f"life-long t_i = {self.t_life_start_s:g} s)"
         )
 
 
@@ -112,9 +113,10 @@ SCALES: dict[str, Scale] = {
         "smoke", pop=12, generations=15, seeds=4, duration_s=15.0, t_start_s=5.0, t_prune_s=5.0
     ),
     # Figure 8 at a laptop's budget: smoke's 15 generations do not show that controllers
-    # evolved with pruning are the more robust to it (p > 0.05 in 35 of 36); 60 generations and
-    # 10 seeds on the variants where the paper's effect is largest do (weight at rho = 0.75:
-    # p = 0.014; 50 runs, 7 CPU-minutes). For post-pruning only (its runs are no rq1 runs).
+    # evolved with pruning are the more robust to it (p > 0.05 in 36 of 36); 60 generations and
+    # 10 seeds on the variants where the paper's effect is largest do (described, weight at
+    # rho = 0.75: p = 0.045; 50 runs, 5-10 CPU-minutes). For post-pruning only (its runs are no
+    # rq1 runs).
     "smoke-fig8": Scale(
         "smoke-fig8",
         pop=12,
