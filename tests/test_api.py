@@ -81,7 +81,11 @@ def test_a_bad_evaluation_names_the_whole_shape_and_the_controller() -> None:
         ({"duration_s": "long"}, "bad duration 'long': allowed is a number"),
         ({"controller": "foo"}, "unknown controller 'foo': allowed are constant:F"),
         ({"t_start_s": float("nan")}, "bad t_start nan"),
-        ({"seed": -2}, "bad seed -2: allowed is an integer >= 0"),
+        ({"seed": -2}, "bad seed -2: allowed is an integer in [0, 9223372036854775807]"),
+        (
+            {"seed": 2**63},
+            "bad seed 9223372036854775808: allowed is an integer in [0, 9223372036854775807]",
+        ),
         ({"layers": 1.5}, "bad layers 1.5"),
         ({"nc": True}, "bad nc True"),
     ],

@@ -130,7 +130,7 @@ def test_unreachable_dask_address(capsys: pytest.CaptureFixture, tmp_path: Path)
     )
     assert code == 2 and stdout == ""
     assert err.startswith("vsr: error: cannot reach the Dask scheduler") and err.count("\n") == 1
-    assert not list((tmp_path / "c" / "runs").iterdir())  # nothing ran
+    assert not (tmp_path / "c").exists()  # refused before the campaign's directory was made
 
 
 def test_bad_input(capsys: pytest.CaptureFixture, tmp_path: Path) -> None:

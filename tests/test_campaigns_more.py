@@ -209,10 +209,12 @@ def test_behaviour_reuses_rq3_and_resumes(
 
 
 def test_mismatching_config_is_evolved_afresh(rq3_dir: Path, tmp_path: Path) -> None:
-    """Another budget is another run: nothing is reused, everything evolves here."""
+    """Another budget is another run: nothing is reused, everything evolves here, and the
+    summary says why."""
     scale = replace(TEST, generations=2, criteria=("weight",), seeds=1)
     summary = run_campaign("rq3", scale, tmp_path / "rq3", progress=False, runs_from=[rq3_dir])
     assert (summary["reused"], summary["evolved"]) == (0, 4)
+    assert summary["not_reused"] == {"absent": 0, "different": 4}
     rows = read_rows(tmp_path / "rq3" / "results.csv")
     assert {int(r["evaluations"]) for r in rows} == {3 * TEST.pop}
 
@@ -247,3 +249,58 @@ def test_paper_sizes_of_the_new_campaigns() -> None:
     fig8 = SCALES["smoke-fig8"]  # post-pruning's Figure 8 at a laptop's budget: 50 runs
     assert len(CAMPAIGNS["post-pruning"].runs(fig8)) == 50
     assert (fig8.pop, fig8.duration_s, fig8.t_prune_s) == (12, 15.0, 5.0)
+
+
+def test_campaign_json_says_what_ran(rq3_dir: Path, tmp_path: Path) -> None:
+    """campaign.json's ``experiment`` is the campaign's own grid (rq3: one hidden layer, both
+    fitness definitions), not the scale's rq1 grid; a record written before it resumes."""
+    record = json.loads((rq3_dir / "campaign.json").read_text())
+    assert record["scale"]["layers"] == [0]  # the scale's (rq1's) grid ...
+    ran = {p.name.split(".")[2] for p in (rq3_dir / "runs").iterdir()}
+    assert ran == {"l1"}  # ... is not what rq3 runs; its record says so
+    assert record["experiment"] == {
+        "runs": 12, "morphologies": ["biped-4x3"], "architectures": ["centralized"],
+        "layers": [1], "variants": ["none", "random:0.5", "weight:0.5"],
+        "fitness": ["life-long", "post-pruning"], "seeds": 2, "reassess": ["terrains", "phases"],
+    }  # fmt: skip
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(rq3_dir, old)
+    del record["experiment"]
+    (old / "campaign.json").write_text(json.dumps(record))
+    summary = run_campaign("rq3", TEST, old, progress=False)
+    assert (summary["skipped"], summary["ran"]) == (12, 0)
+    assert "experiment" in json.loads((old / "campaign.json").read_text())
+
+
+def test_static_campaign_json_names_its_networks(tmp_path: Path) -> None:
+    run_campaign("static", TEST, tmp_path / "s", progress=False)
+    record = json.loads((tmp_path / "s" / "campaign.json").read_text())
+    assert record["experiment"] == {
+        "topologies": 2, "n_input": [10], "n_layers": [0, 1], "nets": 2,
+        "rates": [0.0, 0.375, 0.75], "seed": 0,
+    }  # fmt: skip
+    rates = {float(r["rate"]) for r in read_rows(tmp_path / "s" / "results.csv")}
+    assert rates == set(record["experiment"]["rates"])
+
+
+@pytest.mark.parametrize("name", ["rq1", "static", "rq3"])
+def test_smoke_fig8_is_post_prunings_alone(name: str, tmp_path: Path) -> None:
+    with pytest.raises(VsrInputError, match=f"campaign '{name}' does not run at scale "
+                       "'smoke-fig8': allowed are paper, smoke, test"):  # fmt: skip
+        run_campaign(name, "smoke-fig8", tmp_path / "x", progress=False)
+    assert not (tmp_path / "x").exists()
+
+
+def test_runs_from_says_why_nothing_was_reused(
+    capsys: pytest.CaptureFixture, rq3_dir: Path, tmp_path: Path
+) -> None:
+    """rq1 at the test scale runs n_layers 0 and rq3 n_layers 1: none of rq3's runs is there."""
+    rq1 = tmp_path / "rq1"
+    run_campaign("rq1", replace(TEST, criteria=("weight",), seeds=1), rq1, progress=False)
+    code, stdout, _ = _cli(capsys, "rq3", "--scale", "test", "--out", str(tmp_path / "rq3"),
+                           "--runs-from", str(rq1), "--quiet")  # fmt: skip
+    assert code == 0
+    assert ("(0 already done, 0 reused from --runs-from; evolved here: 12 in none of them, 0 "
+            "there with another configuration (budget, scale or profile))") in stdout  # fmt: skip

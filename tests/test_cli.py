@@ -152,10 +152,20 @@ def test_episode_prints_simulates_report(capsys: pytest.CaptureFixture[str]) -> 
     flags = ["--controller", "centralized", "--duration", "2", "--prune", "weight:0.5",
              "--t-prune", "1"]  # fmt: skip
     reports = []
-    for argv in (["simulate", *flags], ["episode", "--backend", "inprocess", *flags]):
+    for argv in (["simulate", *flags], ["episode", "--backend", "in-process", *flags],
+                 ["episode", "--backend", "inprocess", *flags]):  # fmt: skip
         assert cli.main(argv) == 0
         out = capsys.readouterr().out
         reports.append(re.sub(r"steps in \d+\.\d\d s", "steps in T s", out))
-    simulated, episode = reports
+    simulated, episode, older = reports
     assert len(simulated.splitlines()) == 3  # the run, the network, the pruning
-    assert episode == simulated.replace("explicit springs)", "explicit springs, inprocess)", 1)
+    assert episode == simulated.replace("explicit springs)", "explicit springs, in-process)", 1)
+    assert older == episode  # vsr episode's former spelling of the backend is still read
+
+
+def test_backend_is_spelled_alike(capsys: pytest.CaptureFixture[str]) -> None:
+    """``vsr episode`` and ``vsr evolve`` take the same --backend values."""
+    for command in ("episode", "evolve"):
+        assert exit_code([command, "--backend", "nowhere"]) == 2
+        err = capsys.readouterr().err
+        assert "invalid choice: 'nowhere' (choose from 'in-process', 'ros')" in err, err

@@ -372,7 +372,8 @@ def test_existing_out_dir_needs_resume(capsys: pytest.CaptureFixture, tmp_path: 
         (["--controller", "sinusoid:1:0.5"], ["neural controller"]),
         (["--genome", "random:1"], ["--genome"]),
         (["--terrain", "bumpy"], ["unknown terrain"]),
-        (["--seed", "-1"], ["--seed"]),
+        (["--seed", "-1"], ["--seed", "an integer in [0, 9223372036854775807]"]),
+        (["--seed", str(2**63)], ["--seed", "an integer in [0, 9223372036854775807]"]),
         (["--prune", "bogus:0.5"], ["bogus"]),
         (["--substeps", "1"], ["bad substeps 1", "2..64"]),  # the explicit springs diverge
         (["--substeps", "65"], ["bad substeps 65", "2..64"]),

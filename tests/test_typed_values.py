@@ -34,3 +34,14 @@ def test_describe_allowed() -> None:
     # an empty choice (a parameter's "not set") is shown, not lost between commas
     assert describe_allowed(str, choices=("", "none", "a")) == "one of '', none, a"
     assert describe_allowed(bool) == "true or false"
+
+
+def test_an_integers_bounds_in_full() -> None:
+    """A seed's range is 0 .. 2^63 - 1 (a Java long): written out, and any Python int checked
+    against it (float() of 10**400 would overflow)."""
+    top = 2**63 - 1
+    assert describe_allowed(int, 0, top) == "an integer in [0, 9223372036854775807]"
+    assert is_allowed(int, top, 0, top) and not is_allowed(int, top + 1, 0, top)
+    assert is_allowed(int, 10**400, 0) and not is_allowed(int, 10**400, 0, top)
+    assert not is_allowed(int, 2.5, 0) and is_allowed(int, 2.0, 0)
+    assert not is_allowed(float, math.inf, 0) and not is_allowed(int, math.nan)

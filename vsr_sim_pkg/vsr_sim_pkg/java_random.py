@@ -34,6 +34,9 @@ _DOUBLE_UNIT = 2.0**-53
 _INT_MAX = 2**31 - 1
 _LONG_MIN = -(2**63)
 _LONG_MAX = 2**63 - 1
+#: The largest seed a run takes: the largest Java long (a random terrain's generator takes the
+#: run's seed as one).
+SEED_MAX = _LONG_MAX
 
 #: What :meth:`JavaRandom.get_state` returns: the 48-bit seed and the cached Gaussian (or None).
 JavaRandomState = tuple[int, float | None]

@@ -28,10 +28,14 @@ def describe_allowed(
     if choices:
         return "one of " + ", ".join(c if c else "''" for c in choices)
     what = {bool: "true or false", int: "an integer", float: "a number"}.get(kind, "text")
+
+    def bound(v: float) -> str:  # an integer's bounds in full (a seed's is 2^63 - 1)
+        return str(int(v)) if kind is int else f"{v:g}"
+
     if minimum is not None and maximum is not None:
-        what += f" in [{minimum:g}, {maximum:g}]"
+        what += f" in [{bound(minimum)}, {bound(maximum)}]"
     elif minimum is not None:
-        what += f" {'>' if exclusive_min else '>='} {minimum:g}"
+        what += f" {'>' if exclusive_min else '>='} {bound(minimum)}"
     return what
 
 
@@ -51,9 +55,10 @@ def is_allowed(
         return isinstance(value, str) and (not choices or value in choices)
     if isinstance(value, bool) or not isinstance(value, int | float):
         return False
-    if kind is int and not float(value).is_integer():
-        return False
-    if not math.isfinite(value):
+    # a Python int is whole and finite, however large (float() of 10**400 would overflow)
+    if isinstance(value, float) and not (
+        math.isfinite(value) and (kind is float or value.is_integer())
+    ):
         return False
     if minimum is not None and (value < minimum or (exclusive_min and value == minimum)):
         return False

@@ -234,6 +234,12 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         reused = f", {summary['reused']} reused from --runs-from" if args.runs_from else ""
+        missed = summary.get("not_reused", {})
+        if args.runs_from and (missed.get("absent") or missed.get("different")):
+            reused += (
+                f"; evolved here: {missed['absent']} in none of them, {missed['different']} "
+                "there with another configuration (budget, scale or profile)"
+            )
         print(
             f"campaign {summary['campaign']} ({summary['scale']}): {summary['runs']} runs "
             f"({summary['skipped']} already done{reused}) in {summary['out']}; "

@@ -154,6 +154,17 @@ def non_negative_int(text: str) -> int:
 # Episode flags (docs/interfaces.md, "vsr simulate flags"; shared by simulate / evolve / episode)
 
 #: Attribute of the parsed namespace holding the episode flags given on the command line.
+#: Where episodes run (``vsr episode --backend``, ``vsr evolve --backend``): in this process, or
+#: through the ROS 2 graph.
+BACKENDS = ("in-process", "ros")
+
+
+def backend_choice(text: str) -> str:
+    """A ``--backend`` value: ``inprocess`` (``vsr episode``'s spelling before both commands
+    took ``in-process``) is read as ``in-process``, so that older scripts keep working."""
+    return "in-process" if text == "inprocess" else text
+
+
 EXPLICIT_ATTR = "explicit_flags"
 
 

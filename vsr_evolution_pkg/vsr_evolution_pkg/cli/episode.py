@@ -6,9 +6,11 @@ import argparse
 import sys
 
 from vsr_evolution_pkg.cli.common import (
+    BACKENDS,
     add_episode_arguments,
     add_json_argument,
     add_step_arguments,
+    backend_choice,
     episode_lines,
     positive_float,
     print_json,
@@ -25,12 +27,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "homo-/hetero-distributed (see --voxel-nodes); run it in lockstep, call the prune "
         "services at t_p, stop the nodes, and print the same summary as vsr simulate (the same "
         "v_x for the same flags). --record BAGDIR makes the sim node write the bag. "
-        "--backend inprocess is vsr simulate.",
+        "--backend in-process is vsr simulate.",
     )
     add_episode_arguments(parser)
     parser.add_argument(
         "--backend",
-        choices=("ros", "inprocess"),
+        type=backend_choice,
+        choices=BACKENDS,
         default="ros",
         help="where the episode runs; default: %(default)s",
     )
@@ -98,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.evolution.episodes import run_single_episode
 
     spec = episode_from_args(args)
-    if args.backend == "inprocess":
+    if args.backend == "in-process":
         summary = run_single_episode(spec)
     else:
         from vsr_evolution_pkg.graph.episode import RosEpisodeError, run_ros_episode

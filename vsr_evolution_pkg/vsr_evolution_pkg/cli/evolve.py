@@ -12,10 +12,12 @@ from pathlib import Path
 from typing import Any
 
 from vsr_evolution_pkg.cli.common import (
+    BACKENDS,
     add_episode_arguments,
     add_force_argument,
     add_json_argument,
     add_step_arguments,
+    backend_choice,
     explicit_flags,
     non_negative_int,
     population_size,
@@ -114,7 +116,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     group.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
     group.add_argument(
         "--backend",
-        choices=("in-process", "ros"),
+        type=backend_choice,
+        choices=BACKENDS,
         default="in-process",
         help="where episodes run: in-process, the whole population as one batch "
         "(default, fast), or ros: each robot an episode through the ROS 2 graph "

@@ -32,6 +32,7 @@ from vsr_evolution_pkg.evolution.settings import EPISODE_DEFAULTS
 from vsr_sim_pkg.episode import REPORT_TIMES_S, Controller, EpisodeResult, run_episode
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.fidelity import Fidelity, fidelity
+from vsr_sim_pkg.java_random import SEED_MAX
 from vsr_sim_pkg.limits import (
     BYTES_PER_PARAM,
     BYTES_PER_RECORDED_STEP_VOXEL,
@@ -44,6 +45,7 @@ from vsr_sim_pkg.morphology import Morphology, parse_morphology
 from vsr_sim_pkg.recording import Recorder, Recording
 from vsr_sim_pkg.sensors import SensorLayout, parse_sensor_config
 from vsr_sim_pkg.terrain import build_terrain
+from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 from vsr_sim_pkg.world import BatchWorld, SimOptions
 
 NEURAL = ("centralized", "homo-distributed", "hetero-distributed")
@@ -89,8 +91,12 @@ class EpisodeSpec:
         check_range("t_start", _number(self.t_start_s, "t_start"), (0.0, math.inf))
         for name in ("seed", "layers", "nc"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
-                raise VsrInputError(f"bad {name} {value!r}: allowed is an integer >= 0")
+            top = SEED_MAX if name == "seed" else None  # a random terrain takes it as a Java long
+            if (isinstance(value, bool) or not isinstance(value, int | np.integer)
+                    or not is_allowed(int, int(value), 0, top)):  # fmt: skip
+                raise VsrInputError(
+                    f"bad {name} {value!r}: allowed is {describe_allowed(int, 0, top)}"
+                )
         self._check_t_prune()
 
     def _check_t_prune(self) -> None:

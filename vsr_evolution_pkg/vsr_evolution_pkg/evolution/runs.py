@@ -116,8 +116,6 @@ class EvolutionConfig:
         ep = self.episode
         if self.generations < 0:
             raise VsrInputError(f"bad --gens {self.generations}: allowed is an integer >= 0")
-        if ep.seed < 0:
-            raise VsrInputError(f"bad --seed {ep.seed}: allowed is an integer >= 0")
         if not ep.t_start_s < ep.duration_s:
             raise VsrInputError(
                 f"--t-start {ep.t_start_s:g} must be before the end of the episode "

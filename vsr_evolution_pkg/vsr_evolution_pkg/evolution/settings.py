@@ -17,6 +17,7 @@ from typing import Any
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.fidelity import BODY_MODELS, FIDELITIES, SPRING_MODELS
 from vsr_sim_pkg.fidelity import DEFAULT as DEFAULT_FIDELITY
+from vsr_sim_pkg.java_random import SEED_MAX
 from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
 #: The episode settings and their defaults (the names of the CLI's episode flags, with ``_``).
@@ -44,8 +45,9 @@ class Setting:
     """One setting of a run: its type, default, lower bound and meaning.
 
     ``kind`` is ``int``, ``float`` or ``str`` (an ``int`` value is taken for a ``float``);
-    ``minimum`` bounds numbers from below (``open`` excludes it); ``choices`` lists the allowed
-    strings; a ``default`` of None means "not set" (the setting is optional).
+    ``minimum`` bounds numbers from below (``open`` excludes it), ``maximum`` from above;
+    ``choices`` lists the allowed strings; a ``default`` of None means "not set" (the setting is
+    optional).
     """
 
     kind: type
@@ -54,15 +56,16 @@ class Setting:
     minimum: float | None = None
     open: bool = False
     choices: tuple[str, ...] = ()
+    maximum: float | None = None
 
     def allowed(self) -> str:
         """What is allowed, in words (for error messages)."""
-        return describe_allowed(self.kind, self.minimum, exclusive_min=self.open,
+        return describe_allowed(self.kind, self.minimum, self.maximum, exclusive_min=self.open,
                                 choices=self.choices)  # fmt: skip
 
     def accepts(self, value: Any) -> bool:
         """Whether ``value`` (not None) is allowed."""
-        return is_allowed(self.kind, value, self.minimum, exclusive_min=self.open,
+        return is_allowed(self.kind, value, self.minimum, self.maximum, exclusive_min=self.open,
                           choices=self.choices)  # fmt: skip
 
 
@@ -118,7 +121,7 @@ RUN_SETTINGS: dict[str, Setting] = {
     "prune": Setting(str, None, "pruning CRITERION:RATE[:SCOPE] at t_prune, or none"),
     "t_prune": Setting(float, _E["t_prune"], "pruning time t_p, s", 0.0),
     "t_start": Setting(float, _E["t_start"], "start of the fitness window t_i, s", 0.0),
-    "seed": Setting(int, _E["seed"], "seed of the run", 0),
+    "seed": Setting(int, _E["seed"], "seed of the run", 0, maximum=SEED_MAX),
     "pop": Setting(int, 48, "population size n_pop", 4),
     "sigma": Setting(float, 0.35, "standard deviation of the mutation", 0.0, open=True),
     "gens": Setting(int, None, "generations after the initial one (default 416)", 0),

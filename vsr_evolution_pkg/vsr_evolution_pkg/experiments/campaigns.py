@@ -45,7 +45,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from vsr_evolution_pkg.evolution.evaluation import (
     PopulationEvaluator,
@@ -159,6 +159,8 @@ class Campaign:
     reassess: tuple[str, ...] = ()
     aggregate: str = ""
     evolves: bool = True
+    #: the scales it runs at (smoke-fig8 is post-pruning's: Figure 8 on a laptop's budget)
+    scales: tuple[str, ...] = ("paper", "smoke", "test")
 
     def aggregator(self) -> Callable[[Path, Scale, list[dict[str, Any]]], dict[str, Any]]:
         """The aggregation function."""
@@ -211,6 +213,7 @@ CAMPAIGNS: dict[str, Campaign] = {
         lambda scale: grid_runs(scale, ("centralized",)),
         reassess=("post-pruning",),
         aggregate="post_pruning",
+        scales=("paper", "smoke", "smoke-fig8", "test"),
     ),
     "rq2": Campaign(
         "rq2",
@@ -284,38 +287,46 @@ def _same_evolution(task: RunTask, src: Path) -> bool:
     )
 
 
-def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> int:
+class Reuse(NamedTuple):
+    """What :func:`reuse_runs` did with the runs that had not started here: ``copied`` from a
+    source, ``absent`` from every source, or there under ``different`` configurations only
+    (another budget or profile): the last two evolve here."""
+
+    copied: int
+    absent: int
+    different: int
+
+
+def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> Reuse:
     """Copy into each not yet started run of ``tasks`` the finished evolution of the same run
-    from the first of ``sources`` that has it; return how many were copied.
+    from the first of ``sources`` that has it; say how many were copied and why the others
+    were not (:class:`Reuse`).
 
     Why a copy (not a link): a campaign directory stays self-contained and its resume never
     touches another campaign's files. The copied run then only does its re-assessments:
     ``run_evolution(resume=True)`` finds the finished checkpoint and evaluates nothing.
     """
-    reused = 0
+    copied = absent = different = 0
     for task in tasks:
         dest = Path(task.run_dir)
         if (dest / CHECKPOINT).exists() or load_finished(task) is not None:
             continue  # started or done here: its own checkpoint wins
-        src = next(
-            (
-                s / "runs" / task.run.run_id
-                for s in sources
-                if _same_evolution(task, s / "runs" / task.run.run_id)
-            ),
-            None,
-        )
+        there = [s / "runs" / task.run.run_id for s in sources]
+        src = next((d for d in there if _same_evolution(task, d)), None)
         if src is None:
+            if any(d.is_dir() for d in there):
+                different += 1
+            else:
+                absent += 1
             continue
         claim_output_dir(dest, "run directory")
         for name in _EVOLUTION_FILES:
             with atomic_path(dest / name) as tmp:
                 shutil.copy2(src / name, tmp)
-        reused += 1
-    return reused
+        copied += 1
+    return Reuse(copied, absent, different)
 
 
-# ----------------------------------------------------------------------------------- executors
 def _prepare_campaign_dir(out: Path, force: bool = False) -> None:
     claim_output_dir(out, "campaign directory", force=force)
     (out / "runs").mkdir(exist_ok=True)
@@ -473,13 +484,49 @@ def _task_key(task: RunTask) -> str:
     return f"vsr-run-{task.run.run_id}-{digest}"
 
 
-def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str) -> None:
+def _experiment(campaign: Campaign, scale: Scale, tasks: Sequence[RunTask]) -> dict[str, Any]:
+    """What ``campaign`` runs at ``scale``, for campaign.json: the values its runs take (a
+    campaign takes its own grid out of the scale's: rq3 and behaviour one hidden layer, static
+    its networks and rates), so that the record says what was run."""
+    if not campaign.evolves:
+        from vsr_evolution_pkg.experiments.static import STATIC_SCALES
+
+        budget = STATIC_SCALES[scale.name]
+        return {
+            "topologies": len(budget.input_sizes) * len(budget.layer_counts),
+            "n_input": list(budget.input_sizes),
+            "n_layers": list(budget.layer_counts),
+            "nets": budget.nets,
+            "rates": [float(r) for r in budget.rate_values],
+            "seed": budget.seed,
+        }
+    runs = [t.run for t in tasks]
+
+    def values(field: str) -> list[Any]:
+        return sorted({getattr(r, field) for r in runs}, key=str)
+
+    return {
+        "runs": len(runs),
+        "morphologies": values("morphology"),
+        "architectures": values("architecture"),
+        "layers": values("layers"),
+        "variants": sorted({r.prune or "none" for r in runs}),
+        "fitness": values("fitness"),
+        "seeds": len({r.seed_index for r in runs}),
+        "reassess": list(campaign.reassess),
+    }
+
+
+def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str,
+                         experiment: dict[str, Any]) -> None:  # fmt: skip
     """campaign.json records the campaign, scale and fidelity profile of ``out``: another one
     there is refused (its runs would not be resumable, and mixing scales or profiles would
     corrupt the statistics). A record without a profile was written before profiles existed,
-    under ``described``."""
+    under ``described``. ``experiment`` (what the campaign runs, :func:`_experiment`) follows
+    from the other three, so it is written but not compared: records from before it resume."""
     path = out / "campaign.json"
     record = {"campaign": name, "scale": asdict(scale), "fidelity": fidelity}
+    old = None
     if path.exists():
         try:
             old = json.loads(path.read_text())
@@ -487,6 +534,7 @@ def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str) -> N
             old = None
         if isinstance(old, dict):
             old.setdefault("fidelity", DEFAULT_FIDELITY)
+            old.pop("experiment", None)
         if old != json.loads(json.dumps(record)):
             what = "unreadable"
             if isinstance(old, dict):
@@ -497,8 +545,7 @@ def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str) -> N
                 f"--out {str(out)!r} holds another campaign ({what}); choose "
                 "another --out (nothing was changed)"
             )
-        return
-    write_json(path, record)
+    write_json(path, record | {"experiment": experiment})
 
 
 def run_campaign(
@@ -544,37 +591,47 @@ def run_campaign(
         threads = 1 if executor == "dask" else max(1, available_cores() // workers)
     threads = check_threads(threads)
     campaign = CAMPAIGNS[name]
+    if scale.name not in campaign.scales:
+        raise VsrInputError(
+            f"campaign {name!r} does not run at scale {scale.name!r}: allowed are "
+            f"{', '.join(campaign.scales)}"
+            + (" (smoke-fig8 is post-pruning's alone)" if scale.name == "smoke-fig8" else "")
+        )
     out = Path(out).absolute()
     sources = check_runs_from(runs_from, out)
-    _prepare_campaign_dir(out, force)
-    _check_campaign_file(out, name, scale, fidelity)
-    if not campaign.evolves:  # no runs to carry the profile: the aggregator is told it
-        summary = campaign.aggregator()(out, scale, [], fidelity=fidelity)
-        return {
-            "campaign": name,
-            "scale": scale.name,
-            "fidelity": fidelity,
-            "out": str(out),
-            "reused": 0,
-            "evolved": 0,
-            **summary,
-        }
     tasks = [
         RunTask(run, scale, str(out / "runs" / run.run_id), campaign.reassess, threads)
         for run in (replace(r, fidelity=fidelity) for r in campaign.runs(scale))
     ]
-    reused = reuse_runs(tasks, sources)
-    results: dict[str, dict[str, Any]] = {}
-    todo = []
-    for task in tasks:
-        finished = load_finished(task)
-        if finished is None:
-            todo.append(task)
-        else:
-            results[task.run.run_id] = finished
     with contextlib.ExitStack() as stack:
         client = None
-        if todo and executor == "dask":  # connect first: an unreachable scheduler fails fast
+        if executor == "dask" and campaign.evolves and not out.exists():
+            # a new campaign has runs to send: connect before its directory is made, so that
+            # an unreachable scheduler leaves nothing behind
+            client = stack.enter_context(_dask_client(workers, address, timeout_s, dask_processes))
+        _prepare_campaign_dir(out, force)
+        _check_campaign_file(out, name, scale, fidelity, _experiment(campaign, scale, tasks))
+        if not campaign.evolves:  # no runs to carry the profile: the aggregator is told it
+            summary = campaign.aggregator()(out, scale, [], fidelity=fidelity)
+            return {
+                "campaign": name,
+                "scale": scale.name,
+                "fidelity": fidelity,
+                "out": str(out),
+                "reused": 0,
+                "evolved": 0,
+                **summary,
+            }
+        reuse = reuse_runs(tasks, sources) if sources else Reuse(0, 0, 0)
+        results: dict[str, dict[str, Any]] = {}
+        todo = []
+        for task in tasks:
+            finished = load_finished(task)
+            if finished is None:
+                todo.append(task)
+            else:
+                results[task.run.run_id] = finished
+        if todo and executor == "dask" and client is None:  # before any run: fails fast
             client = stack.enter_context(_dask_client(workers, address, timeout_s, dask_processes))
         bar = _bar(len(tasks), len(results), name, progress)
         if bar is not None:
@@ -600,8 +657,9 @@ def run_campaign(
         "runs": len(tasks),
         "skipped": len(tasks) - len(todo),
         "ran": len(todo),
-        "reused": reused,
-        "evolved": len(todo) - reused,
+        "reused": reuse.copied,
+        "not_reused": {"absent": reuse.absent, "different": reuse.different},
+        "evolved": len(todo) - reuse.copied,
         **summary,
     }
 

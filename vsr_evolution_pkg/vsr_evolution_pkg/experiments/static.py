@@ -42,6 +42,11 @@ class StaticScale:
     layer_counts: tuple[int, ...] = (0, 1, 2)
     seed: int = 0
 
+    @property
+    def rate_values(self) -> np.ndarray:
+        """The pruning rates: ``rates`` evenly spaced in [0, 0.75] (the paper's range)."""
+        return np.linspace(0.0, 0.75, self.rates)
+
 
 STATIC_SCALES = {
     "paper": StaticScale(nets=10, rates=20),
@@ -71,7 +76,7 @@ def _unit(out: Path, n_input: int, n_layers: int, budget: StaticScale, fidelity:
         budget.seed,
         input_sizes=(n_input,),
         layer_counts=(n_layers,),
-        rates=np.linspace(0.0, 0.75, budget.rates),
+        rates=budget.rate_values,
         **profile(fidelity).network_options(),
     )
     write_static_csv(rows, unit / "rows.csv")
