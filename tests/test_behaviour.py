@@ -290,3 +290,18 @@ def test_analyze_errors_name_the_source(bag: Path, tmp_path: Path) -> None:
         bh.analyze([tmp_path / "missing"], tmp_path / "out")
     with pytest.raises(VsrInputError, match="reserved"):
         bh.analyze([bag], tmp_path / "out", WINDOWS, {str(bag): {"vx": 1}})
+
+
+def test_bubbles_size_speed_either_way_and_the_legend_says_so() -> None:
+    """A robot going backwards is as big as one going forwards at that speed (it was drawn as
+    the smallest dot) and drawn hollow; the legend gives two round speeds and the hollow mark."""
+    sizes = bh._bubble_sizes(np.array([-0.8, 0.8, 0.0, np.nan]), 0.8)
+    assert sizes[0] == sizes[1] > sizes[2] == sizes[3] == 12.0
+    rows = [{"vx": v} for v in (0.2, -2.37, 1.1)]
+    vmax = bh._vmax(rows)
+    assert vmax == 2.37
+    labels = [h.get_label() for h in bh._size_handles(rows, vmax)]
+    assert labels == ["|v_x| = 1 m/s", "|v_x| = 2 m/s", "v_x < 0 (hollow)"]
+    assert [h.get_label() for h in bh._size_handles([{"vx": 0.06}], 0.06)] == [
+        "|v_x| = 0.03 m/s", "|v_x| = 0.06 m/s"]  # fmt: skip
+    assert bh._size_handles([{"vx": 0.0}], 0.0) == []

@@ -176,3 +176,25 @@ def test_bad_fields_and_files(tmp_path) -> None:
         load_genome(tmp_path / "nan.json")
     with pytest.raises(VsrInputError, match="uniform"):
         ControllerConfig("homo-distributed", "biped-4x3", "spined-touch-sighted", 1)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "words"),
+    [
+        ("layers", -1, "layers must be an integer >= 0: got -1"),
+        ("nc", "two", "nc must be an integer >= 0: got 'two'"),
+        ("morphology", "biped-4x3", 'morphology must be a JSON object {"name": …, "grid"'),
+        ("pruning", "weight:0.5", 'pruning must be a JSON object {"criterion": …'),
+    ],
+)
+def test_a_bad_field_is_named_once(tmp_path, key: str, value: object, words: str) -> None:
+    """The file is named once, then the field and what it must be (the file was named twice
+    for a bad integer; a string for an object read as Python's 'string indices must be
+    integers')."""
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps({**random_genome(CENTRAL, 1).to_dict(), key: value}))
+    with pytest.raises(VsrInputError) as err:
+        load_genome(path)
+    message = str(err.value)
+    assert message.startswith(f"genome {str(path)!r}: {words}"), message
+    assert message.count(str(path)) == 1

@@ -309,6 +309,15 @@ def test_interface_list_show_and_packages() -> None:
     refused(run_vsr(["ros", "interface", "show", "a/b/c/d"]), "bad interface 'a/b/c/d'")
 
 
+def test_run_names_a_missing_package_or_executable() -> None:
+    """As ros2 run: an unknown package is named as such, not as a missing executable of it."""
+    refused(run_vsr(["ros", "run", "nopkg", "x"]), "package 'nopkg' not found")
+    refused(run_vsr(["ros", "run", "vsr_sim_pkg", "nox"]),
+            "no executable 'nox' in package 'vsr_sim_pkg'")  # fmt: skip
+    refused(run_vsr(["ros", "topic"]), "'topic' needs a subcommand: list, info, type, find, "
+            "echo, hz, bw, pub (see: vsr ros topic --help)")  # fmt: skip
+
+
 # -- the formatters against the ROS 2 documentation's examples, exactly --------------------------
 
 

@@ -182,12 +182,13 @@ class ControllerConfig:
     def from_dict(cls, data: dict[str, Any], source: str = "genome") -> ControllerConfig:
         """Inverse of :meth:`to_dict`; a VsrInputError naming the missing or bad field."""
         try:
-            morph = data["morphology"]
+            morph = _object(data["morphology"], "morphology", '{"name": …, "grid": "1111-…"}')
             grid = parse_morphology(morph["grid"])
             morphology = Morphology(str(morph.get("name", morph["grid"])), grid.grid)
             pruning = data.get("pruning")
             prune, t_prune = None, 20.0
             if pruning is not None:
+                pruning = _object(pruning, "pruning", '{"criterion": …, "rate": …}')
                 prune = PruneSpec(
                     pruning["criterion"], pruning["rate"], pruning.get("scope", "network")
                 )
@@ -196,8 +197,8 @@ class ControllerConfig:
                 architecture=data["architecture"],
                 morphology=morphology,
                 sensors=data["sensors"],
-                layers=_int(data["layers"], "layers", source),
-                nc=_int(data.get("nc", 2), "nc", source),
+                layers=_int(data["layers"], "layers"),
+                nc=_int(data.get("nc", 2), "nc"),
                 prune=prune,
                 t_prune_s=t_prune,
                 fidelity=data.get("fidelity", DEFAULT_FIDELITY),
@@ -216,11 +217,18 @@ class ControllerConfig:
             ) from None
 
 
-def _int(value: object, name: str, source: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise VsrInputError(f"{source}: {name} must be an integer >= 0: got {value!r}")
-    if value < 0:
-        raise VsrInputError(f"{source}: {name} must be an integer >= 0: got {value!r}")
+def _int(value: object, name: str) -> int:
+    """A field that must be an integer >= 0 (the caller names the file)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise VsrInputError(f"{name} must be an integer >= 0: got {value!r}")
+    return value
+
+
+def _object(value: object, name: str, shape: str) -> dict[str, Any]:
+    """A field that must be a JSON object (the caller names the file): a string there read as
+    Python's "string indices must be integers"."""
+    if not isinstance(value, dict):
+        raise VsrInputError(f"{name} must be a JSON object {shape}: got {value!r}")
     return value
 
 

@@ -97,6 +97,11 @@ def save_figure(fig: Any, path: str | Path, **kwargs: Any) -> Path:
 # Reading: the file named, and what is wrong with it, in one line
 
 
+def _article(noun: str) -> str:
+    """The article before ``noun``, "a" or "an" (by its first letter: plain words here)."""
+    return "an" if noun[:1].lower() in "aeiou" else "a"
+
+
 def read_text(path: str | Path, what: str) -> str:
     """The UTF-8 text of ``path`` (``what`` names it in errors: "genome", "config", …)."""
     p = Path(path)
@@ -122,7 +127,7 @@ def load_json(path: str | Path, what: str) -> Any:
             f"{exc.msg})"
         ) from None
     except RecursionError:
-        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be a {what}") from None
+        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be read") from None
 
 
 def load_yaml(path: str | Path, what: str) -> Any:
@@ -139,7 +144,7 @@ def load_yaml(path: str | Path, what: str) -> Any:
         problem = getattr(exc, "problem", None) or type(exc).__name__
         raise VsrInputError(f"{what} {str(p)!r} is not valid YAML{where}: {problem}") from None
     except RecursionError:
-        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be a {what}") from None
+        raise VsrInputError(f"{what} {str(p)!r} is nested too deeply to be read") from None
 
 
 # ------------------------------------------------------------------------------------------------
@@ -173,7 +178,8 @@ def claim_output_dir(out: str | Path, what: str, *, force: bool = False) -> Path
             made = None  # an unreadable mark says nothing: the command's own checks decide
         if isinstance(made, str) and made != what:
             raise VsrInputError(
-                f"--out {str(out)!r} is a vsr {made}, not a {what}: choose a new or empty "
+                f"--out {str(out)!r} is a vsr {made}, not {_article(what)} {what}: choose a new or "
+                "empty "
                 "directory (nothing was changed)"
             )
     if out.is_dir() and not marker.exists() and not force:

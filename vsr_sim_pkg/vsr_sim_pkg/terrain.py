@@ -123,7 +123,9 @@ def resolve_terrain_name(name: str, seed: int | None = None) -> str:
     if not is_random_terrain(name):
         return name
     if seed is None:
-        raise VsrInputError(f"terrain {name!r} needs a seed: allowed is an integer (a Java long)")
+        raise VsrInputError(
+            f"terrain {name!r} needs a seed (vsr: --seed N): allowed is an integer (a Java long)"
+        )
     return f"{name[: -len('rnd')]}{check_java_long(seed)}"
 
 

@@ -438,6 +438,7 @@ def analyze(
     force: bool = False,
     progress: bool = False,
     warn: Callable[[str], None] = _warn,
+    title: str | None = None,
 ) -> dict[str, Any]:
     """§5.5 over ``sources`` (bag dirs or ``.npz``): CSVs and figures in ``out``; a summary.
 
@@ -445,6 +446,7 @@ def analyze(
     ``campaign``, ``seed``); with ``criterion`` and ``rate`` the criterion × ρ ``scatter.png`` is
     drawn too (``criterion`` ``none`` or ρ = 0 is the baseline, the ρ = 0 column of every row).
     ``progress`` shows a bar over the sources; ``warn`` receives each warning (default: stderr).
+    ``title`` heads both figures (default: "Behaviour features", "PCA of behaviour features").
     """
     from vsr_sim_pkg.files import claim_output_dir
 
@@ -507,13 +509,14 @@ def analyze(
                ["source", "window", "t0", "t1", "vx", *label_keys, *FEATURE_NAMES])  # fmt: skip
     _write_csv(files["pca"], rows, ["source", "window", "pc1", "pc2", "vx", *label_keys])
     window_names = [format_window(*w) for w in wins]
-    _plot_pca(rows, window_names, result.explained_variance_ratio, files["pca_png"])
+    _plot_pca(rows, window_names, result.explained_variance_ratio, files["pca_png"],
+              *([title] if title else []))  # fmt: skip
     grid_rows = [r for r in rows if "criterion" in r["label"] and _number(r["label"].get("rate"))
                  is not None]  # fmt: skip
     scatter = None
     if grid_rows:
         scatter = out / "scatter.png"
-        _plot_scatter(grid_rows, window_names, scatter)
+        _plot_scatter(grid_rows, window_names, scatter, *([title] if title else []))
     return {
         "sources": len(sources),
         "rows": len(rows),
@@ -546,9 +549,30 @@ def _write_csv(path: Path, rows: list[dict[str, Any]], columns: list[str]) -> No
 
 
 def _bubble_sizes(vx: np.ndarray, vmax: float) -> np.ndarray:
-    """Marker areas ∝ v_x (clipped at 0), plus a minimum so that standing robots show."""
-    v = np.clip(np.nan_to_num(vx), 0.0, None)
+    """Marker areas ∝ |v_x|, plus a minimum so that standing robots show (a robot going
+    backwards is drawn hollow: :func:`_scatter_windows`)."""
+    v = np.abs(np.nan_to_num(vx))
     return 12.0 + 180.0 * (v / vmax if vmax > 0 else v)
+
+
+def _size_handles(rows: list[dict[str, Any]], vmax: float) -> list[Any]:
+    """Legend entries for the bubbles' sizes: two round speeds up to the largest |v_x|, and the
+    hollow marker of v_x < 0 where a robot went backwards."""
+    from matplotlib.lines import Line2D
+
+    handles = []
+    if vmax > 0:
+        top = float(f"{vmax:.1g}")  # one significant digit, at most the largest
+        top = top if top <= vmax else top - 10 ** math.floor(math.log10(vmax))
+        for v in dict.fromkeys((top / 2, top)):
+            if v > 0:
+                size = float(_bubble_sizes(np.array([v]), vmax)[0])
+                handles.append(Line2D([], [], ls="", marker="o", ms=math.sqrt(size), color="grey",
+                                      alpha=0.6, label=f"|v_x| = {v:g} m/s"))  # fmt: skip
+    if any(math.isfinite(r["vx"]) and r["vx"] < 0 for r in rows):
+        handles.append(Line2D([], [], ls="", marker="o", ms=7, markerfacecolor="none",
+                              markeredgecolor="grey", label="v_x < 0 (hollow)"))  # fmt: skip
+    return handles
 
 
 def _colours(window_names: Sequence[str]) -> dict[str, Any]:
@@ -585,32 +609,38 @@ def _scatter_windows(
     vmax: float,
 ) -> None:
     for w in window_names:
-        sel = [r for r in rows if r["window"] == w]
-        if sel:
+        for backwards in (False, True):  # v_x < 0 hollow: its size alone would read as slow
+            sel = [r for r in rows if r["window"] == w and (r["vx"] < 0) == backwards]
+            if not sel:
+                continue
+            fill = {"facecolors": "none", "edgecolors": colours[w], "linewidths": 1.2} \
+                if backwards else {"color": colours[w], "edgecolors": "none"}  # fmt: skip
             ax.scatter([r["pc1"] for r in sel], [r["pc2"] for r in sel],
-                       s=_bubble_sizes(np.array([r["vx"] for r in sel]), vmax),
-                       color=colours[w], alpha=0.6, edgecolors="none", label=f"{w} s")  # fmt: skip
+                       s=_bubble_sizes(np.array([r["vx"] for r in sel]), vmax), alpha=0.6,
+                       **fill)  # fmt: skip
 
 
 def _vmax(rows: list[dict[str, Any]]) -> float:
-    return max([0.0] + [float(r["vx"]) for r in rows if math.isfinite(r["vx"])])
+    """The largest |v_x| (the bubbles' scale)."""
+    return max([0.0] + [abs(float(r["vx"])) for r in rows if math.isfinite(r["vx"])])
 
 
-def _plot_pca(
-    rows: list[dict[str, Any]], window_names: Sequence[str], ratio: np.ndarray, path: Path
-) -> None:
+def _plot_pca(rows: list[dict[str, Any]], window_names: Sequence[str], ratio: np.ndarray,
+              path: Path, title: str = "Behaviour features") -> None:  # fmt: skip
     fig, axes = _new_figure(1, 1, (6.4, 5.0))
     ax = axes[0, 0]
     _scatter_windows(ax, rows, window_names, _colours(window_names), _vmax(rows))
     ax.set_xlabel(f"PC1 ({100 * ratio[0]:.1f}% of variance)")
     ax.set_ylabel(f"PC2 ({100 * ratio[1]:.1f}% of variance)")
-    ax.set_title("Behaviour features (bubble area ∝ $v_x$)")
-    ax.legend(handles=_window_handles(window_names), title="window", fontsize="small")
+    ax.set_title(f"{title} (bubble area ∝ |$v_x$|)")
+    ax.legend(handles=_window_handles(window_names) + _size_handles(rows, _vmax(rows)),
+              title="window, speed", fontsize="small")  # fmt: skip
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
 
 
-def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path: Path) -> None:
+def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path: Path,
+                  title: str = "PCA of behaviour features") -> None:  # fmt: skip
     """Figures 14–15: one panel per criterion (row) × ρ (column); baselines in the ρ = 0 column."""
 
     def is_baseline(r: dict[str, Any]) -> bool:
@@ -645,10 +675,10 @@ def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path:
             if i == len(criteria) - 1:
                 ax.set_xlabel("PC1")
     # below the panels: at the upper right it covered the title of a figure one panel wide
-    handles = _window_handles(window_names)
-    fig.legend(handles=handles, loc="lower center", title="window", fontsize="small",
+    handles = _window_handles(window_names) + _size_handles(rows, vmax)
+    fig.legend(handles=handles, loc="lower center", title="window, speed", fontsize="small",
                ncol=min(len(handles), 4), frameon=False)  # fmt: skip
-    fig.suptitle("PCA of behaviour features (bubble area ∝ $v_x$)")
+    fig.suptitle(f"{title} (bubble area ∝ |$v_x$|)")
     legend_inches = 0.3 + 0.25 * -(-len(handles) // 4)  # its title and rows of four
     fig.tight_layout(rect=(0, legend_inches / fig.get_figheight(), 1, 0.96))
     save_figure(fig, path, dpi=110)

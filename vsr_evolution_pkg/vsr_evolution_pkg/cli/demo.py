@@ -58,7 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=positive_float,
         default=d.t_prune_s,
         metavar="S",
-        help="pruning time t_p, also the fitness start t_i (default: %(default)s s)",
+        help="pruning time t_p, also the fitness start t_i; 5 < t_p < --duration (the "
+        "behaviour windows are 5 s..t_p and t_p..the end); default: %(default)s s",
     )
     parser.add_argument(
         "--prune", default=d.prune, metavar="CRITERION:RATE[:SCOPE]", help="default: %(default)s"

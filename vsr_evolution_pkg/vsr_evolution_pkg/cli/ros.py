@@ -53,8 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         g = sub.add_parser(group, help=f"{group} introspection, as ros2 {group}")
         gs = g.add_subparsers(dest=f"{group}_command", metavar="SUBCOMMAND")
         _GROUPS[group](gs)
-        g.set_defaults(func=_missing, group=group)
-    parser.set_defaults(func=_missing, group="ros")
+        g.set_defaults(func=_missing, group=group, verbs=tuple(gs.choices))
+    parser.set_defaults(func=_missing, group="ros", verbs=tuple(sub.choices))
 
 
 def _verb(gs: argparse._SubParsersAction, name: str, text: str, func: object,
@@ -443,7 +443,10 @@ def run(args: argparse.Namespace) -> int:
 def _missing(args: argparse.Namespace) -> int:
     from vsr_sim_pkg.errors import VsrInputError
 
-    raise VsrInputError(f"'{args.group}' needs a subcommand (see: vsr ros --help)")
+    where = "vsr ros" if args.group == "ros" else f"vsr ros {args.group}"
+    raise VsrInputError(
+        f"'{args.group}' needs a subcommand: {', '.join(args.verbs)} (see: {where} --help)"
+    )
 
 
 def _ament_environment() -> dict[str, str]:

@@ -686,4 +686,4 @@ def campaign_help() -> Iterable[str]:
     for c in CAMPAIGNS.values():
         yield f"{c.name}: {c.description}"
     for s in SCALES.values():
-        yield f"scale {s.describe()}"
+        yield f"scale {s.describe(life_long=True)}"

@@ -116,7 +116,8 @@ def plot_grid(
             if j == 0:
                 ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3)
-    _finish(fig, axes, path, f"{title}\n{scale.describe()}")
+    life_long = any(r.get("fitness") == "life-long" for r in rows)
+    _finish(fig, axes, path, f"{title}\n{scale.describe(life_long)}")
 
 
 def _finish(fig: Any, axes: Any, path: Path, title: str, ncol: int = 4) -> None:
@@ -166,7 +167,7 @@ def plot_phases(rows: Sequence[dict[str, Any]], path: Path, scale: Any) -> None:
         axes,
         path,
         "RQ3 (Figure 12): v_x before and after pruning, life-long fitness "
-        f"(t_i = {scale.t_life_start_s:g} s)\n{scale.describe()}",
+        f"(t_i = {scale.t_life_start_s:g} s)\n{scale.describe(life_long=True)}",
         ncol=2,
     )
 

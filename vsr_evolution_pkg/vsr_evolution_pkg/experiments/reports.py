@@ -182,7 +182,11 @@ def aggregate_behaviour(out: Path, scale: Scale, results: Results) -> dict[str, 
             _result_row(r) | {"vx_flat": beh["vx_flat"], "bag": f"runs/{r['run_id']}/{beh['bag']}"}
         )
     figures = []
-    for figure, fitness in (("fig14", "post-pruning"), ("fig15", "life-long")):
+    arms = (
+        ("fig14", "post-pruning", f"Figure 14, t_i = t_p = {scale.t_prune_s:g} s: behaviour"),
+        ("fig15", "life-long", f"Figure 15, life-long t_i = {scale.t_life_start_s:g} s: behaviour"),
+    )
+    for figure, fitness, title in arms:
         arm = [r for r in rows if r["fitness"] == fitness]
         if not arm:
             continue
@@ -195,7 +199,8 @@ def aggregate_behaviour(out: Path, scale: Scale, results: Results) -> dict[str, 
             }
             for r in arm
         }
-        analysis = analyze(list(labels), out / figure, behaviour_windows(scale), labels)
+        analysis = analyze(list(labels), out / figure, behaviour_windows(scale), labels,
+                           title=title)  # fmt: skip
         shifts = _pca_shifts(out / figure / "pca.csv")
         for r in arm:
             r["pca_shift"] = shifts.get(str(out / r["bag"]))

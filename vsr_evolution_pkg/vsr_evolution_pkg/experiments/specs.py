@@ -95,12 +95,16 @@ class Scale:
         t_p / 4 at every scale (smoke: 1.25 s of 15; a derived value, so it is in no hash)."""
         return self.t_prune_s / 4.0
 
-    def describe(self) -> str:
-        """One line for --help and the campaign's log."""
+    def describe(self, life_long: bool = False) -> str:
+        """One line for --help, the campaign's log and its figures' subtitles; ``life_long``:
+        also the life-long fitness's t_i (where such runs are shown)."""
+        times = f"t_i = t_p = {self.t_start_s:g} s"
+        if life_long:
+            life = self.t_life_start_s
+            times = f"t_p = {self.t_prune_s:g} s; t_i = t_p, life-long t_i = {life:g} s"
         return (
             f"{self.name}: n_pop {self.pop}, {self.generations} generations, {self.seeds} "
-            f"seeds, {self.duration_s:g} s episodes (t_p = {self.t_prune_s:g} s; t_i = t_p, "
-            f"life-long t_i = {self.t_life_start_s:g} s)"
+            f"seeds, {self.duration_s:g} s episodes ({times})"
         )
 
 

@@ -104,7 +104,7 @@ def aggregate_static(out: Path, scale: Scale, results: list[dict[str, Any]],
             rows += [r._asdict() for r in unit_rows]
             skipped += done
     write_rows(out / "results.csv", rows)
-    summary = write_stats(out, criterion_vs_random_tests(rows))
+    summary = write_stats(out, criterion_vs_random_tests(rows), "the random criterion")
     plot_fig4(rows, out / "fig4.png")
     plot_fig5(out / "fig5.png", seed=budget.seed, **profile(fidelity).network_options())
     units = len(budget.input_sizes) * len(budget.layer_counts)

@@ -187,11 +187,12 @@ def criterion_vs_random_tests(
     return tests
 
 
-def _summary_line(tests: Sequence[dict[str, Any]], prefix: str = "") -> tuple[int, int, str]:
+def _summary_line(tests: Sequence[dict[str, Any]], prefix: str = "",
+                  baseline: str = "the baseline") -> tuple[int, int, str]:  # fmt: skip
     valid = [t for t in tests if math.isfinite(t["p"])]
     k = sum(1 for t in valid if t["p"] > ALPHA)
     line = (
-        f"{prefix}p > {ALPHA:g} (no significant difference from the baseline) in {k} of "
+        f"{prefix}p > {ALPHA:g} (no significant difference from {baseline}) in {k} of "
         f"{len(valid)} comparisons"
     )
     if len(valid) < len(tests):
@@ -199,16 +200,19 @@ def _summary_line(tests: Sequence[dict[str, Any]], prefix: str = "") -> tuple[in
     return k, len(valid), line
 
 
-def write_stats(out: Path, tests: Sequence[dict[str, Any]]) -> dict[str, Any]:
+def write_stats(out: Path, tests: Sequence[dict[str, Any]],
+                baseline: str = "the baseline") -> dict[str, Any]:  # fmt: skip
     """stats.csv and stats-summary.txt ("p > 0.05 in K of N comparisons", then one such line
-    per metric when there are several); returns K and N over all tests."""
+    per metric when there are several); returns K and N over all tests. ``baseline`` names what
+    the variants were compared with (static: the random criterion)."""
     write_rows(out / "stats.csv", tests, STATS_COLUMNS)
-    k, n, line = _summary_line(tests)
+    k, n, line = _summary_line(tests, baseline=baseline)
     metrics = list(dict.fromkeys(t["metric"] for t in tests))
     lines = [line]
     if len(metrics) > 1:
         lines += [
-            _summary_line([t for t in tests if t["metric"] == m], f"{m}: ")[2] for m in metrics
+            _summary_line([t for t in tests if t["metric"] == m], f"{m}: ", baseline)[2]
+            for m in metrics
         ]
     atomic_write_text(out / "stats-summary.txt", "\n".join(lines) + "\n")
     return {"not_significant": k, "comparisons": n, "stats_summary": line}

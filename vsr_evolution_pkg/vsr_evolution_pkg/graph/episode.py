@@ -111,11 +111,13 @@ def resolve_node(package: str, executable: str) -> list[str]:
     package is not in the ament index or that file is missing, ``python -m <module>`` with this
     interpreter (a source checkout without ``scripts/setup.sh``).
     """
+    indexed = False
     try:
         from ament_index_python.packages import PackageNotFoundError, get_package_prefix
 
         try:
             path = Path(get_package_prefix(package)) / "lib" / package / executable
+            indexed = True
             if path.is_file() and os.access(path, os.X_OK):
                 return [str(path)]
         except (PackageNotFoundError, ValueError, KeyError):
@@ -124,6 +126,8 @@ def resolve_node(package: str, executable: str) -> list[str]:
         pass
     module = NODE_MODULES.get((package, executable))
     if module is None:
+        if not indexed and all(package != p for p, _ in NODE_MODULES):
+            raise VsrInputError(f"package {package!r} not found (see: vsr ros pkg list)")
         raise VsrInputError(f"no executable {executable!r} in package {package!r}")
     if ":" in module:  # an entry point that is not the module's main
         mod, func = module.split(":")
