@@ -158,6 +158,11 @@ def test_a_damaged_chunk_is_named_and_the_others_salvaged(
     assert main(["bag", "info", str(damaged)]) == 1
     out, err = capsys.readouterr()
     assert re.search(r"^Integrity: +damaged bag", out, re.MULTILINE) and "chunk 2" in err
+    # the run block is the recorder's; beside it, what can be read now
+    assert re.search(r"^ +complete: True \(when it was recorded\)$", out, re.MULTILINE), out
+    steps = re.search(r"^ +steps: (\d+) recorded .*; (\d+) readable \(the bag is damaged\)$", out,
+                      re.MULTILINE)  # fmt: skip
+    assert steps and int(steps[1]) == rec.n_steps and int(steps[2]) == part.n_steps, out
     assert main(["render", str(damaged), "--out", str(tmp_path / "x.png")]) == 0
     assert "chunk 2" in capsys.readouterr().err
 

@@ -333,7 +333,9 @@ def plot_fig4(
             r.rate, []
         ).append(r.e)
     colours = {c: f"C{i}" for i, c in enumerate(CRITERIA)}
-    fig, axes = _figure(len(layers), len(inputs), 3.2 * len(inputs), 2.6 * len(layers))
+    # the legend (15 entries, right of the panels) has a width of its own: with one column of
+    # panels it squeezed them narrower than their titles
+    fig, axes = _figure(len(layers), len(inputs), 3.2 * len(inputs) + 2.2, 2.6 * len(layers))
     for a, nl in enumerate(layers):
         for b, ni in enumerate(inputs):
             ax = axes[a][b]

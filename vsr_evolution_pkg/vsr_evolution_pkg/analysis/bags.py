@@ -408,11 +408,12 @@ def bag_info(path: str | Path) -> dict[str, Any]:
     p = _bag_dir(path)
     damage = _crc_damage(_integrity(p))
     stored = _bagfile_information(p)
+    messages = custom = None
     try:
         counts, types, formats, start, end, meta_raw = _summary(p)
     except Exception as exc:
         cause = damage or _damaged(p, exc)
-        messages, _, salvaged = _messages(p, salvage=True)
+        messages, custom, salvaged = _messages(p, salvage=True)
         if not messages:
             raise cause from exc
         if damage is None:  # the MCAP is whole: what rosbags refused is the rest of the bag
@@ -438,6 +439,14 @@ def bag_info(path: str | Path) -> dict[str, Any]:
     if not storage:
         storage = "mcap" if files and all(f.suffix == ".mcap" for f in files) else "sqlite3"
     mcaps = [f for f in files if f.suffix == ".mcap"]
+    readable = None  # a damaged bag's steps that vsr render/analyze can still read
+    if damage is not None:
+        if messages is None:
+            messages, custom, _ = _messages(p, salvage=True)
+        try:
+            readable = _recording_from_messages(messages, custom).n_steps
+        except Exception:  # nothing of the run can be rebuilt from what is left
+            readable = 0
     return {
         "path": str(p),
         "files": [str(f) for f in files],
@@ -460,6 +469,7 @@ def bag_info(path: str | Path) -> dict[str, Any]:
         ],
         "metadata": metadata,
         "integrity": "intact" if damage is None else str(damage),
+        "readable_steps": readable,
     }
 
 

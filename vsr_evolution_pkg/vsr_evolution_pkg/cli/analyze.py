@@ -122,8 +122,9 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         ratio = summary["explained_variance_ratio"]
-        print(f"{summary['rows']} rows ({summary['sources']} sources x "
-              f"{len(summary['windows'])} windows); PC1 {100 * ratio[0]:.1f}%, "
+        n_src, n_win = summary["sources"], len(summary["windows"])
+        print(f"{summary['rows']} rows ({n_src} source{'s' * (n_src != 1)} x {n_win} "
+              f"window{'s' * (n_win != 1)}); PC1 {100 * ratio[0]:.1f}%, "
               f"PC2 {100 * ratio[1]:.1f}% of variance")  # fmt: skip
         for path in summary["files"].values():
             if path:

@@ -260,10 +260,16 @@ def run_info(args: argparse.Namespace) -> int:
     run = [(key, meta[key]) for key in ("morphology_name", "sensors", "terrain", "controller",
                                         "genome", "prune", "t_prune", "complete", "steps")
            if meta.get(key) is not None]  # fmt: skip
+    # the run as the recorder wrote it; a damaged bag says beside it what can be read now
+    readable = info["readable_steps"]
     for i, (key, value) in enumerate(run):
         if key == "steps" and meta.get("complete") and not meta.get("missed_start"):
             # rows, not control steps: "steps: 3602" for a 60 s episode read as one too many
             value = f"{value} recorded (the placement at t = 0, then {value - 1} control steps)"
+        if key == "steps" and damaged:
+            value = f"{value}; {readable} readable (the bag is damaged)"
+        if key == "complete" and damaged:
+            value = f"{value} (when it was recorded)"
         print(f"{'vsr run:' if i == 0 else '':<19}{key}: {value}")
     return 1 if damaged else 0
 

@@ -57,6 +57,10 @@ def _line(
     style: str = "-",
 ) -> None:
     q = np.array([_quartiles(g) for g in groups]).reshape(-1, 3)
+    if len(xs) == 1:  # one ρ (the test scale): a band needs two points, so an error bar
+        ax.errorbar(xs, q[:, 1], yerr=[q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]], fmt="o",
+                    ls=style, color=colour, ms=4, capsize=4, label=label)  # fmt: skip
+        return
     ax.plot(xs, q[:, 1], style, color=colour, marker="o", ms=3, label=label)
     ax.fill_between(xs, q[:, 0], q[:, 2], color=colour, alpha=0.2, lw=0)
 
@@ -126,7 +130,10 @@ def _finish(fig: Any, axes: Any, path: Path, title: str, ncol: int = 4) -> None:
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), ncol), fontsize=8)
     fig.suptitle(title, fontsize=9)
     legend_rows = math.ceil(len(labels) / ncol) if labels else 1
-    fig.tight_layout(rect=(0, 0.035 + 0.04 * legend_rows, 1, 0.93))
+    # the legend's rows in inches, whatever the figure's height; tight_layout makes room for the
+    # title itself (a top below 1 left a second, empty band under it)
+    height = fig.get_figheight()
+    fig.tight_layout(rect=(0, (0.2 + 0.22 * legend_rows) / height, 1, 1))
     save_figure(fig, path, dpi=100)
 
 
