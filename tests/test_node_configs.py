@@ -187,3 +187,50 @@ def test_controller_parameters_mean_what_they_say(ros, exe: str, node: str,
     line = bad.stderr.strip().splitlines()[-1]  # one line naming the value and what is allowed
     # the value and what is allowed, once (rclpy's own wording of the range is not repeated)
     assert line == f"{exe}: error: layers = -1 is not allowed: an integer in [0, 16]", line
+
+
+def test_start_up_names_are_read_as_rcl_reads_them(tmp_path) -> None:
+    """-p/--param NAME:=VALUE inside --ros-args (not after its --), and the names of each
+    --params-file section that is the node's; an unreadable file gives none."""
+    from vsr_sim_pkg.ros_params import start_up_names
+
+    params = tmp_path / "p.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    a: 1\n    n: {m: 2}\n"
+                      "other_node:\n  ros__parameters:\n    z: 3\n")  # fmt: skip
+    argv = ["sim_node", "-p", "x:=0", "--ros-args", "-p", "duration:=3", "--param", "b:=x",
+            "--params-file", str(params), "--params-file", str(tmp_path / "missing.yaml"),
+            "--", "-p", "after:=1"]  # fmt: skip
+    assert start_up_names(argv, "/vsr/sim_node") == ["duration", "b", "a", "n.m"]
+    assert start_up_names(["sim_node"], "/vsr/sim_node") == []
+
+
+@pytest.mark.parametrize(
+    ("package", "exe", "typo", "meant"),
+    [
+        ("vsr_sim_pkg", "sim_node", "duration_s", "duration"),
+        ("vsr_evolution_pkg", "evolution_node", "popp", "pop"),
+    ],
+)
+def test_an_unknown_start_up_parameter_is_named(ros, package: str, exe: str, typo: str,
+                                                meant: str) -> None:  # fmt: skip
+    """rclpy ignores a parameter the node does not declare; the node warns, naming it and the
+    one that was likely meant, and runs on (a typo ran the default episode unnoticed)."""
+    proc = subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", "-p", f"{typo}:=3"],
+                            env=ros.env, cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    import threading
+
+    watchdog = threading.Timer(WAIT_S, proc.kill)  # no warning: stderr ends, the test fails
+    watchdog.start()
+    try:
+        line = ""
+        for line in proc.stderr:  # the warning comes while the node starts
+            if "unknown parameter" in line:
+                break
+        assert f"unknown parameter {typo} (did you mean {meant}?) given at start-up, ignored: " \
+            "this node's parameters are " in line, line  # fmt: skip
+        assert proc.poll() is None  # it runs on
+    finally:
+        watchdog.cancel()
+        proc.terminate()
+        proc.wait(timeout=10)

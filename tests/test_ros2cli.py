@@ -24,6 +24,7 @@ rclpy = pytest.importorskip("rclpy")
 from rosgraph import ROOT, VSR, WAIT_S, RosHarness, run_vsr  # noqa: E402
 
 from vsr_evolution_pkg.graph import introspection as ins  # noqa: E402
+from vsr_sim_pkg.ros_params import file_parameters  # noqa: E402
 
 SIM = "/vsr/sim_node"
 SPIN = ["--spin-time", "1"]
@@ -367,14 +368,14 @@ def test_parameter_files_are_read_as_the_nodes_read_them() -> None:
 
     doc = {"/**": {"ros__parameters": {"a": 1, "n": {"m": 2}}},
            "/vsr/sim_node": {"ros__parameters": {"a": 3}}}  # fmt: skip
-    assert ins.file_parameters(doc, "/vsr/sim_node", "f") == {"a": 3, "n.m": 2}
-    assert ins.file_parameters(doc, "/vsr/sim_node", "f", use_wildcard=False) == {"a": 3}
-    assert ins.file_parameters({"sim_node": {"ros__parameters": {"b": 1}}}, "/vsr/sim_node",
+    assert file_parameters(doc, "/vsr/sim_node", "f") == {"a": 3, "n.m": 2}
+    assert file_parameters(doc, "/vsr/sim_node", "f", use_wildcard=False) == {"a": 3}
+    assert file_parameters({"sim_node": {"ros__parameters": {"b": 1}}}, "/vsr/sim_node",
                                "f") == {"b": 1}  # fmt: skip
     with pytest.raises(VsrInputError, match="no ros__parameters mapping"):
-        ins.file_parameters({"/**": {"params": {}}}, "/vsr/sim_node", "f")
+        file_parameters({"/**": {"params": {}}}, "/vsr/sim_node", "f")
     with pytest.raises(VsrInputError, match="a mapping of node names, got list"):
-        ins.file_parameters([1], "/vsr/sim_node", "f")
+        file_parameters([1], "/vsr/sim_node", "f")
 
 
 def test_discovery_waits_until_the_graph_settles(monkeypatch) -> None:

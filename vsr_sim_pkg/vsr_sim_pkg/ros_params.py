@@ -17,7 +17,9 @@ controller nodes share it, and ``vsr_sim_pkg`` is the bottom of the package stac
 
 from __future__ import annotations
 
+import contextlib
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +27,14 @@ from typing import Any
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.typed_values import describe_allowed, is_allowed
 
-__all__ = ["NodeParam", "check_value", "declare_params"]
+__all__ = [
+    "NodeParam",
+    "check_value",
+    "declare_params",
+    "file_parameters",
+    "start_up_names",
+    "warn_unknown_start_up",
+]
 
 
 @dataclass(frozen=True)
@@ -128,15 +137,17 @@ def _start_up_value(node: Any, param: NodeParam) -> Any:
     return _converted(param, probe)
 
 
-def declare_params(
-    node: Any, params: Sequence[NodeParam], running: Callable[[], bool] = lambda: False
-) -> dict[str, Any]:
+def declare_params(node: Any, params: Sequence[NodeParam],
+                   running: Callable[[], bool] = lambda: False,
+                   argv: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Declare ``params`` on ``node`` (typed), convert numbers and refuse bad sets; return the
     start-up values (checked).
 
     A value given at start-up (``-p``, a params file) that is not allowed raises
     :class:`~vsr_sim_pkg.errors.VsrInputError` naming it; ``running()`` says whether an episode
-    runs (then ``idle_only`` sets are refused).
+    runs (then ``idle_only`` sets are refused). A parameter given at start-up (in ``argv``,
+    default the process's) that the node does not have is warned about
+    (:func:`warn_unknown_start_up`).
     """
     from rcl_interfaces.msg import SetParametersResult
     from rclpy.exceptions import InvalidParameterValueException
@@ -159,6 +170,8 @@ def declare_params(
         if reason is not None:
             raise VsrInputError(reason)
 
+    warn_unknown_start_up(node, list(table), argv)
+
     def on_set(changes: list[Any]) -> Any:
         for change in changes:
             p = table.get(change.name)
@@ -177,3 +190,90 @@ def declare_params(
     node.add_pre_set_parameters_callback(pre_set)
     node.add_on_set_parameters_callback(on_set)
     return values
+
+
+def file_parameters(document: Any, node: str, path: str, use_wildcard: bool = True
+                    ) -> dict[str, Any]:  # fmt: skip
+    """The parameters a YAML parameter file gives ``node`` (as ``ros2 param load`` and
+    ``--params-file`` read it): the ``/**`` section (unless ``use_wildcard`` is False), then
+    the node's own by its full name, its name with ``/**/`` or without namespace; flattened to
+    dotted names."""
+    if not isinstance(document, dict):
+        raise VsrInputError(f"{path}: a parameter file is a mapping of node names, got "
+                            f"{type(document).__name__}")  # fmt: skip
+    _, _, base = node.rpartition("/")
+    keys = (["/**"] if use_wildcard else []) + [node, node.lstrip("/"), f"/**/{base}", base]
+    found: dict[str, Any] = {}
+    matched = False
+    for key in dict.fromkeys(keys):
+        section = document.get(key)
+        if section is None:
+            continue
+        matched = True
+        params = section.get("ros__parameters") if isinstance(section, dict) else None
+        if not isinstance(params, dict):
+            raise VsrInputError(f"{path}: section {key!r} has no ros__parameters mapping")
+        found.update(_flatten(params))
+    if not matched:
+        raise VsrInputError(f"{path}: no section for node {node!r} (expected one of "
+                            f"{', '.join(repr(k) for k in dict.fromkeys(keys))})")  # fmt: skip
+    return found
+
+
+def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in params.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def start_up_names(argv: Sequence[str], node: str) -> list[str]:
+    """The parameters given to ``node`` (its fully qualified name) at start-up by ``argv``'s
+    ``--ros-args`` sections: each ``-p``/``--param NAME:=VALUE`` and the names of every
+    ``--params-file`` section that is the node's (:func:`file_parameters`). A file that cannot
+    be read or has no section for the node gives none (rcl reports what it cannot read)."""
+    from vsr_sim_pkg.files import load_yaml
+
+    names: list[str] = []
+    inside = False
+    tokens = list(argv)
+    for i, token in enumerate(tokens):
+        if token == "--ros-args":
+            inside = True
+        elif token == "--":
+            inside = False
+        elif inside and i + 1 < len(tokens):
+            given = tokens[i + 1]
+            if token in ("-p", "--param") and ":=" in given:
+                names.append(given.split(":=", 1)[0])
+            elif token == "--params-file":
+                with contextlib.suppress(OSError, VsrInputError):
+                    names += list(file_parameters(load_yaml(given, "parameter file"), node, given))
+    return list(dict.fromkeys(names))
+
+
+def warn_unknown_start_up(node: Any, known: Sequence[str], argv: Sequence[str] | None = None
+                          ) -> list[str]:  # fmt: skip
+    """Warn (the node's logger) about each parameter given to ``node`` at start-up (in ``argv``,
+    default the process's: :func:`start_up_names`) that is not among ``known`` (nor rclpy's own
+    ``use_sim_time``), with the closest known name; return them. rclpy ignores such a parameter
+    silently, so ``-p duration_s:=5`` for ``duration`` ran the default episode unnoticed."""
+    import difflib
+
+    given = start_up_names(sys.argv if argv is None else argv, node.get_fully_qualified_name())
+    unknown = [n for n in given if n not in (*known, "use_sim_time")]
+    if unknown:
+
+        def named(name: str) -> str:  # the likely typo's parameter, where one is close
+            close = difflib.get_close_matches(name, known, n=1)
+            return f"{name} (did you mean {close[0]}?)" if close else name
+
+        node.get_logger().warning(
+            f"unknown parameter{'s' * (len(unknown) > 1)} {', '.join(map(named, unknown))} given "
+            f"at start-up, ignored: this node's parameters are {', '.join(known)}"
+        )
+    return unknown

@@ -868,9 +868,10 @@ def _param_dump(args: argparse.Namespace) -> int:
 
 
 def _param_load(args: argparse.Namespace) -> int:
-    from vsr_evolution_pkg.graph.introspection import file_parameters, param_load
+    from vsr_evolution_pkg.graph.introspection import param_load
     from vsr_evolution_pkg.graph.tools import check_node_name
     from vsr_sim_pkg.files import load_yaml
+    from vsr_sim_pkg.ros_params import file_parameters
 
     check_node_name(args.node)
     values = file_parameters(load_yaml(args.file, "parameter file"), args.node, args.file,

@@ -294,45 +294,6 @@ def param_dump(values: dict[str, Any], node: str) -> dict[str, Any]:
     return {node: {"ros__parameters": nested}}
 
 
-def file_parameters(document: Any, node: str, path: str, use_wildcard: bool = True
-                    ) -> dict[str, Any]:  # fmt: skip
-    """The parameters a YAML parameter file gives ``node`` (as ``ros2 param load`` and
-    ``--params-file`` read it): the ``/**`` section (unless ``use_wildcard`` is False), then
-    the node's own by its full name, its name with ``/**/`` or without namespace; flattened to
-    dotted names."""
-    if not isinstance(document, dict):
-        raise VsrInputError(f"{path}: a parameter file is a mapping of node names, got "
-                            f"{type(document).__name__}")  # fmt: skip
-    _, _, base = node.rpartition("/")
-    keys = (["/**"] if use_wildcard else []) + [node, node.lstrip("/"), f"/**/{base}", base]
-    found: dict[str, Any] = {}
-    matched = False
-    for key in dict.fromkeys(keys):
-        section = document.get(key)
-        if section is None:
-            continue
-        matched = True
-        params = section.get("ros__parameters") if isinstance(section, dict) else None
-        if not isinstance(params, dict):
-            raise VsrInputError(f"{path}: section {key!r} has no ros__parameters mapping")
-        found.update(_flatten(params))
-    if not matched:
-        raise VsrInputError(f"{path}: no section for node {node!r} (expected one of "
-                            f"{', '.join(repr(k) for k in dict.fromkeys(keys))})")  # fmt: skip
-    return found
-
-
-def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in params.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
-
-
 def param_load(session: GraphSession, node: str, values: dict[str, Any], timeout_s: float
                ) -> list[dict[str, Any]]:  # fmt: skip
     """Set ``values`` on ``node``, one result per parameter (its success and the node's reason),
