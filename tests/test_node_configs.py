@@ -205,18 +205,24 @@ def test_start_up_names_are_read_as_rcl_reads_them(tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("package", "exe", "typo", "meant"),
+    ("package", "exe", "args", "typo", "meant", "whose"),
     [
-        ("vsr_sim_pkg", "sim_node", "duration_s", "duration"),
-        ("vsr_evolution_pkg", "evolution_node", "popp", "pop"),
+        ("vsr_sim_pkg", "sim_node", [], "duration_s", "duration", "this node's"),
+        ("vsr_evolution_pkg", "evolution_node", [], "popp", "pop", "this node's"),
+        # one process, two nodes, one command line: the sim's duration is no controller's, and
+        # the controller's with_sim no sim's, yet neither is unknown to the process
+        ("vsr_controller_pkg", "central_controller_node",
+         ["-p", "with_sim:=true", "-p", "duration:=3.0"], "durtion", "duration",
+         "this process's nodes'"),
     ],
-)
-def test_an_unknown_start_up_parameter_is_named(ros, package: str, exe: str, typo: str,
-                                                meant: str) -> None:  # fmt: skip
-    """rclpy ignores a parameter the node does not declare; the node warns, naming it and the
-    one that was likely meant, and runs on (a typo ran the default episode unnoticed)."""
-    proc = subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", "-p", f"{typo}:=3"],
-                            env=ros.env, cwd=ROOT, stdout=subprocess.DEVNULL,
+)  # fmt: skip
+def test_an_unknown_start_up_parameter_is_named(
+    ros, package: str, exe: str, args: list[str], typo: str, meant: str, whose: str
+) -> None:
+    """rclpy ignores a parameter no node declares; the process warns, naming it and the one
+    that was likely meant, and runs on (a typo ran the default episode unnoticed)."""
+    proc = subprocess.Popen([*VSR, "ros", "run", package, exe, "--ros-args", *args, "-p",
+                             f"{typo}:=3"], env=ros.env, cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
     import threading
 
@@ -228,7 +234,7 @@ def test_an_unknown_start_up_parameter_is_named(ros, package: str, exe: str, typ
             if "unknown parameter" in line:
                 break
         assert f"unknown parameter {typo} (did you mean {meant}?) given at start-up, ignored: " \
-            "this node's parameters are " in line, line  # fmt: skip
+            f"{whose} parameters are " in line, line  # fmt: skip
         assert proc.poll() is None  # it runs on
     finally:
         watchdog.cancel()

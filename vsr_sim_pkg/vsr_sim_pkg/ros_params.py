@@ -137,17 +137,16 @@ def _start_up_value(node: Any, param: NodeParam) -> Any:
     return _converted(param, probe)
 
 
-def declare_params(node: Any, params: Sequence[NodeParam],
-                   running: Callable[[], bool] = lambda: False,
-                   argv: Sequence[str] | None = None) -> dict[str, Any]:  # fmt: skip
+def declare_params(
+    node: Any, params: Sequence[NodeParam], running: Callable[[], bool] = lambda: False
+) -> dict[str, Any]:
     """Declare ``params`` on ``node`` (typed), convert numbers and refuse bad sets; return the
     start-up values (checked).
 
     A value given at start-up (``-p``, a params file) that is not allowed raises
     :class:`~vsr_sim_pkg.errors.VsrInputError` naming it; ``running()`` says whether an episode
-    runs (then ``idle_only`` sets are refused). A parameter given at start-up (in ``argv``,
-    default the process's) that the node does not have is warned about
-    (:func:`warn_unknown_start_up`).
+    runs (then ``idle_only`` sets are refused). A parameter given at start-up that no node of
+    the process has is warned about once they are all built (:func:`warn_unknown_start_up`).
     """
     from rcl_interfaces.msg import SetParametersResult
     from rclpy.exceptions import InvalidParameterValueException
@@ -169,8 +168,6 @@ def declare_params(node: Any, params: Sequence[NodeParam],
         reason = check_value(p, values[p.name])
         if reason is not None:
             raise VsrInputError(reason)
-
-    warn_unknown_start_up(node, list(table), argv)
 
     def on_set(changes: list[Any]) -> Any:
         for change in changes:
@@ -256,24 +253,35 @@ def start_up_names(argv: Sequence[str], node: str) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def warn_unknown_start_up(node: Any, known: Sequence[str], argv: Sequence[str] | None = None
-                          ) -> list[str]:  # fmt: skip
-    """Warn (the node's logger) about each parameter given to ``node`` at start-up (in ``argv``,
-    default the process's: :func:`start_up_names`) that is not among ``known`` (nor rclpy's own
-    ``use_sim_time``), with the closest known name; return them. rclpy ignores such a parameter
-    silently, so ``-p duration_s:=5`` for ``duration`` ran the default episode unnoticed."""
+#: The parameters rclpy declares on every node itself.
+_RCLPY_OWN = ("use_sim_time", "start_type_description_service")
+
+
+def warn_unknown_start_up(nodes: Sequence[Any], argv: Sequence[str] | None = None) -> list[str]:
+    """Warn (the first node's logger) about each parameter given at start-up (in ``argv``,
+    default the process's: :func:`start_up_names`, for any of ``nodes``) that none of the
+    process's ``nodes`` has declared, with the closest declared name; return them. rclpy ignores
+    such a parameter silently, so ``-p duration_s:=5`` for ``duration`` ran the default episode
+    unnoticed. The nodes of one process share its command line (``with_sim``, a voxel host):
+    a parameter is known if any of them has it."""
     import difflib
 
-    given = start_up_names(sys.argv if argv is None else argv, node.get_fully_qualified_name())
-    unknown = [n for n in given if n not in (*known, "use_sim_time")]
+    argv = sys.argv if argv is None else argv
+    known = list(dict.fromkeys(n for node in nodes for n in node.list_parameters([], 0).names
+                               if n not in _RCLPY_OWN))  # fmt: skip
+    given = dict.fromkeys(
+        n for node in nodes for n in start_up_names(argv, node.get_fully_qualified_name())
+    )
+    unknown = [n for n in given if n not in (*known, *_RCLPY_OWN)]
     if unknown:
 
         def named(name: str) -> str:  # the likely typo's parameter, where one is close
             close = difflib.get_close_matches(name, known, n=1)
             return f"{name} (did you mean {close[0]}?)" if close else name
 
-        node.get_logger().warning(
+        whose = "this node's" if len(nodes) == 1 else "this process's nodes'"
+        nodes[0].get_logger().warning(
             f"unknown parameter{'s' * (len(unknown) > 1)} {', '.join(map(named, unknown))} given "
-            f"at start-up, ignored: this node's parameters are {', '.join(known)}"
+            f"at start-up, ignored: {whose} parameters are {', '.join(known)}"
         )
     return unknown

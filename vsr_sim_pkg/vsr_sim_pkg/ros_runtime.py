@@ -22,6 +22,7 @@ import numpy as np
 from vsr_sim_pkg.errors import VsrInputError
 from vsr_sim_pkg.processes import die_with_parent
 from vsr_sim_pkg.ros_messages import QOS_DEPTH
+from vsr_sim_pkg.ros_params import warn_unknown_start_up
 
 #: The one setting every wait on the graph derives from (discovery, answers, starting): seconds,
 #: from ``$VSR_ROS_WAIT_S``. Generous, because a loaded 2-core machine can take tens of seconds to
@@ -302,6 +303,7 @@ def spin_nodes(make_nodes: Callable[[], list[Any]], args: list[str] | None = Non
         for node in make_nodes():
             nodes.append(node)
             executor.add_node(node)
+        warn_unknown_start_up(nodes, args)  # rclpy ignores a parameter no node declared
         # spin_until_future_complete on a future that never completes handles every event of
         # the 0.1 s in C++; spin_once returns to Python after each one (measured: sim + 10
         # voxel nodes in one process ~1,150-1,500 -> ~1,500-1,800 lockstep steps/s).

@@ -327,6 +327,7 @@ def reuse_runs(tasks: Sequence[RunTask], sources: Sequence[Path]) -> Reuse:
     return Reuse(copied, absent, different)
 
 
+# ----------------------------------------------------------------------------------- executors
 def _prepare_campaign_dir(out: Path, force: bool = False) -> None:
     claim_output_dir(out, "campaign directory", force=force)
     (out / "runs").mkdir(exist_ok=True)
@@ -526,7 +527,6 @@ def _check_campaign_file(out: Path, name: str, scale: Scale, fidelity: str,
     from the other three, so it is written but not compared: records from before it resume."""
     path = out / "campaign.json"
     record = {"campaign": name, "scale": asdict(scale), "fidelity": fidelity}
-    old = None
     if path.exists():
         try:
             old = json.loads(path.read_text())

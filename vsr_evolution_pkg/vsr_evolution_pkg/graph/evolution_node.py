@@ -143,16 +143,14 @@ class EvolutionNode(Node):
         from vsr_evolution_pkg.evolution.settings import RUN_SETTINGS
         from vsr_interfaces.action import Evolve
         from vsr_interfaces.msg import EvolutionProgress
-        from vsr_sim_pkg.ros_params import warn_unknown_start_up
 
-        node_params = (
+        for name, default, text in (
             ("config", "", "YAML file of run settings (e.g. a run's config.yaml); optional"),
             ("backend", "in-process", "where episodes run: in-process or ros"),
             ("autostart", False, "run the parameters' run as soon as the node is up"),
             ("exit_when_done", False, "end the process when a run ends (0 finished or "
              "cancelled, 1 failed): for launch files"),
-        )  # fmt: skip
-        for name, default, text in node_params:
+        ):  # fmt: skip
             self.declare_parameter(name, default, ParameterDescriptor(description=text))
         for name, setting in RUN_SETTINGS.items():  # unset unless given: file or default wins
             default = "" if setting.default is None else f"; default: {setting.default}"
@@ -164,7 +162,6 @@ class EvolutionNode(Node):
                     dynamic_typing=True,
                 ),
             )
-        warn_unknown_start_up(self, [n for n, _, _ in node_params] + list(RUN_SETTINGS))
         self.pub_progress = self.create_publisher(
             EvolutionProgress, "evolution/progress", latched_qos(PROGRESS_HISTORY)
         )
