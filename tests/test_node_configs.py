@@ -200,8 +200,11 @@ def test_start_up_names_are_read_as_rcl_reads_them(tmp_path) -> None:
     argv = ["sim_node", "-p", "x:=0", "--ros-args", "-p", "duration:=3", "--param", "b:=x",
             "--params-file", str(params), "--params-file", str(tmp_path / "missing.yaml"),
             "--", "-p", "after:=1"]  # fmt: skip
-    assert start_up_names(argv, "/vsr/sim_node") == ["duration", "b", "a", "n.m"]
-    assert start_up_names(["sim_node"], "/vsr/sim_node") == []
+    assert start_up_names(argv, ["/vsr/sim_node"]) == ["duration", "b", "a", "n.m"]
+    assert start_up_names(["sim_node"], ["/vsr/sim_node"]) == []
+    # several nodes of one process: each file section of any of them, a name once
+    assert start_up_names(argv, ["/vsr/sim_node", "/vsr/other_node"]) == [
+        "duration", "b", "a", "n.m", "z"]  # fmt: skip
 
 
 @pytest.mark.parametrize(

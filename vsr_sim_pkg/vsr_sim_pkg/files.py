@@ -179,8 +179,7 @@ def claim_output_dir(out: str | Path, what: str, *, force: bool = False) -> Path
         if isinstance(made, str) and made != what:
             raise VsrInputError(
                 f"--out {str(out)!r} is a vsr {made}, not {_article(what)} {what}: choose a new or "
-                "empty "
-                "directory (nothing was changed)"
+                "empty directory (nothing was changed)"
             )
     if out.is_dir() and not marker.exists() and not force:
         foreign = sorted(p.name for p in out.iterdir())

@@ -228,11 +228,12 @@ def _flatten(params: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def start_up_names(argv: Sequence[str], node: str) -> list[str]:
-    """The parameters given to ``node`` (its fully qualified name) at start-up by ``argv``'s
-    ``--ros-args`` sections: each ``-p``/``--param NAME:=VALUE`` and the names of every
-    ``--params-file`` section that is the node's (:func:`file_parameters`). A file that cannot
-    be read or has no section for the node gives none (rcl reports what it cannot read)."""
+def start_up_names(argv: Sequence[str], nodes: Sequence[str]) -> list[str]:
+    """The parameters given to any of ``nodes`` (fully qualified names) at start-up by
+    ``argv``'s ``--ros-args`` sections: each ``-p``/``--param NAME:=VALUE`` and the names of
+    every ``--params-file`` section that is one of the nodes' (:func:`file_parameters`); each
+    file read once. A file that cannot be read or has no section for a node gives none for it
+    (rcl reports what it cannot read)."""
     from vsr_sim_pkg.files import load_yaml
 
     names: list[str] = []
@@ -248,8 +249,13 @@ def start_up_names(argv: Sequence[str], node: str) -> list[str]:
             if token in ("-p", "--param") and ":=" in given:
                 names.append(given.split(":=", 1)[0])
             elif token == "--params-file":
-                with contextlib.suppress(OSError, VsrInputError):
-                    names += list(file_parameters(load_yaml(given, "parameter file"), node, given))
+                try:
+                    document = load_yaml(given, "parameter file")
+                except (OSError, VsrInputError):
+                    continue
+                for node in nodes:
+                    with contextlib.suppress(VsrInputError):
+                        names += list(file_parameters(document, node, given))
     return list(dict.fromkeys(names))
 
 
@@ -269,9 +275,7 @@ def warn_unknown_start_up(nodes: Sequence[Any], argv: Sequence[str] | None = Non
     argv = sys.argv if argv is None else argv
     known = list(dict.fromkeys(n for node in nodes for n in node.list_parameters([], 0).names
                                if n not in _RCLPY_OWN))  # fmt: skip
-    given = dict.fromkeys(
-        n for node in nodes for n in start_up_names(argv, node.get_fully_qualified_name())
-    )
+    given = start_up_names(argv, [node.get_fully_qualified_name() for node in nodes])
     unknown = [n for n in given if n not in (*known, *_RCLPY_OWN)]
     if unknown:
 

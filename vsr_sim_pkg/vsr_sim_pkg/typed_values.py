@@ -39,6 +39,11 @@ def describe_allowed(
     return what
 
 
+def counted(n: int, noun: str) -> str:
+    """``n`` and ``noun``, plural unless one: "1 generation", "15 generations"."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def is_allowed(
     kind: type,
     value: Any,

@@ -509,14 +509,13 @@ def analyze(
                ["source", "window", "t0", "t1", "vx", *label_keys, *FEATURE_NAMES])  # fmt: skip
     _write_csv(files["pca"], rows, ["source", "window", "pc1", "pc2", "vx", *label_keys])
     window_names = [format_window(*w) for w in wins]
-    _plot_pca(rows, window_names, result.explained_variance_ratio, files["pca_png"],
-              *([title] if title else []))  # fmt: skip
+    _plot_pca(rows, window_names, result.explained_variance_ratio, files["pca_png"], title)
     grid_rows = [r for r in rows if "criterion" in r["label"] and _number(r["label"].get("rate"))
                  is not None]  # fmt: skip
     scatter = None
     if grid_rows:
         scatter = out / "scatter.png"
-        _plot_scatter(grid_rows, window_names, scatter, *([title] if title else []))
+        _plot_scatter(grid_rows, window_names, scatter, title)
     return {
         "sources": len(sources),
         "rows": len(rows),
@@ -626,13 +625,13 @@ def _vmax(rows: list[dict[str, Any]]) -> float:
 
 
 def _plot_pca(rows: list[dict[str, Any]], window_names: Sequence[str], ratio: np.ndarray,
-              path: Path, title: str = "Behaviour features") -> None:  # fmt: skip
+              path: Path, title: str | None = None) -> None:  # fmt: skip
     fig, axes = _new_figure(1, 1, (6.4, 5.0))
     ax = axes[0, 0]
     _scatter_windows(ax, rows, window_names, _colours(window_names), _vmax(rows))
     ax.set_xlabel(f"PC1 ({100 * ratio[0]:.1f}% of variance)")
     ax.set_ylabel(f"PC2 ({100 * ratio[1]:.1f}% of variance)")
-    ax.set_title(f"{title} (bubble area ∝ |$v_x$|)")
+    ax.set_title(f"{title or 'Behaviour features'} (bubble area ∝ |$v_x$|)")
     ax.legend(handles=_window_handles(window_names) + _size_handles(rows, _vmax(rows)),
               title="window, speed", fontsize="small")  # fmt: skip
     fig.tight_layout()
@@ -640,7 +639,7 @@ def _plot_pca(rows: list[dict[str, Any]], window_names: Sequence[str], ratio: np
 
 
 def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path: Path,
-                  title: str = "PCA of behaviour features") -> None:  # fmt: skip
+                  title: str | None = None) -> None:  # fmt: skip
     """Figures 14–15: one panel per criterion (row) × ρ (column); baselines in the ρ = 0 column."""
 
     def is_baseline(r: dict[str, Any]) -> bool:
@@ -678,7 +677,7 @@ def _plot_scatter(rows: list[dict[str, Any]], window_names: Sequence[str], path:
     handles = _window_handles(window_names) + _size_handles(rows, vmax)
     fig.legend(handles=handles, loc="lower center", title="window, speed", fontsize="small",
                ncol=min(len(handles), 4), frameon=False)  # fmt: skip
-    fig.suptitle(f"{title} (bubble area ∝ |$v_x$|)")
+    fig.suptitle(f"{title or 'PCA of behaviour features'} (bubble area ∝ |$v_x$|)")
     legend_inches = 0.3 + 0.25 * -(-len(handles) // 4)  # its title and rows of four
     fig.tight_layout(rect=(0, legend_inches / fig.get_figheight(), 1, 0.96))
     save_figure(fig, path, dpi=110)

@@ -112,6 +112,7 @@ def _labels_for(sources: list[str], labels: dict[str, dict[str, Any]]) -> dict[s
 
 def run(args: argparse.Namespace) -> int:
     from vsr_evolution_pkg.analysis.behaviour import analyze, parse_windows
+    from vsr_sim_pkg.typed_values import counted
 
     windows = parse_windows(args.windows)
     labels = _labels_for(args.sources, read_labels(args.labels)) if args.labels else None
@@ -122,9 +123,8 @@ def run(args: argparse.Namespace) -> int:
         print_json(summary)
     else:
         ratio = summary["explained_variance_ratio"]
-        n_src, n_win = summary["sources"], len(summary["windows"])
-        print(f"{summary['rows']} rows ({n_src} source{'s' * (n_src != 1)} x {n_win} "
-              f"window{'s' * (n_win != 1)}); PC1 {100 * ratio[0]:.1f}%, "
+        print(f"{summary['rows']} rows ({counted(summary['sources'], 'source')} x "
+              f"{counted(len(summary['windows']), 'window')}); PC1 {100 * ratio[0]:.1f}%, "
               f"PC2 {100 * ratio[1]:.1f}% of variance")  # fmt: skip
         for path in summary["files"].values():
             if path:

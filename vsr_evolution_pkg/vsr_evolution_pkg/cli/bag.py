@@ -276,5 +276,6 @@ def run_info(args: argparse.Namespace) -> int:
 
 def _topics(topics: Sized) -> str:
     """How many topics, in words: 1 topic, 3 topics."""
-    n = len(topics)
-    return f"{n} topic{'' if n == 1 else 's'}"
+    from vsr_sim_pkg.typed_values import counted
+
+    return counted(len(topics), "topic")

@@ -153,7 +153,6 @@ def non_negative_int(text: str) -> int:
 # ---------------------------------------------------------------------------------------------
 # Episode flags (docs/interfaces.md, "vsr simulate flags"; shared by simulate / evolve / episode)
 
-#: Attribute of the parsed namespace holding the episode flags given on the command line.
 #: Where episodes run (``vsr episode --backend``, ``vsr evolve --backend``): in this process, or
 #: through the ROS 2 graph.
 BACKENDS = ("in-process", "ros")
@@ -165,6 +164,7 @@ def backend_choice(text: str) -> str:
     return "in-process" if text == "inprocess" else text
 
 
+#: Attribute of the parsed namespace holding the episode flags given on the command line.
 EXPLICIT_ATTR = "explicit_flags"
 
 

@@ -15,6 +15,7 @@ from typing import Any
 from vsr_evolution_pkg.evolution.episodes import EpisodeSpec
 from vsr_evolution_pkg.evolution.es import ESParams
 from vsr_evolution_pkg.evolution.runs import EvolutionConfig
+from vsr_sim_pkg.typed_values import counted
 
 __all__ = [
     "ARCHITECTURES",
@@ -103,14 +104,9 @@ class Scale:
             life = self.t_life_start_s
             times = f"t_p = {self.t_prune_s:g} s; t_i = t_p, life-long t_i = {life:g} s"
         return (
-            f"{self.name}: n_pop {self.pop}, {_count(self.generations, 'generation')}, "
-            f"{_count(self.seeds, 'seed')}, {self.duration_s:g} s episodes ({times})"
+            f"{self.name}: n_pop {self.pop}, {counted(self.generations, 'generation')}, "
+            f"{counted(self.seeds, 'seed')}, {self.duration_s:g} s episodes ({times})"
         )
-
-
-def _count(n: int, noun: str) -> str:
-    """``n`` and ``noun``, plural unless one ("1 generation", "15 generations")."""
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 SCALES: dict[str, Scale] = {

@@ -126,7 +126,7 @@ def resolve_node(package: str, executable: str) -> list[str]:
         pass
     module = NODE_MODULES.get((package, executable))
     if module is None:
-        if not indexed and all(package != p for p, _ in NODE_MODULES):
+        if not indexed and package not in {p for p, _ in NODE_MODULES}:
             raise VsrInputError(f"package {package!r} not found (see: vsr ros pkg list)")
         raise VsrInputError(f"no executable {executable!r} in package {package!r}")
     if ":" in module:  # an entry point that is not the module's main
