@@ -445,7 +445,7 @@ def test_lifecycle_verbs(ros) -> None:
         "no lifecycle node '/vsr/nobody'",
     )
     refused(  # a node that is there, without a lifecycle (this test's own): said as such
-        run_vsr(["ros", "lifecycle", "get", "/vsr/test_node", "--timeout", "1"], ros.env),
+        run_vsr(["ros", "lifecycle", "get", "/vsr/test_node", "--timeout", str(WAIT_S)], ros.env),
         "'/vsr/test_node' is not a lifecycle node (it offers no /vsr/test_node/get_state",
     )
 

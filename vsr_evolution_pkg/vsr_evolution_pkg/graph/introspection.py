@@ -558,13 +558,16 @@ LIFECYCLE_SERVICES = {
 def find_lifecycle_node(session: GraphSession, node: str, timeout_s: float) -> None:
     """Wait for lifecycle node ``node`` on the graph; a clear error when it does not come."""
     check_node_name(node)
-    if not session.discover(min(timeout_s, 1.0), lambda: node in lifecycle_nodes(session),
+    # wait for the node itself, then for the graph to settle (its services come with it): a
+    # node without a lifecycle is then said to be one at once, not after the whole timeout,
+    # which on a loaded machine could also pass before the node was seen at all
+    if not session.discover(min(timeout_s, 1.0), lambda: node in node_names(session),
                             timeout_s=timeout_s):  # fmt: skip
-        if node in node_names(session):  # there, without a lifecycle: say so, not "not found"
-            raise VsrInputError(f"{node!r} is not a lifecycle node (it offers no {node}/get_state "
-                                "service; see: vsr ros lifecycle nodes)")  # fmt: skip
         raise VsrInputError(f"Node not found: no lifecycle node {node!r} within {timeout_s:g} s "
                             "(see: vsr ros lifecycle nodes)")  # fmt: skip
+    if node not in lifecycle_nodes(session):  # there, without a lifecycle: say so
+        raise VsrInputError(f"{node!r} is not a lifecycle node (it offers no {node}/get_state "
+                            "service; see: vsr ros lifecycle nodes)")  # fmt: skip
 
 
 def lifecycle_call(session: GraphSession, node: str, service: str, timeout_s: float,
